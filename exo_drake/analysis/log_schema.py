@@ -1,0 +1,175 @@
+"""The trial log: one dict of numpy arrays sampled at the control rate.
+
+The simulation (``exo-drake simulate``, ``log.npz``), the hardware recorder
+and the experiment runner all produce exactly this; everything in
+:mod:`exo_drake.analysis` consumes it. ``N`` is the number of control ticks
+(333 Hz, Section II-A). Joint order everywhere: left hip, left knee, right
+hip, right knee; 5-vectors prepend the backpack (θ0).
+
+Required keys
+-------------
+============================  =======  =====================================
+key                           shape    meaning
+============================  =======  =====================================
+``t``                         (N,)     s, strictly increasing
+``q``                         (N, 5)   rad, [θ0, LH, LK, RH, RK] (DESIGN signs)
+``v``                         (N, 5)   rad/s, time derivative of ``q``
+``grf_left``                  (N, 2)   N, [Fx forward, Fz up] on the left foot
+``grf_right``                 (N, 2)   N, [Fx forward, Fz up] on the right foot
+``tau_int_true``              (N, 5)   Nm, ground-truth τ_int (user on exo)
+``tau_int_estimate``          (N, 5)   Nm, the controller's estimate (eqs. 15-20)
+``tau_int_desired``           (N, 5)   Nm, τ_int* after the 5 Hz filter (eq. 28)
+``motor_torque``              (N, 4)   Nm, commanded motor torque
+``human_joint_torque``        (N, k)   Nm, the person's joint torques, k = 4
+                                       [LH, LK, RH, RK] or k = 6
+                                       [LH, LK, LA, RH, RK, RA] (A = ankle)
+``gait_state``                (N,)     :class:`exo_drake.ports.GaitState` code
+``alpha``                     (N,)     eq. 8 GRF ratio in [0, 1]
+``fault``                     (N,)     :class:`exo_drake.ports.Fault` bit mask
+============================  =======  =====================================
+
+Optional keys
+-------------
+``gamma`` (N,) eq. 18; ``joint_torque_measured`` (N, 4) strain gauges [Nm];
+``tau_int_estimate_gamma0`` (N, 5) the WECC estimate recomputed with γ = 0
+(horizontal GRF ignored, Section VI-C, Fig. 10); ``human_q`` (N, k) the
+person's joint angles [rad] in the same order as ``human_joint_torque``.
+
+A controller that does not estimate a component (the simplified controller
+has no backpack term; the no-drive exo estimates nothing) writes 0 there.
+Use NaN only for "not available" in optional keys.
+
+:func:`validate_log` checks names, shapes and finiteness and returns a copy
+with float arrays; :func:`save_log` / :func:`load_log` round-trip ``.npz``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+# Column indices of the 5-vectors [θ0, LH, LK, RH, RK].
+BACKPACK = 0
+JOINT_COLUMNS = {"left": {"hip": 1, "knee": 2}, "right": {"hip": 3, "knee": 4}}
+# Column indices of the 4-vectors [LH, LK, RH, RK] (motor torque).
+MOTOR_COLUMNS = {"left": {"hip": 0, "knee": 1}, "right": {"hip": 2, "knee": 3}}
+LEGS = ("left", "right")
+JOINTS = ("hip", "knee")
+HUMAN_JOINTS = {4: ("hip", "knee"), 6: ("hip", "knee", "ankle")}
+
+# key -> number of columns (None: 1-D of length N).
+REQUIRED_KEYS: dict[str, int | None] = {
+    "t": None,
+    "q": 5,
+    "v": 5,
+    "grf_left": 2,
+    "grf_right": 2,
+    "tau_int_true": 5,
+    "tau_int_estimate": 5,
+    "tau_int_desired": 5,
+    "motor_torque": 4,
+    "human_joint_torque": -1,  # k in HUMAN_JOINTS
+    "gait_state": None,
+    "alpha": None,
+    "fault": None,
+}
+OPTIONAL_KEYS: dict[str, int | None] = {
+    "gamma": None,
+    "joint_torque_measured": 4,
+    "tau_int_estimate_gamma0": 5,
+    "human_q": -1,
+}
+# Optional keys that may hold NaN ("not available").
+_NAN_ALLOWED = {"gamma", "tau_int_estimate_gamma0", "human_q",
+                "joint_torque_measured"}
+
+
+class LogError(ValueError):
+    """A log is missing a key or has a wrong shape / non-finite values."""
+
+
+def human_column(leg: str, joint: str, k: int) -> int:
+    """Column of ``human_joint_torque`` for ``leg``/``joint`` when it has k
+    columns (first half left leg, second half right leg)."""
+    names = HUMAN_JOINTS[k]
+    return (0 if leg == "left" else len(names)) + names.index(joint)
+
+
+def _check_array(key: str, a: np.ndarray, cols: int | None, n: int,
+                 allow_nan: bool) -> np.ndarray:
+    a = np.asarray(a)
+    if a.dtype.kind not in "fiub":
+        raise LogError(f"log[{key!r}]: must be numeric, got dtype {a.dtype}")
+    a = a.astype(float)
+    if cols is None:
+        if a.ndim == 2 and a.shape[1] == 1:
+            a = a[:, 0]
+        if a.shape != (n,):
+            raise LogError(f"log[{key!r}]: expected shape ({n},), got {a.shape}")
+    else:
+        if a.ndim != 2 or a.shape[0] != n:
+            raise LogError(f"log[{key!r}]: expected shape ({n}, "
+                           f"{cols if cols > 0 else 'k'}), got {a.shape}")
+        if cols > 0 and a.shape[1] != cols:
+            raise LogError(f"log[{key!r}]: expected {cols} columns, got "
+                           f"{a.shape[1]}")
+        if cols < 0 and a.shape[1] not in HUMAN_JOINTS:
+            raise LogError(f"log[{key!r}]: expected 4 or 6 columns "
+                           f"(see HUMAN_JOINTS), got {a.shape[1]}")
+    bad = ~np.isfinite(a) if not allow_nan else np.isinf(a)
+    if bad.any():
+        first = int(np.argwhere(bad)[0][0])
+        raise LogError(f"log[{key!r}]: non-finite value at sample {first}")
+    return a
+
+
+def validate_log(log: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Check ``log`` against the schema above and return a float copy.
+
+    Raises :class:`LogError` naming the first offending key. Unknown extra
+    keys are kept unchanged (producers may add diagnostics).
+    """
+    missing = [k for k in REQUIRED_KEYS if k not in log]
+    if missing:
+        raise LogError(f"log: missing required keys {missing}")
+    t = np.asarray(log["t"], dtype=float).reshape(-1)
+    n = t.shape[0]
+    if n < 2:
+        raise LogError(f"log['t']: need at least 2 samples, got {n}")
+    out: dict[str, np.ndarray] = dict(log)
+    for key, cols in REQUIRED_KEYS.items():
+        out[key] = _check_array(key, log[key], cols, n, allow_nan=False)
+    for key, cols in OPTIONAL_KEYS.items():
+        if key in log:
+            out[key] = _check_array(key, log[key], cols, n,
+                                    allow_nan=key in _NAN_ALLOWED)
+    if not np.all(np.diff(out["t"]) > 0):
+        raise LogError("log['t']: must be strictly increasing")
+    if "human_q" in out and (out["human_q"].shape[1]
+                             != out["human_joint_torque"].shape[1]):
+        raise LogError("log['human_q']: must have as many columns as "
+                       "log['human_joint_torque']")
+    a = out["alpha"]
+    if np.any((a < -1e-9) | (a > 1 + 1e-9)):
+        raise LogError("log['alpha']: must lie in [0, 1]")
+    return out
+
+
+def sample_period(log: Mapping[str, np.ndarray]) -> float:
+    """Median sample period of ``log['t']`` [s]."""
+    return float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
+
+
+def save_log(path: str | Path, log: Mapping[str, np.ndarray]) -> Path:
+    """Validate and write ``log`` as a compressed ``.npz``."""
+    path = Path(path)
+    np.savez_compressed(path, **validate_log(log))
+    return path
+
+
+def load_log(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a ``.npz`` log and validate it."""
+    with np.load(Path(path), allow_pickle=False) as data:
+        return validate_log({k: data[k] for k in data.files})

@@ -1,0 +1,296 @@
+"""Per-gait-cycle metrics of one trial log (Sections IV-C and V).
+
+Every number is a *mean absolute value over the samples of one phase of one
+gait cycle of one leg* (the paper's data points, Section IV-C), for
+phase in {stance, swing, whole}; torques are divided by the subject's body
+mass (Nm/kg, Table VI). Left and right legs are pooled: a row says which
+leg it came from. Quantities (columns of :func:`cycle_table`):
+
+``tau_true``         mean |τ_int| ground truth (user on exo), Nm/kg
+``tau_est``          mean |τ_int estimate| of the controller, Nm/kg
+``est_error``        mean |estimate − true|, Nm/kg
+``tracking_error``   mean |true − τ_int*| (Table VIII; equals ``tau_true``
+                     for transparency, τ_int* = 0), Nm/kg
+``tracking_error_est`` mean |estimate − τ_int*| (what the controller sees)
+``desired``          mean |τ_int*| (Fig. 7), Nm/kg
+``power``            mean signed interaction power τ_int,true · q̇ of the
+                     joint, W/kg (Fig. 9: positive = the user does work on
+                     the exo = resistance; negative = assistance)
+``motor``            mean |motor torque| of the joint, Nm (not normalised)
+
+:func:`human_effort_table` gives mean |person joint torque| [Nm] per cycle,
+the simulation's stand-in for the EMG of Table VII; the normalisation to
+the no-drive condition is across trials (``report.py``).
+
+:func:`cycle_curves` time-normalises any signal to 0..100 % of each cycle
+(Figs. 5, 7-10, 12). :func:`summarize` gives the ``metrics.json``
+sub-dicts of one run.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+import pandas as pd
+
+from exo_drake.analysis.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
+                                           LEGS, MOTOR_COLUMNS, human_column)
+from exo_drake.analysis.segmentation import (Cycle, Segmentation,
+                                             SegmentationConfig, segment)
+
+PHASES = ("stance", "swing", "whole")
+QUANTITIES = ("tau_true", "tau_est", "est_error", "tracking_error",
+              "tracking_error_est", "desired", "power", "motor")
+# Signals of :func:`signal`; True -> divided by body mass when given.
+SIGNALS = {
+    "tau_true": True, "tau_est": True, "tau_desired": True,
+    "tau_est_gamma0": True, "tracking_error": True, "est_error": True,
+    "power": True, "q": False, "v": False, "motor": False,
+    "human_torque": False, "human_q": False,
+}
+DEFAULT_DISCARD_S = 5.0  # Section IV-A: "the first five seconds ... discarded"
+
+
+def signal(log: Mapping[str, np.ndarray], name: str, leg: str, joint: str,
+           body_mass: float | None = None) -> np.ndarray:
+    """One time series of ``log`` for ``leg``/``joint`` (see ``SIGNALS``).
+
+    Signed values: ``tracking_error`` = true − desired, ``est_error`` =
+    estimate − true, ``power`` = τ_int,true · q̇ [W]. Torques and power are
+    divided by ``body_mass`` when it is given.
+    """
+    if name not in SIGNALS:
+        raise ValueError(f"signal: unknown name {name!r}; one of {sorted(SIGNALS)}")
+    if name.startswith("human"):
+        key = "human_joint_torque" if name == "human_torque" else "human_q"
+        k = np.shape(log[key])[1]
+        if joint not in HUMAN_JOINTS[k]:
+            raise ValueError(f"signal: {key} has no {joint!r} column")
+        return np.asarray(log[key][:, human_column(leg, joint, k)], dtype=float)
+    if joint not in JOINTS:
+        raise ValueError(f"signal: joint must be hip|knee, got {joint!r}")
+    c = JOINT_COLUMNS[leg][joint]
+    if name == "tau_true":
+        x = log["tau_int_true"][:, c]
+    elif name == "tau_est":
+        x = log["tau_int_estimate"][:, c]
+    elif name == "tau_desired":
+        x = log["tau_int_desired"][:, c]
+    elif name == "tau_est_gamma0":
+        x = log["tau_int_estimate_gamma0"][:, c]
+    elif name == "tracking_error":
+        x = log["tau_int_true"][:, c] - log["tau_int_desired"][:, c]
+    elif name == "est_error":
+        x = log["tau_int_estimate"][:, c] - log["tau_int_true"][:, c]
+    elif name == "power":
+        x = log["tau_int_true"][:, c] * log["v"][:, c]
+    elif name == "q":
+        x = log["q"][:, c]
+    elif name == "v":
+        x = log["v"][:, c]
+    else:  # motor
+        x = log["motor_torque"][:, MOTOR_COLUMNS[leg][joint]]
+    x = np.asarray(x, dtype=float)
+    if body_mass is not None and SIGNALS[name]:
+        x = x / float(body_mass)
+    return x
+
+
+def _check_mass(body_mass: float) -> float:
+    m = float(body_mass)
+    if not (np.isfinite(m) and m > 0):
+        raise ValueError(f"body_mass: must be a finite mass > 0 kg, got {body_mass}")
+    return m
+
+
+def auto_discard(t: np.ndarray) -> float:
+    """5 s (Section IV-A) when the run is at least 10 s long, else 0 s, so
+    short runs keep their cycles ("when the run is long enough")."""
+    return DEFAULT_DISCARD_S if (t[-1] - t[0]) >= 2 * DEFAULT_DISCARD_S else 0.0
+
+
+def _segment(log, seg, config, discard_s):
+    if seg is not None:
+        return seg
+    t = np.asarray(log["t"], dtype=float)
+    d = auto_discard(t) if discard_s is None else float(discard_s)
+    return segment(log, config, discard_s=d)
+
+
+def _phase_mean_abs(x: np.ndarray, c: Cycle, phase: str) -> float:
+    s = x[c.phase(phase)]
+    return float(np.mean(np.abs(s))) if s.size else float("nan")
+
+
+def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
+                seg: Segmentation | None = None, *,
+                config: SegmentationConfig | None = None,
+                discard_s: float | None = None) -> pd.DataFrame:
+    """One row per (leg, cycle, joint, phase) with the ``QUANTITIES`` columns.
+
+    ``seg`` defaults to :func:`segment` with ``discard_s`` (``None`` ->
+    :func:`auto_discard`). Extra columns: ``leg``, ``cycle`` (index within
+    the leg), ``t_start`` [s], ``duration`` [s], ``stance_fraction``,
+    ``joint``, ``phase``.
+    """
+    m = _check_mass(body_mass)
+    seg = _segment(log, seg, config, discard_s)
+    t = np.asarray(log["t"], dtype=float)
+    rows = []
+    for leg in LEGS:
+        sigs = {j: {
+            "tau_true": signal(log, "tau_true", leg, j, m),
+            "tau_est": signal(log, "tau_est", leg, j, m),
+            "est_error": signal(log, "est_error", leg, j, m),
+            "tracking_error": signal(log, "tracking_error", leg, j, m),
+            "tracking_error_est": (signal(log, "tau_est", leg, j, m)
+                                   - signal(log, "tau_desired", leg, j, m)),
+            "desired": signal(log, "tau_desired", leg, j, m),
+            "power": signal(log, "power", leg, j, m),
+            "motor": signal(log, "motor", leg, j),
+        } for j in JOINTS}
+        for i, c in enumerate(seg.cycles_of(leg)):
+            for j in JOINTS:
+                for ph in PHASES:
+                    row = {"leg": leg, "cycle": i, "t_start": float(t[c.start]),
+                           "duration": float(t[c.end] - t[c.start]),
+                           "stance_fraction": c.stance_fraction(),
+                           "joint": j, "phase": ph}
+                    for q, x in sigs[j].items():
+                        if q == "power":  # signed mean, not |.|
+                            s = x[c.phase(ph)]
+                            row[q] = float(np.mean(s)) if s.size else float("nan")
+                        else:
+                            row[q] = _phase_mean_abs(x, c, ph)
+                    rows.append(row)
+    cols = ["leg", "cycle", "t_start", "duration", "stance_fraction", "joint",
+            "phase", *QUANTITIES]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def human_effort_table(log: Mapping[str, np.ndarray],
+                       seg: Segmentation | None = None, *,
+                       config: SegmentationConfig | None = None,
+                       discard_s: float | None = None) -> pd.DataFrame:
+    """Mean |person joint torque| [Nm] per (leg, cycle, joint, phase);
+    joints hip, knee (and ankle when the log has 6 columns). Column
+    ``effort``."""
+    seg = _segment(log, seg, config, discard_s)
+    k = np.shape(log["human_joint_torque"])[1]
+    rows = []
+    for leg in LEGS:
+        for i, c in enumerate(seg.cycles_of(leg)):
+            for j in HUMAN_JOINTS[k]:
+                x = signal(log, "human_torque", leg, j)
+                for ph in PHASES:
+                    rows.append({"leg": leg, "cycle": i, "joint": j,
+                                 "phase": ph, "effort": _phase_mean_abs(x, c, ph)})
+    return pd.DataFrame(rows, columns=["leg", "cycle", "joint", "phase", "effort"])
+
+
+def normalized_cycle(x: np.ndarray, c: Cycle, n_points: int = 101) -> np.ndarray:
+    """``x`` over cycle ``c`` resampled to ``n_points`` at 0..100 % of the
+    cycle (linear interpolation in sample index, end sample = next heel
+    strike)."""
+    seg = np.asarray(x, dtype=float)[c.start:c.end + 1]
+    if c.end >= np.shape(x)[0]:
+        seg = np.asarray(x, dtype=float)[c.start:c.end]
+    src = np.linspace(0.0, 1.0, seg.shape[0])
+    return np.interp(np.linspace(0.0, 1.0, n_points), src, seg)
+
+
+def cycle_curves(log: Mapping[str, np.ndarray], seg: Segmentation, name: str,
+                 joint: str, body_mass: float | None = None, *,
+                 legs: tuple[str, ...] = LEGS,
+                 n_points: int = 101) -> tuple[np.ndarray, np.ndarray]:
+    """Time-normalised curves of signal ``name`` over every valid cycle of
+    ``legs`` (pooled): returns (curves (n_cycles, n_points), stance
+    fractions (n_cycles,))."""
+    curves, fr = [], []
+    for leg in legs:
+        x = signal(log, name, leg, joint, body_mass)
+        for c in seg.cycles_of(leg):
+            curves.append(normalized_cycle(x, c, n_points))
+            fr.append(c.stance_fraction())
+    if not curves:
+        return np.zeros((0, n_points)), np.zeros(0)
+    return np.vstack(curves), np.asarray(fr)
+
+
+def _fallback_means(log, seg: Segmentation, m: float, t_keep: float):
+    """Sample means over contact masks when a run has no complete cycle."""
+    t = np.asarray(log["t"], dtype=float)
+    keep = t >= t_keep
+    out = {}
+    for j in JOINTS:
+        for ph in PHASES:
+            acc = {"tau_true": [], "tau_est": [], "est_error": [],
+                   "tracking_error": []}
+            for leg in LEGS:
+                contact = seg.events[leg].contact
+                mask = keep & {"stance": contact, "swing": ~contact,
+                               "whole": np.ones_like(contact)}[ph]
+                for q in acc:
+                    x = signal(log, q, leg, j, m)[mask]
+                    if x.size:
+                        acc[q].append(np.abs(x))
+            out[(j, ph)] = {q: (float(np.mean(np.concatenate(v))) if v else None)
+                            for q, v in acc.items()}
+    return out
+
+
+def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
+              config: SegmentationConfig | None = None,
+              discard_s: float | None = None, extra: bool = False) -> dict:
+    """The ``metrics.json`` sub-dicts of one run (issue 4 schema)::
+
+        {"interaction_torque_nm_per_kg":
+            {"hip"|"knee": {"stance"|"swing"|"whole": {"true": x, "estimated": x}}},
+         "estimator_error_nm_per_kg": {"hip"|"knee": {"stance"|"swing"|"whole": x}}}
+
+    Means over all valid cycles of both legs of the per-cycle mean absolute
+    values (Nm/kg). ``discard_s=None`` -> :func:`auto_discard`. A run with no
+    complete cycle falls back to sample means over the contact masks after
+    the discard window (``None`` where a phase has no samples).
+    ``extra=True`` adds ``"tracking_error_nm_per_kg"`` (same shape as the
+    estimator error), ``"n_cycles"`` and ``"averaging"``
+    (``"cycles"`` | ``"samples"``).
+    """
+    m = _check_mass(body_mass)
+    t = np.asarray(log["t"], dtype=float)
+    d = auto_discard(t) if discard_s is None else float(discard_s)
+    seg = segment(log, config, discard_s=d)
+    itq: dict = {}
+    err: dict = {}
+    trk: dict = {}
+    if seg.cycles:
+        tab = cycle_table(log, m, seg)
+        g = tab.groupby(["joint", "phase"])
+        means = g[["tau_true", "tau_est", "est_error", "tracking_error"]].mean()
+        for j in JOINTS:
+            itq[j], err[j], trk[j] = {}, {}, {}
+            for ph in PHASES:
+                r = means.loc[(j, ph)]
+                itq[j][ph] = {"true": float(r.tau_true),
+                              "estimated": float(r.tau_est)}
+                err[j][ph] = float(r.est_error)
+                trk[j][ph] = float(r.tracking_error)
+        averaging = "cycles"
+    else:
+        fb = _fallback_means(log, seg, m, t[0] + d)
+        for j in JOINTS:
+            itq[j], err[j], trk[j] = {}, {}, {}
+            for ph in PHASES:
+                r = fb[(j, ph)]
+                itq[j][ph] = {"true": r["tau_true"], "estimated": r["tau_est"]}
+                err[j][ph] = r["est_error"]
+                trk[j][ph] = r["tracking_error"]
+        averaging = "samples"
+    out = {"interaction_torque_nm_per_kg": itq,
+           "estimator_error_nm_per_kg": err}
+    if extra:
+        out["tracking_error_nm_per_kg"] = trk
+        out["n_cycles"] = len(seg.cycles)
+        out["averaging"] = averaging
+    return out

@@ -1,0 +1,57 @@
+"""`exo-drake` command line: one subcommand per module in exo_drake.commands.
+
+Each module ``exo_drake.commands.<name>`` defines ``HELP`` (one line),
+``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only
+when their subcommand runs, so a slow import never delays another command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = {
+    "simulate": "simulate",
+    "experiment": "experiment",
+    "diagrams": "diagrams",
+    "hardware": "hardware",
+    "sim-hardware": "sim_hardware",
+    "replay": "replay",
+    "bench": "bench",
+    "dynamics": "dynamics",
+}
+
+
+def _load(module: str):
+    return importlib.import_module(f"exo_drake.commands.{module}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(
+        prog="exo-drake",
+        description="WECC and simplified exoskeleton controllers on Drake.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    wanted = argv[0] if argv and not argv[0].startswith("-") else None
+    for name, module in SUBCOMMANDS.items():
+        try:
+            mod = _load(module) if (wanted is None or wanted == name) else None
+        except ModuleNotFoundError as e:
+            if e.name != f"exo_drake.commands.{module}":
+                raise
+            continue
+        help_text = getattr(mod, "HELP", None) if mod else None
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if mod is not None:
+            mod.add_arguments(p)
+            p.set_defaults(_run=mod.run)
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    return int(args._run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

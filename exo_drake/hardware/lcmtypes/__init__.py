@@ -1,0 +1,12 @@
+"""LCM message types of the exo (generated; sources in ``lcmtypes/*.lcm``).
+
+``exo_lcm`` is lcm-gen output -- do not edit; run
+``python -m exo_drake.hardware.regen_lcmtypes`` after changing a ``.lcm``
+file. Re-exported here for convenience::
+
+    from exo_drake.hardware.lcmtypes import exo_status, exo_command
+"""
+
+from .exo_lcm import exo_command, exo_status
+
+__all__ = ["exo_status", "exo_command"]

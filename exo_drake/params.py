@@ -1,0 +1,334 @@
+"""Exoskeleton and controller parameters as dataclasses loaded from YAML.
+
+Every default cites its source; ``models/x2_params.yaml`` repeats them with
+the same citations. Load with :func:`load_params`, which uses Drake's
+``yaml_load_typed`` (unknown keys are an error) and then validates ranges,
+raising :class:`ParamError` that names the offending field.
+
+Joint order everywhere: left hip, left knee, right hip, right knee.
+"""
+
+
+import dataclasses as dc
+import math
+from pathlib import Path
+from typing import List
+
+from pydrake.common.yaml import yaml_load_typed
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+DEFAULT_PARAMS_FILE = MODELS_DIR / "x2_params.yaml"
+
+JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
+GRAVITY = 9.81  # m/s^2, standard gravity used throughout
+
+
+class ParamError(ValueError):
+    """A parameter is missing, unknown or outside its allowed range."""
+
+
+@dc.dataclass
+class LinkMass:
+    """A rigid part: mass [kg], inertia about its CoM (sagittal axis) [kg m^2]
+    and the distance of its CoM from the reference joint named by the owner."""
+
+    mass: float = 0.0
+    inertia: float = 0.0
+    com_offset: float = 0.0
+
+
+@dc.dataclass
+class Backpack:
+    """Table II: 10.3 kg, 0.201 kg m^2. CoM 0.25 m up the backpack from the
+    hip axis and 0.10 m behind it (authors' public X2 config, provisional)."""
+
+    mass: float = 10.3
+    inertia: float = 0.201
+    com_up: float = 0.25
+    com_forward: float = -0.10
+
+
+@dc.dataclass
+class Inertials:
+    """Table II masses/inertias; CoM offsets from the authors' X2 config.
+
+    upper_thigh: offset from the hip; lower_thigh: from the knee (upward);
+    upper_shank: from the knee; lower_shank: from the ankle (upward);
+    foot: from the ankle along the shank axis, downward (Appendix B lumps the
+    foot into the shank in the controller's model).
+    """
+
+    backpack: Backpack = dc.field(default_factory=Backpack)
+    upper_thigh: LinkMass = dc.field(
+        default_factory=lambda: LinkMass(0.7, 0.002197, 0.0811))
+    lower_thigh: LinkMass = dc.field(
+        default_factory=lambda: LinkMass(2.14, 0.005901, 0.05564))
+    upper_shank: LinkMass = dc.field(
+        default_factory=lambda: LinkMass(0.64, 0.002346, 0.0908))
+    lower_shank: LinkMass = dc.field(
+        default_factory=lambda: LinkMass(0.47, 0.0007941, 0.0562))
+    foot: LinkMass = dc.field(
+        default_factory=lambda: LinkMass(1.25, 0.004441, 0.08834))
+
+
+@dc.dataclass
+class Geometry:
+    """Link lengths [m] (authors' X2 config: thigh 0.39, shank 0.40; adjusted
+    per subject, Section IV) and foot contact geometry for the simulation."""
+
+    thigh_length: float = 0.39
+    shank_length: float = 0.40
+    hip_width: float = 0.40  # lateral hip-to-hip distance, visual only
+    ankle_height: float = 0.08  # ankle axis above the sole [m]
+    heel_back: float = 0.06  # heel contact point behind the ankle [m]
+    toe_forward: float = 0.18  # toe contact point ahead of the ankle [m]
+
+
+@dc.dataclass
+class Drive:
+    """Maxon EC60 + 1:122.5 harmonic drive (Section II-A, Table II)."""
+
+    gear_ratio: float = 122.5
+    rotor_inertia: float = 1.246e-4  # kg m^2, apparent 1.87 kg m^2
+    # Table III, mapped to the joint order [LH, LK, RH, RK]. The table lists
+    # LH, RH, LK, RK; the authors' public X2 config swaps the two labels --
+    # this file follows the paper.
+    coulomb: List[float] = dc.field(
+        default_factory=lambda: [5.01, 4.30, 3.26, 4.45])  # c0 [Nm]
+    viscous: List[float] = dc.field(
+        default_factory=lambda: [4.58, 3.25, 4.67, 5.16])  # c1 [Nm s]
+    # Smooth sign used by the friction compensation: tanh(v / band) [rad/s].
+    sign_band: float = 0.05
+
+    @property
+    def apparent_inertia(self) -> float:
+        return self.rotor_inertia * self.gear_ratio ** 2
+
+
+@dc.dataclass
+class Limits:
+    """Section II-A / III-B: 80 Nm, 100 W, 3.0 rad/s (hardware peak 3.2);
+    joint ranges hip -40..120 deg, knee -120..0 deg (X2 config)."""
+
+    torque_max: float = 80.0
+    power_max: float = 100.0
+    velocity_max: float = 3.0
+    velocity_peak: float = 3.2
+    hip_min_deg: float = -40.0
+    hip_max_deg: float = 120.0
+    knee_min_deg: float = -120.0
+    knee_max_deg: float = 0.0
+
+
+@dc.dataclass
+class Sensors:
+    """Section II-A: strain-gauge resolution 0.3 Nm hip, 0.1 Nm knee."""
+
+    torque_resolution_hip: float = 0.3
+    torque_resolution_knee: float = 0.1
+
+
+@dc.dataclass
+class VirtualMass:
+    """Table IV virtual masses [kg m^2] per generalised coordinate type."""
+
+    backpack: float = 2.0
+    thigh: float = 0.7
+    shank: float = 0.5
+
+
+@dc.dataclass
+class HapticGains:
+    """One row of Table V: k [Nm/rad], c [Nm s/rad], neutral q* [deg]."""
+
+    k: float = 0.0
+    c: float = 0.0
+    q_star_deg: float = 0.0
+
+
+@dc.dataclass
+class Haptic:
+    """Table V spring-dampers and the 5 Hz low-pass of Section IV-B."""
+
+    hip_stance: HapticGains = dc.field(
+        default_factory=lambda: HapticGains(50.0, 10.0, 25.0))
+    hip_swing: HapticGains = dc.field(
+        default_factory=lambda: HapticGains(30.0, 6.0, 25.0))
+    knee_stance: HapticGains = dc.field(
+        default_factory=lambda: HapticGains(30.0, 6.0, -45.0))
+    knee_swing: HapticGains = dc.field(
+        default_factory=lambda: HapticGains(25.0, 5.0, -45.0))
+    filter_cutoff_hz: float = 5.0
+
+
+@dc.dataclass
+class Gait:
+    """Fig. 2 state machine. ``f_lim_mode``: "ratio" (F_lim = f_lim_ratio x
+    total vertical force) or "absolute" (F_lim = f_lim_absolute [N]).
+    Below ``flight_force`` [N] total vertical force the state is flight.
+    States may change at most once every ``debounce`` [s] (150 ms, Fig. 2)."""
+
+    f_lim_mode: str = "ratio"
+    f_lim_ratio: float = 0.1
+    f_lim_absolute: float = 50.0
+    flight_force: float = 20.0
+    debounce: float = 0.150
+    use_horizontal_grf: bool = True  # False: insole/FSR mode, gamma = 0
+
+
+@dc.dataclass
+class ExoParams:
+    """All parameters of the exoskeleton and its controllers."""
+
+    inertials: Inertials = dc.field(default_factory=Inertials)
+    geometry: Geometry = dc.field(default_factory=Geometry)
+    drive: Drive = dc.field(default_factory=Drive)
+    limits: Limits = dc.field(default_factory=Limits)
+    sensors: Sensors = dc.field(default_factory=Sensors)
+    control_period: float = 0.003  # s, 333 Hz (Section II-A)
+    virtual_mass_single: VirtualMass = dc.field(default_factory=VirtualMass)
+    virtual_mass_double: VirtualMass = dc.field(
+        default_factory=lambda: VirtualMass(3.5, 1.2, 0.87))
+    haptic: Haptic = dc.field(default_factory=Haptic)
+    gait: Gait = dc.field(default_factory=Gait)
+
+    @property
+    def exo_mass(self) -> float:
+        i = self.inertials
+        legs = (i.upper_thigh.mass + i.lower_thigh.mass + i.upper_shank.mass
+                + i.lower_shank.mass + i.foot.mass)
+        return i.backpack.mass + 2.0 * legs
+
+    def with_link_lengths(self, *, thigh: float, shank: float) -> "ExoParams":
+        """Subject fit (Section IV): a copy with new thigh/shank lengths."""
+        new = dc.replace(self, geometry=dc.replace(
+            self.geometry, thigh_length=thigh, shank_length=shank))
+        validate(new)
+        return new
+
+
+def _check(cond: bool, field: str, msg: str) -> None:
+    if not cond:
+        raise ParamError(f"{field}: {msg}")
+
+
+def _finite(x: float) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def validate(p: ExoParams) -> ExoParams:
+    """Raise :class:`ParamError` naming the first field out of range."""
+    for name in ("upper_thigh", "lower_thigh", "upper_shank", "lower_shank",
+                 "foot"):
+        link: LinkMass = getattr(p.inertials, name)
+        f = f"inertials.{name}"
+        _check(_finite(link.mass) and link.mass > 0, f + ".mass",
+               f"must be a finite mass > 0 kg, got {link.mass}")
+        _check(_finite(link.inertia) and link.inertia > 0, f + ".inertia",
+               f"must be a finite inertia > 0 kg m^2, got {link.inertia}")
+        _check(_finite(link.com_offset) and 0 <= link.com_offset <= 0.5,
+               f + ".com_offset", f"must be in [0, 0.5] m, got {link.com_offset}")
+    bp = p.inertials.backpack
+    _check(_finite(bp.mass) and bp.mass > 0, "inertials.backpack.mass",
+           f"must be a finite mass > 0 kg, got {bp.mass}")
+    _check(_finite(bp.inertia) and bp.inertia > 0, "inertials.backpack.inertia",
+           f"must be a finite inertia > 0 kg m^2, got {bp.inertia}")
+    for fld in ("com_up", "com_forward"):
+        v = getattr(bp, fld)
+        _check(_finite(v) and abs(v) <= 1.0, f"inertials.backpack.{fld}",
+               f"must be in [-1, 1] m, got {v}")
+    g = p.geometry
+    for fld in ("thigh_length", "shank_length"):
+        v = getattr(g, fld)
+        _check(_finite(v) and 0.3 <= v <= 0.5, f"geometry.{fld}",
+               f"must be in [0.3, 0.5] m, got {v}")
+    i = p.inertials
+    _check(i.upper_thigh.com_offset + i.lower_thigh.com_offset
+           <= g.thigh_length, "inertials.lower_thigh.com_offset",
+           "thigh CoM offsets exceed the thigh length")
+    _check(i.upper_shank.com_offset + i.lower_shank.com_offset
+           <= g.shank_length, "inertials.lower_shank.com_offset",
+           "shank CoM offsets exceed the shank length")
+    for fld in ("hip_width", "ankle_height", "heel_back", "toe_forward"):
+        v = getattr(g, fld)
+        _check(_finite(v) and 0 < v <= 0.6, f"geometry.{fld}",
+               f"must be in (0, 0.6] m, got {v}")
+    d = p.drive
+    _check(_finite(d.gear_ratio) and d.gear_ratio >= 1, "drive.gear_ratio",
+           f"must be >= 1, got {d.gear_ratio}")
+    _check(_finite(d.rotor_inertia) and d.rotor_inertia >= 0,
+           "drive.rotor_inertia", f"must be >= 0 kg m^2, got {d.rotor_inertia}")
+    for fld in ("coulomb", "viscous"):
+        v = getattr(d, fld)
+        _check(len(v) == 4, f"drive.{fld}",
+               f"must have 4 entries [LH, LK, RH, RK], got {len(v)}")
+        _check(all(_finite(x) and 0 <= x <= 50 for x in v), f"drive.{fld}",
+               f"entries must be in [0, 50], got {v}")
+    _check(_finite(d.sign_band) and 0 < d.sign_band <= 1, "drive.sign_band",
+           f"must be in (0, 1] rad/s, got {d.sign_band}")
+    lim = p.limits
+    for fld in ("torque_max", "power_max", "velocity_max", "velocity_peak"):
+        v = getattr(lim, fld)
+        _check(_finite(v) and v > 0, f"limits.{fld}", f"must be > 0, got {v}")
+    _check(lim.velocity_max <= lim.velocity_peak, "limits.velocity_max",
+           f"must not exceed limits.velocity_peak ({lim.velocity_peak})")
+    _check(lim.hip_min_deg < lim.hip_max_deg, "limits.hip_min_deg",
+           "must be below limits.hip_max_deg")
+    _check(lim.knee_min_deg < lim.knee_max_deg <= 0.0, "limits.knee_max_deg",
+           "knee range must satisfy knee_min_deg < knee_max_deg <= 0")
+    s = p.sensors
+    for fld in ("torque_resolution_hip", "torque_resolution_knee"):
+        v = getattr(s, fld)
+        _check(_finite(v) and 0 <= v <= 5, f"sensors.{fld}",
+               f"must be in [0, 5] Nm, got {v}")
+    _check(_finite(p.control_period) and 1e-4 <= p.control_period <= 0.05,
+           "control_period", f"must be in [1e-4, 0.05] s, got {p.control_period}")
+    for grp in ("virtual_mass_single", "virtual_mass_double"):
+        vm = getattr(p, grp)
+        for fld in ("backpack", "thigh", "shank"):
+            v = getattr(vm, fld)
+            _check(_finite(v) and 0 < v <= 100, f"{grp}.{fld}",
+                   f"must be in (0, 100] kg m^2, got {v}")
+    h = p.haptic
+    for row in ("hip_stance", "hip_swing", "knee_stance", "knee_swing"):
+        gains = getattr(h, row)
+        _check(_finite(gains.k) and gains.k >= 0, f"haptic.{row}.k",
+               f"must be >= 0 Nm/rad, got {gains.k}")
+        _check(_finite(gains.c) and gains.c >= 0, f"haptic.{row}.c",
+               f"must be >= 0 Nm s/rad, got {gains.c}")
+        _check(_finite(gains.q_star_deg) and abs(gains.q_star_deg) <= 180,
+               f"haptic.{row}.q_star_deg", "must be in [-180, 180] deg")
+    _check(_finite(h.filter_cutoff_hz) and 0 < h.filter_cutoff_hz
+           < 0.5 / p.control_period, "haptic.filter_cutoff_hz",
+           f"must be in (0, Nyquist={0.5 / p.control_period:g}) Hz")
+    gt = p.gait
+    _check(gt.f_lim_mode in ("ratio", "absolute"), "gait.f_lim_mode",
+           f"must be 'ratio' or 'absolute', got {gt.f_lim_mode!r}")
+    _check(_finite(gt.f_lim_ratio) and 0 <= gt.f_lim_ratio < 0.5,
+           "gait.f_lim_ratio", f"must be in [0, 0.5), got {gt.f_lim_ratio}")
+    _check(_finite(gt.f_lim_absolute) and gt.f_lim_absolute >= 0,
+           "gait.f_lim_absolute", f"must be >= 0 N, got {gt.f_lim_absolute}")
+    _check(_finite(gt.flight_force) and gt.flight_force >= 0,
+           "gait.flight_force", f"must be >= 0 N, got {gt.flight_force}")
+    _check(_finite(gt.debounce) and 0 <= gt.debounce <= 2.0, "gait.debounce",
+           f"must be in [0, 2] s, got {gt.debounce}")
+    return p
+
+
+def load_params(path: str | Path | None = None) -> ExoParams:
+    """Load parameters from YAML; ``None`` returns the validated defaults.
+
+    Keys missing from the file keep their defaults; unknown keys, a missing
+    file and out-of-range values raise :class:`ParamError`.
+    """
+    if path is None:
+        return validate(ExoParams())
+    path = Path(path)
+    if not path.is_file():
+        raise ParamError(f"params file: {path} does not exist")
+    try:
+        p = yaml_load_typed(schema=ExoParams, filename=str(path),
+                            defaults=ExoParams())
+    except RuntimeError as e:  # Drake reports unknown keys / bad types so
+        raise ParamError(f"params file {path}: {e}") from e
+    return validate(p)

@@ -1,0 +1,57 @@
+"""The port contract between the plant side and the controller side.
+
+The simulated station, the LCM hardware interface and both controller
+Diagrams use exactly these names and sizes, so either side can be swapped.
+Joint order: left hip, left knee, right hip, right knee.
+"""
+
+from __future__ import annotations
+
+import enum
+
+# Plant side -> controller (station outputs == controller inputs).
+SENSOR_PORTS = {
+    "joint_position": 4,          # rad, encoders
+    "joint_velocity": 4,          # rad/s
+    "joint_torque_measured": 4,   # Nm, strain gauges, link side of the gearbox
+    "backpack_pitch": 1,          # rad, IMU, theta0 (positive = reclining)
+    "backpack_rate": 1,           # rad/s, IMU
+    "grf_left": 2,                # N, [Fx forward, Fz up] on the left foot
+    "grf_right": 2,               # N, [Fx forward, Fz up] on the right foot
+}
+
+# Controller -> plant side.
+COMMAND_PORT = ("motor_torque", 4)  # Nm, commanded motor torque
+
+# Controller diagnostics (both controller Diagrams export all of them).
+DIAGNOSTIC_PORTS = {
+    "gait_state": 1,        # GaitState code as a float
+    "alpha": 1,             # eq. 8
+    "gamma": 1,             # eq. 18
+    "tau_int_estimate": 5,  # Nm, [backpack, LH, LK, RH, RK]
+    "tau_int_desired": 5,   # Nm, tau_int* after the 5 Hz filter
+    "qdd_command": 5,       # rad/s^2, accelerations the controller pursues
+    "fault": 1,             # Fault bit mask as a float
+}
+
+
+class GaitState(enum.IntEnum):
+    """Fig. 2 gait states."""
+
+    FLIGHT = 0
+    LEFT_STANCE = 1
+    RIGHT_STANCE = 2
+    DOUBLE_STANCE = 3
+
+
+class Fault(enum.IntFlag):
+    """Fault bits reported on the ``fault`` port (and in exo_command)."""
+
+    NONE = 0
+    GRF_INVALID = 1         # NaN / negative / impossible GRF, clamped or held
+    SENSOR_INVALID = 2      # NaN / inf joint or IMU readings
+    QP_FAILED = 4           # QP infeasible or solver failure: safe command
+    STATUS_STALE = 8        # watchdog: no valid status within the timeout
+    STATUS_INVALID = 16     # malformed LCM status message
+    DISABLED = 32           # enable / dead-man flag released: zero torque
+    COMMAND_CLIPPED = 64    # a command had to be clipped to the limits

@@ -1,0 +1,35 @@
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def params():
+    from exo_drake.params import load_params
+    return load_params()
+
+
+@pytest.fixture(scope="session")
+def wbd(params):
+    from exo_drake.dynamics import WholeBodyDynamics
+    return WholeBodyDynamics(params)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def random_posture(rng, params, n=1):
+    """Postures inside the joint ranges (DESIGN.md): hips -40..120 deg,
+    knees -120..0 deg, backpack +-0.4 rad."""
+    lim = params.limits
+    d = np.deg2rad
+    lo = np.array([-0.4, d(lim.hip_min_deg), d(lim.knee_min_deg),
+                   d(lim.hip_min_deg), d(lim.knee_min_deg)])
+    hi = np.array([0.4, d(lim.hip_max_deg), d(lim.knee_max_deg),
+                   d(lim.hip_max_deg), d(lim.knee_max_deg)])
+    return rng.uniform(lo, hi, size=(n, 5))
