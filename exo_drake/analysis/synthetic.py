@@ -106,13 +106,11 @@ def synthetic_log(*, duration: float = 20.0, step_time: float = 1.5,
         local = np.where(stance, p, p - stance_len)
         length = np.where(stance, stance_len, swing_len)
         wave = 1.0 + 0.5 * np.sin(2 * np.pi * local / length)
-        first = offs[leg] % cycle_len
-        hs[leg] = np.arange(first, n, cycle_len)
-        to[leg] = hs[leg] + stance_len
-        to[leg] = to[leg][to[leg] < n]
-        # Events before the first full contact the detector cannot see:
-        # sample 0 inside stance is not a heel strike.
-        hs[leg] = hs[leg][hs[leg] > 0]
+        # Events: first sample of each contact / first sample after it. A
+        # contact already running at sample 0 has no heel strike.
+        d = np.diff(stance.astype(np.int8))
+        hs[leg] = np.flatnonzero(d == 1) + 1
+        to[leg] = np.flatnonzero(d == -1) + 1
         hump = np.sin(np.pi * local / stance_len)
         fz = body_weight_n * ((0.0 if smooth_loading else 0.3)
                               + (1.0 if smooth_loading else 0.7) * hump)

@@ -91,6 +91,15 @@ class DecoderState:
     num_rejected: int = 0
     last_error: str = ""
 
+    # Drake copies abstract state with copy.deepcopy (Value[object]); this
+    # state is never mutated in place (frozen, read-only arrays, replaced
+    # each tick), so sharing it is safe and saves ~0.4 ms per tick.
+    def __copy__(self) -> "DecoderState":
+        return self
+
+    def __deepcopy__(self, memo) -> "DecoderState":
+        return self
+
 
 def _message_key(msg) -> object:
     """Byte-exact identity of a message (NaN-safe); "same key" = no news."""
@@ -148,6 +157,8 @@ class StatusDecoder(LeafSystem):
         self.DeclareAbstractInputPort("lcm_status",
                                       AbstractValue.Make(exo_status()))
         zeros = {name: np.zeros(n) for name, n in SENSOR_PORTS.items()}
+        for v in zeros.values():
+            v.setflags(write=False)
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(DecoderState(
                 sensors=zeros,
@@ -263,6 +274,8 @@ class StatusDecoder(LeafSystem):
             "grf_left": grf["grf_left"],
             "grf_right": grf["grf_right"],
         }
+        for v in sensors.values():
+            v.setflags(write=False)
         return sensors, horizontal, enable, None
 
     # -- update --------------------------------------------------------------

@@ -11,7 +11,9 @@ Diagram is identical in simulation and on hardware::
                                        status_utime, has_horizontal_grf
     motor_torque, controller_fault -> CommandEncoder -> LcmPublisherSystem
                                                         (EXO_COMMAND, every
-                                                        control period)
+                                                        control period, 1% of
+                                                        a period after the
+                                                        tick)
 
 The URL defaults to ``memq://null`` (no network). LCM is unauthenticated:
 anyone on the bus can publish a status or a command, so the robot-side
@@ -36,6 +38,13 @@ from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
 DEFAULT_LCM_URL = "memq://null"
 STATUS_CHANNEL = "EXO_STATUS"
 COMMAND_CHANNEL = "EXO_COMMAND"
+
+# The command is published this fraction of a control period after each
+# tick. Drake's Simulator runs the publish events of time t *before* the
+# update events of time t, so a publisher at offset 0 would send the command
+# computed one tick earlier; with this offset the command sent at t + 30 us
+# answers the status the decoder and the controller processed at tick t.
+PUBLISH_OFFSET_FRACTION = 0.01
 
 # Decoder outputs besides SENSOR_PORTS, as exposed by the interface.
 STATUS_PORTS = {
@@ -83,7 +92,8 @@ def make_hardware_interface(
     publisher = builder.AddNamedSystem(
         "command_publisher",
         LcmPublisherSystem(command_channel, PySerializer(exo_command),
-                           lcm_system, params.control_period))
+                           lcm_system, params.control_period,
+                           PUBLISH_OFFSET_FRACTION * params.control_period))
     builder.Connect(subscriber.get_output_port(),
                     decoder.GetInputPort("lcm_status"))
     for name, src in (("status_fault", "fault"), ("valid", "valid"),

@@ -1,0 +1,219 @@
+"""Statistics as Section IV-C: two-way ANOVA, Tukey's HSD, display
+adjustment for inter-subject variability. statsmodels does the arithmetic.
+
+* :func:`anova_two_way` -- ``value ~ C(condition) * C(subject)`` fitted by
+  ordinary least squares (``statsmodels.formula.api.ols``) and tested with
+  ``statsmodels.stats.anova.anova_lm(typ=2)``: condition and subject as
+  fixed effects plus their interaction; the p-value reported is that of
+  the condition effect (the paper reports only condition, Tables VI-VIII).
+  With a single subject the subject terms are not estimable and the model
+  falls back to the one-way ``value ~ C(condition)``.
+* :func:`remove_intersubject_variability` -- "demeaning the data of each
+  condition/subject pair and subsequently adding the overall mean of each
+  condition, including three subjects": ``x' = x - mean(c, s) + mean(c)``
+  with ``mean(c)`` the mean of all data points of condition ``c`` (pooled
+  over subjects). Box plots and the mean (SD) of the tables use ``x'``.
+* :func:`tukey_hsd` -- ``statsmodels.stats.multicomp.pairwise_tukeyhsd`` on
+  the adjusted data ``x'`` (the same within-subject comparison that the
+  display shows; ``adjusted=False`` uses the raw data), and
+  :func:`hsd_ordering` turns it into the paper's notation, e.g.
+  ``"c3 < c1 < c2"``: conditions sorted by mean ascending, ``<`` between
+  neighbours that differ significantly, ``,`` between neighbours that do
+  not; a significant pair that the chain does not already express (two
+  non-neighbours) is appended as ``"; a < b"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import warnings
+from itertools import combinations
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+
+@dc.dataclass
+class AnovaResult:
+    """p and F of the condition effect and the full ANOVA table."""
+
+    p_condition: float
+    f_condition: float
+    table: pd.DataFrame
+    formula: str
+
+
+@dc.dataclass
+class TukeyResult:
+    """Pairwise HSD: ``pairs[(a, b)] = (mean_b - mean_a, p_adj, reject)``."""
+
+    pairs: dict[tuple[str, str], tuple[float, float, bool]]
+    alpha: float
+
+    def significant(self, a: str, b: str) -> bool:
+        key = (a, b) if (a, b) in self.pairs else (b, a)
+        return bool(self.pairs[key][2])
+
+    def p(self, a: str, b: str) -> float:
+        key = (a, b) if (a, b) in self.pairs else (b, a)
+        return float(self.pairs[key][1])
+
+
+@dc.dataclass
+class ConditionComparison:
+    """Everything one row of Table VI / VIII needs."""
+
+    conditions: list[str]
+    mean: dict[str, float]
+    sd: dict[str, float]
+    n: dict[str, int]
+    p_condition: float
+    ordering: str
+    tukey: TukeyResult | None
+    anova: AnovaResult | None
+
+    def to_dict(self) -> dict:
+        return {
+            "mean": self.mean, "sd": self.sd, "n": self.n,
+            "p_condition": _json_float(self.p_condition),
+            "ordering": self.ordering,
+            "tukey": None if self.tukey is None else [
+                {"a": a, "b": b, "meandiff": _json_float(d),
+                 "p_adj": _json_float(p), "reject": bool(r)}
+                for (a, b), (d, p, r) in self.tukey.pairs.items()],
+        }
+
+
+def _json_float(x: float) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _clean(df: pd.DataFrame, value: str, condition: str,
+           subject: str) -> pd.DataFrame:
+    for c in (value, condition, subject):
+        if c not in df.columns:
+            raise ValueError(f"data: missing column {c!r}")
+    d = df[[value, condition, subject]].copy()
+    d = d[np.isfinite(d[value].astype(float))]
+    d[condition] = d[condition].astype(str)
+    d[subject] = d[subject].astype(str)
+    d = d.rename(columns={value: "y", condition: "cond", subject: "subj"})
+    return d
+
+
+def anova_two_way(df: pd.DataFrame, value: str, *, condition: str = "condition",
+                  subject: str = "subject") -> AnovaResult:
+    """Two-way ANOVA with interaction, type-2 sums of squares (module doc)."""
+    from statsmodels.formula.api import ols
+    from statsmodels.stats.anova import anova_lm
+
+    d = _clean(df, value, condition, subject)
+    if d["cond"].nunique() < 2:
+        raise ValueError("anova: need at least two conditions")
+    formula = ("y ~ C(cond) * C(subj)" if d["subj"].nunique() > 1
+               else "y ~ C(cond)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        model = ols(formula, data=d).fit()
+        table = anova_lm(model, typ=2)
+    row = table.loc["C(cond)"]
+    return AnovaResult(float(row["PR(>F)"]), float(row["F"]), table, formula)
+
+
+def remove_intersubject_variability(df: pd.DataFrame, value: str, *,
+                                    condition: str = "condition",
+                                    subject: str = "subject") -> pd.Series:
+    """``x - mean(condition, subject) + mean(condition)`` (module doc);
+    returned with ``df``'s index."""
+    x = df[value].astype(float)
+    cell = x.groupby([df[condition], df[subject]]).transform("mean")
+    cond = x.groupby(df[condition]).transform("mean")
+    return x - cell + cond
+
+
+def tukey_hsd(df: pd.DataFrame, value: str, *, condition: str = "condition",
+              subject: str = "subject", alpha: float = 0.05,
+              adjusted: bool = True) -> TukeyResult:
+    """Tukey's HSD between conditions (statsmodels ``pairwise_tukeyhsd``)."""
+    from statsmodels.stats.multicomp import pairwise_tukeyhsd
+
+    d = df[np.isfinite(df[value].astype(float))]
+    y = (remove_intersubject_variability(d, value, condition=condition,
+                                         subject=subject)
+         if adjusted else d[value].astype(float))
+    groups = d[condition].astype(str).to_numpy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = pairwise_tukeyhsd(y.to_numpy(), groups, alpha=alpha)
+    names = [str(g) for g in res.groupsunique]
+    pairs = {}
+    for k, (i, j) in enumerate(combinations(range(len(names)), 2)):
+        pairs[(names[i], names[j])] = (float(res.meandiffs[k]),
+                                       float(res.pvalues[k]),
+                                       bool(res.reject[k]))
+    return TukeyResult(pairs, alpha)
+
+
+def hsd_ordering(means: Mapping[str, float], tukey: TukeyResult,
+                 labels: Mapping[str, str] | None = None) -> str:
+    """The paper's ordering string (module doc), e.g. ``"c3 < c1 < c2"``."""
+    lab = dict(labels or {})
+    name = lambda c: lab.get(c, c)  # noqa: E731
+    order = sorted(means, key=lambda c: means[c])
+    parts = [name(order[0])]
+    lt_after = []  # True if '<' follows position i
+    for a, b in zip(order, order[1:]):
+        sig = tukey.significant(a, b)
+        lt_after.append(sig)
+        parts.append((" < " if sig else ", ") + name(b))
+    text = "".join(parts)
+    extra = []
+    for i, j in combinations(range(len(order)), 2):
+        if j == i + 1 or not tukey.significant(order[i], order[j]):
+            continue
+        if not any(lt_after[i:j]):
+            extra.append(f"{name(order[i])} < {name(order[j])}")
+    if extra:
+        text += "; " + "; ".join(extra)
+    return text
+
+
+def compare_conditions(df: pd.DataFrame, value: str,
+                       conditions: Sequence[str], *,
+                       condition: str = "condition", subject: str = "subject",
+                       labels: Mapping[str, str] | None = None,
+                       alpha: float = 0.05, posthoc: bool = True
+                       ) -> ConditionComparison:
+    """One table row: adjusted mean (SD) per condition, ANOVA p of the
+    condition effect and (``posthoc``) the Tukey HSD ordering.
+
+    Conditions in ``conditions`` without data get NaN / 0 and are left out
+    of the tests; with fewer than two conditions p is NaN.
+    """
+    d = df[df[condition].astype(str).isin([str(c) for c in conditions])]
+    d = d[np.isfinite(d[value].astype(float))].copy()
+    present = [c for c in conditions if (d[condition].astype(str) == str(c)).any()]
+    mean, sd, n = {}, {}, {}
+    if len(d):
+        adj = remove_intersubject_variability(d, value, condition=condition,
+                                              subject=subject)
+        for c in conditions:
+            sel = adj[d[condition].astype(str) == str(c)]
+            mean[c] = float(sel.mean()) if len(sel) else float("nan")
+            sd[c] = float(sel.std(ddof=1)) if len(sel) > 1 else float("nan")
+            n[c] = int(len(sel))
+    else:
+        for c in conditions:
+            mean[c], sd[c], n[c] = float("nan"), float("nan"), 0
+    p, anova, tk, ordering = float("nan"), None, None, ""
+    if len(present) >= 2:
+        anova = anova_two_way(d, value, condition=condition, subject=subject)
+        p = anova.p_condition
+        if posthoc:
+            tk = tukey_hsd(d, value, condition=condition, subject=subject,
+                           alpha=alpha)
+            ordering = hsd_ordering({c: mean[c] for c in present}, tk, labels)
+    return ConditionComparison(list(conditions), mean, sd, n, p, ordering, tk,
+                               anova)
