@@ -44,9 +44,13 @@ Signal processing (Section II-C)
   of finite difference formulas on arbitrarily spaced grids", Math. Comp.
   51 (184), 699-706, 1988): f'(0) ≈ [1/280 f(−4) − 4/105 f(−3) + 1/5 f(−2)
   − 4/5 f(−1) + 4/5 f(1) − 1/5 f(2) + 4/105 f(3) − 1/280 f(4)] / h.
-* Then a 10 Hz low-pass applied forwards and backwards (Butterworth,
-  ``scipy.signal.butter`` + ``filtfilt``): zero phase, which is the
-  paper's "delay compensation".
+* Then a 10 Hz low-pass applied forwards and backwards (4th-order
+  Butterworth, ``scipy.signal.butter`` + ``filtfilt``): zero phase, which
+  is the paper's "delay compensation". The paper filters only q̈
+  (``filtering="acceleration"``); the default ``"equation"`` filters the
+  whole of eq. 14 (residual and both regressors) with the same filter,
+  which stays consistent when the Coulomb switching has harmonics above
+  the cutoff (see :func:`identify_friction`).
 * Velocities missing from a log are the nine-point difference of the
   positions, low-passed the same way.
 * Samples used per joint: |θ̇_j| > ``v_min`` (the sign of eq. 11 is
@@ -189,9 +193,11 @@ class FrictionResult:
     fits: dict[str, JointFit]
     include_rotor: bool
     cutoff_hz: float
+    filtering: str = "equation"
 
     def to_dict(self) -> dict:
         return {"include_rotor": self.include_rotor, "cutoff_hz": self.cutoff_hz,
+                "filtering": self.filtering,
                 "joints": {k: dc.asdict(f) for k, f in self.fits.items()}}
 
 
@@ -209,14 +215,31 @@ def _excited_joints(data: FrictionData) -> list[int]:
 
 def identify_friction(data: FrictionData, params: ExoParams, *,
                       joints: Sequence[str] | None = None,
-                      cutoff_hz: float = 10.0, v_min: float = 0.05,
-                      limit_margin_deg: float = 3.0, guard_s: float = 0.15,
+                      cutoff_hz: float = 10.0, filtering: str = "equation",
+                      v_min: float = 0.05, limit_margin_deg: float = 3.0,
+                      guard_s: float = 0.15,
                       include_rotor: bool = True) -> FrictionResult:
     """Least squares on eq. 14 (signs as derived in the module doc) for
     c0 [Nm], c1 [Nm s] and R² of each joint in ``joints`` (names of
-    ``JOINT_NAMES``; default: every joint with a commanded torque)."""
+    ``JOINT_NAMES``; default: every joint with a commanded torque).
+
+    ``filtering="acceleration"`` is the paper's recipe: only q̈ is
+    low-passed. ``"equation"`` (default) applies the same zero-phase
+    low-pass to the whole of eq. 14 -- the residual ``τ_motor − (M q̈ + b +
+    g)`` and both regressors sign(θ̇), θ̇ -- which keeps the regression
+    consistent (the filter is linear, so the filtered equation holds with
+    the same c0, c1). With acceleration-only filtering the Coulomb
+    switching at each velocity reversal (a square wave whose harmonics
+    pass 10 Hz once the chirp passes ~3 Hz) is removed from q̈ but not from
+    sign(θ̇); that biases c1 (simulated rig, left knee, true 3.25 Nm s:
+    two 15 s chirps 3.94 (+21 %), the full 4 x 60 s protocol 3.56 (+10 %);
+    equation filtering 3.34 and 3.32 (+3 %, +2 %)).
+    """
     from exo_drake.dynamics import WholeBodyDynamics
 
+    if filtering not in ("equation", "acceleration"):
+        raise ValueError("filtering: must be 'equation' or 'acceleration', "
+                         f"got {filtering!r}")
     if joints is None:
         jidx = _excited_joints(data)
     else:
@@ -234,25 +257,27 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
     th0d = np.zeros(n)
     th0dd = np.zeros(n)
     edge = np.zeros(n, dtype=bool)
-    for s in np.unique(data.segment):
-        sel = np.flatnonzero(data.segment == s)
+    segments = [np.flatnonzero(data.segment == s) for s in np.unique(data.segment)]
+    for sel in segments:
         if data.v is None:
             vs = lowpass_zero_phase(nine_point_derivative(data.q[sel], dt), dt,
                                     cutoff_hz)
         else:
             vs = data.v[sel]
         v[sel] = vs
-        qdd[sel] = lowpass_zero_phase(nine_point_derivative(vs, dt), dt, cutoff_hz)
+        qdd[sel] = nine_point_derivative(vs, dt)
         if np.ptp(data.theta0[sel]) > 1e-6:
             w = lowpass_zero_phase(nine_point_derivative(data.theta0[sel], dt),
                                    dt, cutoff_hz)
             th0d[sel] = np.nan_to_num(w)
             th0dd[sel] = np.nan_to_num(lowpass_zero_phase(
                 nine_point_derivative(np.nan_to_num(w), dt), dt, cutoff_hz))
-        k = min(sel.size, 5 + 4 * (2 if data.v is None else 1))
+        if filtering == "acceleration":
+            qdd[sel] = lowpass_zero_phase(qdd[sel], dt, cutoff_hz)
+        k = min(sel.size, 4 * (2 if data.v is None else 1) + 12)
         edge[sel[:k]] = True
         edge[sel[-k:]] = True
-    ok = ~edge & np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(qdd), axis=1)
+    finite = np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(qdd), axis=1)
     # Joint-limit proximity of the moving joints, with a guard band.
     lim = params.limits
     lo = np.radians([lim.hip_min_deg, lim.knee_min_deg] * 2)
@@ -262,26 +287,38 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
     for j in jidx:
         near |= (data.q[:, j] < lo[j] + margin) | (data.q[:, j] > hi[j] - margin)
     near = _dilate(near, int(round(guard_s / dt)))
-    use_rows = np.flatnonzero(ok & ~near)
     wbd = WholeBodyDynamics(params)
     ia = params.drive.apparent_inertia if include_rotor else 0.0
+    # Residual of eq. 14 without friction: y = τ_motor − (M q̈ + b + g).
     y = np.full((n, 4), np.nan)
-    for i in use_rows:
+    for i in np.flatnonzero(finite):
         qf = np.r_[0.0, 0.0, data.theta0[i], data.q[i]]
         vf = np.r_[0.0, 0.0, th0d[i], v[i]]
         af = np.r_[0.0, 0.0, th0dd[i], qdd[i]]
         dyn = wbd.flight(qf, vf)
         lhs = dyn.M[3:, :] @ af + dyn.b[3:] + dyn.g[3:] + ia * qdd[i]
         y[i] = data.tau_motor[i] - lhs
+    reg_sign = np.sign(np.nan_to_num(v))
+    reg_v = np.nan_to_num(v)
+    if filtering == "equation":
+        for sel in segments:
+            ok = finite[sel]
+            if ok.sum() < 20:
+                continue
+            idx = sel[ok]  # finite samples are contiguous within a segment
+            y[idx] = lowpass_zero_phase(y[idx], dt, cutoff_hz)
+            reg_sign[idx] = lowpass_zero_phase(reg_sign[idx], dt, cutoff_hz)
+            reg_v[idx] = lowpass_zero_phase(reg_v[idx], dt, cutoff_hz)
+    use = finite & ~edge & ~near & np.all(np.isfinite(y), axis=1)
     fits = {}
     for j in jidx:
-        rows = use_rows[np.abs(v[use_rows, j]) > v_min]
+        rows = np.flatnonzero(use & (np.abs(np.nan_to_num(v[:, j])) > v_min))
         name = JOINT_NAMES[j]
         if rows.size < 10:
             fits[name] = JointFit(name, float("nan"), float("nan"), float("nan"),
                                   int(rows.size))
             continue
-        A = np.column_stack([np.sign(v[rows, j]), v[rows, j]])
+        A = np.column_stack([reg_sign[rows, j], reg_v[rows, j]])
         yy = y[rows, j]
         coef, *_ = np.linalg.lstsq(A, yy, rcond=None)
         res = yy - A @ coef
@@ -289,7 +326,7 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
         r2 = 1.0 - float(res @ res) / ss_tot if ss_tot > 0 else float("nan")
         fits[name] = JointFit(name, float(coef[0]), float(coef[1]), r2,
                               int(rows.size))
-    return FrictionResult(fits, include_rotor, cutoff_hz)
+    return FrictionResult(fits, include_rotor, cutoff_hz, filtering)
 
 
 # -- CSV -----------------------------------------------------------------------

@@ -180,3 +180,20 @@ def simulate_hanging_chirp(params: ExoParams, *, leg: str = "left",
         data = part if data is None else data.concatenate(part)
         t_offset += cfg.period + (cfg.sample_period or params.control_period)
     return data
+
+
+def identify_simulated(params: ExoParams, *, config: RigConfig | None = None,
+                       legs: Sequence[str] = ("left", "right"), **id_kw):
+    """The whole simulated Section II-C experiment: chirp each leg of the
+    hanging exo in turn and identify its hip and knee. Returns
+    (:class:`~exo_drake.analysis.friction_id.FrictionResult` of all joints,
+    {leg: FrictionData}). ``id_kw`` go to ``identify_friction``."""
+    from exo_drake.analysis.friction_id import FrictionResult, identify_friction
+
+    fits, data, res = {}, {}, None
+    for leg in legs:
+        data[leg] = simulate_hanging_chirp(params, leg=leg, config=config)
+        res = identify_friction(data[leg], params, **id_kw)
+        fits.update(res.fits)
+    return FrictionResult(fits, res.include_rotor, res.cutoff_hz,
+                          res.filtering), data

@@ -114,6 +114,11 @@ def anova_two_way(df: pd.DataFrame, value: str, *, condition: str = "condition",
         raise ValueError("anova: need at least two conditions")
     formula = ("y ~ C(cond) * C(subj)" if d["subj"].nunique() > 1
                else "y ~ C(cond)")
+    y = d["y"].to_numpy(dtype=float)
+    if np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
+        # Constant data: no effect (least squares would return F from
+        # rounding noise).
+        return AnovaResult(1.0, 0.0, pd.DataFrame(), formula)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         model = ols(formula, data=d).fit()

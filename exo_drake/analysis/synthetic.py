@@ -13,8 +13,9 @@ samples with local index ``i`` a torque-like signal with level ``L`` is::
 so its mean |x| over the phase is exactly ``L`` (the sine sums to zero over
 whole periods and the bracket stays positive). The vertical GRF of a
 stance phase is ``W * (0.3 + 0.7 sin(pi i / n))`` -- an impact step of 30 %
-body weight at the heel strike, then the loading hump -- plus optional
-Gaussian noise; it is 0 (+ noise) in swing.
+body weight at the heel strike, then the loading hump (or, with
+``smooth_loading``, the same shape with 60 ms linear loading/unloading
+ramps) -- plus optional Gaussian noise; it is 0 (+ noise) in swing.
 """
 
 from __future__ import annotations
@@ -81,8 +82,9 @@ def synthetic_log(*, duration: float = 20.0, step_time: float = 1.5,
                   seed: int = 0) -> tuple[dict[str, np.ndarray], SyntheticTruth]:
     """A schema-valid log (``log_schema``) and its :class:`SyntheticTruth`.
 
-    ``smooth_loading=True`` drops the 30 % impact step (GRF starts at 0 and
-    rises as a sine), the hard case for event timing.
+    ``smooth_loading=True`` replaces the 30 % impact step by linear 60 ms
+    loading and unloading ramps (the first stance sample carries 1/20 of
+    the load), the hard case for event timing.
     """
     lv = levels or Levels()
     rng = np.random.default_rng(seed)
@@ -112,8 +114,11 @@ def synthetic_log(*, duration: float = 20.0, step_time: float = 1.5,
         hs[leg] = np.flatnonzero(d == 1) + 1
         to[leg] = np.flatnonzero(d == -1) + 1
         hump = np.sin(np.pi * local / stance_len)
-        fz = body_weight_n * ((0.0 if smooth_loading else 0.3)
-                              + (1.0 if smooth_loading else 0.7) * hump)
+        fz = body_weight_n * (0.3 + 0.7 * hump)
+        if smooth_loading:  # linear loading / unloading ramps of 60 ms
+            n_ramp = max(1, int(round(0.06 * rate)))
+            fz = fz * np.minimum(1.0, np.minimum(local + 1, stance_len - local)
+                                 / n_ramp)
         fz = np.where(stance, fz, 0.0)
         fz = fz + grf_noise_n * rng.standard_normal(n)
         grf = log[f"grf_{leg}"]

@@ -1,0 +1,562 @@
+"""Experiment report: per-trial analysis, statistics, tables, figures.
+
+The experiment runner (protocols, parallel trials) only calls two things:
+
+1. in each worker, right after a trial::
+
+       analysis = analyze_trial(log, TrialMeta(experiment="transparency",
+                                condition="wecc", subject="s1", trial=0,
+                                body_mass=71.6))
+
+   :class:`TrialAnalysis` is small and picklable (per-cycle tables and
+   time-normalised curves, no raw log), so it can be returned from a
+   process pool; :func:`analyze_log_file` does the same from a ``log.npz``;
+2. once, with every analysis (and optionally the friction result)::
+
+       write_report(out_dir, analyses, friction=result, friction_truth=params)
+
+   which writes ``report.md``, ``results.json`` and ``fig*.png`` into
+   ``out_dir`` and returns the results dict.
+
+Conditions: ``"no-drive"`` (c1), ``"simplified"`` (c2), ``"wecc"`` (c3);
+experiments: ``"transparency"`` (Table VI, Figs. 5, 6, 9, 10, 12) and
+``"haptic"`` (Table VIII, Figs. 7, 8, 12). Data points are per-cycle mean
+absolute values of each leg (both legs and all subjects pooled, Section
+IV-C); statistics in :mod:`exo_drake.analysis.statistics`.
+
+Human effort (Table VII stand-in): the person's mean |joint torque| per
+whole cycle, divided per subject and joint by that subject's no-drive mean
+(the paper normalises EMG "with respect to the mean of the no-drive
+condition for each subject independently"); without no-drive trials it is
+reported in Nm/kg instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from exo_drake.analysis import paper_values as pv
+from exo_drake.analysis import plots
+from exo_drake.analysis.log_schema import JOINTS, load_log, validate_log
+from exo_drake.analysis.metrics import (PHASES, auto_discard, cycle_curves,
+                                        cycle_table, human_effort_table)
+from exo_drake.analysis.segmentation import SegmentationConfig, segment
+from exo_drake.analysis.statistics import compare_conditions
+
+EXPERIMENTS = ("transparency", "haptic")
+CONDITIONS = ("no-drive", "simplified", "wecc")
+EXPERIMENT_CONDITIONS = {"transparency": ("no-drive", "simplified", "wecc"),
+                         "haptic": ("simplified", "wecc")}
+CURVE_SIGNALS = ("tau_true", "tau_est", "tau_desired", "tracking_error",
+                 "est_error", "power", "q")
+
+
+@dc.dataclass
+class TrialMeta:
+    """Who/what a trial was. ``body_mass`` [kg] normalises torques."""
+
+    experiment: str
+    condition: str
+    subject: str
+    trial: int
+    body_mass: float
+    seed: int | None = None
+
+    def __post_init__(self):
+        if self.experiment not in EXPERIMENTS:
+            raise ValueError(f"TrialMeta.experiment: one of {EXPERIMENTS}, got "
+                             f"{self.experiment!r}")
+        if self.condition not in EXPERIMENT_CONDITIONS[self.experiment]:
+            raise ValueError(f"TrialMeta.condition: one of "
+                             f"{EXPERIMENT_CONDITIONS[self.experiment]} for "
+                             f"{self.experiment}, got {self.condition!r}")
+        m = float(self.body_mass)
+        if not (math.isfinite(m) and m > 0):
+            raise ValueError(f"TrialMeta.body_mass: must be > 0 kg, got {self.body_mass}")
+        self.subject = str(self.subject)
+
+
+@dc.dataclass
+class TrialAnalysis:
+    """Per-trial results; small and picklable (no raw log)."""
+
+    meta: TrialMeta
+    cycles: pd.DataFrame      # cycle_table rows + meta columns
+    effort: pd.DataFrame      # human_effort_table rows + meta columns
+    curves: dict[str, dict[str, np.ndarray]]  # signal -> joint -> (n, 101)
+    stance_fraction: np.ndarray  # per curve row (same order as curves)
+    step_times: np.ndarray    # s
+    n_cycles: int
+    duration_s: float
+    discard_s: float
+    n_fault_samples: int
+    max_abs_motor_torque: float
+
+
+def _with_meta(df: pd.DataFrame, meta: TrialMeta) -> pd.DataFrame:
+    df = df.copy()
+    df["experiment"] = meta.experiment
+    df["condition"] = meta.condition
+    df["subject"] = meta.subject
+    df["trial"] = int(meta.trial)
+    return df
+
+
+def analyze_trial(log: Mapping[str, np.ndarray], meta: TrialMeta, *,
+                  config: SegmentationConfig | None = None,
+                  discard_s: float | None = None,
+                  params=None) -> TrialAnalysis:
+    """Validate ``log`` (:mod:`log_schema`), segment it and compute every
+    per-cycle table and curve the report needs. ``discard_s=None`` ->
+    :func:`exo_drake.analysis.metrics.auto_discard` (5 s for runs ≥ 10 s).
+
+    For a WECC trial whose log has ``joint_torque_measured`` but no
+    ``tau_int_estimate_gamma0``, passing the trial's ``params``
+    (:class:`ExoParams`, subject link lengths) re-runs the estimator with
+    γ = 0 (:mod:`exo_drake.analysis.reestimate`) for Fig. 10."""
+    log = validate_log(log)
+    if (params is not None and meta.condition == "wecc"
+            and "tau_int_estimate_gamma0" not in log
+            and "joint_torque_measured" in log):
+        from exo_drake.analysis.reestimate import add_gamma0_estimate
+        add_gamma0_estimate(log, params)
+    t = log["t"]
+    d = auto_discard(t) if discard_s is None else float(discard_s)
+    seg = segment(log, config, discard_s=d)
+    m = float(meta.body_mass)
+    cyc = _with_meta(cycle_table(log, m, seg), meta)
+    eff = human_effort_table(log, seg)
+    eff["effort_nm_per_kg"] = eff["effort"] / m
+    eff = _with_meta(eff, meta)
+    signals = list(CURVE_SIGNALS)
+    if "tau_int_estimate_gamma0" in log and np.all(
+            np.isfinite(log["tau_int_estimate_gamma0"])):
+        signals.append("tau_est_gamma0")
+    curves: dict[str, dict[str, np.ndarray]] = {}
+    fr = np.zeros(0)
+    for s in signals:
+        curves[s] = {}
+        for j in JOINTS:
+            c, fr = cycle_curves(log, seg, s, j, m)
+            curves[s][j] = c
+    return TrialAnalysis(
+        meta=meta, cycles=cyc, effort=eff, curves=curves, stance_fraction=fr,
+        step_times=seg.step_times(), n_cycles=len(seg.cycles),
+        duration_s=float(t[-1] - t[0]), discard_s=d,
+        n_fault_samples=int(np.count_nonzero(log["fault"])),
+        max_abs_motor_torque=float(np.max(np.abs(log["motor_torque"]))))
+
+
+def analyze_log_file(path: str | Path, meta: TrialMeta, **kw) -> TrialAnalysis:
+    """:func:`analyze_trial` of a ``log.npz`` written by the simulation."""
+    return analyze_trial(load_log(path), meta, **kw)
+
+
+# -- pooling and statistics ----------------------------------------------------
+def pooled_cycles(analyses: Sequence[TrialAnalysis]) -> pd.DataFrame:
+    frames = [a.cycles for a in analyses if len(a.cycles)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
+        columns=["experiment", "condition", "subject", "trial", "joint", "phase"])
+
+
+def pooled_effort(analyses: Sequence[TrialAnalysis]) -> pd.DataFrame:
+    frames = [a.effort for a in analyses if len(a.effort)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
+        columns=["experiment", "condition", "subject", "trial", "joint", "phase",
+                 "effort", "effort_nm_per_kg"])
+
+
+def normalized_effort(effort: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """Whole-cycle transparency effort with column ``effort_norm``: divided
+    by the subject's no-drive mean per joint (unit "no-drive = 1"), or Nm/kg
+    when that subject has no no-drive data."""
+    d = effort[(effort["experiment"] == "transparency")
+               & (effort["phase"] == "whole")].copy()
+    if d.empty:
+        d["effort_norm"] = []
+        return d, "no-drive = 1"
+    ref = (d[d["condition"] == "no-drive"].groupby(["subject", "joint"])["effort"]
+           .mean())
+    have_ref = all((s, j) in ref.index for s, j in
+                   d[["subject", "joint"]].drop_duplicates().itertuples(index=False))
+    if have_ref and len(ref):
+        den = [ref[(s, j)] for s, j in zip(d["subject"], d["joint"])]
+        d["effort_norm"] = d["effort"].to_numpy() / np.asarray(den, dtype=float)
+        return d, "no-drive = 1"
+    d["effort_norm"] = d["effort_nm_per_kg"]
+    return d, "Nm/kg"
+
+
+def _compare(df: pd.DataFrame, value: str, conds: Sequence[str],
+             posthoc: bool) -> dict:
+    out = {}
+    for j in JOINTS:
+        for ph in PHASES:
+            d = df[(df["joint"] == j) & (df["phase"] == ph)]
+            r = compare_conditions(d, value, conds, labels=pv.CONDITION_LABELS,
+                                   posthoc=posthoc)
+            out[f"{j}/{ph}"] = r.to_dict()
+    return out
+
+
+def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
+                  friction_truth=None) -> dict:
+    """Everything of the report as a JSON-ready dict (``results.json``)."""
+    cyc = pooled_cycles(analyses)
+    res: dict = {"trials": [
+        {**dc.asdict(a.meta), "n_cycles": a.n_cycles, "duration_s": a.duration_s,
+         "discard_s": a.discard_s, "n_fault_samples": a.n_fault_samples,
+         "max_abs_motor_torque_nm": a.max_abs_motor_torque,
+         "step_time_s": _mean_or_none(a.step_times)} for a in analyses]}
+    for exp in EXPERIMENTS:
+        d = cyc[cyc["experiment"] == exp] if len(cyc) else cyc
+        if d.empty:
+            continue
+        conds = [c for c in EXPERIMENT_CONDITIONS[exp] if (d["condition"] == c).any()]
+        r: dict = {"conditions": conds}
+        if exp == "transparency":
+            r["interaction_torque_nm_per_kg"] = _compare(d, "tau_true", conds, True)
+            r["estimated_interaction_torque_nm_per_kg"] = _compare(
+                d, "tau_est", conds, False)
+            r["human_effort"] = _effort_results(pooled_effort(analyses))
+        else:
+            r["tracking_error_nm_per_kg"] = _compare(d, "tracking_error", conds,
+                                                     False)
+            r["desired_torque_nm_per_kg"] = _compare(d, "desired", conds, False)
+        active = [c for c in conds if c != "no-drive"]
+        if active:
+            r["estimator_error_nm_per_kg"] = _compare(d, "est_error", active,
+                                                      len(active) > 2)
+        r["hip_power_w_per_kg"] = {
+            c: _mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
+                               & (d["phase"] == "whole")]["power"]) for c in conds}
+        st = {}
+        for c in conds:
+            x = np.concatenate([a.step_times for a in analyses
+                                if a.meta.experiment == exp
+                                and a.meta.condition == c] or [np.zeros(0)])
+            st[c] = {"mean": _mean_or_none(x),
+                     "sd": float(np.std(x, ddof=1)) if x.size > 1 else None}
+        r["step_time_s"] = st
+        res[exp] = r
+    if friction is not None:
+        res["friction"] = _friction_results(friction, friction_truth)
+    res["paper"] = {
+        "table_iii": pv.TABLE_III,
+        "table_vi": {f"{j}/{p}": v for (j, p), v in pv.TABLE_VI.items()},
+        "table_viii": {f"{j}/{p}": v for (j, p), v in pv.TABLE_VIII.items()},
+        "step_times": pv.STEP_TIMES,
+    }
+    return res
+
+
+def _mean_or_none(x) -> float | None:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else None
+
+
+def _effort_results(effort: pd.DataFrame) -> dict:
+    d, unit = normalized_effort(effort)
+    if d.empty:
+        return {}
+    conds = [c for c in CONDITIONS if (d["condition"] == c).any()]
+    out = {"unit": unit, "joints": {}}
+    for j in ("hip", "knee", "ankle"):
+        dj = d[d["joint"] == j]
+        if dj.empty:
+            continue
+        out["joints"][j] = compare_conditions(
+            dj, "effort_norm", conds, labels=pv.CONDITION_LABELS).to_dict()
+    return out
+
+
+def _friction_results(friction, truth) -> dict:
+    from exo_drake.params import JOINT_NAMES
+
+    out = friction.to_dict()
+    if truth is not None:
+        for name, f in out["joints"].items():
+            k = JOINT_NAMES.index(name)
+            f["c0_true"] = float(truth.drive.coulomb[k])
+            f["c1_true"] = float(truth.drive.viscous[k])
+            f["c0_rel_error"] = f["c0"] / f["c0_true"] - 1 if f["c0_true"] else None
+            f["c1_rel_error"] = f["c1"] / f["c1_true"] - 1 if f["c1_true"] else None
+    return out
+
+
+# -- markdown --------------------------------------------------------------------
+def _f(x, nd: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{x:.{nd}f}"
+
+
+def _p(p) -> str:
+    if p is None or not math.isfinite(p):
+        return "–"
+    return "<0.001" if p < 0.001 else f"{p:.3f}"
+
+
+def _ms(mean, sd, nd=3) -> str:
+    return f"{_f(mean, nd)} ({_f(sd, nd)})"
+
+
+def _paper_num(x: float) -> str:
+    return f"{x:.3f}" if 0 < abs(x) < 0.01 else f"{x:.2f}"
+
+
+def _paper_ms(t) -> str:
+    return f"{_paper_num(t[0])} ({_paper_num(t[1])})"
+
+
+def pairwise_p(block: Mapping) -> dict:
+    """``{row key: {(a, b): p}}`` from a results block: Tukey's adjusted p
+    for each pair, or, with exactly two conditions and no post-hoc, the
+    ANOVA p of the condition effect (as Fig. 8 marks it)."""
+    out = {}
+    for key, r in block.items():
+        if r.get("tukey"):
+            out[key] = {(t["a"], t["b"]): t["p_adj"] for t in r["tukey"]
+                        if t["p_adj"] is not None}
+        else:
+            present = [c for c, n in r["n"].items() if n > 0]
+            if len(present) == 2 and r["p_condition"] is not None:
+                out[key] = {(present[0], present[1]): r["p_condition"]}
+    return out
+
+
+def _row_label(key: str) -> str:
+    j, ph = key.split("/")
+    return f"{j.capitalize()}/{'WC' if ph == 'whole' else ph.capitalize()}"
+
+
+def table_vi_markdown(block: Mapping, conds: Sequence[str]) -> str:
+    """Table VI-shaped: mean (SD), p, Tukey's HSD; paper values alongside."""
+    head = ["Joint/Phase"]
+    for c in conds:
+        head += [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})", "paper"]
+    head += ["p", "paper p", "Tukey's HSD", "paper HSD"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, r in block.items():
+        j, ph = key.split("/")
+        paper = pv.TABLE_VI.get((j, ph), {})
+        row = [_row_label(key)]
+        for c in conds:
+            row += [_ms(r["mean"][c], r["sd"][c]),
+                    _paper_ms(paper[c]) if c in paper else "–"]
+        row += [_p(r["p_condition"]), paper.get("p", "–"), r["ordering"] or "–",
+                paper.get("hsd", "–")]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def table_viii_markdown(block: Mapping, conds: Sequence[str]) -> str:
+    """Table VIII-shaped: mean (SD) and the ANOVA p; paper alongside."""
+    head = ["Joint/Phase"]
+    for c in conds:
+        head += [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})", "paper"]
+    head += ["p", "paper p"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, r in block.items():
+        j, ph = key.split("/")
+        paper = pv.TABLE_VIII.get((j, ph), {})
+        row = [_row_label(key)]
+        for c in conds:
+            row += [_ms(r["mean"][c], r["sd"][c]),
+                    _paper_ms(paper[c]) if c in paper else "–"]
+        row += [_p(r["p_condition"]), paper.get("p", "–")]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def _plain_table(block: Mapping, conds: Sequence[str], hsd: bool) -> str:
+    head = ["Joint/Phase"] + [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})"
+                              for c in conds] + ["p"] + (["Tukey's HSD"] if hsd else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, r in block.items():
+        row = [_row_label(key)] + [_ms(r["mean"][c], r["sd"][c]) for c in conds]
+        row += [_p(r["p_condition"])] + ([r["ordering"] or "–"] if hsd else [])
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def table_vii_markdown(effort: Mapping) -> str:
+    """Table VII-shaped (joints of the person instead of muscles)."""
+    if not effort or not effort.get("joints"):
+        return "_No human-effort data._"
+    any_j = next(iter(effort["joints"].values()))
+    conds = [c for c in CONDITIONS if c in any_j["mean"]]
+    head = ["Person's joint"] + [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})"
+                                 for c in conds] + ["p", "Tukey's HSD"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for j, r in effort["joints"].items():
+        row = [j] + [_ms(r["mean"][c], r["sd"][c], 2) for c in conds]
+        row += [_p(r["p_condition"]), r["ordering"] or "–"]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def table_iii_markdown(fr: Mapping) -> str:
+    """Table III-shaped: identified vs simulated truth vs paper."""
+    head = ["Joint", "c0 [Nm]", "c0 true", "c0 paper", "c1 [Nm s]", "c1 true",
+            "c1 paper", "R²", "paper R²", "samples"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    order = ("left_hip", "right_hip", "left_knee", "right_knee")  # as printed
+    for name in order:
+        if name not in fr["joints"]:
+            continue
+        f = fr["joints"][name]
+        p = pv.TABLE_III[name]
+        lines.append("| " + " | ".join([
+            name.replace("_", " ").capitalize(), _f(f["c0"], 2),
+            _f(f.get("c0_true"), 2), f"{p['c0']:.2f}", _f(f["c1"], 2),
+            _f(f.get("c1_true"), 2), f"{p['c1']:.2f}", _f(f["r2"], 3),
+            f"{p['r2']:.2f}", str(f["n_samples"])]) + " |")
+    return "\n".join(lines)
+
+
+def _representative(analyses: Sequence[TrialAnalysis], experiment: str) -> str | None:
+    subs = sorted({a.meta.subject for a in analyses if a.meta.experiment == experiment})
+    return subs[0] if subs else None
+
+
+def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
+                 friction=None, friction_truth=None,
+                 title: str = "exo_drake experiments") -> dict:
+    """Write ``report.md``, ``results.json`` and the figures into
+    ``out_dir``; returns the results dict with ``"files"`` added.
+
+    ``friction``: a :class:`exo_drake.analysis.friction_id.FrictionResult`;
+    ``friction_truth``: the :class:`ExoParams` the rig simulated (for the
+    "true" columns), ``None`` for a user's recording.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = build_results(analyses, friction=friction, friction_truth=friction_truth)
+    cyc = pooled_cycles(analyses)
+    files: dict[str, str] = {}
+    md = [f"# {title}", ""]
+    n_subj = len({a.meta.subject for a in analyses})
+    md += [f"{len(analyses)} trials, {n_subj} subject(s). Values are per-cycle "
+           "mean absolute values (both legs and all subjects pooled), Nm/kg of "
+           "body mass, mean (SD) after removing inter-subject variability "
+           "(Section IV-C); p: condition effect of the two-way ANOVA "
+           "(condition × subject, fixed effects); Tukey's HSD ordering at "
+           "α = 0.05. Interaction torques are the simulation's ground truth "
+           "(the paper's are whole-body-model estimates). Paper: Küçüktabak "
+           "et al., T-RO 2024.", ""]
+    if "transparency" in res:
+        r = res["transparency"]
+        conds = r["conditions"]
+        rep = _representative(analyses, "transparency")
+        md += ["## Transparency (Table VI)", "",
+               "Mean (SD) of the interaction torque between the person and the "
+               "exo, Nm/kg.", "",
+               table_vi_markdown(r["interaction_torque_nm_per_kg"], conds), ""]
+        md += ["Controller's own estimate of the same quantity (what each "
+               "controller believes), Nm/kg:", "",
+               _plain_table(r["estimated_interaction_torque_nm_per_kg"], conds,
+                            False), ""]
+        if "estimator_error_nm_per_kg" in r:
+            act = [c for c in conds if c != "no-drive"]
+            md += ["Estimator error |estimate − truth|, Nm/kg:", "",
+                   _plain_table(r["estimator_error_nm_per_kg"], act, len(act) > 2), ""]
+        md += ["### Human effort (Table VII stand-in)", "",
+               "The person's mean |joint torque| per whole cycle, normalised "
+               f"per subject to the no-drive mean (unit: {r['human_effort'].get('unit', '–')}); "
+               "the paper reports EMG (Table VII).", "",
+               table_vii_markdown(r["human_effort"]), ""]
+        md += [_step_line(r["step_time_s"], "transparency"), ""]
+        f = plots.interaction_figure(
+            analyses, cyc, out / "fig5_transparency.png", experiment="transparency",
+            signal="tau_true", value="tau_true", conditions=conds,
+            representative=rep, ylabel="τ_int [Nm/kg]",
+            title="Interaction torques during transparency (Fig. 5)",
+            pairwise_p=pairwise_p(r["interaction_torque_nm_per_kg"]))
+        files["fig5"] = f.name
+        ed, unit = normalized_effort(pooled_effort(analyses))
+        if len(ed):
+            files["fig6"] = plots.human_effort_figure(
+                ed, out / "fig6_human_effort.png", unit=unit,
+                pairwise_p=pairwise_p(r["human_effort"].get("joints", {}))).name
+        files["fig9"] = plots.hip_power_figure(analyses, out / "fig9_hip_power.png").name
+        g = plots.gamma_figure(analyses, out / "fig10_gamma.png")
+        if g is not None:
+            files["fig10"] = g.name
+        else:
+            md += ["_Fig. 10 skipped: no WECC transparency trial logged "
+                   "`tau_int_estimate_gamma0`._", ""]
+    if "haptic" in res:
+        r = res["haptic"]
+        conds = r["conditions"]
+        rep = _representative(analyses, "haptic")
+        md += ["## Haptic rendering (Table VIII)", "",
+               "Mean (SD) of the interaction torque error |τ_int − τ_int*|, Nm/kg.",
+               "", table_viii_markdown(r["tracking_error_nm_per_kg"], conds), ""]
+        if "estimator_error_nm_per_kg" in r:
+            md += ["Estimator error |estimate − truth|, Nm/kg:", "",
+                   _plain_table(r["estimator_error_nm_per_kg"], conds,
+                                len(conds) > 2), ""]
+        md += [_step_line(r["step_time_s"], "haptic"), ""]
+        files["fig7"] = plots.desired_torque_figure(
+            analyses, out / "fig7_desired_torque.png").name
+        files["fig8"] = plots.interaction_figure(
+            analyses, cyc, out / "fig8_haptic.png", experiment="haptic",
+            signal="tracking_error", value="tracking_error", conditions=conds,
+            representative=rep, ylabel="τ_int − τ_int* [Nm/kg]",
+            title="Interaction torque error during haptic rendering (Fig. 8)",
+            pairwise_p=pairwise_p(r["tracking_error_nm_per_kg"])).name
+    if any(a.meta.condition in ("simplified", "wecc") for a in analyses):
+        files["fig12"] = plots.joint_position_figure(
+            analyses, out / "fig12_joint_positions.png",
+            representative=_representative(analyses, "transparency")
+            or _representative(analyses, "haptic")).name
+    if "friction" in res:
+        fr = res["friction"]
+        md += ["## Friction identification (Table III)", "",
+               "Chirp torques of eq. 12 on one leg at a time, the exo hung by the "
+               "backpack; least squares on eq. 14 (friction resisting motion, "
+               f"rotor inertia {'included' if fr['include_rotor'] else 'ignored'}, "
+               f"{fr['cutoff_hz']:g} Hz zero-phase low-pass, filtering: "
+               f"{fr['filtering']}).", "", table_iii_markdown(fr), ""]
+    if files:
+        md += ["## Figures", ""] + [f"![{k}]({v})" for k, v in files.items()] + [""]
+    res["files"] = {"report": "report.md", "results": "results.json", **files}
+    (out / "report.md").write_text("\n".join(md))
+    (out / "results.json").write_text(json.dumps(_jsonable(res), indent=1,
+                                                 allow_nan=False))
+    return res
+
+
+def _step_line(st: Mapping, exp: str) -> str:
+    parts = []
+    for c, v in st.items():
+        paper = pv.STEP_TIMES.get(exp, {}).get(c)
+        parts.append(f"{pv.CONDITION_NAMES[c]}: {_f(v['mean'], 2)} ± {_f(v['sd'], 2)} s"
+                     + (f" (paper {paper[0]:.2f} ± {paper[1]:.2f})" if paper else ""))
+    return "Step times: " + "; ".join(parts) + "."
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k) if not isinstance(k, tuple) else "/".join(map(str, k)):
+                _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    return x

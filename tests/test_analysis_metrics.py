@@ -1,0 +1,160 @@
+"""Per-cycle metrics, summarize() and the log schema (exo_drake.analysis)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from exo_drake.analysis.log_schema import (LogError, load_log, save_log,
+                                           validate_log)
+from exo_drake.analysis.metrics import (cycle_curves, cycle_table,
+                                        human_effort_table, normalized_cycle,
+                                        summarize)
+from exo_drake.analysis.segmentation import segment
+from exo_drake.analysis.synthetic import Levels, synthetic_log
+
+MASS = 80.0  # kg
+
+
+@pytest.fixture(scope="module")
+def synth():
+    lv = Levels(tau_true={"hip": (8.0, 4.0), "knee": (6.0, 2.0)},
+                est_error={"hip": (1.0, 0.5), "knee": (0.4, 0.2)},
+                desired={"hip": (3.0, 1.0), "knee": (2.0, 0.5)},
+                human={"hip": (30.0, 12.0), "knee": (20.0, 6.0)})
+    return synthetic_log(duration=24.0, levels=lv, grf_noise_n=2.0, seed=1)
+
+
+def test_cycle_table_recovers_known_phase_means(synth):
+    log, truth = synth
+    tab = cycle_table(log, MASS, discard_s=0.0)
+    # 24 s with 3 s cycles: 7 complete cycles per leg, 2 joints, 3 phases.
+    assert len(tab) == 2 * 7 * 2 * 3
+    for j in ("hip", "knee"):
+        for ph in ("stance", "swing", "whole"):
+            sel = tab[(tab.joint == j) & (tab.phase == ph)]
+            true = truth.phase_mean("tau_true", j, ph) / MASS
+            err = truth.phase_mean("est_error", j, ph) / MASS
+            des = truth.phase_mean("desired", j, ph) / MASS
+            # Synthetic signals have mean |.| exactly equal to their level.
+            assert sel.tau_true.to_numpy() == pytest.approx(true, rel=1e-9)
+            assert sel.est_error.to_numpy() == pytest.approx(err, rel=1e-9)
+            # Estimate = truth + error with the same sign.
+            assert sel.tau_est.to_numpy() == pytest.approx(true + err, rel=1e-9)
+            # Desired has the opposite sign: |true - desired| = true + desired.
+            assert sel.tracking_error.to_numpy() == pytest.approx(true + des, rel=1e-9)
+            assert sel.desired.to_numpy() == pytest.approx(des, rel=1e-9)
+    # Hip stance in Nm/kg: 8 Nm / 80 kg = 0.1.
+    st = tab[(tab.joint == "hip") & (tab.phase == "stance")]
+    assert st.tau_true.iloc[0] == pytest.approx(0.1)
+    # Both legs are present and pooled.
+    assert set(tab.leg) == {"left", "right"}
+
+
+def test_human_effort_and_motor(synth):
+    log, truth = synth
+    eff = human_effort_table(log, discard_s=0.0)
+    assert set(eff.joint) == {"hip", "knee", "ankle"}
+    hip_st = eff[(eff.joint == "hip") & (eff.phase == "stance")].effort
+    assert hip_st.to_numpy() == pytest.approx(30.0, rel=1e-9)
+    # Ankle uses the knee's level in the synthetic log.
+    ank_w = eff[(eff.joint == "ankle") & (eff.phase == "whole")].effort
+    assert ank_w.to_numpy() == pytest.approx(truth.phase_mean("human", "knee", "whole"))
+    tab = cycle_table(log, MASS, discard_s=0.0)
+    # motor = 2 x truth, in Nm (not per kg): hip stance 16 Nm.
+    m = tab[(tab.joint == "hip") & (tab.phase == "stance")].motor
+    assert m.to_numpy() == pytest.approx(16.0, rel=1e-9)
+
+
+def test_hip_power_sign_and_value():
+    # Constant τ = +2 Nm at the hip with q̇ = +0.5 rad/s: the user does
+    # +1 W of work on the exo (resistance, Fig. 9), 1/50 W/kg at 50 kg.
+    log, _ = synthetic_log(duration=12.0)
+    log["tau_int_true"][:, 1] = 2.0
+    log["tau_int_true"][:, 3] = -2.0
+    log["v"][:, 1] = 0.5
+    log["v"][:, 3] = 0.5
+    tab = cycle_table(log, 50.0, discard_s=0.0)
+    p = tab[(tab.joint == "hip")]
+    assert p[p.leg == "left"].power.to_numpy() == pytest.approx(0.02)
+    assert p[p.leg == "right"].power.to_numpy() == pytest.approx(-0.02)
+
+
+def test_summarize_schema_and_values(synth):
+    log, truth = synth
+    s = summarize(log, MASS)  # 24 s >= 10 s: first 5 s discarded
+    assert set(s) == {"interaction_torque_nm_per_kg", "estimator_error_nm_per_kg"}
+    for j in ("hip", "knee"):
+        for ph in ("stance", "swing", "whole"):
+            e = s["interaction_torque_nm_per_kg"][j][ph]
+            assert set(e) == {"true", "estimated"}
+            assert e["true"] == pytest.approx(truth.phase_mean("tau_true", j, ph) / MASS)
+            assert e["estimated"] == pytest.approx(
+                (truth.phase_mean("tau_true", j, ph)
+                 + truth.phase_mean("est_error", j, ph)) / MASS)
+            assert s["estimator_error_nm_per_kg"][j][ph] == pytest.approx(
+                truth.phase_mean("est_error", j, ph) / MASS)
+    json.dumps(s, allow_nan=False)  # plain JSON
+    ex = summarize(log, MASS, extra=True)
+    # Heel strikes at 0.4 + 3k (left), 1.9 + 3k (right); cycles must start
+    # at >= 5 s and end by 24 s: left 6.4..18.4 (5), right 7.9..19.9 (5).
+    assert ex["n_cycles"] == 10 and ex["averaging"] == "cycles"
+
+
+def test_summarize_short_run_falls_back_to_sample_means():
+    # 2.5 s: no complete 3 s cycle; stance/swing from the contact masks.
+    log, truth = synthetic_log(duration=2.5)
+    s = summarize(log, MASS, extra=True)
+    assert s["averaging"] == "samples" and s["n_cycles"] == 0
+    hip_st = s["interaction_torque_nm_per_kg"]["hip"]["stance"]["true"]
+    # Samples of whole stance phases and of partial ones: the level is
+    # still 8 Nm (default Levels) to within the partial-phase ripple.
+    assert hip_st == pytest.approx(8.0 / MASS, rel=0.1)
+
+
+def test_curves_are_time_normalised(synth):
+    log, truth = synth
+    seg = segment(log, discard_s=0.0)
+    curves, fr = cycle_curves(log, seg, "q", "hip")
+    assert curves.shape == (14, 101)
+    assert fr == pytest.approx(0.6)
+    # q_hip = 0.1 + 0.35 cos(2π phase): 0.45 at heel strike, -0.25 at 50 %.
+    assert curves[:, 0] == pytest.approx(0.45, abs=1e-6)
+    assert curves[:, 50] == pytest.approx(-0.25, abs=1e-4)
+    c = seg.cycles[0]
+    x = np.arange(len(log["t"]), dtype=float)
+    # A ramp maps linearly onto 0..100 %.
+    assert normalized_cycle(x, c)[[0, 100]] == pytest.approx([c.start, c.end])
+
+
+def test_log_validation_and_roundtrip(tmp_path, synth):
+    log, _ = synth
+    p = save_log(tmp_path / "log.npz", log)
+    back = load_log(p)
+    assert np.array_equal(back["q"], log["q"])
+    bad = dict(log)
+    del bad["alpha"]
+    with pytest.raises(LogError, match="alpha"):
+        validate_log(bad)
+    bad = dict(log, q=log["q"][:, :4])
+    with pytest.raises(LogError, match="'q'"):
+        validate_log(bad)
+    bad = dict(log, tau_int_true=log["tau_int_true"].copy())
+    bad["tau_int_true"][10, 2] = np.nan
+    with pytest.raises(LogError, match="sample 10"):
+        validate_log(bad)
+    bad = dict(log, t=log["t"][::-1].copy())
+    with pytest.raises(LogError, match="increasing"):
+        validate_log(bad)
+    bad = dict(log, human_joint_torque=np.zeros((len(log["t"]), 5)))
+    with pytest.raises(LogError, match="4 or 6"):
+        validate_log(bad)
+    # NaN is allowed in optional "not available" keys.
+    ok = dict(log, tau_int_estimate_gamma0=np.full((len(log["t"]), 5), np.nan))
+    validate_log(ok)
+
+
+def test_bad_body_mass():
+    log, _ = synthetic_log(duration=8.0)
+    with pytest.raises(ValueError, match="body_mass"):
+        summarize(log, 0.0)

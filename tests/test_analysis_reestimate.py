@@ -1,0 +1,52 @@
+"""Offline γ = 0 re-estimation (Fig. 10) on a static double stance."""
+
+import numpy as np
+import pytest
+
+from exo_drake.analysis.reestimate import estimate_with_gamma
+from exo_drake.dynamics import WholeBodyDynamics
+from exo_drake.params import GRAVITY, load_params
+from exo_drake.ports import GaitState
+
+
+def test_gamma0_recovers_interaction_torque_without_horizontal_grf():
+    # A static double stance whose ground forces are vertical and carry the
+    # exo's weight (F_l = (0, α W), F_r = (0, (1-α) W), W = m_exo g): the
+    # only consistent data for a 5-vector τ_int. τ_joint is built from the
+    # left-stance model; the γ = 0 estimate must return τ_int exactly.
+    p = load_params()
+    wbd = WholeBodyDynamics(p)
+    q = np.array([0.05, 0.3, -0.2, -0.15, -0.1])
+    v = np.zeros(5)
+    alpha = 0.6
+    W = p.exo_mass * GRAVITY
+    ss = wbd.stance_all(q, v)
+    F_r = np.array([0.0, (1 - alpha) * W])
+    tau_int = np.array([0.0, 3.0, -2.0, 1.5, 4.0])
+    rhs = ss.ls.g - ss.J_r_ls.T @ F_r  # = Sᵀ τ_joint + τ_int
+    tau_int[0] = rhs[0]  # the backpack row has no joint torque
+    tau_joint = (rhs - tau_int)[1:]
+    # The right-stance model sees the same data (consistency of the case).
+    F_l = np.array([0.0, alpha * W])
+    assert ss.rs.g - ss.J_l_rs.T @ F_l - np.r_[0.0, tau_joint] == pytest.approx(
+        tau_int, abs=1e-6)
+    n = 3
+    log = {"q": np.tile(q, (n, 1)), "v": np.zeros((n, 5)),
+           "joint_torque_measured": np.tile(tau_joint, (n, 1)),
+           "gait_state": np.array([GaitState.LEFT_STANCE, GaitState.DOUBLE_STANCE,
+                                   GaitState.DOUBLE_STANCE], dtype=float),
+           "alpha": np.full(n, alpha),
+           "tau_int_estimate": np.full((n, 5), 99.0)}
+    out = estimate_with_gamma(log, p, gamma=0.0)
+    # Single stance: γ plays no role, the logged estimate is kept.
+    assert out[0] == pytest.approx(np.full(5, 99.0))
+    assert out[1] == pytest.approx(tau_int, abs=1e-6)
+    assert out[2] == pytest.approx(tau_int, abs=1e-6)
+    # A wrong γ (0.3) changes the double-stance estimate.
+    wrong = estimate_with_gamma(log, p, gamma=0.3)
+    assert np.max(np.abs(wrong[1] - tau_int)) > 0.5
+
+
+def test_needs_strain_gauge_torques():
+    with pytest.raises(KeyError, match="joint_torque_measured"):
+        estimate_with_gamma({"tau_int_estimate": np.zeros((2, 5))}, load_params())

@@ -1,0 +1,127 @@
+"""Report pipeline on synthetic logs: files written, tables hold the numbers."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from exo_drake.analysis.friction_id import FrictionResult, JointFit
+from exo_drake.analysis.report import TrialMeta, analyze_trial, write_report
+from exo_drake.analysis.synthetic import Levels, synthetic_log
+from exo_drake.params import load_params
+
+MASS = {"s1": 60.0, "s2": 80.0}
+# Hip stance level [Nm] per condition; subjects and trials add offsets.
+BASE = {"no-drive": 10.0, "simplified": 12.0, "wecc": 6.0}
+SUBJ = {"s1": 0.0, "s2": 1.5}
+TRIAL = (0.0, 0.4)
+
+
+def _level(c, s, k):
+    return BASE[c] + SUBJ[s] + TRIAL[k]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    analyses = []
+    for exp, conds in (("transparency", ("no-drive", "simplified", "wecc")),
+                       ("haptic", ("simplified", "wecc"))):
+        for c in conds:
+            for s in MASS:
+                for k in range(len(TRIAL)):
+                    st = _level(c, s, k)
+                    lv = Levels(tau_true={"hip": (st, 4.0 + k), "knee": (5.0, 2.0)},
+                                desired=({"hip": (2.0, 1.0), "knee": (1.0, 1.0)}
+                                         if exp == "haptic" else
+                                         {"hip": (0.0, 0.0), "knee": (0.0, 0.0)}),
+                                human={"hip": (20.0 * (1.2 if c == "wecc" else 1.0), 8.0),
+                                       "knee": (10.0, 5.0)})
+                    log, _ = synthetic_log(duration=14.0, levels=lv, seed=k)
+                    if exp == "transparency" and c == "wecc":
+                        log["tau_int_estimate_gamma0"] = 0.9 * log["tau_int_estimate"]
+                    a = analyze_trial(log, TrialMeta(exp, c, s, k, MASS[s]))
+                    analyses.append(pickle.loads(pickle.dumps(a)))  # picklable
+    fr = FrictionResult({"left_hip": JointFit("left_hip", 4.9, 4.7, 0.99, 4000)},
+                        True, 10.0)
+    res = write_report(out, analyses, friction=fr, friction_truth=load_params())
+    return out, res, analyses
+
+
+def test_files_written(report):
+    out, res, _ = report
+    for name in ("report.md", "results.json", "fig5_transparency.png",
+                 "fig6_human_effort.png", "fig7_desired_torque.png",
+                 "fig8_haptic.png", "fig9_hip_power.png", "fig10_gamma.png",
+                 "fig12_joint_positions.png"):
+        p = out / name
+        assert p.is_file() and p.stat().st_size > 1000, name
+        if name.endswith(".png"):
+            assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(res["files"].values()) >= {"fig5_transparency.png", "fig10_gamma.png"}
+    json.loads((out / "results.json").read_text())  # strict JSON
+
+
+def test_transparency_table_numbers(report):
+    out, res, analyses = report
+    # Equal cycle counts per trial make the pooled mean a plain average.
+    n_cyc = {a.meta.subject: a.n_cycles for a in analyses}
+    assert len(set(n_cyc.values())) == 1  # every trial has the same cycles
+    block = res["transparency"]["interaction_torque_nm_per_kg"]["hip/stance"]
+    md = (out / "report.md").read_text()
+    for c in BASE:
+        # Pooled mean over equal-sized trials of level / body mass.
+        expect = np.mean([_level(c, s, k) / MASS[s] for s in MASS
+                          for k in range(len(TRIAL))])
+        assert block["mean"][c] == pytest.approx(expect, rel=1e-9)
+        assert f"{expect:.3f} (" in md
+    # WECC 6 Nm < no-drive 10 < simplified 12 (Nm/kg ordering holds too).
+    assert block["ordering"] == "c3 < c1 < c2"
+    assert block["p_condition"] < 1e-3
+    row = next(l for l in md.splitlines() if l.startswith("| Hip/Stance"))
+    assert "c3 < c1 < c2 | c3 < c1 < c2" in row  # ours | paper
+    assert "0.13 (0.03)" in row  # paper's no-drive value alongside
+
+
+def test_haptic_table_numbers(report):
+    out, res, _ = report
+    block = res["haptic"]["tracking_error_nm_per_kg"]["hip/stance"]
+    for c in ("simplified", "wecc"):
+        # |true - desired| = true + desired (opposite signs): level + 2 Nm.
+        expect = np.mean([(_level(c, s, k) + 2.0) / MASS[s] for s in MASS
+                          for k in range(len(TRIAL))])
+        assert block["mean"][c] == pytest.approx(expect, rel=1e-9)
+    md = (out / "report.md").read_text()
+    assert "## Haptic rendering (Table VIII)" in md
+    row = next(l for l in md.splitlines()
+               if l.startswith("| Hip/Swing") and "0.49" in l)
+    assert "0.04 (0.01)" in row
+
+
+def test_human_effort_normalised_to_no_drive(report):
+    _, res, _ = report
+    eff = res["transparency"]["human_effort"]
+    assert eff["unit"] == "no-drive = 1"
+    hip = eff["joints"]["hip"]
+    # No-drive is 1 by construction; WECC's stance effort is 1.2x, i.e.
+    # whole-cycle (0.6 * 24 + 0.4 * 8) / (0.6 * 20 + 0.4 * 8) = 17.6/15.2.
+    assert hip["mean"]["no-drive"] == pytest.approx(1.0)
+    assert hip["mean"]["wecc"] == pytest.approx(17.6 / 15.2)
+    assert hip["mean"]["simplified"] == pytest.approx(1.0)
+
+
+def test_friction_table(report):
+    out, res, _ = report
+    f = res["friction"]["joints"]["left_hip"]
+    assert f["c0_true"] == 5.01 and f["c1_true"] == 4.58
+    assert f["c0_rel_error"] == pytest.approx(4.9 / 5.01 - 1)
+    md = (out / "report.md").read_text()
+    assert "| Left hip | 4.90 | 5.01 | 5.01 | 4.70 | 4.58 | 4.58 | 0.990 | 0.96 |" in md
+
+
+def test_bad_meta():
+    with pytest.raises(ValueError, match="condition"):
+        TrialMeta("haptic", "no-drive", "s1", 0, 70.0)
+    with pytest.raises(ValueError, match="body_mass"):
+        TrialMeta("transparency", "wecc", "s1", 0, -1.0)
