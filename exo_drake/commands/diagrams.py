@@ -1,0 +1,87 @@
+"""`exo-drake diagrams`: export the Graphviz graphs of the system Diagrams.
+
+For every entry of :data:`REGISTRY` (name -> builder taking the parameters
+and returning a Drake ``Diagram``) this writes ``<out>/<name>.dot``
+(``GetGraphvizString(max_depth=...)``) and, when the ``dot`` binary
+(Debian package ``graphviz``) is on the PATH, ``<out>/<name>.svg``.
+Further diagrams (simulation station, hardware interface) are added by
+:func:`register` or by adding to ``REGISTRY``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Callable, Dict
+
+HELP = "write the controller Diagrams' Graphviz graphs (.dot, .svg) to diagrams/"
+
+DEFAULT_OUT = Path("diagrams")  # relative to the working directory
+
+
+def _wecc(params):
+    from exo_drake.controllers import make_wecc_controller
+    return make_wecc_controller(params, mode="transparent")
+
+
+def _simplified(params):
+    from exo_drake.controllers import make_simplified_controller
+    return make_simplified_controller(params, mode="transparent")
+
+
+REGISTRY: Dict[str, Callable] = {
+    "wecc_controller": _wecc,
+    "simplified_controller": _simplified,
+}
+
+
+def register(name: str, builder: Callable) -> None:
+    """Add ``builder(params) -> Diagram`` under ``name`` (file stem)."""
+    if not name or "/" in name:
+        raise ValueError(f"name: must be a non-empty file stem, got {name!r}")
+    REGISTRY[name] = builder
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help=f"output folder (default: {DEFAULT_OUT})")
+    p.add_argument("--params", help="parameter YAML (default: models/x2_params.yaml)")
+    p.add_argument("--max-depth", type=int, default=1,
+                   help="Graphviz nesting depth (default: 1, the Diagram's "
+                        "own subsystems)")
+    p.add_argument("--only", nargs="+", choices=sorted(REGISTRY),
+                   help="export only these diagrams")
+    p.add_argument("--no-svg", action="store_true", help="write .dot only")
+
+
+def export(name: str, diagram, out: Path, *, max_depth: int = 1,
+           svg: bool = True) -> list[Path]:
+    """Write ``name``.dot (and .svg if asked and ``dot`` exists)."""
+    out.mkdir(parents=True, exist_ok=True)
+    dot_path = out / f"{name}.dot"
+    dot_path.write_text(diagram.GetGraphvizString(max_depth=max_depth))
+    written = [dot_path]
+    dot = shutil.which("dot")
+    if svg and dot:
+        svg_path = out / f"{name}.svg"
+        subprocess.run([dot, "-Tsvg", str(dot_path), "-o", str(svg_path)],
+                       check=True, timeout=120)
+        written.append(svg_path)
+    return written
+
+
+def run(args: argparse.Namespace) -> int:
+    from exo_drake.params import load_params
+
+    params = load_params(args.params)
+    names = args.only or list(REGISTRY)
+    svg = not args.no_svg
+    if svg and shutil.which("dot") is None:
+        print("note: `dot` not found (apt-get install graphviz): .dot only")
+    for name in names:
+        for path in export(name, REGISTRY[name](params), Path(args.out),
+                           max_depth=args.max_depth, svg=svg):
+            print(path)
+    return 0

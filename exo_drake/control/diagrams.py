@@ -1,0 +1,199 @@
+"""The two controller Diagrams: WECC (Fig. 4) and simplified (Fig. 13).
+
+Both have exactly the exported inputs ``SENSOR_PORTS`` and the outputs
+``COMMAND_PORT`` + ``DIAGNOSTIC_PORTS`` of :mod:`exo_drake.ports` (same names,
+same sizes), so a simulated station or the LCM hardware interface can take
+either. Every stateful subsystem updates periodically at
+``params.control_period`` (333 Hz) with offset 0.
+
+WECC (systems by name: inputs -> outputs):
+
+* sensor_assembly: joint_position, joint_velocity, backpack_pitch,
+  backpack_rate -> q, v, fault
+* gait_state_machine: grf_left, grf_right -> gait_state, alpha, gamma, fault
+* stance_dynamics: q, v, gait_state, alpha -> dynamics (once per tick)
+* estimator: dynamics, joint_torque_measured, gamma -> tau_int_estimate, fault
+* haptic_reference: q, v, gait_state -> tau_int_desired
+* friction_compensation: joint_velocity -> tau_friction
+* virtual_mass_qp: dynamics, tau_int_estimate, tau_int_desired, v,
+  tau_friction -> motor_torque, qdd_command, …, fault
+* fault_or: the four faults -> fault
+
+Simplified: SensorAssembly, GaitStateMachine, HapticReference and
+FrictionCompensation as above feed :class:`SimplifiedController`; FaultOr of
+the assembly, the state machine and the controller.
+
+Timing (one tick at t_k): the gait state machine and the haptic reference
+output discrete state, i.e. what they computed at t_{k−1} (one period of
+latency); the sensor path (assembly -> dynamics -> estimator) is direct
+feedthrough and cached, evaluated once by the QP's (or simplified
+controller's) update at t_k with the sensor values at t_k; the command and
+``qdd_command`` are discrete state (zero-order hold until t_{k+1}).
+``tau_int_estimate`` and ``fault`` are direct feedthrough: log them at the
+control period (a logger pulling them faster recomputes the dynamics).
+"""
+
+from __future__ import annotations
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from exo_drake.control.estimator import InteractionTorqueEstimator
+from exo_drake.control.fault_or import FaultOr
+from exo_drake.control.friction import FrictionCompensation
+from exo_drake.control.gait_state_machine import GaitStateMachine
+from exo_drake.control.haptic_reference import HapticReference
+from exo_drake.control.sensor_assembly import SensorAssembly
+from exo_drake.control.simplified import SimplifiedController
+from exo_drake.control.stance_dynamics import StanceDynamics
+from exo_drake.control.virtual_mass_qp import VirtualMassQP
+from exo_drake.dynamics import WholeBodyDynamics
+from exo_drake.params import ExoParams, validate
+from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
+
+WECC_NAME = "wecc_controller"
+SIMPLIFIED_NAME = "simplified_controller"
+
+
+def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
+            use_horizontal_grf: bool | None):
+    """Sensor assembly, gait state machine, haptic reference, friction."""
+    sensors = builder.AddNamedSystem("sensor_assembly", SensorAssembly())
+    gait = builder.AddNamedSystem(
+        "gait_state_machine",
+        GaitStateMachine(params, use_horizontal_grf=use_horizontal_grf))
+    haptic = builder.AddNamedSystem("haptic_reference",
+                                    HapticReference(params, mode=mode))
+    friction = builder.AddNamedSystem("friction_compensation",
+                                      FrictionCompensation(params))
+    for name in ("joint_position", "joint_velocity", "backpack_pitch",
+                 "backpack_rate"):
+        builder.ExportInput(sensors.GetInputPort(name), name)
+    builder.ConnectInput("joint_velocity",
+                         friction.GetInputPort("joint_velocity"))
+    builder.ExportInput(gait.GetInputPort("grf_left"), "grf_left")
+    builder.ExportInput(gait.GetInputPort("grf_right"), "grf_right")
+    builder.Connect(sensors.GetOutputPort("q"), haptic.GetInputPort("q"))
+    builder.Connect(sensors.GetOutputPort("v"), haptic.GetInputPort("v"))
+    builder.Connect(gait.GetOutputPort("gait_state"),
+                    haptic.GetInputPort("gait_state"))
+    for name in ("gait_state", "alpha", "gamma"):
+        builder.ExportOutput(gait.GetOutputPort(name), name)
+    builder.ExportOutput(haptic.GetOutputPort("tau_int_desired"),
+                         "tau_int_desired")
+    return sensors, gait, haptic, friction
+
+
+def _check_contract(diagram: Diagram) -> Diagram:
+    ins = {diagram.get_input_port(i).get_name(): diagram.get_input_port(i).size()
+           for i in range(diagram.num_input_ports())}
+    outs = {diagram.get_output_port(i).get_name():
+            diagram.get_output_port(i).size()
+            for i in range(diagram.num_output_ports())}
+    want_out = dict(DIAGNOSTIC_PORTS)
+    want_out[COMMAND_PORT[0]] = COMMAND_PORT[1]
+    if ins != SENSOR_PORTS or outs != want_out:  # a bug here, not user error
+        raise AssertionError(f"{diagram.get_name()}: ports {ins} -> {outs} "
+                             "differ from exo_drake.ports")
+    return diagram
+
+
+def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
+                         use_horizontal_grf: bool | None = None,
+                         qp_solver: str = "osqp",
+                         include_rotor_inertia: bool = True,
+                         estimator_method: str = "bounded",
+                         dynamics: WholeBodyDynamics | None = None) -> Diagram:
+    """The WECC controller Diagram (Fig. 4; module docstring).
+
+    Args:
+        params: exo parameters.
+        mode: "transparent" (τ_int* = 0) or "haptic" (eq. 28).
+        use_horizontal_grf: None -> ``params.gait.use_horizontal_grf``;
+            False = insole/FSR mode (γ = 0).
+        qp_solver: "osqp" (persistent workspace), "drake" or "rebuilt"
+            (see :mod:`exo_drake.control.virtual_mass_qp`).
+        include_rotor_inertia: I_r in the QP's eq. 24.
+        estimator_method: "bounded" (continuous) or "eq19" (literal).
+        dynamics: a :class:`WholeBodyDynamics` to share (built if None).
+    """
+    validate(params)
+    builder = DiagramBuilder()
+    sensors, gait, haptic, friction = _common(builder, params, mode,
+                                              use_horizontal_grf)
+    dyn = builder.AddNamedSystem("stance_dynamics",
+                                 StanceDynamics(params, dynamics=dynamics))
+    est = builder.AddNamedSystem(
+        "estimator", InteractionTorqueEstimator(params,
+                                                method=estimator_method))
+    qp = builder.AddNamedSystem(
+        "virtual_mass_qp",
+        VirtualMassQP(params, solver=qp_solver,
+                      include_rotor_inertia=include_rotor_inertia))
+    faults = builder.AddNamedSystem("fault_or", FaultOr(4))
+    builder.Connect(sensors.GetOutputPort("q"), dyn.GetInputPort("q"))
+    builder.Connect(sensors.GetOutputPort("v"), dyn.GetInputPort("v"))
+    builder.Connect(gait.GetOutputPort("gait_state"),
+                    dyn.GetInputPort("gait_state"))
+    builder.Connect(gait.GetOutputPort("alpha"), dyn.GetInputPort("alpha"))
+    builder.Connect(dyn.GetOutputPort("dynamics"),
+                    est.GetInputPort("dynamics"))
+    builder.ExportInput(est.GetInputPort("joint_torque_measured"),
+                        "joint_torque_measured")
+    builder.Connect(gait.GetOutputPort("gamma"), est.GetInputPort("gamma"))
+    builder.Connect(dyn.GetOutputPort("dynamics"), qp.GetInputPort("dynamics"))
+    builder.Connect(est.GetOutputPort("tau_int_estimate"),
+                    qp.GetInputPort("tau_int_estimate"))
+    builder.Connect(haptic.GetOutputPort("tau_int_desired"),
+                    qp.GetInputPort("tau_int_desired"))
+    builder.Connect(sensors.GetOutputPort("v"), qp.GetInputPort("v"))
+    builder.Connect(friction.GetOutputPort("tau_friction"),
+                    qp.GetInputPort("tau_friction"))
+    for i, src in enumerate((sensors, gait, est, qp)):
+        builder.Connect(src.GetOutputPort("fault"),
+                        faults.GetInputPort(f"fault_{i}"))
+    builder.ExportOutput(qp.GetOutputPort("motor_torque"), COMMAND_PORT[0])
+    builder.ExportOutput(est.GetOutputPort("tau_int_estimate"),
+                         "tau_int_estimate")
+    builder.ExportOutput(qp.GetOutputPort("qdd_command"), "qdd_command")
+    builder.ExportOutput(faults.GetOutputPort("fault"), "fault")
+    diagram = builder.Build()
+    diagram.set_name(WECC_NAME)
+    return _check_contract(diagram)
+
+
+def make_simplified_controller(params: ExoParams, *,
+                               mode: str = "transparent",
+                               use_horizontal_grf: bool | None = None,
+                               include_rotor_inertia: bool = True) -> Diagram:
+    """The simplified controller Diagram (Appendix A, Fig. 13), with the same
+    ports as :func:`make_wecc_controller`."""
+    validate(params)
+    builder = DiagramBuilder()
+    sensors, gait, haptic, friction = _common(builder, params, mode,
+                                              use_horizontal_grf)
+    ctrl = builder.AddNamedSystem(
+        "simplified_controller",
+        SimplifiedController(params,
+                             include_rotor_inertia=include_rotor_inertia))
+    faults = builder.AddNamedSystem("fault_or", FaultOr(3))
+    builder.Connect(sensors.GetOutputPort("q"), ctrl.GetInputPort("q"))
+    builder.Connect(sensors.GetOutputPort("v"), ctrl.GetInputPort("v"))
+    builder.ExportInput(ctrl.GetInputPort("joint_torque_measured"),
+                        "joint_torque_measured")
+    builder.Connect(gait.GetOutputPort("gait_state"),
+                    ctrl.GetInputPort("gait_state"))
+    builder.Connect(haptic.GetOutputPort("tau_int_desired"),
+                    ctrl.GetInputPort("tau_int_desired"))
+    builder.Connect(friction.GetOutputPort("tau_friction"),
+                    ctrl.GetInputPort("tau_friction"))
+    for i, src in enumerate((sensors, gait, ctrl)):
+        builder.Connect(src.GetOutputPort("fault"),
+                        faults.GetInputPort(f"fault_{i}"))
+    builder.ExportOutput(ctrl.GetOutputPort("motor_torque"), COMMAND_PORT[0])
+    builder.ExportOutput(ctrl.GetOutputPort("tau_int_estimate"),
+                         "tau_int_estimate")
+    builder.ExportOutput(ctrl.GetOutputPort("qdd_command"), "qdd_command")
+    builder.ExportOutput(faults.GetOutputPort("fault"), "fault")
+    diagram = builder.Build()
+    diagram.set_name(SIMPLIFIED_NAME)
+    return _check_contract(diagram)
