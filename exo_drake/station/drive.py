@@ -1,0 +1,121 @@
+"""The X2 drives in simulation: torque saturation and true joint friction.
+
+The one place where motor torque, friction and joint torque are related
+(docs/architecture.md repeats it):
+
+    drive (rotor + gearbox) free body, joint side of the gear:
+        I_r q̈ = τ_motor − τ_fric(q̇) − τ_joint
+    so the strain gauge (link side of the gearbox, Section II-A) reads
+        τ_joint = τ_motor − τ_fric(q̇) − I_r q̈,
+    and the links obey eq. (1) with that τ_joint:
+        M q̈ + b + g = Sᵀ τ_joint + τ_int.
+
+* ``τ_motor`` is the commanded torque on the joint side of the gear
+  (the controller's ``motor_torque``), saturated here at
+  ±``limits.torque_max`` (80 Nm); non-finite commands give 0.
+* ``τ_fric(q̇) = c0 ⊙ tanh(q̇ / band) + c1 ⊙ q̇`` with Table III c0, c1
+  points along the motion and is *subtracted*: the true friction resists
+  motion. (The controller's eq. 11 ``τ_friction`` is its estimate of this
+  same quantity, added to its command as compensation: τ_motor =
+  τ_joint* + τ_friction.) ``band`` is ``TRUE_COULOMB_BAND`` = 0.01 rad/s,
+  a narrow smoothing of sign() so the explicit force stays stable.
+* ``I_r = ρ² I_rotor = 1.87 kg m²`` is in the plant's mass matrix through
+  the JointActuator rotor inertia and gear ratio (exo_plant.py).
+
+In the plant, ``τ_motor`` enters through the exo's actuation input and
+``−τ_fric`` through the applied-generalized-force input. Drive "no-drive"
+(the paper's passive exo): τ_motor = 0, τ_fric = 0, I_r = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from exo_drake.params import ExoParams
+
+TRUE_COULOMB_BAND = 0.01  # rad/s
+
+
+class DriveModel(LeafSystem):
+    """Saturation and true friction of the four drives.
+
+    Input ports:
+        motor_torque (4): commanded τ_motor [Nm], [LH, LK, RH, RK].
+        plant_state (nq + nv): the station plant's state.
+    Output ports:
+        actuation (4): saturated τ_motor in the exo instance's actuator
+            order (to the plant's actuation input for the exo).
+        generalized_force (nv): −τ_fric at the exo hip/knee velocities (to
+            the plant's applied-generalized-force input).
+        motor_torque_applied (4), friction_torque (4): the current values,
+            joint order, τ_fric positive along the motion.
+        applied_last_step (8): [τ_motor, τ_fric] applied during the plant
+            step that produced the current state (state recorded in step
+            with the plant, period ``time_step``), for the strain gauge.
+    """
+
+    def __init__(self, params: ExoParams, *, drive_on: bool, nq: int, nv: int,
+                 velocity_indices: np.ndarray, actuator_order: list[int],
+                 time_step: float):
+        super().__init__()
+        self._on = bool(drive_on)
+        self._tmax = float(params.limits.torque_max)
+        self._c0 = np.asarray(params.drive.coulomb, float)
+        self._c1 = np.asarray(params.drive.viscous, float)
+        self._nq, self._nv = nq, nv
+        self._vi = np.asarray(velocity_indices, int)     # 4 joints in plant v
+        self._order = np.asarray(actuator_order, int)    # actuator k <- joint
+        self.DeclareVectorInputPort("motor_torque", 4)
+        self.DeclareVectorInputPort("plant_state", nq + nv)
+        self._state = self.DeclareDiscreteState(8)
+        self.DeclareVectorOutputPort("actuation", 4, self._calc_actuation)
+        self.DeclareVectorOutputPort("generalized_force", nv, self._calc_gf)
+        self.DeclareVectorOutputPort("motor_torque_applied", 4,
+                                     self._calc_applied)
+        self.DeclareVectorOutputPort("friction_torque", 4, self._calc_friction)
+        self.DeclareStateOutputPort("applied_last_step", self._state)
+        # An *unrestricted* update, like the discrete MultibodyPlant's own
+        # step (with sampled output ports): all unrestricted updates of an
+        # event read the same pre-step context, so this records exactly the
+        # τ_motor and τ_fric the plant applies in its step. (A discrete
+        # update would run after the plant's step and see the new state.)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(time_step, 0.0,
+                                                    self._record)
+
+    def applied_torque(self, u: np.ndarray) -> np.ndarray:
+        if not self._on:
+            return np.zeros(4)
+        u = np.where(np.isfinite(u), u, 0.0)
+        return np.clip(u, -self._tmax, self._tmax)
+
+    def true_friction(self, qdot: np.ndarray) -> np.ndarray:
+        """τ_fric along the motion (subtracted from τ_motor)."""
+        if not self._on:
+            return np.zeros(4)
+        return self._c0 * np.tanh(qdot / TRUE_COULOMB_BAND) + self._c1 * qdot
+
+    def _u(self, context):
+        return self.applied_torque(self.get_input_port(0).Eval(context))
+
+    def _f(self, context):
+        x = self.get_input_port(1).Eval(context)
+        return self.true_friction(x[self._nq + self._vi])
+
+    def _calc_actuation(self, context, out: BasicVector):
+        out.SetFromVector(self._u(context)[self._order])
+
+    def _calc_gf(self, context, out: BasicVector):
+        gf = np.zeros(self._nv)
+        gf[self._vi] = -self._f(context)
+        out.SetFromVector(gf)
+
+    def _calc_applied(self, context, out: BasicVector):
+        out.SetFromVector(self._u(context))
+
+    def _calc_friction(self, context, out: BasicVector):
+        out.SetFromVector(self._f(context))
+
+    def _record(self, context, state):
+        state.get_mutable_discrete_state(0).SetFromVector(
+            np.concatenate([self._u(context), self._f(context)]))

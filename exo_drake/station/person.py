@@ -1,0 +1,344 @@
+"""The simulated person: a planar multibody in the station's MultibodyPlant.
+
+Bodies (Winter 2009 Table 4.1 / Drillis & Contini scaling, see
+:mod:`anthropometry`): HAT (head-arms-trunk with the pelvis), two thighs,
+shanks and feet. Frames coincide with the exo's when the joints are aligned:
+the HAT frame is on the hip axis (like the exo's backpack frame), each thigh
+frame at its hip, shank frame at its knee, foot frame at its ankle, legs at
+``y = +-hip_width/2``; every joint turns about world -y (DESIGN.md signs).
+
+Hands on the rails (Section IV). The pelvis is carried along the prescribed
+treadmill trajectory by three PD-controlled joints -- ``pelvis_x``,
+``pelvis_z`` (prismatic) and ``trunk_pitch`` (revolute) -- whose stiff gains
+stand for the rails and the subject's intent to stay on the belt. Hips,
+knees and ankles are PD-controlled actuators that track the gait reference
+of :mod:`gait_reference` through a finite joint impedance (stiffness and
+damping per kg of body mass), plus a feed-forward torque from the person's
+own inverse dynamics along the reference (below). Drake's PD-controlled
+actuators are integrated implicitly by SAP, so stiff gains stay stable.
+
+Feed-forward. For each sample of the stride we solve the person's inverse
+dynamics (without the exo) with the ground reaction each foot is designed
+to carry: vertical share ``(1 - rail_weight_support)`` of
+``M (g + a_com,z)``, split between the feet by a minimum-jerk weight
+transfer over each double support, applied at the designed centre of
+pressure (the heel during the heel rocker, rolling heel to ball during foot
+flat, the ball during the forefoot rocker) and pointing at the whole-body
+CoM (inverted-pendulum direction); the rails take the rest (with the pelvis
+at constant speed that is up to ~100 N fore-aft: the hands on the rails).
+Standing: the CoP is under the CoM and the GRF vertical. The torques at all
+9 coordinates feed the actuators' actuation input; the PD terms then only
+correct deviations -- such as those the exo causes. The person's joint
+torques (feed-forward + PD, Drake's net actuation) are the human-effort
+output ``human_joint_torque`` (stand-in for EMG, Table VII).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.geometry import Box, ProximityProperties, Sphere
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (JacobianWrtVariable, PdControllerGains,
+                                    PrismaticJoint, RevoluteJoint,
+                                    SpatialInertia, RotationalInertia,
+                                    UnitInertia)
+from pydrake.systems.framework import BasicVector, LeafSystem
+from scipy.interpolate import CubicSpline
+
+from exo_drake.model import CONTACT_RADIUS
+from exo_drake.station.anthropometry import Anthropometry
+from exo_drake.station.gait_reference import (PERSON_COORDS, GaitReference,
+                                              _s5)
+
+AXIS = np.array([0.0, -1.0, 0.0])
+LEG_JOINTS = PERSON_COORDS[3:]      # left hip, knee, ankle, right hip, knee, ankle
+SIDES = ("left", "right")
+SKIN = "0.9 0.75 0.6 0.6"
+
+
+@dc.dataclass
+class PersonModel:
+    """Handles of the person in a plant (bodies, joints, actuators by name)."""
+
+    instance: object
+    bodies: dict
+    joints: dict        # PERSON_COORDS -> joint
+    actuators: dict     # PERSON_COORDS -> JointActuator
+    anthro: Anthropometry
+    hip_width: float
+
+    def foot_points(self) -> dict:
+        """Heel and ball points in each foot frame [x, y, z] (sole level)."""
+        a = self.anthro
+        return {"heel": np.array([-a.heel_back, 0.0, -a.ankle_height]),
+                "ball": np.array([a.ball_forward, 0.0, -a.ankle_height])}
+
+
+def _spatial(seg_mass: float, com: np.ndarray, inertia: float) -> SpatialInertia:
+    return SpatialInertia.MakeFromCentralInertia(
+        seg_mass, com, RotationalInertia(inertia, inertia, inertia))
+
+
+def add_person(plant: MultibodyPlant, anthro: Anthropometry, *,
+               hip_width: float, contact: ProximityProperties | None = None,
+               name: str = "person") -> PersonModel:
+    """Add the person (bodies, joints, PD-ready actuators) to ``plant``.
+
+    ``contact``: proximity properties of the heel/ball spheres (None = no
+    collision geometry, e.g. for the inverse-dynamics plant).
+    """
+    inst = plant.AddModelInstance(name)
+    a = anthro
+    bodies, joints = {}, {}
+    tiny = SpatialInertia(1e-3, np.zeros(3), UnitInertia(1e-3, 1e-3, 1e-3))
+    bodies["pelvis_slider_x"] = plant.AddRigidBody("pelvis_slider_x", inst, tiny)
+    bodies["pelvis_slider_z"] = plant.AddRigidBody("pelvis_slider_z", inst, tiny)
+    bodies["hat"] = plant.AddRigidBody(
+        "hat", inst, _spatial(a.hat.mass, np.array([0, 0, a.hat.com]),
+                              a.hat.inertia))
+    joints["pelvis_x"] = plant.AddJoint(PrismaticJoint(
+        "pelvis_x", plant.world_frame(), bodies["pelvis_slider_x"].body_frame(),
+        [1.0, 0.0, 0.0]))
+    joints["pelvis_z"] = plant.AddJoint(PrismaticJoint(
+        "pelvis_z", bodies["pelvis_slider_x"].body_frame(),
+        bodies["pelvis_slider_z"].body_frame(), [0.0, 0.0, 1.0]))
+    joints["trunk_pitch"] = plant.AddJoint(RevoluteJoint(
+        "trunk_pitch", bodies["pelvis_slider_z"].body_frame(),
+        bodies["hat"].body_frame(), AXIS))
+    for side, y in (("left", hip_width / 2), ("right", -hip_width / 2)):
+        th = plant.AddRigidBody(f"{side}_thigh", inst, _spatial(
+            a.thigh.mass, np.array([0, 0, -a.thigh.com]), a.thigh.inertia))
+        sh = plant.AddRigidBody(f"{side}_shank", inst, _spatial(
+            a.shank.mass, np.array([0, 0, -a.shank.com]), a.shank.inertia))
+        ft = plant.AddRigidBody(f"{side}_foot", inst, _spatial(
+            a.foot.mass, np.array([a.foot_com_x, 0, a.foot_com_z]),
+            a.foot.inertia))
+        bodies[f"{side}_thigh"], bodies[f"{side}_shank"] = th, sh
+        bodies[f"{side}_foot"] = ft
+        hip_frame = plant.AddFrame(_fixed(f"{side}_hip_on_hat", bodies["hat"],
+                                          [0, y, 0]))
+        knee_frame = plant.AddFrame(_fixed(f"{side}_knee_on_thigh", th,
+                                           [0, 0, -a.thigh.length]))
+        ankle_frame = plant.AddFrame(_fixed(f"{side}_ankle_on_shank", sh,
+                                            [0, 0, -a.shank.length]))
+        joints[f"{side}_hip"] = plant.AddJoint(RevoluteJoint(
+            f"{side}_hip", hip_frame, th.body_frame(), AXIS))
+        joints[f"{side}_knee"] = plant.AddJoint(RevoluteJoint(
+            f"{side}_knee", knee_frame, sh.body_frame(), AXIS))
+        joints[f"{side}_ankle"] = plant.AddJoint(RevoluteJoint(
+            f"{side}_ankle", ankle_frame, ft.body_frame(), AXIS))
+    actuators = {c: plant.AddJointActuator(f"{c}_actuator", joints[c])
+                 for c in PERSON_COORDS}
+    model = PersonModel(inst, bodies, joints, actuators, anthro, hip_width)
+    if plant.geometry_source_is_registered():
+        _add_visuals(plant, model)
+        if contact is not None:
+            for side in SIDES:
+                for pname, p in model.foot_points().items():
+                    p = p + np.array([0, 0, CONTACT_RADIUS])
+                    plant.RegisterCollisionGeometry(
+                        bodies[f"{side}_foot"], RigidTransform(p),
+                        Sphere(CONTACT_RADIUS), f"{side}_{pname}", contact)
+    return model
+
+
+def _fixed(name, body, xyz):
+    from pydrake.multibody.tree import FixedOffsetFrame
+    return FixedOffsetFrame(name, body.body_frame(), RigidTransform(xyz))
+
+
+def _add_visuals(plant, model: PersonModel) -> None:
+    a, b = model.anthro, model.bodies
+    rgba = np.array([float(x) for x in SKIN.split()])
+
+    def box(body, name, size, center):
+        plant.RegisterVisualGeometry(body, RigidTransform(center), Box(*size),
+                                     name, rgba)
+    box(b["hat"], "hat", (0.18, 0.30, a.hat.length), [0, 0, a.hat.length / 2])
+    for side in SIDES:
+        box(b[f"{side}_thigh"], "thigh", (0.12, 0.12, a.thigh.length),
+            [0, 0, -a.thigh.length / 2])
+        box(b[f"{side}_shank"], "shank", (0.09, 0.09, a.shank.length),
+            [0, 0, -a.shank.length / 2])
+        box(b[f"{side}_foot"], "foot", (a.heel_back + a.ball_forward, 0.09,
+                                        0.6 * a.ankle_height),
+            [(a.ball_forward - a.heel_back) / 2, 0, -0.6 * a.ankle_height])
+
+
+def set_person_gains(model: PersonModel, *, joint_stiffness: float,
+                     joint_damping: float, rail_stiffness: float,
+                     rail_damping: float, trunk_stiffness: float,
+                     trunk_damping: float) -> None:
+    """PD gains of every person actuator (absolute units: joint values are
+    already multiplied by body mass)."""
+    gains = {"pelvis_x": (rail_stiffness, rail_damping),
+             "pelvis_z": (rail_stiffness, rail_damping),
+             "trunk_pitch": (trunk_stiffness, trunk_damping)}
+    for c in LEG_JOINTS:
+        gains[c] = (joint_stiffness, joint_damping)
+    for c, (kp, kd) in gains.items():
+        model.actuators[c].set_controller_gains(PdControllerGains(p=kp, d=kd))
+    for c in PERSON_COORDS:  # DESIGN pitfall: nothing warns if gains are unset
+        assert model.actuators[c].has_controller(), c
+
+
+# ---------------------------------------------------------------- feed-forward
+@dc.dataclass
+class FeedForward:
+    """Inverse dynamics of the person along one stride of the reference."""
+
+    tau: np.ndarray         # (N, 9) generalized forces, PERSON_COORDS order
+    grf: np.ndarray         # (N, 2, 2) designed GRF [side][Fx, Fz] on the feet
+    com: np.ndarray         # (N, 2) whole-body CoM [x, z]
+
+
+def load_shares(ref: GaitReference) -> np.ndarray:
+    """(N, 2) designed share of the foot load [left, right]; a minimum-jerk
+    transfer from the trailing to the leading foot over double support."""
+    if ref.motion != "walk":
+        st = np.array([float(p.stance[0]) for p in ref.legs])
+        return np.tile(st / st.sum(), (len(ref.t), 1))
+    ds = ref.design.stance_fraction - 0.5
+    out = np.zeros((len(ref.t), 2))
+    for i, p in enumerate(ref.legs):
+        phi = p.phase
+        w = np.where(phi < ds, _s5(phi / ds), 0.0)
+        w = np.where((phi >= ds) & (phi < 0.5), 1.0, w)
+        w = np.where((phi >= 0.5) & (phi < ref.design.stance_fraction),
+                     1.0 - _s5((phi - 0.5) / ds), w)
+        out[:, i] = w
+    return out
+
+
+def person_coordinate_map(plant: MultibodyPlant, model: PersonModel):
+    """Indices of PERSON_COORDS in the plant's q and v vectors."""
+    qi = np.array([model.joints[c].position_start() for c in PERSON_COORDS])
+    vi = np.array([model.joints[c].velocity_start() for c in PERSON_COORDS])
+    return qi, vi
+
+
+def design_feedforward(ref: GaitReference, anthro: Anthropometry, *,
+                       hip_width: float, rail_weight_support: float,
+                       gravity: float = 9.81) -> FeedForward:
+    """Feed-forward torques along the reference (module docstring)."""
+    plant = MultibodyPlant(0.0)
+    model = add_person(plant, anthro, hip_width=hip_width)
+    plant.mutable_gravity_field().set_gravity_vector([0, 0, -gravity])
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    qi, vi = person_coordinate_map(plant, model)
+    n = len(ref.t)
+    shares = load_shares(ref)
+    mass = plant.CalcTotalMass(ctx)
+    tau = np.zeros((n, 9))
+    grf = np.zeros((n, 2, 2))
+    com = np.zeros((n, 2))
+    world = plant.world_frame()
+    feet = [model.bodies[f"{s}_foot"].body_frame() for s in SIDES]
+    q = np.zeros(plant.num_positions())
+    v = np.zeros(plant.num_velocities())
+    vd = np.zeros(plant.num_velocities())
+    for k in range(n):
+        q[qi] = ref.q_samples[k]
+        v[vi] = ref.v_samples[k]
+        vd[vi] = ref.vdot_samples[k]
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        M = plant.CalcMassMatrix(ctx)
+        gen = M @ vd + plant.CalcBiasTerm(ctx) \
+            - plant.CalcGravityGeneralizedForces(ctx)
+        pc = plant.CalcCenterOfMassPositionInWorld(ctx)
+        jc = plant.CalcJacobianCenterOfMassTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, world, world)
+        ac = jc @ vd + plant.CalcBiasCenterOfMassTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, world, world)
+        com[k] = pc[[0, 2]]
+        fz_total = (1.0 - rail_weight_support) * mass * (gravity + ac[2])
+        fx_total = (1.0 - rail_weight_support) * mass * ac[0]
+        for i, p in enumerate(ref.legs):
+            if shares[k, i] <= 0.0 or not np.all(np.isfinite(p.support[k])):
+                continue
+            fz = shares[k, i] * fz_total
+            lo, hi = p.support[k]
+            if ref.motion == "walk":
+                d = ref.design
+                sf = (p.phase[k] - d.foot_flat_fraction) / (
+                    d.heel_off_fraction - d.foot_flat_fraction)
+                cop = np.array([lo + _s5(sf) * (hi - lo), 0.0])
+                fx = fz * (pc[0] - cop[0]) / max(pc[2] - cop[1], 0.3)
+            else:
+                cop = np.array([np.clip(pc[0], lo, hi), 0.0])
+                fx = shares[k, i] * fx_total
+            grf[k, i] = [fx, fz]
+            # CoP as a point of the foot (world -> foot frame).
+            X_WF = plant.CalcRelativeTransform(ctx, world, feet[i])
+            p_F = X_WF.inverse() @ np.array([cop[0], X_WF.translation()[1],
+                                             cop[1]])
+            J = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, feet[i], p_F, world, world)
+            gen -= J.T @ np.array([fx, 0.0, fz])
+        tau[k] = gen[vi]
+    return FeedForward(tau, grf, com)
+
+
+class PersonReference(LeafSystem):
+    """Reference and feed-forward of the person's 9 PD actuators.
+
+    Output ports:
+        desired_state (18): [q_d, v_d] in actuator order (= PERSON_COORDS).
+        feedforward (9): actuation-input torques/forces [N m, N].
+        reference_phase (2): gait phase [left, right] in [0, 1).
+        reference_stance (2): 1 where that leg's reference is in stance.
+    """
+
+    def __init__(self, ref: GaitReference, ff: FeedForward,
+                 actuator_order: list[str] | None = None):
+        super().__init__()
+        order = actuator_order or list(PERSON_COORDS)
+        perm = np.array([PERSON_COORDS.index(c) for c in order])
+        self._ref = ref
+        q = ref.q_samples.copy()
+        q[:, 0] -= ref.speed * ref.t
+        v = ref.v_samples.copy()
+        v[:, 0] -= ref.speed
+        data = np.hstack([q[:, perm], v[:, perm], ff.tau[:, perm]])
+        tt = np.append(ref.t, ref.period)
+        spline = CubicSpline(tt, np.vstack([data, data[:1]]), axis=0,
+                             bc_type="periodic")
+        # Uniform breakpoints: evaluate the cubic pieces directly (fast).
+        self._c = np.ascontiguousarray(np.moveaxis(spline.c, 1, 0))  # (N,4,27)
+        self._dt = ref.period / len(ref.t)
+        self._x_col = int(np.where(perm == 0)[0][0])
+        self._memo_t, self._memo = None, None
+        self.DeclareVectorOutputPort("desired_state", 18, self._calc_state)
+        self.DeclareVectorOutputPort("feedforward", 9, self._calc_ff)
+        self.DeclareVectorOutputPort("reference_phase", 2, self._calc_phase)
+        self.DeclareVectorOutputPort("reference_stance", 2, self._calc_stance)
+
+    def _eval(self, t: float) -> np.ndarray:
+        if t == self._memo_t:
+            return self._memo
+        tau = t % self._ref.period
+        i = min(int(tau / self._dt), len(self._c) - 1)
+        h = tau - i * self._dt
+        c = self._c[i]
+        y = ((c[0] * h + c[1]) * h + c[2]) * h + c[3]
+        y[self._x_col] += self._ref.speed * t
+        y[9 + self._x_col] += self._ref.speed
+        self._memo_t, self._memo = t, y
+        return y
+
+    def _calc_state(self, context, out: BasicVector):
+        out.SetFromVector(self._eval(context.get_time())[:18])
+
+    def _calc_ff(self, context, out: BasicVector):
+        out.SetFromVector(self._eval(context.get_time())[18:])
+
+    def _calc_phase(self, context, out: BasicVector):
+        out.SetFromVector(self._ref.phase(context.get_time()))
+
+    def _calc_stance(self, context, out: BasicVector):
+        out.SetFromVector(self._ref.in_stance(context.get_time()))

@@ -1,0 +1,295 @@
+"""The simulation station: exo + simulated person + cuffs + ground + drives
++ sensors, one Diagram with the port contract of ``exo_drake.ports``.
+
+    station = make_station(scenario)                  # its own Diagram
+    station = make_station(scenario, builder=b)       # added to builder b
+    ...
+    station.set_initial_state(root_context)           # before Initialize()
+
+Input port: ``motor_torque`` (4) [Nm, LH LK RH RK]; the station runs with it
+fixed to zero before any controller exists (drives then only resist).
+
+Output ports: every ``SENSOR_PORTS`` entry (sampled at the control period),
+plus ground truth and logging signals:
+
+=====================  ====  ==============================================
+tau_int_true            5    user-on-exo torque, stance coords, α-blend (cuffs.py)
+tau_int_joint_true      5    felt at the joints: hip-axis moment, distal moments
+tau_int_fly_true        7    cuff generalized force, flight coords (eq. 9)
+alpha_true              1    eq. (8) from the true GRF
+cuff_wrench            21    [Fx, Fz, My] per cuff (CUFF_NAMES) on the exo
+grf_true                4    [FLx, FLz, FRx, FRz], person + exo feet
+human_joint_torque      6    person's [LH LK LA RH RK RA] torque (ff + PD)
+motor_torque_applied    4    saturated τ_motor (0 for no-drive)
+friction_torque         4    true drive friction τ_fric (along the motion)
+joint_torque_link       4    strain-gauge truth before noise/quantisation
+reference_phase         2    person's gait phase [left, right]
+reference_stance        2    person's reference stance flags
+plant_state            nx    full MultibodyPlant state
+contact_results         -    ContactResults (abstract)
+query_object            -    SceneGraph query (for a MeshcatVisualizer)
+=====================  ====  ==============================================
+
+The exo parameters are fitted to the subject (``station.params``: link
+lengths, ankle height, heel and toe); give the controller the same
+``station.params`` (Section IV: "adjusted link lengths were also entered
+into software").
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
+
+from exo_drake.params import JOINT_NAMES, ExoParams, load_params, validate
+from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.station.anthropometry import Anthropometry, make_anthropometry
+from exo_drake.station.cuffs import CuffGroundTruth, add_cuffs
+from exo_drake.station.drive import DriveModel
+from exo_drake.station.exo_plant import (ExoModel, add_exo_plant, add_ground,
+                                         contact_properties, exo_index_map)
+from exo_drake.station.gait_reference import (PERSON_COORDS, GaitReference,
+                                              load_gait_design)
+from exo_drake.station.person import (LEG_JOINTS, FeedForward, PersonModel,
+                                      PersonReference, add_person,
+                                      design_feedforward, person_coordinate_map,
+                                      set_person_gains)
+from exo_drake.station.scenario import Scenario, validate_scenario
+from exo_drake.station.sensors import (BackpackImu, ContactForces,
+                                       GroundReactionSensor, JointEncoders,
+                                       StrainGauges)
+
+
+def fit_params(params: ExoParams, anthro: Anthropometry) -> ExoParams:
+    """The exo adjusted to the subject: link lengths = the person's segment
+    lengths, foot contact geometry = the person's (anthropometry.py)."""
+    g = dc.replace(params.geometry,
+                   thigh_length=anthro.thigh.length,
+                   shank_length=anthro.shank.length,
+                   ankle_height=anthro.ankle_height,
+                   heel_back=anthro.heel_back,
+                   toe_forward=anthro.ball_forward)
+    return validate(dc.replace(params, geometry=g))
+
+
+@dc.dataclass
+class Station:
+    """The built station and handles to its parts."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    exo: ExoModel
+    person: PersonModel
+    reference: GaitReference
+    feedforward: FeedForward
+    scenario: Scenario
+    params: ExoParams
+    anthro: Anthropometry
+    cuffs: dict
+
+    def initial_person_state(self, t: float = 0.0):
+        """Reference (q, v) of the 9 person coordinates at time t."""
+        q, v, _ = self.reference.evaluate(t)
+        return q, v
+
+    def set_initial_state(self, root_context, t: float | None = None) -> None:
+        """Consistent start: person on its reference at time t (default: the
+        context time), exo joints equal to the person's, backpack on the
+        HAT frame, so feet are on the ground and cuffs unstretched."""
+        plant = self.plant
+        ctx = plant.GetMyMutableContextFromRoot(root_context)
+        t = ctx.get_time() if t is None else t
+        q9, v9 = self.initial_person_state(t)
+        q = plant.GetPositions(ctx).copy()
+        v = np.zeros(plant.num_velocities())
+        qi, vi = person_coordinate_map(plant, self.person)
+        q[qi], v[vi] = q9, v9
+        eq, ev, aq, av = exo_index_map(plant, self.exo)
+        # Flight coords [x0, z0, θ0, LH, LK, RH, RK] <- person's pelvis/joints.
+        src = [0, 1, 2, 3, 4, 6, 7]
+        q[eq], v[ev] = q9[src], v9[src]
+        q[aq], v[av] = q9[[5, 8]], v9[[5, 8]]
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+
+
+def _set_default_posture(plant, exo: ExoModel, person: PersonModel, q9):
+    for c, val in zip(PERSON_COORDS, q9):
+        j = person.joints[c]
+        if c in ("pelvis_x", "pelvis_z"):
+            j.set_default_translation(val)
+        else:
+            j.set_default_angle(val)
+    exo.planar.set_default_translation([q9[0], q9[1]])
+    exo.planar.set_default_rotation(q9[2])
+    for name, k in zip(("left_hip", "left_knee", "left_ankle", "right_hip",
+                        "right_knee", "right_ankle"), range(3, 9)):
+        exo.joints[name].set_default_angle(q9[k])
+
+
+def make_station(scenario: Scenario, params: ExoParams | None = None, *,
+                 builder: DiagramBuilder | None = None) -> Station:
+    """Build the station Diagram for ``scenario`` (see module doc).
+
+    ``params``: exo parameters before the subject fit (default: the
+    scenario's ``params_file`` or models/x2_params.yaml).
+    """
+    if params is None:
+        params = load_params(scenario.params_file or None)
+    validate_scenario(scenario, control_period=params.control_period)
+    sub = scenario.subject
+    anthro = make_anthropometry(sub.body_mass, sub.height,
+                                thigh_length=sub.thigh_length,
+                                shank_length=sub.shank_length)
+    params = fit_params(params, anthro)
+    period = params.control_period
+    design = load_gait_design(scenario.person.gait_file or None)
+    ref = GaitReference(anthro, design, speed=scenario.speed,
+                        step_time=scenario.step_time,
+                        motion=scenario.person.motion)
+    ff = design_feedforward(ref, anthro, hip_width=params.geometry.hip_width,
+                            rail_weight_support=scenario.person.rail_weight_support)
+
+    b = DiagramBuilder()
+    config = MultibodyPlantConfig(time_step=scenario.time_step,
+                                  discrete_contact_approximation="sap",
+                                  contact_model="point")
+    plant, scene_graph = AddMultibodyPlant(config, b)
+    plant.set_name("plant")
+    c = scenario.contact
+    props = contact_properties(friction=c.friction, stiffness=c.stiffness,
+                               relaxation_time=c.relaxation_time)
+    ground = contact_properties(friction=c.friction, stiffness=1e3 * c.stiffness,
+                                relaxation_time=c.relaxation_time)
+    add_ground(plant, ground)
+    exo = add_exo_plant(plant, scene_graph, params,
+                        drive_on=scenario.drive == "on", contact=props)
+    person = add_person(plant, anthro, hip_width=params.geometry.hip_width,
+                        contact=props)
+    p = scenario.person
+    m = sub.body_mass
+    set_person_gains(person, joint_stiffness=p.joint_stiffness * m,
+                     joint_damping=p.joint_damping * m,
+                     rail_stiffness=p.rail_stiffness,
+                     rail_damping=p.rail_damping,
+                     trunk_stiffness=p.trunk_stiffness,
+                     trunk_damping=p.trunk_damping)
+    cuffs = add_cuffs(plant, person, exo, scenario.cuffs, anthro)
+    plant.Finalize()
+    _set_default_posture(plant, exo, person, ref.evaluate(0.0)[0])
+    # The person's and the exo's feet overlap: they touch only the ground.
+    exo_geoms = plant.CollectRegisteredGeometries(
+        [plant.get_body(i) for i in plant.GetBodyIndices(exo.instance)])
+    person_geoms = plant.CollectRegisteredGeometries(
+        [plant.get_body(i) for i in plant.GetBodyIndices(person.instance)])
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(exo_geoms, person_geoms)
+        .ExcludeWithin(exo_geoms).ExcludeWithin(person_geoms))
+
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    eq, ev, _, _ = exo_index_map(plant, exo)
+    joint_v = ev[3:]
+    # Exo actuation order: increasing JointActuatorIndex within the instance.
+    acts = sorted(exo.actuators.items(), key=lambda kv: int(kv[1].index()))
+    order = [JOINT_NAMES.index(name) for name, _ in acts]
+
+    # Person: reference + feed-forward into the PD actuators.
+    p_order = sorted(person.actuators.items(), key=lambda kv: int(kv[1].index()))
+    p_names = [name for name, _ in p_order]
+    person_ref = b.AddNamedSystem("person_reference",
+                                  PersonReference(ref, ff, p_names))
+    b.Connect(person_ref.GetOutputPort("desired_state"),
+              plant.get_desired_state_input_port(person.instance))
+    b.Connect(person_ref.GetOutputPort("feedforward"),
+              plant.get_actuation_input_port(person.instance))
+    sel = np.zeros((6, 9))
+    for r, name in enumerate(LEG_JOINTS):
+        sel[r, p_names.index(name)] = 1.0
+    human = b.AddNamedSystem("human_joint_torque", MatrixGain(sel))
+    b.Connect(plant.get_net_actuation_output_port(person.instance),
+              human.get_input_port())
+
+    # Drives.
+    drive = b.AddNamedSystem("drive", DriveModel(
+        params, drive_on=scenario.drive == "on", nq=nq, nv=nv,
+        velocity_indices=joint_v, actuator_order=order,
+        time_step=scenario.time_step))
+    b.Connect(plant.get_state_output_port(), drive.GetInputPort("plant_state"))
+    b.Connect(drive.GetOutputPort("actuation"),
+              plant.get_actuation_input_port(exo.instance))
+    b.Connect(drive.GetOutputPort("generalized_force"),
+              plant.get_applied_generalized_force_input_port())
+
+    # Sensors (sampled at the control period).
+    se = scenario.sensors
+    enc = b.AddNamedSystem("encoders", JointEncoders(
+        period=period, nq=nq, nv=nv, position_indices=eq[3:],
+        velocity_indices=joint_v))
+    b.Connect(plant.get_state_output_port(), enc.GetInputPort("plant_state"))
+    i_r = params.drive.apparent_inertia if scenario.drive == "on" else 0.0
+    gauges = b.AddNamedSystem("strain_gauges", StrainGauges(
+        params, period=period, nv=nv, velocity_indices=joint_v,
+        reflected_inertia=i_r, noise_std=se.torque_noise_std,
+        quantise_readings=se.torque_quantise, seed=scenario.seed))
+    b.Connect(drive.GetOutputPort("applied_last_step"),
+              gauges.GetInputPort("applied_last_step"))
+    b.Connect(plant.get_generalized_acceleration_output_port(),
+              gauges.GetInputPort("generalized_acceleration"))
+    imu = b.AddNamedSystem("imu", BackpackImu(
+        period=period, nq=nq, nv=nv, pitch_index=int(eq[2]),
+        rate_index=int(ev[2]), pitch_noise_std=se.imu_pitch_noise_std,
+        rate_noise_std=se.imu_rate_noise_std, pitch_bias=se.imu_pitch_bias,
+        rate_bias=se.imu_rate_bias, seed=scenario.seed))
+    b.Connect(plant.get_state_output_port(), imu.GetInputPort("plant_state"))
+    feet = {s: [person.bodies[f"{s}_foot"], exo.bodies[f"{s}_foot"]]
+            for s in ("left", "right")}
+    contact = b.AddNamedSystem("contact_forces", ContactForces(
+        plant, left_bodies=feet["left"], right_bodies=feet["right"]))
+    b.Connect(plant.get_contact_results_output_port(),
+              contact.GetInputPort("contact_results"))
+    grf = b.AddNamedSystem("grf_sensor", GroundReactionSensor(
+        period=period, mode=se.grf_mode, noise_std=se.grf_noise_std,
+        seed=scenario.seed))
+    b.Connect(contact.GetOutputPort("grf_true"), grf.GetInputPort("grf_true"))
+
+    truth = b.AddNamedSystem("ground_truth", CuffGroundTruth(
+        plant, exo, cuffs, flight_velocity_indices=ev))
+    b.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
+    b.Connect(contact.GetOutputPort("grf_true"), truth.GetInputPort("grf_true"))
+
+    # Exports.
+    b.ExportInput(drive.GetInputPort("motor_torque"), COMMAND_PORT[0])
+    sensor_src = {"joint_position": enc, "joint_velocity": enc,
+                  "joint_torque_measured": gauges, "backpack_pitch": imu,
+                  "backpack_rate": imu, "grf_left": grf, "grf_right": grf}
+    for name in SENSOR_PORTS:
+        b.ExportOutput(sensor_src[name].GetOutputPort(name), name)
+    for name in ("tau_int_true", "tau_int_joint_true", "tau_int_fly_true",
+                 "alpha_true", "cuff_wrench"):
+        b.ExportOutput(truth.GetOutputPort(name), name)
+    b.ExportOutput(contact.GetOutputPort("grf_true"), "grf_true")
+    b.ExportOutput(human.get_output_port(), "human_joint_torque")
+    b.ExportOutput(drive.GetOutputPort("motor_torque_applied"),
+                   "motor_torque_applied")
+    b.ExportOutput(drive.GetOutputPort("friction_torque"), "friction_torque")
+    b.ExportOutput(gauges.GetOutputPort("joint_torque_link"),
+                   "joint_torque_link")
+    b.ExportOutput(person_ref.GetOutputPort("reference_phase"),
+                   "reference_phase")
+    b.ExportOutput(person_ref.GetOutputPort("reference_stance"),
+                   "reference_stance")
+    b.ExportOutput(plant.get_state_output_port(), "plant_state")
+    b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    diagram = b.Build()
+    diagram.set_name("station")
+    if builder is not None:
+        builder.AddSystem(diagram)
+    return Station(diagram, plant, scene_graph, exo, person, ref, ff,
+                   scenario, params, anthro, cuffs)

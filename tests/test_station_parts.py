@@ -1,0 +1,128 @@
+"""Drive model and sensors as single systems: FixValue the inputs,
+evaluate outputs / the periodic update, compare with hand numbers."""
+
+import numpy as np
+import pytest
+
+from exo_drake.params import load_params
+from exo_drake.station.drive import TRUE_COULOMB_BAND, DriveModel
+from exo_drake.station.sensors import (BackpackImu, GroundReactionSensor,
+                                       StrainGauges, gaussian, quantise)
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+def _drive(params, on=True):
+    # A fake plant layout: nq = 3, nv = 6; the 4 joints at v indices 1..4.
+    return DriveModel(params, drive_on=on, nq=3, nv=6,
+                      velocity_indices=[1, 2, 3, 4], actuator_order=[0, 2, 1, 3],
+                      time_step=0.001)
+
+
+def _eval(system, port, inputs):
+    ctx = system.CreateDefaultContext()
+    for name, val in inputs.items():
+        system.GetInputPort(name).FixValue(ctx, val)
+    return system.GetOutputPort(port).Eval(ctx), ctx
+
+
+def test_drive_saturates_and_sanitises(params):
+    d = _drive(params)
+    x = np.zeros(9)
+    u = np.array([100.0, -95.0, np.nan, 12.0])
+    act, _ = _eval(d, "actuation", {"motor_torque": u, "plant_state": x})
+    # ±80 Nm (Section II-A), NaN -> 0, then the actuator order [0, 2, 1, 3].
+    np.testing.assert_allclose(act, [80.0, 0.0, -80.0, 12.0])
+
+
+def test_true_friction_resists_motion(params):
+    d = _drive(params)
+    qd = np.array([0.5, -1.0, 0.0, 2.0])
+    x = np.zeros(9)
+    x[3 + 1: 3 + 5] = qd
+    gf, _ = _eval(d, "generalized_force", {"motor_torque": np.zeros(4),
+                                            "plant_state": x})
+    c0 = np.array(params.drive.coulomb)
+    c1 = np.array(params.drive.viscous)
+    # Table III, LH at 0.5 rad/s: 5.01 tanh(50) + 4.58 * 0.5 = 7.30 Nm.
+    expected = c0 * np.tanh(qd / TRUE_COULOMB_BAND) + c1 * qd
+    assert expected[0] == pytest.approx(7.30, abs=0.01)
+    np.testing.assert_allclose(gf[1:5], -expected)
+    assert gf[0] == 0.0 and gf[5] == 0.0
+    assert np.all(gf[1:5] * qd <= 0)  # never adds energy
+
+
+def test_no_drive_applies_nothing(params):
+    d = _drive(params, on=False)
+    x = np.zeros(9)
+    x[4:8] = 1.0
+    act, _ = _eval(d, "actuation", {"motor_torque": np.full(4, 30.0),
+                                     "plant_state": x})
+    gf, _ = _eval(d, "generalized_force", {"motor_torque": np.full(4, 30.0),
+                                            "plant_state": x})
+    np.testing.assert_array_equal(act, 0.0)
+    np.testing.assert_array_equal(gf, 0.0)
+
+
+def test_strain_gauge_formula_and_quantisation(params):
+    g = StrainGauges(params, period=0.003, nv=6, velocity_indices=[1, 2, 3, 4],
+                     reflected_inertia=1.87)
+    ctx = g.CreateDefaultContext()
+    g.GetInputPort("applied_last_step").FixValue(
+        ctx, [10.0, 10.0, -5.0, 0.0, 2.0, -1.0, 0.5, 0.0])
+    g.GetInputPort("generalized_acceleration").FixValue(
+        ctx, [9.0, 1.0, 0.0, 2.0, -1.0, 9.0])
+    link = g.GetOutputPort("joint_torque_link").Eval(ctx)
+    # u - f - 1.87 q̈: LH 10 - 2 - 1.87 = 6.13; LK 10 + 1 = 11; RH -5 - 0.5
+    # - 3.74 = -9.24; RK 0 - 0 + 1.87 = 1.87.
+    np.testing.assert_allclose(link, [6.13, 11.0, -9.24, 1.87])
+    state = g.EvalUniquePeriodicDiscreteUpdate(ctx)
+    # Quantised to 0.3 (hips) / 0.1 (knees): 6.0, 11.0, -9.3, 1.9.
+    np.testing.assert_allclose(state.get_vector(0).CopyToVector(),
+                               [6.0, 11.0, -9.3, 1.9], atol=1e-12)
+
+
+def test_strain_gauge_noise_is_seeded(params):
+    def reading(seed, t):
+        g = StrainGauges(params, period=0.003, nv=6,
+                         velocity_indices=[1, 2, 3, 4], reflected_inertia=0.0,
+                         noise_std=0.5, quantise_readings=False, seed=seed)
+        ctx = g.CreateDefaultContext()
+        ctx.SetTime(t)
+        g.GetInputPort("applied_last_step").FixValue(ctx, np.zeros(8))
+        g.GetInputPort("generalized_acceleration").FixValue(ctx, np.zeros(6))
+        return g.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    a, b, c = reading(7, 0.3), reading(7, 0.3), reading(8, 0.3)
+    np.testing.assert_array_equal(a, b)           # same seed and sample
+    assert not np.allclose(a, c)                  # another seed differs
+    np.testing.assert_allclose(a, 0.5 * gaussian(7, 1, 100, 4))
+
+
+def test_quantise_rounds_to_nearest_step():
+    np.testing.assert_allclose(quantise(np.array([0.44, 0.46, -0.16]),
+                                        np.array([0.3, 0.3, 0.1])),
+                               [0.3, 0.6, -0.2])
+
+
+def test_imu_bias_and_grf_modes():
+    imu = BackpackImu(period=0.003, nq=3, nv=3, pitch_index=2, rate_index=2,
+                      pitch_bias=0.01, rate_bias=-0.02)
+    ctx = imu.CreateDefaultContext()
+    imu.get_input_port(0).FixValue(ctx, [0, 0, 0.1, 0, 0, 0.5])
+    st = imu.EvalUniquePeriodicDiscreteUpdate(ctx)
+    assert st.get_vector(0).GetAtIndex(0) == pytest.approx(0.11)
+    assert st.get_vector(1).GetAtIndex(0) == pytest.approx(0.48)
+    f = [12.0, 400.0, -8.0, 300.0]
+    for mode, expect in (("force_plate", f), ("insole", [0, 400.0, 0, 300.0])):
+        s = GroundReactionSensor(period=0.003, mode=mode)
+        c = s.CreateDefaultContext()
+        s.get_input_port(0).FixValue(c, f)
+        d = s.EvalUniquePeriodicDiscreteUpdate(c)
+        np.testing.assert_allclose(np.concatenate(
+            [d.get_vector(0).CopyToVector(), d.get_vector(1).CopyToVector()]),
+            expect)
+    with pytest.raises(ValueError, match="mode"):
+        GroundReactionSensor(period=0.003, mode="plates")
