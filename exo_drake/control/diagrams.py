@@ -46,6 +46,7 @@ from exo_drake.control.sensor_assembly import SensorAssembly
 from exo_drake.control.simplified import SimplifiedController
 from exo_drake.control.stance_dynamics import StanceDynamics
 from exo_drake.control.virtual_mass_qp import VirtualMassQP
+from exo_drake.control.wecc_tick import WeccTick
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.params import ExoParams, validate
 from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
@@ -102,7 +103,9 @@ def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
                          qp_solver: str = "osqp",
                          include_rotor_inertia: bool = True,
                          estimator_method: str = "bounded",
-                         dynamics: WholeBodyDynamics | None = None) -> Diagram:
+                         estimator_inertia: str = "none",
+                         dynamics: WholeBodyDynamics | None = None,
+                         fused: bool = False) -> Diagram:
     """The WECC controller Diagram (Fig. 4; module docstring).
 
     Args:
@@ -114,16 +117,43 @@ def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
             (see :mod:`exo_drake.control.virtual_mass_qp`).
         include_rotor_inertia: I_r in the QP's eq. 24.
         estimator_method: "bounded" (continuous) or "eq19" (literal).
+        estimator_inertia: "commanded" adds M_i q̈ with the QP's previous
+            acceleration command to eqs. 15/19 (the inertial term the paper
+            neglects); "none" is the paper's estimator. See
+            docs/architecture.md, "Closed-loop stability".
         dynamics: a :class:`WholeBodyDynamics` to share (built if None).
+        fused: False (default) -> the multi-system Diagram above; True ->
+            the same controller as ONE LeafSystem ``wecc_tick``
+            (:class:`~exo_drake.control.wecc_tick.WeccTick`: the same pure
+            functions in one periodic update, identical outputs (tested),
+            a fraction of the Python overhead per tick; for hardware and
+            long simulations), wrapped in a Diagram with the same ports.
     """
     validate(params)
     builder = DiagramBuilder()
+    if fused:
+        tick = builder.AddNamedSystem("wecc_tick", WeccTick(
+            params, mode=mode, use_horizontal_grf=use_horizontal_grf,
+            qp_solver=qp_solver, include_rotor_inertia=include_rotor_inertia,
+            estimator_method=estimator_method,
+            estimator_inertia=estimator_inertia, dynamics=dynamics))
+        for name in SENSOR_PORTS:
+            builder.ExportInput(tick.GetInputPort(name), name)
+        for name in (COMMAND_PORT[0], *DIAGNOSTIC_PORTS):
+            builder.ExportOutput(tick.GetOutputPort(name), name)
+        diagram = builder.Build()
+        diagram.set_name(WECC_NAME)
+        return _check_contract(diagram)
     sensors, gait, haptic, friction = _common(builder, params, mode,
                                               use_horizontal_grf)
     dyn = builder.AddNamedSystem("stance_dynamics",
                                  StanceDynamics(params, dynamics=dynamics))
+    if estimator_inertia not in ("commanded", "none"):
+        raise ValueError("estimator_inertia: must be 'commanded' or 'none', "
+                         f"got {estimator_inertia!r}")
+    use_acc = estimator_inertia == "commanded"
     est = builder.AddNamedSystem(
-        "estimator", InteractionTorqueEstimator(params,
+        "estimator", InteractionTorqueEstimator(params, use_acceleration=use_acc,
                                                 method=estimator_method))
     qp = builder.AddNamedSystem(
         "virtual_mass_qp",
@@ -141,6 +171,8 @@ def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
                         "joint_torque_measured")
     builder.Connect(gait.GetOutputPort("gamma"), est.GetInputPort("gamma"))
     builder.Connect(dyn.GetOutputPort("dynamics"), qp.GetInputPort("dynamics"))
+    if use_acc:  # qdd_command is discrete state: last tick's solution
+        builder.Connect(qp.GetOutputPort("qdd_command"), est.GetInputPort("qdd"))
     builder.Connect(est.GetOutputPort("tau_int_estimate"),
                     qp.GetInputPort("tau_int_estimate"))
     builder.Connect(haptic.GetOutputPort("tau_int_desired"),

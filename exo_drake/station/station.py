@@ -46,7 +46,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
 
-from exo_drake.params import JOINT_NAMES, ExoParams, load_params, validate
+from exo_drake.params import GRAVITY, JOINT_NAMES, ExoParams, load_params, validate
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
 from exo_drake.station.anthropometry import Anthropometry, make_anthropometry
 from exo_drake.station.cuffs import CuffGroundTruth, add_cuffs
@@ -115,8 +115,24 @@ class Station:
         src = [0, 1, 2, 3, 4, 6, 7]
         q[eq], v[ev] = q9[src], v9[src]
         q[aq], v[av] = q9[[5, 8]], v9[[5, 8]]
+        # Pre-load the contacts by their static deflection so the ground
+        # carries the weight from the first sample: with zero penetration
+        # the force plates would read 0 N at t = 0 and the gait state
+        # machine would start in flight (and then hold it for its 150 ms
+        # debounce). Point contact: F = k delta, 8 spheres (person heel and
+        # ball, exo heel and toe, both feet) share the supported weight.
+        delta = self.static_deflection()
+        q[qi[1]] -= delta
+        q[eq[1]] -= delta
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
+
+    def static_deflection(self) -> float:
+        """Ground penetration [m] that carries the rail-unsupported weight."""
+        sc = self.scenario
+        weight = GRAVITY * (self.params.exo_mass + (1.0 - sc.person.rail_weight_support)
+                            * sc.subject.body_mass)
+        return weight / (8.0 * sc.contact.stiffness)
 
 
 def _set_default_posture(plant, exo: ExoModel, person: PersonModel, q9):

@@ -1,0 +1,91 @@
+"""`exo-drake simulate`: one headless trial of the person walking in the exo."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+HELP = "simulate a person walking on a treadmill in the exo (default: WECC transparency)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario YAML (default: models/scenarios/default.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set subject=light "
+                        "--set sensors.torque_noise_std=0.2 (repeatable)")
+    p.add_argument("--controller", choices=("wecc", "simplified", "none"))
+    p.add_argument("--mode", choices=("transparent", "haptic"))
+    p.add_argument("--no-drive", action="store_true",
+                   help="passive exo: no rotor inertia, friction or torque")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated seconds (scenario default 10)")
+    p.add_argument("--out", metavar="DIR",
+                   help="run folder (default: runs/<date>-<controller>-<mode>)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="show the run live in Meshcat (prints the URL)")
+    p.add_argument("--record", metavar="FILE.html",
+                   help="save a self-contained Meshcat replay")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+
+
+def resolve_scenario(args: argparse.Namespace):
+    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE, load_scenario
+
+    overrides = list(args.overrides)
+    if args.controller:
+        overrides.append(f"controller={args.controller}")
+    if args.mode:
+        overrides.append(f"mode={args.mode}")
+    if args.no_drive:
+        overrides.append("drive=no-drive")
+    if args.duration is not None:
+        overrides.append(f"duration={args.duration!r}")
+    return load_scenario(args.scenario or DEFAULT_SCENARIO_FILE, overrides)
+
+
+def format_table(metrics: dict) -> str:
+    """Mean |τ_int| true / estimated and estimator error per joint, phase."""
+    it = metrics.get("interaction_torque_nm_per_kg")
+    lines = [f"{metrics['controller']} / {metrics['mode']} / drive {metrics['drive']}"
+             f", subject {metrics['subject']}, {metrics['duration_s']:.1f} s simulated"
+             f" at {metrics['realtime_factor']:.2f}x real time"]
+    if not it:
+        lines.append("(too short for gait metrics)")
+        return "\n".join(lines)
+    err = metrics["estimator_error_nm_per_kg"]
+    lines.append("mean |tau_int| [Nm/kg]   true    estimated   |error|")
+    for joint in ("hip", "knee"):
+        for phase in ("stance", "swing", "whole"):
+            c = it[joint][phase]
+            lines.append(f"  {joint:4s} {phase:6s}          {c['true']:6.3f}    "
+                         f"{c['estimated']:6.3f}      {err[joint][phase]:6.3f}")
+    lines.append(f"max |motor torque| {metrics['max_abs_motor_torque_nm']:.1f} Nm, "
+                 f"fault ticks {metrics['faults']}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from exo_drake.station.scenario import ScenarioError
+
+    try:
+        scenario = resolve_scenario(args)
+    except ScenarioError as e:
+        raise SystemExit(f"exo-drake simulate: error: {e}")
+    from exo_drake.simulation import run_simulation
+
+    out = Path(args.out) if args.out else Path("runs") / (
+        time.strftime("%Y%m%d-%H%M%S") + f"-{scenario.controller}-{scenario.mode}")
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+        meshcat = StartMeshcat()
+    result = run_simulation(scenario, out_dir=out, progress=args.progress,
+                            meshcat=meshcat, record_html=args.record)
+    print(format_table(result.metrics))
+    if result.interrupted:
+        print("interrupted: the log so far was written")
+    print(f"run folder: {out}")
+    return 130 if result.interrupted else 0

@@ -1,0 +1,262 @@
+"""Station + controller -> Simulator -> run folder (scenario, log, metrics).
+
+The station (plant side) and the controller Diagram meet only through the
+port contract of :mod:`exo_drake.ports`. ``controller: none`` commands zero
+torque; a WECC Diagram then runs as an observer so the log still carries a
+whole-body estimate (the paper evaluates every condition with the
+whole-body model, Appendix A).
+
+A run folder holds ``scenario.yaml`` (the resolved scenario, written first),
+``log.npz`` (every signal of :mod:`exo_drake.analysis.log_schema` at the
+control rate) and ``metrics.json``. The log is checkpointed every
+``checkpoint_s`` simulated seconds and written again when the run ends for
+any reason -- Ctrl-C and SIGTERM included -- so a run's log is never lost.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from exo_drake.controllers import make_simplified_controller, make_wecc_controller
+from exo_drake.params import ExoParams
+from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.station import Scenario, make_station, scenario_to_yaml
+
+# log key -> (side, port name); side "station" or "controller".
+STATION_LOGS = {
+    "joint_position": "joint_position",
+    "joint_velocity": "joint_velocity",
+    "backpack_pitch": "backpack_pitch",
+    "backpack_rate": "backpack_rate",
+    "grf_left": "grf_left",
+    "grf_right": "grf_right",
+    "tau_int_true": "tau_int_true",
+    "human_joint_torque": "human_joint_torque",
+    "joint_torque_measured": "joint_torque_measured",
+}
+CONTROLLER_LOGS = {
+    "tau_int_estimate": "tau_int_estimate",
+    "tau_int_desired": "tau_int_desired",
+    "motor_torque": COMMAND_PORT[0],
+    "gait_state": "gait_state",
+    "alpha": "alpha",
+    "gamma": "gamma",
+    "fault": "fault",
+    "qdd_command": "qdd_command",
+}
+
+
+@dc.dataclass
+class BuiltSimulation:
+    """The wired Diagram and the handles a run needs."""
+
+    diagram: Any
+    station: Any
+    controller: Any          # the controller (or observer) Diagram
+    sinks: dict              # log key -> VectorLogSink
+    meshcat: Any = None
+    visualizer: Any = None
+
+
+@dc.dataclass
+class SimulationResult:
+    scenario: Scenario
+    metrics: dict
+    log: dict
+    realtime_factor: float
+    wall_time: float
+    interrupted: bool
+    out_dir: Path | None
+
+
+def make_controller(scenario: Scenario, params: ExoParams):
+    """The controller Diagram the scenario asks for (WECC for ``none``,
+    used as an observer)."""
+    horizontal = scenario.sensors.grf_mode == "force_plate"
+    if scenario.controller == "simplified":
+        return make_simplified_controller(params, mode=scenario.mode,
+                                          use_horizontal_grf=horizontal)
+    return make_wecc_controller(params, mode=scenario.mode,
+                                use_horizontal_grf=horizontal)
+
+
+def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
+                     meshcat=None) -> BuiltSimulation:
+    """Station + controller Diagram + loggers at the control period."""
+    builder = DiagramBuilder()
+    station = make_station(scenario, params, builder=builder)
+    sd = station.diagram
+    p = station.params  # subject-fitted link lengths: the controller's model
+    ctrl = builder.AddNamedSystem("controller", make_controller(scenario, p))
+    for name in SENSOR_PORTS:
+        builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
+    if scenario.controller == "none" or scenario.drive == "no-drive":
+        zero = builder.AddNamedSystem("zero_command",
+                                      ConstantVectorSource(np.zeros(4)))
+        builder.Connect(zero.get_output_port(),
+                        sd.GetInputPort(COMMAND_PORT[0]))
+    else:
+        builder.Connect(ctrl.GetOutputPort(COMMAND_PORT[0]),
+                        sd.GetInputPort(COMMAND_PORT[0]))
+    period = p.control_period
+    sinks = {}
+    for key, port in STATION_LOGS.items():
+        sinks[key] = LogVectorOutput(sd.GetOutputPort(port), builder, period)
+    for key, port in CONTROLLER_LOGS.items():
+        sinks[key] = LogVectorOutput(ctrl.GetOutputPort(port), builder, period)
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, sd.GetOutputPort("query_object"), meshcat)
+    diagram = builder.Build()
+    diagram.set_name("simulation")
+    return BuiltSimulation(diagram, station, ctrl, sinks, meshcat, visualizer)
+
+
+def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
+    """The logs so far as the :mod:`~exo_drake.analysis.log_schema` dict."""
+    raw = {}
+    t = None
+    for key, sink in sim.sinks.items():
+        log = sink.FindLog(root_context)
+        raw[key] = log.data().T.copy()
+        if t is None:
+            t = log.sample_times().copy()
+    n = min(len(t), *(len(v) for v in raw.values()))
+    raw = {k: v[:n] for k, v in raw.items()}
+    out = {
+        "t": t[:n],
+        "q": np.column_stack([raw["backpack_pitch"], raw["joint_position"]]),
+        "v": np.column_stack([raw["backpack_rate"], raw["joint_velocity"]]),
+    }
+    for key in ("grf_left", "grf_right", "tau_int_true", "human_joint_torque",
+                "joint_torque_measured", "tau_int_estimate", "tau_int_desired",
+                "motor_torque", "qdd_command"):
+        out[key] = raw[key]
+    if sim.station.scenario.controller == "none" or \
+            sim.station.scenario.drive == "no-drive":
+        out["motor_torque"] = np.zeros_like(out["motor_torque"])
+    for key in ("gait_state", "alpha", "gamma", "fault"):
+        out[key] = raw[key][:, 0]
+    return out
+
+
+def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
+                    duration: float) -> dict:
+    """The ``metrics.json`` dict (issue: simulation; schema kept stable)."""
+    from exo_drake.analysis.metrics import summarize
+
+    m = {"subject": scenario.subject.name, "controller": scenario.controller,
+         "mode": scenario.mode, "drive": scenario.drive,
+         "duration_s": float(duration),
+         "realtime_factor": float(realtime_factor)}
+    if len(log["t"]) >= 2:
+        m.update(summarize(log, scenario.subject.body_mass))
+    m["max_abs_motor_torque_nm"] = float(np.max(np.abs(log["motor_torque"]))) \
+        if len(log["t"]) else 0.0
+    m["faults"] = int(np.count_nonzero(log["fault"])) if len(log["t"]) else 0
+    return m
+
+
+def _atomic_save(path: Path, log: dict) -> None:
+    tmp = path.with_name(path.stem + ".partial.npz")
+    np.savez_compressed(tmp, **log)
+    os.replace(tmp, path)
+
+
+class _SigtermAsInterrupt:
+    """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
+
+    def __enter__(self):
+        self._old = None
+        try:
+            self._old = signal.signal(signal.SIGTERM, self._raise)
+        except ValueError:  # not the main thread
+            pass
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+        return False
+
+
+def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
+                   params: ExoParams | None = None, progress: bool = False,
+                   meshcat=None, record_html: str | Path | None = None,
+                   checkpoint_s: float = 10.0,
+                   chunk_s: float = 0.25) -> SimulationResult:
+    """Simulate ``scenario`` headless; write the run folder if ``out_dir``.
+
+    Ctrl-C / SIGTERM stop the run early: what was logged is written and the
+    result has ``interrupted=True``.
+    """
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "scenario.yaml").write_text(scenario_to_yaml(scenario))
+    if record_html is not None and meshcat is None:
+        from pydrake.geometry import Meshcat
+        meshcat = Meshcat()
+    sim = build_simulation(scenario, params, meshcat=meshcat)
+    simulator = Simulator(sim.diagram)
+    root = simulator.get_mutable_context()
+    sim.station.set_initial_state(root, 0.0)
+    if sim.visualizer is not None and record_html is not None:
+        sim.visualizer.StartRecording()
+    simulator.Initialize()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=scenario.duration, unit="sim s", leave=False,
+                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
+    interrupted = False
+    wall0 = time.perf_counter()
+    next_ckpt = checkpoint_s
+    t = 0.0
+    try:
+        with _SigtermAsInterrupt():
+            while t < scenario.duration - 1e-12:
+                t = min(scenario.duration, t + chunk_s)
+                simulator.AdvanceTo(t)
+                if bar is not None:
+                    bar.update(t - bar.n)
+                if out is not None and t >= next_ckpt:
+                    _atomic_save(out / "log.npz", collect_log(sim, root))
+                    next_ckpt += checkpoint_s
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        wall = time.perf_counter() - wall0
+        if bar is not None:
+            bar.close()
+        sim_t = root.get_time()
+        log = collect_log(sim, root)
+        rtf = sim_t / wall if wall > 0 else float("inf")
+        metrics = compute_metrics(scenario, log, realtime_factor=rtf,
+                                  duration=sim_t)
+        metrics["interrupted"] = interrupted
+        if out is not None:
+            _atomic_save(out / "log.npz", log)
+            (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        if record_html is not None and sim.visualizer is not None:
+            sim.visualizer.StopRecording()
+            sim.visualizer.PublishRecording()
+            Path(record_html).write_text(meshcat.StaticHtml())
+    return SimulationResult(scenario, metrics, log, rtf, wall, interrupted, out)
