@@ -1,0 +1,96 @@
+"""The simulation runner: run folder, schemas, interrupt safety, CLI."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from exo_drake.analysis.log_schema import validate_log
+from exo_drake.station import load_scenario
+import exo_drake.simulation as simulation
+
+METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
+               "interaction_torque_nm_per_kg", "estimator_error_nm_per_kg",
+               "max_abs_motor_torque_nm", "faults"}
+
+
+def test_run_folder_has_scenario_log_and_metrics(tmp_path):
+    s = load_scenario(None, ["duration=1.2", "controller=none"])
+    r = simulation.run_simulation(s, out_dir=tmp_path)
+    assert {p.name for p in tmp_path.iterdir()} >= {"scenario.yaml", "log.npz",
+                                                   "metrics.json"}
+    # The resolved scenario loads back to the same scenario.
+    assert load_scenario(tmp_path / "scenario.yaml") == s
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert METRIC_KEYS <= set(m) and m["interrupted"] is False
+    for joint in ("hip", "knee"):
+        for phase in ("stance", "swing", "whole"):
+            assert set(m["interaction_torque_nm_per_kg"][joint][phase]) == {
+                "true", "estimated"}
+    log = dict(np.load(tmp_path / "log.npz"))
+    validate_log(log)
+    # 333 Hz logging: 1.2 s -> 401 samples (t = 0 .. 1.2 every 3 ms).
+    assert len(log["t"]) == pytest.approx(1.2 / 0.003 + 1, abs=1)
+    np.testing.assert_allclose(np.diff(log["t"]), 0.003, atol=1e-9)
+    # Controller none commands nothing.
+    assert m["max_abs_motor_torque_nm"] == 0.0
+    assert r.metrics == m
+
+
+class _InterruptingSimulator(simulation.Simulator):
+    def AdvanceTo(self, t):
+        if t > 0.6:
+            raise KeyboardInterrupt
+        return super().AdvanceTo(t)
+
+
+def test_interrupted_run_keeps_its_log(tmp_path, monkeypatch):
+    monkeypatch.setattr(simulation, "Simulator", _InterruptingSimulator)
+    s = load_scenario(None, ["duration=5", "controller=none"])
+    r = simulation.run_simulation(s, out_dir=tmp_path)
+    assert r.interrupted
+    log = dict(np.load(tmp_path / "log.npz"))
+    # Chunks of 0.25 s: the interrupt hits the chunk ending at 0.75 s, so
+    # what was logged up to 0.5 s is on disk (167 samples).
+    assert log["t"][-1] == pytest.approx(0.5, abs=0.004)
+    assert json.loads((tmp_path / "metrics.json").read_text())["interrupted"]
+
+
+def test_sigterm_still_writes_the_log(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "exo_drake.cli", "simulate",
+                             "--controller", "none", "--duration", "60",
+                             "--out", str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.time() + 60
+    while not (out / "scenario.yaml").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(3.0)  # let it simulate a little
+    proc.send_signal(signal.SIGTERM)
+    text = proc.communicate(timeout=60)[0].decode()
+    assert proc.returncode == 130, text
+    assert "interrupted" in text
+    log = dict(np.load(out / "log.npz"))
+    assert 0.0 < log["t"][-1] < 60.0
+    assert json.loads((out / "metrics.json").read_text())["interrupted"] is True
+
+
+def test_simulate_cli_prints_table(tmp_path, capsys):
+    from exo_drake.cli import main
+    assert main(["simulate", "--duration", "1", "--controller", "none",
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "mean |tau_int| [Nm/kg]" in out and "real time" in out
+
+
+def test_simulate_cli_bad_override_names_the_field(capsys):
+    from exo_drake.cli import main
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--set", "speed_kmh=9"])
+    assert "speed_kmh" in str(e.value) and "km/h" in str(e.value)
