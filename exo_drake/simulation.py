@@ -134,6 +134,14 @@ def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
         raw[key] = log.data().T.copy()
         if t is None:
             t = log.sample_times().copy()
+    return assemble_log(raw, t, sim.station.scenario)
+
+
+def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
+                 ) -> dict[str, np.ndarray]:
+    """The :mod:`~exo_drake.analysis.log_schema` dict from the logged
+    signals ``raw`` (keys of ``STATION_LOGS`` and ``CONTROLLER_LOGS``, rows
+    = control ticks at times ``t``); also used by the LCM lockstep run."""
     n = min(len(t), *(len(v) for v in raw.values()))
     raw = {k: v[:n] for k, v in raw.items()}
     out = {
@@ -145,8 +153,7 @@ def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
                 "joint_torque_measured", "tau_int_estimate", "tau_int_desired",
                 "motor_torque", "qdd_command"):
         out[key] = raw[key]
-    if sim.station.scenario.controller == "none" or \
-            sim.station.scenario.drive == "no-drive":
+    if scenario.controller == "none" or scenario.drive == "no-drive":
         out["motor_torque"] = np.zeros_like(out["motor_torque"])
     for key in ("gait_state", "alpha", "gamma", "fault"):
         out[key] = raw[key][:, 0]

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
 from scipy.linalg import null_space
 
 from exo_drake.dynamics import SimplifiedDynamics, WholeBodyDynamics, blend
@@ -197,10 +198,52 @@ def test_double_stance_limits_and_bad_alpha(wbd, rng, params):
         wbd.stance("left", q[:4], v)
 
 
+def test_fast_stance_all_equals_the_two_stance_plants(wbd, rng, params):
+    # stance_all evaluates the flight plant ONCE (hip at 0, hip velocity 0)
+    # and projects through both ankle constraints; the reference evaluates
+    # the two stance plants. They agree to rounding, also at fast motions
+    # (the bias term is where a wrong hip velocity would show).
+    for q in random_posture(rng, params, 40):
+        v = rng.normal(size=5) * 3.0
+        fast, ref = wbd.stance_all(q, v), wbd.stance_all_reference(q, v)
+        for a, b in zip((*fast.ls, *fast.rs, fast.J_r_ls, fast.J_l_rs),
+                        (*ref.ls, *ref.rs, ref.J_r_ls, ref.J_l_rs)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(fast.ls.M, fast.ls.M.T)  # symmetric
+
+
+def test_compiled_flight_terms_equal_the_drake_flight_plant(wbd, rng,
+                                                            params):
+    # The compiled planar recursion behind stance_all evaluates the same
+    # links as the Drake flight plant: M, b, CalcGravityGeneralizedForces,
+    # both ankle Jacobians and bias accelerations agree to rounding.
+    m = wbd.flight_model
+    pl, ctx, W = m.plant, m.context, m.plant.world_frame()
+    kV = JacobianWrtVariable.kV
+    ankles = [(f, np.reshape(p, (3, 1))) for f, p in
+              (m.ankles["left"], m.ankles["right"])]
+    for q in random_posture(rng, params, 20):
+        v = rng.normal(size=5) * 3.0
+        pl.SetPositionsAndVelocities(ctx, np.r_[0.0, 0.0, q, 0.0, 0.0, v])
+        ref = [pl.CalcMassMatrix(ctx), pl.CalcBiasTerm(ctx),
+               pl.CalcGravityGeneralizedForces(ctx)]
+        ref += [pl.CalcJacobianTranslationalVelocity(ctx, kV, f, p, W, W)
+                for f, p in ankles]
+        ref += [pl.CalcBiasTranslationalAcceleration(ctx, kV, f, p, W, W)
+                for f, p in ankles]
+        for got, want in zip(wbd._compiled.flight_terms(q, v), ref):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        # And the Drake-flight-plant projection equals the stance plants.
+        fl, st = wbd.stance_all_flight(q, v), wbd.stance_all_reference(q, v)
+        for a, b in zip((*fl.ls, *fl.rs, fl.J_r_ls), (*st.ls, *st.rs,
+                                                     st.J_r_ls)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+
+
 def test_stance_all_equals_individual_calls(wbd, rng, params):
     q = random_posture(rng, params)[0]
     v = rng.normal(size=5)
-    s = wbd.stance_all(q, v)
+    s = wbd.stance_all_reference(q, v)
     np.testing.assert_array_equal(s.ls.M, wbd.stance("left", q, v).M)
     np.testing.assert_array_equal(s.rs.g, wbd.stance("right", q, v).g)
     np.testing.assert_array_equal(s.J_r_ls, wbd.free_ankle_jacobian("left", q))

@@ -112,7 +112,7 @@ def test_random_feasible_states_fast_drake_rebuilt_agree(wbd, params, cfg,
         np.testing.assert_allclose(b.x, ref.x, atol=1e-5, rtol=1e-6)
 
 
-def test_workspace_is_fed_the_programs_coefficients(wbd, params, cfg, rng):
+def test_workspace_is_the_program_with_tau_eliminated(wbd, params, cfg, rng):
     pytest.importorskip("osqp")  # the persistent workspace needs it
     s = VirtualMassQpSolver(solver="osqp")
     assert s.solver == "osqp"
@@ -120,8 +120,45 @@ def test_workspace_is_fed_the_programs_coefficients(wbd, params, cfg, rng):
     s.update(p)
     s.solve()
     ws, bd = s.workspace_data(), s.binding_data()
-    for k in ("q", "A", "l", "u"):
-        np.testing.assert_allclose(ws[k], bd[k], rtol=0, atol=1e-12)
+    A, l, u = bd["A"], bd["l"], bd["u"]
+    # The program (x = [q̈, τ]): rows 0-4 eq. 24, 5-8 the q̈ box, 9-12 the
+    # τ box. Row 0 has no τ (backpack unactuated): it stays, as l = u = β.
+    np.testing.assert_array_equal(A[0, 5:], 0.0)
+    np.testing.assert_allclose(ws["A"][0], A[0, :5], atol=1e-14)
+    assert ws["l"][0] == ws["u"][0] == pytest.approx(l[0], abs=1e-12)
+    # Rows 1-4 read A_q q̈ − τ = b, i.e. τ = A_q q̈ − b: the τ box becomes
+    # b + l_τ <= A_q q̈ <= b + u_τ on the same A_q.
+    np.testing.assert_allclose(A[1:5, 5:], -np.eye(4))
+    np.testing.assert_allclose(ws["A"][5:9], A[1:5, :5], atol=1e-14)
+    np.testing.assert_allclose(ws["l"][5:9], l[1:5] + l[9:13], atol=1e-12)
+    np.testing.assert_allclose(ws["u"][5:9], u[1:5] + u[9:13], atol=1e-12)
+    # The q̈ box is copied, and the cost is the program's (linear term on q̈).
+    np.testing.assert_allclose(ws["A"][1:5], A[5:9, :5])
+    np.testing.assert_allclose(ws["l"][1:5], l[5:9])
+    np.testing.assert_allclose(ws["u"][1:5], u[5:9])
+    np.testing.assert_allclose(ws["q"], bd["q"][:5], atol=1e-12)
+    Q = s.prog.quadratic_costs()[0].evaluator().Q()
+    np.testing.assert_allclose(ws["P"], Q)
+
+
+def test_closed_form_path_is_the_qp_solution_when_no_limit_binds(
+        wbd, params, cfg):
+    # Standing, small interaction torque: no limit is active, so the
+    # minimiser on the backpack row alone is the solution; Drake's solver on
+    # the full program finds the same point to its tolerance.
+    q = np.array([0.02, 0.1, -0.15, 0.05, -0.1])
+    v = np.array([0.0, 0.05, -0.02, 0.0, 0.01])
+    d = tick(wbd, q, v, DS, 0.55)
+    p = build_problem(d.current.M, d.current.b, d.current.g, DS,
+                      np.array([1.0, 2.0, -1.0, 0.5, 0.3]), np.zeros(5), v,
+                      np.full(4, 0.5), cfg)
+    s = VirtualMassQpSolver(solver="osqp")
+    s.update(p)
+    sol = s.solve()
+    assert s.last_path == "closed_form" and sol.iterations == 0
+    ref = solve_rebuilt(p)
+    np.testing.assert_allclose(sol.x, ref.x, atol=1e-6)
+    assert_feasible(p, sol.x, tol=1e-12)  # eq. 24 to rounding
 
 
 def unconstrained(p):

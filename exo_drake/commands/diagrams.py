@@ -4,7 +4,9 @@ For every entry of :data:`REGISTRY` (name -> builder taking the parameters
 and returning a Drake ``Diagram``) this writes ``<out>/<name>.dot``
 (``GetGraphvizString(max_depth=...)``) and, when the ``dot`` binary
 (Debian package ``graphviz``) is on the PATH, ``<out>/<name>.svg``.
-Further diagrams (simulation station, hardware interface) are added by
+Registered: the two controllers, ``hardware`` (the WECC controller behind
+the LCM interface), ``sim_robot`` (the simulated exo over LCM) and
+``simulation`` (the directly wired station + controller); further ones by
 :func:`register` or by adding to ``REGISTRY``.
 """
 
@@ -16,7 +18,8 @@ import subprocess
 from pathlib import Path
 from typing import Callable, Dict
 
-HELP = "write the controller Diagrams' Graphviz graphs (.dot, .svg) to diagrams/"
+HELP = ("write the system Diagrams' Graphviz graphs (.dot, .svg) to diagrams/: "
+        "controllers, hardware interface, simulated exo over LCM, simulation")
 
 DEFAULT_OUT = Path("diagrams")  # relative to the working directory
 
@@ -31,9 +34,40 @@ def _simplified(params):
     return make_simplified_controller(params, mode="transparent")
 
 
+def _hardware(params):
+    """The WECC controller behind the LCM interface (`exo-drake hardware`),
+    on the default memq://null bus."""
+    from exo_drake.controllers import make_wecc_controller
+    from exo_drake.hardware.interface import make_hardware_diagram
+    return make_hardware_diagram(
+        params, controller=make_wecc_controller(params, mode="transparent"))
+
+
+def _sim_robot(params):
+    """The simulated exo over LCM (`exo-drake sim-hardware`), default
+    scenario, memq://null."""
+    from pydrake.lcm import DrakeLcm
+
+    from exo_drake.hardware.sim_robot import make_sim_robot_diagram
+    from exo_drake.station.scenario import load_scenario
+    return make_sim_robot_diagram(load_scenario(), params,
+                                  lcm=DrakeLcm("memq://null")).diagram
+
+
+def _simulation(params):
+    """The directly wired simulation (`exo-drake simulate`): station +
+    WECC controller + loggers, default scenario."""
+    from exo_drake.simulation import build_simulation
+    from exo_drake.station.scenario import load_scenario
+    return build_simulation(load_scenario(), params).diagram
+
+
 REGISTRY: Dict[str, Callable] = {
     "wecc_controller": _wecc,
     "simplified_controller": _simplified,
+    "hardware": _hardware,
+    "sim_robot": _sim_robot,
+    "simulation": _simulation,
 }
 
 

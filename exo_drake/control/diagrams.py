@@ -36,6 +36,7 @@ control period (a logger pulling them faster recomputes the dynamics).
 from __future__ import annotations
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from exo_drake.control.estimator import InteractionTorqueEstimator
 from exo_drake.control.fault_or import FaultOr
@@ -46,7 +47,9 @@ from exo_drake.control.sensor_assembly import SensorAssembly
 from exo_drake.control.simplified import SimplifiedController
 from exo_drake.control.stance_dynamics import StanceDynamics
 from exo_drake.control.virtual_mass_qp import VirtualMassQP
-from exo_drake.control.wecc_tick import WeccTick
+from exo_drake.control.wecc_tick import (MEMORY_SIZE, OUTPUT_BLOCKS,
+                                         SENSOR_ORDER, SENSOR_SIZES,
+                                         WeccTick)
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.params import ExoParams, validate
 from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
@@ -98,6 +101,25 @@ def _check_contract(diagram: Diagram) -> Diagram:
     return diagram
 
 
+def _export_fused(builder: DiagramBuilder, tick: WeccTick) -> None:
+    """The contract's ports around a :class:`WeccTick`: a Multiplexer packs
+    the sensor ports into its one input, a Demultiplexer splits the held
+    outputs off its state (both C++ systems: no Python per tick)."""
+    mux = builder.AddNamedSystem("sensor_mux", Multiplexer(list(SENSOR_SIZES)))
+    for i, name in enumerate(SENSOR_ORDER):
+        builder.ExportInput(mux.get_input_port(i), name)
+    builder.Connect(mux.get_output_port(0), tick.GetInputPort("sensors"))
+    sizes = [n for _, n in OUTPUT_BLOCKS] + [MEMORY_SIZE]
+    demux = builder.AddNamedSystem("state_demux", Demultiplexer(sizes))
+    builder.Connect(tick.GetOutputPort("state"), demux.get_input_port(0))
+    held = {name: i for i, (name, _) in enumerate(OUTPUT_BLOCKS)}
+    for name in (COMMAND_PORT[0], *DIAGNOSTIC_PORTS):
+        if name in held:
+            builder.ExportOutput(demux.get_output_port(held[name]), name)
+        else:
+            builder.ExportOutput(tick.GetOutputPort(name), name)
+
+
 def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
                          use_horizontal_grf: bool | None = None,
                          qp_solver: str = "osqp",
@@ -137,10 +159,7 @@ def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
             qp_solver=qp_solver, include_rotor_inertia=include_rotor_inertia,
             estimator_method=estimator_method,
             estimator_inertia=estimator_inertia, dynamics=dynamics))
-        for name in SENSOR_PORTS:
-            builder.ExportInput(tick.GetInputPort(name), name)
-        for name in (COMMAND_PORT[0], *DIAGNOSTIC_PORTS):
-            builder.ExportOutput(tick.GetOutputPort(name), name)
+        _export_fused(builder, tick)
         diagram = builder.Build()
         diagram.set_name(WECC_NAME)
         return _check_contract(diagram)

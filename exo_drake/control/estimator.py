@@ -68,6 +68,7 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
                                        LeafSystem, ValueProducer)
 
+from exo_drake._jit import B1, C1, F8, R1, R2, core, kernel
 from exo_drake.control.stance_dynamics import TickDynamics
 from exo_drake.params import ExoParams, validate
 from exo_drake.ports import Fault, GaitState
@@ -85,11 +86,32 @@ class DoubleStanceSolution(NamedTuple):
 
 def stance_residual(dyn_M, dyn_b, dyn_g, tau_joint, qdd=None) -> np.ndarray:
     """m_i = −Sᵀ τ_joint + b_i + g_i (+ M_i q̈): eq. 15's right-hand side."""
-    m = dyn_b + dyn_g
-    m[1:] -= tau_joint
-    if qdd is not None:
-        m += dyn_M @ qdd
+    if qdd is None:
+        return _residual(dyn_M, dyn_b, dyn_g, tau_joint, _NO_QDD, False)
+    return _residual(dyn_M, dyn_b, dyn_g, tau_joint, qdd, True)
+
+
+_NO_QDD = np.zeros(NQ)
+
+
+@core
+def _residual_core(M, b, g, tau_joint, qdd, use_qdd):
+    m = np.empty(5)
+    for i in range(5):
+        m[i] = b[i] + g[i]
+        if i > 0:
+            m[i] -= tau_joint[i - 1]
+        if use_qdd:
+            acc = 0.0
+            for j in range(5):
+                acc += M[i, j] * qdd[j]
+            m[i] += acc
     return m
+
+
+@kernel(C1(R2, R1, R1, R1, R1, B1))
+def _residual(M, b, g, tau_joint, qdd, use_qdd):
+    return _residual_core(M, b, g, tau_joint, qdd, use_qdd)
 
 
 def _all_finite(x: np.ndarray) -> bool:
@@ -127,31 +149,84 @@ def solve_double_stance(m_ls, m_rs, J_r_ls, J_l_rs, alpha: float,
                         ) -> DoubleStanceSolution:
     """Method "bounded" (module docstring): ratio rows exact, forces by
     least squares, F_r,x in the friction cone, α-blend of eqs. 16/17."""
-    a = float(alpha)
+    a, gamma = float(alpha), float(gamma)
+    m_ls = np.asarray(m_ls, dtype=float)
+    m_rs = np.asarray(m_rs, dtype=float)
+    Jr = np.asarray(J_r_ls, dtype=float)
+    Jl = np.asarray(J_l_rs, dtype=float)
+    out = _double_stance(m_ls, m_rs, Jr, Jl, a, gamma,
+                         float(friction_coefficient))
+    if out[9] == 0.0:  # singular 2x2 normal equations: min-norm lstsq
+        c = 1.0 - a
+        u = c * Jr[1] - a * (gamma * Jl[0] + Jl[1])
+        f_y, f_rx = np.linalg.lstsq(np.column_stack([u, Jr[0]]),
+                                    m_ls - m_rs, rcond=None)[0]
+        out = _double_stance_forces(m_ls, m_rs, Jr, Jl, a, gamma,
+                                    float(friction_coefficient),
+                                    float(f_y), float(f_rx))
+    return DoubleStanceSolution(out[:5], out[5:7], out[7:9])
+
+
+@core
+def _double_stance_forces_core(m_ls, m_rs, Jr, Jl, a, gamma, mu, f_y, f_rx):
+    """[τ_int (5), F_l (2), F_r (2), 1] from the two force unknowns."""
     c = 1.0 - a
-    Jr = np.asarray(J_r_ls)
-    Jl = np.asarray(J_l_rs)
-    # D N z with z = [F_y, F_r,x]:
-    #   J_rᵀ F_r − J_lᵀ F_l = J_r[0] F_rx + (c J_r[1] − a γ J_l[0] − a J_l[1]) F_y
-    u = c * Jr[1] - a * (gamma * Jl[0] + Jl[1])
-    w = Jr[0]
-    d = m_ls - m_rs
-    # 2x2 normal equations (Cramer); min-norm least squares if singular.
-    uu, uw, ww = float(u @ u), float(u @ w), float(w @ w)
-    ud, wd = float(u @ d), float(w @ d)
+    out = np.empty(10)
+    F_lx, F_ly = a * gamma * f_y, a * f_y
+    F_ry = c * f_y
+    bound = mu * max(F_ry, 0.0)
+    F_rx = min(bound, max(-bound, f_rx))
+    for i in range(5):
+        out[i] = (a * (m_ls[i] - (F_rx * Jr[0, i] + F_ry * Jr[1, i]))
+                  + c * (m_rs[i] - (F_lx * Jl[0, i] + F_ly * Jl[1, i])))
+    out[5], out[6], out[7], out[8], out[9] = F_lx, F_ly, F_rx, F_ry, 1.0
+    return out
+
+
+@kernel(C1(R1, R1, R2, R2, F8, F8, F8, F8, F8))
+def _double_stance_forces(m_ls, m_rs, Jr, Jl, a, gamma, mu, f_y, f_rx):
+    return _double_stance_forces_core(m_ls, m_rs, Jr, Jl, a, gamma, mu, f_y,
+                                      f_rx)
+
+
+@core
+def _double_stance_core(m_ls, m_rs, Jr, Jl, a, gamma, mu):
+    """Method "bounded": the force unknowns z = [F_y, F_r,x] from the
+    difference of the two stance blocks, D N z = m_ls − m_rs, with
+    J_rᵀ F_r − J_lᵀ F_l = J_r[0] F_rx + (c J_r[1] − a γ J_l[0] − a J_l[1]) F_y
+    (c = 1 − α), by the 2x2 normal equations (Cramer). Returns
+    [τ_int, F_l, F_r, ok]; ok = 0 if the normal equations are singular."""
+    c = 1.0 - a
+    uu = uw = ww = ud = wd = 0.0
+    for i in range(5):
+        u = c * Jr[1, i] - a * (gamma * Jl[0, i] + Jl[1, i])
+        w = Jr[0, i]
+        d = m_ls[i] - m_rs[i]
+        uu += u * u
+        uw += u * w
+        ww += w * w
+        ud += u * d
+        wd += w * d
     det = uu * ww - uw * uw
     if det > 1e-12 * max(uu * ww, 1e-300):
-        f_y = (ww * ud - uw * wd) / det
-        f_rx = (uu * wd - uw * ud) / det
-    else:
-        f_y, f_rx = np.linalg.lstsq(np.column_stack([u, w]), d,
-                                    rcond=None)[0]
-    F_l = np.array([a * gamma * f_y, a * f_y])
-    F_ry = c * f_y
-    bound = friction_coefficient * max(F_ry, 0.0)
-    F_r = np.array([min(bound, max(-bound, float(f_rx))), F_ry])
-    tau = a * (m_ls - F_r @ Jr) + c * (m_rs - F_l @ Jl)
-    return DoubleStanceSolution(tau, F_l, F_r)
+        return _double_stance_forces_core(m_ls, m_rs, Jr, Jl, a, gamma, mu,
+                                          (ww * ud - uw * wd) / det,
+                                          (uu * wd - uw * ud) / det)
+    out = np.zeros(10)
+    return out
+
+
+@kernel(C1(R1, R1, R2, R2, F8, F8, F8))
+def _double_stance(m_ls, m_rs, Jr, Jl, a, gamma, mu):
+    return _double_stance_core(m_ls, m_rs, Jr, Jl, a, gamma, mu)
+
+
+def _warm_up() -> None:
+    """Compile (or load) the kernels now, not in the first tick."""
+    z5, J = np.zeros(NQ), np.ones((2, NQ))
+    stance_residual(np.eye(NQ), z5, z5, np.zeros(4), z5)
+    stance_residual(np.eye(NQ), z5, z5, np.zeros(4))
+    solve_double_stance(z5, z5, J, -J, 0.5, 0.0)
 
 
 class EstimatorResult(NamedTuple):
@@ -225,6 +300,7 @@ class InteractionTorqueEstimator(LeafSystem):
                              f">= 0, got {friction_coefficient}")
         self._method = method
         self._mu = float(friction_coefficient)
+        _warm_up()
         self._use_acc = bool(use_acceleration)
         self._period = float(params.control_period)
         self._dyn = self.DeclareAbstractInputPort(

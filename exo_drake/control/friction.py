@@ -22,11 +22,13 @@ Joint order: left hip, left knee, right hip, right knee.
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from exo_drake._jit import C1, F8, R1, core, kernel
 from exo_drake.params import ExoParams, validate
 
 NUM_JOINTS = 4
@@ -41,8 +43,13 @@ def friction_torque(c0: Sequence[float] | np.ndarray,
     Elementwise over equal-length arrays (or broadcastable ones). Non-finite
     entries of ``v`` give 0 for that entry. ``band`` [rad/s] must be > 0.
     """
-    if not (np.isfinite(band) and band > 0):
+    if not (math.isfinite(band) and band > 0):
         raise ValueError(f"band: must be a finite value > 0 rad/s, got {band}")
+    if (type(v) is np.ndarray and type(c0) is np.ndarray
+            and type(c1) is np.ndarray and v.ndim == 1
+            and v.shape == c0.shape == c1.shape and v.dtype == c0.dtype
+            == c1.dtype == np.float64):
+        return _friction(c0, c1, v, float(band))  # the per-tick fast path
     c0 = np.asarray(c0, dtype=float)
     c1 = np.asarray(c1, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -50,6 +57,24 @@ def friction_torque(c0: Sequence[float] | np.ndarray,
     v_safe = np.where(ok, v, 0.0)
     tau = c0 * np.tanh(v_safe / band) + c1 * v_safe
     return np.where(ok, tau, 0.0)
+
+
+@core
+def _friction_core(c0, c1, v, band):
+    """:func:`friction_torque` for equal-length float vectors."""
+    out = np.empty(v.shape[0])
+    for i in range(v.shape[0]):
+        x = v[i]
+        if math.isfinite(x):
+            out[i] = c0[i] * math.tanh(x / band) + c1[i] * x
+        else:
+            out[i] = 0.0
+    return out
+
+
+@kernel(C1(R1, R1, R1, F8))
+def _friction(c0, c1, v, band):
+    return _friction_core(c0, c1, v, band)
 
 
 class FrictionCompensation(LeafSystem):
@@ -72,6 +97,8 @@ class FrictionCompensation(LeafSystem):
         self._c0 = np.array(params.drive.coulomb, dtype=float)
         self._c1 = np.array(params.drive.viscous, dtype=float)
         self._band = float(params.drive.sign_band)
+        friction_torque(self._c0, self._c1, np.zeros(NUM_JOINTS),
+                        self._band)  # compile / load the kernel now
         self._v_port = self.DeclareVectorInputPort("joint_velocity",
                                                    NUM_JOINTS)
         self.DeclareVectorOutputPort("tau_friction", NUM_JOINTS,

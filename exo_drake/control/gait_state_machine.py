@@ -121,20 +121,31 @@ def sanitize_grf(grf_left, grf_right, last_valid, cfg: GaitConfig):
     clamped to 0 (flagged only below -negative_force_tolerance); in FSR mode
     the horizontal components are 0 and never flagged.
     """
-    raw = np.array([grf_left[0], grf_left[1], grf_right[0], grf_right[1]],
-                   dtype=float)
-    last = np.asarray(last_valid, dtype=float)
-    checked = np.array([cfg.use_horizontal_grf, True,
-                        cfg.use_horizontal_grf, True])
-    bad = ~np.isfinite(raw) & checked
-    out = np.where(bad, last, raw)
-    invalid = bool(bad.any())
+    out, invalid = _sanitize(grf_left, grf_right, last_valid, cfg)
+    return np.array(out), invalid
+
+
+def _floats(x) -> list:
+    return x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+
+
+def _sanitize(grf_left, grf_right, last_valid, cfg: GaitConfig):
+    """:func:`sanitize_grf` on Python floats: (list of 4, invalid)."""
+    left, right = _floats(grf_left), _floats(grf_right)
+    out = [left[0], left[1], right[0], right[1]]
+    last = _floats(last_valid)
+    h = cfg.use_horizontal_grf
+    invalid = False
+    for i in range(4):
+        if (h or i % 2 == 1) and not math.isfinite(out[i]):
+            out[i] = float(last[i])
+            invalid = True
     for i in (1, 3):
         if out[i] < 0.0:
             if out[i] < -cfg.negative_force_tolerance:
                 invalid = True
             out[i] = 0.0
-    if not cfg.use_horizontal_grf:
+    if not h:
         out[0] = out[2] = 0.0
     return out, invalid
 
@@ -187,7 +198,7 @@ def compute_gamma(f_left_x: float, f_left_z: float, cfg: GaitConfig) -> float:
 def gait_update(mem: GaitMemory, grf_left, grf_right, t: float,
                 cfg: GaitConfig) -> GaitMemory:
     """One tick of the state machine at time ``t`` (pure function)."""
-    grf, invalid = sanitize_grf(grf_left, grf_right, mem.grf, cfg)
+    grf, invalid = _sanitize(grf_left, grf_right, mem.grf, cfg)
     f_lx, f_l, _, f_r = grf
     target = classify_contact(f_l, f_r, cfg)
     state, t_change = mem.state, mem.t_change
@@ -198,7 +209,7 @@ def gait_update(mem: GaitMemory, grf_left, grf_right, t: float,
         alpha=compute_alpha(state, f_l, f_r, mem.alpha),
         gamma=compute_gamma(f_lx, f_l, cfg),
         fault=int(Fault.GRF_INVALID) if invalid else 0,
-        grf=tuple(float(x) for x in grf))
+        grf=tuple(grf))
 
 
 class GaitStateMachine(LeafSystem):

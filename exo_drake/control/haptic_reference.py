@@ -102,6 +102,21 @@ def design_lowpass(cutoff_hz: float, period: float,
     return np.asarray(b, dtype=float), np.asarray(a, dtype=float)
 
 
+def lowpass_step(b: np.ndarray, a: np.ndarray, x: np.ndarray,
+                 z) -> tuple[np.ndarray, np.ndarray]:
+    """One direct-form-II-transposed step of the filter (b, a) for the 5
+    channels: input ``x`` (5), delay line ``z`` (order x 5, row-major, flat)
+    -> (output y (5), new delay line (flat))."""
+    order = len(b) - 1
+    z = np.asarray(z, dtype=float).reshape(order, NQ)
+    y = b[0] * x + z[0]
+    z_new = np.empty_like(z)
+    for i in range(order):
+        nxt = z[i + 1] if i + 1 < order else 0.0
+        z_new[i] = b[i + 1] * x - a[i + 1] * y + nxt
+    return y, z_new.ravel()
+
+
 class HapticReference(LeafSystem):
     """τ_int* for transparency (0) or haptic rendering (eq. 28, Table V),
     low-passed at ``params.haptic.filter_cutoff_hz`` (Section IV-B).
@@ -167,14 +182,8 @@ class HapticReference(LeafSystem):
     def _update(self, context: Context, xd: DiscreteValues) -> None:
         if self._mode == "transparent":
             return  # state stays exactly zero
-        x = self.raw_torque(context)
-        b, a = self._b, self._a
-        z = context.get_discrete_state(self._i_z).CopyToVector().reshape(
-            self._order, NQ)
-        y = b[0] * x + z[0]
-        z_new = np.empty_like(z)
-        for i in range(self._order):
-            nxt = z[i + 1] if i + 1 < self._order else 0.0
-            z_new[i] = b[i + 1] * x - a[i + 1] * y + nxt
+        y, z_new = lowpass_step(
+            self._b, self._a, self.raw_torque(context),
+            context.get_discrete_state(self._i_z).get_value())
         xd.get_mutable_vector(self._i_y).SetFromVector(y)
-        xd.get_mutable_vector(self._i_z).SetFromVector(z_new.ravel())
+        xd.get_mutable_vector(self._i_z).SetFromVector(z_new)

@@ -16,12 +16,23 @@ estimate. Stateless, direct feedthrough.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from exo_drake.ports import SENSOR_PORTS, Fault
 
 NQ = 5
+
+
+def sensor_fault(*readings: np.ndarray) -> int:
+    """Fault.SENSOR_INVALID if any entry of the readings is non-finite."""
+    for r in readings:
+        # r·r is finite iff r is, unless some |r_i| > 1e154 (then check).
+        if not math.isfinite(float(r.dot(r))) and not np.isfinite(r).all():
+            return int(Fault.SENSOR_INVALID)
+    return 0
 
 
 class SensorAssembly(LeafSystem):
@@ -57,6 +68,6 @@ class SensorAssembly(LeafSystem):
                                           self._vel.Eval(context)]))
 
     def _calc_fault(self, context: Context, out: BasicVector) -> None:
-        ok = all(np.isfinite(p.Eval(context)).all()
-                 for p in (self._pos, self._vel, self._pitch, self._rate))
-        out.SetAtIndex(0, 0.0 if ok else float(Fault.SENSOR_INVALID))
+        out.SetAtIndex(0, float(sensor_fault(
+            self._pos.Eval(context), self._vel.Eval(context),
+            self._pitch.Eval(context), self._rate.Eval(context))))

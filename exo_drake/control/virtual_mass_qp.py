@@ -37,20 +37,28 @@ Choices (derived; they differ from the equations as printed):
 * Flight uses the double-stance virtual masses (heavier, the safer choice;
   the paper does not control in flight).
 
-Solvers (``solver``). The ``MathematicalProgram`` is built ONCE with all
-bindings; every tick its coefficients are updated in place
-(``UpdateCoefficients`` / ``set_bounds`` with Fortran-ordered arrays, DESIGN
-pitfalls) and then
+Solvers (``solver``). The ``MathematicalProgram`` over x = [q̈, τ_motor]
+is built ONCE with all bindings (the formulation; ``VirtualMassQpSolver.prog``
+returns it with the current tick's coefficients, written by
+``UpdateCoefficients`` / ``set_bounds`` with Fortran-ordered arrays, DESIGN
+pitfalls), and
 
-* "osqp" (default): a persistent ``osqp`` workspace (pip package ``osqp``)
-  whose layout (variable and row indices) is taken from the program's
-  bindings once, and which is fed every tick the very arrays written into
-  the bindings (``binding_data()`` == ``workspace_data()``, tested); warm
-  started from the previous tick, the warm start dropped on a gait-state
-  switch and after a failed solve (dairlib OSC; Drake's ``OsqpSolver``
-  re-does the OSQP set-up on every Solve, drake#10048). Falls back to
+* "osqp" (default), the fast path. The rows 1-4 of eq. 24 *define* τ_motor
+  (τ = (M_i + I_r)[1:] q̈ − b_eq[1:]), so τ is eliminated and the QP is
+  solved in q̈ alone (5 variables): min ‖q̈ − q̈*‖² s.t. the backpack row of
+  eq. 24, the eq. 27 box and eqs. 25-26 written on (M_i + I_r)[1:] q̈. First
+  the closed-form minimiser of the cost on the backpack row alone,
+  q̈ = q̈* + a₀ (β − a₀·q̈*)/‖a₀‖², is checked against the bounds: if it
+  satisfies them it IS the QP's solution (exact; the common case when no
+  limit is active). Otherwise a persistent ``osqp`` workspace (pip package
+  ``osqp``) of the reduced QP is updated (vectors and the 25 values of
+  M_i + I_r) and solved, warm started from the last OSQP solution (from the
+  closed-form point after closed-form ticks); the warm start is dropped on
+  a gait-state switch and after a failed solve (dairlib OSC; Drake's
+  ``OsqpSolver`` re-does the OSQP set-up on every Solve, drake#10048).
+  Tested against Drake's ``OsqpSolver`` on the full program. Falls back to
   "drake" (with a warning) if ``osqp`` is not importable.
-* "drake": ``OsqpSolver().Solve(prog)`` on the updated program.
+* "drake": ``OsqpSolver().Solve(prog)`` on the updated full program.
 * "rebuilt": the naive reference, :func:`solve_rebuilt` builds a fresh
   program every tick (tests cross-check against it; the bench measures the
   speed-up against it).
@@ -84,6 +92,8 @@ from pydrake.common.value import Value
 from pydrake.solvers import (MathematicalProgram, OsqpSolver, SolverOptions)
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from exo_drake._jit import (C1, F8, I1, R1, R2, UniTuple, core, kernel,
+                            types)
 from exo_drake.control.stance_dynamics import TickDynamics
 from exo_drake.params import ExoParams, VirtualMass, validate
 from exo_drake.ports import Fault, GaitState
@@ -99,6 +109,7 @@ S_T = np.vstack([np.zeros((1, NJ)), np.eye(NJ)])  # Sᵀ
 _JOINT_DIAG = (np.arange(1, NQ), np.arange(1, NQ))  # joint diagonal of M
 SOLVERS = ("osqp", "drake", "rebuilt")
 CLIP_TOLERANCE = 1e-2  # Nm; a larger change by the final clip is flagged
+_SINGLE = (GaitState.LEFT_STANCE, GaitState.RIGHT_STANCE)
 
 # Shared by the persistent workspace and Drake's OsqpSolver (OSQP 1.x names).
 OSQP_SETTINGS = {
@@ -151,11 +162,14 @@ class QpConfig:
         object.__setattr__(self, "_mv", {
             True: np.array(self.m_virt_single, dtype=float),
             False: np.array(self.m_virt_double, dtype=float)})
+        rot = np.zeros((NQ, NQ))
+        if self.include_rotor_inertia:
+            rot[_JOINT_DIAG] = self.rotor_inertia
+        object.__setattr__(self, "rotor_matrix", rot)
 
     def m_virt(self, state: GaitState) -> np.ndarray:
         """Table IV diagonal: single stance, or double stance / flight."""
-        single = state in (GaitState.LEFT_STANCE, GaitState.RIGHT_STANCE)
-        return self._mv[single]
+        return self._mv[state in _SINGLE]
 
 
 def virtual_mass_diagonal(vm: VirtualMass) -> np.ndarray:
@@ -188,39 +202,71 @@ def acceleration_bounds(v_joint, velocity_max: float,
 class QpProblem(NamedTuple):
     """The numbers of one tick's QP (eqs. 21-27)."""
 
-    A_eq: np.ndarray      # 5x9 [M_i (+ I_r), −Sᵀ]
+    A_M: np.ndarray       # 5x5 M_i (+ I_r on the joints): eq. 24's q̈ block
     b_eq: np.ndarray      # 5
     qdd_star: np.ndarray  # 5, eq. 21
     qdd_lo: np.ndarray    # 4, eq. 27
     qdd_hi: np.ndarray    # 4
     tau_lim: np.ndarray   # 4, eqs. 25-26
 
+    @property
+    def A_eq(self) -> np.ndarray:
+        """5x9 [M_i (+ I_r), −Sᵀ] of eq. 24 (Fortran order) over
+        x = [q̈, τ_motor]."""
+        A = np.empty((NQ, NX), order="F")
+        A[:, :NQ] = self.A_M
+        A[:, NQ:] = -S_T
+        return A
+
 
 def build_problem(M, b, g, state: GaitState, tau_int, tau_int_desired, v,
                   tau_friction, cfg: QpConfig) -> QpProblem:
     """Eqs. 21, 24-27 for the current model (M, b, g) -- see the docstring
-    for the friction sign and the rotor inertia."""
-    v_j = np.asarray(v, dtype=float)[1:]
-    tau_int = np.asarray(tau_int, dtype=float)
-    A = np.empty((NQ, NX), order="F")
-    A[:, :NQ] = M
-    if cfg.include_rotor_inertia:
-        A[_JOINT_DIAG] += cfg.rotor_inertia
-    A[:, NQ:] = -S_T
-    b_eq = tau_int - b - g
-    b_eq[1:] -= tau_friction
-    lo = (-cfg.velocity_max - v_j) / cfg.dt
-    hi = (cfg.velocity_max - v_j) / cfg.dt
-    tau_lim = cfg.power_max / np.maximum(np.abs(v_j),
-                                         cfg.power_max / cfg.torque_max)
-    qdd_star = (tau_int - tau_int_desired) / cfg.m_virt(state)
-    return QpProblem(A, b_eq, qdd_star, lo, hi, tau_lim)
+    for the friction sign and the rotor inertia. Array arguments: float
+    arrays (``M`` 5x5, ``b``, ``g``, ``tau_int``, ``tau_int_desired``,
+    ``v`` 5, ``tau_friction`` 4)."""
+    A, b_eq, qs, lo, hi, lim = _problem(
+        M, b, g, tau_int, tau_int_desired, v, tau_friction, cfg.m_virt(state),
+        cfg.rotor_inertia if cfg.include_rotor_inertia else 0.0,
+        cfg.velocity_max, cfg.dt, cfg.power_max, cfg.torque_max)
+    return QpProblem(A.reshape(NQ, NQ), b_eq, qs, lo, hi, lim)
 
 
+@core
+def _problem_core(M, b, g, tau_int, tau_des, v, tau_f, m_virt, rotor, v_max,
+                  dt, p_max, t_max):
+    """The arrays of :class:`QpProblem` (A_M flattened row-major, reshaped
+    by the caller)."""
+    A = np.empty((5, 5))
+    b_eq = np.empty(5)
+    qs = np.empty(5)
+    lo, hi, lim = np.empty(4), np.empty(4), np.empty(4)
+    for i in range(5):
+        for j in range(5):
+            A[i, j] = M[i, j]
+        b_eq[i] = tau_int[i] - b[i] - g[i]
+        qs[i] = (tau_int[i] - tau_des[i]) / m_virt[i]
+    speed_floor = p_max / t_max
+    for j in range(4):
+        A[j + 1, j + 1] += rotor
+        b_eq[j + 1] -= tau_f[j]
+        vj = v[j + 1]
+        lo[j] = (-v_max - vj) / dt                 # eq. 27
+        hi[j] = (v_max - vj) / dt
+        lim[j] = p_max / max(abs(vj), speed_floor)  # eqs. 25-26
+    return A.ravel(), b_eq, qs, lo, hi, lim
+
+
+@kernel(UniTuple(C1, 6)(R2, R1, R1, R1, R1, R1, R1, R1, F8, F8, F8, F8,
+                         F8))
+def _problem(M, b, g, tau_int, tau_des, v, tau_f, m_virt, rotor, v_max, dt,
+             p_max, t_max):
+    return _problem_core(M, b, g, tau_int, tau_des, v, tau_f, m_virt, rotor,
+                         v_max, dt, p_max, t_max)
 class QpSolution(NamedTuple):
-    x: np.ndarray      # 9 (NaN if no solution)
+    x: np.ndarray      # 9 = [q̈, τ_motor] (NaN if no solution)
     status: QpStatus
-    iterations: int
+    iterations: int    # OSQP iterations; 0 for the closed-form point
 
     @property
     def success(self) -> bool:
@@ -241,7 +287,7 @@ _OSQP_STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED_INACCURATE,
 
 def _all_finite(x: np.ndarray) -> bool:
     """All entries finite (x·x overflows only for |x| > 1e154: invalid too)."""
-    return math.isfinite(float(x @ x))
+    return math.isfinite(float(x.dot(x)))
 
 
 def _from_osqp_status(status_val: int, x: np.ndarray) -> QpStatus:
@@ -279,12 +325,55 @@ def solve_rebuilt(problem: QpProblem, *,
                              _drake_options())
 
 
+def closed_form_point(p: QpProblem) -> tuple[np.ndarray, bool]:
+    """The minimiser of ‖q̈ − q̈*‖² on the backpack row of eq. 24 alone,
+    q̈ = q̈* + a₀ (β − a₀·q̈*)/‖a₀‖², with τ from rows 1-4, as x = [q̈, τ]
+    (9); and whether it satisfies eqs. 25-27 exactly (then it is the QP's
+    solution)."""
+    x = _closed_form(p.A_M, p.b_eq, p.qdd_star, p.qdd_lo, p.qdd_hi,
+                     p.tau_lim)
+    return x[:NX], bool(x[NX] > 0.0)
+
+
+@core
+def _closed_form_core(A, b_eq, qs, lo, hi, lim):
+    """[q̈ (5), τ (4), inside-the-bounds flag (1)]."""
+    out = np.empty(10)
+    aq = aa = 0.0
+    for j in range(5):
+        aq += A[0, j] * qs[j]
+        aa += A[0, j] * A[0, j]
+    k = (b_eq[0] - aq) / aa
+    for j in range(5):
+        out[j] = qs[j] + A[0, j] * k
+    ok = True
+    for i in range(4):
+        t = -b_eq[i + 1]
+        for j in range(5):
+            t += A[i + 1, j] * out[j]
+        out[5 + i] = t
+        y = out[i + 1]
+        if not (lo[i] <= y <= hi[i] and -lim[i] <= t <= lim[i]):
+            ok = False
+    out[9] = 1.0 if ok else 0.0
+    return out
+
+
+@kernel(C1(R2, R1, R1, R1, R1, R1))
+def _closed_form(A, b_eq, qs, lo, hi, lim):
+    return _closed_form_core(A, b_eq, qs, lo, hi, lim)
+
+
 class VirtualMassQpSolver:
     """The QP of eqs. 22-27 built once; coefficients updated per tick.
 
-    ``update(problem)`` writes the tick's numbers into the program's
-    bindings; ``solve()`` solves with the persistent OSQP workspace (warm
-    started) or, with ``solver="drake"``, Drake's OsqpSolver.
+    ``update(problem)`` stages the tick's numbers; ``solve()`` solves them
+    (module docstring: "osqp" = closed-form check, then the reduced
+    persistent OSQP workspace; "drake" = Drake's OsqpSolver on the full
+    program). ``prog`` is the full ``MathematicalProgram`` with the staged
+    numbers written into its bindings (written on access, or on every
+    update with ``solver="drake"``). ``last_path`` says how the last solve
+    was done: "closed_form", "osqp" or "drake".
     """
 
     def __init__(self, *, solver: str = "osqp") -> None:
@@ -313,137 +402,189 @@ class VirtualMassQpSolver:
             -np.ones(NJ), np.ones(NJ), self.qdd[1:])
         self.tau_box = prog.AddBoundingBoxConstraint(
             -np.ones(NJ), np.ones(NJ), self.tau)
-        self.prog = prog
+        self._prog = prog
         self._drake = OsqpSolver()
         self._options = _drake_options()
         self._ws = None
         self._problem: QpProblem | None = None
+        self._synced = True
+        self._osqp_last = False  # the workspace holds a usable warm start
+        self.last_path = ""
         if self.solver == "osqp":
             self._setup_workspace()
 
-    # -- the persistent OSQP workspace, laid out from the bindings ---------
+    @property
+    def prog(self) -> MathematicalProgram:
+        """The full program of eqs. 22-27 with the staged coefficients."""
+        self.sync_program()
+        return self._prog
+
+    def sync_program(self) -> None:
+        """Write the staged problem into the program's bindings."""
+        p = self._problem
+        if self._synced or p is None:
+            return
+        self.linear.evaluator().UpdateCoefficients(
+            -2.0 * p.qdd_star, float(p.qdd_star.dot(p.qdd_star)))
+        self.eom.evaluator().UpdateCoefficients(p.A_eq, p.b_eq)
+        self.qdd_box.evaluator().set_bounds(p.qdd_lo, p.qdd_hi)
+        self.tau_box.evaluator().set_bounds(-p.tau_lim, p.tau_lim)
+        self._synced = True
+
+    # -- the persistent OSQP workspace of the reduced (q̈-only) QP ----------
     def _setup_workspace(self) -> None:
-        prog = self.prog
-        idx = lambda vars_: np.asarray(prog.FindDecisionVariableIndices(vars_))
-        n = prog.num_vars()
-        H = self.hessian.evaluator()
-        hv = idx(self.hessian.variables())
-        P = np.zeros((n, n))
-        P[np.ix_(hv, hv)] = H.Q()
-        self._lin_idx = idx(self.linear.variables())
-        self._eom_idx = idx(self.eom.variables())
-        self._qbox_idx = idx(self.qdd_box.variables())
-        self._tbox_idx = idx(self.tau_box.variables())
-        m_eq = NQ
-        rows = m_eq + NJ + NJ
-        # Constraint matrix pattern: the EOM rows are dense in their
-        # variables (M changes every tick), the boxes are identity rows.
-        pattern = np.zeros((rows, n), dtype=bool)
-        pattern[np.ix_(np.arange(m_eq), self._eom_idx)] = True
-        pattern[m_eq + np.arange(NJ), self._qbox_idx] = True
-        pattern[m_eq + NJ + np.arange(NJ), self._tbox_idx] = True
-        r, c = np.nonzero(pattern.T)  # column-major order = CSC order
-        cols, rws = r, c
-        self._nnz = len(rws)
+        # Rows: 0 backpack row of eq. 24 (l = u = β); 1-4 the eq. 27 box on
+        # q̈[1:]; 5-8 eqs. 25-26 on τ = A_M[1:] q̈ − b_eq[1:].
+        rows = 1 + NJ + NJ
+        pattern = np.zeros((rows, NQ), dtype=bool)
+        dyn_rows = np.r_[0, NQ:rows]          # rows holding A_M's rows
+        pattern[dyn_rows, :] = True
+        pattern[1 + np.arange(NJ), 1 + np.arange(NJ)] = True
+        cols, rws = np.nonzero(pattern.T)      # column-major = CSC order
+        nnz = len(rws)
+        pos = -np.ones((rows, NQ), dtype=int)
+        pos[rws, cols] = np.arange(nnz)
+        self._dyn_pos = pos[dyn_rows, :]       # 5x5: CSC slot of A_M[i, j]
+        self._dyn_pos_flat = np.ascontiguousarray(self._dyn_pos.ravel(),
+                                                  dtype=np.int64)
         self._A_rows, self._A_cols = rws, cols
-        # Position in the CSC data of each EOM entry (row i, var column j).
-        pos = -np.ones((rows, n), dtype=int)
-        pos[rws, cols] = np.arange(self._nnz)
-        self._eom_pos = pos[:m_eq][:, self._eom_idx]  # 5 x 9
-        self._Ax = np.zeros(self._nnz)
-        self._Ax[pos[m_eq + np.arange(NJ), self._qbox_idx]] = 1.0
-        self._Ax[pos[m_eq + NJ + np.arange(NJ), self._tbox_idx]] = 1.0
-        self._Ax[self._eom_pos] = 1.0  # placeholder, no explicit zeros
-        A = _sparse.csc_matrix((self._Ax, (rws, cols)), shape=(rows, n))
-        A.sort_indices()
+        self._Ax = np.ones(nnz)                # identity rows stay 1
+        indptr = np.searchsorted(cols, np.arange(NQ + 1))
+        A = _sparse.csc_matrix((self._Ax.copy(), rws, indptr),
+                               shape=(rows, NQ))
+        P = _sparse.csc_matrix(2.0 * np.eye(NQ))
         self._m = rows
-        self._q = np.zeros(n)
+        self._q = np.zeros(NQ)
         self._l = np.zeros(rows)
         self._u = np.zeros(rows)
-        self._x_warm = None
         ws = _osqp.OSQP()
-        ws.setup(_sparse.triu(_sparse.csc_matrix(P), format="csc"), self._q,
-                 A, -np.ones(rows), np.ones(rows), **OSQP_SETTINGS)
+        ws.setup(P, self._q, A, -np.ones(rows), np.ones(rows),
+                 **OSQP_SETTINGS)
         self._ws = ws
-        self._n = n
+        inner = getattr(ws, "_solver", None)
+        self._inner = (inner if inner is not None
+                       and hasattr(inner, "update_data_vec") else None)
+        self._zero_x, self._zero_y = np.zeros(NQ), np.zeros(rows)
+
+    def closed_form_tick(self) -> None:
+        """Record a tick solved by the closed-form point outside this
+        object (the fused controller tick computes it in its kernel, with
+        the same arithmetic as :func:`closed_form_point`); the program's
+        bindings are then not updated for that tick."""
+        self.last_path = "closed_form"
+        self._osqp_last = False
 
     def reset_warm_start(self) -> None:
-        """Next solve starts cold (gait-state switch, failed solve)."""
-        if self._ws is not None:
-            self._ws.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
+        """Drop the warm start (gait-state switch, failed solve): the next
+        OSQP solve starts from its own problem's closed-form point with
+        zero duals instead of the previous solution."""
+        self._osqp_last = False
 
     # -- per tick ------------------------------------------------------------
     def update(self, p: QpProblem) -> None:
-        """Write one tick's numbers into the program's bindings (and stage
-        them for the workspace)."""
-        self.linear.evaluator().UpdateCoefficients(
-            -2.0 * p.qdd_star, float(p.qdd_star @ p.qdd_star))
-        self.eom.evaluator().UpdateCoefficients(np.asfortranarray(p.A_eq),
-                                                p.b_eq)
-        self.qdd_box.evaluator().set_bounds(p.qdd_lo, p.qdd_hi)
-        self.tau_box.evaluator().set_bounds(-p.tau_lim, p.tau_lim)
+        """Stage one tick's numbers (and write them into the program's
+        bindings for ``solver="drake"``)."""
         self._problem = p
+        self._synced = False
+        if self.solver == "drake":
+            self.sync_program()
 
     def solve(self) -> QpSolution:
         if self.solver == "drake":
-            return _solve_with_drake(self._drake, self.prog, self.x,
+            self.last_path = "drake"
+            self.sync_program()
+            return _solve_with_drake(self._drake, self._prog, self.x,
                                      self._options)
-        return self._solve_workspace()
-
-    def _stage(self, p: QpProblem) -> None:
-        """Scatter one problem into the workspace arrays (the layout was
-        taken from the bindings at construction)."""
-        self._q[self._lin_idx] = -2.0 * p.qdd_star
-        self._Ax[self._eom_pos] = p.A_eq
-        l, u = self._l, self._u
-        l[:NQ] = p.b_eq
-        u[:NQ] = p.b_eq
-        l[NQ:NQ + NJ] = p.qdd_lo
-        u[NQ:NQ + NJ] = p.qdd_hi
-        l[NQ + NJ:] = -p.tau_lim
-        u[NQ + NJ:] = p.tau_lim
-
-    def workspace_data(self) -> dict:
-        """The OSQP data of the last solve (q, A dense, l, u), for tests."""
-        A = np.zeros((self._m, self._n))
-        A[self._A_rows, self._A_cols] = self._Ax
-        return {"q": self._q.copy(), "A": A, "l": self._l.copy(),
-                "u": self._u.copy()}
+        return self._solve_reduced(self._problem)
 
     def binding_data(self) -> dict:
-        """The same data read back from the program's bindings (tests)."""
-        q = np.zeros(self._n)
-        q[self._lin_idx] = self.linear.evaluator().a()
-        A = np.zeros((self._m, self._n))
-        A[np.ix_(np.arange(NQ), self._eom_idx)] = \
-            self.eom.evaluator().GetDenseA()
-        A[NQ + np.arange(NJ), self._qbox_idx] = 1.0
-        A[NQ + NJ + np.arange(NJ), self._tbox_idx] = 1.0
+        """The program's data read back from its bindings (tests): q (9),
+        A (13x9: eq. 24 rows, q̈ box, τ box), l, u."""
+        self.sync_program()
+        n, m = NX, NQ + 2 * NJ
+        q = np.zeros(n)
+        q[:NQ] = self.linear.evaluator().a()
+        A = np.zeros((m, n))
+        A[:NQ, :] = self.eom.evaluator().GetDenseA()
+        A[NQ + np.arange(NJ), 1 + np.arange(NJ)] = 1.0
+        A[NQ + NJ + np.arange(NJ), NQ + np.arange(NJ)] = 1.0
         ev = (self.eom.evaluator(), self.qdd_box.evaluator(),
               self.tau_box.evaluator())
         return {"q": q, "A": A,
                 "l": np.concatenate([e.lower_bound() for e in ev]),
                 "u": np.concatenate([e.upper_bound() for e in ev])}
 
-    def _solve_workspace(self) -> QpSolution:
+    def _stage(self, p: QpProblem) -> None:
+        """Write one problem into the reduced workspace's arrays: q = −2 q̈*,
+        l/u = [β, lo, b₁ − τ_lim] / [β, hi, b₁ + τ_lim], A's 25 values."""
+        _stage_kernel(p.A_M, p.b_eq, p.qdd_star, p.qdd_lo, p.qdd_hi,
+                      p.tau_lim, self._dyn_pos_flat, self._q, self._l,
+                      self._u, self._Ax)
+
+    def workspace_data(self) -> dict:
+        """The reduced OSQP data (q 5, A 9x5 dense, l, u, P) for the staged
+        problem (tests)."""
         self._stage(self._problem)
-        ws = self._ws
-        inner = getattr(ws, "_solver", None)
-        if inner is not None and hasattr(inner, "update_data_vec"):
+        A = np.zeros((self._m, NQ))
+        A[self._A_rows, self._A_cols] = self._Ax
+        return {"q": self._q.copy(), "A": A, "l": self._l.copy(),
+                "u": self._u.copy(), "P": 2.0 * np.eye(NQ)}
+
+    def _solve_reduced(self, p: QpProblem) -> QpSolution:
+        x0, inside = closed_form_point(p)
+        if inside:
+            self.last_path = "closed_form"
+            self._osqp_last = False
+            return QpSolution(x0, QpStatus.SOLVED, 0)
+        self.last_path = "osqp"
+        self._stage(p)
+        l, u = self._l, self._u
+        ws, inner = self._ws, self._inner
+        if not self._osqp_last:  # reset or closed-form ticks since
+            ws.warm_start(x=x0[:NQ], y=self._zero_y)
+        self._osqp_last = True
+        if inner is not None:
             # osqp 1.x extension object: skips the Python wrapper's
             # per-call bookkeeping (derivative cache, result namespace).
-            inner.update_data_vec(q=self._q, l=self._l, u=self._u)
+            inner.update_data_vec(q=self._q, l=l, u=u)
             inner.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
             inner.solve()
-            info = inner.info
-            x = np.array(inner.solution.x, dtype=float)
-            status_val, iters = info.status_val, info.iter
+            x5 = np.array(inner.solution.x, dtype=float)
+            status_val, iters = inner.info.status_val, inner.info.iter
         else:  # pragma: no cover - other osqp versions
-            ws.update(q=self._q, l=self._l, u=self._u, Ax=self._Ax)
+            ws.update(q=self._q, l=l, u=u, Ax=self._Ax)
             res = ws.solve(raise_error=False)
-            x = np.array(res.x, dtype=float)
+            x5 = np.array(res.x, dtype=float)
             status_val, iters = res.info.status_val, res.info.iter
+        x = _with_tau(p.A_M, p.b_eq, x5)
         return QpSolution(x, _from_osqp_status(status_val, x), int(iters))
+
+
+@kernel(types.void(R2, R1, R1, R1, R1, R1, I1, C1, C1, C1, C1))
+def _stage_kernel(A, b_eq, qs, lo, hi, lim, pos, q, l, u, Ax):
+    l[0] = u[0] = b_eq[0]
+    for j in range(4):
+        l[1 + j], u[1 + j] = lo[j], hi[j]
+        l[5 + j] = b_eq[1 + j] - lim[j]
+        u[5 + j] = b_eq[1 + j] + lim[j]
+    for i in range(5):
+        q[i] = -2.0 * qs[i]
+        for j in range(5):
+            Ax[pos[5 * i + j]] = A[i, j]
+
+
+@kernel(C1(R2, R1, R1))
+def _with_tau(A, b_eq, qdd):
+    """x = [q̈, τ] with τ = A_M[1:] q̈ − b_eq[1:] (rows 1-4 of eq. 24)."""
+    x = np.empty(9)
+    for i in range(5):
+        x[i] = qdd[i]
+    for i in range(4):
+        t = -b_eq[i + 1]
+        for j in range(5):
+            t += A[i + 1, j] * qdd[j]
+        x[5 + i] = t
+    return x
 
 
 def safe_command(g, tau_friction, tau_lim) -> np.ndarray:
@@ -453,6 +594,102 @@ def safe_command(g, tau_friction, tau_lim) -> np.ndarray:
     tau = np.where(np.isfinite(g[1:]), g[1:], 0.0) + np.where(
         np.isfinite(tf), tf, 0.0)
     return np.clip(tau, -tau_lim, tau_lim)
+
+
+class QpTickResult(NamedTuple):
+    tau: np.ndarray        # 4, the command (clipped)
+    qdd: np.ndarray        # 5, the QP's q̈ (0 after a failure)
+    qdd_star: np.ndarray   # 5, eq. 21
+    status: QpStatus
+    fault: int
+
+
+class VirtualMassController:
+    """Eq. 21 + the QP of eqs. 22-27 + the safe command, one tick at a time
+    (the logic of :class:`VirtualMassQP`, without the LeafSystem; the fused
+    controller tick uses it too). Pure apart from the solver workspace."""
+
+    def __init__(self, cfg: QpConfig, *, solver: str = "osqp") -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: must be one of {SOLVERS}, got {solver!r}")
+        self.cfg = cfg
+        self.kind = solver
+        self.qp = (VirtualMassQpSolver(solver=solver)
+                   if solver != "rebuilt" else None)
+        self.last_solution: QpSolution | None = None
+        self._z4, self._z5 = np.zeros(NJ), np.zeros(NQ)
+        # Compile (or load) the kernels now, not in the first tick.
+        p = build_problem(np.eye(NQ), self._z5, self._z5, GaitState.FLIGHT,
+                          self._z5, self._z5, self._z5, self._z4, cfg)
+        closed_form_point(p)
+        if self.qp is not None and self.qp.solver == "osqp":
+            self.qp._stage(p)
+            _with_tau(p.A_M, p.b_eq, self._z5)
+
+    def compute(self, dyn, tau_int, tau_des, v, tau_f,
+                prev_state: int) -> QpTickResult:
+        """One tick: (τ_motor, q̈, q̈*, status, fault bits)."""
+        tau_int = np.asarray(tau_int, dtype=float)
+        tau_des = np.asarray(tau_des, dtype=float)
+        v = np.asarray(v, dtype=float)
+        tau_f = np.asarray(tau_f, dtype=float)
+        if (not isinstance(dyn, TickDynamics) or not dyn.valid
+                or not math.isfinite(float(tau_int.dot(tau_int)
+                                           + tau_des.dot(tau_des)
+                                           + v.dot(v) + tau_f.dot(tau_f)))):
+            return self.invalid()
+        cur = dyn.current
+        problem = build_problem(cur.M, cur.b, cur.g, dyn.gait_state, tau_int,
+                                tau_des, v, tau_f, self.cfg)
+        return self.solve(problem, int(dyn.gait_state), prev_state, cur.g,
+                          tau_f)
+
+    def invalid(self) -> QpTickResult:
+        """The safe result for invalid inputs: zero torque (warm start
+        dropped)."""
+        if self.qp is not None:
+            self.qp.reset_warm_start()
+        return QpTickResult(self._z4.copy(), self._z5.copy(),
+                            self._z5.copy(), QpStatus.INVALID_INPUT,
+                            int(Fault.SENSOR_INVALID))
+
+    def solve(self, problem: QpProblem, state: int, prev_state: int, g,
+              tau_f) -> QpTickResult:
+        """Solve one tick's problem (warm start dropped on a gait-state
+        switch), then the safe command on failure and the final clip."""
+        qp = self.qp
+        if qp is None:
+            sol = solve_rebuilt(problem)
+        else:
+            if state != prev_state:
+                qp.reset_warm_start()
+            qp.update(problem)
+            sol = qp.solve()
+        self.last_solution = sol
+        fault = 0
+        lim = problem.tau_lim
+        if sol.success:
+            x = sol.x
+            tau, qdd = x[NQ:], x[:NQ]
+            # The final clip (never beyond the limits), flagged when it
+            # moves a torque by more than CLIP_TOLERANCE.
+            t, lm = tau.tolist(), lim.tolist()
+            moved = 0.0
+            for j in range(NJ):
+                if t[j] > lm[j]:
+                    moved, t[j] = max(moved, t[j] - lm[j]), lm[j]
+                elif t[j] < -lm[j]:
+                    moved, t[j] = max(moved, -lm[j] - t[j]), -lm[j]
+            if moved > CLIP_TOLERANCE:
+                fault |= int(Fault.COMMAND_CLIPPED)
+            clipped = np.array(t)
+        else:
+            if qp is not None:
+                qp.reset_warm_start()
+            clipped = safe_command(g, tau_f, lim)
+            qdd = self._z5.copy()
+            fault |= int(Fault.QP_FAILED)
+        return QpTickResult(clipped, qdd, problem.qdd_star, sol.status, fault)
 
 
 class VirtualMassQP(LeafSystem):
@@ -485,8 +722,7 @@ class VirtualMassQP(LeafSystem):
             params, include_rotor_inertia=include_rotor_inertia)
         self._period = float(params.control_period)
         self._kind = solver
-        self._qp = (VirtualMassQpSolver(solver=solver)
-                    if solver != "rebuilt" else None)
+        self._ctrl = VirtualMassController(self._cfg, solver=solver)
         self._dyn = self.DeclareAbstractInputPort("dynamics",
                                                   Value[object](None))
         self._tau_int = self.DeclareVectorInputPort("tau_int_estimate", NQ)
@@ -506,7 +742,6 @@ class VirtualMassQP(LeafSystem):
         self.DeclareStateOutputPort("fault", self._i_fault)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update)
-        self.last_solution: QpSolution | None = None
 
     @property
     def config(self) -> QpConfig:
@@ -519,56 +754,26 @@ class VirtualMassQP(LeafSystem):
     @property
     def qp(self) -> VirtualMassQpSolver | None:
         """The built-once program and workspace (None for "rebuilt")."""
-        return self._qp
+        return self._ctrl.qp
+
+    @property
+    def controller(self) -> VirtualMassController:
+        return self._ctrl
+
+    @property
+    def last_solution(self) -> QpSolution | None:
+        return self._ctrl.last_solution
 
     def compute(self, dyn, tau_int, tau_des, v, tau_f,
-                prev_state: int) -> tuple:
+                prev_state: int) -> QpTickResult:
         """One tick: (τ_motor, q̈, q̈*, status, fault bits). Pure apart from
-        the solver workspace."""
-        zeros4, zeros5 = np.zeros(NJ), np.zeros(NQ)
-        tau_int = np.asarray(tau_int, dtype=float)
-        tau_des = np.asarray(tau_des, dtype=float)
-        v = np.asarray(v, dtype=float)
-        tau_f = np.asarray(tau_f, dtype=float)
-        if (not isinstance(dyn, TickDynamics) or not dyn.valid
-                or not all(_all_finite(a)
-                           for a in (tau_int, tau_des, v, tau_f))):
-            if self._qp is not None:
-                self._qp.reset_warm_start()
-            return (zeros4, zeros5, zeros5, QpStatus.INVALID_INPUT,
-                    int(Fault.SENSOR_INVALID))
-        cfg = self._cfg
-        cur = dyn.current
-        problem = build_problem(cur.M, cur.b, cur.g, dyn.gait_state, tau_int,
-                                tau_des, v, tau_f, cfg)
-        if self._qp is None:
-            sol = solve_rebuilt(problem)
-        else:
-            if int(dyn.gait_state) != prev_state:
-                self._qp.reset_warm_start()
-            self._qp.update(problem)
-            sol = self._qp.solve()
-        self.last_solution = sol
-        fault = 0
-        if sol.success:
-            tau = sol.x[NQ:]
-            qdd = sol.x[:NQ].copy()
-        else:
-            if self._qp is not None:
-                self._qp.reset_warm_start()
-            tau = safe_command(cur.g, tau_f, problem.tau_lim)
-            qdd = zeros5
-            fault |= int(Fault.QP_FAILED)
-        lim = problem.tau_lim
-        clipped = np.minimum(np.maximum(tau, -lim), lim)
-        if np.abs(clipped - tau).max() > CLIP_TOLERANCE:
-            fault |= int(Fault.COMMAND_CLIPPED)
-        return clipped, qdd, problem.qdd_star, sol.status, fault
+        the solver workspace (:meth:`VirtualMassController.compute`)."""
+        return self._ctrl.compute(dyn, tau_int, tau_des, v, tau_f, prev_state)
 
     def _update(self, context: Context, xd: DiscreteValues) -> None:
         prev = int(context.get_discrete_state(self._i_prev).get_value()[0])
         dyn = self._dyn.Eval(context)
-        tau, qdd, qdd_star, status, fault = self.compute(
+        tau, qdd, qdd_star, status, fault = self._ctrl.compute(
             dyn, self._tau_int.Eval(context), self._tau_des.Eval(context),
             self._v.Eval(context), self._tau_f.Eval(context), prev)
         xd.get_mutable_vector(self._i_tau).SetFromVector(tau)

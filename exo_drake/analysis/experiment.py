@@ -1,0 +1,730 @@
+"""The paper's experiments in simulation (Sections II-C and IV): protocols,
+parallel trials, one report.
+
+Protocols (:data:`PROTOCOLS`):
+
+* ``"transparency"`` (Section IV-A, Table VI): zero desired interaction
+  torque under *no-drive* (``controller: none``, ``drive: no-drive`` -- the
+  passive exo, WECC only observing), *simplified* and *WECC*
+  (``mode: transparent``, drives on);
+* ``"haptic"`` (Section IV-B, Table VIII): *simplified* and *WECC* in
+  ``mode: haptic`` -- the Table V spring-dampers and the 5 Hz low-pass of
+  ``params.haptic``;
+* ``"friction"`` (Section II-C, Table III): the hanging exo of
+  :mod:`exo_drake.analysis.friction_rig`, eq. 12 chirps (default A ∈ {7.5,
+  10, 12.5, 15} Nm, T = 60 s) on each leg, identified with
+  :func:`exo_drake.analysis.friction_id.identify_friction` and reported
+  against the simulated coefficients.
+
+Each walking trial is one :class:`TrialSpec`: a resolved
+:class:`~exo_drake.station.scenario.Scenario` (subject of
+``models/subjects.yaml``, condition, duration, a per-trial seed) and its
+run folder ``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``
+(``scenario.yaml``, ``log.npz``, ``metrics.json`` of
+:func:`exo_drake.simulation.run_simulation`, all kept). Trials and friction
+chirps (one task per leg and amplitude) are independent and run in a
+``ProcessPoolExecutor`` (``spawn``); each worker simulates and then calls
+:func:`exo_drake.analysis.report.analyze_trial`, returning only the small
+:class:`~exo_drake.analysis.report.TrialAnalysis`. The main process then
+calls :func:`~exo_drake.analysis.report.write_report` once and adds the
+status of every task (``ok`` / ``error`` with the exception and traceback /
+``interrupted`` / ``cancelled``) to ``report.md`` and ``results.json``: a
+trial that crashes is reported, never silently dropped.
+
+Ctrl-C (or SIGTERM of the main process): pending tasks are cancelled,
+running simulations are stopped through a shared event (each worker then
+raises SIGTERM in itself, which :func:`run_simulation` turns into an
+orderly stop that writes the log so far), and the report of every task
+that *finished* is still written; interrupted trials are listed but kept
+out of the statistics. A second Ctrl-C stops waiting and terminates the
+workers.
+
+Discarded start: the first 5 s of each trial (Section IV-A) when the trial
+is at least 10 s long; shorter trials discard only the first
+``SHORT_DISCARD_S`` (the standing start at t = 0 would otherwise count as a
+heel strike), so that test-sized trials still have complete cycles.
+
+Seeds: :func:`trial_seed` derives each trial's ``Scenario.seed`` from the
+base seed and (experiment, condition, subject, trial). The seed drives the
+sensor noise models only; with the default noiseless sensors the trials of
+one condition and subject are identical (add noise with an override such as
+``sensors.torque_noise_std=0.2``).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import logging
+import math
+import multiprocessing as mp
+import os
+import shlex
+import signal
+import threading
+import time
+import traceback
+import zlib
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
+
+EXPERIMENTS = ("transparency", "haptic", "friction")
+# Condition -> scenario overrides, as Section IV.
+PROTOCOLS: dict[str, dict[str, tuple[str, ...]]] = {
+    "transparency": {
+        "no-drive": ("controller=none", "drive=no-drive", "mode=transparent"),
+        "simplified": ("controller=simplified", "drive=on", "mode=transparent"),
+        "wecc": ("controller=wecc", "drive=on", "mode=transparent"),
+    },
+    "haptic": {
+        "simplified": ("controller=simplified", "drive=on", "mode=haptic"),
+        "wecc": ("controller=wecc", "drive=on", "mode=haptic"),
+    },
+}
+# --subjects N takes the first N (the cohort mean first, then mean -/+ 1 SD).
+SUBJECT_ORDER = ("mean", "light", "heavy")
+DEFAULT_DURATION_S = 65.0   # Section IV-A: "three trials of around 65 s"
+DEFAULT_TRIALS = 3
+DISCARD_S = 5.0             # Section IV-A
+SHORT_DISCARD_S = 1.0       # trials < 2 * DISCARD_S (see module doc)
+MAX_DURATION_S = 3600.0
+LEGS = ("left", "right")
+
+
+class ExperimentError(ValueError):
+    """A bad experiment option; the message names the flag and its range."""
+
+
+@dc.dataclass
+class ExperimentConfig:
+    """Options of :func:`run_experiment`; field = ``exo-drake experiment``
+    flag (``--subjects``, ``--trials``, ...)."""
+
+    experiments: tuple[str, ...] = ("transparency",)
+    subjects: int = 3
+    trials: int = DEFAULT_TRIALS
+    duration: float = DEFAULT_DURATION_S
+    jobs: int | None = None           # None -> os.cpu_count()
+    seed: int = 0
+    overrides: tuple[str, ...] = ()   # extra "key=value" for every trial
+    scenario_file: str | None = None  # None -> models/scenarios/default.yaml
+    discard_s: float | None = None    # None -> 5 s (>= 10 s trials) else 1 s
+    friction_amplitudes: tuple[float, ...] = AMPLITUDES
+    friction_period: float = CHIRP_T
+    friction_legs: tuple[str, ...] = LEGS
+    progress: bool = True
+    command: str = ""                 # recorded in the report
+
+    def validate(self) -> "ExperimentConfig":
+        def bad(flag: str, msg: str):
+            raise ExperimentError(f"{flag}: {msg}")
+
+        exps = tuple(self.experiments)
+        if not exps or any(e not in EXPERIMENTS for e in exps):
+            bad("experiment", f"each one of {list(EXPERIMENTS)} (or 'all'), "
+                f"got {list(exps)}")
+        self.experiments = tuple(dict.fromkeys(exps))
+        if not _is_int(self.subjects) or not 1 <= self.subjects <= len(SUBJECT_ORDER):
+            bad("--subjects", f"must be an integer in 1..{len(SUBJECT_ORDER)} "
+                f"(subjects {', '.join(SUBJECT_ORDER)} in that order), got "
+                f"{self.subjects!r}")
+        if not _is_int(self.trials) or self.trials < 1:
+            bad("--trials", f"must be an integer >= 1, got {self.trials!r}")
+        d = self.duration
+        if not (_is_num(d) and 0 < d <= MAX_DURATION_S):
+            bad("--duration", f"must be in (0, {MAX_DURATION_S:g}] s "
+                f"(> {2 * DISCARD_S:g} s recommended: the first {DISCARD_S:g} s "
+                f"are discarded), got {d!r}")
+        if self.jobs is not None and (not _is_int(self.jobs) or self.jobs < 1):
+            bad("--jobs", f"must be an integer >= 1, got {self.jobs!r}")
+        if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
+            bad("--seed", f"must be an integer in [0, 2^32), got {self.seed!r}")
+        if self.discard_s is not None and not (
+                _is_num(self.discard_s) and 0 <= self.discard_s < d):
+            bad("--discard", f"must be in [0, duration={d:g}) s, got "
+                f"{self.discard_s!r}")
+        amps = tuple(self.friction_amplitudes)
+        if not amps or any(not (_is_num(a) and 0 < a <= 80) for a in amps):
+            bad("--friction-amplitudes", "each in (0, 80] Nm (the torque "
+                f"limit), got {list(amps)}")
+        self.friction_amplitudes = tuple(float(a) for a in amps)
+        if not (_is_num(self.friction_period) and 1.0 <= self.friction_period
+                <= MAX_DURATION_S):
+            bad("--friction-period", f"must be in [1, {MAX_DURATION_S:g}] s "
+                f"(T of eq. 12, paper 60 s), got {self.friction_period!r}")
+        if not self.friction_legs or any(l not in LEGS for l in self.friction_legs):
+            bad("friction_legs", f"each one of {list(LEGS)}, got "
+                f"{list(self.friction_legs)}")
+        return self
+
+    @property
+    def n_jobs(self) -> int:
+        return int(self.jobs or os.cpu_count() or 1)
+
+    def discard_for(self, duration: float) -> float:
+        if self.discard_s is not None:
+            return float(self.discard_s)
+        return DISCARD_S if duration >= 2 * DISCARD_S else SHORT_DISCARD_S
+
+    def notes(self) -> list[str]:
+        """Warnings worth printing before a run (e.g. short trials)."""
+        out = []
+        walking = any(e in PROTOCOLS for e in self.experiments)
+        if walking and self.discard_s is None and self.duration < 2 * DISCARD_S:
+            out.append(
+                f"--duration {self.duration:g} s is shorter than "
+                f"{2 * DISCARD_S:g} s: only the first {SHORT_DISCARD_S:g} s are "
+                f"discarded instead of the paper's {DISCARD_S:g} s, so the "
+                "cycles include the start-up transient (fine for a smoke test, "
+                "not for numbers to compare with the paper)")
+        if walking and self.duration < 4.0:
+            out.append(f"--duration {self.duration:g} s: a gait cycle is two "
+                       "1.5 s steps; trials this short will likely have no "
+                       "complete cycle and add no data to the tables")
+        return out
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) \
+        and not isinstance(x, bool) and math.isfinite(float(x))
+
+
+def trial_seed(base: int, experiment: str, condition: str, subject: str,
+               trial: int) -> int:
+    """A reproducible, independent 32-bit seed per trial."""
+    key = zlib.crc32(f"{experiment}/{condition}/{subject}/{trial}".encode())
+    return int(np.random.SeedSequence([int(base), key]).generate_state(1)[0])
+
+
+# -- tasks ---------------------------------------------------------------------
+@dc.dataclass
+class TrialSpec:
+    """One walking trial: what to simulate and where its run folder goes."""
+
+    experiment: str
+    condition: str
+    subject: str
+    trial: int          # 1-based
+    scenario: Any       # exo_drake.station.scenario.Scenario (picklable)
+    out_dir: str
+    discard_s: float
+
+    @property
+    def key(self) -> str:
+        return f"{self.experiment}/{self.condition}/{self.subject}/trial{self.trial}"
+
+
+@dc.dataclass
+class FrictionSpec:
+    """One chirp of the hanging-exo rig (one leg, one amplitude)."""
+
+    leg: str
+    index: int          # position in the amplitude list
+    amplitude: float
+    period: float
+    params_file: str = ""
+
+    @property
+    def key(self) -> str:
+        return f"friction/{self.leg}/A{self.amplitude:g}"
+
+
+@dc.dataclass
+class TaskOutcome:
+    """What came back for one task (``status`` ok | error | interrupted |
+    cancelled). ``analysis`` is a TrialAnalysis (trials) or FrictionData
+    (friction chirps)."""
+
+    key: str
+    status: str
+    analysis: Any = None
+    error: str | None = None
+    traceback: str | None = None
+    wall_time: float = 0.0
+    realtime_factor: float | None = None
+    n_cycles: int | None = None
+    out_dir: str | None = None
+    seed: int | None = None
+
+    def row(self) -> dict:
+        return {"task": self.key, "status": self.status, "error": self.error,
+                "wall_time_s": round(self.wall_time, 2),
+                "realtime_factor": self.realtime_factor,
+                "n_cycles": self.n_cycles, "out_dir": self.out_dir,
+                "seed": self.seed}
+
+
+def plan_trials(config: ExperimentConfig, out_dir: str | Path) -> list[TrialSpec]:
+    """Every walking trial of ``config`` (validated scenarios), in the order
+    they are submitted: trial-major, so a run cut short has every
+    condition and subject of its first trials."""
+    from exo_drake.params import ParamError, load_params
+    from exo_drake.station.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
+                                            load_scenario)
+
+    config.validate()
+    out = Path(out_dir)
+    subjects = SUBJECT_ORDER[:config.subjects]
+    specs: list[TrialSpec] = []
+    checked_params: set[str] = set()
+    for k in range(1, config.trials + 1):
+        for subject in subjects:
+            for exp in config.experiments:
+                for cond, cond_over in PROTOCOLS.get(exp, {}).items():
+                    seed = trial_seed(config.seed, exp, cond, subject, k)
+                    over = [f"subject={subject}", *config.overrides, *cond_over,
+                            f"duration={float(config.duration)!r}", f"seed={seed}"]
+                    try:
+                        sc = load_scenario(config.scenario_file or
+                                           DEFAULT_SCENARIO_FILE, over)
+                    except ScenarioError as e:
+                        raise ExperimentError(f"--scenario/--set: {e}") from e
+                    if sc.params_file not in checked_params:
+                        try:
+                            load_params(sc.params_file or None)
+                        except ParamError as e:
+                            raise ExperimentError(f"params_file: {e}") from e
+                        checked_params.add(sc.params_file)
+                    d = out / "trials" / exp / cond / subject / f"trial{k}"
+                    specs.append(TrialSpec(exp, cond, subject, k, sc, str(d),
+                                           config.discard_for(sc.duration)))
+    return specs
+
+
+def plan_friction(config: ExperimentConfig) -> list[FrictionSpec]:
+    """One chirp task per leg and amplitude (empty unless "friction")."""
+    config.validate()
+    if "friction" not in config.experiments:
+        return []
+    pf = _params_file(config)
+    return [FrictionSpec(leg, i, a, float(config.friction_period), pf)
+            for leg in config.friction_legs
+            for i, a in enumerate(config.friction_amplitudes)]
+
+
+def _params_file(config: ExperimentConfig) -> str:
+    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE, load_scenario
+
+    sc = load_scenario(config.scenario_file or DEFAULT_SCENARIO_FILE,
+                       list(config.overrides))
+    return sc.params_file
+
+
+# -- worker side ---------------------------------------------------------------
+_STOP = None     # multiprocessing Event shared with the main process
+_BUSY = False    # a task is running in this worker
+
+
+def _worker_init(stop) -> None:
+    """Pool initializer: Ctrl-C is the main process's business; SIGTERM
+    interrupts a running task; a watcher turns the shared stop event into
+    SIGTERM while a task runs."""
+    global _STOP
+    _STOP = stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.getLogger("drake").addFilter(_quiet_known_warning)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    threading.Thread(target=_watch_stop, name="stop-watcher", daemon=True).start()
+
+
+def _quiet_known_warning(record) -> bool:
+    """Drop Drake's per-trial note that the ground half space takes no part
+    in deformable contact (there is none); it would scroll the progress bar."""
+    return "half spaces are not currently supported for deformable" \
+        not in record.getMessage()
+
+
+def _on_sigterm(signum, frame):
+    if _BUSY:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _watch_stop() -> None:
+    _STOP.wait()
+    while True:
+        if _BUSY:
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        time.sleep(0.05)
+
+
+def _stopped() -> bool:
+    return _STOP is not None and _STOP.is_set()
+
+
+def run_trial(spec: TrialSpec) -> TaskOutcome:
+    """Simulate one trial into its run folder and analyse it (worker)."""
+    global _BUSY
+    seed = spec.scenario.seed
+    if _stopped():
+        return _cancelled(spec)
+    t0 = time.perf_counter()
+    _BUSY = True
+    try:
+        from exo_drake.analysis.report import TrialMeta, analyze_trial
+        from exo_drake.params import load_params
+        from exo_drake.simulation import run_simulation
+        from exo_drake.station.anthropometry import make_anthropometry
+        from exo_drake.station.station import fit_params
+
+        sc = spec.scenario
+        result = run_simulation(sc, out_dir=spec.out_dir, progress=False)
+        base = dict(out_dir=spec.out_dir, seed=seed,
+                    realtime_factor=float(result.realtime_factor))
+        if result.interrupted:
+            return TaskOutcome(spec.key, "interrupted",
+                               error="stopped before the end; the partial log "
+                                     "is in the run folder",
+                               wall_time=time.perf_counter() - t0, **base)
+        sub = sc.subject
+        params = fit_params(load_params(sc.params_file or None),
+                            make_anthropometry(sub.body_mass, sub.height,
+                                               thigh_length=sub.thigh_length,
+                                               shank_length=sub.shank_length))
+        meta = TrialMeta(spec.experiment, spec.condition, spec.subject,
+                         spec.trial, sub.body_mass, seed)
+        analysis = analyze_trial(result.log, meta, discard_s=spec.discard_s,
+                                 params=params)
+        return TaskOutcome(spec.key, "ok", analysis,
+                           wall_time=time.perf_counter() - t0,
+                           n_cycles=analysis.n_cycles, **base)
+    except KeyboardInterrupt:
+        return TaskOutcome(spec.key, "interrupted", error="stopped",
+                           wall_time=time.perf_counter() - t0,
+                           out_dir=spec.out_dir, seed=seed)
+    except Exception as e:  # reported, never dropped
+        return TaskOutcome(spec.key, "error", error=f"{type(e).__name__}: {e}",
+                           traceback=traceback.format_exc(),
+                           wall_time=time.perf_counter() - t0,
+                           out_dir=spec.out_dir, seed=seed)
+    finally:
+        _BUSY = False
+
+
+def run_friction_chirp(spec: FrictionSpec) -> TaskOutcome:
+    """One chirp of the hanging exo (worker); ``analysis`` = FrictionData."""
+    global _BUSY
+    if _stopped():
+        return _cancelled(spec)
+    t0 = time.perf_counter()
+    _BUSY = True
+    try:
+        from exo_drake.analysis.friction_rig import RigConfig, simulate_hanging_chirp
+        from exo_drake.params import load_params
+
+        params = load_params(spec.params_file or None)
+        cfg = RigConfig(amplitudes=(spec.amplitude,), period=spec.period)
+        data = simulate_hanging_chirp(params, leg=spec.leg, config=cfg)
+        wall = time.perf_counter() - t0
+        return TaskOutcome(spec.key, "ok", data, wall_time=wall,
+                           realtime_factor=spec.period / wall if wall > 0 else None)
+    except KeyboardInterrupt:
+        return TaskOutcome(spec.key, "interrupted", error="stopped",
+                           wall_time=time.perf_counter() - t0)
+    except Exception as e:
+        return TaskOutcome(spec.key, "error", error=f"{type(e).__name__}: {e}",
+                           traceback=traceback.format_exc(),
+                           wall_time=time.perf_counter() - t0)
+    finally:
+        _BUSY = False
+
+
+# -- main side -----------------------------------------------------------------
+def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
+            progress: bool = True, grace_s: float = 60.0
+            ) -> tuple[dict[str, TaskOutcome], bool]:
+    """Run ``tasks`` in a process pool of ``jobs`` workers. Returns
+    ({task key: outcome} for every task, interrupted). See the module doc
+    for Ctrl-C."""
+    keys = [t.key for t in tasks]
+    if len(set(keys)) != len(keys):
+        raise ValueError("execute: task keys must be unique")
+    outcomes: dict[str, TaskOutcome] = {}
+    if not tasks:
+        return outcomes, False
+    ctx = mp.get_context("spawn")
+    stop = ctx.Event()
+    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))),
+                               mp_context=ctx, initializer=_worker_init,
+                               initargs=(stop,))
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(tasks), unit="task", disable=not progress,
+               desc="experiment", dynamic_ncols=True)
+    futures = {}
+    interrupted = hard = False
+
+    def collect(f):
+        task = futures[f]
+        outcomes[task.key] = _outcome_of(f, task)
+        o = outcomes[task.key]
+        bar.update(1)
+        bar.set_postfix_str(f"{task.key}: {o.status}", refresh=True)
+
+    try:
+        with _SigtermAsInterrupt():
+            for t in tasks:
+                fn = run_trial if isinstance(t, TrialSpec) else run_friction_chirp
+                futures[pool.submit(fn, t)] = t
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    collect(f)
+    except KeyboardInterrupt:
+        interrupted = True
+        stop.set()
+        for f in futures:
+            f.cancel()
+        bar.write("interrupted: cancelling pending tasks, stopping running "
+                  "ones (Ctrl-C again to stop waiting)")
+        try:
+            with _SigtermAsInterrupt():
+                rest = [f for f in futures if futures[f].key not in outcomes
+                        and not f.cancelled()]
+                done, _ = wait(rest, timeout=grace_s)
+                for f in done:
+                    collect(f)
+        except KeyboardInterrupt:
+            hard = True
+        if hard or any(futures[f].key not in outcomes and not f.cancelled()
+                       for f in futures):
+            hard = True
+            _terminate_workers(pool)
+    finally:
+        bar.close()
+        pool.shutdown(wait=not hard, cancel_futures=True)
+    for f, t in futures.items():
+        if t.key not in outcomes:
+            outcomes[t.key] = (_outcome_of(f, t) if f.done() and not f.cancelled()
+                               else _cancelled(t))
+    for t in tasks:  # never submitted (interrupted while submitting)
+        outcomes.setdefault(t.key, _cancelled(t))
+    return {k: outcomes[k] for k in keys}, interrupted
+
+
+def _cancelled(task) -> TaskOutcome:
+    sc = getattr(task, "scenario", None)
+    return TaskOutcome(task.key, "cancelled", error="not run",
+                       out_dir=getattr(task, "out_dir", None),
+                       seed=sc.seed if sc is not None else None)
+
+
+def _outcome_of(f, task) -> TaskOutcome:
+    if f.cancelled():
+        return _cancelled(task)
+    exc = f.exception()
+    if exc is None:
+        return f.result()
+    msg = ("the worker process died (crash or killed)"
+           if isinstance(exc, BrokenProcessPool) else f"{type(exc).__name__}: {exc}")
+    return TaskOutcome(task.key, "error", error=msg,
+                       traceback="".join(traceback.format_exception(exc)),
+                       out_dir=getattr(task, "out_dir", None))
+
+
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """Last resort after a second Ctrl-C or a stuck worker."""
+    for p in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            p.terminate()
+        except Exception:
+            pass
+
+
+class _SigtermAsInterrupt:
+    """SIGTERM of the main process behaves like Ctrl-C (main thread only)."""
+
+    def __enter__(self):
+        self._old = None
+        try:
+            self._old = signal.signal(signal.SIGTERM, self._raise)
+        except ValueError:
+            pass
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+        return False
+
+
+@dc.dataclass
+class ExperimentResult:
+    """What :func:`run_experiment` produced."""
+
+    out_dir: Path
+    results: dict                 # results.json content
+    outcomes: dict[str, TaskOutcome]
+    interrupted: bool
+    analyses: list                # TrialAnalysis of the finished trials
+    friction: Any = None          # FrictionResult or None
+
+    @property
+    def failed(self) -> list[TaskOutcome]:
+        return [o for o in self.outcomes.values() if o.status == "error"]
+
+    @property
+    def report_path(self) -> Path:
+        return self.out_dir / "report.md"
+
+
+def identify_from_chirps(outcomes: Sequence[TaskOutcome],
+                         specs: Sequence[FrictionSpec], params, out_dir=None):
+    """Join each leg's finished chirps (in amplitude order, consecutive
+    segments as :func:`friction_rig.simulate_hanging_chirp` does) and
+    identify its hip and knee. Returns (FrictionResult or None, notes)."""
+    from exo_drake.analysis.friction_id import (FrictionResult, identify_friction,
+                                                save_friction_csv)
+
+    by_key = {o.key: o for o in outcomes}
+    fits, notes, res = {}, [], None
+    for leg in dict.fromkeys(s.leg for s in specs):
+        data, t_off = None, 0.0
+        for s in sorted((s for s in specs if s.leg == leg), key=lambda s: s.index):
+            o = by_key.get(s.key)
+            if o is None or o.status != "ok":
+                notes.append(f"{s.key}: {o.status if o else 'missing'}")
+                continue
+            part = o.analysis
+            part = dc.replace(part, t=part.t - part.t[0] + t_off)
+            data = part if data is None else data.concatenate(part)
+            t_off = float(data.t[-1]) + params.control_period
+        if data is None:
+            continue
+        if out_dir is not None:
+            d = Path(out_dir) / "trials" / "friction"
+            d.mkdir(parents=True, exist_ok=True)
+            save_friction_csv(d / f"chirp_{leg}.csv", data)
+        res = identify_friction(data, params)
+        fits.update(res.fits)
+    if res is None:
+        return None, notes
+    return FrictionResult(fits, res.include_rotor, res.cutoff_hz,
+                          res.filtering), notes
+
+
+def run_experiment(config: ExperimentConfig, out_dir: str | Path) -> ExperimentResult:
+    """Plan, run in parallel and report (see module doc)."""
+    config.validate()
+    out = Path(out_dir)
+    trials = plan_trials(config, out)
+    chirps = plan_friction(config)
+    return run_planned(out, trials, chirps, jobs=config.n_jobs,
+                       progress=config.progress, config=config)
+
+
+def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
+                chirps: Sequence[FrictionSpec] = (), *, jobs: int = 1,
+                progress: bool = False,
+                config: ExperimentConfig | None = None) -> ExperimentResult:
+    """Run given tasks and write the report (``run_experiment`` without the
+    planning; tests use it to inject a trial that crashes)."""
+    from exo_drake.analysis.report import write_report
+    from exo_drake.params import load_params
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    outcomes, interrupted = execute([*trials, *chirps], jobs=jobs,
+                                    progress=progress)
+    wall = time.perf_counter() - t0
+    analyses = [outcomes[s.key].analysis for s in trials
+                if outcomes[s.key].status == "ok"]
+    friction, truth, fnotes = None, None, []
+    if chirps:
+        truth = load_params(chirps[0].params_file or None)
+        try:
+            friction, fnotes = identify_from_chirps(
+                [outcomes[s.key] for s in chirps], chirps, truth, out)
+        except Exception as e:
+            fnotes.append(f"identification failed: {type(e).__name__}: {e}")
+    exps = sorted({s.experiment for s in trials} | ({"friction"} if chirps else set()),
+                  key=EXPERIMENTS.index)
+    title = "exo_drake experiments: " + ", ".join(exps) if exps else "exo_drake experiments"
+    res = write_report(out, analyses, friction=friction, friction_truth=truth,
+                       title=title)
+    res = _add_run_status(out, res, trials, chirps, outcomes, interrupted,
+                          wall, jobs, config, fnotes)
+    return ExperimentResult(out, res, outcomes, interrupted, analyses, friction)
+
+
+def _add_run_status(out: Path, res: dict, trials, chirps, outcomes, interrupted,
+                    wall, jobs, config, fnotes) -> dict:
+    """Add every task's status to results.json and report.md."""
+    from exo_drake.analysis.report import _jsonable
+
+    rows = [outcomes[t.key].row() for t in [*trials, *chirps]]
+    for t, r in zip(trials, rows):
+        r.update(experiment=t.experiment, condition=t.condition,
+                 subject=t.subject, trial=t.trial,
+                 duration_s=float(t.scenario.duration), discard_s=t.discard_s)
+    failed = [outcomes[t.key] for t in [*trials, *chirps]
+              if outcomes[t.key].status == "error"]
+    run = {"interrupted": bool(interrupted), "wall_time_s": round(wall, 1),
+           "jobs": int(jobs), "command": config.command if config else "",
+           "config": _config_dict(config) if config else None,
+           "n_tasks": len(rows),
+           "n_ok": sum(r["status"] == "ok" for r in rows),
+           "n_failed": len(failed),
+           "friction_notes": fnotes}
+    res["run"] = run
+    res["tasks"] = rows
+    res["failed"] = [{"task": o.key, "error": o.error, "traceback": o.traceback}
+                     for o in failed]
+    (out / "results.json").write_text(json.dumps(_jsonable(res), indent=1,
+                                                 allow_nan=False))
+    md = (out / "report.md").read_text().split("\n")
+    head = []
+    if config and config.command:
+        head += [f"Command: `{config.command}`", ""]
+    head += [f"{run['n_ok']} of {run['n_tasks']} tasks finished in "
+             f"{wall / 60:.1f} min with {jobs} parallel job(s)."]
+    if interrupted:
+        head += ["", "**Interrupted (Ctrl-C or SIGTERM): the tables hold only the trials "
+                 "that finished; see Runs.**"]
+    if failed:
+        head += ["", f"**{len(failed)} task(s) FAILED and are not in the "
+                 "tables: " + "; ".join(f"`{o.key}`: {o.error}" for o in failed)
+                 + "** (tracebacks in results.json → failed)."]
+    if fnotes:
+        head += ["", "Friction identification: " + "; ".join(fnotes) + "."]
+    md[1:1] = [""] + head
+    md += ["## Runs", "",
+           "| task | status | cycles | seed | wall [s] | real-time factor | run folder / error |",
+           "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        where = (r["error"] or "–") if r["status"] != "ok" else (
+            os.path.relpath(r["out_dir"], out) if r["out_dir"] else "–")
+        rtf = r["realtime_factor"]
+        md.append(f"| {r['task']} | {r['status']} | "
+                  f"{'–' if r['n_cycles'] is None else r['n_cycles']} | "
+                  f"{'–' if r['seed'] is None else r['seed']} | {r['wall_time_s']:.1f} | "
+                  f"{'–' if rtf is None else f'{rtf:.2f}'} | {where} |")
+    md.append("")
+    (out / "report.md").write_text("\n".join(md))
+    return res
+
+
+def _config_dict(config: ExperimentConfig) -> dict:
+    d = dc.asdict(config)
+    d["jobs"] = config.n_jobs
+    return d
+
+
+def format_command(argv: Sequence[str]) -> str:
+    return "exo-drake " + " ".join(shlex.quote(a) for a in argv)

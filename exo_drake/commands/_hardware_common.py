@@ -1,0 +1,99 @@
+"""Flags and checks shared by `exo-drake hardware`, `sim-hardware`, `replay`
+(not a subcommand: cli.py lists its subcommands explicitly)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+
+from exo_drake.hardware.interface import (COMMAND_CHANNEL, DEFAULT_LCM_URL,
+                                          STATUS_CHANNEL)
+
+# LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file.
+_URL = re.compile(r"^(udpm|memq|tcpq|file)://[^\s]*$")
+_CHANNEL = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
+
+
+def add_lcm_arguments(p: argparse.ArgumentParser, *, url: bool = True) -> None:
+    if url:
+        p.add_argument("--lcm-url", default=DEFAULT_LCM_URL, metavar="URL",
+                       help=f"LCM bus (default {DEFAULT_LCM_URL}: in-process, "
+                            "no network; a real bus e.g. "
+                            "'udpm://239.255.76.67:7667?ttl=0')")
+    p.add_argument("--status-channel", default=STATUS_CHANNEL, metavar="NAME",
+                   help=f"exo_status channel (default {STATUS_CHANNEL})")
+    p.add_argument("--command-channel", default=COMMAND_CHANNEL,
+                   metavar="NAME",
+                   help=f"exo_command channel (default {COMMAND_CHANNEL})")
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser, *,
+                           duration_help: str | None) -> None:
+    """The scenario flags of `exo-drake simulate` (same dest names, so
+    :func:`exo_drake.commands.simulate.resolve_scenario` reads them);
+    ``duration_help=None``: no --duration flag."""
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario YAML (default: models/scenarios/default.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set subject=light "
+                        "(repeatable)")
+    p.add_argument("--controller", choices=("wecc", "simplified", "none"))
+    p.add_argument("--mode", choices=("transparent", "haptic"))
+    p.add_argument("--no-drive", action="store_true",
+                   help="passive exo: no rotor inertia, friction or torque")
+    if duration_help is None:
+        p.set_defaults(duration=None)
+    else:
+        p.add_argument("--duration", type=float, metavar="S",
+                       help=duration_help)
+
+
+def fail(command: str, message: str) -> SystemExit:
+    return SystemExit(f"exo-drake {command}: error: {message}")
+
+
+def check_url(command: str, url: str) -> str:
+    """The URL if well formed, else SystemExit naming --lcm-url (DrakeLcm
+    itself does not fail on a bad URL, and an empty one means udpm)."""
+    if not isinstance(url, str) or not _URL.match(url):
+        raise fail(command, f"--lcm-url: must look like memq://..., "
+                            f"udpm://HOST:PORT?ttl=0, tcpq://... or file://..., "
+                            f"got {url!r}")
+    return url
+
+
+def check_channels(command: str, args) -> None:
+    for flag, ch in (("--status-channel", args.status_channel),
+                     ("--command-channel", args.command_channel)):
+        if not _CHANNEL.match(ch or ""):
+            raise fail(command, f"{flag}: 1-100 characters of [A-Za-z0-9_.-], "
+                                f"got {ch!r}")
+    if args.status_channel == args.command_channel:
+        raise fail(command, "--status-channel and --command-channel must "
+                            f"differ, both are {args.status_channel!r}")
+
+
+def check_positive(command: str, flag: str, value, *, allow_none=True,
+                   upper: float = math.inf) -> None:
+    if value is None and allow_none:
+        return
+    if not (isinstance(value, (int, float)) and math.isfinite(value)
+            and 0 < value <= upper):
+        raise fail(command, f"{flag}: must be in (0, {upper:g}], got {value!r}")
+
+
+def resolve(command: str, args):
+    """(scenario, subject-fitted params) from the scenario flags."""
+    from exo_drake.commands.simulate import resolve_scenario
+    from exo_drake.hardware.lockstep import subject_params
+    from exo_drake.params import ParamError
+    from exo_drake.station.scenario import ScenarioError
+
+    try:
+        scenario = resolve_scenario(args)
+        params = subject_params(scenario)
+    except (ScenarioError, ParamError) as e:
+        raise fail(command, str(e))
+    return scenario, params

@@ -1,0 +1,138 @@
+"""`exo-drake experiment`: the paper's experiments in simulation, in parallel,
+with one report (exo_drake.analysis.experiment)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = ("run the paper's experiments (transparency, haptic rendering, friction "
+        "identification) and write report.md, results.json and figures")
+
+CHOICES = ("transparency", "haptic", "friction", "all")
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, e.g. 7.5,10,12.5,15; got {text!r}")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("experiment", nargs="+", choices=CHOICES,
+                   help="which protocol(s): transparency (Table VI), haptic "
+                        "(Table VIII), friction (Table III) or all")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: report.md, results.json, fig*.png and "
+                        "trials/<experiment>/<condition>/<subject>/trial<k>/")
+    p.add_argument("--subjects", type=int, default=3, metavar="N",
+                   help="1..3 simulated subjects, in the order mean, light, "
+                        "heavy (models/subjects.yaml; default 3)")
+    p.add_argument("--trials", type=int, default=3, metavar="N",
+                   help="trials per condition and subject, >= 1 (default 3)")
+    p.add_argument("--duration", type=float, default=65.0, metavar="S",
+                   help="seconds per trial (default 65 as Section IV-A; the "
+                        "first 5 s are discarded; trials shorter than 10 s "
+                        "discard only the first 1 s)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="parallel worker processes, >= 1 (default: all cores)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="base seed; each trial's seed is derived from it "
+                        "(default 0)")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="base scenario YAML (default models/scenarios/default.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="scenario override for every trial, e.g. --set "
+                        "sensors.torque_noise_std=0.2 (repeatable)")
+    p.add_argument("--discard", type=float, default=None, metavar="S",
+                   help="seconds discarded at the start of each trial "
+                        "(default 5, or 1 for trials shorter than 10 s)")
+    p.add_argument("--friction-amplitudes", type=_floats, default=None,
+                   metavar="A,B,..", help="chirp amplitudes [Nm] (default "
+                                          "7.5,10,12.5,15 as Section II-C)")
+    p.add_argument("--friction-period", type=float, default=None, metavar="T",
+                   help="chirp length T of eq. 12 [s] (default 60)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar")
+
+
+def command_line(args: argparse.Namespace) -> list[str]:
+    """The flags of ``args`` as an ``exo-drake experiment`` argv (recorded
+    in the report, so a report says how to reproduce it)."""
+    argv = ["experiment", *args.experiment, "--out", str(args.out),
+            "--subjects", str(args.subjects), "--trials", str(args.trials),
+            "--duration", f"{args.duration:g}", "--seed", str(args.seed)]
+    if args.jobs is not None:
+        argv += ["--jobs", str(args.jobs)]
+    if args.scenario:
+        argv += ["--scenario", args.scenario]
+    for o in args.overrides:
+        argv += ["--set", o]
+    if args.discard is not None:
+        argv += ["--discard", f"{args.discard:g}"]
+    if args.friction_amplitudes is not None:
+        argv += ["--friction-amplitudes",
+                 ",".join(f"{a:g}" for a in args.friction_amplitudes)]
+    if args.friction_period is not None:
+        argv += ["--friction-period", f"{args.friction_period:g}"]
+    return argv
+
+
+def build_config(args: argparse.Namespace):
+    from exo_drake.analysis.experiment import ExperimentConfig, format_command
+    from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
+
+    names = list(args.experiment)
+    exps = (("transparency", "haptic", "friction") if "all" in names
+            else tuple(dict.fromkeys(names)))
+    cfg = ExperimentConfig(
+        experiments=exps, subjects=args.subjects, trials=args.trials,
+        duration=args.duration, jobs=args.jobs, seed=args.seed,
+        overrides=tuple(args.overrides), scenario_file=args.scenario,
+        discard_s=args.discard,
+        friction_amplitudes=(args.friction_amplitudes
+                             if args.friction_amplitudes is not None else AMPLITUDES),
+        friction_period=(args.friction_period
+                         if args.friction_period is not None else CHIRP_T),
+        progress=not args.no_progress,
+        command=format_command(command_line(args)))
+    return cfg.validate()
+
+
+def printable_report(text: str) -> str:
+    """report.md without the figure links (the tables and notes)."""
+    out, skip = [], False
+    for line in text.split("\n"):
+        if line.startswith("## "):
+            skip = line.strip() == "## Figures"
+        if not skip:
+            out.append(line)
+    return "\n".join(out).rstrip() + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    from exo_drake.analysis.experiment import (ExperimentError, plan_friction,
+                                               plan_trials, run_planned)
+
+    try:
+        cfg = build_config(args)
+        trials = plan_trials(cfg, args.out)
+        chirps = plan_friction(cfg)
+    except ExperimentError as e:
+        print(f"exo-drake experiment: error: {e}", file=sys.stderr)
+        return 2
+    for note in cfg.notes():
+        print(f"note: {note}", file=sys.stderr)
+    print(f"{len(trials)} trial(s) and {len(chirps)} friction chirp(s) on "
+          f"{min(cfg.n_jobs, max(1, len(trials) + len(chirps)))} worker(s) -> "
+          f"{args.out}", file=sys.stderr)
+    result = run_planned(args.out, trials, chirps, jobs=cfg.n_jobs,
+                         progress=cfg.progress, config=cfg)
+    print(printable_report(result.report_path.read_text()))
+    print(f"report: {result.report_path}")
+    if result.interrupted:
+        return 130
+    return 1 if result.failed else 0

@@ -1,0 +1,257 @@
+"""RobotCommandGate: the robot side's own checks on every ``exo_command``.
+
+LCM is unauthenticated: anything on the bus can publish an ``exo_command``.
+So the robot-side bridge (the drives' bridge on the real X2, the simulated
+exo of :mod:`exo_drake.hardware.sim_robot` here) does not trust the
+controller's enable flag and limits (:mod:`exo_drake.hardware.encoder`) and
+applies its own, before any torque reaches a drive:
+
+- **dead-man**: input ``dead_man`` (optional, unconnected = pressed) below
+  0.5 -> zero torque at once (``RobotFault.DEAD_MAN``), whatever the
+  commands say;
+- **command enable**: the latest accepted command has ``enable == False``
+  -> zero torque (``COMMAND_DISABLED``);
+- **well-formed**: a new message (byte-different from the previous one) is
+  accepted only if it decoded (:mod:`~exo_drake.hardware.serializer`), is
+  an ``exo_command``, has ``num_joints == 4`` and 4 finite torques, and --
+  when it is enabled -- answers a status this robot sent recently:
+  ``0 <= last_sent_sequence - status_sequence <= max_status_lag`` (int32
+  wraparound aware; default 3 periods, the watchdog timeout). A command
+  answering a status never sent (another robot's controller, a replayed
+  old command) or one older than that is rejected. A rejected message gives
+  zero torque at that tick (``COMMAND_INVALID``); the next accepted one
+  restores it. The controller clock (``utime``) is not checked, so a
+  restarted controller is accepted at once (its status_sequence still has
+  to answer this robot's recent statuses);
+- **watchdog**: no command accepted for ``timeout`` (default 3 control
+  periods: two lost commands are tolerated, the third zeroes the torque),
+  and before the first -> zero torque (``COMMAND_STALE``); recovery at the
+  tick the next accepted command is seen;
+- **limit**: each torque clipped to ``+-params.limits.torque_max`` (80 Nm,
+  eq. 25 bound; ``CLIPPED``).
+
+Timing: a periodic unrestricted update at ``params.control_period`` with
+offset ``latch_offset`` latches the latest command; output ``motor_torque``
+is that latched value (zero-order hold). With ``latch_offset`` shorter than
+the plant's time step the station sees a command latched at
+``t_k + latch_offset`` from its step at ``t_k + time_step`` on -- exactly
+when a directly wired controller's command, updated at ``t_k``, reaches a
+discrete plant (:mod:`exo_drake.hardware.lockstep`). The last sent status
+sequence is the robot's tick index at the update,
+:func:`~exo_drake.hardware.robot_status.status_tick` (the status publisher
+runs at offset 0 of the same clock).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import enum
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from exo_drake.hardware.lcmtypes import exo_command
+from exo_drake.hardware.robot_status import dead_man_pressed, status_tick
+from exo_drake.hardware.serializer import UndecodableMessage
+from exo_drake.params import ExoParams, ParamError
+
+NUM_JOINTS = 4
+_INT32 = 2 ** 32
+
+
+class RobotFault(enum.IntFlag):
+    """Bits of the robot-side bridge's ``fault`` output (robot side only,
+    not in any message; the controller's bits are
+    :class:`exo_drake.ports.Fault`)."""
+
+    NONE = 0
+    COMMAND_STALE = 1      # no command accepted within the timeout (or yet)
+    COMMAND_INVALID = 2    # the latest new command message was rejected
+    DEAD_MAN = 4           # the robot's own dead-man switch is released
+    COMMAND_DISABLED = 8   # the latest accepted command has enable = false
+    CLIPPED = 16           # a torque was clipped to +-torque_max
+
+
+_BLOCKING = (RobotFault.COMMAND_STALE | RobotFault.COMMAND_INVALID
+             | RobotFault.DEAD_MAN | RobotFault.COMMAND_DISABLED)
+
+
+@dc.dataclass(frozen=True)
+class GateState:
+    """What the gate remembers between ticks (never mutated in place)."""
+
+    torque: np.ndarray                 # latched output [Nm]
+    command: np.ndarray                # last accepted torques (unclipped)
+    command_enable: bool = False
+    status_sequence: int = -1          # answered by the last accepted command
+    t_last: float = -math.inf          # context time of the last acceptance
+    last_key: object = None
+    last_invalid: bool = False
+    fault: int = int(RobotFault.COMMAND_STALE)
+    num_accepted: int = 0
+    num_rejected: int = 0
+    last_error: str = ""
+
+    def __copy__(self) -> "GateState":
+        return self
+
+    def __deepcopy__(self, memo) -> "GateState":
+        return self
+
+
+def _key(msg) -> object:
+    if isinstance(msg, exo_command):
+        try:
+            return msg.encode()
+        except Exception:
+            return repr(tuple(getattr(msg, s, None) for s in msg.__slots__))
+    return repr(msg)
+
+
+class RobotCommandGate(LeafSystem):
+    """Input ``lcm_command`` (abstract, the message of an
+    ``LcmSubscriberSystem`` for ``exo_command``), ``dead_man`` (1,
+    optional). Outputs ``motor_torque`` (4, to the drives), ``fault`` (1,
+    :class:`RobotFault` bits), ``enabled`` (1: torque is being applied)."""
+
+    def __init__(self, params: ExoParams, *, timeout: float | None = None,
+                 max_status_lag: int | None = None,
+                 latch_offset: float | None = None) -> None:
+        super().__init__()
+        period = float(params.control_period)
+        if timeout is None:
+            timeout = 3.0 * period
+        if not (isinstance(timeout, (int, float)) and math.isfinite(timeout)
+                and period <= timeout <= 10.0):
+            raise ParamError(
+                f"timeout: must be in [control_period={period:g}, 10] s, "
+                f"got {timeout}")
+        if max_status_lag is None:
+            max_status_lag = max(1, int(round(timeout / period)))
+        if not (isinstance(max_status_lag, int) and 0 <= max_status_lag < 2 ** 20):
+            raise ParamError(f"max_status_lag: must be an integer in [0, 2^20) "
+                             f"status periods, got {max_status_lag!r}")
+        if latch_offset is None:
+            latch_offset = 0.02 * period
+        if not (isinstance(latch_offset, (int, float))
+                and 0.0 <= latch_offset < period):
+            raise ParamError(f"latch_offset: must be in [0, control_period="
+                             f"{period:g}) s, got {latch_offset}")
+        tmax = float(params.limits.torque_max)
+        if not (math.isfinite(tmax) and tmax > 0):
+            raise ParamError(f"limits.torque_max: must be > 0, got {tmax}")
+        self._period = period
+        self._timeout = float(timeout)
+        self._max_lag = int(max_status_lag)
+        self._latch_offset = float(latch_offset)
+        self._tmax = tmax
+
+        self.DeclareAbstractInputPort("lcm_command",
+                                      AbstractValue.Make(exo_command()))
+        self._dead_man = self.DeclareVectorInputPort("dead_man", BasicVector(1))
+        zeros = np.zeros(NUM_JOINTS)
+        zeros.setflags(write=False)
+        self._i_state = self.DeclareAbstractState(AbstractValue.Make(GateState(
+            torque=zeros, command=zeros, last_key=_key(exo_command()))))
+        ticket = {self.all_state_ticket()}
+        self.DeclareVectorOutputPort(
+            "motor_torque", BasicVector(NUM_JOINTS),
+            lambda c, o: o.SetFromVector(self.gate_state(c).torque), ticket)
+        self.DeclareVectorOutputPort(
+            "fault", BasicVector(1),
+            lambda c, o: o.SetAtIndex(0, float(self.gate_state(c).fault)),
+            ticket)
+        self.DeclareVectorOutputPort(
+            "enabled", BasicVector(1),
+            lambda c, o: o.SetAtIndex(0, float(
+                not (self.gate_state(c).fault & _BLOCKING))), ticket)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, self._latch_offset,
+                                                    self._update)
+
+    # -- accessors ---------------------------------------------------------
+    @property
+    def timeout(self) -> float:
+        return self._timeout
+
+    @property
+    def latch_offset(self) -> float:
+        return self._latch_offset
+
+    @property
+    def max_status_lag(self) -> int:
+        return self._max_lag
+
+    def gate_state(self, context) -> GateState:
+        """The gate's state (counts, last error) for logs and tests."""
+        return context.get_abstract_state(self._i_state).get_value()
+
+    # -- validation --------------------------------------------------------
+    def validate(self, msg, last_sent: int):
+        """(torques, enable, status_sequence, error); error None = accept."""
+        if isinstance(msg, UndecodableMessage):
+            return None, None, None, f"undecodable ({msg.error})"
+        if not isinstance(msg, exo_command):
+            return None, None, None, f"not an exo_command: {type(msg).__name__}"
+        try:
+            n = int(msg.num_joints)
+            tau = np.asarray(msg.motor_torque, dtype=float)
+            enable = bool(msg.enable)
+            seq = msg.status_sequence
+        except (TypeError, ValueError, AttributeError) as e:
+            return None, None, None, f"unreadable field ({e})"
+        if n != NUM_JOINTS or tau.shape != (NUM_JOINTS,):
+            return None, None, None, (f"num_joints={n}, motor_torque shape "
+                                      f"{tau.shape}, expected 4")
+        if not np.all(np.isfinite(tau)):
+            return None, None, None, "NaN or inf torque"
+        if not isinstance(seq, (int, np.integer)):
+            return None, None, None, "status_sequence is not an integer"
+        if enable:
+            lag = (last_sent - int(seq)) % _INT32
+            if lag > self._max_lag:
+                return None, None, None, (
+                    f"status_sequence {seq} does not answer a recent status "
+                    f"(last sent {last_sent}, allowed lag {self._max_lag})")
+        tau = tau.copy()
+        tau.setflags(write=False)
+        return tau, enable, int(seq), None
+
+    # -- update ------------------------------------------------------------
+    def _update(self, context, state) -> None:
+        s: GateState = self.gate_state(context)
+        t = context.get_time()
+        msg = self.get_input_port(0).Eval(context)
+        key = _key(msg)
+        changes = {}
+        if key != s.last_key:
+            changes["last_key"] = key
+            last_sent = status_tick(t, self._period)
+            tau, enable, seq, error = self.validate(msg, last_sent)
+            if error is None:
+                changes.update(command=tau, command_enable=enable,
+                               status_sequence=seq, t_last=t,
+                               last_invalid=False,
+                               num_accepted=s.num_accepted + 1)
+            else:
+                changes.update(last_invalid=True, last_error=error,
+                               num_rejected=s.num_rejected + 1)
+        s = dc.replace(s, **changes)
+        fault = RobotFault.NONE
+        if (t - s.t_last) >= self._timeout - 1e-9 * self._period:
+            fault |= RobotFault.COMMAND_STALE
+        if s.last_invalid:
+            fault |= RobotFault.COMMAND_INVALID
+        if not dead_man_pressed(self._dead_man, context):
+            fault |= RobotFault.DEAD_MAN
+        if s.num_accepted > 0 and not s.command_enable:
+            fault |= RobotFault.COMMAND_DISABLED
+        torque = np.zeros(NUM_JOINTS)
+        if not (fault & _BLOCKING):
+            torque = np.clip(s.command, -self._tmax, self._tmax)
+            if np.any(np.abs(s.command) > self._tmax):
+                fault |= RobotFault.CLIPPED
+        torque.setflags(write=False)
+        state.get_mutable_abstract_state(self._i_state).set_value(
+            dc.replace(s, torque=torque, fault=int(fault)))

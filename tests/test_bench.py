@@ -1,0 +1,30 @@
+"""`exo-drake bench --quick`: runs end to end and writes bench.json with the
+schema of issue 7 (a smoke test: tiny tick counts, no timing asserts)."""
+
+import argparse
+import json
+
+from exo_drake.commands import bench
+
+TICK_KEYS = ("wecc_tick_us", "simplified_tick_us", "rebuilt_qp_tick_us")
+
+
+def test_bench_quick_writes_the_schema(tmp_path, capsys):
+    args = argparse.Namespace(out=tmp_path, ticks=40, sim_duration=0.1,
+                              rss_duration=0.2, quick=True, params=None)
+    assert bench.run(args) == 0
+    data = json.loads((tmp_path / "bench.json").read_text())
+    assert set(data) == {*TICK_KEYS, "speedup_vs_rebuilt", "realtime_factor",
+                         "peak_rss_mb", "machine"}
+    for key in TICK_KEYS:
+        t = data[key]
+        assert set(t) == {"median", "p99", "max"}
+        assert 0 < t["median"] <= t["p99"] <= t["max"]
+    assert data["speedup_vs_rebuilt"] == (
+        data["rebuilt_qp_tick_us"]["median"] / data["wecc_tick_us"]["median"])
+    assert set(data["realtime_factor"]) == {"wecc", "none"}
+    assert all(v > 0 for v in data["realtime_factor"].values())
+    assert data["peak_rss_mb"] > 50  # pydrake alone is larger than that
+    assert "cores" in data["machine"] and "drake" in data["machine"]
+    table = capsys.readouterr().out
+    assert "WECC (fused, fast path)" in table and "real-time factor" in table

@@ -1,0 +1,178 @@
+"""The experiment runner (`exo-drake experiment`): a tiny transparency run end
+to end, flag validation, a crashing trial, the friction protocol, and the
+issue's ordering test (Table VI stance ordering, swing parity)."""
+
+import dataclasses as dc
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_drake.analysis.experiment import (PROTOCOLS, ExperimentConfig,
+                                           ExperimentError, FrictionSpec,
+                                           plan_friction, plan_trials,
+                                           run_planned, trial_seed)
+from exo_drake.cli import main
+
+# One subject, one 8 s trial per condition: with the 1 s start discarded
+# (trials < 10 s) that is 3 complete gait cycles per condition (left heel
+# strikes at ~2.9 and ~5.9 s, right at ~1.4, ~4.4 and ~7.4 s at the 1.5 s
+# metronome step).
+TINY = ["experiment", "transparency", "--subjects", "1", "--trials", "1",
+        "--duration", "8", "--jobs", "2", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny")
+    code = main([*TINY, "--out", str(out)])
+    return out, code, json.loads((out / "results.json").read_text())
+
+
+def test_tiny_transparency_run_writes_report(tiny, capsys):
+    out, code, res = tiny
+    assert code == 0
+    # Three conditions x one subject x one trial, all finished.
+    assert res["run"]["n_tasks"] == 3 and res["run"]["n_ok"] == 3
+    assert res["failed"] == []
+    assert [t["condition"] for t in res["tasks"]] == ["no-drive", "simplified", "wecc"]
+    for t in res["tasks"]:
+        assert t["status"] == "ok" and t["n_cycles"] >= 2, t
+        d = Path(t["out_dir"])
+        assert d == out / "trials" / "transparency" / t["condition"] / "mean" / "trial1"
+        for f in ("scenario.yaml", "log.npz", "metrics.json"):
+            assert (d / f).is_file(), (d, f)
+        assert t["discard_s"] == 1.0  # 8 s < 10 s: the short-trial discard
+    # The protocol reached the scenario of each run folder.
+    nd = (out / "trials/transparency/no-drive/mean/trial1/scenario.yaml").read_text()
+    assert "controller: none" in nd and "drive: no-drive" in nd
+    wc = (out / "trials/transparency/wecc/mean/trial1/scenario.yaml").read_text()
+    assert "controller: wecc" in wc and "mode: transparent" in wc
+    # Per-trial seeds: derived, distinct, recorded.
+    seeds = [t["seed"] for t in res["tasks"]]
+    assert len(set(seeds)) == 3
+    assert seeds[2] == trial_seed(0, "transparency", "wecc", "mean", 1)
+    md = (out / "report.md").read_text()
+    assert "## Transparency (Table VI)" in md and "## Runs" in md
+    assert "exo-drake experiment transparency --out" in md  # how to reproduce
+    for fig in ("fig5_transparency.png", "fig6_human_effort.png",
+                "fig9_hip_power.png", "fig10_gamma.png",
+                "fig12_joint_positions.png"):
+        p = out / fig
+        assert p.is_file() and p.stat().st_size > 5000, fig
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(res["transparency"]["conditions"]) == {"no-drive", "simplified", "wecc"}
+
+
+def test_transparency_ordering_as_the_paper(tiny):
+    """Issue 5: stance WECC < simplified and WECC < no-drive at hip and knee
+    (Table VI: hip 0.08 vs 0.16 / 0.13, knee 0.07 vs 0.14 / 0.25 Nm/kg);
+    swing WECC and simplified within 0.02 Nm/kg (paper: Δ <= 0.01)."""
+    _, _, res = tiny
+    block = res["transparency"]["interaction_torque_nm_per_kg"]
+    m = {k: v["mean"] for k, v in block.items()}
+    for j in ("hip", "knee"):
+        st = m[f"{j}/stance"]
+        assert st["wecc"] < st["simplified"], (j, st)
+        assert st["wecc"] < st["no-drive"], (j, st)
+        sw = m[f"{j}/swing"]
+        assert abs(sw["wecc"] - sw["simplified"]) <= 0.02, (j, sw)
+
+
+@pytest.mark.parametrize("flags, names", [
+    (["--subjects", "0"], ["--subjects", "1..3"]),
+    (["--subjects", "4"], ["--subjects", "1..3"]),
+    (["--trials", "0"], ["--trials", ">= 1"]),
+    (["--duration", "0"], ["--duration", "(0, 3600]"]),
+    (["--duration", "-3"], ["--duration", "discarded"]),
+    (["--jobs", "0"], ["--jobs", ">= 1"]),
+    (["--seed", "-1"], ["--seed", "2^32"]),
+    (["--discard", "9", "--duration", "8"], ["--discard", "[0, duration=8)"]),
+    (["--friction-amplitudes", "5,100"], ["--friction-amplitudes", "(0, 80]"]),
+    (["--set", "speed_kmh=99"], ["speed_kmh", "(0, 4]"]),
+])
+def test_bad_flags_name_the_flag_and_range(tmp_path, capsys, flags, names):
+    code = main(["experiment", "transparency", "--out", str(tmp_path), *flags])
+    assert code == 2
+    err = capsys.readouterr().err
+    for n in names:
+        assert n in err, (n, err)
+    assert not (tmp_path / "report.md").exists()  # nothing ran
+
+
+def test_argparse_rejects_non_numbers(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["experiment", "haptic", "--out", str(tmp_path), "--trials", "two"])
+    assert e.value.code == 2
+    assert "--trials" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["experiment", "walking", "--out", str(tmp_path)])
+    assert "'transparency'" in capsys.readouterr().err
+
+
+def test_plan_protocols_and_short_trial_note(tmp_path):
+    cfg = ExperimentConfig(experiments=("transparency", "haptic"), subjects=2,
+                           trials=2, duration=20.0, jobs=1)
+    specs = plan_trials(cfg, tmp_path)
+    # (3 + 2 conditions) x 2 subjects x 2 trials, trial-major order.
+    assert len(specs) == 20
+    assert [s.trial for s in specs[:10]] == [1] * 10
+    assert {s.subject for s in specs} == {"mean", "light"}
+    hap = [s for s in specs if s.experiment == "haptic"]
+    assert {s.scenario.mode for s in hap} == {"haptic"}
+    assert {s.scenario.controller for s in hap} == {"simplified", "wecc"}
+    nd = [s for s in specs if s.condition == "no-drive"]
+    assert {(s.scenario.controller, s.scenario.drive) for s in nd} == {("none", "no-drive")}
+    assert all(s.discard_s == 5.0 and s.scenario.duration == 20.0 for s in specs)
+    light = next(s for s in specs if s.subject == "light")
+    assert light.scenario.subject.body_mass == 58.7  # models/subjects.yaml
+    assert len({s.scenario.seed for s in specs}) == 20
+    assert set(PROTOCOLS) == {"transparency", "haptic"}
+    short = ExperimentConfig(duration=6.0)
+    assert short.validate().discard_for(6.0) == 1.0
+    assert any("only the first 1 s" in n for n in short.notes())
+    assert not ExperimentConfig(duration=65.0).notes()
+    with pytest.raises(ExperimentError, match="--subjects"):
+        ExperimentConfig(subjects=2.5).validate()
+    # "friction" alone plans no walking trial, one chirp per leg x amplitude.
+    fr = ExperimentConfig(experiments=("friction",))
+    assert plan_trials(fr, tmp_path) == []
+    assert len(plan_friction(fr)) == 8
+
+
+def test_crashed_trial_is_reported_and_friction_is_identified(tmp_path):
+    """A trial whose parameters are bad at run time (inside the worker) is
+    listed with its error, not dropped; the friction chirps next to it
+    still give Table III (rig: c0 within 10 %, c1 within 10 %, R² > 0.9,
+    the issue's criterion for the identification)."""
+    bad = tmp_path / "bad_params.yaml"
+    bad.write_text("control_period: -1.0\n")
+    cfg = ExperimentConfig(subjects=1, trials=1, duration=2.0)
+    spec = plan_trials(cfg, tmp_path / "out")[2]  # the WECC trial
+    spec = dc.replace(spec, scenario=dc.replace(spec.scenario,
+                                                params_file=str(bad)))
+    chirps = [FrictionSpec(leg, 0, 12.5, 8.0) for leg in ("left", "right")]
+    r = run_planned(tmp_path / "out", [spec], chirps, jobs=2)
+    o = r.outcomes[spec.key]
+    assert o.status == "error" and "ParamError" in o.error
+    assert "control_period" in o.error and o.traceback
+    res = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert res["run"]["n_failed"] == 1
+    assert res["failed"][0]["task"] == "transparency/wecc/mean/trial1"
+    assert "control_period" in res["failed"][0]["traceback"]
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "FAILED" in md and "transparency/wecc/mean/trial1" in md
+    assert "## Friction identification (Table III)" in md
+    from exo_drake.params import JOINT_NAMES, load_params
+    p = load_params()
+    joints = res["friction"]["joints"]
+    assert set(joints) == set(JOINT_NAMES)
+    for name, f in joints.items():
+        k = JOINT_NAMES.index(name)
+        assert abs(f["c0"] / p.drive.coulomb[k] - 1) < 0.10, (name, f)
+        assert abs(f["c1"] / p.drive.viscous[k] - 1) < 0.10, (name, f)
+        assert f["r2"] > 0.9 and f["c0_true"] == pytest.approx(p.drive.coulomb[k])
+    for leg in ("left", "right"):
+        assert (tmp_path / "out" / "trials" / "friction" / f"chirp_{leg}.csv").is_file()
+    assert not r.interrupted and np.isfinite(res["run"]["wall_time_s"])

@@ -1,0 +1,62 @@
+"""`exo-drake hardware | sim-hardware | replay`: start-up on memq://null,
+the lockstep run folder, replay of its LCM log, clear errors for bad flags.
+(All memq://: no test opens a udpm socket.)"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from exo_drake.cli import main
+
+
+def test_hardware_without_robot_is_stale_and_commands_zero(capsys):
+    # memq://null, no robot: starts, STATUS_STALE every tick, zero torque,
+    # stops after --duration (0.03 s = ticks 0..10)
+    assert main(["hardware", "--duration", "0.03"]) == 0
+    out = capsys.readouterr().out
+    assert "11 commands sent, 0 with torque enabled, max |torque| 0.0 Nm" in out
+    assert "STATUS_STALE 11" in out
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["hardware", "--lcm-url", ""], "--lcm-url"),
+    (["hardware", "--lcm-url", "udp://1.2.3.4"], "--lcm-url"),
+    (["hardware", "--status-channel", "A B"], "--status-channel"),
+    (["hardware", "--timeout", "-1"], "--timeout"),
+    (["sim-hardware", "--lockstep", "--lcm-url", "udpm://239.255.76.67:7667"],
+     "--lcm-url"),
+    (["sim-hardware", "--realtime"], "--realtime"),
+    (["sim-hardware", "--command-channel", "EXO_STATUS"], "--status-channel"),
+    (["sim-hardware", "--set", "time_step=0.007"], "time_step"),
+    (["replay", "no_such.lcmlog"], "LOG"),
+])
+def test_bad_flags_name_the_flag(argv, flag):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert flag in str(e.value.code) and "error" in str(e.value.code)
+
+
+def test_lockstep_run_folder_and_replay(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["sim-hardware", "--lockstep", "--duration", "0.15",
+                 "--out", str(out), "--set", "person.motion=stand"]) == 0
+    text = capsys.readouterr().out
+    assert "wecc / transparent / drive on" in text and "run folder" in text
+    for name in ("scenario.yaml", "log.npz", "metrics.json", "exo.lcmlog"):
+        assert (out / name).is_file(), name
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["lcm"]["lcm_events"] == 2 * 51  # 51 statuses + 51 commands
+    with np.load(out / "log.npz") as f:
+        online = f["tau_int_estimate"]
+    # replay picks the subject/controller from the run folder's scenario
+    assert main(["replay", str(out / "exo.lcmlog"), "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "51 matched, max |difference| 0 Nm" in text
+    r = json.loads((out / "replay" / "metrics.json").read_text())
+    assert r["ground_truth"] is False
+    assert r["interaction_torque_nm_per_kg"]["hip"]["whole"]["true"] is None
+    with np.load(out / "replay" / "log.npz") as f:
+        np.testing.assert_array_equal(f["tau_int_estimate"], online)

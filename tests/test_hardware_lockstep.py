@@ -1,0 +1,155 @@
+"""The simulated exo and the hardware controller wired ONLY through LCM
+(one process, one DrakeLcm("memq://"), advanced in lockstep) against the
+directly wired simulation; robot-side watchdog and dead-man; replay of the
+recorded LCM log."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_drake.hardware.lcm_log import read_events
+from exo_drake.hardware.lockstep import Lockstep, scenario_controller
+from exo_drake.hardware.replay import replay_log
+from exo_drake.hardware.robot_safety import RobotFault
+from exo_drake.ports import Fault
+from exo_drake.simulation import compute_metrics, run_simulation
+from exo_drake.station.scenario import load_scenario
+
+# Expected difference between the two wirings: none. The lockstep timing is
+# that of the direct wiring (docs/architecture.md, "Hardware over LCM"):
+# status k carries the sensor holds a direct controller reads at t_k,
+# command k reaches the same plant step, and LCM encodes IEEE doubles
+# exactly. So the runs agree to rounding-free equality; 1e-9 is the stated
+# tolerance (it would catch a one-tick shift, which changes the torques by
+# whole Nm).
+TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def walking(tmp_path_factory):
+    """2 s of walking with the closed-loop WECC controller, both wirings;
+    the lockstep run records its LCM log."""
+    scenario = load_scenario(None, ["duration=2.0"])
+    direct = run_simulation(scenario)
+    path = tmp_path_factory.mktemp("lcm") / "exo.lcmlog"
+    ls = Lockstep(scenario, record=path)
+    ls.run(scenario.duration)
+    ls.close()
+    return scenario, direct, ls, ls.collect_log(), path
+
+
+def _nested(a, b, path=""):
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _nested(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, float):
+        assert abs(a - b) <= TOL, (path, a, b)
+
+
+def test_lcm_wiring_equals_direct_wiring(walking):
+    scenario, direct, ls, log, _ = walking
+    ref = direct.log
+    assert len(log["t"]) == len(ref["t"]) == 667  # t = 0 .. 1.998 s
+    for key in ref:
+        np.testing.assert_allclose(log[key], ref[key], rtol=0, atol=TOL,
+                                   err_msg=key)
+    # not a trivial agreement: the controller commanded real torques
+    assert np.max(np.abs(ref["motor_torque"])) > 10.0
+    # the robot applied exactly the command (row 0: before any command)
+    np.testing.assert_array_equal(log["bridge_motor_torque"][1:],
+                                  log["motor_torque"][1:])
+    assert log["bridge_fault"][0] == RobotFault.COMMAND_STALE
+    assert not np.any(log["bridge_fault"][1:])
+    assert not np.any(log["status_fault"])
+    # every status answered: status k consumed at controller tick k
+    np.testing.assert_array_equal(log["status_sequence"], np.arange(667))
+
+
+def test_interaction_metrics_equal(walking):
+    scenario, direct, _, log, _ = walking
+    m = compute_metrics(scenario, log, realtime_factor=0.0, duration=2.0)
+    ref = direct.metrics
+    assert m["interaction_torque_nm_per_kg"]["hip"]["whole"]["true"] > 0.05
+    _nested(m["interaction_torque_nm_per_kg"],
+            ref["interaction_torque_nm_per_kg"])
+    _nested(m["estimator_error_nm_per_kg"], ref["estimator_error_nm_per_kg"])
+    assert m["max_abs_motor_torque_nm"] == ref["max_abs_motor_torque_nm"]
+
+
+def test_replay_reproduces_online_estimate(walking):
+    scenario, _, ls, log, path = walking
+    events = read_events(path)
+    # both channels, one message per tick each: status k at t_k and
+    # command k at t_k + 30 us, k = 0..666
+    assert {e.channel for e in events} == {"EXO_STATUS", "EXO_COMMAND"}
+    r = replay_log(path, ls.params, controller=scenario_controller(
+        scenario, ls.params))
+    assert r.num_status == 667 and r.num_command == 667
+    n = len(log["t"])
+    np.testing.assert_allclose(r.log["tau_int_estimate"][:n],
+                               log["tau_int_estimate"], rtol=0, atol=TOL)
+    for key in ("q", "grf_left", "gait_state", "alpha", "motor_torque"):
+        np.testing.assert_allclose(r.log[key][:n], log[key], rtol=0,
+                                   atol=TOL, err_msg=key)
+    assert r.commands_matched == 667 and r.command_max_abs_diff == 0.0
+    assert np.all(np.isnan(r.log["tau_int_true"]))  # no ground truth
+
+
+def _standing(**kw) -> Lockstep:
+    ls = Lockstep(load_scenario(None, ["person.motion=stand"]), **kw)
+    for _ in range(20):
+        ls.step()
+    return ls
+
+
+def _bridge(ls: Lockstep):
+    d, ctx = ls.robot.diagram, ls.robot.diagram.GetMyContextFromRoot(
+        ls.robot_sim.get_context())
+    return (d.GetOutputPort("bridge_motor_torque").Eval(ctx).copy(),
+            int(d.GetOutputPort("bridge_fault").Eval(ctx)[0]))
+
+
+def test_robot_watchdog_commands_stop_then_recover():
+    ls = _standing()
+    tau, fault = _bridge(ls)
+    assert fault == 0 and np.max(np.abs(tau)) > 1.0
+    frozen = []
+    for _ in range(5):       # the controller stops sending commands
+        ls.step(controller=False)
+        frozen.append(_bridge(ls))
+    # two missed commands tolerated (torque held), the third -> zero
+    assert [f for _, f in frozen] == [0, 0] + [RobotFault.COMMAND_STALE] * 3
+    np.testing.assert_array_equal(frozen[1][0], tau)
+    for t, _ in frozen[2:]:
+        assert list(t) == [0.0] * 4
+    # resume: the controller catches up. Its own watchdog saw no status for
+    # 6 periods, so its first command after the gap is disabled (zero); the
+    # next one, answering a fresh status, restores the torque.
+    ls.step()
+    assert _bridge(ls)[1] == RobotFault.COMMAND_DISABLED
+    ls.step()
+    tau, fault = _bridge(ls)
+    assert fault == 0 and np.max(np.abs(tau)) > 1.0
+
+
+def test_dead_man_released_zero_torque():
+    ls = _standing()
+    assert np.max(np.abs(_bridge(ls)[0])) > 1.0
+    ls.set_dead_man(False)
+    ls.step()
+    # the robot zeroes at its next latch, before the controller knows
+    tau, fault = _bridge(ls)
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.DEAD_MAN
+    ls.step()  # the controller saw enable = false: DISABLED, zero command
+    tau, fault = _bridge(ls)
+    assert list(tau) == [0.0] * 4
+    assert fault == RobotFault.DEAD_MAN | RobotFault.COMMAND_DISABLED
+    assert ls.rows[-1]["status_fault"][0] == Fault.DISABLED
+    ls.set_dead_man(True)
+    ls.step()  # robot enabled again but the latest command is still off
+    assert _bridge(ls)[1] == RobotFault.COMMAND_DISABLED
+    ls.step()
+    tau, fault = _bridge(ls)
+    assert fault == 0 and np.max(np.abs(tau)) > 1.0

@@ -1,0 +1,172 @@
+"""Robot-side bridge LeafSystems (no station): the status encoder and the
+command gate's own safety checks (dead-man, enable, watchdog,
+status_sequence, +-80 Nm)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+
+from exo_drake.hardware.lcmtypes import exo_command, exo_status
+from exo_drake.hardware.robot_safety import RobotCommandGate, RobotFault
+from exo_drake.hardware.robot_status import (RobotStatusEncoder, status_tick,
+                                             wrap_int32)
+from exo_drake.hardware.serializer import UndecodableMessage
+from exo_drake.params import ParamError, load_params
+from exo_drake.ports import SENSOR_PORTS
+
+PARAMS = load_params()
+H = PARAMS.control_period
+
+
+def command(seq: int, tau=(10.0, -20.0, 30.0, -40.0), enable=True,
+            utime=None, **fields) -> exo_command:
+    m = exo_command()
+    m.utime = 1000 * seq + 30 if utime is None else utime
+    m.status_sequence = seq
+    m.num_joints = 4
+    m.motor_torque = list(tau)
+    m.enable = enable
+    m.controller_mode = 1
+    m.fault_bits = 0
+    for k, v in fields.items():
+        setattr(m, k, v)
+    return m
+
+
+class Gate:
+    """The gate alone in a Simulator; the test plays bus and controller."""
+
+    def __init__(self, **kwargs):
+        self.gate = RobotCommandGate(PARAMS, **kwargs)
+        self.sim = Simulator(self.gate)
+        self.ctx = self.sim.get_mutable_context()
+        self.port = self.gate.GetInputPort("lcm_command")
+        self.port.FixValue(self.ctx, AbstractValue.Make(exo_command()))
+        self.sim.Initialize()
+        self.k = 0
+
+    def tick(self, msg=None, dead_man=None):
+        """Set the latest message (if any), run to just after the latch of
+        tick k; returns (torque, fault bits)."""
+        if msg is not None:
+            self.port.FixValue(self.ctx, AbstractValue.Make(msg))
+        if dead_man is not None:
+            self.gate.GetInputPort("dead_man").FixValue(self.ctx, [dead_man])
+        self.sim.AdvanceTo(self.k * H + 0.5 * H)
+        self.k += 1
+        tau = self.gate.GetOutputPort("motor_torque").Eval(self.ctx).copy()
+        return tau, int(self.gate.GetOutputPort("fault").Eval(self.ctx)[0])
+
+
+def test_status_encoder_fields_clock_and_sequence():
+    enc = RobotStatusEncoder(PARAMS, has_horizontal_grf=False)
+    ctx = enc.CreateDefaultContext()
+    # irrational values: every bit of the doubles must survive LCM
+    values = {name: (np.arange(n) + 1.0) * math.pi / (7 + i)
+              for i, (name, n) in enumerate(SENSOR_PORTS.items())}
+    for name, v in values.items():
+        enc.GetInputPort(name).FixValue(ctx, v)
+    ctx.SetTime(7 * H)  # the 8th publish of a 333 Hz bridge
+    m = enc.GetOutputPort("lcm_status").Eval(ctx)
+    assert m.utime == 21000 and m.sequence == 7 and m.num_joints == 4
+    assert list(m.joint_position) == list(values["joint_position"])
+    assert list(m.joint_torque) == list(values["joint_torque_measured"])
+    assert m.backpack_pitch == values["backpack_pitch"][0]
+    assert list(m.grf_right) == list(values["grf_right"])
+    assert m.has_horizontal_grf is False
+    assert m.enable is True  # dead_man unconnected = pressed
+    enc.GetInputPort("dead_man").FixValue(ctx, [0.0])
+    assert enc.GetOutputPort("lcm_status").Eval(ctx).enable is False
+    # exact doubles survive the LCM encoding
+    back = exo_status.decode(m.encode())
+    assert list(back.joint_velocity) == list(values["joint_velocity"])
+    assert back.backpack_rate == values["backpack_rate"][0]
+    # tick index robust to accumulated float error; int32 wraparound
+    assert status_tick(sum([H] * 30), H) == 30
+    assert status_tick(30 * H - 1e-15, H) == 30
+    assert wrap_int32(2 ** 31) == -2 ** 31
+
+
+def test_valid_command_applied_from_its_latch():
+    g = Gate()
+    tau, fault = g.tick()  # tick 0: nothing received yet
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.COMMAND_STALE
+    # a command answering status 1 (the last one sent at tick 1) is applied
+    tau, fault = g.tick(command(1))
+    np.testing.assert_array_equal(tau, [10.0, -20.0, 30.0, -40.0])
+    assert fault == 0 and g.gate.GetOutputPort("enabled").Eval(g.ctx)[0] == 1
+
+
+def test_clip_to_torque_limit():
+    g = Gate()
+    g.tick()
+    tau, fault = g.tick(command(1, tau=(200.0, -200.0, 79.0, -81.0)))
+    np.testing.assert_array_equal(tau, [80.0, -80.0, 79.0, -80.0])
+    assert fault == RobotFault.CLIPPED
+
+
+def test_malformed_commands_zero_torque_then_recover():
+    g = Gate()
+    g.tick()
+    g.tick(command(1))
+    bad = [  # made at the tick k they are received
+        lambda k: command(k, tau=(math.nan, 0.0, 0.0, 0.0)),
+        lambda k: command(k, num_joints=3, tau=(1.0, 2.0, 3.0)),
+        lambda k: UndecodableMessage("exo_command", 12, "ValueError: fp"),
+        lambda k: exo_status(),            # wrong type
+        lambda k: command(k + 1),          # answers a status not yet sent
+        lambda k: command(k - 4),          # answers one 4 periods old
+    ]
+    for make in bad:
+        msg = make(g.k)
+        tau, fault = g.tick(msg)
+        assert list(tau) == [0.0] * 4, msg
+        assert fault & RobotFault.COMMAND_INVALID
+    tau, fault = g.tick(command(g.k - 3))  # lag 3 = max_status_lag: accepted
+    assert fault == 0 and tau[0] == 10.0
+    assert g.gate.gate_state(g.ctx).num_rejected == len(bad)
+
+
+def test_command_disabled_and_dead_man():
+    g = Gate()
+    g.tick()
+    # the controller says enable = false: zero
+    tau, fault = g.tick(command(1, enable=False, status_sequence=-1))
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.COMMAND_DISABLED
+    g.tick(command(2))
+    # dead-man released: zero at once although the commands stay enabled
+    # (LCM is unauthenticated: the robot never trusts the controller alone)
+    tau, fault = g.tick(command(3), dead_man=0.0)
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.DEAD_MAN
+    tau, fault = g.tick(command(4), dead_man=math.nan)  # NaN = released
+    assert fault == RobotFault.DEAD_MAN
+    tau, fault = g.tick(command(5), dead_man=1.0)
+    assert fault == 0 and tau[3] == -40.0
+
+
+def test_watchdog_commands_stop():
+    g = Gate()
+    g.tick()
+    g.tick(command(1))            # accepted at tick 1
+    held = [g.tick() for _ in range(4)]  # the same message = no news
+    # ticks 2, 3 (1 and 2 periods after acceptance) hold the torque; tick 4
+    # (3 periods = the default timeout) zeroes it
+    assert [h[1] for h in held] == [0, 0, RobotFault.COMMAND_STALE,
+                                    RobotFault.COMMAND_STALE]
+    assert held[1][0][0] == 10.0 and list(held[2][0]) == [0.0] * 4
+    tau, fault = g.tick(command(g.k))  # commands resume: applied at once
+    assert fault == 0 and tau[0] == 10.0
+
+
+def test_bad_config_names_the_field():
+    with pytest.raises(ParamError, match="timeout"):
+        RobotCommandGate(PARAMS, timeout=0.0)
+    with pytest.raises(ParamError, match="max_status_lag"):
+        RobotCommandGate(PARAMS, max_status_lag=-1)
+    with pytest.raises(ParamError, match="latch_offset"):
+        RobotCommandGate(PARAMS, latch_offset=H)
