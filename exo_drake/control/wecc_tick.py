@@ -4,35 +4,40 @@ The WECC controller Diagram (:func:`exo_drake.control.diagrams.
 make_wecc_controller`) is the documented structure: eight LeafSystems, one
 per part of Fig. 4. In pydrake every one of them costs Python call overhead
 per tick (each periodic update, each output calculation and each port
-evaluation crosses the C++/Python boundary): measured on the 2-core bench
-machine, a Diagram of that shape with empty callbacks already costs about
-100 µs per tick, the whole budget of issue 7. ``WeccTick`` runs the SAME
-pure functions of those systems, in the same order and with the same
-timing, inside a single periodic discrete update:
+evaluation crosses the C++/Python boundary): on the 2-core bench machine a
+Diagram of that shape with empty callbacks already costs about 100 µs per
+tick, the whole budget of issue 7. ``WeccTick`` does the same tick in a
+single periodic discrete update, in the multi-system Diagram's order and
+with its timing:
 
 1. sensor assembly: q = [θ0, joints], q̇ likewise, the sensor fault bit;
-2. stance dynamics (:func:`~exo_drake.control.stance_dynamics.
+2. stance dynamics (as :func:`~exo_drake.control.stance_dynamics.
    compute_tick_dynamics`) at the gait state and α held from the last tick;
-3. interaction-torque estimate (:func:`~exo_drake.control.estimator.
+3. interaction-torque estimate (as :func:`~exo_drake.control.estimator.
    estimate`) with the held γ, the held estimate and (estimator_inertia
    "commanded") the QP's q̈ command held from the last tick;
 4. friction compensation (:func:`~exo_drake.control.friction.
    friction_torque`) of the joint velocities;
 5. the virtual-mass QP (:class:`~exo_drake.control.virtual_mass_qp.
    VirtualMassController`) with τ_int* held from the last tick;
-6. the gait state machine (:func:`~exo_drake.control.gait_state_machine.
+6. the gait state machine (as :func:`~exo_drake.control.gait_state_machine.
    gait_update`) on this tick's GRFs -> the held gait state, α, γ;
-7. the haptic reference (eq. 28 + low-pass, :func:`~exo_drake.control.
+7. the haptic reference (eq. 28 + low-pass, as :func:`~exo_drake.control.
    haptic_reference.lowpass_step`) on this tick's q, q̇ and the gait state
    held from the last tick -> the held τ_int*;
 
 and writes one discrete state vector (the union of the multi-system
-Diagram's discrete states). Outputs: the command, q̈, gait state, α, γ and
-τ_int* are that state (zero-order hold); ``tau_int_estimate`` and ``fault``
-are direct feedthrough of the inputs and the state, as in the multi-system
-Diagram (one cache entry; a reader after the update recomputes them with
-the new gait state, exactly like the Diagram does). Tests run both over a
-recorded walking stream and require identical outputs.
+Diagram's discrete states). :meth:`WeccTick.tick` is that sequence written
+with the systems' pure functions; :meth:`WeccTick.fast_tick` (used by the
+update) runs it in one compiled kernel, :func:`_wecc_tick`, built from the
+same compiled cores those pure functions call, and leaves only the OSQP solve
+(when a limit is active) to Python. Outputs: the command, q̈, gait state, α,
+γ and τ_int* are that state (zero-order hold, split off by a Demultiplexer in
+the Diagram); ``tau_int_estimate`` and ``fault`` are direct feedthrough of
+the inputs and the state, as in the multi-system Diagram (one cache entry; a
+reader after the update recomputes them with the new gait state, exactly
+like the Diagram does). ``tests/test_wecc_tick.py`` runs both Diagrams over
+a recorded walking stream with faults and requires equal outputs.
 """
 
 from __future__ import annotations
@@ -64,8 +69,8 @@ from exo_drake.control.virtual_mass_qp import (CLIP_TOLERANCE, QpConfig,
                                                VirtualMassController,
                                                _closed_form_core,
                                                _problem_core)
-from exo_drake.dynamics import WholeBodyDynamics, _blend_core, \
-    _planar_flight_core, _project_core
+from exo_drake.dynamics import (WholeBodyDynamics, _blend_core,
+                                _planar_flight_core, _project_core)
 from exo_drake.params import ExoParams, validate
 from exo_drake.ports import SENSOR_PORTS, GaitState
 
