@@ -177,6 +177,28 @@ class Gait:
 
 
 @dc.dataclass
+class Conditioning:
+    """Low-pass of the measured part of the interaction-torque estimate,
+    slower along the double-stance co-contraction pattern (not in the
+    paper; both controllers, exo_drake/control/estimate_conditioning.py and
+    docs/architecture.md "Closed-loop stability"). ``cutoff_hz``: first
+    order, 10 Hz -- the per-tick torque-feedback map of eqs. 15-24 with
+    the Table IV virtual masses has gains down to -5.7 (single stance) and
+    -9.5 (double stance; rotor inertia included), stable through the filter
+    for gains above -(1 + a)/(1 - a) = -10.6 at 10 Hz (a = exp(-2 pi f_c
+    dt)); in the simulated walk the chatter set in at 20 Hz. 0 disables
+    the filter.
+    ``cocontraction_cutoff_hz``: WECC, double stance: the component of the
+    residual along the co-contraction torque pattern (the 1-D null space of
+    Section II-B, a blocked mode with per-tick gain down to -9.5) gets its
+    own, slower first-order low-pass, 2 Hz (stable for gains above -52);
+    0 removes the component, a value >= ``cutoff_hz`` turns this off."""
+
+    cutoff_hz: float = 10.0
+    cocontraction_cutoff_hz: float = 2.0
+
+
+@dc.dataclass
 class ExoParams:
     """All parameters of the exoskeleton and its controllers."""
 
@@ -191,6 +213,7 @@ class ExoParams:
         default_factory=lambda: VirtualMass(3.5, 1.2, 0.87))
     haptic: Haptic = dc.field(default_factory=Haptic)
     gait: Gait = dc.field(default_factory=Gait)
+    conditioning: Conditioning = dc.field(default_factory=Conditioning)
 
     @property
     def exo_mass(self) -> float:
@@ -312,6 +335,15 @@ def validate(p: ExoParams) -> ExoParams:
            "gait.flight_force", f"must be >= 0 N, got {gt.flight_force}")
     _check(_finite(gt.debounce) and 0 <= gt.debounce <= 2.0, "gait.debounce",
            f"must be in [0, 2] s, got {gt.debounce}")
+    cd = p.conditioning
+    _check(_finite(cd.cutoff_hz) and 0 <= cd.cutoff_hz
+           < 0.5 / p.control_period, "conditioning.cutoff_hz",
+           f"must be in [0, Nyquist={0.5 / p.control_period:g}) Hz (0 = off),"
+           f" got {cd.cutoff_hz}")
+    _check(_finite(cd.cocontraction_cutoff_hz) and 0 <= cd.cocontraction_cutoff_hz
+           < 0.5 / p.control_period, "conditioning.cocontraction_cutoff_hz",
+           f"must be in [0, Nyquist={0.5 / p.control_period:g}) Hz (0 = removed),"
+           f" got {cd.cocontraction_cutoff_hz}")
     return p
 
 

@@ -52,3 +52,6 @@ gait:                      # Fig. 2
   flight_force: 20.0
   debounce: 0.150
   use_horizontal_grf: true
+conditioning:              # not in the paper: closed-loop stability of eqs. 15-27
+  cutoff_hz: 10.0          # first-order low-pass of the measured estimate residual
+  cocontraction_cutoff_hz: 2.0 # WECC, double stance: slower low-pass of the co-contraction pattern

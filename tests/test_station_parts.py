@@ -55,6 +55,25 @@ def test_true_friction_resists_motion(params):
     assert np.all(gf[1:5] * qd <= 0)  # never adds energy
 
 
+def test_station_gains_equal_the_drive_ports(params):
+    # The station feeds the plant through C++ MatrixGains of the drive's
+    # motor_torque_applied / friction_torque (fewer Python calls per plant
+    # step); they must give exactly the drive's own actuation and
+    # generalized_force ports.
+    d = _drive(params)
+    x = np.zeros(9)
+    x[3 + 1: 3 + 5] = [0.5, -1.0, 0.003, 2.0]
+    inputs = {"motor_torque": np.array([100.0, -95.0, np.nan, 12.0]),
+              "plant_state": x}
+    act, _ = _eval(d, "actuation", inputs)
+    gf, _ = _eval(d, "generalized_force", inputs)
+    u, _ = _eval(d, "motor_torque_applied", inputs)
+    f, _ = _eval(d, "friction_torque", inputs)
+    np.testing.assert_array_equal(d.actuation_matrix() @ u, act)
+    np.testing.assert_array_equal(d.generalized_force_matrix() @ f, gf)
+    assert d.generalized_force_matrix().shape == (6, 4)
+
+
 def test_no_drive_applies_nothing(params):
     d = _drive(params, on=False)
     x = np.zeros(9)

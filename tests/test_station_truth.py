@@ -154,13 +154,37 @@ def test_strain_gauge_reads_link_side_torque():
     np.testing.assert_allclose(link[n], expected, atol=1e-9)
     # The rotor term matters here: q̈ is large right after the start.
     assert np.max(np.abs(ir * (v[n] - v[n - 1]) / h)) > 1.0
-    # Readings are sampled every 3 ms (2 plant steps) at t = 2m·h, right
-    # after the step 2m -> 2m+1 (logged at index 2m+1), and are that torque
-    # quantised to the sensor resolution, 0.3 Nm hip / 0.1 Nm knee.
+    # Readings are sampled every 3 ms (2 plant steps) one plant step before
+    # each controller tick (sensors.py "Timing": a one-tick loop delay), at
+    # t = (2m+1)·h, right after the step 2m+1 -> 2m+2 (logged at index
+    # 2m+2), and are that torque quantised to the sensor resolution,
+    # 0.3 Nm hip / 0.1 Nm knee.
     res = np.array([0.3, 0.1, 0.3, 0.1])
     meas = L["joint_torque_measured"]
-    k = np.arange(3, len(v), 2)
+    k = np.arange(2, len(v), 2)
     np.testing.assert_allclose(meas[k], np.round(link[k] / res) * res,
                                atol=1e-9)
     steps = meas[k] / res
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+
+
+def test_fast_truth_equals_drake_jacobian_form(posture):
+    # evaluate() projects the bushing wrenches with the planar moment-arm
+    # form of the Jacobians (+ a compiled kernel); evaluate_reference() is
+    # the straightforward J_cᵀ W_c with Drake's frame rotations and
+    # Jacobians. Random postures and rates far from aligned (every cuff
+    # stretched and moving): equal to rounding (1e-9 Nm / N).
+    station, ctx, _ = posture
+    plant = station.plant
+    truth = station.diagram.GetSubsystemByName("ground_truth")
+    x0 = plant.GetPositionsAndVelocities(ctx)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = x0 + rng.normal(0.0, 0.05, x0.size)
+        grf = rng.uniform(-50.0, 700.0, 4)
+        fast, ref = truth.evaluate(x, grf), truth.evaluate_reference(x, grf)
+        assert set(fast) == set(ref)
+        assert np.max(np.abs(ref["fly"])) > 10.0  # the cuffs are loaded
+        for key in ref:
+            np.testing.assert_allclose(fast[key], ref[key], rtol=0, atol=1e-9,
+                                       err_msg=key)

@@ -56,12 +56,16 @@ def format_table(metrics: dict) -> str:
         lines.append("(too short for gait metrics)")
         return "\n".join(lines)
     err = metrics["estimator_error_nm_per_kg"]
+
+    def num(x) -> str:  # None: no sample of that phase (e.g. standing, no swing)
+        return f"{x:6.3f}" if x is not None else "   n/a"
+
     lines.append("mean |tau_int| [Nm/kg]   true    estimated   |error|")
     for joint in ("hip", "knee"):
         for phase in ("stance", "swing", "whole"):
             c = it[joint][phase]
-            lines.append(f"  {joint:4s} {phase:6s}          {c['true']:6.3f}    "
-                         f"{c['estimated']:6.3f}      {err[joint][phase]:6.3f}")
+            lines.append(f"  {joint:4s} {phase:6s}          {num(c['true'])}    "
+                         f"{num(c['estimated'])}      {num(err[joint][phase])}")
     lines.append(f"max |motor torque| {metrics['max_abs_motor_torque_nm']:.1f} Nm, "
                  f"fault ticks {metrics['faults']}")
     return "\n".join(lines)

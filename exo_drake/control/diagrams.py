@@ -13,15 +13,20 @@ WECC (systems by name: inputs -> outputs):
 * gait_state_machine: grf_left, grf_right -> gait_state, alpha, gamma, fault
 * stance_dynamics: q, v, gait_state, alpha -> dynamics (once per tick)
 * estimator: dynamics, joint_torque_measured, gamma -> tau_int_estimate, fault
+* estimate_conditioning: dynamics, tau_int_estimate -> tau_int_conditioned
+  (low-pass of the measured residual, slower along the double-stance
+  co-contraction pattern; :mod:`exo_drake.control.estimate_conditioning`)
 * haptic_reference: q, v, gait_state -> tau_int_desired
 * friction_compensation: joint_velocity -> tau_friction
-* virtual_mass_qp: dynamics, tau_int_estimate, tau_int_desired, v,
-  tau_friction -> motor_torque, qdd_command, …, fault
+* virtual_mass_qp: dynamics, tau_int_conditioned (its tau_int_estimate
+  input), tau_int_desired, v, tau_friction -> motor_torque, qdd_command, …,
+  fault
 * fault_or: the four faults -> fault
 
 Simplified: SensorAssembly, GaitStateMachine, HapticReference and
-FrictionCompensation as above feed :class:`SimplifiedController`; FaultOr of
-the assembly, the state machine and the controller.
+FrictionCompensation as above feed :class:`SimplifiedController` (which
+low-passes its measured residual the same way); FaultOr of the assembly,
+the state machine and the controller.
 
 Timing (one tick at t_k): the gait state machine and the haptic reference
 output discrete state, i.e. what they computed at t_{k−1} (one period of
@@ -38,6 +43,7 @@ from __future__ import annotations
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
+from exo_drake.control.estimate_conditioning import EstimateConditioning
 from exo_drake.control.estimator import InteractionTorqueEstimator
 from exo_drake.control.fault_or import FaultOr
 from exo_drake.control.friction import FrictionCompensation
@@ -192,7 +198,16 @@ def make_wecc_controller(params: ExoParams, *, mode: str = "transparent",
     builder.Connect(dyn.GetOutputPort("dynamics"), qp.GetInputPort("dynamics"))
     if use_acc:  # qdd_command is discrete state: last tick's solution
         builder.Connect(qp.GetOutputPort("qdd_command"), est.GetInputPort("qdd"))
+    # Low-pass of the measured part of the estimate, slower along the
+    # double-stance co-contraction pattern (docs/architecture.md,
+    # "Closed-loop stability").
+    cond = builder.AddNamedSystem("estimate_conditioning",
+                                  EstimateConditioning(params))
+    builder.Connect(dyn.GetOutputPort("dynamics"),
+                    cond.GetInputPort("dynamics"))
     builder.Connect(est.GetOutputPort("tau_int_estimate"),
+                    cond.GetInputPort("tau_int_estimate"))
+    builder.Connect(cond.GetOutputPort("tau_int_conditioned"),
                     qp.GetInputPort("tau_int_estimate"))
     builder.Connect(haptic.GetOutputPort("tau_int_desired"),
                     qp.GetInputPort("tau_int_desired"))

@@ -30,6 +30,15 @@ link angles. Per leg, q_leg = [hip, knee]:
    bites by more than 0.01 Nm). No velocity limit (eq. 27 is part of the
    QP, which the simplified controller does not have).
 
+Closed-loop conditioning (not in the paper; the same as the WECC
+controller's, :mod:`exo_drake.control.estimate_conditioning`): steps 2-3
+use τ_int = b_i + g_i + y with y the measured residual −τ_joint low-passed
+at ``params.conditioning.cutoff_hz`` (first order, per joint, started at
+the first sample): the τ_joint -> τ_motor path of steps 1-3 has the
+per-tick gain 1 − (M_i + I_r)/m_virt, unstable with the one-tick delay
+(docs/architecture.md, "Closed-loop stability"). ``tau_int_estimate``
+stays eq. 20.
+
 Outputs: ``tau_int_estimate`` (5, backpack entry 0) is direct feedthrough
 (cached on the inputs, computed once per tick, as the WECC estimator);
 ``motor_torque``, ``qdd_command`` (5, backpack 0) and ``fault`` are
@@ -50,6 +59,7 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
                                        ValueProducer)
 
+from exo_drake.control.estimate_conditioning import lowpass_coefficient
 from exo_drake.control.haptic_reference import leg_phases
 from exo_drake.control.stance_dynamics import gait_state_from_code
 from exo_drake.control.virtual_mass_qp import CLIP_TOLERANCE, torque_limit
@@ -67,10 +77,11 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 class SimplifiedResult(NamedTuple):
-    tau_int: np.ndarray   # 5, backpack 0
+    tau_int: np.ndarray   # 5, backpack 0 (eq. 20)
     tau_motor: np.ndarray  # 4
     qdd: np.ndarray       # 5, backpack 0
     fault: int
+    filter_state: np.ndarray  # 5: low-passed residual (4), started (1)
 
 
 class SimplifiedController(LeafSystem):
@@ -102,6 +113,8 @@ class SimplifiedController(LeafSystem):
         self._ir = (float(params.drive.apparent_inertia)
                     if include_rotor_inertia else 0.0)
         self._rotor = self._ir * np.eye(2)
+        self._a = lowpass_coefficient(params.conditioning.cutoff_hz,
+                                      self._period)
         vs, vd = params.virtual_mass_single, params.virtual_mass_double
         self._mv = {True: np.array([vs.thigh, vs.shank]),
                     False: np.array([vd.thigh, vd.shank])}
@@ -115,6 +128,7 @@ class SimplifiedController(LeafSystem):
         self._i_tau = self.DeclareDiscreteState(NJ)
         self._i_qdd = self.DeclareDiscreteState(NQ)
         self._i_fault = self.DeclareDiscreteState(1)
+        self._i_filt = self.DeclareDiscreteState(NJ + 1)  # residual low-pass
         self._cache = self.DeclareCacheEntry(
             "simplified controller tick",
             ValueProducer(allocate=lambda: Value[object](None),
@@ -140,8 +154,11 @@ class SimplifiedController(LeafSystem):
         return self._simp
 
     def compute(self, q, v, tau_joint, gait_code: float, tau_des, tau_f,
-                last: np.ndarray) -> SimplifiedResult:
-        """One tick for both legs (pure function; see the module doc)."""
+                last: np.ndarray,
+                filter_state: np.ndarray | None = None) -> SimplifiedResult:
+        """One tick for both legs (pure function; see the module doc).
+        ``filter_state``: the held low-pass state (None = not started: the
+        residual is used unfiltered, as at the first tick)."""
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
         tau_joint = np.asarray(tau_joint, dtype=float)
@@ -152,9 +169,15 @@ class SimplifiedController(LeafSystem):
         if not _all_finite(tau_f):
             tau_f = np.where(np.isfinite(tau_f), tau_f, 0.0)
         last = np.asarray(last, dtype=float)
+        held = (np.zeros(NJ + 1) if filter_state is None
+                else np.asarray(filter_state, dtype=float))
         if not (_all_finite(q) and _all_finite(v)):
             return SimplifiedResult(last.copy(), np.zeros(NJ), np.zeros(NQ),
-                                    int(Fault.SENSOR_INVALID))
+                                    int(Fault.SENSOR_INVALID), held.copy())
+        started = held[NJ] > 0.0
+        new_held = held.copy()
+        new_held[NJ] = 1.0
+        a = self._a
         state = gait_state_from_code(float(gait_code))
         single = state in (GaitState.LEFT_STANCE, GaitState.RIGHT_STANCE)
         m_virt = self._mv[single]
@@ -170,28 +193,35 @@ class SimplifiedController(LeafSystem):
             f = (self._simp.stance if stance[leg] else self._simp.swing)
             dyn = f(q[jq], v[jq], theta0)
             tj = tau_joint[jt]
+            bg = dyn.b + dyn.g
             if _all_finite(tj):
-                est = dyn.b + dyn.g - tj           # eq. 20 (sign of eq. 15)
+                est = bg - tj                      # eq. 20 (sign of eq. 15)
+                r = est - bg                       # measured residual
+                y = a * held[jt] + (1.0 - a) * r if started else r
             else:
                 est = last[jq]
                 fault |= int(Fault.SENSOR_INVALID)
-            acc = (est - tau_des[jq]) / m_virt     # eq. 21
-            tau[jt] = ((dyn.M + self._rotor) @ acc + dyn.b + dyn.g
-                       - est + tau_f[jt])          # eq. 10 forward model
+                y = held[jt] if started else est - bg
+            new_held[jt] = y
+            used = bg + y                          # low-passed residual
+            acc = (used - tau_des[jq]) / m_virt    # eq. 21
+            tau[jt] = ((dyn.M + self._rotor) @ acc + bg
+                       - used + tau_f[jt])         # eq. 10 forward model
             tau_int[jq] = est
             qdd[jq] = acc
         lim = torque_limit(v[1:], self._tmax, self._pmax)
         clipped = np.minimum(np.maximum(tau, -lim), lim)
         if np.abs(clipped - tau).max() > CLIP_TOLERANCE:
             fault |= int(Fault.COMMAND_CLIPPED)
-        return SimplifiedResult(tau_int, clipped, qdd, fault)
+        return SimplifiedResult(tau_int, clipped, qdd, fault, new_held)
 
     def _calc(self, context: Context, value) -> None:
         value.set_value(self.compute(
             self._q.Eval(context), self._v.Eval(context),
             self._tau_j.Eval(context), self._gait.Eval(context)[0],
             self._tau_des.Eval(context), self._tau_f.Eval(context),
-            context.get_discrete_state(self._i_last).get_value()))
+            context.get_discrete_state(self._i_last).get_value(),
+            context.get_discrete_state(self._i_filt).get_value()))
 
     def _update(self, context: Context, xd: DiscreteValues) -> None:
         r: SimplifiedResult = self._cache.Eval(context)
@@ -199,3 +229,4 @@ class SimplifiedController(LeafSystem):
         xd.get_mutable_vector(self._i_tau).SetFromVector(r.tau_motor)
         xd.get_mutable_vector(self._i_qdd).SetFromVector(r.qdd)
         xd.get_mutable_vector(self._i_fault).SetAtIndex(0, float(r.fault))
+        xd.get_mutable_vector(self._i_filt).SetFromVector(r.filter_state)

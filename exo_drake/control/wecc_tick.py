@@ -15,7 +15,10 @@ with its timing:
    compute_tick_dynamics`) at the gait state and α held from the last tick;
 3. interaction-torque estimate (as :func:`~exo_drake.control.estimator.
    estimate`) with the held γ, the held estimate and (estimator_inertia
-   "commanded") the QP's q̈ command held from the last tick;
+   "commanded") the QP's q̈ command held from the last tick, then its
+   conditioning for the QP (as :func:`~exo_drake.control.
+   estimate_conditioning.condition`: low-pass of the measured residual,
+   slower along the double-stance co-contraction pattern);
 4. friction compensation (:func:`~exo_drake.control.friction.
    friction_torque`) of the joint velocities;
 5. the virtual-mass QP (:class:`~exo_drake.control.virtual_mass_qp.
@@ -51,6 +54,11 @@ from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
                                        LeafSystem, ValueProducer)
 
 from exo_drake._jit import C1, F8, I1, R1, R2, Tuple, core, kernel
+from exo_drake.control.estimate_conditioning import (HELD_SIZE,
+                                                     _condition_core,
+                                                     channel_coefficient,
+                                                     condition,
+                                                     lowpass_coefficient)
 from exo_drake.control.estimator import (METHODS, _double_stance_core,
                                          _residual_core, estimate)
 from exo_drake.control.fault_or import fault_bits
@@ -89,7 +97,8 @@ OUTPUT_BLOCKS = (("motor_torque", NJ), ("gait_state", 1), ("alpha", 1),
 _MEMORY = (("gait_fault", 1), ("t_change", 1), ("grf", 4),   # gait machine
            ("filter_z", NQ),                                 # haptic filter
            ("tau_int_held", NQ),                             # estimator
-           ("qp_fault", 1), ("prev_state", 1))               # QP
+           ("qp_fault", 1), ("prev_state", 1),               # QP
+           ("cond_held", HELD_SIZE))                         # conditioning
 
 
 def _slices() -> dict:
@@ -132,7 +141,7 @@ class WeccTick(LeafSystem):
         (``fused=True``) feeds it from the contract's ports by a
         Multiplexer.
     Output ports:
-        state (41): the discrete state, the first 23 entries being the
+        state (48): the discrete state, the first 23 entries being the
         held outputs of :data:`OUTPUT_BLOCKS` (motor_torque, gait_state,
         alpha, gamma, tau_int_desired, qdd_command, qdd_desired,
         solver_status) in order;
@@ -175,6 +184,10 @@ class WeccTick(LeafSystem):
         self._c0 = np.array(params.drive.coulomb, dtype=float)
         self._c1 = np.array(params.drive.viscous, dtype=float)
         self._band = float(params.drive.sign_band)
+        # Conditioning of the estimate for the QP (estimate_conditioning).
+        self._cond_a = lowpass_coefficient(params.conditioning.cutoff_hz,
+                                           self._period)
+        self._cond_a_n = channel_coefficient(params)
         self._qp = VirtualMassController(
             QpConfig.from_params(params,
                                  include_rotor_inertia=include_rotor_inertia),
@@ -219,7 +232,7 @@ class WeccTick(LeafSystem):
         the packed configuration and gain tables."""
         pm = self._wbd._compiled
         gc, qc = self._gait_cfg, self._qp.cfg
-        cfg = np.zeros(18)
+        cfg = np.zeros(20)
         cfg[_C_USE_ACC] = float(self._use_acc)
         cfg[_C_MU] = self._mu
         cfg[_C_BAND] = self._band
@@ -233,6 +246,8 @@ class WeccTick(LeafSystem):
         cfg[_C_GAMMA_MAX] = gc.gamma_max
         cfg[_C_NEG_TOL] = gc.negative_force_tolerance
         cfg[_C_HAPTIC] = float(mode != "transparent")
+        cfg[_C_COND_A] = self._cond_a
+        cfg[_C_COND_AN] = self._cond_a_n
         # Only the persistent-workspace solver may take the closed-form
         # point; "drake" and "rebuilt" solve every tick.
         cfg[_C_CLOSED_FORM] = float(qp_solver == "osqp"
@@ -297,8 +312,16 @@ class WeccTick(LeafSystem):
         from the QP workspace) from the sensor vector ``u`` (18) and the
         state ``x`` (41)."""
         e = self._estimate(u, x)
+        held = x[SLICES["cond_held"]]
+        if e.dyn.valid:
+            cur = e.dyn.current
+            tau_used, held = condition(e.tau_int, cur.b, cur.g, e.dyn.J_r_ls,
+                                       e.dyn.alpha, held, self._cond_a,
+                                       self._cond_a_n)
+        else:
+            tau_used = e.tau_int
         tau_f = friction_torque(self._c0, self._c1, u[4:8], self._band)
-        r = self._qp.compute(e.dyn, e.tau_int, x[SLICES["tau_int_desired"]],
+        r = self._qp.compute(e.dyn, tau_used, x[SLICES["tau_int_desired"]],
                              e.v, tau_f, int(x[_I_PREV]))
         # The gait state machine's new memory (this tick's GRFs).
         mem = GaitMemory(state=GaitState(int(round(x[_I_STATE]))),
@@ -316,7 +339,7 @@ class WeccTick(LeafSystem):
         return np.concatenate((
             r.tau, (float(g.state), g.alpha, g.gamma), y, r.qdd, r.qdd_star,
             (float(r.status), float(g.fault), g.t_change), g.grf, z,
-            e.tau_int, (float(r.fault), float(e.dyn.gait_state))))
+            e.tau_int, (float(r.fault), float(e.dyn.gait_state)), held))
 
     def fast_tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
         """:meth:`tick` by the compiled kernel :func:`_wecc_tick` (the same
@@ -366,10 +389,12 @@ _TAU, _YD, _QDD, _QDS = (SLICES["motor_torque"].start,
 _STATUS, _GRF, _Z, _HELD = (SLICES["solver_status"].start,
                             SLICES["grf"].start, SLICES["filter_z"].start,
                             SLICES["tau_int_held"].start)
+_COND = SLICES["cond_held"].start
 # Config vector of the kernel.
 (_C_USE_ACC, _C_MU, _C_BAND, _C_ROTOR, _C_VMAX, _C_DT, _C_PMAX, _C_TMAX,
  _C_ABSOLUTE, _C_RATIO, _C_FABS, _C_FLIGHT, _C_DEBOUNCE, _C_USE_H,
- _C_GAMMA_MAX, _C_NEG_TOL, _C_HAPTIC, _C_CLOSED_FORM) = range(18)
+ _C_GAMMA_MAX, _C_NEG_TOL, _C_HAPTIC, _C_CLOSED_FORM, _C_COND_A,
+ _C_COND_AN) = range(20)
 # Flags in aux[0].
 NEED_QP, INVALID, SWITCH, FALLBACK = 1, 2, 4, 8
 AUX_SIZE = 1 + 25 + 5 + 5 + 4 + 4 + 4 + 5 + 4
@@ -474,7 +499,8 @@ def _haptic_core(q, v, code, gains, filt, z, y_out, z_out):
 def _estimate_core(u, x, parent, offset, mass, com, inertia, ankle, g0, cfg):
     """Steps 1-3 of :meth:`WeccTick.tick` (sensor assembly, the dynamics of
     the held gait state, the estimate). Returns (q, v, state, valid, M, b,
-    g (current model), τ_int, [estimator fault, sensor fault, fallback])."""
+    g (current model), τ_int, [estimator fault, sensor fault, fallback],
+    J_r,ls (2x5, zeros if invalid), α of the dynamics)."""
     q, v = np.empty(5), np.empty(5)
     q[0], v[0] = u[12], u[13]
     for i in range(4):
@@ -506,6 +532,7 @@ def _estimate_core(u, x, parent, offset, mass, com, inertia, ankle, g0, cfg):
     for i in range(5):
         tau_int[i] = x[_HELD + i]
     tau_j = u[8:12]
+    Jr = np.zeros((2, 5))
     qdd_prev = x[_QDD:_QDD + 5]
     use_acc = cfg[_C_USE_ACC] > 0.0
     info[0] = 2.0                                      # held: SENSOR_INVALID
@@ -513,6 +540,7 @@ def _estimate_core(u, x, parent, offset, mass, com, inertia, ankle, g0, cfg):
         Mf, bf, tg, JL, JR, aL, aR = _planar_flight_core(
             q, v, parent, offset, mass, com, inertia, ankle, g0)
         S, Jf = _project_core(Mf, bf, tg, JL, JR, aL, aR)
+        Jr[:, :] = Jf[0]
         Mls, bls, gls = S[0, :25].reshape((5, 5)), S[0, 25:30], S[0, 30:35]
         Mrs, brs, grs = S[1, :25].reshape((5, 5)), S[1, 25:30], S[1, 30:35]
         if state == 1:
@@ -547,7 +575,7 @@ def _estimate_core(u, x, parent, offset, mass, com, inertia, ankle, g0, cfg):
                     tau_int[:] = sol[:5]
                 else:
                     info[0] = 2.0
-    return q, v, state, valid, M, b, g, tau_int, info
+    return q, v, state, valid, M, b, g, tau_int, info, Jr, alpha
 
 
 @kernel(C1(R1, R1, I1, R2, R1, R2, R1, R2, F8, R1))
@@ -573,11 +601,23 @@ def _wecc_tick(u, x, t, parent, offset, mass, com, inertia, ankle, g0, cfg,
     new = np.empty(STATE_SIZE)
     aux = np.zeros(AUX_SIZE)
     flags = 0
-    q, v, state, valid, M, b, g, tau_int, info = _estimate_core(
+    q, v, state, valid, M, b, g, tau_int, info, Jr, alpha = _estimate_core(
         u, x, parent, offset, mass, com, inertia, ankle, g0, cfg)
     if info[2] > 0.0:
         aux[0] = FALLBACK
         return new, aux
+    # 3b. conditioning of the estimate for the QP (estimate_conditioning)
+    tau_used = tau_int.copy()
+    for i in range(HELD_SIZE):
+        new[_COND + i] = x[_COND + i]
+    if valid:
+        cond = _condition_core(tau_int, b, g, Jr, alpha,
+                               x[_COND:_COND + HELD_SIZE], cfg[_C_COND_A],
+                               cfg[_C_COND_AN])
+        for i in range(5):
+            tau_used[i] = cond[i]
+        for i in range(HELD_SIZE):
+            new[_COND + i] = cond[5 + i]
     # 4. friction compensation (eq. 11)
     tau_f = _friction_core(c0, c1, u[4:8], cfg[_C_BAND])
     # 5. QP (eqs. 21-27)
@@ -589,13 +629,13 @@ def _wecc_tick(u, x, t, parent, offset, mass, com, inertia, ankle, g0, cfg,
         new[_QDS + i] = 0.0
     new[_STATUS] = 4.0        # QpStatus.INVALID_INPUT
     new[_I_QPFAULT] = 2.0     # Fault.SENSOR_INVALID
-    if not valid or not math.isfinite(_dot(tau_int, 5) + _dot(tau_des, 5)
+    if not valid or not math.isfinite(_dot(tau_used, 5) + _dot(tau_des, 5)
                                       + _dot(v, 5) + _dot(tau_f, 4)):
         flags |= INVALID
     else:
         mvv = mv[0] if (state == 1 or state == 2) else mv[1]
         A, b_eq, qs, lo, hi, lim = _problem_core(
-            M, b, g, tau_int, tau_des, v, tau_f, mvv, cfg[_C_ROTOR],
+            M, b, g, tau_used, tau_des, v, tau_f, mvv, cfg[_C_ROTOR],
             cfg[_C_VMAX], cfg[_C_DT], cfg[_C_PMAX], cfg[_C_TMAX])
         if state != int(x[_I_PREV]):
             flags |= SWITCH

@@ -39,12 +39,15 @@ held, i.e. each foot moves with its shank as in Appendix B),
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable,
                                     LinearBushingRollPitchYaw)
 from pydrake.systems.framework import BasicVector, LeafSystem
+
+from exo_drake._jit import C1, I1, R1, R2, Tuple, kernel
 
 CUFF_NAMES = ("trunk_brace", "left_thigh", "left_shank", "left_foot_strap",
               "right_thigh", "right_shank", "right_foot_strap")
@@ -110,20 +113,33 @@ class CuffGroundTruth(LeafSystem):
         cuff_wrench (21): per cuff (CUFF_NAMES order) [Fx, Fz, My] the user
             applies to the exo at the exo cuff frame, world x/z force [N]
             and moment about -y [N m].
+
+    Speed: Drake computes the seven bushing wrenches (the plant's own force
+    law, one call each); the projection J_cᵀ W_c is the planar chain's
+    moment-arm form of the same Jacobians (:meth:`evaluate`), from the
+    joint offsets read off the finalized plant, so one evaluation costs
+    ~10 Drake calls instead of ~40 (:meth:`evaluate_reference` is the
+    Jacobian form, kept as the test reference; equal to 1e-9).
     """
 
     def __init__(self, plant, exo, handles: dict[str, CuffHandle], *,
                  flight_velocity_indices):
         super().__init__()
+        from exo_drake.station.exo_plant import exo_index_map
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._h = [handles[n] for n in CUFF_NAMES]
+        self._bushings = [h.bushing for h in self._h]
         self._vi = np.asarray(flight_velocity_indices, int)
         self._ankle = {s: exo.bodies[f"{s}_foot"].body_frame()
                        for s in ("left", "right")}
+        eq, _, aq, _ = exo_index_map(plant, exo)
+        self._qi = np.asarray(eq, int)          # [x0, z0, θ0, LH, LK, RH, RK]
+        self._aq = np.asarray(aq, int)          # [left ankle, right ankle]
+        self._init_chain(exo)
         nx = plant.num_positions() + plant.num_velocities()
-        self.DeclareVectorInputPort("plant_state", nx)
-        self.DeclareVectorInputPort("grf_true", 4)
+        self._in_x = self.DeclareVectorInputPort("plant_state", nx)
+        self._in_grf = self.DeclareVectorInputPort("grf_true", 4)
         self.DeclareVectorOutputPort("tau_int_true", 5, self._out("stance"))
         self.DeclareVectorOutputPort("tau_int_joint_true", 5,
                                      self._out("joint"))
@@ -133,6 +149,45 @@ class CuffGroundTruth(LeafSystem):
         self._last_key = None
         self._last = None
 
+    def _init_chain(self, exo) -> None:
+        """Planar chain data: joint offsets (x, z) in the parent body frame
+        and each cuff's link (level 0 backpack, 1 thigh, 2 shank, 3 foot)
+        and point (x, z) in that link's frame."""
+        def xz(frame):
+            X = frame.GetFixedPoseInBodyFrame()
+            if not np.allclose(X.rotation().matrix(), np.eye(3), atol=1e-12):
+                raise ValueError(f"{frame.name()}: rotated joint/cuff frame; "
+                                 "the planar ground truth needs none")
+            p = X.translation()
+            return (float(p[0]), float(p[2]))
+        self._joint_off = {}
+        for s in ("left", "right"):
+            for j in ("hip", "knee", "ankle"):
+                joint = exo.joints[f"{s}_{j}"]
+                if xz(joint.frame_on_child()) != (0.0, 0.0):
+                    raise ValueError(f"{s}_{j}: child frame off the body origin")
+                self._joint_off[(s, j)] = xz(joint.frame_on_parent())
+        body_level = {"backpack": (None, 0)}
+        for s in ("left", "right"):
+            for lvl, part in ((1, "thigh"), (2, "shank"), (3, "foot")):
+                body_level[exo.bodies[f"{s}_{part}"].name()] = (s, lvl)
+        self._cuff_link = []
+        for h in self._h:
+            side, lvl = body_level[h.exo_frame.body().name()]
+            self._cuff_link.append((side, lvl, xz(h.exo_frame)))
+        # The same as arrays for the kernel (side -1 = backpack, 0, 1).
+        self._k_side = np.array([-1 if s is None else ("left", "right").index(s)
+                                 for s, _, _ in self._cuff_link], np.int64)
+        self._k_level = np.array([lvl for _, lvl, _ in self._cuff_link],
+                                 np.int64)
+        self._k_point = np.array([p for _, _, p in self._cuff_link])
+        self._k_joint_off = np.array([self._joint_off[(s, j)]
+                                      for s in ("left", "right")
+                                      for j in ("hip", "knee", "ankle")])
+        _truth_kernel(np.zeros(7), np.zeros(2), np.zeros((7, 6)),
+                      self._k_side, self._k_level, self._k_point,
+                      self._k_joint_off)   # compile / load now, not in a run
+
     def _out(self, key):
         def calc(context, out: BasicVector):
             out.SetFromVector(self.compute(context)[key])
@@ -140,8 +195,8 @@ class CuffGroundTruth(LeafSystem):
 
     def compute(self, context) -> dict[str, np.ndarray]:
         """Memoised on (time, inputs): the five outputs share one solve."""
-        x = self.get_input_port(0).Eval(context)
-        grf = self.get_input_port(1).Eval(context)
+        x = self._in_x.Eval(context)
+        grf = self._in_grf.Eval(context)
         key = (context.get_time(), x.tobytes(), grf.tobytes())
         if key == self._last_key:
             return self._last
@@ -149,8 +204,36 @@ class CuffGroundTruth(LeafSystem):
         self._last_key = key
         return self._last
 
+    @staticmethod
+    def _alpha(grf) -> float:
+        fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
+        return fl / (fl + fr) if fl + fr > 1.0 else 0.5
+
     def evaluate(self, x: np.ndarray, grf: np.ndarray) -> dict[str, np.ndarray]:
-        """Ground truth for a plant state and true GRF (see module doc)."""
+        """Ground truth for a plant state and true GRF (see module doc).
+
+        Planar form of τ_c = J_cᵀ W_c: with W_c = (f, m) at the cuff point
+        P (world x/z force, moment about -y), the x0/z0 entries are f and
+        every rotational entry whose joint O is proximal to the cuff is
+        m + (P − O) × f (× = moment about -y); likewise Jₐᵀ g = (A − O) × g.
+        """
+        ctx = self._ctx
+        self._plant.SetPositionsAndVelocities(ctx, x)
+        F = np.array([b.CalcBushingSpatialForceOnFrameC(ctx).get_coeffs()
+                      for b in self._bushings])
+        fly, st_l, st_r, wrench = _truth_kernel(
+            x[self._qi], x[self._aq], F, self._k_side, self._k_level,
+            self._k_point, self._k_joint_off)
+        alpha = self._alpha(grf)
+        return {"fly": fly, "joint": fly[2:].copy(),
+                "stance": alpha * st_l + (1 - alpha) * st_r,
+                "alpha": np.array([alpha]), "wrench": wrench,
+                "stance_left": st_l, "stance_right": st_r}
+
+    def evaluate_reference(self, x: np.ndarray, grf: np.ndarray
+                           ) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` with Drake's frame rotations and Jacobians (the
+        straightforward form, J_cᵀ W_c per cuff; the test reference)."""
         plant, ctx = self._plant, self._ctx
         plant.SetPositionsAndVelocities(ctx, x)
         world = plant.world_frame()
@@ -173,9 +256,87 @@ class CuffGroundTruth(LeafSystem):
                 ctx, JacobianWrtVariable.kV, self._ankle[side], np.zeros(3),
                 world, world)[[0, 2]][:, self._vi[2:]]
             stance[side] = g[2:] - Ja.T @ g[:2]
-        fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
-        alpha = fl / (fl + fr) if fl + fr > 1.0 else 0.5
+        alpha = self._alpha(grf)
         return {"fly": fly, "joint": fly[2:].copy(),
                 "stance": alpha * stance["left"] + (1 - alpha) * stance["right"],
                 "alpha": np.array([alpha]), "wrench": wrench.reshape(-1),
                 "stance_left": stance["left"], "stance_right": stance["right"]}
+
+
+@kernel(Tuple((C1, C1, C1, C1))(R1, R1, R2, I1, I1, R2, R2))
+def _truth_kernel(q, ankle, F, side, level, point, joint_off):
+    """Planar J_cᵀ W_c of :meth:`CuffGroundTruth.evaluate`.
+
+    q: flight coordinates [x0, z0, θ0, LH, LK, RH, RK]; ankle: [left,
+    right] ankle angles; F (7, 6): per cuff Drake's F_C_C = [τ; f] at the
+    exo cuff frame origin, expressed in that frame; side (7): -1 backpack,
+    0 left, 1 right; level (7): 0 backpack, 1 thigh, 2 shank, 3 foot;
+    point (7, 2): cuff (x, z) in its link frame; joint_off (6, 2): hip,
+    knee, ankle offsets (x, z) in the parent link frame, left then right.
+    Returns fly (7), stance_left (5), stance_right (5), wrench (21).
+    """
+    obx, obz, th0 = q[0], q[1], q[2]
+    # Per side s: angle[s, lvl] of backpack/thigh/shank/foot, joint points
+    # pts[s, j] (j = 0 hip axis, 1 hip, 2 knee, 3 ankle).
+    ang = np.empty((2, 4))
+    pts = np.empty((2, 4, 2))
+    for s_ in range(2):
+        k = 3 + 2 * s_
+        ang[s_, 0] = th0
+        ang[s_, 1] = th0 + q[k]
+        ang[s_, 2] = ang[s_, 1] + q[k + 1]
+        ang[s_, 3] = ang[s_, 2] + ankle[s_]
+        pts[s_, 0, 0], pts[s_, 0, 1] = obx, obz
+        for j in range(3):
+            c, sn = math.cos(ang[s_, j]), math.sin(ang[s_, j])
+            off = joint_off[3 * s_ + j]
+            pts[s_, j + 1, 0] = pts[s_, j, 0] + c * off[0] - sn * off[1]
+            pts[s_, j + 1, 1] = pts[s_, j, 1] + sn * off[0] + c * off[1]
+    fly = np.zeros(7)
+    wrench = np.empty(21)
+    strap = np.zeros((2, 5))       # per side: the strap's [fx, fz, θ0, hip, knee]
+    for i in range(7):
+        s_, lvl = side[i], level[i]
+        if s_ < 0:
+            phi, ox, oz = th0, obx, obz
+        else:
+            phi = ang[s_, lvl]
+            ox, oz = pts[s_, lvl, 0], pts[s_, lvl, 1]
+        c, sn = math.cos(phi), math.sin(phi)
+        fx = c * F[i, 3] - sn * F[i, 5]
+        fz = sn * F[i, 3] + c * F[i, 5]
+        m = -F[i, 1]
+        px = ox + c * point[i, 0] - sn * point[i, 1]
+        pz = oz + sn * point[i, 0] + c * point[i, 1]
+        wrench[3 * i], wrench[3 * i + 1], wrench[3 * i + 2] = fx, fz, m
+        g0 = m + (px - obx) * fz - (pz - obz) * fx
+        fly[0] += fx
+        fly[1] += fz
+        fly[2] += g0
+        if s_ >= 0:
+            k = 3 + 2 * s_
+            gh = m + (px - pts[s_, 1, 0]) * fz - (pz - pts[s_, 1, 1]) * fx
+            gk = 0.0
+            if lvl >= 2:
+                gk = m + (px - pts[s_, 2, 0]) * fz - (pz - pts[s_, 2, 1]) * fx
+            fly[k] += gh
+            fly[k + 1] += gk
+            if lvl == 3:
+                strap[s_, 0], strap[s_, 1], strap[s_, 2] = fx, fz, g0
+                strap[s_, 3], strap[s_, 4] = gh, gk
+    out = np.empty((2, 5))
+    for s_ in range(2):
+        k = 3 + 2 * s_
+        gx = fly[0] - strap[s_, 0]
+        gz = fly[1] - strap[s_, 1]
+        for j in range(5):
+            out[s_, j] = fly[2 + j]
+        out[s_, 0] -= strap[s_, 2]
+        out[s_, k - 2] -= strap[s_, 3]
+        out[s_, k - 1] -= strap[s_, 4]
+        ax, az = pts[s_, 3, 0], pts[s_, 3, 1]
+        # Jₐᵀ g: the stance ankle A about the hip axis, hip and knee.
+        out[s_, 0] -= (ax - obx) * gz - (az - obz) * gx
+        out[s_, k - 2] -= (ax - pts[s_, 1, 0]) * gz - (az - pts[s_, 1, 1]) * gx
+        out[s_, k - 1] -= (ax - pts[s_, 2, 0]) * gz - (az - pts[s_, 2, 1]) * gx
+    return fly, out[0].copy(), out[1].copy(), wrench

@@ -53,6 +53,13 @@ class DriveModel(LeafSystem):
         applied_last_step (8): [τ_motor, τ_fric] applied during the plant
             step that produced the current state (state recorded in step
             with the plant, period ``time_step``), for the strain gauge.
+
+    The station feeds the plant ``actuation_matrix() @ motor_torque_applied``
+    and ``generalized_force_matrix() @ friction_torque`` through C++
+    ``MatrixGain`` systems (the same numbers as the ``actuation`` and
+    ``generalized_force`` ports, which stay for standalone use): per plant
+    step the only Python calls are the friction and the record, and the
+    saturation runs once per command change.
     """
 
     def __init__(self, params: ExoParams, *, drive_on: bool, nq: int, nv: int,
@@ -65,15 +72,25 @@ class DriveModel(LeafSystem):
         self._c1 = np.asarray(params.drive.viscous, float)
         self._nq, self._nv = nq, nv
         self._vi = np.asarray(velocity_indices, int)     # 4 joints in plant v
+        self._xi = nq + self._vi                         # ... in plant state
         self._order = np.asarray(actuator_order, int)    # actuator k <- joint
-        self.DeclareVectorInputPort("motor_torque", 4)
-        self.DeclareVectorInputPort("plant_state", nq + nv)
+        self._gf0 = np.zeros(nv)
+        self._in_u = self.DeclareVectorInputPort("motor_torque", 4)
+        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
         self._state = self.DeclareDiscreteState(8)
-        self.DeclareVectorOutputPort("actuation", 4, self._calc_actuation)
-        self.DeclareVectorOutputPort("generalized_force", nv, self._calc_gf)
-        self.DeclareVectorOutputPort("motor_torque_applied", 4,
-                                     self._calc_applied)
-        self.DeclareVectorOutputPort("friction_torque", 4, self._calc_friction)
+        # Each output depends on one input only (declared, so Drake's cache
+        # recomputes the saturation only when the command changes -- every
+        # control period -- and the friction once per plant step).
+        u_dep = {self._in_u.ticket()}
+        x_dep = {self._in_x.ticket()}
+        self._out_act = self.DeclareVectorOutputPort(
+            "actuation", 4, self._calc_actuation, u_dep)
+        self.DeclareVectorOutputPort("generalized_force", nv, self._calc_gf,
+                                     x_dep)
+        self._out_u = self.DeclareVectorOutputPort(
+            "motor_torque_applied", 4, self._calc_applied, u_dep)
+        self._out_f = self.DeclareVectorOutputPort(
+            "friction_torque", 4, self._calc_friction, x_dep)
         self.DeclareStateOutputPort("applied_last_step", self._state)
         # An *unrestricted* update, like the discrete MultibodyPlant's own
         # step (with sampled output ports): all unrestricted updates of an
@@ -83,11 +100,25 @@ class DriveModel(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(time_step, 0.0,
                                                     self._record)
 
+    def actuation_matrix(self) -> np.ndarray:
+        """(4, 4) map motor_torque_applied (joint order) -> ``actuation``
+        (the exo instance's actuator order)."""
+        P = np.zeros((4, 4))
+        P[np.arange(4), self._order] = 1.0
+        return P
+
+    def generalized_force_matrix(self) -> np.ndarray:
+        """(nv, 4) map friction_torque -> ``generalized_force`` (−τ_fric at
+        the hip/knee velocities)."""
+        S = np.zeros((self._nv, 4))
+        S[self._vi, np.arange(4)] = -1.0
+        return S
+
     def applied_torque(self, u: np.ndarray) -> np.ndarray:
         if not self._on:
             return np.zeros(4)
         u = np.where(np.isfinite(u), u, 0.0)
-        return np.clip(u, -self._tmax, self._tmax)
+        return np.minimum(np.maximum(u, -self._tmax), self._tmax)
 
     def true_friction(self, qdot: np.ndarray) -> np.ndarray:
         """τ_fric along the motion (subtracted from τ_motor)."""
@@ -95,27 +126,25 @@ class DriveModel(LeafSystem):
             return np.zeros(4)
         return self._c0 * np.tanh(qdot / TRUE_COULOMB_BAND) + self._c1 * qdot
 
-    def _u(self, context):
-        return self.applied_torque(self.get_input_port(0).Eval(context))
-
     def _f(self, context):
-        x = self.get_input_port(1).Eval(context)
-        return self.true_friction(x[self._nq + self._vi])
+        return self.true_friction(self._in_x.Eval(context)[self._xi])
 
     def _calc_actuation(self, context, out: BasicVector):
-        out.SetFromVector(self._u(context)[self._order])
+        out.set_value(self.applied_torque(self._in_u.Eval(context))[self._order])
 
     def _calc_gf(self, context, out: BasicVector):
-        gf = np.zeros(self._nv)
-        gf[self._vi] = -self._f(context)
-        out.SetFromVector(gf)
+        gf = self._gf0.copy()
+        gf[self._vi] = -self._out_f.Eval(context)
+        out.set_value(gf)
 
     def _calc_applied(self, context, out: BasicVector):
-        out.SetFromVector(self._u(context))
+        out.set_value(self.applied_torque(self._in_u.Eval(context)))
 
     def _calc_friction(self, context, out: BasicVector):
-        out.SetFromVector(self._f(context))
+        out.set_value(self._f(context))
 
     def _record(self, context, state):
-        state.get_mutable_discrete_state(0).SetFromVector(
-            np.concatenate([self._u(context), self._f(context)]))
+        # The cached outputs of this very context (the plant's step reads
+        # the same ones): nothing is recomputed here.
+        state.get_mutable_discrete_state().set_value(0, np.concatenate(
+            [self._out_u.Eval(context), self._out_f.Eval(context)]))

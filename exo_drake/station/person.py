@@ -290,6 +290,9 @@ class PersonReference(LeafSystem):
     Output ports:
         desired_state (18): [q_d, v_d] in actuator order (= PERSON_COORDS).
         feedforward (9): actuation-input torques/forces [N m, N].
+        desired_state_and_feedforward (27): both in one vector (the
+            station splits it with a C++ Demultiplexer: one Python call per
+            plant step instead of two).
         reference_phase (2): gait phase [left, right] in [0, 1).
         reference_stance (2): 1 where that leg's reference is in stance.
     """
@@ -313,8 +316,13 @@ class PersonReference(LeafSystem):
         self._dt = ref.period / len(ref.t)
         self._x_col = int(np.where(perm == 0)[0][0])
         self._memo_t, self._memo = None, None
-        self.DeclareVectorOutputPort("desired_state", 18, self._calc_state)
-        self.DeclareVectorOutputPort("feedforward", 9, self._calc_ff)
+        time_only = {self.time_ticket()}
+        self.DeclareVectorOutputPort("desired_state", 18, self._calc_state,
+                                     time_only)
+        self.DeclareVectorOutputPort("feedforward", 9, self._calc_ff,
+                                     time_only)
+        self.DeclareVectorOutputPort("desired_state_and_feedforward", 27,
+                                     self._calc_all, time_only)
         self.DeclareVectorOutputPort("reference_phase", 2, self._calc_phase)
         self.DeclareVectorOutputPort("reference_stance", 2, self._calc_stance)
 
@@ -330,6 +338,9 @@ class PersonReference(LeafSystem):
         y[9 + self._x_col] += self._ref.speed
         self._memo_t, self._memo = t, y
         return y
+
+    def _calc_all(self, context, out: BasicVector):
+        out.set_value(self._eval(context.get_time()))
 
     def _calc_state(self, context, out: BasicVector):
         out.SetFromVector(self._eval(context.get_time())[:18])

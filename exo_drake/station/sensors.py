@@ -1,8 +1,18 @@
 """Simulated X2 sensors, each a LeafSystem that samples its inputs every
-control period (a zero-order hold: discrete state updated at t = k·period
-and at initialization, outputs = state, so no direct feedthrough) and
-adds what the real sensor adds. Output port names are exactly
-``exo_drake.ports.SENSOR_PORTS``.
+control period (a zero-order hold: discrete state updated at
+t = k·period − offset and at initialization, outputs = state, so no direct
+feedthrough) and adds what the real sensor adds. Output port names are
+exactly ``exo_drake.ports.SENSOR_PORTS``.
+
+Timing (``offset``; the station passes one plant step). Drake runs all
+discrete updates of one instant on the same pre-update context, so a
+sensor sampled at the controller's tick t_k would be read by the
+controller only at t_{k+1}: with the command's own zero-order hold that is
+a two-tick (6 ms) loop delay, one more than the hardware's read -> compute
+-> send tick. Sampling one plant step before the tick (t_k − h) gives the
+controller at t_k readings 1 ms old that already show the command of the
+previous tick: a one-tick loop (docs/architecture.md, "Closed-loop
+stability").
 
 Noise is Gaussian and reproducible: sample k of channel c uses
 ``numpy.random.default_rng([seed, c, k])``, so the same scenario seed gives
@@ -49,28 +59,38 @@ def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
 
 
 class _Sampled(LeafSystem):
-    """Base: discrete state groups sampled at ``period`` and at init."""
+    """Base: discrete state groups sampled at ``period`` and at init.
 
-    def __init__(self, period: float, sizes: dict[str, int]):
+    ``measure(context)`` returns the new values of the groups, in the order
+    they were declared (one sequence per group)."""
+
+    def __init__(self, period: float, sizes: dict[str, int], *,
+                 offset: float = 0.0, sample_at_init: bool = True):
         super().__init__()
         self._period = float(period)
+        self._offset = float(offset)
         self._groups = {}
         for name, n in sizes.items():
             idx = self.DeclareDiscreteState(n)
             self._groups[name] = idx
             self.DeclareStateOutputPort(name, idx)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self._group_idx = tuple(int(i) for i in self._groups.values())
+        # Samples at t = k·period − offset (first at period − offset).
+        first = (self._period - self._offset) % self._period
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, first,
+                                                self._update)
+        if sample_at_init:
+            self.DeclareInitializationDiscreteUpdateEvent(self._update)
 
     def _k(self, context) -> int:
-        return int(round(context.get_time() / self._period))
+        """Index of the control tick this sample is read by."""
+        return int(round((context.get_time() + self._offset) / self._period))
 
     def _update(self, context, discrete_state):
-        values = self.measure(context)
-        for name, idx in self._groups.items():
-            discrete_state.get_mutable_vector(idx).SetFromVector(values[name])
+        for idx, value in zip(self._group_idx, self.measure(context)):
+            discrete_state.set_value(idx, value)
 
-    def measure(self, context) -> dict[str, np.ndarray]:
+    def measure(self, context) -> tuple:
         raise NotImplementedError
 
 
@@ -78,17 +98,18 @@ class JointEncoders(_Sampled):
     """Input plant_state; outputs joint_position (4), joint_velocity (4)."""
 
     def __init__(self, *, period: float, nq: int, nv: int,
-                 position_indices, velocity_indices):
-        super().__init__(period, {"joint_position": 4, "joint_velocity": 4})
+                 position_indices, velocity_indices, offset: float = 0.0):
+        super().__init__(period, {"joint_position": 4, "joint_velocity": 4},
+                         offset=offset)
         self._nq = nq
         self._qi = np.asarray(position_indices, int)
         self._vi = np.asarray(velocity_indices, int)
-        self.DeclareVectorInputPort("plant_state", nq + nv)
+        self._xi = nq + self._vi
+        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
 
     def measure(self, context):
-        x = self.get_input_port(0).Eval(context)
-        return {"joint_position": x[self._qi],
-                "joint_velocity": x[self._nq + self._vi]}
+        x = self._in_x.Eval(context)
+        return x[self._qi], x[self._xi]
 
 
 class StrainGauges(_Sampled):
@@ -105,8 +126,8 @@ class StrainGauges(_Sampled):
     def __init__(self, params: ExoParams, *, period: float, nv: int,
                  velocity_indices, reflected_inertia: float,
                  noise_std: float = 0.0, quantise_readings: bool = True,
-                 seed: int = 0):
-        super().__init__(period, {"joint_torque_measured": 4})
+                 seed: int = 0, offset: float = 0.0):
+        super().__init__(period, {"joint_torque_measured": 4}, offset=offset)
         s = params.sensors
         self._res = np.array([s.torque_resolution_hip, s.torque_resolution_knee,
                               s.torque_resolution_hip, s.torque_resolution_knee])
@@ -115,25 +136,28 @@ class StrainGauges(_Sampled):
         self._vi = np.asarray(velocity_indices, int)
         self._ir = float(reflected_inertia)
         self._std, self._seed = float(noise_std), int(seed)
-        self.DeclareVectorInputPort("applied_last_step", 8)
-        self.DeclareVectorInputPort("generalized_acceleration", nv)
-        self.DeclareVectorOutputPort("joint_torque_link", 4, self._calc_true,
-                                     {self.all_input_ports_ticket()})
+        self._quantise = bool(np.any(self._res > 0))
+        self._in_a = self.DeclareVectorInputPort("applied_last_step", 8)
+        self._in_vdot = self.DeclareVectorInputPort("generalized_acceleration",
+                                                    nv)
+        self._out_link = self.DeclareVectorOutputPort(
+            "joint_torque_link", 4, self._calc_true,
+            {self.all_input_ports_ticket()})
 
     def link_torque(self, context) -> np.ndarray:
-        a = self.get_input_port(0).Eval(context)
-        vdot = self.get_input_port(1).Eval(context)[self._vi]
+        a = self._in_a.Eval(context)
+        vdot = self._in_vdot.Eval(context)[self._vi]
         return a[:4] - a[4:] - self._ir * vdot
 
     def _calc_true(self, context, out: BasicVector):
-        out.SetFromVector(self.link_torque(context))
+        out.set_value(self.link_torque(context))
 
     def measure(self, context):
-        tau = self.link_torque(context)
+        tau = self._out_link.Eval(context)   # cached: shared with the log
         if self._std > 0:
             tau = tau + self._std * gaussian(self._seed, CH_TORQUE,
                                              self._k(context), 4)
-        return {"joint_torque_measured": quantise(tau, self._res)}
+        return (quantise(tau, self._res) if self._quantise else tau,)
 
 
 class BackpackImu(_Sampled):
@@ -142,24 +166,27 @@ class BackpackImu(_Sampled):
     def __init__(self, *, period: float, nq: int, nv: int, pitch_index: int,
                  rate_index: int, pitch_noise_std: float = 0.0,
                  rate_noise_std: float = 0.0, pitch_bias: float = 0.0,
-                 rate_bias: float = 0.0, seed: int = 0):
-        super().__init__(period, {"backpack_pitch": 1, "backpack_rate": 1})
+                 rate_bias: float = 0.0, seed: int = 0, offset: float = 0.0):
+        super().__init__(period, {"backpack_pitch": 1, "backpack_rate": 1},
+                         offset=offset)
         self._nq, self._qi, self._vi = nq, int(pitch_index), int(rate_index)
         self._std = (float(pitch_noise_std), float(rate_noise_std))
         self._bias = (float(pitch_bias), float(rate_bias))
         self._seed = int(seed)
-        self.DeclareVectorInputPort("plant_state", nq + nv)
+        self._xi = nq + self._vi
+        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
 
     def measure(self, context):
-        x = self.get_input_port(0).Eval(context)
-        k = self._k(context)
+        x = self._in_x.Eval(context)
         pitch = x[self._qi] + self._bias[0]
-        rate = x[self._nq + self._vi] + self._bias[1]
+        rate = x[self._xi] + self._bias[1]
         if self._std[0] > 0:
-            pitch += self._std[0] * gaussian(self._seed, CH_PITCH, k, 1)[0]
+            pitch += self._std[0] * gaussian(self._seed, CH_PITCH,
+                                             self._k(context), 1)[0]
         if self._std[1] > 0:
-            rate += self._std[1] * gaussian(self._seed, CH_RATE, k, 1)[0]
-        return {"backpack_pitch": [pitch], "backpack_rate": [rate]}
+            rate += self._std[1] * gaussian(self._seed, CH_RATE,
+                                            self._k(context), 1)[0]
+        return (pitch,), (rate,)
 
 
 class ContactForces(LeafSystem):
@@ -180,8 +207,8 @@ class ContactForces(LeafSystem):
         for b in right_bodies:
             self._side[int(b.index())] = 1
         self._world = int(plant.world_body().index())
-        self.DeclareAbstractInputPort("contact_results",
-                                      AbstractValue.Make(ContactResults()))
+        self._in_res = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
         self.DeclareVectorOutputPort("grf_true", 4, self._calc)
         self._memo_t, self._memo = None, None
 
@@ -189,21 +216,26 @@ class ContactForces(LeafSystem):
         t = context.get_time()
         if t != self._memo_t:
             self._memo, self._memo_t = self.total(context), t
-        out.SetFromVector(self._memo)
+        out.set_value(self._memo)
 
     def total(self, context) -> np.ndarray:
         """[FLx, FLz, FRx, FRz] from the contact results."""
-        res = self.get_input_port(0).Eval(context)
-        f = np.zeros((2, 3))
+        res = self._in_res.Eval(context)
+        f = [0.0, 0.0, 0.0, 0.0]
+        side, world = self._side, self._world
         for i in range(res.num_point_pair_contacts()):
             info = res.point_pair_contact_info(i)
             a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            force_on_b = info.contact_force()
-            if b in self._side and a == self._world:
-                f[self._side[b]] += force_on_b
-            elif a in self._side and b == self._world:
-                f[self._side[a]] -= force_on_b
-        return f[:, [0, 2]].reshape(-1)
+            if a == world and b in side:
+                k, sign = 2 * side[b], 1.0
+            elif b == world and a in side:
+                k, sign = 2 * side[a], -1.0
+            else:
+                continue
+            fx, _, fz = info.contact_force().tolist()   # on body B
+            f[k] += sign * fx
+            f[k + 1] += sign * fz
+        return np.array(f)
 
 
 class GroundReactionSensor(_Sampled):
@@ -213,21 +245,29 @@ class GroundReactionSensor(_Sampled):
         grf_true (4) from :class:`ContactForces`.
     Output ports:
         grf_left (2), grf_right (2).
+
+    No sample at initialization: before the plant's first step its
+    (sampled) contact results are empty, so the plates would read 0 N at
+    t = 0 and the gait state machine would start in flight and hold it for
+    its 150 ms debounce. The state starts at zero; the station's
+    ``set_initial_state`` writes the static load of the initial posture
+    (:meth:`Station.initial_grf`).
     """
 
     def __init__(self, *, period: float, mode: str = "force_plate",
-                 noise_std: float = 0.0, seed: int = 0):
+                 noise_std: float = 0.0, seed: int = 0, offset: float = 0.0):
         if mode not in ("force_plate", "insole"):
             raise ValueError(f"mode: must be 'force_plate' or 'insole', got {mode!r}")
-        super().__init__(period, {"grf_left": 2, "grf_right": 2})
+        super().__init__(period, {"grf_left": 2, "grf_right": 2},
+                         offset=offset, sample_at_init=False)
         self._insole = mode == "insole"
         self._std, self._seed = float(noise_std), int(seed)
-        self.DeclareVectorInputPort("grf_true", 4)
+        self._in_f = self.DeclareVectorInputPort("grf_true", 4)
 
     def measure(self, context):
-        f = np.array(self.get_input_port(0).Eval(context), float)
+        f = self._in_f.Eval(context)
         if self._std > 0:
             f = f + self._std * gaussian(self._seed, CH_GRF, self._k(context), 4)
         if self._insole:
             f[[0, 2]] = 0.0
-        return {"grf_left": f[:2], "grf_right": f[2:]}
+        return f[:2], f[2:]

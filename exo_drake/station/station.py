@@ -44,7 +44,7 @@ import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from exo_drake.params import GRAVITY, JOINT_NAMES, ExoParams, load_params, validate
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
@@ -57,8 +57,8 @@ from exo_drake.station.gait_reference import (PERSON_COORDS, GaitReference,
                                               load_gait_design)
 from exo_drake.station.person import (LEG_JOINTS, FeedForward, PersonModel,
                                       PersonReference, add_person,
-                                      design_feedforward, person_coordinate_map,
-                                      set_person_gains)
+                                      design_feedforward, load_shares,
+                                      person_coordinate_map, set_person_gains)
 from exo_drake.station.scenario import Scenario, validate_scenario
 from exo_drake.station.sensors import (BackpackImu, ContactForces,
                                        GroundReactionSensor, JointEncoders,
@@ -126,6 +126,30 @@ class Station:
         q[eq[1]] -= delta
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, v)
+        # Drake's sampled contact results are empty before the plant's
+        # first step, so the force plates are not sampled at initialization
+        # (sensors.GroundReactionSensor): they start at the static load.
+        grf = self.diagram.GetSubsystemByName("grf_sensor")
+        gctx = grf.GetMyMutableContextFromRoot(root_context)
+        f = self.initial_grf(t)
+        gctx.SetDiscreteState(0, f[:2])
+        gctx.SetDiscreteState(1, f[2:])
+
+    def initial_grf(self, t: float = 0.0) -> np.ndarray:
+        """[F_lx, F_lz, F_rx, F_rz] [N] of the initial posture at time t:
+        the rail-unsupported weight (person + exo) split by the reference's
+        load shares (person.load_shares), no horizontal force; insole mode
+        reads the same vertical forces."""
+        ref = self.reference
+        shares = load_shares(ref)
+        k = int(round((t % ref.period) / ref.period * len(ref.t))) % len(ref.t)
+        sl, sr = shares[k]
+        if sl + sr <= 0.0:
+            sl = sr = 0.5
+        sc = self.scenario
+        w = GRAVITY * (self.params.exo_mass + (1.0 - sc.person.rail_weight_support)
+                       * sc.subject.body_mass)
+        return np.array([0.0, w * sl / (sl + sr), 0.0, w * sr / (sl + sr)])
 
     def static_deflection(self) -> float:
         """Ground penetration [m] that carries the rail-unsupported weight."""
@@ -220,9 +244,12 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     p_names = [name for name, _ in p_order]
     person_ref = b.AddNamedSystem("person_reference",
                                   PersonReference(ref, ff, p_names))
-    b.Connect(person_ref.GetOutputPort("desired_state"),
+    split = b.AddNamedSystem("person_reference_split", Demultiplexer([18, 9]))
+    b.Connect(person_ref.GetOutputPort("desired_state_and_feedforward"),
+              split.get_input_port())
+    b.Connect(split.get_output_port(0),
               plant.get_desired_state_input_port(person.instance))
-    b.Connect(person_ref.GetOutputPort("feedforward"),
+    b.Connect(split.get_output_port(1),
               plant.get_actuation_input_port(person.instance))
     sel = np.zeros((6, 9))
     for r, name in enumerate(LEG_JOINTS):
@@ -237,22 +264,34 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         velocity_indices=joint_v, actuator_order=order,
         time_step=scenario.time_step))
     b.Connect(plant.get_state_output_port(), drive.GetInputPort("plant_state"))
-    b.Connect(drive.GetOutputPort("actuation"),
+    # Permutation / scatter in C++ (drive.py): the same numbers as the
+    # drive's "actuation" and "generalized_force" ports, fewer Python calls.
+    to_act = b.AddNamedSystem("drive_actuation",
+                              MatrixGain(drive.actuation_matrix()))
+    b.Connect(drive.GetOutputPort("motor_torque_applied"),
+              to_act.get_input_port())
+    b.Connect(to_act.get_output_port(),
               plant.get_actuation_input_port(exo.instance))
-    b.Connect(drive.GetOutputPort("generalized_force"),
+    to_gf = b.AddNamedSystem("drive_friction_force",
+                             MatrixGain(drive.generalized_force_matrix()))
+    b.Connect(drive.GetOutputPort("friction_torque"), to_gf.get_input_port())
+    b.Connect(to_gf.get_output_port(),
               plant.get_applied_generalized_force_input_port())
 
-    # Sensors (sampled at the control period).
+    # Sensors (sampled at the control period, one plant step before each
+    # controller tick: a one-tick loop delay, sensors.py "Timing").
     se = scenario.sensors
+    lead = scenario.time_step if scenario.time_step < period - 1e-12 else 0.0
     enc = b.AddNamedSystem("encoders", JointEncoders(
         period=period, nq=nq, nv=nv, position_indices=eq[3:],
-        velocity_indices=joint_v))
+        velocity_indices=joint_v, offset=lead))
     b.Connect(plant.get_state_output_port(), enc.GetInputPort("plant_state"))
     i_r = params.drive.apparent_inertia if scenario.drive == "on" else 0.0
     gauges = b.AddNamedSystem("strain_gauges", StrainGauges(
         params, period=period, nv=nv, velocity_indices=joint_v,
         reflected_inertia=i_r, noise_std=se.torque_noise_std,
-        quantise_readings=se.torque_quantise, seed=scenario.seed))
+        quantise_readings=se.torque_quantise, seed=scenario.seed,
+        offset=lead))
     b.Connect(drive.GetOutputPort("applied_last_step"),
               gauges.GetInputPort("applied_last_step"))
     b.Connect(plant.get_generalized_acceleration_output_port(),
@@ -261,7 +300,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         period=period, nq=nq, nv=nv, pitch_index=int(eq[2]),
         rate_index=int(ev[2]), pitch_noise_std=se.imu_pitch_noise_std,
         rate_noise_std=se.imu_rate_noise_std, pitch_bias=se.imu_pitch_bias,
-        rate_bias=se.imu_rate_bias, seed=scenario.seed))
+        rate_bias=se.imu_rate_bias, seed=scenario.seed, offset=lead))
     b.Connect(plant.get_state_output_port(), imu.GetInputPort("plant_state"))
     feet = {s: [person.bodies[f"{s}_foot"], exo.bodies[f"{s}_foot"]]
             for s in ("left", "right")}
@@ -271,7 +310,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
               contact.GetInputPort("contact_results"))
     grf = b.AddNamedSystem("grf_sensor", GroundReactionSensor(
         period=period, mode=se.grf_mode, noise_std=se.grf_noise_std,
-        seed=scenario.seed))
+        seed=scenario.seed, offset=lead))
     b.Connect(contact.GetOutputPort("grf_true"), grf.GetInputPort("grf_true"))
 
     truth = b.AddNamedSystem("ground_truth", CuffGroundTruth(

@@ -1,0 +1,290 @@
+"""Conditioning of the interaction-torque estimate before the virtual-mass
+law (not in the paper; docs/architecture.md, "Closed-loop stability", has
+the analysis and the measured numbers).
+
+The estimate of eqs. 15-19 is the model part b_i + g_i plus a *measured
+residual* r = τ_int − (b_i + g_i) = −Sᵀ τ_joint (+ M_i q̈) (single stance)
+minus, in double stance, the foot-force terms the GRF ratios α, γ select
+(eqs. 16-19). The controllers feed r back to the motor with a large gain:
+eqs. 21 and 24 give τ_motor = J q̈* + b + g − τ_int + τ_fc with
+q̈* = M_virt⁻¹ τ_int, so a change δτ_motor that reaches the strain gauges
+(the joint blocked by the user or the ground) returns one tick later as
+δτ_motor' = L δτ_motor, L = (I − J P M_virt⁻¹) on the joints (J = link +
+rotor inertia 1.87 kg m², P the backpack-row projection of the QP), with
+eigenvalues down to −5.7 (single stance) and −9.5 (double stance) with the
+Table IV virtual masses -- a period-2 chatter at the ±80 Nm limit. The
+conditioning acts on r only (the model part b + g stays instantaneous):
+
+1. **Low-pass** (first order, per coordinate, at the control period):
+
+       y[k] = a y[k−1] + (1 − a) r[k],  a = exp(−2π f_c Δt),
+
+   f_c = ``params.conditioning.cutoff_hz`` (10 Hz: a = 0.828 at 3 ms). The
+   current residual enters the output (no extra delay); the filter starts
+   at its first residual. The per-tick map becomes z = a + (1 − a) λ,
+   stable for λ > −(1 + a)/(1 − a) = −10.6, while gait content (< 5 Hz)
+   passes with less than 27° of lag.
+2. **Double-stance co-contraction channel** (WECC). With both feet on the
+   ground the exo is a closed chain: the joint-torque pattern balanced by
+   an equal and opposite pair of foot forces along the ankle-to-ankle line
+   moves nothing (the 1-D null space of "cocontraction" torques, Section
+   II-B). The force plates sum the person's and the exo's feet, so eq. 19
+   cannot tell that pair from an interaction torque: the pattern is the
+   double-stance blocked mode above (λ = −9.5; −20 at half the Table IV
+   masses). Its component is split off r and low-passed on its own, slower
+   (``params.conditioning.cocontraction_cutoff_hz``, 2 Hz: a_n = 0.963,
+   stable for λ > −52; 0 removes it):
+
+       p = w (n̂ · r),   r ← r − p n̂,
+       p_f[k] = a_n p_f[k−1] + (1 − a_n) p,   y ← y + p_f n̂,
+       w = min(1, 2 min(α, 1 − α)),
+
+   n̂ = n/‖n‖, n = J_r,lsᵀ F with F ⟂ J_r,ls[:, 0] (a right-ankle force
+   with no moment on the backpack row, i.e. along the ankle-to-ankle line;
+   n[0] = 0; with the ankles closer than ``MIN_ANKLE_DISTANCE`` = 5 cm,
+   feet side by side, the line is undefined and F is horizontal -- then
+   every pair has no backpack-row moment and the horizontal one is the
+   blocked mode of the per-tick map), α the blend factor of the tick's
+   dynamics: w = 0 in single stance (α = 1 or 0; p_f then decays), 1 at an
+   even load, continuous in between. Removing the component outright
+   (cutoff 0) is as stable but drops the slow weight-shift information it
+   also carries: stance mean |τ_int| then rises by about a third in the
+   simulated walk (docs). ``cocontraction_cutoff_hz >= cutoff_hz`` turns
+   the channel off (plain step 1).
+
+The output is τ_used = b_i + g_i + y: what the virtual-mass QP uses. The
+``tau_int_estimate`` diagnostic port stays the estimate of eqs. 15-19.
+
+Invalid inputs (non-finite estimate, invalid dynamics): the estimate is
+passed through unchanged (the QP then commands its safe torque) and the
+filter state is held.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
+                                       LeafSystem, ValueProducer)
+
+from exo_drake._jit import C1, F8, R1, R2, core, kernel
+from exo_drake.control.stance_dynamics import TickDynamics
+from exo_drake.params import ExoParams, validate
+
+NQ = 5
+HELD_SIZE = NQ + 2   # [y (5), started, p_f]
+# Below this ankle-to-ankle distance [m] (feet side by side, e.g. standing)
+# the ankle line is undefined: the horizontal force pair is used.
+MIN_ANKLE_DISTANCE = 0.05
+
+
+def lowpass_coefficient(cutoff_hz: float, dt: float) -> float:
+    """a of y[k] = a y[k−1] + (1 − a) r[k]; 0 (no filtering) for a cutoff
+    <= 0."""
+    if not cutoff_hz > 0.0:
+        return 0.0
+    return math.exp(-2.0 * math.pi * float(cutoff_hz) * float(dt))
+
+
+def cocontraction_direction(J_r_ls) -> np.ndarray:
+    """n̂ (5, n̂[0] = 0): the generalized force of a right-ankle force along
+    the ankle-to-ankle line in the left-stance model, normalised (zeros if
+    degenerate)."""
+    return _direction(np.asarray(J_r_ls, dtype=float))
+
+
+def double_support_weight(alpha: float) -> float:
+    """w = min(1, 2 min(α, 1 − α)) (0 for α outside [0, 1] or NaN)."""
+    a = float(alpha)
+    if not (0.0 <= a <= 1.0):
+        return 0.0
+    return min(1.0, 2.0 * min(a, 1.0 - a))
+
+
+def channel_coefficient(params: ExoParams) -> float:
+    """a_n of the co-contraction channel: −1 (off) if
+    ``cocontraction_cutoff_hz >= cutoff_hz > 0``, 1 (removed) for a cutoff
+    0, else exp(−2π f_n Δt)."""
+    c, dt = params.conditioning, float(params.control_period)
+    if c.cutoff_hz > 0.0 and c.cocontraction_cutoff_hz >= c.cutoff_hz:
+        return -1.0
+    if not c.cocontraction_cutoff_hz > 0.0:
+        return 1.0
+    return lowpass_coefficient(c.cocontraction_cutoff_hz, dt)
+
+
+def condition(tau_int, b, g, J_r_ls, alpha: float, held, a: float,
+              a_n: float) -> tuple[np.ndarray, np.ndarray]:
+    """One step (module docstring): (τ_used, new held state). ``held`` =
+    [y (5), started (1), p_f (1)] (started 0: both filters start at their
+    input); ``a_n`` < 0 turns the co-contraction channel off, ``a_n`` >= 1
+    removes the component."""
+    out = _condition(np.asarray(tau_int, dtype=float),
+                     np.asarray(b, dtype=float), np.asarray(g, dtype=float),
+                     np.asarray(J_r_ls, dtype=float), float(alpha),
+                     np.asarray(held, dtype=float), float(a), float(a_n))
+    return out[:NQ], out[NQ:]
+
+
+@core
+def _direction_core(Jr):
+    n = np.zeros(5)
+    f0, f1 = Jr[1, 0], -Jr[0, 0]
+    # ‖J[:, 0]‖ is the ankle-to-ankle distance (∂ankle/∂θ0 is that vector
+    # turned by 90°); feet (nearly) side by side: the horizontal pair.
+    if f0 * f0 + f1 * f1 < MIN_ANKLE_DISTANCE * MIN_ANKLE_DISTANCE:
+        f0, f1 = 1.0, 0.0
+    nn = 0.0
+    for i in range(1, 5):
+        n[i] = Jr[0, i] * f0 + Jr[1, i] * f1
+        nn += n[i] * n[i]
+    if nn > 1e-12:
+        s = 1.0 / math.sqrt(nn)
+        for i in range(1, 5):
+            n[i] *= s
+    else:
+        for i in range(5):
+            n[i] = 0.0
+    return n
+
+
+@kernel(C1(R2))
+def _direction(Jr):
+    return _direction_core(Jr)
+
+
+@core
+def _condition_core(tau_int, b, g, Jr, alpha, held, a, a_n):
+    """[τ_used (5), y (5), started (1), p_f (1)] (see :func:`condition`)."""
+    out = np.empty(12)
+    ok = True
+    for i in range(5):
+        if not (math.isfinite(tau_int[i]) and math.isfinite(b[i])
+                and math.isfinite(g[i])):
+            ok = False
+    if not ok:
+        for i in range(5):
+            out[i] = tau_int[i]
+            out[5 + i] = held[i]
+        out[10], out[11] = held[5], held[6]
+        return out
+    r = np.empty(5)
+    for i in range(5):
+        r[i] = tau_int[i] - b[i] - g[i]
+    started = held[5] > 0.0
+    n = np.zeros(5)
+    p = 0.0
+    if a_n >= 0.0:
+        finite = True
+        for i in range(2):
+            for j in range(5):
+                if not math.isfinite(Jr[i, j]):
+                    finite = False
+        if finite:
+            n = _direction_core(Jr)
+            w = 0.0
+            if 0.0 <= alpha <= 1.0:
+                w = min(1.0, 2.0 * min(alpha, 1.0 - alpha))
+            for i in range(5):
+                p += n[i] * r[i]
+            p *= w
+            for i in range(5):
+                r[i] -= p * n[i]
+    if a_n < 0.0 or a_n >= 1.0:      # channel off (p = 0) or removed
+        pf = 0.0
+    elif started:
+        pf = a_n * held[6] + (1.0 - a_n) * p
+    else:
+        pf = p
+    for i in range(5):
+        y = a * held[i] + (1.0 - a) * r[i] if started else r[i]
+        out[i] = b[i] + g[i] + y + pf * n[i]
+        out[5 + i] = y
+    out[10] = 1.0
+    out[11] = pf
+    return out
+
+
+@kernel(C1(R1, R1, R1, R2, F8, R1, F8, F8))
+def _condition(tau_int, b, g, Jr, alpha, held, a, a_n):
+    return _condition_core(tau_int, b, g, Jr, alpha, held, a, a_n)
+
+
+def _warm_up() -> None:
+    """Compile (or load) the kernels now, not in the first tick."""
+    z5, J = np.zeros(NQ), np.ones((2, NQ))
+    condition(z5, z5, z5, J, 0.5, np.zeros(NQ + 2), 0.5, 0.9)
+    cocontraction_direction(J)
+
+
+class EstimateConditioning(LeafSystem):
+    """τ_int estimate -> τ_used for the virtual-mass QP (module docstring).
+
+    Input ports:
+        dynamics (abstract): :class:`TickDynamics` of the tick.
+        tau_int_estimate (5): eqs. 15-19 [Nm].
+    Output ports:
+        tau_int_conditioned (5): b + g + conditioned residual [Nm] (direct
+        feedthrough; cached on the inputs and the held filter state).
+
+    Args:
+        params: ``params.conditioning`` (the two cutoffs),
+            ``params.control_period``.
+        cocontraction: False turns the double-stance co-contraction channel
+            off (None: as ``params.conditioning`` says).
+    """
+
+    def __init__(self, params: ExoParams, *,
+                 cocontraction: bool | None = None) -> None:
+        super().__init__()
+        validate(params)
+        self._period = float(params.control_period)
+        self._a = lowpass_coefficient(params.conditioning.cutoff_hz,
+                                      self._period)
+        self._a_n = channel_coefficient(params)
+        if cocontraction is False:
+            self._a_n = -1.0
+        _warm_up()
+        self._dyn = self.DeclareAbstractInputPort("dynamics",
+                                                  Value[object](None))
+        self._tau = self.DeclareVectorInputPort("tau_int_estimate", NQ)
+        self._i_held = self.DeclareDiscreteState(HELD_SIZE)
+        self._cache = self.DeclareCacheEntry(
+            "conditioned estimate",
+            ValueProducer(allocate=lambda: Value[object](None),
+                          calc=self._calc),
+            prerequisites_of_calc={self.all_input_ports_ticket(),
+                                   self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "tau_int_conditioned", NQ,
+            lambda c, o: o.SetFromVector(self._cache.Eval(c)[0]),
+            prerequisites_of_calc={self._cache.ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=0.0, update=self._update)
+
+    @property
+    def coefficient(self) -> float:
+        """a of the low-pass (0 = off)."""
+        return self._a
+
+    @property
+    def channel_coefficient(self) -> float:
+        """a_n of the co-contraction channel (−1 = off, 1 = removed)."""
+        return self._a_n
+
+    def _calc(self, context: Context, value) -> None:
+        dyn = self._dyn.Eval(context)
+        tau = np.asarray(self._tau.Eval(context), dtype=float)
+        held = context.get_discrete_state(self._i_held).get_value()
+        if not isinstance(dyn, TickDynamics) or not dyn.valid:
+            value.set_value((tau.copy(), np.array(held)))
+            return
+        cur = dyn.current
+        value.set_value(condition(tau, cur.b, cur.g, dyn.J_r_ls, dyn.alpha,
+                                  held, self._a, self._a_n))
+
+    def _update(self, context: Context, xd: DiscreteValues) -> None:
+        xd.get_mutable_vector(self._i_held).SetFromVector(
+            self._cache.Eval(context)[1])
