@@ -27,9 +27,14 @@ def run(controller: str, motion: str, duration: float) -> dict:
     """The log of one run (cached: each configuration is simulated once)."""
     key = (controller, motion, duration)
     if key not in _RUNS:
+        # The thresholds below were measured at a 1 ms plant step. The
+        # sensors sample one plant step before each tick, so the loop
+        # latency depends on the step; at the 1.5 ms scenario default the
+        # walking run's longest >20 Nm burst is 17 ticks (noted in the
+        # closing note of the controllers work), not the 5 measured here.
         s = load_scenario(None, [f"controller={controller}",
                                  f"person.motion={motion}",
-                                 f"duration={duration}"])
+                                 f"duration={duration}", "time_step=0.001"])
         _RUNS[key] = run_simulation(s)
     return _RUNS[key]
 

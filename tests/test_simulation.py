@@ -94,3 +94,13 @@ def test_simulate_cli_bad_override_names_the_field(capsys):
     with pytest.raises(SystemExit) as e:
         main(["simulate", "--set", "speed_kmh=9"])
     assert "speed_kmh" in str(e.value) and "km/h" in str(e.value)
+
+
+def test_record_writes_a_self_contained_meshcat_replay(tmp_path):
+    s = load_scenario(None, ["duration=0.3", "controller=none"])
+    html = tmp_path / "replay.html"
+    simulation.run_simulation(s, record_html=html)
+    text = html.read_text()
+    # Meshcat's StaticHtml inlines its viewer and the recorded animation.
+    assert text.lstrip().lower().startswith("<!doctype html") or "<html" in text[:500]
+    assert "meshcat" in text.lower() and len(text) > 100_000

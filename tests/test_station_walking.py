@@ -101,9 +101,11 @@ def test_drives_on_zero_command_still_walks():
 
 
 def test_time_step_convergence():
-    """Mean |τ_int| per coordinate at Δt = 1.5 ms and 0.75 ms within 5%."""
+    """Mean |τ_int| per coordinate at the default Δt (1.5 ms) and Δt/2
+    within 5% (the plant alone; tests/test_time_step.py: closed loop)."""
+    from exo_drake.station.scenario import Scenario
     out = []
-    for dt in (0.0015, 0.00075):
+    for dt in (Scenario().time_step, Scenario().time_step / 2):
         _, logs = run_station(["drive=no-drive", "controller=none",
                                f"time_step={dt}"], duration=2.0)
         m = logs["t"] > 0.5

@@ -218,6 +218,7 @@ class TrialSpec:
     scenario: Any       # exo_drake.station.scenario.Scenario (picklable)
     out_dir: str
     discard_s: float
+    reuse: bool = False  # analyse the existing run folder, do not simulate
 
     @property
     def key(self) -> str:
@@ -233,6 +234,7 @@ class FrictionSpec:
     amplitude: float
     period: float
     params_file: str = ""
+    reuse_csv: str = ""  # --report-only: take segment ``index`` of this CSV
 
     @property
     def key(self) -> str:
@@ -264,10 +266,12 @@ class TaskOutcome:
                 "seed": self.seed}
 
 
-def plan_trials(config: ExperimentConfig, out_dir: str | Path) -> list[TrialSpec]:
+def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
+                reuse: bool = False) -> list[TrialSpec]:
     """Every walking trial of ``config`` (validated scenarios), in the order
     they are submitted: trial-major, so a run cut short has every
-    condition and subject of its first trials."""
+    condition and subject of its first trials. ``reuse``: analyse the run
+    folders already under ``out_dir`` instead of simulating."""
     from exo_drake.params import ParamError, load_params
     from exo_drake.station.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
                                             load_scenario)
@@ -297,17 +301,22 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path) -> list[TrialSpec
                         checked_params.add(sc.params_file)
                     d = out / "trials" / exp / cond / subject / f"trial{k}"
                     specs.append(TrialSpec(exp, cond, subject, k, sc, str(d),
-                                           config.discard_for(sc.duration)))
+                                           config.discard_for(sc.duration),
+                                           reuse))
     return specs
 
 
-def plan_friction(config: ExperimentConfig) -> list[FrictionSpec]:
-    """One chirp task per leg and amplitude (empty unless "friction")."""
+def plan_friction(config: ExperimentConfig, out_dir: str | Path | None = None, *,
+                  reuse: bool = False) -> list[FrictionSpec]:
+    """One chirp task per leg and amplitude (empty unless "friction");
+    ``reuse``: read them back from ``out_dir/trials/friction/chirp_<leg>.csv``."""
     config.validate()
     if "friction" not in config.experiments:
         return []
     pf = _params_file(config)
-    return [FrictionSpec(leg, i, a, float(config.friction_period), pf)
+    fdir = Path(out_dir or ".") / "trials" / "friction"
+    return [FrictionSpec(leg, i, a, float(config.friction_period), pf,
+                         str(fdir / f"chirp_{leg}.csv") if reuse else "")
             for leg in config.friction_legs
             for i, a in enumerate(config.friction_amplitudes)]
 
@@ -377,11 +386,16 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
         from exo_drake.station.anthropometry import make_anthropometry
         from exo_drake.station.station import fit_params
 
-        sc = spec.scenario
-        result = run_simulation(sc, out_dir=spec.out_dir, progress=False)
-        base = dict(out_dir=spec.out_dir, seed=seed,
-                    realtime_factor=float(result.realtime_factor))
-        if result.interrupted:
+        if spec.reuse:
+            sc, log, rtf, interrupted = _load_run_folder(Path(spec.out_dir))
+            seed = sc.seed
+        else:
+            sc = spec.scenario
+            result = run_simulation(sc, out_dir=spec.out_dir, progress=False)
+            log, rtf = result.log, float(result.realtime_factor)
+            interrupted = result.interrupted
+        base = dict(out_dir=spec.out_dir, seed=seed, realtime_factor=rtf)
+        if interrupted:
             return TaskOutcome(spec.key, "interrupted",
                                error="stopped before the end; the partial log "
                                      "is in the run folder",
@@ -393,7 +407,7 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
                                                shank_length=sub.shank_length))
         meta = TrialMeta(spec.experiment, spec.condition, spec.subject,
                          spec.trial, sub.body_mass, seed)
-        analysis = analyze_trial(result.log, meta, discard_s=spec.discard_s,
+        analysis = analyze_trial(log, meta, discard_s=spec.discard_s,
                                  params=params)
         return TaskOutcome(spec.key, "ok", analysis,
                            wall_time=time.perf_counter() - t0,
@@ -411,6 +425,41 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
         _BUSY = False
 
 
+def _load_run_folder(d: Path):
+    """(scenario, log, realtime factor, interrupted) of a finished run folder
+    (``--report-only``)."""
+    from exo_drake.analysis.log_schema import load_log
+    from exo_drake.station.scenario import load_scenario
+
+    for f in ("scenario.yaml", "metrics.json", "log.npz"):
+        if not (d / f).is_file():
+            raise FileNotFoundError(f"no {f} in {d} (trial never simulated?)")
+    sc = load_scenario(d / "scenario.yaml")
+    m = json.loads((d / "metrics.json").read_text())
+    return (sc, load_log(d / "log.npz"), m.get("realtime_factor"),
+            bool(m.get("interrupted", False)))
+
+
+def _csv_segment(spec: FrictionSpec):
+    """Segment ``spec.index`` of a saved ``chirp_<leg>.csv``, checked to be
+    the chirp of ``spec.amplitude``."""
+    from exo_drake.analysis.friction_id import FrictionData, load_friction_csv
+
+    d = load_friction_csv(spec.reuse_csv)
+    sel = d.segment == spec.index
+    if not sel.any():
+        raise ValueError(f"{spec.reuse_csv}: no segment {spec.index} "
+                         f"(the chirp of A = {spec.amplitude:g} Nm)")
+    amp = float(np.max(np.abs(d.tau_motor[sel])))
+    if abs(amp - spec.amplitude) > 0.02 * spec.amplitude:
+        raise ValueError(f"{spec.reuse_csv}: segment {spec.index} peaks at "
+                         f"{amp:.2f} Nm, expected A = {spec.amplitude:g} Nm "
+                         "(different --friction-amplitudes than the run?)")
+    return FrictionData(d.t[sel], d.q[sel], d.tau_motor[sel],
+                        None if d.v is None else d.v[sel], d.theta0[sel],
+                        np.zeros(int(sel.sum()), dtype=int), source=d.source)
+
+
 def run_friction_chirp(spec: FrictionSpec) -> TaskOutcome:
     """One chirp of the hanging exo (worker); ``analysis`` = FrictionData."""
     global _BUSY
@@ -422,12 +471,16 @@ def run_friction_chirp(spec: FrictionSpec) -> TaskOutcome:
         from exo_drake.analysis.friction_rig import RigConfig, simulate_hanging_chirp
         from exo_drake.params import load_params
 
-        params = load_params(spec.params_file or None)
-        cfg = RigConfig(amplitudes=(spec.amplitude,), period=spec.period)
-        data = simulate_hanging_chirp(params, leg=spec.leg, config=cfg)
+        if spec.reuse_csv:
+            data = _csv_segment(spec)
+        else:
+            params = load_params(spec.params_file or None)
+            cfg = RigConfig(amplitudes=(spec.amplitude,), period=spec.period)
+            data = simulate_hanging_chirp(params, leg=spec.leg, config=cfg)
         wall = time.perf_counter() - t0
+        rtf = spec.period / wall if wall > 0 and not spec.reuse_csv else None
         return TaskOutcome(spec.key, "ok", data, wall_time=wall,
-                           realtime_factor=spec.period / wall if wall > 0 else None)
+                           realtime_factor=rtf)
     except KeyboardInterrupt:
         return TaskOutcome(spec.key, "interrupted", error="stopped",
                            wall_time=time.perf_counter() - t0)
@@ -606,7 +659,7 @@ def identify_from_chirps(outcomes: Sequence[TaskOutcome],
             t_off = float(data.t[-1]) + params.control_period
         if data is None:
             continue
-        if out_dir is not None:
+        if out_dir is not None and not any(s.reuse_csv for s in specs):
             d = Path(out_dir) / "trials" / "friction"
             d.mkdir(parents=True, exist_ok=True)
             save_friction_csv(d / f"chirp_{leg}.csv", data)

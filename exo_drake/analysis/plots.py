@@ -125,6 +125,11 @@ def _box_panel(ax, df: pd.DataFrame, value: str, joint: str,
     d = df[(df["joint"] == joint)]
     width = 0.8 / max(1, len(conditions))
     ticks = []
+    # Significance bars are spaced by the panel's whole data range (not one
+    # phase's, which can be tiny and stack the bars on top of each other).
+    panel = d[d["condition"].isin(conditions)][value].to_numpy(dtype=float)
+    panel = panel[np.isfinite(panel)]
+    panel_span = float(np.ptp(panel)) if panel.size else 0.0
     for k, ph in enumerate(("stance", "swing", "whole")):
         dp = d[(d["phase"] == ph) & d["condition"].isin(conditions)].copy()
         if dp.empty:
@@ -144,14 +149,18 @@ def _box_panel(ax, df: pd.DataFrame, value: str, joint: str,
         pairs = (pairwise_p or {}).get(f"{joint}/{ph}", {})
         if pairs:
             hi = float(dp["_adj"].quantile(0.99))
-            span = float(hi - dp["_adj"].quantile(0.01)) or abs(hi) or 1.0
+            span = panel_span or float(hi - dp["_adj"].quantile(0.01)) or abs(hi) or 1.0
             _pair_stars(ax, pairs, pos, present, hi, span)
     ax.set_xticks([k for k, _ in ticks], [t for _, t in ticks])
     ax.set_ylabel(ylabel)
     ax.set_title(JOINT_TITLES[joint])
+    # Head room for a one-row legend above the boxes and their stars.
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + 0.18 * (hi - lo))
     handles = [ax.plot([], [], color=COLORS[c], lw=6, alpha=0.6)[0]
                for c in conditions]
-    ax.legend(handles, [_name(c) for c in conditions], fontsize=7, loc="upper right")
+    ax.legend(handles, [_name(c) for c in conditions], fontsize=7,
+              loc="upper center", ncol=len(conditions), frameon=False)
 
 
 def _by_condition(analyses, experiment: str, subject: str | None = None):

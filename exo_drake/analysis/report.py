@@ -424,7 +424,10 @@ def table_iii_markdown(fr: Mapping) -> str:
 
 
 def _representative(analyses: Sequence[TrialAnalysis], experiment: str) -> str | None:
+    """The subject whose curves are drawn: the cohort-mean one if present."""
     subs = sorted({a.meta.subject for a in analyses if a.meta.experiment == experiment})
+    if "mean" in subs:
+        return "mean"
     return subs[0] if subs else None
 
 

@@ -55,6 +55,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                           "7.5,10,12.5,15 as Section II-C)")
     p.add_argument("--friction-period", type=float, default=None, metavar="T",
                    help="chirp length T of eq. 12 [s] (default 60)")
+    p.add_argument("--report-only", action="store_true",
+                   help="simulate nothing: re-analyse the run folders already "
+                        "under --out (same flags as the run) and rewrite the "
+                        "report, e.g. after a change to the analysis")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar")
 
@@ -78,6 +82,8 @@ def command_line(args: argparse.Namespace) -> list[str]:
                  ",".join(f"{a:g}" for a in args.friction_amplitudes)]
     if args.friction_period is not None:
         argv += ["--friction-period", f"{args.friction_period:g}"]
+    if args.report_only:
+        argv += ["--report-only"]
     return argv
 
 
@@ -113,17 +119,31 @@ def printable_report(text: str) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+def _original_command(out) -> str:
+    import json
+    from pathlib import Path
+
+    try:
+        return json.loads((Path(out) / "results.json").read_text())["run"]["command"] \
+            or "(unknown)"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "(unknown)"
+
+
 def run(args: argparse.Namespace) -> int:
     from exo_drake.analysis.experiment import (ExperimentError, plan_friction,
                                                plan_trials, run_planned)
 
     try:
         cfg = build_config(args)
-        trials = plan_trials(cfg, args.out)
-        chirps = plan_friction(cfg)
+        trials = plan_trials(cfg, args.out, reuse=args.report_only)
+        chirps = plan_friction(cfg, args.out, reuse=args.report_only)
     except ExperimentError as e:
         print(f"exo-drake experiment: error: {e}", file=sys.stderr)
         return 2
+    if args.report_only:
+        cfg.command = _original_command(args.out) + " (report rebuilt by: " \
+            + cfg.command + ")"
     for note in cfg.notes():
         print(f"note: {note}", file=sys.stderr)
     print(f"{len(trials)} trial(s) and {len(chirps)} friction chirp(s) on "

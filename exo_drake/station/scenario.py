@@ -144,7 +144,8 @@ class Scenario:
     speed_kmh: float = 1.1
     step_time: float = 1.5          # s between heel strikes (40 bpm)
     duration: float = 10.0          # s
-    time_step: float = 0.001        # s, discrete plant
+    time_step: float = 0.0015       # s, discrete plant (the convergence test
+                                    # picks it: tests/test_time_step.py)
     seed: int = 0
     sensors: SensorOptions = dc.field(default_factory=SensorOptions)
     cuffs: Cuffs = dc.field(default_factory=Cuffs)

@@ -15,7 +15,9 @@ drive: 'on'
 speed_kmh: 1.1
 step_time: 1.5
 duration: 10.0
-time_step: 0.001
+# Plant step: 1.5 ms keeps the closed-loop metrics within 5% of 0.75 ms
+# (tests/test_time_step.py); 3 ms does not (docs/architecture.md, Performance).
+time_step: 0.0015
 seed: 0
 sensors:
   torque_noise_std: 0.0
