@@ -3,9 +3,9 @@ closed-loop default scenario (WECC transparency, drives on, cohort-mean
 subject) gives the same metrics at Δt and Δt/2 within 5%.
 
 Measured (7 s runs, the default 1.5 ms vs 0.75 ms): interaction-torque
-metrics within 3.3%, mean |τ_int_true| per coordinate within 2.7%,
-estimator errors within 4.4%. The other steps that divide the 3 ms control
-period fail: 3 ms vs 1.5 ms by 20-40% (the loop latency becomes a whole
+metrics within 3.3%, mean |τ_int_true| per coordinate within 2.5%,
+estimator errors within 4.3%. The other steps that divide the 3 ms control
+period fail: 3 ms vs 1.5 ms by 23% (the loop latency becomes a whole
 tick: the sensors can no longer be sampled one plant step before the
 controller tick), 1 ms vs 0.5 ms by 23% (knee stance, estimated; the
 true torques within 4.6%) -- docs/architecture.md, "Performance". About
@@ -56,6 +56,6 @@ def test_metrics_at_half_the_step_agree_within_5_percent(runs):
     np.testing.assert_allclose(itq_a, itq_b, rtol=0.05)
     np.testing.assert_allclose(tau_a, tau_b, rtol=0.05)
     # The estimator error is a difference of two torques of this size, so
-    # its relative spread is the largest (4.4% measured); 10% still tells
+    # its relative spread is the largest (4.3% measured); 10% still tells
     # a converged step from 3 ms.
     np.testing.assert_allclose(err_a, err_b, rtol=0.10)

@@ -118,7 +118,8 @@ class CuffGroundTruth(LeafSystem):
     law, one call each); the projection J_cᵀ W_c is the planar chain's
     moment-arm form of the same Jacobians (:meth:`evaluate`), from the
     joint offsets read off the finalized plant, so one evaluation costs
-    ~10 Drake calls instead of ~40 (:meth:`evaluate_reference` is the
+    ~10 Drake calls and one numba kernel instead of ~40 calls
+    (:meth:`evaluate_reference` is the
     Jacobian form, kept as the test reference; equal to 1e-9).
     """
 
