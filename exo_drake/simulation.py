@@ -183,7 +183,7 @@ def _atomic_save(path: Path, log: dict) -> None:
     os.replace(tmp, path)
 
 
-class _SigtermAsInterrupt:
+class SigtermAsInterrupt:
     """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
 
     def __enter__(self):
@@ -238,7 +238,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
     next_ckpt = checkpoint_s
     t = 0.0
     try:
-        with _SigtermAsInterrupt():
+        with SigtermAsInterrupt():
             while t < scenario.duration - 1e-12:
                 t = min(scenario.duration, t + chunk_s)
                 simulator.AdvanceTo(t)

@@ -499,6 +499,7 @@ def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
     """Run ``tasks`` in a process pool of ``jobs`` workers. Returns
     ({task key: outcome} for every task, interrupted). See the module doc
     for Ctrl-C."""
+    from exo_drake.simulation import SigtermAsInterrupt
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
         raise ValueError("execute: task keys must be unique")
@@ -525,7 +526,7 @@ def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
         bar.set_postfix_str(f"{task.key}: {o.status}", refresh=True)
 
     try:
-        with _SigtermAsInterrupt():
+        with SigtermAsInterrupt():
             for t in tasks:
                 fn = run_trial if isinstance(t, TrialSpec) else run_friction_chirp
                 futures[pool.submit(fn, t)] = t
@@ -542,7 +543,7 @@ def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
         bar.write("interrupted: cancelling pending tasks, stopping running "
                   "ones (Ctrl-C again to stop waiting)")
         try:
-            with _SigtermAsInterrupt():
+            with SigtermAsInterrupt():
                 rest = [f for f in futures if futures[f].key not in outcomes
                         and not f.cancelled()]
                 done, _ = wait(rest, timeout=grace_s)
@@ -593,27 +594,6 @@ def _terminate_workers(pool: ProcessPoolExecutor) -> None:
             p.terminate()
         except Exception:
             pass
-
-
-class _SigtermAsInterrupt:
-    """SIGTERM of the main process behaves like Ctrl-C (main thread only)."""
-
-    def __enter__(self):
-        self._old = None
-        try:
-            self._old = signal.signal(signal.SIGTERM, self._raise)
-        except ValueError:
-            pass
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
-        return False
 
 
 @dc.dataclass

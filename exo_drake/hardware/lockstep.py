@@ -443,9 +443,9 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
                    bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
     interrupted = False
     wall0 = time.perf_counter()
-    from exo_drake.simulation import _SigtermAsInterrupt
+    from exo_drake.simulation import SigtermAsInterrupt
     try:
-        with _SigtermAsInterrupt():
+        with SigtermAsInterrupt():
             ls.run(scenario.duration, realtime=realtime,
                    progress=(lambda t: bar.update(t - bar.n)) if bar else None)
     except KeyboardInterrupt:
