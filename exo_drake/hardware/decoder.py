@@ -60,7 +60,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from exo_drake.hardware.lcmtypes import exo_status
-from exo_drake.hardware.serializer import UndecodableMessage
+from exo_drake.hardware.serializer import UndecodableMessage, message_key
 from exo_drake.params import ExoParams, ParamError
 from exo_drake.ports import SENSOR_PORTS, Fault
 
@@ -99,16 +99,6 @@ class DecoderState:
 
     def __deepcopy__(self, memo) -> "DecoderState":
         return self
-
-
-def _message_key(msg) -> object:
-    """Byte-exact identity of a message (NaN-safe); "same key" = no news."""
-    if isinstance(msg, exo_status):
-        try:
-            return msg.encode()
-        except Exception:  # inconsistent hand-made object: compare contents
-            return repr(tuple(getattr(msg, s, None) for s in msg.__slots__))
-    return repr(msg)
 
 
 def _is_newer(seq: int, last: int) -> bool:
@@ -164,7 +154,7 @@ class StatusDecoder(LeafSystem):
                 sensors=zeros,
                 # The subscriber's value before any message arrives is a
                 # default exo_status: treat it as "no message yet".
-                last_key=_message_key(exo_status()))))
+                last_key=message_key(exo_status(), exo_status))))
         for name, n in SENSOR_PORTS.items():
             self.DeclareVectorOutputPort(
                 name, BasicVector(n), self._make_sensor_calc(name),
@@ -283,7 +273,7 @@ class StatusDecoder(LeafSystem):
         s: DecoderState = self.decoder_state(context)
         t = context.get_time()
         msg = self.get_input_port(0).Eval(context)
-        key = _message_key(msg)
+        key = message_key(msg, exo_status)
         changes = {}
         if key != s.last_key:
             changes["last_key"] = key

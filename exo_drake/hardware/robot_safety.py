@@ -54,7 +54,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from exo_drake.hardware.lcmtypes import exo_command
 from exo_drake.hardware.robot_status import dead_man_pressed, status_tick
-from exo_drake.hardware.serializer import UndecodableMessage
+from exo_drake.hardware.serializer import UndecodableMessage, message_key
 from exo_drake.params import ExoParams, ParamError
 
 NUM_JOINTS = 4
@@ -101,15 +101,6 @@ class GateState:
         return self
 
 
-def _key(msg) -> object:
-    if isinstance(msg, exo_command):
-        try:
-            return msg.encode()
-        except Exception:
-            return repr(tuple(getattr(msg, s, None) for s in msg.__slots__))
-    return repr(msg)
-
-
 class RobotCommandGate(LeafSystem):
     """Input ``lcm_command`` (abstract, the message of an
     ``LcmSubscriberSystem`` for ``exo_command``), ``dead_man`` (1,
@@ -154,7 +145,8 @@ class RobotCommandGate(LeafSystem):
         zeros = np.zeros(NUM_JOINTS)
         zeros.setflags(write=False)
         self._i_state = self.DeclareAbstractState(AbstractValue.Make(GateState(
-            torque=zeros, command=zeros, last_key=_key(exo_command()))))
+            torque=zeros, command=zeros,
+            last_key=message_key(exo_command(), exo_command))))
         ticket = {self.all_state_ticket()}
         self.DeclareVectorOutputPort(
             "motor_torque", BasicVector(NUM_JOINTS),
@@ -223,7 +215,7 @@ class RobotCommandGate(LeafSystem):
         s: GateState = self.gate_state(context)
         t = context.get_time()
         msg = self.get_input_port(0).Eval(context)
-        key = _key(msg)
+        key = message_key(msg, exo_command)
         changes = {}
         if key != s.last_key:
             changes["last_key"] = key

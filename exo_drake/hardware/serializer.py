@@ -45,3 +45,15 @@ def make_safe_subscriber(channel: str, lcm_type, lcm) -> LcmSubscriberSystem:
     :class:`SafeSerializer`; ``lcm`` is a DrakeLcmInterface or an
     LcmInterfaceSystem."""
     return LcmSubscriberSystem(channel, SafeSerializer(lcm_type), lcm)
+
+
+def message_key(msg, lcm_type) -> object:
+    """Byte-exact identity of a received message (NaN-safe), so that "same
+    key" means "no news": its encoding when it is an ``lcm_type``, its
+    contents if that object cannot encode itself, else its repr."""
+    if isinstance(msg, lcm_type):
+        try:
+            return msg.encode()
+        except Exception:  # inconsistent hand-made object: compare contents
+            return repr(tuple(getattr(msg, s, None) for s in msg.__slots__))
+    return repr(msg)
