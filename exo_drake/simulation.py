@@ -43,6 +43,7 @@ STATION_LOGS = {
     "grf_right": "grf_right",
     "tau_int_true": "tau_int_true",
     "human_joint_torque": "human_joint_torque",
+    "human_q": "human_q",
     "joint_torque_measured": "joint_torque_measured",
 }
 CONTROLLER_LOGS = {
@@ -150,7 +151,7 @@ def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
         "v": np.column_stack([raw["backpack_rate"], raw["joint_velocity"]]),
     }
     for key in ("grf_left", "grf_right", "tau_int_true", "human_joint_torque",
-                "joint_torque_measured", "tau_int_estimate", "tau_int_desired",
+                "human_q", "joint_torque_measured", "tau_int_estimate", "tau_int_desired",
                 "motor_torque", "qdd_command"):
         out[key] = raw[key]
     if scenario.controller == "none" or scenario.drive == "no-drive":

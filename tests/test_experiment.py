@@ -104,12 +104,6 @@ def test_transparency_stance_ordering_as_the_paper(tiny):
     assert not failures, "; ".join(failures)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known gap, issue 5 stays open: in simulation WECC's swing interaction "
-    "torque is 0.033 (hip) / 0.034 (knee) Nm/kg above the simplified "
-    "controller's (0.269 vs 0.236, 0.136 vs 0.102 in this run; the paper has "
-    "them within 0.01). strict: the day they agree, this turns into a failure "
-    "to remove the marker."))
 def test_transparency_swing_parity_as_the_paper(tiny):
     """Issue 5: in swing WECC and simplified within 0.02 Nm/kg (Table VI:
     hip 0.07 vs 0.06, knee 0.07 vs 0.07)."""

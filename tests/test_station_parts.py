@@ -90,7 +90,7 @@ def test_strain_gauge_formula_and_quantisation(params):
     g = StrainGauges(params, period=0.003, nv=6, velocity_indices=[1, 2, 3, 4],
                      reflected_inertia=1.87)
     ctx = g.CreateDefaultContext()
-    g.GetInputPort("applied_last_step").FixValue(
+    g.GetInputPort("applied_torques").FixValue(
         ctx, [10.0, 10.0, -5.0, 0.0, 2.0, -1.0, 0.5, 0.0])
     g.GetInputPort("generalized_acceleration").FixValue(
         ctx, [9.0, 1.0, 0.0, 2.0, -1.0, 9.0])
@@ -111,7 +111,7 @@ def test_strain_gauge_noise_is_seeded(params):
                          noise_std=0.5, quantise_readings=False, seed=seed)
         ctx = g.CreateDefaultContext()
         ctx.SetTime(t)
-        g.GetInputPort("applied_last_step").FixValue(ctx, np.zeros(8))
+        g.GetInputPort("applied_torques").FixValue(ctx, np.zeros(8))
         g.GetInputPort("generalized_acceleration").FixValue(ctx, np.zeros(6))
         return g.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
     a, b, c = reading(7, 0.3), reading(7, 0.3), reading(8, 0.3)

@@ -148,12 +148,16 @@ def test_strain_gauge_reads_link_side_torque():
     ir = station.params.drive.apparent_inertia
     assert ir == pytest.approx(1.87, abs=0.005)  # Table II
     n = np.arange(2, len(v))
-    # Step n-1 -> n applied u and the friction of v[n-1]: the gauge, on the
-    # link side of the gear, does not see the rotor's I_r q̈ (eq. 15 text).
-    expected = u - fric[n - 1] - ir * (v[n] - v[n - 1]) / h
+    # Step m -> m+1 applies u and the friction of v[m]. The gauge, on the
+    # link side of the gear, does not see the rotor's I_r q̈ (eq. 15 text),
+    # and reads the mean over one 3 ms sample period = the 2 steps ending
+    # at n (an integrating converter, sensors.py): mean friction, and the
+    # mean q̈ = (v[n] - v[n-2]) / 2h.
+    expected = (u - 0.5 * (fric[n - 1] + fric[n - 2])
+                - ir * (v[n] - v[n - 2]) / (2 * h))
     np.testing.assert_allclose(link[n], expected, atol=1e-9)
     # The rotor term matters here: q̈ is large right after the start.
-    assert np.max(np.abs(ir * (v[n] - v[n - 1]) / h)) > 1.0
+    assert np.max(np.abs(ir * (v[n] - v[n - 2]) / (2 * h))) > 1.0
     # Readings are sampled every 3 ms (2 plant steps) one plant step before
     # each controller tick (sensors.py "Timing": a one-tick loop delay), at
     # t = (2m+1)·h, right after the step 2m+1 -> 2m+2 (logged at index

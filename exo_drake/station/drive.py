@@ -52,7 +52,15 @@ class DriveModel(LeafSystem):
             joint order, τ_fric positive along the motion.
         applied_last_step (8): [τ_motor, τ_fric] applied during the plant
             step that produced the current state (state recorded in step
-            with the plant, period ``time_step``), for the strain gauge.
+            with the plant, period ``time_step``).
+        applied_window (8), acceleration_window (nv): for the strain gauge,
+            the mean [τ_motor, τ_fric] of the last ``window_steps`` plant
+            steps and the mean joint acceleration over them, (q̇ now − q̇ at
+            their start) / (n h), at the hip/knee velocity indices (0
+            elsewhere). With ``window_steps`` = control period / time step
+            the gauge reads the mean link torque of one sample period: an
+            integrating (anti-aliasing) converter, sensors.py. n = 1 gives
+            the last step's values and the plant's own v̇ exactly.
 
     The station feeds the plant ``actuation_matrix() @ motor_torque_applied``
     and ``generalized_force_matrix() @ friction_torque`` through C++
@@ -64,8 +72,10 @@ class DriveModel(LeafSystem):
 
     def __init__(self, params: ExoParams, *, drive_on: bool, nq: int, nv: int,
                  velocity_indices: np.ndarray, actuator_order: list[int],
-                 time_step: float):
+                 time_step: float, window_steps: int = 1):
         super().__init__()
+        if int(window_steps) < 1:
+            raise ValueError(f"window_steps: must be >= 1, got {window_steps!r}")
         self._on = bool(drive_on)
         self._tmax = float(params.limits.torque_max)
         self._c0 = np.asarray(params.drive.coulomb, float)
@@ -78,6 +88,10 @@ class DriveModel(LeafSystem):
         self._in_u = self.DeclareVectorInputPort("motor_torque", 4)
         self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
         self._state = self.DeclareDiscreteState(8)
+        # Ring of the last n steps: [count, n x (τ_motor, τ_fric), n x q̇ at
+        # the start of each step], oldest first.
+        self._n, self._h = int(window_steps), float(time_step)
+        self._ring = self.DeclareDiscreteState(1 + 12 * self._n)
         # Each output depends on one input only (declared, so Drake's cache
         # recomputes the saturation only when the command changes -- every
         # control period -- and the friction once per plant step).
@@ -92,6 +106,12 @@ class DriveModel(LeafSystem):
         self._out_f = self.DeclareVectorOutputPort(
             "friction_torque", 4, self._calc_friction, x_dep)
         self.DeclareStateOutputPort("applied_last_step", self._state)
+        ring_x = {self.discrete_state_ticket(self._ring), self._in_x.ticket()}
+        self.DeclareVectorOutputPort(
+            "applied_window", 8, self._calc_applied_window,
+            {self.discrete_state_ticket(self._ring)})
+        self.DeclareVectorOutputPort(
+            "acceleration_window", nv, self._calc_accel_window, ring_x)
         # An *unrestricted* update, like the discrete MultibodyPlant's own
         # step (with sampled output ports): all unrestricted updates of an
         # event read the same pre-step context, so this records exactly the
@@ -143,8 +163,40 @@ class DriveModel(LeafSystem):
     def _calc_friction(self, context, out: BasicVector):
         out.set_value(self._f(context))
 
+    def _ring_parts(self, context):
+        r = context.get_discrete_state(self._ring).get_value()
+        n = self._n
+        count = min(int(r[0]), n)
+        applied = r[1:1 + 8 * n].reshape(n, 8)[n - count:]
+        qdot0 = r[1 + 8 * n:].reshape(n, 4)[n - count:]
+        return count, applied, qdot0
+
+    def _calc_applied_window(self, context, out: BasicVector):
+        count, applied, _ = self._ring_parts(context)
+        out.set_value(applied.mean(axis=0) if count else np.zeros(8))
+
+    def _calc_accel_window(self, context, out: BasicVector):
+        count, _, qdot0 = self._ring_parts(context)
+        a = self._gf0.copy()
+        if count:
+            qdot = self._in_x.Eval(context)[self._xi]
+            a[self._vi] = (qdot - qdot0[0]) / (count * self._h)
+        out.set_value(a)
+
     def _record(self, context, state):
         # The cached outputs of this very context (the plant's step reads
         # the same ones): nothing is recomputed here.
-        state.get_mutable_discrete_state().set_value(0, np.concatenate(
-            [self._out_u.Eval(context), self._out_f.Eval(context)]))
+        applied = np.concatenate([self._out_u.Eval(context),
+                                  self._out_f.Eval(context)])
+        ds = state.get_mutable_discrete_state()
+        ds.set_value(0, applied)
+        r = context.get_discrete_state(self._ring).get_value()
+        n = self._n
+        new = np.empty_like(r)
+        new[0] = min(r[0] + 1.0, float(n))
+        new[1:1 + 8 * (n - 1)] = r[9:1 + 8 * n]
+        new[1 + 8 * (n - 1):1 + 8 * n] = applied
+        v0 = 1 + 8 * n
+        new[v0:v0 + 4 * (n - 1)] = r[v0 + 4:]
+        new[v0 + 4 * (n - 1):] = self._in_x.Eval(context)[self._xi]
+        ds.set_value(int(self._ring), new)

@@ -89,21 +89,25 @@ class Cuff:
 class Cuffs:
     """Person-exo straps. Translational stiffness of the order of the
     2.1-4.5 N/mm measured for an exoskeleton cuff interface by Schiebl et
-    al., Sensors 25:4605 (2025); the trunk brace is wider and stiffer, and
-    the foot strap binds the shoe into the footplate (no soft tissue in
-    between), 50 N/mm. Damping: tissue time constant ~0.02 s (k x 0.02 s).
-    Positions: trunk_brace [m above the hip axis], thigh [fraction of the
-    thigh below the hip], shank [fraction of the shank below the knee],
-    foot_strap [m ahead of the ankle, at half the ankle height]."""
+    al., Sensors 25:4605 (2025). The trunk brace (the backpack's hip belt
+    and shoulder straps) is wider and stiffer, 20 N/mm; in pitch it acts as
+    two such bands 0.4 m apart, 2 x 20 N/mm x (0.2 m)^2 = 1600 N m/rad. The
+    foot strap binds the shoe into the footplate, 10 N/mm (shoe upper and
+    sole, no soft tissue). Damping: tissue time constant 0.02 s
+    (k x 0.02 s) for every cuff. Positions: trunk_brace [m above the hip
+    axis], thigh [fraction of the thigh below the hip], shank [fraction of
+    the shank below the knee], foot_strap [m ahead of the ankle, at half
+    the ankle height]. (docs/architecture.md, "Simulation station": with a
+    300 N m/rad brace the backpack pitched +-10 deg against the trunk.)"""
 
     trunk_brace: Cuff = dc.field(default_factory=lambda: Cuff(
-        20000.0, 400.0, 300.0, 6.0, 0.20))
+        20000.0, 400.0, 1600.0, 32.0, 0.20))
     thigh: Cuff = dc.field(default_factory=lambda: Cuff(
         5000.0, 100.0, 5.0, 0.1, 0.5))
     shank: Cuff = dc.field(default_factory=lambda: Cuff(
         5000.0, 100.0, 5.0, 0.1, 0.5))
     foot_strap: Cuff = dc.field(default_factory=lambda: Cuff(
-        50000.0, 200.0, 100.0, 0.5, 0.05))
+        10000.0, 200.0, 100.0, 2.0, 0.05))
 
 
 @dc.dataclass

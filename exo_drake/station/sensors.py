@@ -20,9 +20,13 @@ the same noise whatever the context or the order of evaluation.
 
 * :class:`JointEncoders` -- exo hip/knee angles and rates (exact).
 * :class:`StrainGauges` -- link-side joint torque (drive.py):
-  ``τ_joint = τ_motor − τ_fric − I_r q̈`` from the values applied during the
-  last plant step and the plant's sampled acceleration; optional noise,
-  then quantised to the resolution (0.3 Nm hip, 0.1 Nm knee, Section II-A).
+  ``τ_joint = τ_motor − τ_fric − I_r q̈`` averaged over the sample period
+  (the drive's ``applied_window`` and ``acceleration_window``: an
+  integrating converter, which cannot alias the plant-step-scale content
+  of I_r q̈ -- heel-strike impacts, joint stops -- into the 333 Hz
+  samples, and which makes the reading independent of the plant step);
+  optional noise, then quantised to the resolution (0.3 Nm hip, 0.1 Nm
+  knee, Section II-A).
 * :class:`BackpackImu` -- θ0 and θ̇0 of the backpack with optional noise and
   a constant bias.
 * :class:`GroundReactionSensor` -- per-foot GRF from :class:`ContactForces`:
@@ -116,9 +120,10 @@ class StrainGauges(_Sampled):
     """Link-side joint torque τ_joint = τ_motor − τ_fric − I_r q̈.
 
     Input ports:
-        applied_last_step (8): [τ_motor, τ_fric] of the last plant step
-            (DriveModel).
-        generalized_acceleration (nv): the plant's sampled v̇ (that step).
+        applied_torques (8): [τ_motor, τ_fric] (DriveModel
+            ``applied_window``: the mean over the sample period).
+        generalized_acceleration (nv): q̈ over the same steps (DriveModel
+            ``acceleration_window``; or the plant's sampled v̇ of one step).
     Output ports:
         joint_torque_measured (4): noisy, quantised reading [Nm].
     """
@@ -137,7 +142,7 @@ class StrainGauges(_Sampled):
         self._ir = float(reflected_inertia)
         self._std, self._seed = float(noise_std), int(seed)
         self._quantise = bool(np.any(self._res > 0))
-        self._in_a = self.DeclareVectorInputPort("applied_last_step", 8)
+        self._in_a = self.DeclareVectorInputPort("applied_torques", 8)
         self._in_vdot = self.DeclareVectorInputPort("generalized_acceleration",
                                                     nv)
         self._out_link = self.DeclareVectorOutputPort(

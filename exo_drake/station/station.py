@@ -20,6 +20,7 @@ alpha_true              1    eq. (8) from the true GRF
 cuff_wrench            21    [Fx, Fz, My] per cuff (CUFF_NAMES) on the exo
 grf_true                4    [FLx, FLz, FRx, FRz], person + exo feet
 human_joint_torque      6    person's [LH LK LA RH RK RA] torque (ff + PD)
+human_q                 6    person's [LH LK LA RH RK RA] joint angles [rad]
 motor_torque_applied    4    saturated τ_motor (0 for no-drive)
 friction_torque         4    true drive friction τ_fric (along the motion)
 joint_torque_link       4    strain-gauge truth before noise/quantisation
@@ -173,6 +174,23 @@ def _set_default_posture(plant, exo: ExoModel, person: PersonModel, q9):
         exo.joints[name].set_default_angle(q9[k])
 
 
+def sensor_lead(time_step: float, period: float) -> float:
+    """How long before each controller tick the sensors sample (sensors.py
+    "Timing"). A discrete plant's state held during [n h, (n+1) h) is the
+    physical state at (n+1) h, and the command computed at the tick t_k is
+    applied from the plant step at t_k + h on. For h < period the sensors
+    sample at the plant instant t_k - h, before its step: the reading
+    describes t_k - h, the loop delay is 2 h (3 ms at the 1.5 ms default,
+    one control period). For h = period there is no plant instant between
+    two ticks, so they sample half a step ahead, between two steps, and
+    read the state at t_k: the delay is h, again one control period.
+    (Sampling at the tick itself would make it two.)
+    """
+    if time_step < period - 1e-12:
+        return time_step
+    return 0.5 * period
+
+
 def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                  builder: DiagramBuilder | None = None) -> Station:
     """Build the station Diagram for ``scenario`` (see module doc).
@@ -255,6 +273,13 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     for r, name in enumerate(LEG_JOINTS):
         sel[r, p_names.index(name)] = 1.0
     human = b.AddNamedSystem("human_joint_torque", MatrixGain(sel))
+    # The person's leg joint angles, same order (Fig. 12).
+    qi_person, _ = person_coordinate_map(plant, person)
+    sel_q = np.zeros((6, nq + nv))
+    for r, name in enumerate(LEG_JOINTS):
+        sel_q[r, qi_person[PERSON_COORDS.index(name)]] = 1.0
+    human_q = b.AddNamedSystem("human_q", MatrixGain(sel_q))
+    b.Connect(plant.get_state_output_port(), human_q.get_input_port())
     b.Connect(plant.get_net_actuation_output_port(person.instance),
               human.get_input_port())
 
@@ -262,7 +287,8 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     drive = b.AddNamedSystem("drive", DriveModel(
         params, drive_on=scenario.drive == "on", nq=nq, nv=nv,
         velocity_indices=joint_v, actuator_order=order,
-        time_step=scenario.time_step))
+        time_step=scenario.time_step,
+        window_steps=int(round(period / scenario.time_step))))
     b.Connect(plant.get_state_output_port(), drive.GetInputPort("plant_state"))
     # Permutation / scatter in C++ (drive.py): the same numbers as the
     # drive's "actuation" and "generalized_force" ports, fewer Python calls.
@@ -281,7 +307,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     # Sensors (sampled at the control period, one plant step before each
     # controller tick: a one-tick loop delay, sensors.py "Timing").
     se = scenario.sensors
-    lead = scenario.time_step if scenario.time_step < period - 1e-12 else 0.0
+    lead = sensor_lead(scenario.time_step, period)
     enc = b.AddNamedSystem("encoders", JointEncoders(
         period=period, nq=nq, nv=nv, position_indices=eq[3:],
         velocity_indices=joint_v, offset=lead))
@@ -292,9 +318,9 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         reflected_inertia=i_r, noise_std=se.torque_noise_std,
         quantise_readings=se.torque_quantise, seed=scenario.seed,
         offset=lead))
-    b.Connect(drive.GetOutputPort("applied_last_step"),
-              gauges.GetInputPort("applied_last_step"))
-    b.Connect(plant.get_generalized_acceleration_output_port(),
+    b.Connect(drive.GetOutputPort("applied_window"),
+              gauges.GetInputPort("applied_torques"))
+    b.Connect(drive.GetOutputPort("acceleration_window"),
               gauges.GetInputPort("generalized_acceleration"))
     imu = b.AddNamedSystem("imu", BackpackImu(
         period=period, nq=nq, nv=nv, pitch_index=int(eq[2]),
@@ -330,6 +356,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         b.ExportOutput(truth.GetOutputPort(name), name)
     b.ExportOutput(contact.GetOutputPort("grf_true"), "grf_true")
     b.ExportOutput(human.get_output_port(), "human_joint_torque")
+    b.ExportOutput(human_q.get_output_port(), "human_q")
     b.ExportOutput(drive.GetOutputPort("motor_torque_applied"),
                    "motor_torque_applied")
     b.ExportOutput(drive.GetOutputPort("friction_torque"), "friction_torque")

@@ -32,8 +32,8 @@ cuffs:
   trunk_brace:
     stiffness: 20000.0
     damping: 400.0
-    torsional_stiffness: 300.0
-    torsional_damping: 6.0
+    torsional_stiffness: 1600.0
+    torsional_damping: 32.0
     position: 0.2
   thigh:
     stiffness: 5000.0
@@ -48,10 +48,10 @@ cuffs:
     torsional_damping: 0.1
     position: 0.5
   foot_strap:
-    stiffness: 50000.0
+    stiffness: 10000.0
     damping: 200.0
     torsional_stiffness: 100.0
-    torsional_damping: 0.5
+    torsional_damping: 2.0
     position: 0.05
 person:
   motion: walk
