@@ -81,25 +81,30 @@ class SimulationResult:
     out_dir: Path | None
 
 
-def make_controller(scenario: Scenario, params: ExoParams):
+def make_controller(scenario: Scenario, params: ExoParams, *,
+                    fused: bool = True):
     """The controller Diagram the scenario asks for (WECC for ``none``,
-    used as an observer)."""
+    used as an observer). WECC is built ``fused`` (one LeafSystem, outputs
+    equal to the multi-system Diagram's, tests/test_wecc_tick.py) unless
+    ``fused=False`` asks for the multi-system reference Diagram."""
     horizontal = scenario.sensors.grf_mode == "force_plate"
     if scenario.controller == "simplified":
         return make_simplified_controller(params, mode=scenario.mode,
                                           use_horizontal_grf=horizontal)
     return make_wecc_controller(params, mode=scenario.mode,
-                                use_horizontal_grf=horizontal)
+                                use_horizontal_grf=horizontal, fused=fused)
 
 
 def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
-                     meshcat=None) -> BuiltSimulation:
-    """Station + controller Diagram + loggers at the control period."""
+                     meshcat=None, fused: bool = True) -> BuiltSimulation:
+    """Station + controller Diagram + loggers at the control period
+    (``fused``: see :func:`make_controller`)."""
     builder = DiagramBuilder()
     station = make_station(scenario, params, builder=builder)
     sd = station.diagram
     p = station.params  # subject-fitted link lengths: the controller's model
-    ctrl = builder.AddNamedSystem("controller", make_controller(scenario, p))
+    ctrl = builder.AddNamedSystem("controller",
+                                  make_controller(scenario, p, fused=fused))
     for name in SENSOR_PORTS:
         builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
     if scenario.controller == "none" or scenario.drive == "no-drive":
@@ -209,8 +214,10 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                    params: ExoParams | None = None, progress: bool = False,
                    meshcat=None, record_html: str | Path | None = None,
                    checkpoint_s: float = 10.0,
-                   chunk_s: float = 0.25) -> SimulationResult:
+                   chunk_s: float = 0.25,
+                   fused: bool = True) -> SimulationResult:
     """Simulate ``scenario`` headless; write the run folder if ``out_dir``.
+    ``fused=False`` runs WECC as the multi-system reference Diagram.
 
     Ctrl-C / SIGTERM stop the run early: what was logged is written and the
     result has ``interrupted=True``.
@@ -222,7 +229,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
     if record_html is not None and meshcat is None:
         from pydrake.geometry import Meshcat
         meshcat = Meshcat()
-    sim = build_simulation(scenario, params, meshcat=meshcat)
+    sim = build_simulation(scenario, params, meshcat=meshcat, fused=fused)
     simulator = Simulator(sim.diagram)
     root = simulator.get_mutable_context()
     sim.station.set_initial_state(root, 0.0)

@@ -89,8 +89,8 @@ def _transparency_means(tiny):
 def test_transparency_stance_ordering_as_the_paper(tiny):
     """Issue 5: stance WECC < simplified and WECC < no-drive at hip and knee
     (Table VI: hip 0.08 vs 0.16 / 0.13, knee 0.07 vs 0.14 / 0.25 Nm/kg).
-    Measured in this 8 s run: hip 0.245 vs 0.304 / 0.282, knee 0.134 vs
-    0.193 / 0.161."""
+    Measured in this 8 s run: hip 0.227 vs 0.284 / 0.251, knee 0.110 vs
+    0.166 / 0.147."""
     m = _transparency_means(tiny)
     failures = []  # every check, so one run shows all the numbers
     for j in ("hip", "knee"):
@@ -106,7 +106,9 @@ def test_transparency_stance_ordering_as_the_paper(tiny):
 
 def test_transparency_swing_parity_as_the_paper(tiny):
     """Issue 5: in swing WECC and simplified within 0.02 Nm/kg (Table VI:
-    hip 0.07 vs 0.06, knee 0.07 vs 0.07)."""
+    hip 0.07 vs 0.06, knee 0.07 vs 0.07). Measured in this 8 s run: hip
+    0.256 vs 0.258, knee 0.181 vs 0.173 (before the interface and gauge
+    revision of docs/architecture.md: 0.269 vs 0.236 and 0.136 vs 0.102)."""
     m = _transparency_means(tiny)
     for j in ("hip", "knee"):
         sw = m[f"{j}/swing"]

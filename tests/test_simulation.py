@@ -104,3 +104,34 @@ def test_record_writes_a_self_contained_meshcat_replay(tmp_path):
     # Meshcat's StaticHtml inlines its viewer and the recorded animation.
     assert text.lstrip().lower().startswith("<!doctype html") or "<html" in text[:500]
     assert "meshcat" in text.lower() and len(text) > 100_000
+
+
+def test_fused_wecc_runs_the_same_closed_loop_as_the_reference_diagram():
+    """``run_simulation`` builds WECC as the fused one-system tick; the
+    multi-system Diagram (``fused=False``) is the reference. Closed loop,
+    2 s of walking (heel strike, double and single stance): the two runs are
+    identical -- measured bit for bit; 1e-9 allows for a different
+    floating-point summation order in a future kernel."""
+    s = load_scenario(None, ["duration=2.0"])
+    a = simulation.run_simulation(s)
+    b = simulation.run_simulation(s, fused=False)
+    assert a.scenario == b.scenario
+    for key in ("motor_torque", "tau_int_estimate", "q", "tau_int_true",
+                "gait_state", "fault"):
+        np.testing.assert_allclose(a.log[key], b.log[key], atol=1e-9,
+                                   rtol=0, err_msg=key)
+    assert np.max(np.abs(a.log["motor_torque"])) > 5.0  # the drives work
+
+
+def test_human_q_logs_the_persons_joint_angles():
+    """``human_q`` = the person's [LH, LK, LA, RH, RK, RA] angles. At t = 0
+    the exo's joints are set equal to the person's (Station
+    .set_initial_state), so the hip/knee columns equal the exo's q."""
+    s = load_scenario(None, ["duration=0.3", "controller=none"])
+    log = simulation.run_simulation(s).log
+    validate_log(log)
+    assert log["human_q"].shape == (len(log["t"]), 6)
+    np.testing.assert_allclose(log["human_q"][0, [0, 1, 3, 4]],
+                               log["q"][0, 1:], atol=1e-12)
+    # A walking knee is flexed (negative, DESIGN signs) somewhere.
+    assert np.min(log["human_q"][:, [1, 4]]) < np.radians(-5)

@@ -2,14 +2,13 @@
 closed-loop default scenario (WECC transparency, drives on, cohort-mean
 subject) gives the same metrics at Δt and Δt/2 within 5%.
 
-Measured (7 s runs, the default 1.5 ms vs 0.75 ms): interaction-torque
-metrics within 3.3%, mean |τ_int_true| per coordinate within 2.5%,
-estimator errors within 4.3%. The other steps that divide the 3 ms control
-period fail: 3 ms vs 1.5 ms by 23% (the loop latency becomes a whole
-tick: the sensors can no longer be sampled one plant step before the
-controller tick), 1 ms vs 0.5 ms by 23% (knee stance, estimated; the
-true torques within 4.6%) -- docs/architecture.md, "Performance". About
-15 s of wall time.
+Measured (7 s runs, the default 1.5 ms vs 0.75 ms, integrating strain
+gauge): interaction-torque metrics within 2.5%, mean |τ_int_true| per
+coordinate within 0.5%, estimator errors within 3.8%. (With the gauge
+reading one plant step's instantaneous value the estimated torques
+differed by 11%.) 3 ms vs 1.5 ms fails by 23% (knee swing) with the loop
+delay held at one tick (station.sensor_lead) -- docs/architecture.md,
+"Performance". About 15 s of wall time.
 """
 
 import numpy as np

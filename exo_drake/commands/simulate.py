@@ -29,6 +29,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="FILE.html",
                    help="save a self-contained Meshcat replay")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
+    p.add_argument("--reference-diagram", action="store_true",
+                   help="run WECC as the multi-system reference Diagram "
+                        "(eight LeafSystems) instead of the fused one-system "
+                        "tick (same outputs, slower)")
 
 
 def resolve_scenario(args: argparse.Namespace):
@@ -87,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         from pydrake.geometry import StartMeshcat
         meshcat = StartMeshcat()
     result = run_simulation(scenario, out_dir=out, progress=args.progress,
-                            meshcat=meshcat, record_html=args.record)
+                            meshcat=meshcat, record_html=args.record,
+                            fused=not args.reference_diagram)
     print(format_table(result.metrics))
     if result.interrupted:
         print("interrupted: the log so far was written")
