@@ -156,8 +156,8 @@ def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
         "v": np.column_stack([raw["backpack_rate"], raw["joint_velocity"]]),
     }
     for key in ("grf_left", "grf_right", "tau_int_true", "human_joint_torque",
-                "human_q", "joint_torque_measured", "tau_int_estimate", "tau_int_desired",
-                "motor_torque", "qdd_command"):
+                "human_q", "joint_torque_measured", "tau_int_estimate",
+                "tau_int_desired", "motor_torque", "qdd_command"):
         out[key] = raw[key]
     if scenario.controller == "none" or scenario.drive == "no-drive":
         out["motor_torque"] = np.zeros_like(out["motor_torque"])

@@ -2,6 +2,7 @@
 evaluate outputs / the periodic update, compare with hand numbers."""
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
 import pytest
 
 from exo_drake.params import load_params
@@ -27,6 +28,52 @@ def _eval(system, port, inputs):
     for name, val in inputs.items():
         system.GetInputPort(name).FixValue(ctx, val)
     return system.GetOutputPort(port).Eval(ctx), ctx
+
+
+def test_drive_window_is_the_mean_over_the_last_steps(params):
+    """applied_window / acceleration_window (the strain gauge's integrating
+    converter): with window_steps = 3 and four recorded steps, the mean of
+    the last three [τ_motor, τ_fric] and (q̇ now − q̇ three steps ago) / 3h.
+    Before any step both are 0; after one step, that step's values."""
+    h = 0.001
+    d = DriveModel(params, drive_on=True, nq=3, nv=6,
+                   velocity_indices=[1, 2, 3, 4], actuator_order=[0, 2, 1, 3],
+                   time_step=h, window_steps=3)
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+
+    def inputs(rate, command):
+        x = np.zeros(9)
+        x[3 + np.array([1, 2, 3, 4])] = rate
+        d.GetInputPort("plant_state").FixValue(ctx, x)
+        d.GetInputPort("motor_torque").FixValue(ctx, np.full(4, command))
+
+    inputs(0.0, 10.0)
+    sim.Initialize()
+    np.testing.assert_array_equal(d.GetOutputPort("applied_window").Eval(ctx), 0)
+    np.testing.assert_array_equal(
+        d.GetOutputPort("acceleration_window").Eval(ctx), 0)
+    rates = [0.0, 0.5, 1.0, 2.0]           # joint rate at the start of step j
+    cmds = [10.0, 20.0, 30.0, 40.0]        # command during step j
+    for j, (w, u) in enumerate(zip(rates, cmds)):
+        inputs(w, u)
+        sim.AdvanceTo((j + 0.5) * h)       # the record at t = j h
+        if j == 0:
+            np.testing.assert_allclose(
+                d.GetOutputPort("applied_window").Eval(ctx)[:4], 10.0)
+    inputs(3.0, 0.0)                       # the state after step 3
+    win = d.GetOutputPort("applied_window").Eval(ctx)
+    np.testing.assert_allclose(win[:4], (20 + 30 + 40) / 3)
+    f = [d.true_friction(np.full(4, w)) for w in rates[1:]]
+    np.testing.assert_allclose(win[4:], np.mean(f, axis=0))
+    acc = d.GetOutputPort("acceleration_window").Eval(ctx)
+    # (3.0 - 0.5) / (3 x 1 ms) = 833.3 rad/s² at the joints, 0 elsewhere.
+    np.testing.assert_allclose(acc[[1, 2, 3, 4]], 2.5 / 0.003)
+    assert acc[0] == 0 and acc[5] == 0
+    with pytest.raises(ValueError, match="window_steps"):
+        DriveModel(params, drive_on=True, nq=3, nv=6,
+                   velocity_indices=[1, 2, 3, 4], actuator_order=[0, 1, 2, 3],
+                   time_step=h, window_steps=0)
 
 
 def test_drive_saturates_and_sanitises(params):

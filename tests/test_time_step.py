@@ -6,9 +6,9 @@ Measured (7 s runs, the default 1.5 ms vs 0.75 ms, integrating strain
 gauge): interaction-torque metrics within 2.5%, mean |τ_int_true| per
 coordinate within 0.5%, estimator errors within 3.8%. (With the gauge
 reading one plant step's instantaneous value the estimated torques
-differed by 11%.) 3 ms vs 1.5 ms fails by 23% (knee swing) with the loop
-delay held at one tick (station.sensor_lead) -- docs/architecture.md,
-"Performance". About 15 s of wall time.
+differed by 11%.) 3 ms vs 1.5 ms fails by 25% (knee swing; at 3 ms the
+loop is two ticks: the sensors cannot sample between a plant step and the
+tick) -- docs/architecture.md, "Performance". About 15 s of wall time.
 """
 
 import numpy as np

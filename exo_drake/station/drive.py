@@ -50,17 +50,16 @@ class DriveModel(LeafSystem):
             the plant's applied-generalized-force input).
         motor_torque_applied (4), friction_torque (4): the current values,
             joint order, τ_fric positive along the motion.
-        applied_last_step (8): [τ_motor, τ_fric] applied during the plant
-            step that produced the current state (state recorded in step
-            with the plant, period ``time_step``).
         applied_window (8), acceleration_window (nv): for the strain gauge,
-            the mean [τ_motor, τ_fric] of the last ``window_steps`` plant
-            steps and the mean joint acceleration over them, (q̇ now − q̇ at
-            their start) / (n h), at the hip/knee velocity indices (0
-            elsewhere). With ``window_steps`` = control period / time step
-            the gauge reads the mean link torque of one sample period: an
-            integrating (anti-aliasing) converter, sensors.py. n = 1 gives
-            the last step's values and the plant's own v̇ exactly.
+            the mean [τ_motor, τ_fric] applied during the last
+            ``window_steps`` plant steps (recorded in step with the plant,
+            period ``time_step``) and the mean joint acceleration over
+            them, (q̇ now − q̇ at their start) / (n h), at the hip/knee
+            velocity indices (0 elsewhere). With ``window_steps`` = control
+            period / time step the gauge reads the mean link torque of one
+            sample period: an integrating (anti-aliasing) converter,
+            sensors.py. n = 1 gives the last step's values and the plant's
+            own v̇ exactly.
 
     The station feeds the plant ``actuation_matrix() @ motor_torque_applied``
     and ``generalized_force_matrix() @ friction_torque`` through C++
@@ -87,7 +86,6 @@ class DriveModel(LeafSystem):
         self._gf0 = np.zeros(nv)
         self._in_u = self.DeclareVectorInputPort("motor_torque", 4)
         self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
-        self._state = self.DeclareDiscreteState(8)
         # Ring of the last n steps: [count, n x (τ_motor, τ_fric), n x q̇ at
         # the start of each step], oldest first.
         self._n, self._h = int(window_steps), float(time_step)
@@ -105,7 +103,6 @@ class DriveModel(LeafSystem):
             "motor_torque_applied", 4, self._calc_applied, u_dep)
         self._out_f = self.DeclareVectorOutputPort(
             "friction_torque", 4, self._calc_friction, x_dep)
-        self.DeclareStateOutputPort("applied_last_step", self._state)
         ring_x = {self.discrete_state_ticket(self._ring), self._in_x.ticket()}
         self.DeclareVectorOutputPort(
             "applied_window", 8, self._calc_applied_window,
@@ -188,8 +185,6 @@ class DriveModel(LeafSystem):
         # the same ones): nothing is recomputed here.
         applied = np.concatenate([self._out_u.Eval(context),
                                   self._out_f.Eval(context)])
-        ds = state.get_mutable_discrete_state()
-        ds.set_value(0, applied)
         r = context.get_discrete_state(self._ring).get_value()
         n = self._n
         new = np.empty_like(r)
@@ -199,4 +194,4 @@ class DriveModel(LeafSystem):
         v0 = 1 + 8 * n
         new[v0:v0 + 4 * (n - 1)] = r[v0 + 4:]
         new[v0 + 4 * (n - 1):] = self._in_x.Eval(context)[self._xi]
-        ds.set_value(int(self._ring), new)
+        state.get_mutable_discrete_state().set_value(int(self._ring), new)

@@ -10,9 +10,12 @@ sensor sampled at the controller's tick t_k would be read by the
 controller only at t_{k+1}: with the command's own zero-order hold that is
 a two-tick (6 ms) loop delay, one more than the hardware's read -> compute
 -> send tick. Sampling one plant step before the tick (t_k − h) gives the
-controller at t_k readings 1 ms old that already show the command of the
-previous tick: a one-tick loop (docs/architecture.md, "Closed-loop
-stability").
+controller at t_k readings one step old that already show the command of
+the previous tick: a one-tick loop (docs/architecture.md, "Closed-loop
+stability"). The strain gauge's window (the plant steps since the previous
+sample) starts with the step at the previous tick, which Drake's discrete
+plant still runs with the command before it, so at the 1.5 ms default the
+reading is half the new command's step and half the previous one's.
 
 Noise is Gaussian and reproducible: sample k of channel c uses
 ``numpy.random.default_rng([seed, c, k])``, so the same scenario seed gives

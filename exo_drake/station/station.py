@@ -174,23 +174,6 @@ def _set_default_posture(plant, exo: ExoModel, person: PersonModel, q9):
         exo.joints[name].set_default_angle(q9[k])
 
 
-def sensor_lead(time_step: float, period: float) -> float:
-    """How long before each controller tick the sensors sample (sensors.py
-    "Timing"). A discrete plant's state held during [n h, (n+1) h) is the
-    physical state at (n+1) h, and the command computed at the tick t_k is
-    applied from the plant step at t_k + h on. For h < period the sensors
-    sample at the plant instant t_k - h, before its step: the reading
-    describes t_k - h, the loop delay is 2 h (3 ms at the 1.5 ms default,
-    one control period). For h = period there is no plant instant between
-    two ticks, so they sample half a step ahead, between two steps, and
-    read the state at t_k: the delay is h, again one control period.
-    (Sampling at the tick itself would make it two.)
-    """
-    if time_step < period - 1e-12:
-        return time_step
-    return 0.5 * period
-
-
 def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                  builder: DiagramBuilder | None = None) -> Station:
     """Build the station Diagram for ``scenario`` (see module doc).
@@ -273,6 +256,8 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     for r, name in enumerate(LEG_JOINTS):
         sel[r, p_names.index(name)] = 1.0
     human = b.AddNamedSystem("human_joint_torque", MatrixGain(sel))
+    b.Connect(plant.get_net_actuation_output_port(person.instance),
+              human.get_input_port())
     # The person's leg joint angles, same order (Fig. 12).
     qi_person, _ = person_coordinate_map(plant, person)
     sel_q = np.zeros((6, nq + nv))
@@ -280,8 +265,6 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         sel_q[r, qi_person[PERSON_COORDS.index(name)]] = 1.0
     human_q = b.AddNamedSystem("human_q", MatrixGain(sel_q))
     b.Connect(plant.get_state_output_port(), human_q.get_input_port())
-    b.Connect(plant.get_net_actuation_output_port(person.instance),
-              human.get_input_port())
 
     # Drives.
     drive = b.AddNamedSystem("drive", DriveModel(
@@ -307,7 +290,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     # Sensors (sampled at the control period, one plant step before each
     # controller tick: a one-tick loop delay, sensors.py "Timing").
     se = scenario.sensors
-    lead = sensor_lead(scenario.time_step, period)
+    lead = scenario.time_step if scenario.time_step < period - 1e-12 else 0.0
     enc = b.AddNamedSystem("encoders", JointEncoders(
         period=period, nq=nq, nv=nv, position_indices=eq[3:],
         velocity_indices=joint_v, offset=lead))
