@@ -25,9 +25,10 @@ the same noise whatever the context or the order of evaluation.
 * :class:`StrainGauges` -- link-side joint torque (drive.py):
   ``τ_joint = τ_motor − τ_fric − I_r q̈`` averaged over the sample period
   (the drive's ``applied_window`` and ``acceleration_window``: an
-  integrating converter, which cannot alias the plant-step-scale content
-  of I_r q̈ -- heel-strike impacts, joint stops -- into the 333 Hz
-  samples, and which makes the reading independent of the plant step);
+  integrating converter: a sample averages the plant-step-scale content
+  of I_r q̈ -- heel-strike impacts, joint stops -- over its period instead
+  of picking one plant step of it, so the reading does not depend on the
+  plant step);
   optional noise, then quantised to the resolution (0.3 Nm hip, 0.1 Nm
   knee, Section II-A).
 * :class:`BackpackImu` -- θ0 and θ̇0 of the backpack with optional noise and
