@@ -210,6 +210,13 @@ class SigtermAsInterrupt:
         return False
 
 
+def progress_bar(duration: float):
+    """A tqdm bar in simulated seconds (``bar.update(dt)``, ``close()``)."""
+    from tqdm import tqdm
+    return tqdm(total=duration, unit="sim s", leave=False,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
+
+
 def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                    params: ExoParams | None = None, progress: bool = False,
                    meshcat=None, record_html: str | Path | None = None,
@@ -236,11 +243,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
     if sim.visualizer is not None and record_html is not None:
         sim.visualizer.StartRecording()
     simulator.Initialize()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=scenario.duration, unit="sim s", leave=False,
-                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
+    bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
     next_ckpt = checkpoint_s

@@ -436,14 +436,10 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
             lcm_path = out / LCM_LOG_NAME
     ls = Lockstep(scenario, params, status_channel=status_channel,
                   command_channel=command_channel, record=lcm_path)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=scenario.duration, unit="sim s", leave=False,
-                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
+    from exo_drake.simulation import SigtermAsInterrupt, progress_bar
+    bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
-    from exo_drake.simulation import SigtermAsInterrupt
     try:
         with SigtermAsInterrupt():
             ls.run(scenario.duration, realtime=realtime,
