@@ -448,14 +448,15 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
     files: dict[str, str] = {}
     md = [f"# {title}", ""]
     n_subj = len({a.meta.subject for a in analyses})
-    md += [f"{len(analyses)} trials, {n_subj} subject(s). Values are per-cycle "
-           "mean absolute values (both legs and all subjects pooled), Nm/kg of "
-           "body mass, mean (SD) after removing inter-subject variability "
-           "(Section IV-C); p: condition effect of the two-way ANOVA "
-           "(condition × subject, fixed effects); Tukey's HSD ordering at "
-           "α = 0.05. Interaction torques are the simulation's ground truth "
-           "(the paper's are whole-body-model estimates). Paper: Küçüktabak "
-           "et al., T-RO 2024.", ""]
+    if analyses:  # (a user's friction recording alone has no trials)
+        md += [f"{len(analyses)} trials, {n_subj} subject(s). Values are "
+               "per-cycle mean absolute values (both legs and all subjects "
+               "pooled), Nm/kg of body mass, mean (SD) after removing "
+               "inter-subject variability (Section IV-C); p: condition effect "
+               "of the two-way ANOVA (condition × subject, fixed effects); "
+               "Tukey's HSD ordering at α = 0.05. Interaction torques are the "
+               "simulation's ground truth (the paper's are whole-body-model "
+               "estimates). Paper: Küçüktabak et al., T-RO 2024.", ""]
     if "transparency" in res:
         r = res["transparency"]
         conds = r["conditions"]

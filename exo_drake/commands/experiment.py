@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 HELP = ("run the paper's experiments (transparency, haptic rendering, friction "
         "identification) and write report.md, results.json and figures")
@@ -61,6 +62,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "report, e.g. after a change to the analysis")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar")
+    p.add_argument("--from-log", metavar="FILE",
+                   help="friction only: identify c0, c1 (eq. 14) from your own "
+                        "recording of the hung exo instead of simulating the "
+                        "rig -- a CSV with the documented columns or an LCM "
+                        "log of EXO_STATUS and EXO_COMMAND (lcm-logger)")
+    p.add_argument("--params", metavar="FILE",
+                   help="with --from-log: the exo's parameter YAML (link "
+                        "lengths, inertias; default models/x2_params.yaml)")
 
 
 def command_line(args: argparse.Namespace) -> list[str]:
@@ -130,9 +139,59 @@ def _original_command(out) -> str:
         return "(unknown)"
 
 
+def run_from_log(args: argparse.Namespace) -> int:
+    """``experiment friction --from-log FILE``: Table III of a user's
+    recording (analysis/friction_log.py), no simulation."""
+    from exo_drake.analysis.friction_id import identify_friction
+    from exo_drake.analysis.friction_log import (FrictionLogError,
+                                                 load_friction_log)
+    from exo_drake.analysis.report import write_report
+    from exo_drake.params import ParamError, load_params
+
+    def fail(msg: str) -> int:
+        print(f"exo-drake experiment: error: {msg}", file=sys.stderr)
+        return 2
+
+    if list(args.experiment) != ["friction"]:
+        return fail("--from-log: only with `experiment friction` (the "
+                    f"recording is a friction chirp), got {args.experiment}")
+    try:
+        params = load_params(args.params)
+    except (ParamError, OSError) as e:
+        return fail(f"--params: {e}")
+    try:
+        data, summary = load_friction_log(args.from_log)
+    except (FrictionLogError, FileNotFoundError) as e:
+        return fail(f"--from-log: {e}")
+    if summary is not None:
+        print(f"{args.from_log}: {summary.statuses} status and "
+              f"{summary.commands} command messages, {len(data.t)} paired "
+              f"samples in {summary.segments} segment(s); "
+              f"{summary.rejected} rejected, {summary.unanswered} without a "
+              "command", file=sys.stderr)
+    try:
+        result = identify_friction(data, params)
+    except ValueError as e:
+        return fail(f"--from-log: {e}")
+    out = write_report(args.out, [], friction=result, friction_truth=None,
+                       title=f"exo_drake friction identification: {args.from_log}")
+    report = Path(args.out) / out["files"]["report"]
+    print(printable_report(report.read_text()))
+    print(f"report: {report}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from exo_drake.analysis.experiment import (ExperimentError, plan_friction,
                                                plan_trials, run_planned)
+
+    if args.from_log:
+        return run_from_log(args)
+    if args.params:
+        print("exo-drake experiment: error: --params: only with --from-log "
+              "(simulated trials take the scenario's params_file)",
+              file=sys.stderr)
+        return 2
 
     try:
         cfg = build_config(args)
