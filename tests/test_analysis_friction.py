@@ -14,21 +14,11 @@ from exo_drake.analysis.friction_id import (FrictionData, chirp_torque,
                                             lowpass_zero_phase,
                                             nine_point_derivative,
                                             save_friction_csv)
-from exo_drake.analysis.friction_rig import RigConfig, simulate_hanging_chirp
-from exo_drake.params import JOINT_NAMES, load_params
-
-CFG = RigConfig(amplitudes=(10.0, 15.0), period=12.0)
-
+from exo_drake.params import JOINT_NAMES
 
 @pytest.fixture(scope="module")
-def params():
-    return load_params()
-
-
-@pytest.fixture(scope="module")
-def rig(params):
-    return {leg: simulate_hanging_chirp(params, leg=leg, config=CFG)
-            for leg in ("left", "right")}
+def rig(friction_rig):
+    return friction_rig
 
 
 def test_recovers_simulated_coefficients(params, rig):

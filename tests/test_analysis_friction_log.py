@@ -17,23 +17,14 @@ from exo_drake.analysis.friction_id import identify_friction, save_friction_csv
 from exo_drake.analysis.friction_log import (FrictionLogError,
                                              friction_data_from_events,
                                              load_friction_log)
-from exo_drake.analysis.friction_rig import RigConfig, simulate_hanging_chirp
 from exo_drake.cli import main
 from exo_drake.hardware.lcm_log import LogEvent
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
-from exo_drake.params import JOINT_NAMES, load_params
-
-CFG = RigConfig(amplitudes=(10.0, 15.0), period=12.0)
-
+from exo_drake.params import JOINT_NAMES
 
 @pytest.fixture(scope="module")
-def params():
-    return load_params()
-
-
-@pytest.fixture(scope="module")
-def rig(params):
-    return simulate_hanging_chirp(params, leg="left", config=CFG)
+def rig(friction_rig):
+    return friction_rig["left"]
 
 
 def _status(seq, utime, q, v, theta0):
