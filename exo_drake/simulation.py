@@ -183,7 +183,9 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     return m
 
 
-def _atomic_save(path: Path, log: dict) -> None:
+def atomic_save_npz(path: Path, log: dict) -> None:
+    """Write ``log`` as a compressed ``.npz`` via a temporary file and a
+    rename, so an interrupted write never leaves a truncated log."""
     tmp = path.with_name(path.stem + ".partial.npz")
     np.savez_compressed(tmp, **log)
     os.replace(tmp, path)
@@ -256,7 +258,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                 if bar is not None:
                     bar.update(t - bar.n)
                 if out is not None and t >= next_ckpt:
-                    _atomic_save(out / "log.npz", collect_log(sim, root))
+                    atomic_save_npz(out / "log.npz", collect_log(sim, root))
                     next_ckpt += checkpoint_s
     except KeyboardInterrupt:
         interrupted = True
@@ -271,7 +273,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                                   duration=sim_t)
         metrics["interrupted"] = interrupted
         if out is not None:
-            _atomic_save(out / "log.npz", log)
+            atomic_save_npz(out / "log.npz", log)
             (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
         if record_html is not None and sim.visualizer is not None:
             sim.visualizer.StopRecording()

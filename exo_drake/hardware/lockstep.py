@@ -59,7 +59,6 @@ from __future__ import annotations
 import dataclasses as dc
 import json
 import math
-import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -408,12 +407,6 @@ class LockstepResult:
     lcm_log: Path | None
 
 
-def _save_npz(path: Path, log: dict) -> None:
-    tmp = path.with_name(path.stem + ".partial.npz")
-    np.savez_compressed(tmp, **log)
-    os.replace(tmp, path)
-
-
 def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
                  params: ExoParams | None = None, realtime: bool = False,
                  record_lcm: bool = True,
@@ -436,7 +429,8 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
             lcm_path = out / LCM_LOG_NAME
     ls = Lockstep(scenario, params, status_channel=status_channel,
                   command_channel=command_channel, record=lcm_path)
-    from exo_drake.simulation import SigtermAsInterrupt, progress_bar
+    from exo_drake.simulation import (SigtermAsInterrupt, atomic_save_npz,
+                                      progress_bar)
     bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
@@ -467,7 +461,7 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
         "timing": timing.as_dict(),
     }
     if out is not None:
-        _save_npz(out / "log.npz", log)
+        atomic_save_npz(out / "log.npz", log)
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return LockstepResult(scenario, metrics, log, timing, rtf, wall,
                           interrupted, out, lcm_path)
