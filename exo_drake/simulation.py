@@ -31,8 +31,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from exo_drake.analysis.metrics import summarize
-from exo_drake.analysis.reestimate import add_whole_body_estimate
-from exo_drake.controllers import ControllerConfig, make_controller
+from exo_drake.analysis.reestimate import (add_inertia_estimate,
+                                           add_whole_body_estimate)
+from exo_drake.controllers import ControllerConfig, EstimatorOptions, make_controller
 from exo_drake.params import ExoParams
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
 from exo_drake.station import Scenario, make_station, scenario_to_yaml
@@ -169,16 +170,22 @@ def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
     return out
 
 
-def add_paper_basis(log: dict, scenario: Scenario, params: ExoParams) -> dict:
-    """Set ``log["tau_int_estimate_wb"]`` (in place): the whole-body (WECC)
-    estimate, the paper's basis of Tables VI/VIII for every condition
-    (Appendix A). WECC and no controller (WECC as observer) log it online;
-    for the simplified controller it is computed offline from the logged
-    sensors (analysis/reestimate.py), ``params`` the subject-fitted exo."""
-    if scenario.controller == "simplified":
-        add_whole_body_estimate(log, params)
-    else:
+def add_paper_basis(log: dict, config: ControllerConfig,
+                    params: ExoParams) -> dict:
+    """Set (in place) ``log["tau_int_estimate_wb"]``: the paper's
+    whole-body estimate (eqs. 15-19 with the inertial term neglected), the
+    basis of Tables VI/VIII for every condition (Appendix A) -- the online
+    estimate where ``config`` ran that estimator (WECC, and WECC as the
+    observer of no controller), else computed offline from the logged
+    sensors -- and ``log["tau_int_estimate_wb_inertia"]``, the same with
+    the measured inertial term (analysis/reestimate.py, Section VI).
+    ``params``: the subject-fitted exo."""
+    if config.kind == "wecc" and config.estimator == EstimatorOptions():
         log["tau_int_estimate_wb"] = np.array(log["tau_int_estimate"], copy=True)
+    else:
+        add_whole_body_estimate(log, params)
+    if len(log["t"]) > 1:
+        add_inertia_estimate(log, params)
     return log
 
 
@@ -286,7 +293,8 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
         if bar is not None:
             bar.close()
         sim_t = root.get_time()
-        log = add_paper_basis(collect_log(sim, root), scenario,
+        log = add_paper_basis(collect_log(sim, root),
+                              controller or controller_config(scenario),
                               sim.station.params)
         rtf = sim_t / wall if wall > 0 else float("inf")
         metrics = compute_metrics(scenario, log, realtime_factor=rtf,

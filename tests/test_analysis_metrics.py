@@ -90,7 +90,9 @@ def test_summarize_schema_and_values(synth):
     # the synthetic log has no whole-body estimate -- and the floor.
     assert set(s) == {"interaction_torque_nm_per_kg", "estimator_error_nm_per_kg",
                       "paper_basis_nm_per_kg", "control_law_floor_nm_per_kg",
-                      "floor_ratio"}
+                      "floor_ratio", "estimator_error_inertia_nm_per_kg"}
+    assert s["estimator_error_inertia_nm_per_kg"]["hip"]["swing"] == {
+        "none": None, "measured": None}
     assert s["paper_basis_nm_per_kg"]["hip"]["stance"] is None
     assert s["control_law_floor_nm_per_kg"]["knee"]["swing"] > 0.0
     for j in ("hip", "knee"):

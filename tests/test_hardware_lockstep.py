@@ -13,7 +13,8 @@ from exo_drake.hardware.lockstep import Lockstep, scenario_controller
 from exo_drake.hardware.replay import replay_log
 from exo_drake.hardware.robot_safety import RobotFault
 from exo_drake.ports import Fault
-from exo_drake.simulation import add_paper_basis, compute_metrics, run_simulation
+from exo_drake.simulation import (add_paper_basis, compute_metrics,
+                                  controller_config, run_simulation)
 from exo_drake.station.scenario import load_scenario
 
 # Expected difference between the two wirings: none. The lockstep timing is
@@ -37,7 +38,8 @@ def walking(tmp_path_factory):
     ls.run(scenario.duration)
     ls.close()
     # run_lockstep's log: the collected one with the paper's basis
-    log = add_paper_basis(ls.collect_log(), scenario, ls.params)
+    log = add_paper_basis(ls.collect_log(), controller_config(scenario),
+                          ls.params)
     return scenario, direct, ls, log, path
 
 

@@ -35,6 +35,8 @@ Optional keys
 (horizontal GRF ignored, Section VI-C, Fig. 10); ``tau_int_estimate_wb``
 (N, 5) the whole-body (WECC) estimate of any condition's log, the paper's
 basis of Tables VI and VIII (Appendix A; analysis/reestimate.py);
+``tau_int_estimate_wb_inertia`` (N, 5) the same with the measured inertial
+term M_i q̈ (Section VI);
 ``human_q`` (N, k) the person's joint angles [rad] in the same order as
 ``human_joint_torque``.
 
@@ -83,11 +85,13 @@ OPTIONAL_KEYS: dict[str, int | None] = {
     "joint_torque_measured": 4,
     "tau_int_estimate_gamma0": 5,
     "tau_int_estimate_wb": 5,
+    "tau_int_estimate_wb_inertia": 5,
     "human_q": -1,
 }
 # Optional keys that may hold NaN ("not available").
 _NAN_ALLOWED = {"gamma", "tau_int_estimate_gamma0", "tau_int_estimate_wb",
-                "human_q", "joint_torque_measured"}
+                "tau_int_estimate_wb_inertia", "human_q",
+                "joint_torque_measured"}
 
 
 class LogError(ValueError):

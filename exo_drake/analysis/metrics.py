@@ -22,6 +22,10 @@ leg it came from. Quantities (columns of :func:`cycle_table`):
                      key ``tau_int_estimate_wb``), Nm/kg
 ``tracking_error_wb`` mean |whole-body estimate − τ_int*| (Table VIII's
                      basis), Nm/kg
+``est_error_wb``     mean |whole-body estimate − true|, Nm/kg (NaN without
+                     ``tau_int_estimate_wb``)
+``est_error_inertia`` the same with the measured inertial term M_i q̈
+                     (``tau_int_estimate_wb_inertia``, analysis/reestimate.py)
 ``floor``            the control-law floor m_virt |q̈| (eq. 21 with perfect
                      estimation and tracking: |τ_int − τ_int*| = M_virt q̈),
                      Table IV mass of the joint's link by the logged gait
@@ -55,14 +59,15 @@ from exo_drake.ports import GaitState
 PHASES = ("stance", "swing", "whole")
 QUANTITIES = ("tau_true", "tau_est", "est_error", "tracking_error",
               "tracking_error_est", "desired", "power", "motor", "tau_wb",
-              "tracking_error_wb", "floor")
+              "tracking_error_wb", "est_error_wb", "est_error_inertia", "floor")
 # Signals of :func:`signal`; True -> divided by body mass when given.
 SIGNALS = {
     "tau_true": True, "tau_est": True, "tau_desired": True,
     "tau_est_gamma0": True, "tracking_error": True, "est_error": True,
     "power": True, "q": False, "v": False, "motor": False,
     "human_torque": False, "human_q": False, "tau_wb": True,
-    "tracking_error_wb": True, "floor": True,
+    "tracking_error_wb": True, "est_error_wb": True,
+    "est_error_inertia": True, "floor": True,
 }
 # Low-pass of the measured accelerations of the floor metric: 10 Hz, zero
 # phase (Section II-C filters its numerically differentiated accelerations
@@ -141,6 +146,13 @@ def signal(log: Mapping[str, np.ndarray], name: str, leg: str, joint: str,
             x = np.full(np.shape(log["t"]), np.nan)
         if name == "tracking_error_wb":
             x = x - log["tau_int_desired"][:, c]
+    elif name in ("est_error_wb", "est_error_inertia"):
+        key = ("tau_int_estimate_wb" if name == "est_error_wb"
+               else "tau_int_estimate_wb_inertia")
+        if key in log:
+            x = log[key][:, c] - log["tau_int_true"][:, c]
+        else:
+            x = np.full(np.shape(log["t"]), np.nan)
     elif name == "floor":
         if "control_law_floor" not in log:
             log = add_control_law_floor(dict(log))
@@ -221,6 +233,8 @@ def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
             "motor": signal(log, "motor", leg, j),
             "tau_wb": signal(log, "tau_wb", leg, j, m),
             "tracking_error_wb": signal(log, "tracking_error_wb", leg, j, m),
+            "est_error_wb": signal(log, "est_error_wb", leg, j, m),
+            "est_error_inertia": signal(log, "est_error_inertia", leg, j, m),
             "floor": signal(floor_log, "floor", leg, j, m),
         } for j in JOINTS}
         for i, c in enumerate(seg.cycles_of(leg)):
@@ -343,6 +357,9 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
         "control_law_floor_nm_per_kg": {joint: {phase: mean m_virt |q̈|}}
         "floor_ratio": {joint: {phase: {"true": mean |τ_int − τ_int*| / floor,
                                         "estimated": mean |estimate − τ_int*| / floor}}}
+        "estimator_error_inertia_nm_per_kg": {joint: {phase: {
+            "none": mean |whole-body estimate − true|,
+            "measured": the same with M_i q̈ measured}}} (null without the keys)
     """
     m = _check_mass(body_mass)
     t = np.asarray(log["t"], dtype=float)
@@ -354,14 +371,16 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
     basis: dict = {}
     floor: dict = {}
     ratio: dict = {}
+    inertia: dict = {}
     if seg.cycles:
         tab = cycle_table(log, m, seg, params=params)
         g = tab.groupby(["joint", "phase"])
         means = g[["tau_true", "tau_est", "est_error", "tracking_error",
-                   "tracking_error_est", "tau_wb", "floor"]].mean()
+                   "tracking_error_est", "tau_wb", "est_error_wb",
+                   "est_error_inertia", "floor"]].mean()
         for j in JOINTS:
             itq[j], err[j], trk[j] = {}, {}, {}
-            basis[j], floor[j], ratio[j] = {}, {}, {}
+            basis[j], floor[j], ratio[j], inertia[j] = {}, {}, {}, {}
             for ph in PHASES:
                 r = means.loc[(j, ph)]
                 itq[j][ph] = {"true": float(r.tau_true),
@@ -370,6 +389,9 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
                 trk[j][ph] = float(r.tracking_error)
                 basis[j][ph] = _finite_or_none(r.tau_wb)
                 floor[j][ph] = float(r.floor)
+                inertia[j][ph] = {
+                    "none": _finite_or_none(r.est_error_wb),
+                    "measured": _finite_or_none(r.est_error_inertia)}
                 ratio[j][ph] = {
                     "true": _finite_or_none(r.tracking_error / r.floor),
                     "estimated": _finite_or_none(r.tracking_error_est / r.floor)}
@@ -390,6 +412,7 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
         out["paper_basis_nm_per_kg"] = basis
         out["control_law_floor_nm_per_kg"] = floor
         out["floor_ratio"] = ratio
+        out["estimator_error_inertia_nm_per_kg"] = inertia
     if extra:
         out["tracking_error_nm_per_kg"] = trk
         out["n_cycles"] = len(seg.cycles)

@@ -13,7 +13,16 @@ reproduces the online estimate exactly (tests/test_analysis_reestimate.py).
 * :func:`whole_body_estimate` -- the paper's basis for any condition's log
   (no-drive: the gauges read 0, the estimate is the exo's own b + g);
 * ``gamma=0.0`` -- Section VI-C / Fig. 10: the horizontal GRF neglected
-  (γ enters only the double-stance solve, eq. 18).
+  (γ enters only the double-stance solve, eq. 18);
+* ``inertia`` -- the inertial term M_i q̈ that eq. 15 neglects (Section VI:
+  "the neglected inertial torques were around 14% of the total dynamical
+  forces" in the paper's post-experiment analysis): ``"none"`` (eq. 15, the
+  paper's estimator), ``"measured"`` (q̈ of the logged q̇ low-passed at 10 Hz
+  with zero phase, :func:`~exo_drake.analysis.metrics.joint_accelerations`:
+  offline the filter's delay is compensated, as the paper's offline
+  analysis does) or ``"online"`` (the controller's causal estimate,
+  :func:`~exo_drake.control.acceleration.acceleration_estimate`: reproduces
+  a run with ``estimator.inertia="measured"``).
 
 Needs the log key ``joint_torque_measured`` (N, 4).
 """
@@ -24,18 +33,27 @@ from typing import Mapping
 
 import numpy as np
 
+from exo_drake.analysis.metrics import joint_accelerations
+from exo_drake.control.acceleration import acceleration_estimate
 from exo_drake.control.estimator import estimate
 from exo_drake.control.stance_dynamics import compute_tick_dynamics
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.params import ExoParams
 
 
+INERTIA = ("none", "measured", "online")
+
+
 def whole_body_estimate(log: Mapping[str, np.ndarray], params: ExoParams, *,
-                        gamma: float | None = None,
+                        gamma: float | None = None, inertia: str = "none",
                         dynamics: WholeBodyDynamics | None = None
                         ) -> np.ndarray:
     """(N, 5) WECC estimate (eqs. 15-19) of ``log`` with the logged gait
-    state and α, and the logged γ (``gamma=None``) or a fixed one."""
+    state and α, the logged γ (``gamma=None``) or a fixed one, and the
+    inertial term of ``inertia`` (module docstring)."""
+    if inertia not in INERTIA:
+        raise ValueError(f"inertia: must be one of {list(INERTIA)}, "
+                         f"got {inertia!r}")
     if "joint_torque_measured" not in log:
         raise KeyError("whole_body_estimate: the log has no "
                        "'joint_torque_measured' (strain-gauge torques)")
@@ -46,11 +64,17 @@ def whole_body_estimate(log: Mapping[str, np.ndarray], params: ExoParams, *,
     alpha = np.asarray(log["alpha"], float)
     gam = (np.asarray(log["gamma"], float) if gamma is None
            else np.full(len(gs), float(gamma)))
+    if inertia == "measured":
+        qdd = joint_accelerations(log["t"], v)
+    elif inertia == "online":
+        qdd = acceleration_estimate(v, params.control_period)
     out = np.empty((len(gs), 5))
     last = None
     for i in range(len(gs)):
         dyn = compute_tick_dynamics(wbd, q[i], v[i], gs[i], alpha[i])
-        last = estimate(dyn, tau_j[i], float(gam[i]), last=last).tau_int
+        last = estimate(dyn, tau_j[i], float(gam[i]),
+                        None if inertia == "none" else qdd[i],
+                        last=last).tau_int
         out[i] = last
     return out
 
@@ -58,6 +82,14 @@ def whole_body_estimate(log: Mapping[str, np.ndarray], params: ExoParams, *,
 def add_whole_body_estimate(log: dict, params: ExoParams) -> dict:
     """Set ``log["tau_int_estimate_wb"]`` (in place) and return ``log``."""
     log["tau_int_estimate_wb"] = whole_body_estimate(log, params)
+    return log
+
+
+def add_inertia_estimate(log: dict, params: ExoParams) -> dict:
+    """Set ``log["tau_int_estimate_wb_inertia"]`` (in place): the whole-body
+    estimate with the measured inertial term (``inertia="measured"``)."""
+    log["tau_int_estimate_wb_inertia"] = whole_body_estimate(
+        log, params, inertia="measured")
     return log
 
 

@@ -44,6 +44,7 @@ import pandas as pd
 
 from exo_drake.analysis import paper_values as pv
 from exo_drake.analysis.reestimate import (add_gamma0_estimate,
+                                           add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.analysis import plots
 from exo_drake.analysis.log_schema import JOINTS, load_log, validate_log
@@ -122,13 +123,16 @@ def analyze_trial(log: Mapping[str, np.ndarray], meta: TrialMeta, *,
     Passing the trial's ``params`` (:class:`ExoParams`, subject link
     lengths) re-runs the whole-body estimator on a log with
     ``joint_torque_measured`` (:mod:`exo_drake.analysis.reestimate`): the
-    paper's basis ``tau_int_estimate_wb`` when the log has none, and for a
+    paper's basis ``tau_int_estimate_wb`` and its measured-inertia variant
+    ``tau_int_estimate_wb_inertia`` when the log has none, and for a
     WECC trial without ``tau_int_estimate_gamma0`` the γ = 0 estimate of
     Fig. 10."""
     log = validate_log(log)
     if params is not None and "joint_torque_measured" in log:
         if "tau_int_estimate_wb" not in log:
             add_whole_body_estimate(log, params)
+        if "tau_int_estimate_wb_inertia" not in log:
+            add_inertia_estimate(log, params)
         if (meta.condition == "wecc"
                 and "tau_int_estimate_gamma0" not in log):
             add_gamma0_estimate(log, params)
@@ -243,6 +247,13 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
             r["tracking_error_nm_per_kg"] = _compare(d, "tracking_error", conds,
                                                      False)
             r["desired_torque_nm_per_kg"] = _compare(d, "desired", conds, False)
+        if (d["est_error_wb"].notna().all()
+                and d["est_error_inertia"].notna().all()):
+            # Section VI: the whole-body estimate with and without the
+            # measured inertial term M_i q̈, against the truth.
+            r["estimator_error_inertia_nm_per_kg"] = {
+                "none": _compare(d, "est_error_wb", conds, False),
+                "measured": _compare(d, "est_error_inertia", conds, False)}
         active = [c for c in conds if c != "no-drive"]
         if active:
             r["estimator_error_nm_per_kg"] = _compare(d, "est_error", active,
@@ -516,6 +527,7 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
             md += ["Estimator error |estimate − truth|, Nm/kg:", "",
                    _plain_table(r["estimator_error_nm_per_kg"], act, len(act) > 2), ""]
             md += _floor_markdown(r, act)
+        md += _inertia_markdown(r, conds)
         md += ["### Human effort (Table VII stand-in)", "",
                "The person's mean |joint torque| per whole cycle, normalised "
                f"per subject to the no-drive mean (unit: {r['human_effort'].get('unit', '–')}); "
@@ -557,6 +569,7 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
                    _plain_table(r["estimator_error_nm_per_kg"], conds,
                                 len(conds) > 2), ""]
             md += _floor_markdown(r, conds)
+        md += _inertia_markdown(r, conds)
         md += [_step_line(r["step_time_s"], "haptic"), ""]
         files["fig7"] = plots.desired_torque_figure(
             analyses, out / "fig7_desired_torque.png").name
@@ -606,6 +619,25 @@ def _floor_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
             "tracking; Table IV masses by gait state, the exo's measured q̈ "
             "low-passed at 10 Hz), Nm/kg, and |τ_int − τ_int*| over it (ground "
             "truth / the controller's estimate):", "", *rows, ""]
+
+
+def _inertia_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
+    """The whole-body estimate's error without and with M_i q̈."""
+    if "estimator_error_inertia_nm_per_kg" not in r:
+        return []
+    blk = r["estimator_error_inertia_nm_per_kg"]
+    head = ["Joint/Phase"] + [f"{pv.CONDITION_NAMES[c]} eq. 15 / + M q̈"
+                              for c in conds]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key in blk["none"]:
+        rows.append("| " + " | ".join(
+            [_row_label(key)] + [f"{_f(blk['none'][key]['mean'][c])} / "
+                                 f"{_f(blk['measured'][key]['mean'][c])}"
+                                 for c in conds]) + " |")
+    return ["Whole-body estimate's error |estimate − truth| without (eq. 15, "
+            "the paper's) and with the inertial term M_i q̈ from the measured "
+            "rates (10 Hz zero-phase, offline; Section VI), Nm/kg:", "",
+            *rows, ""]
 
 
 def _step_line(st: Mapping, exp: str) -> str:

@@ -332,7 +332,8 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
     run folder of ``exo-drake simulate`` (scenario.yaml, log.npz,
     metrics.json) plus ``exo.lcmlog`` (both channels) when ``record_lcm``.
     Ctrl-C / SIGTERM stop early; what was logged is written."""
-    from exo_drake.simulation import add_paper_basis, compute_metrics
+    from exo_drake.simulation import (add_paper_basis, compute_metrics,
+                                      controller_config)
 
     out = Path(out_dir) if out_dir is not None else None
     lcm_path = None
@@ -359,7 +360,8 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
         if bar is not None:
             bar.close()
         ls.close()
-    log = add_paper_basis(ls.collect_log(), scenario, ls.params)
+    log = add_paper_basis(ls.collect_log(), controller_config(scenario),
+                          ls.params)
     sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
     rtf = sim_t / wall if wall > 0 else float("inf")
     metrics = compute_metrics(scenario, log, realtime_factor=rtf,
