@@ -22,8 +22,12 @@ the per-tick kernels pass few arrays and return one or two.
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
+import os
+from pathlib import Path
 
+import numba
 import numpy as np
 from numba import njit, types
 
@@ -41,6 +45,32 @@ __all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
            "UniTuple", "all_finite", "config_array", "core", "kernel", "record",
            "sumsq", "types"]
 UniTuple = types.UniTuple
+
+
+def source_hash(root: Path | None = None) -> str:
+    """Hash of every module of the package: numba's on-disk cache keys a
+    kernel only by its own file, so a kernel that inlines a :func:`core`
+    function of another file would load stale machine code after that file
+    changed. The cache therefore lives in a directory per source state."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent if root is None else Path(root)
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    """``$NUMBA_CACHE_DIR`` (or ``$XDG_CACHE_HOME``/exo_drake/numba, else
+    ~/.cache/exo_drake/numba) / the source hash."""
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(
+            os.path.expanduser("~"), ".cache"), "exo_drake", "numba")
+    return os.path.join(base, source_hash())
+
+
+# Before any decorator below: the cache locator is chosen at decoration.
+numba.config.CACHE_DIR = _cache_dir()
 
 
 def kernel(signature):

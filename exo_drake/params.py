@@ -218,6 +218,14 @@ class Conditioning:
 
     cutoff_hz: float = 10.0
     cocontraction_cutoff_hz: float = 2.0
+    # Within this margin of a joint's mechanical stop (``limits``) the
+    # measured residuals of that leg's hip and knee are replaced by zero:
+    # the stop's impact reaches both gauges of the leg (the knee's directly,
+    # the hip's through the thigh) and eqs. 15-19 cannot tell it from an
+    # interaction torque (Section VII names the explicit modelling of joint
+    # limits as future work). 0.3 deg covers the engaged stop (the simulated
+    # knee stop engages with 0.1-0.4 deg of penetration); 0 disables it.
+    joint_stop_margin_deg: float = 0.3
 
 
 @dc.dataclass
@@ -378,6 +386,10 @@ def validate(p: ExoParams) -> ExoParams:
            < 0.5 / p.control_period, "conditioning.cocontraction_cutoff_hz",
            f"must be in [0, Nyquist={0.5 / p.control_period:g}) Hz (0 = removed),"
            f" got {cd.cocontraction_cutoff_hz}")
+    _check(_finite(cd.joint_stop_margin_deg)
+           and 0 <= cd.joint_stop_margin_deg <= 10,
+           "conditioning.joint_stop_margin_deg",
+           f"must be in [0, 10] deg (0 = off), got {cd.joint_stop_margin_deg}")
     return p
 
 

@@ -64,3 +64,4 @@ gait:                      # Fig. 2
 conditioning:              # not in the paper: closed-loop stability of eqs. 15-27
   cutoff_hz: 10.0          # first-order low-pass of the measured estimate residual
   cocontraction_cutoff_hz: 2.0 # WECC, double stance: slower low-pass of the co-contraction pattern
+  joint_stop_margin_deg: 0.3 # a leg's residuals zeroed within 0.3 deg of a joint's mechanical stop

@@ -3,6 +3,7 @@ interaction-torque estimate and its double-stance co-contraction channel
 (exo_drake/control/estimate_conditioning.py; docs/architecture.md,
 "Closed-loop stability")."""
 
+import dataclasses as dc
 import math
 
 import numpy as np
@@ -13,6 +14,8 @@ from exo_drake.control.estimate_conditioning import (EstimateConditioning,
                                                      cocontraction_direction,
                                                      condition,
                                                      double_support_weight,
+                                                     joint_stop_bounds,
+                                                     joints_at_stop,
                                                      lowpass_coefficient)
 from exo_drake.control.stance_dynamics import compute_tick_dynamics
 from exo_drake.ports import GaitState
@@ -140,6 +143,7 @@ def test_leaf_system_matches_the_pure_function(params, wbd):
     dyn = compute_tick_dynamics(wbd, Q, np.zeros(5),
                                 float(GaitState.DOUBLE_STANCE), 0.4)
     sys_.GetInputPort("dynamics").FixValue(ctx, dyn)
+    sys_.GetInputPort("q").FixValue(ctx, Q)   # no joint near a stop
     held = np.zeros(7)
     rng = np.random.default_rng(3)
     for _ in range(3):
@@ -159,3 +163,52 @@ def test_leaf_system_matches_the_pure_function(params, wbd):
     sys_.GetInputPort("tau_int_estimate").FixValue(ctx, np.ones(5))
     np.testing.assert_array_equal(
         sys_.GetOutputPort("tau_int_conditioned").Eval(ctx), np.ones(5))
+
+
+def test_joint_stop_bounds_from_the_x2_ranges(params):
+    lo, hi = joint_stop_bounds(params)
+    # hip -40..120 deg, knee -120..0 deg narrowed by the 0.3 deg margin.
+    assert params.conditioning.joint_stop_margin_deg == 0.3
+    np.testing.assert_allclose(np.degrees(hi[1:]), [119.7, -0.3, 119.7, -0.3])
+    np.testing.assert_allclose(np.degrees(lo[1:]), [-39.7, -119.7, -39.7,
+                                                    -119.7])
+    assert lo[0] == -np.inf and hi[0] == np.inf   # θ0 has no stop
+    # A leg is gated as a whole; NaN is not "at a stop".
+    q = np.radians([3.0, 20.0, 0.1, 20.0, -5.0])
+    assert joints_at_stop(lo, hi, q).tolist() == [False, True, True, False,
+                                                  False]
+    q = np.radians([3.0, -39.8, -30.0, 20.0, -0.31])
+    assert joints_at_stop(lo, hi, q).tolist() == [False, True, True, False,
+                                                  False]
+    q[1] = np.nan
+    assert not joints_at_stop(lo, hi, q).any()
+    p0 = dc.replace(params, conditioning=dc.replace(
+        params.conditioning, joint_stop_margin_deg=0.0))
+    lo0, hi0 = joint_stop_bounds(p0)
+    assert np.all(np.isinf(lo0)) and np.all(np.isinf(hi0))
+
+
+def test_residual_of_a_leg_at_its_knee_stop_is_zeroed(params, wbd):
+    """Left knee 0.1 deg past its 0 deg stop: the left hip's and knee's
+    measured residuals (here 50 and 200 Nm, a stop impact) are replaced by
+    zero, so τ_used = b + g there; the right leg keeps its residual (the
+    filter's first tick passes it whole); with the gate off all pass."""
+    q = np.array([0.02, 0.3, math.radians(0.1), -0.2, -0.1])
+    dyn = compute_tick_dynamics(wbd, q, np.zeros(5),
+                                float(GaitState.LEFT_STANCE), 1.0)
+    bg = dyn.current.b + dyn.current.g
+    resid = np.array([0.0, 50.0, 200.0, 7.0, -3.0])
+
+    def first_tick(p):
+        sys_ = EstimateConditioning(p)
+        ctx = sys_.CreateDefaultContext()
+        sys_.GetInputPort("dynamics").FixValue(ctx, dyn)
+        sys_.GetInputPort("q").FixValue(ctx, q)
+        sys_.GetInputPort("tau_int_estimate").FixValue(ctx, bg + resid)
+        return sys_.GetOutputPort("tau_int_conditioned").Eval(ctx) - bg
+
+    np.testing.assert_allclose(first_tick(params), [0.0, 0.0, 0.0, 7.0, -3.0],
+                               atol=1e-9)
+    off = dc.replace(params, conditioning=dc.replace(
+        params.conditioning, joint_stop_margin_deg=0.0))
+    np.testing.assert_allclose(first_tick(off), resid, atol=1e-9)

@@ -1,5 +1,7 @@
 """SimplifiedController (Appendix A): eq. 20, eq. 21, eq. 10 by hand."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,10 @@ FL, LS, RS, DS = (GaitState.FLIGHT, GaitState.LEFT_STANCE,
 
 @pytest.fixture(scope="module")
 def ctrl(params):
-    return SimplifiedController(params)
+    """App. A as the paper has it: without the joint-stop gate, which would
+    zero the measured residual of a straight (0 deg) knee's leg."""
+    return SimplifiedController(dc.replace(params, conditioning=dc.replace(
+        params.conditioning, joint_stop_margin_deg=0.0)))
 
 
 def hanging_leg_by_hand(params):
@@ -60,6 +65,16 @@ def test_swing_leg_matches_hand_computation(ctrl, params):
     np.testing.assert_allclose(r.tau_motor[2:], tau_motor, atol=1e-9)
     assert r.tau_int[0] == 0.0 and r.qdd[0] == 0.0
     assert r.fault == 0
+    # With the default 0.3 deg joint-stop gate the straight right knee is at
+    # its stop: that leg's measured residual is zero, τ_int used = b + g
+    # (eq. 20 with τ_joint dropped), q̈ = (g − τ_des) / m_virt; the
+    # diagnostic estimate stays eq. 20.
+    gated = SimplifiedController(params).compute(
+        q, v, tau_joint, float(LS), tau_des, tau_f, np.zeros(5))
+    np.testing.assert_allclose(gated.tau_int[3:], tau_int, atol=1e-9)
+    np.testing.assert_allclose(gated.qdd[3:], (g - tau_des[3:])
+                               / np.array([0.7, 0.5]), atol=1e-9)
+    np.testing.assert_allclose(gated.qdd[1:3], r.qdd[1:3], atol=1e-12)
 
 
 def test_leg_phases_select_stance_or_swing_model(ctrl, params):

@@ -19,7 +19,7 @@ WECC, form "diagram" -- the reference structure, one LeafSystem per block
 * estimator: dynamics, joint_torque_measured, gamma (, qdd: the QP's
   qdd_command for inertia "commanded", acceleration_estimate's for
   "measured") -> tau_int_estimate, fault
-* estimate_conditioning: dynamics, tau_int_estimate -> tau_int_conditioned
+* estimate_conditioning: dynamics, tau_int_estimate, q -> tau_int_conditioned
   (low-pass of the measured residual, slower along the double-stance
   co-contraction pattern; :mod:`exo_drake.control.estimate_conditioning`)
 * haptic_reference: q, v, gait_state -> tau_int_desired
@@ -259,6 +259,7 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                     cond.GetInputPort("dynamics"))
     builder.Connect(est.GetOutputPort("tau_int_estimate"),
                     cond.GetInputPort("tau_int_estimate"))
+    builder.Connect(sensors.GetOutputPort("q"), cond.GetInputPort("q"))
     builder.Connect(cond.GetOutputPort("tau_int_conditioned"),
                     qp.GetInputPort("tau_int_estimate"))
     builder.Connect(haptic.GetOutputPort("tau_int_desired"),

@@ -52,6 +52,18 @@ conditioning acts on r only (the model part b + g stays instantaneous):
    simulated walk (docs). ``cocontraction_cutoff_hz >= cutoff_hz`` turns
    the channel off (plain step 1).
 
+0. **Joint stops** (both controllers): with a joint within
+   ``params.conditioning.joint_stop_margin_deg`` of its mechanical stop
+   (``params.limits``; the knee's 0° extension stop is reached at terminal
+   swing and loading), the stop's reaction torque acts on the link beside
+   the cuffs, and its impact (the 1.87 kg m² reflected rotor stopped
+   through the transmission) reaches the leg's strain gauges: knee
+   readings of 100-250 Nm and hip readings of 20-40 Nm that eqs. 15-19
+   take for an interaction torque. The measured residuals of that leg's
+   hip and knee are then replaced by zero before steps 1-2 (y decays at
+   the low-pass's rate, 16 ms), so the command keeps the model part b + g
+   there (docs/architecture.md, "Joint stops", has the numbers).
+
 The output is τ_used = b_i + g_i + y: what the virtual-mass QP uses. The
 ``tau_int_estimate`` diagnostic port stays the estimate of eqs. 15-19.
 
@@ -75,7 +87,8 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import (Context, DiscreteValues,
                                        LeafSystem, ValueProducer)
 
-from exo_drake._jit import B1, C1, F8, R1, R2, Tuple, core, kernel, record
+from exo_drake._jit import (B1, C1, F8, R1, R2, Tuple, config_array, core,
+                            kernel, record, types)
 from exo_drake.control.filters import lowpass_coefficient
 from exo_drake.control.stance_dynamics import TickDynamics
 from exo_drake.params import ExoParams, validate
@@ -86,7 +99,8 @@ HELD_SIZE = NQ + 2   # [y (5), started, p_f]
 # the ankle line is undefined: the horizontal force pair is used.
 MIN_ANKLE_DISTANCE = 0.05
 __all__ = ["ConditioningConfig", "EstimateConditioning", "HELD_SIZE",
-           "channel_coefficient", "cocontraction_direction", "condition",
+           "at_stop_core", "channel_coefficient", "joint_stop_bounds",
+           "joints_at_stop", "cocontraction_direction", "condition",
            "condition_step", "double_support_weight", "lowpass_coefficient"]
 
 
@@ -102,11 +116,31 @@ def channel_coefficient(params: ExoParams) -> float:
     return lowpass_coefficient(c.cocontraction_cutoff_hz, dt)
 
 
+def joint_stop_bounds(params: ExoParams) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of q = [θ0, LH, LK, RH, RK] [rad] outside which a joint is
+    at its stop (step 0): the ``params.limits`` ranges narrowed by
+    ``conditioning.joint_stop_margin_deg``; ±inf for θ0 and for a margin 0
+    (gate off)."""
+    lim, m = params.limits, params.conditioning.joint_stop_margin_deg
+    lo = np.full(NQ, -np.inf)
+    hi = np.full(NQ, np.inf)
+    if m > 0.0:
+        for h, k in ((1, 2), (3, 4)):
+            lo[h] = math.radians(lim.hip_min_deg + m)
+            hi[h] = math.radians(lim.hip_max_deg - m)
+            lo[k] = math.radians(lim.knee_min_deg + m)
+            hi[k] = math.radians(lim.knee_max_deg - m)
+    return config_array(lo), config_array(hi)
+
+
 class ConditioningConfig(NamedTuple):
-    """The two filter coefficients (:meth:`from_params`)."""
+    """The filter coefficients and the joint-stop bounds
+    (:meth:`from_params`)."""
 
     a: float     # low-pass of the residual (0 = off)
     a_n: float   # co-contraction channel (−1 = off, 1 = removed)
+    stop_lo: np.ndarray  # 5: q below it = at the lower stop (step 0)
+    stop_hi: np.ndarray  # 5: q above it = at the upper stop
 
     @classmethod
     def from_params(cls, params: ExoParams, *,
@@ -114,10 +148,31 @@ class ConditioningConfig(NamedTuple):
         a = lowpass_coefficient(params.conditioning.cutoff_hz,
                                 float(params.control_period))
         a_n = -1.0 if cocontraction is False else channel_coefficient(params)
-        return cls(a, a_n)
+        return cls(a, a_n, *joint_stop_bounds(params))
 
 
-CONDITIONING_T = record(ConditioningConfig)
+CONDITIONING_T = record(ConditioningConfig, stop_lo=1, stop_hi=1)
+
+
+@core
+def at_stop_core(lo, hi, q):
+    """Step 0: True at both joints of a leg (entries 1-2, 3-4 of q) where
+    either is beyond ``lo``/``hi`` (NaN: False; θ0 never)."""
+    out = np.zeros(5, dtype=np.bool_)
+    for h in (1, 3):
+        hit = False
+        for i in (h, h + 1):
+            if q[i] < lo[i] or q[i] > hi[i]:
+                hit = True
+        out[h] = hit
+        out[h + 1] = hit
+    return out
+
+
+@kernel(types.Array(B1, 1, "C")(R1, R1, R1))
+def joints_at_stop(lo, hi, q):
+    """Kernel of :func:`at_stop_core`."""
+    return at_stop_core(lo, hi, q)
 
 
 @core
@@ -151,11 +206,12 @@ def _weight_core(alpha):
 
 
 @core
-def condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held):
+def condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held, q):
     """One step (module docstring): (τ_used (5), new held state) from the
-    estimate, the tick's b, g, J_r,ls and α (``valid``: the dynamics are;
-    otherwise the estimate passes and the state is held). ``held`` = [y (5),
-    started (1), p_f (1)] (started 0: both filters start at their input)."""
+    estimate, the tick's b, g, J_r,ls, α and measured q (``valid``: the
+    dynamics are; otherwise the estimate passes and the state is held).
+    ``held`` = [y (5), started (1), p_f (1)] (started 0: both filters start
+    at their input)."""
     ok = valid
     for i in range(5):
         if not (math.isfinite(tau_int[i]) and math.isfinite(b[i])
@@ -165,8 +221,9 @@ def condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held):
         return tau_int.copy(), held.copy()
     a, a_n = cfg.a, cfg.a_n
     r = np.empty(5)
+    stop = at_stop_core(cfg.stop_lo, cfg.stop_hi, q)
     for i in range(5):
-        r[i] = tau_int[i] - b[i] - g[i]
+        r[i] = 0.0 if stop[i] else tau_int[i] - b[i] - g[i]
     started = held[5] > 0.0
     n = np.zeros(5)
     p = 0.0
@@ -200,10 +257,10 @@ def condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held):
     return used, new
 
 
-@kernel(Tuple((C1, C1))(CONDITIONING_T, B1, R1, R1, R1, R2, F8, R1))
-def condition_tick(cfg, valid, tau_int, b, g, Jr, alpha, held):
+@kernel(Tuple((C1, C1))(CONDITIONING_T, B1, R1, R1, R1, R2, F8, R1, R1))
+def condition_tick(cfg, valid, tau_int, b, g, Jr, alpha, held, q):
     """Kernel of :func:`condition_step`."""
-    return condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held)
+    return condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held, q)
 
 
 @kernel(C1(R2))
@@ -231,11 +288,13 @@ def double_support_weight(alpha: float) -> float:
 def condition(tau_int, b, g, J_r_ls, alpha: float, held, a: float,
               a_n: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`condition_step` with coefficients ``a``, ``a_n`` (``a_n`` < 0
-    turns the co-contraction channel off, >= 1 removes the component)."""
+    turns the co-contraction channel off, >= 1 removes the component) and
+    no joint-stop gate."""
     f = (lambda x: np.asarray(x, dtype=float))
-    return condition_tick(ConditioningConfig(float(a), float(a_n)), True,
-                          f(tau_int), f(b), f(g), f(J_r_ls), float(alpha),
-                          f(held))
+    off = config_array(np.full(NQ, np.inf))
+    return condition_tick(ConditioningConfig(float(a), float(a_n), -off, off),
+                          True, f(tau_int), f(b), f(g), f(J_r_ls),
+                          float(alpha), f(held), np.zeros(NQ))
 
 
 class EstimateConditioning(LeafSystem):
@@ -244,12 +303,14 @@ class EstimateConditioning(LeafSystem):
     Input ports:
         dynamics (abstract): :class:`TickDynamics` of the tick.
         tau_int_estimate (5): eqs. 15-19 [Nm].
+        q (5): [θ0, joints] measured [rad] (step 0, the joint stops).
     Output ports:
         tau_int_conditioned (5): b + g + conditioned residual [Nm] (direct
         feedthrough; cached on the inputs and the held filter state).
 
     Args:
-        params: ``params.conditioning`` (the two cutoffs),
+        params: ``params.conditioning`` (the two cutoffs, the joint-stop
+            margin), ``params.limits`` (the joint ranges),
             ``params.control_period``.
         cocontraction: False turns the double-stance co-contraction channel
             off (None: as ``params.conditioning`` says).
@@ -266,6 +327,7 @@ class EstimateConditioning(LeafSystem):
         self._dyn = self.DeclareAbstractInputPort("dynamics",
                                                   Value[object](None))
         self._tau = self.DeclareVectorInputPort("tau_int_estimate", NQ)
+        self._q = self.DeclareVectorInputPort("q", NQ)
         self._i_held = self.DeclareDiscreteState(HELD_SIZE)
         self._cache = self.DeclareCacheEntry(
             "conditioned estimate",
@@ -303,7 +365,8 @@ class EstimateConditioning(LeafSystem):
             return
         cur = dyn.current
         value.set_value(self._step(self._cfg, dyn.valid, tau, cur.b, cur.g,
-                                   dyn.J_r_ls, dyn.alpha, held))
+                                   dyn.J_r_ls, dyn.alpha, held,
+                                   self._q.Eval(context)))
 
     def _update(self, context: Context, xd: DiscreteValues) -> None:
         xd.get_mutable_vector(self._i_held).SetFromVector(

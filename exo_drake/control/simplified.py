@@ -34,7 +34,8 @@ Closed-loop conditioning (not in the paper; the same as the WECC
 controller's, :mod:`exo_drake.control.estimate_conditioning`): steps 2-3
 use τ_int = b_i + g_i + y with y the measured residual −τ_joint low-passed
 at ``params.conditioning.cutoff_hz`` (first order, per joint, started at
-the first sample): the τ_joint -> τ_motor path of steps 1-3 has the
+the first sample; the residual is zero at a joint within
+``params.conditioning.joint_stop_margin_deg`` of its stop): the τ_joint -> τ_motor path of steps 1-3 has the
 per-tick gain 1 − (M_i + I_r)/m_virt, unstable with the one-tick delay
 (docs/architecture.md, "Closed-loop stability"). ``tau_int_estimate``
 stays eq. 20.
@@ -59,6 +60,8 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
                                        ValueProducer)
 
+from exo_drake.control.estimate_conditioning import (joint_stop_bounds,
+                                                     joints_at_stop)
 from exo_drake.control.filters import lowpass_coefficient
 from exo_drake.control.haptic_reference import leg_phases
 from exo_drake.control.qp_problem import (CLIP_TOLERANCE, clip_command,
@@ -116,6 +119,7 @@ class SimplifiedController(LeafSystem):
         self._rotor = self._ir * np.eye(2)
         self._a = lowpass_coefficient(params.conditioning.cutoff_hz,
                                       self._period)
+        self._stop = joint_stop_bounds(params)
         vs, vd = params.virtual_mass_single, params.virtual_mass_double
         self._mv = {True: np.array([vs.thigh, vs.shank]),
                     False: np.array([vd.thigh, vd.shank])}
@@ -188,6 +192,7 @@ class SimplifiedController(LeafSystem):
         tau = np.zeros(NJ)
         fault = 0
         theta0 = q[0]
+        at_stop = joints_at_stop(*self._stop, q)
         for leg, (h, k) in enumerate(LEGS):
             jq = slice(h, k + 1)          # indices in q (5)
             jt = slice(h - 1, k)          # indices in the joint vectors (4)
@@ -197,7 +202,8 @@ class SimplifiedController(LeafSystem):
             bg = dyn.b + dyn.g
             if _all_finite(tj):
                 est = bg - tj                      # eq. 20 (sign of eq. 15)
-                r = est - bg                       # measured residual
+                r = np.where(at_stop[jq], 0.0,     # measured residual,
+                             est - bg)             # 0 at a joint stop
                 y = a * held[jt] + (1.0 - a) * r if started else r
             else:
                 est = last[jq]

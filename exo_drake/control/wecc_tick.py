@@ -243,7 +243,7 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     new = np.empty(x.shape[0])
     # 5. conditioning of the estimate for the QP
     tau_used, cond = condition_step(cfg.conditioning, valid, tau, b, g, J[0],
-                                    alpha, x[_COND:_COND + HELD_SIZE])
+                                    alpha, x[_COND:_COND + HELD_SIZE], q)
     # 6. friction compensation (eq. 11)
     tau_f = friction_core(cfg.friction, u[4:8])
     # 7. the virtual-mass QP (eqs. 21-27), τ_int* held from the last tick
