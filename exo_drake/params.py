@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 from typing import List
 
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -143,6 +144,82 @@ class Limits:
 
 
 @dc.dataclass
+class Plausibility:
+    """Physical ranges of every sensor reading, and the robot-side shutdown
+    limits (docs/architecture.md, "Plausibility and robot-side limits").
+
+    The LCM status decoder holds a reading outside them at its last
+    plausible value and sets a fault bit (hardware/decoder.py); the robot
+    side's command gate shuts the drives down on the two shutdown limits
+    (hardware/robot_safety.py). ``enabled = False`` turns the decoder's
+    checks off (finiteness and sizes are always checked).
+
+    * ``angle_margin_deg``: joint angles may pass the joint ranges of
+      :class:`Limits` (hip -40..120 deg, knee -120..0 deg, the X2's ranges)
+      by this much before they are implausible: encoder calibration offset
+      and the compliance of the mechanical end stops, 5 deg.
+    * ``joint_speed_shutdown`` [rad/s]: the X2's own controller stack (CORC,
+      ``config/x2_params.yaml`` ``max_velocity: 4.5``) disables the robot at
+      a measured joint speed of 4.5 rad/s; the drives' hardware peak is
+      3.2 rad/s (Section II-A), so a faster reading comes from a person
+      back-driving the exo hard or from a faulty encoder. A reading at or
+      beyond it is implausible to the decoder, and the robot side shuts
+      down on it.
+    * ``drive_torque_shutdown`` [Nm]: CORC disables the robot at a drive
+      torque of 100 Nm (``max_torque: 100``; ``X2Robot::safetyCheck``
+      tests the drives' reported torque, which a torque-controlled drive
+      makes equal to its command). The robot side shuts down on a command
+      asking that much.
+    * ``joint_torque_max`` [Nm]: strain-gauge (link-side) readings beyond
+      +-100 Nm are implausible. The drive produces at most 80 Nm
+      (``limits.torque_max``) and friction about 5 Nm; the user's
+      interaction in walking cannot load the transmission beyond what the
+      drive resists, so only an end-stop impact or a sensor fault reads
+      more, and neither says anything about the interaction torque the
+      controllers estimate from the gauge.
+    * ``joint_torque_rate_max`` [Nm/s]: the fastest change of the gauge
+      reading. A full-scale command step (-80 -> +80 Nm) through the
+      transmission (``drive.transmission_stiffness`` 3e4 Nm/rad,
+      ``transmission_damping`` 237 Nm s/rad) against a locked link with the
+      1.87 kg m^2 apparent rotor inertia changes the transmission torque by
+      at most 59.5 Nm in 3 ms; a free link changes it less. So 2e4 Nm/s
+      (60 Nm per 3 ms period): a faster change is an end-stop impact or a
+      sensor fault. In the simulated walk (docs/results.md) every faster
+      change is within 3 ticks of a knee end-stop contact.
+    * ``pitch_max`` [rad]: beyond 1.2 rad (69 deg) of backpack pitch the
+      person has fallen or the IMU is wrong.
+    * ``pitch_rate_max`` [rad/s]: the backpack is braced to the trunk. A
+      body toppling as a rigid rod from upright about its feet turns at
+      sqrt(3 g / H (1 - cos 1.2)) = 3.3 rad/s (H = 1.74 m; 3.6 rad/s for
+      H = 1.5 m) when it reaches ``pitch_max``; 4 rad/s allows for
+      that and brace vibration. (A MEMS gyroscope's full scale,
+      typically +-2000 deg/s = 35 rad/s, is far above and does not bind.)
+    * GRF, force plates, for a person of up to 150 kg in the 22 kg exo
+      (W = 172 kg x g = 1687 N): ``grf_vertical_max`` 3400 N = 2 W per foot
+      (walking peaks at about 1.2 W), ``grf_vertical_min`` -50 N (load
+      cells drift a little negative, never by more), and the horizontal
+      force inside the friction cone, ``|Fx| <= grf_friction_max * max(Fz,
+      0) + grf_margin`` with a friction coefficient of 1.0 (rubber soles on
+      a treadmill belt, 0.6-1.0) and the 50 N load-cell margin: a shear
+      force beyond it would make the foot slip. FSR insoles give no Fx,
+      which is then neither used nor checked.
+    """
+
+    enabled: bool = True
+    angle_margin_deg: float = 5.0
+    joint_speed_shutdown: float = 4.5
+    drive_torque_shutdown: float = 100.0
+    joint_torque_max: float = 100.0
+    joint_torque_rate_max: float = 2.0e4
+    pitch_max: float = 1.2
+    pitch_rate_max: float = 4.0
+    grf_vertical_max: float = 3400.0
+    grf_vertical_min: float = -50.0
+    grf_friction_max: float = 1.0
+    grf_margin: float = 50.0
+
+
+@dc.dataclass
 class Sensors:
     """Section II-A: strain-gauge resolution 0.3 Nm hip, 0.1 Nm knee."""
 
@@ -237,6 +314,7 @@ class ExoParams:
     drive: Drive = dc.field(default_factory=Drive)
     limits: Limits = dc.field(default_factory=Limits)
     sensors: Sensors = dc.field(default_factory=Sensors)
+    plausibility: Plausibility = dc.field(default_factory=Plausibility)
     control_period: float = 0.003  # s, 333 Hz (Section II-A)
     virtual_mass_single: VirtualMass = dc.field(default_factory=VirtualMass)
     virtual_mass_double: VirtualMass = dc.field(
@@ -346,6 +424,7 @@ def validate(p: ExoParams) -> ExoParams:
         v = getattr(s, fld)
         _check(_finite(v) and 0 <= v <= 5, f"sensors.{fld}",
                f"must be in [0, 5] Nm, got {v}")
+    _validate_plausibility(p)
     _check(_finite(p.control_period) and 1e-4 <= p.control_period <= 0.05,
            "control_period", f"must be in [1e-4, 0.05] s, got {p.control_period}")
     for grp in ("virtual_mass_single", "virtual_mass_double"):
@@ -393,11 +472,111 @@ def validate(p: ExoParams) -> ExoParams:
     return p
 
 
+def _validate_plausibility(p: ExoParams) -> None:
+    pl = p.plausibility
+    f = "plausibility."
+    _check(isinstance(pl.enabled, bool), f + "enabled",
+           f"must be true or false, got {pl.enabled!r}")
+    _check(_finite(pl.angle_margin_deg) and 0 <= pl.angle_margin_deg <= 30,
+           f + "angle_margin_deg",
+           f"must be in [0, 30] deg, got {pl.angle_margin_deg}")
+    _check(_finite(pl.joint_speed_shutdown)
+           and p.limits.velocity_peak <= pl.joint_speed_shutdown <= 20,
+           f + "joint_speed_shutdown",
+           f"must be in [limits.velocity_peak={p.limits.velocity_peak:g}, 20] "
+           f"rad/s, got {pl.joint_speed_shutdown}")
+    _check(_finite(pl.drive_torque_shutdown)
+           and p.limits.torque_max < pl.drive_torque_shutdown <= 1000,
+           f + "drive_torque_shutdown",
+           f"must be in (limits.torque_max={p.limits.torque_max:g}, 1000] Nm, "
+           f"got {pl.drive_torque_shutdown}")
+    _check(_finite(pl.joint_torque_max)
+           and p.limits.torque_max <= pl.joint_torque_max <= 10000,
+           f + "joint_torque_max",
+           f"must be in [limits.torque_max={p.limits.torque_max:g}, 10000] Nm, "
+           f"got {pl.joint_torque_max}")
+    _check(_finite(pl.joint_torque_rate_max)
+           and 1e2 <= pl.joint_torque_rate_max <= 1e7,
+           f + "joint_torque_rate_max",
+           f"must be in [1e2, 1e7] Nm/s, got {pl.joint_torque_rate_max}")
+    _check(_finite(pl.pitch_max) and 0.1 <= pl.pitch_max <= math.pi / 2,
+           f + "pitch_max", f"must be in [0.1, pi/2] rad, got {pl.pitch_max}")
+    _check(_finite(pl.pitch_rate_max) and 0.1 <= pl.pitch_rate_max <= 50,
+           f + "pitch_rate_max",
+           f"must be in [0.1, 50] rad/s, got {pl.pitch_rate_max}")
+    _check(_finite(pl.grf_vertical_max) and 100 <= pl.grf_vertical_max <= 1e5,
+           f + "grf_vertical_max",
+           f"must be in [100, 1e5] N, got {pl.grf_vertical_max}")
+    _check(_finite(pl.grf_vertical_min) and -1000 <= pl.grf_vertical_min <= 0,
+           f + "grf_vertical_min",
+           f"must be in [-1000, 0] N, got {pl.grf_vertical_min}")
+    _check(_finite(pl.grf_friction_max) and 0.1 <= pl.grf_friction_max <= 10,
+           f + "grf_friction_max",
+           f"must be in [0.1, 10], got {pl.grf_friction_max}")
+    _check(_finite(pl.grf_margin) and 0 <= pl.grf_margin <= 1000,
+           f + "grf_margin", f"must be in [0, 1000] N, got {pl.grf_margin}")
+
+
+def _leaves(node, path=()):
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _leaves(v, (*path, str(k)))
+    else:
+        yield path, node
+
+
+def yaml_error_message(schema, text: str, defaults, exc: Exception) -> str:
+    """One line saying why ``yaml_load_typed(schema, text)`` failed with
+    ``exc``: the line and column of a YAML syntax error, or the field whose
+    value cannot be read as its type (each field of ``text`` is loaded on
+    its own, with Drake's own loader, to find it)."""
+    if isinstance(exc, yaml.YAMLError):
+        mark = getattr(exc, "problem_mark", None)
+        where = (f" at line {mark.line + 1}, column {mark.column + 1}"
+                 if mark is not None else "")
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        return f"YAML syntax error{where}: {problem}"
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        data = None
+    for path, value in _leaves(data if isinstance(data, dict) else {}):
+        node = value
+        for k in reversed(path):
+            node = {k: node}
+        try:
+            yaml_load_typed(schema=schema, data=yaml.safe_dump(node),
+                            defaults=defaults)
+        except Exception as e:
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            if "unknown to the schema" in msg:
+                return f"{'.'.join(path)}: unknown field"
+            return f"{'.'.join(path)}: cannot read {value!r} ({msg})"
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def load_typed_yaml(schema, *, path: Path | None = None, text: str | None = None,
+                    defaults):
+    """``yaml_load_typed`` of a file or a YAML string; any failure (unknown
+    key, wrong type, YAML syntax, unreadable file) raises ``ValueError``
+    with one line naming the field (:func:`yaml_error_message`)."""
+    try:
+        if path is not None:
+            text = Path(path).read_text()
+        return yaml_load_typed(schema=schema, data=text, defaults=defaults)
+    except OSError as e:
+        raise ValueError(f"cannot read ({e.strerror or e})") from e
+    except (RuntimeError, ValueError, TypeError, yaml.YAMLError) as e:
+        raise ValueError(yaml_error_message(schema, text or "", defaults, e)) \
+            from e
+
+
 def load_params(path: str | Path | None = None) -> ExoParams:
     """Load parameters from YAML; ``None`` returns the validated defaults.
 
-    Keys missing from the file keep their defaults; unknown keys, a missing
-    file and out-of-range values raise :class:`ParamError`.
+    Keys missing from the file keep their defaults; unknown keys, values of
+    the wrong type, YAML syntax errors, a missing file and out-of-range
+    values raise :class:`ParamError` naming the file and the field.
     """
     if path is None:
         return validate(ExoParams())
@@ -405,8 +584,7 @@ def load_params(path: str | Path | None = None) -> ExoParams:
     if not path.is_file():
         raise ParamError(f"params file: {path} does not exist")
     try:
-        p = yaml_load_typed(schema=ExoParams, filename=str(path),
-                            defaults=ExoParams())
-    except RuntimeError as e:  # Drake reports unknown keys / bad types so
+        p = load_typed_yaml(ExoParams, path=path, defaults=ExoParams())
+    except ValueError as e:
         raise ParamError(f"params file {path}: {e}") from e
     return validate(p)

@@ -49,9 +49,11 @@ class Fault(enum.IntFlag):
 
     NONE = 0
     GRF_INVALID = 1         # NaN / negative / impossible GRF, clamped or held
-    SENSOR_INVALID = 2      # NaN / inf joint or IMU readings
+    SENSOR_INVALID = 2      # NaN / inf or implausible joint or IMU readings, held
     QP_FAILED = 4           # QP infeasible or solver failure: safe command
     STATUS_STALE = 8        # watchdog: no valid status within the timeout
     STATUS_INVALID = 16     # malformed LCM status message
     DISABLED = 32           # enable / dead-man flag released: zero torque
     COMMAND_CLIPPED = 64    # a command had to be clipped to the limits
+    STATUS_RESYNC = 128     # status sequence/clock jumped: held until the new
+                            # stream is consistent for a few messages

@@ -42,6 +42,19 @@ limits:
   hip_max_deg: 120.0
   knee_min_deg: -120.0
   knee_max_deg: 0.0
+plausibility:              # sensor ranges and robot-side shutdowns (params.Plausibility)
+  enabled: true
+  angle_margin_deg: 5.0        # beyond the joint ranges above: encoder offset, end-stop compliance
+  joint_speed_shutdown: 4.5    # rad/s, CORC config/x2_params.yaml max_velocity (hardware peak 3.2)
+  drive_torque_shutdown: 100.0 # Nm, CORC max_torque (drive torque, X2Robot::safetyCheck)
+  joint_torque_max: 100.0      # Nm, gauge: 80 Nm drive + ~5 Nm friction; beyond = end stop or fault
+  joint_torque_rate_max: 2.0e4 # Nm/s: full-scale step through the transmission, locked link: 59.5 Nm / 3 ms
+  pitch_max: 1.2               # rad (69 deg): fallen, or the IMU is wrong
+  pitch_rate_max: 4.0          # rad/s: a rigid body toppling from upright reaches 3.3 rad/s at pitch_max
+  grf_vertical_max: 3400.0     # N, 2 x (150 kg person + 22 kg exo) x g per foot
+  grf_vertical_min: -50.0      # N, load-cell drift
+  grf_friction_max: 1.0        # |Fx| <= 1.0 Fz + grf_margin: rubber on a treadmill belt
+  grf_margin: 50.0             # N
 sensors:
   torque_resolution_hip: 0.3   # Section II-A
   torque_resolution_knee: 0.1

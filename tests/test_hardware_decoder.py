@@ -1,7 +1,9 @@
-"""StatusDecoder: validation, held outputs, watchdog and dead-man."""
+"""StatusDecoder: validation, plausibility (held elements), sequence and
+clock jumps (resync), held outputs, watchdog and dead-man."""
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 
 import numpy as np
@@ -39,8 +41,8 @@ class Harness:
     """The decoder alone in a Simulator; ``send`` fixes the input between
     two ticks, ``tick(n)`` advances to the middle after n more ticks."""
 
-    def __init__(self, **kwargs):
-        self.dut = StatusDecoder(PARAMS, **kwargs)
+    def __init__(self, params=PARAMS, **kwargs):
+        self.dut = StatusDecoder(params, **kwargs)
         self.sim = Simulator(self.dut)
         self.ctx = self.sim.get_mutable_context()
         self.k = -1  # index of the last tick run
@@ -113,6 +115,7 @@ def test_fsr_mode_ignores_fx():
     assert h.out("has_horizontal_grf")[0] == 0.0
 
 
+# Malformed: rejected as a whole (STATUS_INVALID, zero torque, all held).
 BAD = {
     "num_joints_3": dict(num_joints=3, joint_position=Q[:3],
                          joint_velocity=[0.0] * 3, joint_torque=[0.0] * 3),
@@ -124,16 +127,8 @@ BAD = {
     "inf_torque": dict(joint_torque=[0.0, 0.0, -math.inf, 0.0]),
     "nan_pitch": dict(backpack_pitch=math.nan),
     "nan_fx": dict(grf_right=[math.nan, 100.0]),  # Fx used: horizontal GRF
-    # hip range -40..120 deg plus the 5 deg margin -> 126 deg is outside
-    "hip_126deg": dict(joint_position=[math.radians(126), -0.2, 0.3, -0.4]),
-    # knee range -120..0 deg plus 5 deg -> +6 deg (hyperextension) is outside
-    "knee_plus_6deg": dict(joint_position=[0.1, -0.2, 0.3, math.radians(6)]),
-    "pitch_1.3": dict(backpack_pitch=1.3),          # |pitch| > 1.2 rad
-    "grf_6000": dict(grf_left=[10.0, 6000.0]),      # > 5000 N
-    "fz_minus_60": dict(grf_right=[0.0, -60.0]),    # below -50 N
     "repeated_sequence": dict(sequence=1),          # same as the first
     "old_sequence": dict(sequence=0),
-    "utime_backwards": dict(utime=500),             # first had 1000
 }
 
 
@@ -176,16 +171,227 @@ def test_non_status_objects_fault(msg):
     assert h.valid() == 0.0
 
 
-def test_angle_margin_accepts_slight_overrange():
+# Finite but implausible (params.Plausibility): that element is held at its
+# last plausible value, the rest of the message is taken, the status stays
+# valid (the controller computes from the held value), and a fault bit says
+# so. (port, index of the held elements, fault bit, message fields)
+IMPLAUSIBLE = {
+    # hip range -40..120 deg plus the 5 deg margin -> 126 deg is outside
+    "hip_126deg": ("joint_position", [0], Fault.SENSOR_INVALID,
+                   dict(joint_position=[math.radians(126), -0.25, 0.3, -0.4])),
+    # knee range -120..0 deg plus 5 deg -> +6 deg (hyperextension) is outside
+    "knee_plus_6deg": ("joint_position", [3], Fault.SENSOR_INVALID,
+                       dict(joint_position=[0.1, -0.25, 0.3, math.radians(6)])),
+    # the robot stack shuts down at 4.5 rad/s
+    "speed_4.5": ("joint_velocity", [2], Fault.SENSOR_INVALID,
+                  dict(joint_velocity=[1.0, 2.0, -4.5, 4.0])),
+    # +-100 Nm range of the gauges; 500 Nm and 1e30 of the issue
+    "torque_500": ("joint_torque_measured", [1], Fault.SENSOR_INVALID,
+                   dict(joint_torque=[5.0, 500.0, 7.0, 8.0])),
+    "torque_1e30": ("joint_torque_measured", [0, 3], Fault.SENSOR_INVALID,
+                    dict(joint_torque=[1e30, 6.0, 7.0, -1e30])),
+    # in range, but 66 Nm in one 3 ms period > 2e4 Nm/s x 3 ms = 60 Nm
+    "torque_step_66": ("joint_torque_measured", [2], Fault.SENSOR_INVALID,
+                       dict(joint_torque=[5.0, 6.0, 73.0, 8.0])),
+    "pitch_1.3": ("backpack_pitch", [0], Fault.SENSOR_INVALID,
+                  dict(backpack_pitch=1.3)),          # |pitch| > 1.2 rad
+    # the issue's backpack_rate = 10 rad/s (> 4 rad/s)
+    "pitch_rate_10": ("backpack_rate", [0], Fault.SENSOR_INVALID,
+                      dict(backpack_rate=10.0)),
+    "fz_3500": ("grf_left", [0, 1], Fault.GRF_INVALID,
+                dict(grf_left=[10.0, 3500.0])),       # > 3400 N
+    "fz_minus_60": ("grf_right", [0, 1], Fault.GRF_INVALID,
+                    dict(grf_right=[0.0, -60.0])),    # below -50 N
+    # |Fx| <= 1.0 Fz + 50 N: 360 N of shear on 300 N of load would slip
+    "fx_outside_cone": ("grf_left", [0, 1], Fault.GRF_INVALID,
+                        dict(grf_left=[360.0, 300.0])),
+}
+
+
+@pytest.mark.parametrize("case", sorted(IMPLAUSIBLE))
+def test_implausible_element_held_with_fault_bit(case):
+    port, idx, bit, fields = IMPLAUSIBLE[case]
+    h = Harness()
+    h.send(status(1, 1000))
+    h.tick()
+    before = {n: h.out(n) for n in SENSOR_PORTS}
+    new = dict(joint_position=[0.1, -0.25, 0.3, -0.4],
+               joint_velocity=[1.5, 2.0, 3.0, 4.0],
+               joint_torque=[5.0, 6.0, 7.0, 8.5], backpack_rate=-0.02,
+               grf_right=[-5.0, 210.0])
+    new.update(fields)
+    msg = status(2, 4000, **new)
+    h.send(msg)
+    h.tick()
+    s = h.dut.decoder_state(h.ctx)
+    assert h.fault() == bit and h.valid() == 1.0, s
+    assert s.num_accepted == 2 and s.num_held == len(idx)
+    assert port in s.last_error
+    expected = {n: v.copy() for n, v in StatusDecoder.parse(msg)[0].items()
+                if n in SENSOR_PORTS}
+    expected[port][idx] = before[port][idx]        # held
+    for n in SENSOR_PORTS:
+        np.testing.assert_array_equal(h.out(n), expected[n], err_msg=n)
+    assert h.out("status_sequence")[0] == 2.0      # the message was taken
+    # the next plausible reading clears the bit
+    h.send(status(3, 7000))
+    h.tick()
+    assert h.fault() == 0 and h.valid() == 1.0
+
+
+def test_gauge_step_believed_when_it_persists():
+    # a real 90 Nm step (6 -> 96 Nm) at the left knee: held one tick
+    # (90 > 60 Nm), taken at the next (120 Nm allowed after two periods)
+    h = Harness()
+    h.send(status(1, 1000))
+    h.tick()
+    h.send(status(2, 4000, joint_torque=[5.0, 96.0, 7.0, 8.0]))
+    h.tick()
+    assert h.fault() == Fault.SENSOR_INVALID
+    assert h.out("joint_torque_measured")[1] == 6.0
+    h.send(status(3, 7000, joint_torque=[5.0, 96.0, 7.0, 8.0]))
+    h.tick()
+    assert h.fault() == 0 and h.out("joint_torque_measured")[1] == 96.0
+    # a one-sample spike, by contrast, is never seen
+    for k, tau in ((4, 30.0), (5, 96.0)):
+        h.send(status(k, 1000 + 3000 * (k - 1),
+                      joint_torque=[5.0, tau, 7.0, 8.0]))
+        h.tick()
+    assert h.out("joint_torque_measured")[1] == 96.0
+
+
+def test_element_held_for_the_timeout_is_stale():
+    h = Harness()
+    h.send(status(1, 1000))
+    h.tick()
+    # a gauge stuck at 500 Nm: held twice, stale (zero torque) at the third
+    for k in (2, 3, 4):
+        h.send(status(k, 1000 + 3000 * (k - 1),
+                      joint_torque=[5.0, 500.0, 7.0, 8.0]))
+        h.tick()
+        stale = k == 4
+        assert h.valid() == (0.0 if stale else 1.0), k
+        assert h.fault() == Fault.SENSOR_INVALID | (
+            Fault.STATUS_STALE if stale else 0)
+    assert h.out("joint_torque_measured")[1] == 6.0
+    h.send(status(5, 13000))
+    h.tick()
+    assert h.fault() == 0 and h.valid() == 1.0
+    # an element implausible from the first message on has nothing to
+    # hold: stale at once
+    h2 = Harness()
+    h2.send(status(1, 1000, backpack_rate=10.0))
+    h2.tick()
+    assert h2.fault() == Fault.SENSOR_INVALID | Fault.STATUS_STALE
+    assert h2.valid() == 0.0
+
+
+def test_plausibility_checks_can_be_disabled():
+    p = dc.replace(PARAMS, plausibility=dc.replace(PARAMS.plausibility,
+                                                   enabled=False))
+    h = Harness(params=p)
+    h.send(status(1, 1000, joint_torque=[500.0, 6.0, 7.0, 8.0],
+                  backpack_rate=10.0))
+    h.tick()
+    assert h.fault() == 0 and h.out("joint_torque_measured")[0] == 500.0
+    # finiteness is still checked
+    h.send(status(2, 4000, joint_torque=[math.nan, 6.0, 7.0, 8.0]))
+    h.tick()
+    assert h.fault() == Fault.STATUS_INVALID
+
+
+def test_angle_margin_from_params():
     h = Harness()
     # 124 deg hip is past the 120 deg range but inside the 5 deg margin
     h.send(status(1, 1000, joint_position=[math.radians(124), -0.2, 0.3, -0.4]))
     h.tick()
     assert h.fault() == 0
-    h2 = Harness(angle_margin=0.0)
-    h2.send(status(1, 1000, joint_position=[math.radians(124), -0.2, 0.3, -0.4]))
+    p = dc.replace(PARAMS, plausibility=dc.replace(PARAMS.plausibility,
+                                                   angle_margin_deg=0.0))
+    h2 = Harness(params=p)
+    h2.send(status(1, 1000))
     h2.tick()
-    assert h2.fault() == Fault.STATUS_INVALID | Fault.STATUS_STALE
+    h2.send(status(2, 4000, joint_position=[math.radians(124), -0.2, 0.3, -0.4]))
+    h2.tick()
+    assert h2.fault() == Fault.SENSOR_INVALID
+    np.testing.assert_array_equal(h2.out("joint_position"), Q)
+
+
+# -- sequence and clock jumps: held, resync after 3 consistent messages ------
+def _stream(h, k0, n, seq0, utime0):
+    """Send n statuses continuing (seq0, utime0) one period apart."""
+    for i in range(n):
+        h.send(status(seq0 + i, utime0 + 3000 * i))
+        h.tick()
+
+
+@pytest.mark.parametrize("jump,n", [
+    (dict(sequence=2, utime=2 ** 62), 2000),         # the issue's 2^62 ...
+    (dict(sequence=2 + 100_000, utime=4000), 2000),  # ... and sequence + 1e5
+    (dict(sequence=2, utime=500), 100),              # clock backwards
+    (dict(sequence=-2 ** 31 + 7, utime=4000), 100),  # sign bit flipped
+])
+def test_one_jump_is_held_and_the_stream_goes_on(jump, n):
+    h = Harness()
+    h.send(status(1, 1000))
+    h.tick()
+    h.send(status(jump["sequence"], jump["utime"],
+                  joint_position=[0.5, -0.5, 0.5, -0.5]))
+    h.tick()
+    s = h.dut.decoder_state(h.ctx)
+    # held like a lost status: not blocking, values and reference kept
+    assert h.fault() == Fault.STATUS_RESYNC and h.valid() == 1.0, s
+    np.testing.assert_array_equal(h.out("joint_position"), Q)
+    assert h.out("status_sequence")[0] == 1.0 and s.num_jumps == 1
+    # the real stream continues: taken at once, for as long as it goes on
+    for k in range(2, 2 + n):
+        h.send(status(k, 1000 + 3000 * (k - 1)))
+        h.tick()
+        assert h.fault() == 0 and h.valid() == 1.0, k
+    assert h.dut.decoder_state(h.ctx).num_resyncs == 0
+
+
+@pytest.mark.parametrize("restart_utime", [0, 30_000], ids=["clock_reset",
+                                                            "clock_continues"])
+def test_restarted_bridge_taken_over_after_three(restart_utime):
+    h = Harness()
+    _stream(h, 0, 5, 1000, 3_000_000)           # an old stream at seq 1000
+    # the bridge restarts: sequence from 0 (clock reset to 0, or a wall
+    # clock that goes on); first two held, the third taken
+    for i in range(3):
+        h.send(status(i, restart_utime + 3000 * i,
+                      joint_position=[0.2, -0.3, 0.4, -0.5]))
+        h.tick()
+        s = h.dut.decoder_state(h.ctx)
+        if i < 2:
+            assert h.fault() == Fault.STATUS_RESYNC and h.valid() == 1.0
+            assert h.out("status_sequence")[0] == 1004
+        else:
+            # taken before the watchdog went stale: no zero-torque tick
+            assert h.fault() == 0 and h.valid() == 1.0
+            assert h.out("status_sequence")[0] == 2 and s.num_resyncs == 1
+            np.testing.assert_array_equal(h.out("joint_position"),
+                                          [0.2, -0.3, 0.4, -0.5])
+
+
+def test_interleaved_foreign_stream_never_taken():
+    # a second bridge on the channel: its statuses continue each other, but
+    # each accepted status of ours drops the candidate
+    h = Harness()
+    for k in range(1, 40):
+        h.send(status(k, 1000 + 3000 * (k - 1)))
+        h.tick()
+        assert h.fault() == 0
+        h.send(status(50_000 + k, 10 ** 9 + 3000 * k))
+        h.tick()
+        assert h.fault() == Fault.STATUS_RESYNC
+    s = h.dut.decoder_state(h.ctx)
+    assert s.num_resyncs == 0 and s.sequence == 39
+
+
+def test_bad_resync_count_raises():
+    with pytest.raises(ParamError, match="resync_count"):
+        StatusDecoder(PARAMS, resync_count=0)
 
 
 def test_sequence_wraparound_is_newer():
@@ -214,11 +420,20 @@ def test_watchdog_stale_after_timeout_and_recovery():
     assert h.dut.decoder_state(h.ctx).num_rejected == 0  # silence != invalid
     h.tick(5)
     assert h.fault() == Fault.STATUS_STALE
-    # resume: the first fresh valid message clears STALE at its tick
-    h.send(status(2, 30_000, joint_position=[0.2, -0.3, 0.4, -0.5]))
+    # resume: the first fresh valid message clears STALE at its tick (its
+    # sequence and clock both 9 periods on: 8 statuses were lost)
+    h.send(status(10, 28_000, joint_position=[0.2, -0.3, 0.4, -0.5]))
     h.tick()
     assert h.fault() == 0 and h.valid() == 1.0
     np.testing.assert_array_equal(h.out("joint_position"), [0.2, -0.3, 0.4, -0.5])
+    # a bridge that went silent for longer than the timeout without
+    # counting (sequence +1, clock 30 ms on) resumes after 3 statuses
+    h.tick(10)
+    for i in range(3):
+        h.send(status(11 + i, 58_000 + 3000 * i))
+        h.tick()
+        assert h.fault() == (Fault.STATUS_STALE | Fault.STATUS_RESYNC
+                             if i < 2 else 0)
 
 
 def test_custom_timeout():

@@ -187,7 +187,7 @@ def test_tick_rule_lost_duplicate_late_jitter_gap():
     ticks = []
 
     def send(seq, utime):
-        out = loop.send(status(seq, q=(0.01 * seq, -0.2, 0.3, -0.4),
+        out = loop.send(status(seq, q=(0.01 * (seq % 100), -0.2, 0.3, -0.4),
                                utime=utime))
         ticks.append(loop.loop.tick if out else None)
         return out
@@ -200,12 +200,21 @@ def test_tick_rule_lost_duplicate_late_jitter_gap():
     assert send(2, 2 * H_US) == []    # late, overtaken by 3: no command
     send(4, 4 * H_US + 1400)          # jitter of the robot's stamp < h/2
     send(5, 5 * H_US - 1400)
-    (c,) = send(6, 1000 * H_US)       # 994 periods of silence: capped
+    # 994 statuses lost (sequence and clock agree): capped at 4 ticks
+    (c,) = send(1000, 1000 * H_US)
     assert ticks == [0, 1, 3, None, None, 4, 5, 9]
     # the controller's clock then runs 990 periods behind the robot's
     assert c.utime == 9 * H_US and c.enable, c.fault_bits
-    np.testing.assert_allclose(c.motor_torque, [6.0, -20.0, 30.0, -40.0])
+    np.testing.assert_allclose(c.motor_torque, [0.0, -20.0, 30.0, -40.0])
     assert loop.loop.num_ignored == 2
+    # a jump (sequence +1, clock 10 s on): one tick, the decoder holds it;
+    # the stream goes on at the next status
+    (c,) = send(1001, 1000 * H_US + 10 ** 7)
+    assert loop.loop.tick == 10 and c.fault_bits == Fault.STATUS_RESYNC
+    assert c.enable and c.status_sequence == 1000
+    (c,) = send(1001, 1001 * H_US)
+    assert loop.loop.tick == 11 and c.fault_bits == 0
+    assert c.status_sequence == 1001
 
 
 def test_robot_clock_drift_one_tick_per_status():
@@ -253,12 +262,11 @@ def test_malformed_messages_fault_no_crash():
                 status(99).encode()[:40], exo_command().encode()):
         assert loop.send(raw=raw) == []
     assert loop.loop.num_ignored == 3
-    # decodes, newer clock, invalid content: a zero command, STATUS_INVALID
+    # decodes, newer clock, malformed content: a zero command, STATUS_INVALID
     bad = [
         dict(num_joints=3, joint_position=[0.0] * 3,
              joint_velocity=[0.0] * 3, joint_torque=[0.0] * 3),
         dict(joint_velocity=[math.nan] * 4),
-        dict(q=(0.1, -0.2, 0.3, math.radians(30))),
     ]
     for i, fields in enumerate(bad):
         cmd = loop.step(status(loop.seq + 1 + i, **fields,
@@ -269,12 +277,20 @@ def test_malformed_messages_fault_no_crash():
         # the controller still sees the last valid status
         np.testing.assert_allclose(loop.out("joint_position"),
                                    (0.1, -0.2, 0.3, -0.4))
-    # a repeated sequence with a clock far ahead: rejected by the decoder,
-    # and it does not become the loop's reference (else every later
-    # status would be "not newer" and ignored)
-    cmd = loop.step(status(0, utime=10 ** 12))
-    assert cmd.fault_bits & Fault.STATUS_INVALID
     loop.seq += len(bad)
+    assert loop.step(loop.next_status()).fault_bits == 0
+    # an implausible knee angle (+30 deg): that element held, the command
+    # computed from the held value, SENSOR_INVALID
+    cmd = loop.step(loop.next_status(q=(0.2, -0.2, 0.3, math.radians(30))))
+    assert cmd.fault_bits == Fault.SENSOR_INVALID and cmd.enable
+    np.testing.assert_allclose(loop.out("joint_position"),
+                               (0.2, -0.2, 0.3, -0.4))
+    # a repeated sequence with a clock far ahead: a jump, held by the
+    # decoder, and it does not become the loop's reference (else every
+    # later status would be "not newer" and ignored)
+    cmd = loop.step(status(0, utime=10 ** 12))
+    assert cmd.fault_bits == Fault.STATUS_RESYNC | Fault.SENSOR_INVALID
+    assert cmd.enable
     cmd = loop.step(loop.next_status())
     assert list(cmd.motor_torque) == [10.0] * 4 and cmd.fault_bits == 0
     assert cmd.status_sequence == loop.seq

@@ -10,42 +10,53 @@ At each control tick the decoder looks at the message on its input
 ``lcm_status``, fixed there by the LCM-driven loop
 (:mod:`~exo_drake.hardware.driven_loop`: the status being answered). A
 message it has already seen (byte-identical) is "no news" (the ticks of
-lost statuses). A new message is accepted only if all of
-these hold, otherwise it is rejected (``Fault.STATUS_INVALID``) and the
-outputs keep the last accepted values:
+lost statuses). A new message goes through three checks.
 
-- it decoded (see :mod:`exo_drake.hardware.serializer`) and is an
-  ``exo_status``;
-- ``num_joints == 4`` and every array has its declared size (4 per joint
-  array, 2 per GRF);
-- every number used is finite (``grf_*[0]`` is not used, nor checked, when
-  ``has_horizontal_grf`` is false: FSR insoles give only Fz, and the
-  decoder then outputs Fx = 0);
-- joint angles within the joint ranges of ``params.limits`` widened by
-  ``angle_margin`` (default 5 deg: encoder calibration offset and the
-  compliance of the mechanical end stops); ``|backpack_pitch| <= 1.2 rad``
-  (69 deg: beyond that the person has fallen or the IMU is wrong);
-- every used GRF component ``|F| <= 5000 N`` (about 7 body weights) and
-  ``Fz >= -50 N`` (load cells drift a little negative, never by more);
-- ``sequence`` newer than the last accepted one (int32 wraparound aware:
-  newer means ``0 < (seq - last) mod 2**32 < 2**31``), so repeated and old
-  sequence numbers are rejected; ``utime`` strictly greater than the last
-  accepted one.
+1. **Well-formed**, else rejected (``Fault.STATUS_INVALID``, zero torque
+   at that tick, outputs hold the last accepted values): it decoded (see
+   :mod:`exo_drake.hardware.serializer`) and is an ``exo_status``;
+   ``num_joints == 4`` and every array has its declared size (4 per joint
+   array, 2 per GRF); every number used is finite (``grf_*[0]`` is neither
+   used nor checked when ``has_horizontal_grf`` is false: FSR insoles give
+   only Fz, and the decoder then outputs Fx = 0).
+2. **In the stream** (:mod:`exo_drake.hardware.stream`): its sequence and
+   clock continue those of the last accepted status. A duplicate or a late
+   status (``OLD``) is rejected as above. A **jump** of the sequence or the
+   clock (a corrupted header, a replayed message, a restarted bridge) is
+   not accepted but held like a lost status (``Fault.STATUS_RESYNC``, not
+   blocking): the outputs keep the last accepted values, the watchdog runs
+   on. Jump messages that continue *each other* for ``resync_count``
+   messages (default 3) are a new stream, taken at the last of them; an
+   accepted status of the old stream drops the candidate. So no single
+   message can lock the decoder out, and a restarted bridge is taken over
+   after 3 statuses, before the watchdog (3 periods) goes stale.
+3. **Plausible**, element by element, with the ranges of
+   ``params.plausibility`` (:class:`~exo_drake.params.Plausibility`): joint
+   angles within the joint ranges + 5 deg; ``|joint speed| < 4.5 rad/s``;
+   strain gauges within +-100 Nm and changing by at most 2e4 Nm/s times the
+   time since that gauge's last accepted reading (60 Nm a period, more
+   after held readings, so a real step is believed a tick or two late and
+   a one-sample spike never); ``|pitch| <= 1.2 rad``, ``|pitch rate| <=
+   4 rad/s``; per foot ``-50 <= Fz <= 3400 N`` and ``|Fx| <= Fz + 50 N``
+   (the friction cone). An implausible element keeps its last accepted
+   value (``Fault.SENSOR_INVALID`` for joints and IMU, ``Fault.GRF_INVALID``
+   for a foot's force, both components), the rest of the message is
+   accepted and the command is what the controller computes from the held
+   value -- never driven to a limit by one sample. An element held for the
+   watchdog timeout (its third implausible reading in a row, or one never
+   plausible) is stale: ``Fault.STATUS_STALE``, zero torque, until a
+   plausible reading arrives.
 
 Watchdog: ``Fault.STATUS_STALE`` is set at the first tick at which no
 message has been accepted for ``timeout`` seconds (default 3 control
 periods, so two missed messages are tolerated and the third zeroes the
 torque), and before the first accepted message. ``Fault.DISABLED`` is set
 while the last accepted message had ``enable == False`` (dead-man released).
-``valid`` = 1 only when the status is fresh, the latest message was valid
-and enable is set; the :class:`~exo_drake.hardware.encoder.CommandEncoder`
-sends zero torque otherwise.
-
-Recovery: the first fresh, valid message clears STATUS_STALE and
-STATUS_INVALID (and DISABLED if its enable flag is set) at the tick that
-sees it; there is no hold-off. Its sequence number must still be newer than
-the last accepted one, so restarting the robot-side bridge (sequence back
-to 0) needs a restart of the controller too.
+``valid`` = 1 only when the status and every element are fresh, the latest
+message was not rejected and enable is set; the
+:class:`~exo_drake.hardware.encoder.CommandEncoder` sends zero torque
+otherwise. The first fresh, valid message clears STATUS_STALE and
+STATUS_INVALID at the tick that sees it; there is no hold-off.
 
 Timing uses the context time of the controller Diagram, which the
 LCM-driven loop advances by the robot's clock (``utime``), one tick per
@@ -64,15 +75,21 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from exo_drake.hardware.lcmtypes import exo_status
 from exo_drake.hardware.serializer import UndecodableMessage, message_key
+from exo_drake.hardware.stream import Continuity, classify
 from exo_drake.params import ExoParams, ParamError
 from exo_drake.ports import SENSOR_PORTS, Fault
 
 NUM_JOINTS = 4
-PITCH_MAX = 1.2          # rad, |backpack_pitch| above this is rejected
-GRF_MAX = 5000.0         # N, |Fx| or |Fz| above this is rejected
-FZ_MIN = -50.0           # N, vertical force below this is rejected
-DEFAULT_ANGLE_MARGIN = math.radians(5.0)
-_INT32 = 2 ** 32
+RESYNC_COUNT = 3
+_GRF = ("grf_left", "grf_right")
+_IMU_JOINT = ("joint_position", "joint_velocity", "joint_torque_measured",
+              "backpack_pitch", "backpack_rate")
+
+
+def _frozen(d: dict) -> dict:
+    for v in d.values():
+        v.setflags(write=False)
+    return d
 
 
 @dc.dataclass(frozen=True)
@@ -80,6 +97,10 @@ class DecoderState:
     """Everything the decoder remembers between ticks."""
 
     sensors: dict            # port name -> np.ndarray, last accepted values
+    t_field: dict            # port name -> context time of each element's
+    #                          last plausible reading (-inf: never)
+    held: dict               # port name -> bool array: the last accepted
+    #                          message's element was implausible (held)
     has_horizontal_grf: bool = True
     enable: bool = False
     sequence: int | None = None     # last accepted sequence
@@ -87,11 +108,16 @@ class DecoderState:
     t_last_valid: float = -math.inf  # context time of the last acceptance
     last_key: object = None          # identity of the last message seen
     last_invalid: bool = False       # the latest new message was rejected
+    resync: bool = False             # the latest new message was a jump
+    candidate: tuple | None = None   # (sequence, utime, count) of a new stream
     stale: bool = True
     fault: int = int(Fault.STATUS_STALE)
     valid: bool = False
     num_accepted: int = 0
     num_rejected: int = 0
+    num_jumps: int = 0               # jump messages held
+    num_resyncs: int = 0             # new streams taken
+    num_held: int = 0                # implausible elements held
     last_error: str = ""
 
     # Drake copies abstract state with copy.deepcopy (Value[object]); this
@@ -102,11 +128,6 @@ class DecoderState:
 
     def __deepcopy__(self, memo) -> "DecoderState":
         return self
-
-
-def _is_newer(seq: int, last: int) -> bool:
-    d = (seq - last) % _INT32
-    return 0 < d < _INT32 // 2
 
 
 class StatusDecoder(LeafSystem):
@@ -123,7 +144,7 @@ class StatusDecoder(LeafSystem):
     """
 
     def __init__(self, params: ExoParams, *, timeout: float | None = None,
-                 angle_margin: float = DEFAULT_ANGLE_MARGIN) -> None:
+                 resync_count: int = RESYNC_COUNT) -> None:
         super().__init__()
         period = params.control_period
         if timeout is None:
@@ -133,28 +154,35 @@ class StatusDecoder(LeafSystem):
             raise ParamError(
                 f"timeout: must be in [control_period={period:g}, 10] s, "
                 f"got {timeout}")
-        if not (isinstance(angle_margin, (int, float))
-                and 0.0 <= angle_margin <= 0.5):
-            raise ParamError(
-                f"angle_margin: must be in [0, 0.5] rad, got {angle_margin}")
+        if not (isinstance(resync_count, int) and 1 <= resync_count <= 1000):
+            raise ParamError(f"resync_count: must be an integer in [1, 1000] "
+                             f"messages, got {resync_count!r}")
         self._period = period
         self._timeout = float(timeout)
+        self._resync_count = resync_count
+        self._window = int(math.ceil(timeout / period - 1e-9)) + 1
+        self._stream = dict(period_us=period * 1e6,
+                            tolerance_us=self._timeout * 1e6,
+                            window=self._window)
+        pl = params.plausibility
+        self._plausibility = pl
         lim = params.limits
+        m = math.radians(pl.angle_margin_deg)
         lo_hip, hi_hip = math.radians(lim.hip_min_deg), math.radians(lim.hip_max_deg)
         lo_knee, hi_knee = (math.radians(lim.knee_min_deg),
                             math.radians(lim.knee_max_deg))
-        m = angle_margin
         self._q_min = np.array([lo_hip, lo_knee, lo_hip, lo_knee]) - m
         self._q_max = np.array([hi_hip, hi_knee, hi_hip, hi_knee]) + m
 
         self.DeclareAbstractInputPort("lcm_status",
                                       AbstractValue.Make(exo_status()))
-        zeros = {name: np.zeros(n) for name, n in SENSOR_PORTS.items()}
-        for v in zeros.values():
-            v.setflags(write=False)
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(DecoderState(
-                sensors=zeros,
+                sensors=_frozen({n: np.zeros(k) for n, k in SENSOR_PORTS.items()}),
+                t_field=_frozen({n: np.full(k, -math.inf)
+                                 for n, k in SENSOR_PORTS.items()}),
+                held=_frozen({n: np.zeros(k, bool)
+                              for n, k in SENSOR_PORTS.items()}),
                 # The input's value before any message arrives is a
                 # default exo_status: treat it as "no message yet".
                 last_key=message_key(exo_status(), exo_status))))
@@ -182,6 +210,10 @@ class StatusDecoder(LeafSystem):
     def timeout(self) -> float:
         return self._timeout
 
+    @property
+    def resync_count(self) -> int:
+        return self._resync_count
+
     def decoder_state(self, context) -> DecoderState:
         """The decoder's state (counts, last error) for logs and tests."""
         return context.get_abstract_state(self._state_index).get_value()
@@ -197,20 +229,22 @@ class StatusDecoder(LeafSystem):
             output.SetAtIndex(0, fn(self.decoder_state(context)))
         return calc
 
-    # -- validation ----------------------------------------------------------
-    def validate(self, msg, last: DecoderState):
-        """(sensors dict, has_horizontal_grf, enable, error). ``error`` is
-        ``None`` for an acceptable message, else a short reason."""
+    # -- check 1: well-formed --------------------------------------------------
+    @staticmethod
+    def parse(msg):
+        """(readings dict, error): the message's numbers keyed by sensor
+        port (+ ``sequence``, ``utime``, ``has_horizontal_grf``,
+        ``enable``), or ``None`` and a short reason it is malformed."""
         if isinstance(msg, UndecodableMessage):
-            return None, None, None, f"undecodable ({msg.error})"
+            return None, f"undecodable ({msg.error})"
         if not isinstance(msg, exo_status):
-            return None, None, None, f"not an exo_status: {type(msg).__name__}"
+            return None, f"not an exo_status: {type(msg).__name__}"
         try:
             n = int(msg.num_joints)
             arrays = {}
             for field in ("joint_position", "joint_velocity", "joint_torque",
                           "grf_left", "grf_right"):
-                arrays[field] = np.asarray(getattr(msg, field), dtype=float)
+                arrays[field] = np.array(getattr(msg, field), dtype=float)
             pitch = float(msg.backpack_pitch)
             rate = float(msg.backpack_rate)
             seq = msg.sequence
@@ -218,89 +252,149 @@ class StatusDecoder(LeafSystem):
             horizontal = bool(msg.has_horizontal_grf)
             enable = bool(msg.enable)
         except (TypeError, ValueError, AttributeError) as e:
-            return None, None, None, f"unreadable field ({e})"
+            return None, f"unreadable field ({e})"
         if n != NUM_JOINTS:
-            return None, None, None, f"num_joints={n}, expected {NUM_JOINTS}"
+            return None, f"num_joints={n}, expected {NUM_JOINTS}"
         for field in ("joint_position", "joint_velocity", "joint_torque"):
             if arrays[field].shape != (NUM_JOINTS,):
-                return None, None, None, (
-                    f"{field} has shape {arrays[field].shape}, expected (4,)")
-        for field in ("grf_left", "grf_right"):
+                return None, (f"{field} has shape {arrays[field].shape}, "
+                              "expected (4,)")
+        for field in _GRF:
             if arrays[field].shape != (2,):
-                return None, None, None, (
-                    f"{field} has shape {arrays[field].shape}, expected (2,)")
+                return None, (f"{field} has shape {arrays[field].shape}, "
+                              "expected (2,)")
         if not (isinstance(seq, (int, np.integer))
                 and isinstance(utime, (int, np.integer))):
-            return None, None, None, "sequence/utime are not integers"
-        grf = {f: arrays[f].copy() for f in ("grf_left", "grf_right")}
+            return None, "sequence/utime are not integers"
         if not horizontal:  # FSR: Fx unused and not checked
-            for f in grf:
-                grf[f][0] = 0.0
-        checked = np.concatenate([arrays["joint_position"],
-                                  arrays["joint_velocity"],
-                                  arrays["joint_torque"], [pitch, rate],
-                                  grf["grf_left"], grf["grf_right"]])
-        if not np.all(np.isfinite(checked)):
-            return None, None, None, "NaN or inf in the message"
-        q = arrays["joint_position"]
-        if np.any(q < self._q_min) or np.any(q > self._q_max):
-            return None, None, None, f"joint angle out of range: {q}"
-        if abs(pitch) > PITCH_MAX:
-            return None, None, None, f"|backpack_pitch|={abs(pitch):.3f} > {PITCH_MAX}"
-        for f, v in grf.items():
-            if np.any(np.abs(v) > GRF_MAX):
-                return None, None, None, f"{f}={v} beyond {GRF_MAX} N"
-            if v[1] < FZ_MIN:
-                return None, None, None, f"{f} Fz={v[1]} below {FZ_MIN} N"
-        if last.sequence is not None and not _is_newer(int(seq), last.sequence):
-            return None, None, None, (
-                f"sequence {seq} not newer than {last.sequence} (stale/repeated)")
-        if last.utime is not None and int(utime) <= last.utime:
-            return None, None, None, (
-                f"utime {utime} not after {last.utime} (clock went backwards)")
-        sensors = {
-            "joint_position": q.copy(),
-            "joint_velocity": arrays["joint_velocity"].copy(),
-            "joint_torque_measured": arrays["joint_torque"].copy(),
-            "backpack_pitch": np.array([pitch]),
-            "backpack_rate": np.array([rate]),
-            "grf_left": grf["grf_left"],
-            "grf_right": grf["grf_right"],
-        }
-        for v in sensors.values():
-            v.setflags(write=False)
-        return sensors, horizontal, enable, None
+            for f in _GRF:
+                arrays[f][0] = 0.0
+        r = {"joint_position": arrays["joint_position"],
+             "joint_velocity": arrays["joint_velocity"],
+             "joint_torque_measured": arrays["joint_torque"],
+             "backpack_pitch": np.array([pitch]),
+             "backpack_rate": np.array([rate]),
+             "grf_left": arrays["grf_left"], "grf_right": arrays["grf_right"]}
+        if not all(np.all(np.isfinite(v)) for v in r.values()):
+            return None, "NaN or inf in the message"
+        r.update(sequence=int(seq), utime=int(utime),
+                 has_horizontal_grf=horizontal, enable=enable)
+        return r, None
 
-    # -- update --------------------------------------------------------------
+    # -- check 3: plausible ----------------------------------------------------
+    def plausible(self, r: dict, s: DecoderState, t: float) -> dict:
+        """Port name -> bool array: which elements of the readings ``r`` are
+        plausible (module doc), given the last accepted values in ``s`` at
+        context time ``t``."""
+        pl = self._plausibility
+        if not pl.enabled:
+            return {n: np.ones(k, bool) for n, k in SENSOR_PORTS.items()}
+        tau = r["joint_torque_measured"]
+        band = pl.joint_torque_rate_max * (t - s.t_field["joint_torque_measured"])
+        ok = {
+            "joint_position": (r["joint_position"] >= self._q_min)
+            & (r["joint_position"] <= self._q_max),
+            "joint_velocity": np.abs(r["joint_velocity"])
+            < pl.joint_speed_shutdown,
+            "joint_torque_measured": (np.abs(tau) <= pl.joint_torque_max)
+            & ~(np.abs(tau - s.sensors["joint_torque_measured"]) > band),
+            "backpack_pitch": np.abs(r["backpack_pitch"]) <= pl.pitch_max,
+            "backpack_rate": np.abs(r["backpack_rate"]) <= pl.pitch_rate_max,
+        }
+        for f in _GRF:
+            fx, fz = r[f]
+            good = (pl.grf_vertical_min <= fz <= pl.grf_vertical_max
+                    and abs(fx) <= pl.grf_friction_max * max(fz, 0.0)
+                    + pl.grf_margin)
+            ok[f] = np.array([good, good])
+        return ok
+
+    def _accept(self, r: dict, s: DecoderState, t: float) -> dict:
+        """The state changes of accepting readings ``r`` at time ``t``."""
+        ok = self.plausible(r, s, t)
+        sensors, t_field, held = {}, {}, {}
+        n_held, bad = 0, []
+        for name in SENSOR_PORTS:
+            good = ok[name]
+            sensors[name] = np.where(good, r[name], s.sensors[name])
+            t_field[name] = np.where(good, t, s.t_field[name])
+            held[name] = ~good
+            if not good.all():
+                n_held += int(np.count_nonzero(~good))
+                bad.append(f"{name}={np.round(r[name], 3).tolist()}")
+        changes = dict(
+            sensors=_frozen(sensors), t_field=_frozen(t_field),
+            held=_frozen(held), has_horizontal_grf=r["has_horizontal_grf"],
+            enable=r["enable"], sequence=r["sequence"], utime=r["utime"],
+            t_last_valid=t, last_invalid=False, resync=False, candidate=None,
+            num_accepted=s.num_accepted + 1, num_held=s.num_held + n_held)
+        if bad:
+            changes["last_error"] = "implausible, held: " + ", ".join(bad)
+        return changes
+
+    # -- check 2 and the update ------------------------------------------------
+    def _changes(self, msg, s: DecoderState, t: float) -> dict:
+        r, error = self.parse(msg)
+        if error is None and s.sequence is not None:
+            kind, d = classify(r["sequence"], r["utime"], s.sequence, s.utime,
+                               **self._stream)
+            if kind is Continuity.OLD:
+                error = (f"sequence {r['sequence']} / utime {r['utime']} not "
+                         f"newer than {s.sequence} / {s.utime} (duplicate "
+                         "or late)")
+            elif kind is Continuity.JUMP:
+                return self._jump(r, s, t, d)
+        if error is not None:
+            return dict(last_invalid=True, resync=False, last_error=error,
+                        num_rejected=s.num_rejected + 1)
+        return self._accept(r, s, t)
+
+    def _jump(self, r: dict, s: DecoderState, t: float, d: int) -> dict:
+        count = 1
+        if s.candidate is not None:
+            c_seq, c_utime, c_count = s.candidate
+            kind, _ = classify(r["sequence"], r["utime"], c_seq, c_utime,
+                               **self._stream)
+            if kind is Continuity.CONTINUES:
+                count = c_count + 1
+        if count >= self._resync_count:
+            changes = self._accept(r, s, t)
+            changes["num_resyncs"] = s.num_resyncs + 1
+            return changes
+        return dict(resync=True, last_invalid=False,
+                    candidate=(r["sequence"], r["utime"], count),
+                    num_jumps=s.num_jumps + 1,
+                    last_error=(f"stream jump: sequence {r['sequence']} "
+                                f"(d = {d}) / utime {r['utime']} after "
+                                f"{s.sequence} / {s.utime}; held, resync "
+                                f"{count}/{self._resync_count}"))
+
     def _update(self, context, state) -> None:
         s: DecoderState = self.decoder_state(context)
         t = context.get_time()
         msg = self.get_input_port(0).Eval(context)
         key = message_key(msg, exo_status)
-        changes = {}
         if key != s.last_key:
-            changes["last_key"] = key
-            sensors, horizontal, enable, error = self.validate(msg, s)
-            if error is None:
-                changes.update(
-                    sensors=sensors, has_horizontal_grf=horizontal,
-                    enable=enable, sequence=int(msg.sequence),
-                    utime=int(msg.utime), t_last_valid=t, last_invalid=False,
-                    num_accepted=s.num_accepted + 1)
-            else:
-                changes.update(last_invalid=True, last_error=error,
-                               num_rejected=s.num_rejected + 1)
-        s = dc.replace(s, **changes)
+            s = dc.replace(s, last_key=key, **self._changes(msg, s, t))
         # Small tolerance so that exactly `timeout` after acceptance counts
         # as stale despite floating-point tick times.
-        stale = (t - s.t_last_valid) >= self._timeout - 1e-9 * self._period
+        limit = self._timeout - 1e-9 * self._period
+        stale = (t - s.t_last_valid) >= limit
+        if s.num_accepted > 0 and not stale:
+            stale = any(np.any(t - v >= limit) for v in s.t_field.values())
         fault = Fault.NONE
         if s.last_invalid:
             fault |= Fault.STATUS_INVALID
+        if s.resync:
+            fault |= Fault.STATUS_RESYNC
         if stale:
             fault |= Fault.STATUS_STALE
         if s.num_accepted > 0 and not s.enable:
             fault |= Fault.DISABLED
+        if any(s.held[n].any() for n in _IMU_JOINT):
+            fault |= Fault.SENSOR_INVALID
+        if any(s.held[n].any() for n in _GRF):
+            fault |= Fault.GRF_INVALID
         valid = (not stale) and (not s.last_invalid) and s.enable
         state.get_mutable_abstract_state(self._state_index).set_value(
             dc.replace(s, stale=stale, fault=int(fault), valid=valid))

@@ -26,29 +26,37 @@ loop on one ``memq://`` bus, :mod:`~exo_drake.hardware.lockstep`) and
 :meth:`ControllerLoop.handle_status` in file order), so a replay computes
 the online commands exactly.
 
-**The controller clock is the robot's** (``exo_status.utime``). The first
-status is tick 0 (context time 0). A later status of clock ``u`` is tick::
+**The controller clock is the robot's** (``exo_status.sequence`` and
+``utime``). The first status is tick 0 (context time 0). A later status is
+classified against the last status the decoder *accepted* (sequence
+``s_ref``, clock ``u_ref``, tick ``k_ref``) by the one stream rule of
+:mod:`~exo_drake.hardware.stream`; with ``k_now`` the last tick run, a
+status that continues the stream ``d = s - s_ref`` sequence numbers on is
+tick::
 
-    k = max(k_now + 1, k_ref + clamp(round((u - u_ref) / h), 1, max_gap))
+    k = max(k_now + 1, k_ref + min(d, max_gap))
 
-where ``(u_ref, k_ref)`` are the clock and tick of the last status the
-decoder *accepted* and ``k_now`` the last tick run. A status one robot
-period after the last one is the next tick; after a lost status (``u``
-two periods on) the Diagram runs two ticks, the first with no news (the
-decoder holds, as a directly wired controller's inputs would); jitter of
-the robot's stamps below h/2 changes nothing. ``max_gap`` (default the
-decoder's timeout in periods + 1, 4 by default) bounds the ticks run for one status:
+A status one robot period after the last one is the next tick; after a
+lost status (``d = 2``) the Diagram runs two ticks, the first with no news
+(the decoder holds, as a directly wired controller's inputs would); jitter
+of the robot's stamps changes nothing. ``max_gap`` (default the decoder's
+timeout in periods + 1, 4 by default) bounds the ticks run for one status:
 after a longer silence the controller's clock falls behind the robot's by
-the rest (the decoder was stale by then anyway). The robot's clock rate does not matter
-(clock drift): the loop counts the robot's periods, not its own.
+the rest (the decoder was stale by then anyway). The robot's clock rate
+does not matter (clock drift): the loop counts the robot's periods, not its
+own. A status whose sequence or clock **jumped** (a corrupted header, a
+replayed message, a restarted bridge) is tick ``k_now + 1``: the decoder
+holds it (``STATUS_RESYNC``) or, once the new stream has been consistent
+for a few messages, takes it, and the answer is the command computed from
+what the decoder holds.
 
 No tick and no command for a message that does not decode as an
-``exo_status`` (garbage on the channel), nor for one whose ``utime`` is not
-after ``u_ref`` (a duplicate, a late status overtaken by a newer one, a
-replayed one): the decoder would reject it, and answering it would name an
-old status. Counted in :attr:`ControllerLoop.num_ignored`. Every other
-status ticks, also one the decoder rejects (NaN, out of range, old
-sequence): it is answered by a zero command with ``STATUS_INVALID``.
+``exo_status`` (garbage on the channel), nor for a duplicate or a late
+status overtaken by newer ones (up to ``max_gap`` sequence numbers back,
+clock agreeing): the decoder would reject it, and answering it would name
+an old status. Counted in :attr:`ControllerLoop.num_ignored`. Every other
+status ticks, also one the decoder rejects (NaN, wrong sizes): it is
+answered by a zero command with ``STATUS_INVALID``.
 Statuses received while a tick runs wait in the inbox and are answered in
 order (each late; the robot's gate refuses answers older than its
 ``max_status_lag``).
@@ -82,6 +90,7 @@ from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
 from exo_drake.hardware.lcm_log import LogEvent
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.hardware.serializer import decode_message
+from exo_drake.hardware.stream import Continuity, classify
 from exo_drake.params import ExoParams, ParamError
 from exo_drake.ports import Fault
 
@@ -140,6 +149,8 @@ class ControllerLoop:
                              f"periods, got {max_gap!r}")
         self._h, self._h_us = h, h * 1e6
         self._watchdog, self._max_gap = float(watchdog), max_gap
+        self._stream = dict(period_us=h * 1e6, tolerance_us=timeout * 1e6,
+                            window=max_gap)
         self._lcm, self._clock, self._on_tick = lcm, clock, on_tick
         self._on_command = on_command
         self._command_channel = command_channel
@@ -159,7 +170,7 @@ class ControllerLoop:
         self._inbox: collections.deque = collections.deque()
         lcm.Subscribe(status_channel, self._receive)
         self.tick: int | None = None      # last tick run
-        self._ref: tuple[int, int] | None = None  # (utime, tick) accepted
+        self._ref: tuple[int, int, int] | None = None  # (seq, utime, tick)
         self._t_tick: float | None = None  # loop clock of the last tick
         self._t_watchdog: float | None = None
         self._last_utime = 0
@@ -189,18 +200,21 @@ class ControllerLoop:
     def tick_of(self, msg) -> int | None:
         """The tick of a received message by the rule of the module doc,
         ``None`` for no tick."""
-        if not isinstance(msg, exo_status) or not isinstance(msg.utime, int):
+        if not (isinstance(msg, exo_status) and isinstance(msg.utime, int)
+                and isinstance(msg.sequence, int)):
             return None
         if self.tick is None:
             return 0
         if self._ref is None:
             return self.tick + 1
-        u_ref, k_ref = self._ref
-        if msg.utime <= u_ref:
+        s_ref, u_ref, k_ref = self._ref
+        kind, d = classify(msg.sequence, msg.utime, s_ref, u_ref,
+                           **self._stream)
+        if kind is Continuity.OLD:
             return None
-        n = min(max(int(round((msg.utime - u_ref) / self._h_us)), 1),
-                self._max_gap)
-        return max(self.tick + 1, k_ref + n)
+        if kind is Continuity.JUMP:
+            return self.tick + 1
+        return max(self.tick + 1, k_ref + min(d, self._max_gap))
 
     def handle_status(self, data: bytes, received: float) -> exo_command | None:
         """Answer one received status (module doc); the command sent, or
@@ -228,7 +242,7 @@ class ControllerLoop:
         if (self._utime_out.Eval(self.context)[0] == float(msg.utime)
                 and self._sequence_out.Eval(self.context)[0]
                 == float(msg.sequence)):
-            self._ref = (msg.utime, k)   # the decoder accepted it
+            self._ref = (msg.sequence, msg.utime, k)   # the decoder accepted it
         self.num_answered += 1
         if self._on_tick is not None:
             self._on_tick(k, self.context)
