@@ -1,6 +1,8 @@
 """Robot-side bridge LeafSystems (no station): the status encoder and the
 command gate's own safety checks (dead-man, enable, watchdog,
-status_sequence, +-80 Nm); the robot loop's status timing faults."""
+status_sequence, +-80 Nm) and robot-side limits (speed and drive-torque
+shutdowns, e-stop, joint position limits); the robot loop's status timing
+faults."""
 
 from __future__ import annotations
 
@@ -106,9 +108,118 @@ def test_valid_command_applied_from_its_latch():
 def test_clip_to_torque_limit():
     g = Gate()
     g.tick()
-    tau, fault = g.tick(command(1, tau=(200.0, -200.0, 79.0, -81.0)))
+    # beyond 80 Nm but below the 100 Nm drive-torque shutdown: clipped
+    tau, fault = g.tick(command(1, tau=(95.0, -99.9, 79.0, -81.0)))
     np.testing.assert_array_equal(tau, [80.0, -80.0, 79.0, -80.0])
     assert fault == RobotFault.CLIPPED
+
+
+def _set(g, **inputs):
+    for name, v in inputs.items():
+        g.gate.GetInputPort(name).FixValue(g.ctx, np.atleast_1d(v))
+
+
+def _shut_down(g) -> float:
+    return float(g.gate.GetOutputPort("shut_down").Eval(g.ctx)[0])
+
+
+def test_runaway_command_shuts_down_until_reenabled():
+    g = Gate()
+    g.tick()
+    g.tick(command(1))
+    # a command asking 100 Nm of a drive (CORC's max_torque): zero at once
+    tau, fault = g.tick(command(2, tau=(10.0, 100.0, 0.0, 0.0)))
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.OVERTORQUE
+    assert _shut_down(g) == 1.0
+    # latched: good commands change nothing while the dead-man stays pressed
+    for _ in range(5):
+        tau, fault = g.tick(command(g.k))
+        assert list(tau) == [0.0] * 4 and fault == RobotFault.OVERTORQUE
+    # re-enable: release the dead-man, press it again
+    tau, fault = g.tick(command(g.k), dead_man=0.0)
+    assert fault == RobotFault.OVERTORQUE | RobotFault.DEAD_MAN
+    tau, fault = g.tick(command(g.k), dead_man=1.0)
+    assert fault == 0 and tau[0] == 10.0 and _shut_down(g) == 0.0
+    assert g.gate.gate_state(g.ctx).num_shutdowns == 1
+
+
+def test_overspeed_shuts_down_and_rearms_only_when_slow():
+    g = Gate()
+    _set(g, joint_velocity=[0.0, 3.2, 0.0, 0.0])   # the hardware peak: fine
+    g.tick()
+    tau, fault = g.tick(command(1))
+    assert fault == 0 and tau[0] == 10.0
+    _set(g, joint_velocity=[0.0, 0.0, -4.5, 0.0])  # CORC's 4.5 rad/s
+    tau, fault = g.tick(command(2))
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.OVERSPEED
+    _set(g, joint_velocity=[0.0, 0.0, -1.0, 0.0])
+    assert g.tick(command(3))[1] == RobotFault.OVERSPEED   # still latched
+    # re-pressed while a joint is still too fast: stays down
+    g.tick(command(4), dead_man=0.0)
+    _set(g, joint_velocity=[0.0, 0.0, 5.0, 0.0])
+    assert g.tick(command(5), dead_man=1.0)[1] == RobotFault.OVERSPEED
+    _set(g, joint_velocity=[0.0, 0.0, 0.5, 0.0])
+    assert g.tick(command(6))[1] == RobotFault.OVERSPEED  # needs a new press
+    g.tick(command(7), dead_man=0.0)
+    assert g.tick(command(8), dead_man=1.0)[1] == 0
+    _set(g, joint_velocity=[math.nan, 0.0, 0.0, 0.0])  # NaN: fail safe
+    assert g.tick(command(9))[1] == RobotFault.OVERSPEED
+
+
+def test_e_stop_separate_from_dead_man():
+    g = Gate()
+    g.tick()
+    g.tick(command(1))
+    # the e-stop with the dead-man still pressed: zero, latched
+    _set(g, e_stop=1.0)
+    tau, fault = g.tick(command(2))
+    assert list(tau) == [0.0] * 4 and fault == RobotFault.E_STOP
+    _set(g, e_stop=0.0)                    # released: still down
+    assert g.tick(command(3))[1] == RobotFault.E_STOP
+    # a dead-man cycle with the e-stop pressed again does not re-enable
+    _set(g, e_stop=1.0)
+    g.tick(command(4), dead_man=0.0)
+    assert g.tick(command(5), dead_man=1.0)[1] == RobotFault.E_STOP
+    _set(g, e_stop=0.0)
+    g.tick(command(6), dead_man=0.0)
+    tau, fault = g.tick(command(7), dead_man=1.0)
+    assert fault == 0 and tau[1] == -20.0
+
+
+def test_joint_position_limits_remove_outward_torque():
+    g = Gate()
+    g.tick()
+    # left knee 3 deg past its 0 deg stop, right hip 2 deg below -40 deg
+    _set(g, joint_position=[0.3, math.radians(3), math.radians(-42), -0.5])
+    tau, fault = g.tick(command(1, tau=(10.0, 20.0, -30.0, -40.0)))
+    # the knee's extension torque and the hip's extension torque go; the
+    # in-range joints keep theirs
+    np.testing.assert_array_equal(tau, [10.0, 0.0, 0.0, -40.0])
+    assert fault == RobotFault.POSITION_LIMIT
+    # torque back into the range is applied
+    tau, fault = g.tick(command(2, tau=(10.0, -20.0, 30.0, -40.0)))
+    np.testing.assert_array_equal(tau, [10.0, -20.0, 30.0, -40.0])
+    assert fault == 0
+
+
+def test_robot_limits_off():
+    g = Gate(limits=False)
+    _set(g, e_stop=1.0, joint_velocity=[9.0] * 4,
+         joint_position=[0.0, 0.5, 0.0, 0.5])
+    g.tick()
+    tau, fault = g.tick(command(1, tau=(200.0, 20.0, 0.0, 0.0)))
+    np.testing.assert_array_equal(tau, [80.0, 20.0, 0.0, 0.0])
+    assert fault == RobotFault.CLIPPED
+
+
+def test_status_enable_false_while_shut_down():
+    enc = RobotStatusEncoder(PARAMS)
+    ctx = enc.CreateDefaultContext()
+    for name, n in SENSOR_PORTS.items():
+        enc.GetInputPort(name).FixValue(ctx, np.zeros(n))
+    assert enc.GetOutputPort("lcm_status").Eval(ctx).enable is True
+    enc.GetInputPort("shut_down").FixValue(ctx, [1.0])
+    assert enc.GetOutputPort("lcm_status").Eval(ctx).enable is False
 
 
 def test_malformed_commands_zero_torque_then_recover():

@@ -221,6 +221,10 @@ class RobotLoop:
         self.robot.diagram.GetInputPort("dead_man").FixValue(
             self._ctx, [1.0 if pressed else 0.0])
 
+    def set_e_stop(self, pressed: bool) -> None:
+        self.robot.diagram.GetInputPort("e_stop").FixValue(
+            self._ctx, [1.0 if pressed else 0.0])
+
 
 @dc.dataclass(frozen=True)
 class RobotRun:

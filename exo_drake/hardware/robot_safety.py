@@ -30,6 +30,35 @@ applies its own, before any torque reaches a drive:
 - **limit**: each torque clipped to ``+-params.limits.torque_max`` (80 Nm,
   eq. 25 bound; ``CLIPPED``).
 
+Robot-side limits (``limits=True``, the default; those of the X2's own
+controller stack, CORC's ``X2Robot::safetyCheck`` and
+``config/x2_params.yaml``, numbers in ``params.plausibility``):
+
+- **shutdown**, latched: zero torque from the tick on which the measured
+  joint speed (input ``joint_velocity``, the drives' encoders) reaches
+  ``joint_speed_shutdown`` (4.5 rad/s, ``OVERSPEED``), or an accepted,
+  enabled command asks a drive for ``drive_torque_shutdown`` (100 Nm,
+  ``OVERTORQUE``: CORC tests the drives' reported torque, which a
+  torque-controlled drive makes equal to its command; a command between
+  80 and 100 Nm is clipped, one beyond is a runaway), or the **e-stop**
+  (input ``e_stop``, optional, unconnected = released, >= 0.5 pressed;
+  separate from the dead-man) is pressed (``E_STOP``). The cause stays on
+  ``fault`` and the torque stays zero until the robot is re-enabled: the
+  dead-man released and pressed again, with the e-stop released and every
+  joint slower than the limit at the press (else another release is
+  needed). Output ``shut_down`` (1 while latched)
+  makes the status's ``enable`` false (:class:`~exo_drake.hardware.
+  robot_status.RobotStatusEncoder`), so the controller sees a disabled
+  exo, as after a dead-man release;
+- **joint position limits** (hip -40..120 deg, knee -120..0 deg,
+  ``params.limits``): a joint beyond its range (input ``joint_position``)
+  gets no torque that pushes it further out (``POSITION_LIMIT``); torque
+  back into the range is applied. Not latched.
+
+``joint_position`` and ``joint_velocity`` are optional inputs (the
+simulated exo wires its encoders to them); unconnected, their checks do
+not run.
+
 Timing: a periodic unrestricted update at ``params.control_period`` with
 offset ``latch_offset`` latches the latest command; output ``motor_torque``
 is that latched value (zero-order hold). With ``latch_offset`` shorter than
@@ -72,10 +101,15 @@ class RobotFault(enum.IntFlag):
     DEAD_MAN = 4           # the robot's own dead-man switch is released
     COMMAND_DISABLED = 8   # the latest accepted command has enable = false
     CLIPPED = 16           # a torque was clipped to +-torque_max
+    E_STOP = 32            # latched: the e-stop was pressed
+    OVERSPEED = 64         # latched: a joint reached the speed shutdown
+    OVERTORQUE = 128       # latched: a command reached the drive torque shutdown
+    POSITION_LIMIT = 256   # torque pushing a joint beyond its range removed
 
 
+_SHUTDOWN = RobotFault.E_STOP | RobotFault.OVERSPEED | RobotFault.OVERTORQUE
 _BLOCKING = (RobotFault.COMMAND_STALE | RobotFault.COMMAND_INVALID
-             | RobotFault.DEAD_MAN | RobotFault.COMMAND_DISABLED)
+             | RobotFault.DEAD_MAN | RobotFault.COMMAND_DISABLED | _SHUTDOWN)
 
 
 @dc.dataclass(frozen=True)
@@ -93,6 +127,9 @@ class GateState:
     num_accepted: int = 0
     num_rejected: int = 0
     last_error: str = ""
+    shutdown: int = 0                  # latched RobotFault shutdown bits
+    rearm: bool = False                # dead-man released since the trip
+    num_shutdowns: int = 0
 
     def __copy__(self) -> "GateState":
         return self
@@ -102,15 +139,19 @@ class GateState:
 
 
 class RobotCommandGate(LeafSystem):
-    """Input ``lcm_command`` (abstract, the message of an
-    robot loop fixes: the newest received ``exo_command``, or an
-    ``UndecodableMessage``), ``dead_man`` (1,
-    optional). Outputs ``motor_torque`` (4, to the drives), ``fault`` (1,
-    :class:`RobotFault` bits), ``enabled`` (1: torque is being applied)."""
+    """Input ``lcm_command`` (abstract, the message the robot loop fixes:
+    the newest received ``exo_command``, or an ``UndecodableMessage``),
+    ``dead_man`` (1, optional), ``e_stop`` (1, optional),
+    ``joint_position`` and ``joint_velocity`` (4 each, optional: the
+    measured joint state). Outputs ``motor_torque`` (4, to the drives),
+    ``fault`` (1, :class:`RobotFault` bits), ``enabled`` (1: torque is
+    being applied), ``shut_down`` (1: a shutdown is latched).
+    ``limits=False`` turns the robot-side limits off (module doc)."""
 
     def __init__(self, params: ExoParams, *, timeout: float | None = None,
                  max_status_lag: int | None = None,
-                 latch_offset: float | None = None) -> None:
+                 latch_offset: float | None = None,
+                 limits: bool = True) -> None:
         super().__init__()
         period = float(params.control_period)
         if timeout is None:
@@ -139,10 +180,23 @@ class RobotCommandGate(LeafSystem):
         self._max_lag = int(max_status_lag)
         self._latch_offset = float(latch_offset)
         self._tmax = tmax
+        self._limits = bool(limits)
+        pl, lim = params.plausibility, params.limits
+        self._speed_max = float(pl.joint_speed_shutdown)
+        self._drive_torque_max = float(pl.drive_torque_shutdown)
+        hip = (math.radians(lim.hip_min_deg), math.radians(lim.hip_max_deg))
+        knee = (math.radians(lim.knee_min_deg), math.radians(lim.knee_max_deg))
+        self._q_min = np.array([hip[0], knee[0], hip[0], knee[0]])
+        self._q_max = np.array([hip[1], knee[1], hip[1], knee[1]])
 
         self.DeclareAbstractInputPort("lcm_command",
                                       AbstractValue.Make(exo_command()))
         self._dead_man = self.DeclareVectorInputPort("dead_man", BasicVector(1))
+        self._e_stop = self.DeclareVectorInputPort("e_stop", BasicVector(1))
+        self._q_in = self.DeclareVectorInputPort("joint_position",
+                                                 BasicVector(NUM_JOINTS))
+        self._v_in = self.DeclareVectorInputPort("joint_velocity",
+                                                 BasicVector(NUM_JOINTS))
         zeros = np.zeros(NUM_JOINTS)
         zeros.setflags(write=False)
         self._i_state = self.DeclareAbstractState(AbstractValue.Make(GateState(
@@ -160,6 +214,10 @@ class RobotCommandGate(LeafSystem):
             "enabled", BasicVector(1),
             lambda c, o: o.SetAtIndex(0, float(
                 not (self.gate_state(c).fault & _BLOCKING))), ticket)
+        self.DeclareVectorOutputPort(
+            "shut_down", BasicVector(1),
+            lambda c, o: o.SetAtIndex(0, float(
+                self.gate_state(c).shutdown != 0)), ticket)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, self._latch_offset,
                                                     self._update)
 
@@ -175,6 +233,10 @@ class RobotCommandGate(LeafSystem):
     @property
     def max_status_lag(self) -> int:
         return self._max_lag
+
+    @property
+    def limits(self) -> bool:
+        return self._limits
 
     def gate_state(self, context) -> GateState:
         """The gate's state (counts, last error) for logs and tests."""
@@ -231,20 +293,58 @@ class RobotCommandGate(LeafSystem):
                 changes.update(last_invalid=True, last_error=error,
                                num_rejected=s.num_rejected + 1)
         s = dc.replace(s, **changes)
+        pressed = dead_man_pressed(self._dead_man, context)
         fault = RobotFault.NONE
         if (t - s.t_last) >= self._timeout - 1e-9 * self._period:
             fault |= RobotFault.COMMAND_STALE
         if s.last_invalid:
             fault |= RobotFault.COMMAND_INVALID
-        if not dead_man_pressed(self._dead_man, context):
+        if not pressed:
             fault |= RobotFault.DEAD_MAN
         if s.num_accepted > 0 and not s.command_enable:
             fault |= RobotFault.COMMAND_DISABLED
+        if self._limits:
+            s = self._shutdown(context, s, pressed)
+            fault |= s.shutdown
         torque = np.zeros(NUM_JOINTS)
         if not (fault & _BLOCKING):
             torque = np.clip(s.command, -self._tmax, self._tmax)
             if np.any(np.abs(s.command) > self._tmax):
                 fault |= RobotFault.CLIPPED
+            if self._limits and self._q_in.HasValue(context):
+                q = np.asarray(self._q_in.Eval(context))
+                out = ((q > self._q_max) & (torque > 0)) | (
+                    (q < self._q_min) & (torque < 0))
+                if out.any():
+                    torque = np.where(out, 0.0, torque)
+                    fault |= RobotFault.POSITION_LIMIT
         torque.setflags(write=False)
         state.get_mutable_abstract_state(self._i_state).set_value(
             dc.replace(s, torque=torque, fault=int(fault)))
+
+    def _shutdown(self, context, s: GateState, pressed: bool) -> GateState:
+        """The latched shutdown bits after this tick (module doc)."""
+        trip = RobotFault.NONE
+        e_stop = (self._e_stop.HasValue(context)
+                  and not float(self._e_stop.Eval(context)[0]) < 0.5)
+        if e_stop:
+            trip |= RobotFault.E_STOP
+        fast = (self._v_in.HasValue(context) and not np.all(
+            np.abs(self._v_in.Eval(context)) < self._speed_max))
+        if fast:
+            trip |= RobotFault.OVERSPEED
+        if (s.command_enable and s.num_accepted > 0
+                and not np.all(np.abs(s.command) < self._drive_torque_max)):
+            trip |= RobotFault.OVERTORQUE
+        if trip and not s.shutdown:
+            return dc.replace(s, shutdown=int(trip), rearm=False,
+                              num_shutdowns=s.num_shutdowns + 1)
+        if s.shutdown:
+            if not pressed:
+                return dc.replace(s, shutdown=s.shutdown | int(trip),
+                                  rearm=True)
+            if s.rearm and not (e_stop or fast):
+                return dc.replace(s, shutdown=0, rearm=False)
+            # pressed while a cause persists: another release is needed
+            return dc.replace(s, shutdown=s.shutdown | int(trip), rearm=False)
+        return s

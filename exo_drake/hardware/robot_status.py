@@ -25,9 +25,12 @@ bridge publishing its last completed CANopen sample has the same one-sample
 age.) At ``t = 0`` they hold the initial sample.
 
 Input ``dead_man`` (1, optional): >= 0.5 = pressed (enable); unconnected =
-pressed (the simulated person keeps the switch pressed). ``enable`` of the
-message is that flag. ``has_horizontal_grf`` is fixed at construction
-(force plates: true; FSR insoles: false).
+pressed (the simulated person keeps the switch pressed). Input
+``shut_down`` (1, optional, unconnected = 0): the robot side's latched
+shutdown (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`).
+``enable`` of the message is "dead-man pressed and not shut down".
+``has_horizontal_grf`` is fixed at construction (force plates: true; FSR
+insoles: false).
 """
 
 from __future__ import annotations
@@ -66,7 +69,8 @@ def dead_man_pressed(port, context) -> bool:
 
 
 class RobotStatusEncoder(LeafSystem):
-    """Inputs: every ``SENSOR_PORTS`` entry, ``dead_man`` (1, optional).
+    """Inputs: every ``SENSOR_PORTS`` entry, ``dead_man`` and ``shut_down``
+    (1 each, optional).
     Abstract output ``lcm_status`` (``exo_status``), computed when the
     publisher evaluates it (module doc)."""
 
@@ -78,6 +82,8 @@ class RobotStatusEncoder(LeafSystem):
         for name, n in SENSOR_PORTS.items():
             self.DeclareVectorInputPort(name, BasicVector(n))
         self._dead_man = self.DeclareVectorInputPort("dead_man", BasicVector(1))
+        self._shut_down = self.DeclareVectorInputPort("shut_down",
+                                                      BasicVector(1))
         self.DeclareAbstractOutputPort(
             "lcm_status", lambda: AbstractValue.Make(exo_status()), self._calc)
 
@@ -102,7 +108,9 @@ class RobotStatusEncoder(LeafSystem):
         msg.grf_left = [float(v) for v in x["grf_left"]]
         msg.grf_right = [float(v) for v in x["grf_right"]]
         msg.has_horizontal_grf = self._horizontal
-        msg.enable = dead_man_pressed(self._dead_man, context)
+        shut_down = (self._shut_down.HasValue(context)
+                     and not float(self._shut_down.Eval(context)[0]) < 0.5)
+        msg.enable = dead_man_pressed(self._dead_man, context) and not shut_down
         return msg
 
     def _calc(self, context, output) -> None:

@@ -10,20 +10,25 @@ cannot tell the difference::
       SENSOR_PORTS -> RobotStatusEncoder -> lcm_status (output)
                       (+ dead_man)
     lcm_command (input: the newest received exo_command)
-      -> RobotCommandGate (dead-man, enable, watchdog, status_sequence,
-                           +-80 Nm; latched at 2 % of a period)
-      -> station motor_torque
+      -> RobotCommandGate (dead-man, e-stop, enable, watchdog,
+                           status_sequence, +-80 Nm, speed / drive-torque
+                           shutdown and joint position limits on the
+                           station's encoders; latched at 2 % of a period)
+      -> station motor_torque                (shut_down -> status enable)
 
 The Diagram does no LCM I/O: the robot loop (:class:`~exo_drake.hardware.
 robot_loop.RobotLoop`) publishes ``lcm_status`` once per control period
 and fixes the newest received command on ``lcm_command`` before the latch.
 
 Exported ports: inputs ``lcm_command``, ``dead_man`` (1, optional:
-unconnected = pressed; it feeds both the status's ``enable`` and the gate);
+unconnected = pressed; it feeds both the status's ``enable`` and the gate),
+``e_stop`` (1, optional: unconnected = released; the gate only);
 every output of the station (SENSOR_PORTS, ground truth, ``plant_state``,
 ...) under its own name; ``bridge_motor_torque``, ``bridge_fault``
 (:class:`~exo_drake.hardware.robot_safety.RobotFault` bits),
-``bridge_enabled`` of the gate; ``lcm_status`` (the message to publish).
+``bridge_enabled``, ``bridge_shut_down`` of the gate; ``lcm_status`` (the
+message to publish). ``robot_limits=False`` builds the gate without the
+robot-side limits (shutdowns, position limits).
 
 Timing (see :mod:`exo_drake.hardware.lockstep` for the proof that one
 process in lockstep reproduces the directly wired simulation bit for bit):
@@ -73,13 +78,15 @@ def make_sim_robot_diagram(
         timeout: float | None = None,
         max_status_lag: int | None = None,
         latch_offset: float | None = None,
+        robot_limits: bool = True,
         builder: DiagramBuilder | None = None) -> SimRobot:
     """Build the simulated exo over LCM (module doc).
 
     ``params``: exo parameters before the subject fit (as
     :func:`~exo_drake.station.make_station`). ``timeout`` / ``max_status_lag``:
     robot-side command watchdog (default 3 control periods / 3 statuses).
-    With ``builder`` the Diagram is also added to it. Raises
+    ``robot_limits``: the gate's shutdowns and position limits (on by
+    default, as on the X2). With ``builder`` the Diagram is also added to it. Raises
     :class:`~exo_drake.params.ParamError` (or ``ScenarioError``) naming a
     bad field.
     """
@@ -98,9 +105,13 @@ def make_sim_robot_diagram(
         p, has_horizontal_grf=scenario.sensors.grf_mode == "force_plate"))
     gate = b.AddNamedSystem("command_gate", RobotCommandGate(
         p, timeout=timeout, max_status_lag=max_status_lag,
-        latch_offset=latch_offset))
+        latch_offset=latch_offset, limits=robot_limits))
     for name in SENSOR_PORTS:
         b.Connect(sd.GetOutputPort(name), encoder.GetInputPort(name))
+    for name in ("joint_position", "joint_velocity"):
+        b.Connect(sd.GetOutputPort(name), gate.GetInputPort(name))
+    b.Connect(gate.GetOutputPort("shut_down"), encoder.GetInputPort("shut_down"))
+    b.ExportInput(gate.GetInputPort("e_stop"), "e_stop")
     b.ExportInput(gate.GetInputPort("lcm_command"), "lcm_command")
     b.Connect(gate.GetOutputPort("motor_torque"),
               sd.GetInputPort(COMMAND_PORT[0]))
@@ -112,6 +123,7 @@ def make_sim_robot_diagram(
     b.ExportOutput(gate.GetOutputPort("motor_torque"), "bridge_motor_torque")
     b.ExportOutput(gate.GetOutputPort("fault"), "bridge_fault")
     b.ExportOutput(gate.GetOutputPort("enabled"), "bridge_enabled")
+    b.ExportOutput(gate.GetOutputPort("shut_down"), "bridge_shut_down")
     b.ExportOutput(encoder.GetOutputPort("lcm_status"), "lcm_status")
     diagram = b.Build()
     diagram.set_name(SIM_ROBOT_NAME)
