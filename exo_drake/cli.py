@@ -50,7 +50,24 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
-    return int(args._run(args) or 0)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        # Ctrl-C before a run started writing (a running simulation
+        # handles it itself and keeps its log)
+        print(f"exo-drake {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as e:  # a file-system error no command anticipated
+        where = f"{e.filename}: " if e.filename else ""
+        raise SystemExit(f"exo-drake {args.command}: error: {where}"
+                         f"{e.strerror or e}") from None
+
+
+def one_line(message: str) -> str:
+    """An error message as one line (its first line: multi-line messages
+    from YAML parsers repeat the source text below it)."""
+    lines = [ln.strip() for ln in str(message).splitlines() if ln.strip()]
+    return lines[0] if lines else ""
 
 
 if __name__ == "__main__":

@@ -10,7 +10,8 @@ Appendix A).
 
 A run folder holds ``scenario.yaml`` (the resolved scenario, written first),
 ``log.npz`` (every signal of :mod:`exo_drake.analysis.log_schema` at the
-control rate) and ``metrics.json``. The log is checkpointed every
+control rate) and ``metrics.json``, of one run only
+(:mod:`exo_drake.run_folder`). The log is checkpointed every
 ``checkpoint_s`` simulated seconds and written again when the run ends for
 any reason -- Ctrl-C and SIGTERM included -- so a run's log is never lost.
 """
@@ -19,13 +20,13 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import os
 import signal
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
+import yaml
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
@@ -34,9 +35,11 @@ from exo_drake.analysis.metrics import summarize
 from exo_drake.analysis.reestimate import (add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.controllers import ControllerConfig, EstimatorOptions, make_controller
-from exo_drake.params import ExoParams
+from exo_drake.params import ExoParams, load_typed_yaml
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.run_folder import RunFolder, save_npz, write_text
 from exo_drake.station import Scenario, make_station, scenario_to_yaml
+from exo_drake.station.scenario import ScenarioError, load_scenario
 
 # log key -> (side, port name); side "station" or "controller".
 STATION_LOGS = {
@@ -205,14 +208,6 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     return m
 
 
-def atomic_save_npz(path: Path, log: dict) -> None:
-    """Write ``log`` as a compressed ``.npz`` via a temporary file and a
-    rename, so an interrupted write never leaves a truncated log."""
-    tmp = path.with_name(path.stem + ".partial.npz")
-    np.savez_compressed(tmp, **log)
-    os.replace(tmp, path)
-
-
 class SigtermAsInterrupt:
     """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
 
@@ -241,25 +236,78 @@ def progress_bar(duration: float):
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
 
 
+def load_scenario_checked(path: str | Path | None = None,
+                          overrides: Sequence[str] = ()) -> Scenario:
+    """:func:`~exo_drake.station.scenario.load_scenario`, with every
+    failure -- also a YAML syntax error or a value of the wrong type
+    (``duration: "ten"``), which it lets through as other exceptions --
+    raised as one-line :class:`ScenarioError` naming the file or override
+    and the field."""
+    try:
+        return load_scenario(path, overrides)
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError, RuntimeError, yaml.YAMLError) as e:
+        raise ScenarioError(_scenario_error(path, overrides, e)) from None
+
+
+def _first_line(e: Exception) -> str:
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def _scenario_error(path, overrides, exc: Exception) -> str:
+    """Which source of a failed load is to blame, and its field."""
+    if path is not None:
+        try:
+            load_typed_yaml(Scenario, path=Path(path), defaults=Scenario())
+        except ValueError as e:
+            return f"scenario file {path}: {e}"
+    for item in overrides:
+        key, _, value = item.partition("=")
+        try:
+            load_scenario(None, [item], validate=False)
+        except ScenarioError as e:
+            return str(e)
+        except Exception as e:
+            return (f"override {item!r}: {key.strip()}: cannot read "
+                    f"{value.strip()!r} ({_first_line(e)})")
+    return f"scenario: {_first_line(exc)}"
+
+
 def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                    params: ExoParams | None = None, progress: bool = False,
                    meshcat=None, record_html: str | Path | None = None,
                    checkpoint_s: float = 10.0,
                    chunk_s: float = 0.25,
-                   controller: ControllerConfig | None = None
-                   ) -> SimulationResult:
+                   controller: ControllerConfig | None = None,
+                   overwrite: bool = False) -> SimulationResult:
     """Simulate ``scenario`` headless; write the run folder if ``out_dir``.
     ``controller``: as :func:`build_simulation` (e.g.
     ``controller_config(scenario, form="diagram")`` runs WECC as the
     multi-system reference Diagram).
 
+    The run folder is claimed first (:class:`~exo_drake.run_folder.
+    RunFolder`: locked while the run writes; refused if it already holds a
+    run unless ``overwrite``); :class:`~exo_drake.run_folder.RunFolderError`
+    names the folder or file that cannot be used or written.
+
     Ctrl-C / SIGTERM stop the run early: what was logged is written and the
     result has ``interrupted=True``.
     """
     out = Path(out_dir) if out_dir is not None else None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "scenario.yaml").write_text(scenario_to_yaml(scenario))
+    folder = RunFolder(out, overwrite=overwrite).claim() if out else None
+    try:
+        if out is not None:
+            write_text(out / "scenario.yaml", scenario_to_yaml(scenario))
+        return _run(scenario, out, params, progress, meshcat, record_html,
+                    checkpoint_s, chunk_s, controller)
+    finally:
+        if folder is not None:
+            folder.release()
+
+
+def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
+         chunk_s, controller) -> SimulationResult:
     if record_html is not None and meshcat is None:
         from pydrake.geometry import Meshcat
         meshcat = Meshcat()
@@ -284,7 +332,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                 if bar is not None:
                     bar.update(t - bar.n)
                 if out is not None and t >= next_ckpt:
-                    atomic_save_npz(out / "log.npz", collect_log(sim, root))
+                    save_npz(out / "log.npz", collect_log(sim, root))
                     next_ckpt += checkpoint_s
     except KeyboardInterrupt:
         interrupted = True
@@ -301,8 +349,8 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                                   duration=sim_t)
         metrics["interrupted"] = interrupted
         if out is not None:
-            atomic_save_npz(out / "log.npz", log)
-            (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+            save_npz(out / "log.npz", log)
+            write_text(out / "metrics.json", json.dumps(metrics, indent=2))
         if record_html is not None and sim.visualizer is not None:
             sim.visualizer.StopRecording()
             sim.visualizer.PublishRecording()

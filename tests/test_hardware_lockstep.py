@@ -5,6 +5,8 @@ robot-side watchdog and dead-man; replay of the recorded LCM log."""
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lockstep import Lockstep, scenario_controller
 from exo_drake.hardware.replay import replay_log
 from exo_drake.hardware.robot_safety import RobotFault
+from exo_drake.params import load_params
 from exo_drake.ports import Fault
 from exo_drake.simulation import (add_paper_basis, compute_metrics,
                                   controller_config, run_simulation)
@@ -27,6 +30,15 @@ from exo_drake.station.scenario import load_scenario
 TOL = 1e-9
 
 
+# The decoder's plausibility checks and the robot-side limits are turned
+# off for the wiring comparison: the directly wired simulation has neither
+# (they change the run once a reading is implausible, e.g. a gauge at a
+# knee end-stop contact: test_checks_change_nothing_while_plausible).
+PARAMS = load_params()
+NO_CHECKS = dc.replace(PARAMS, plausibility=dc.replace(PARAMS.plausibility,
+                                                       enabled=False))
+
+
 @pytest.fixture(scope="module")
 def walking(tmp_path_factory):
     """2 s of walking with the closed-loop WECC controller, both wirings;
@@ -34,7 +46,7 @@ def walking(tmp_path_factory):
     scenario = load_scenario(None, ["duration=2.0"])
     direct = run_simulation(scenario)
     path = tmp_path_factory.mktemp("lcm") / "exo.lcmlog"
-    ls = Lockstep(scenario, record=path)
+    ls = Lockstep(scenario, NO_CHECKS, robot_limits=False, record=path)
     ls.run(scenario.duration)
     ls.close()
     # run_lockstep's log: the collected one with the paper's basis
@@ -69,6 +81,27 @@ def test_lcm_wiring_equals_direct_wiring(walking):
     assert not np.any(log["status_fault"])
     # every status answered: status k consumed at controller tick k
     np.testing.assert_array_equal(log["status_sequence"], np.arange(667))
+
+
+def test_checks_change_nothing_while_plausible(walking):
+    # with the default checks on, the run is the direct one tick for tick
+    # up to the first status the decoder flags (a gauge beyond +-100 Nm or
+    # changing by more than 60 Nm a period; in this walk, the first knee
+    # end-stop contact), and that flagged status is answered from the held
+    # gauge, never with torque beyond 80 Nm
+    scenario, direct, _, _, _ = walking
+    ls = Lockstep(scenario)
+    ls.run(1.0)
+    log, ref = ls.collect_log(), direct.log
+    flagged = np.flatnonzero(log["status_fault"])
+    first = flagged[0] if flagged.size else len(log["t"])
+    assert first > 100, first          # not flagged from the start
+    for key in ("q", "v", "motor_torque", "tau_int_true"):
+        np.testing.assert_allclose(log[key][:first + 1], ref[key][:first + 1],
+                                   rtol=0, atol=TOL, err_msg=key)
+    bits = log["status_fault"][flagged].astype(int)
+    assert np.all(bits & (Fault.SENSOR_INVALID | Fault.STATUS_STALE)), bits
+    assert np.max(np.abs(log["bridge_motor_torque"])) <= 80.0
 
 
 def test_interaction_metrics_equal(walking):
@@ -142,6 +175,30 @@ def test_robot_watchdog_commands_stop_then_recover():
     tau, fault = _bridge(ls)
     assert fault == 0 and np.max(np.abs(tau)) > 1.0
     assert ls.controller_loop.num_answered == ls.k
+
+
+def test_e_stop_shuts_down_until_dead_man_cycle():
+    ls = _standing()
+    assert np.max(np.abs(_bridge(ls)[0])) > 1.0
+    ls.set_e_stop(True)
+    ls.step()
+    tau, fault = _bridge(ls)
+    assert list(tau) == [0.0] * 4 and fault & RobotFault.E_STOP
+    ls.set_e_stop(False)
+    for _ in range(3):
+        ls.step()
+    # latched: the status reports the exo disabled, the controller answers
+    # with zero (DISABLED), the robot stays off
+    tau, fault = _bridge(ls)
+    assert list(tau) == [0.0] * 4 and fault & RobotFault.E_STOP
+    assert ls.rows[ls.k - 1]["status_fault"][0] == Fault.DISABLED
+    ls.set_dead_man(False)
+    ls.step()
+    ls.set_dead_man(True)
+    ls.step()       # re-armed at this latch; the status of the next tick
+    ls.step()       # says enabled and its answer has torque
+    tau, fault = _bridge(ls)
+    assert fault == 0 and np.max(np.abs(tau)) > 1.0
 
 
 def test_dead_man_released_zero_torque():

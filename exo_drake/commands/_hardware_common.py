@@ -91,9 +91,10 @@ def resolve(command: str, args):
     from exo_drake.params import ParamError
     from exo_drake.station.scenario import ScenarioError
 
+    from exo_drake.cli import one_line
     try:
         scenario = resolve_scenario(args)
         params = subject_params(scenario)
     except (ScenarioError, ParamError) as e:
-        raise fail(command, str(e))
+        raise fail(command, one_line(e))
     return scenario, params

@@ -20,7 +20,6 @@ Two modes:
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 from exo_drake.commands._hardware_common import (add_lcm_arguments,
@@ -47,9 +46,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "<controller>-<mode>)")
     p.add_argument("--no-lcm-log", action="store_true",
                    help="--lockstep: do not write exo.lcmlog")
+    p.add_argument("--overwrite", action="store_true",
+                   help="--lockstep: replace the run already in --out")
     p.add_argument("--timeout", type=float, metavar="S",
                    help="robot-side command watchdog (default 3 control "
                         "periods)")
+    p.add_argument("--no-robot-limits", action="store_true",
+                   help="turn off the robot side's shutdowns (4.5 rad/s, "
+                        "100 Nm drive torque, e-stop) and joint position "
+                        "limits (on by default, as on the X2)")
     p.add_argument("--timing", action="store_true",
                    help="print the loop timing (wall time per tick, "
                         "lateness, overruns)")
@@ -90,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
                                    "memq://")
     for flag, used in (("--realtime", args.realtime), ("--out", args.out),
                        ("--no-lcm-log", args.no_lcm_log),
-                       ("--progress", args.progress)):
+                       ("--progress", args.progress),
+                       ("--overwrite", args.overwrite)):
         if used and not args.lockstep:
             raise fail("sim-hardware", f"{flag} needs --lockstep")
     faults = _faults(args)
@@ -136,17 +142,24 @@ def _check_faults(faults, period: float):
 
 
 def _lockstep(args, scenario) -> int:
-    from exo_drake.commands.simulate import format_table
+    from exo_drake.cli import one_line
+    from exo_drake.commands.simulate import default_out, format_table
     from exo_drake.hardware.lockstep import run_lockstep
+    from exo_drake.params import ParamError
+    from exo_drake.run_folder import RunFolderError
 
-    out = Path(args.out) if args.out else Path("runs") / (
-        time.strftime("%Y%m%d-%H%M%S")
-        + f"-lcm-{scenario.controller}-{scenario.mode}")
-    r = run_lockstep(scenario, out_dir=out, realtime=args.realtime,
-                     record_lcm=not args.no_lcm_log,
-                     status_channel=args.status_channel,
-                     command_channel=args.command_channel,
-                     progress=args.progress)
+    out = Path(args.out) if args.out else default_out(
+        f"lcm-{scenario.controller}-{scenario.mode}")
+    try:
+        r = run_lockstep(scenario, out_dir=out, realtime=args.realtime,
+                         record_lcm=not args.no_lcm_log,
+                         status_channel=args.status_channel,
+                         command_channel=args.command_channel,
+                         robot_timeout=args.timeout,
+                         robot_limits=not args.no_robot_limits,
+                         progress=args.progress, overwrite=args.overwrite)
+    except (RunFolderError, ParamError) as e:
+        raise fail("sim-hardware", one_line(e))
     print(format_table(r.metrics))
     lcm = r.metrics["lcm"]
     print(f"over LCM (lockstep, memq://): robot-side fault ticks "
@@ -154,6 +167,11 @@ def _lockstep(args, scenario) -> int:
           f"{lcm['status_fault_ticks']}"
           + (f", {lcm['lcm_events']} messages in {r.lcm_log}"
              if r.lcm_log else ""))
+    for side, counts in (("robot-side", lcm["robot_faults"]),
+                         ("status", lcm["status_faults"])):
+        if counts:
+            print(f"  {side} faults (ticks): " + ", ".join(
+                f"{k} {v}" for k, v in counts.items()))
     if args.timing:
         print("timing: " + r.timing.summary())
     if r.interrupted:
@@ -173,7 +191,8 @@ def _two_process(args, scenario, url: str, faults) -> int:
 
     lcm = open_bus(url)
     try:
-        robot = make_sim_robot_diagram(scenario, timeout=args.timeout)
+        robot = make_sim_robot_diagram(scenario, timeout=args.timeout,
+                                       robot_limits=not args.no_robot_limits)
         loop = RobotLoop(robot, lcm=lcm, status_channel=args.status_channel,
                          command_channel=args.command_channel, faults=faults)
     except ParamError as e:

@@ -23,7 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (scenario default 10)")
     p.add_argument("--out", metavar="DIR",
-                   help="run folder (default: runs/<date>-<controller>-<mode>)")
+                   help="run folder (default: runs/<date>-<controller>-<mode>);"
+                        " refused if it already holds a run")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run already in --out")
     p.add_argument("--meshcat", action="store_true",
                    help="show the run live in Meshcat (prints the URL)")
     p.add_argument("--record", metavar="FILE.html",
@@ -36,7 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def resolve_scenario(args: argparse.Namespace):
-    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE, load_scenario
+    """The scenario of the flags; ``ScenarioError`` (one line, naming the
+    file or override and the field) if it cannot be loaded."""
+    from exo_drake.simulation import load_scenario_checked
+    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE
 
     overrides = list(args.overrides)
     if args.controller:
@@ -47,7 +53,8 @@ def resolve_scenario(args: argparse.Namespace):
         overrides.append("drive=no-drive")
     if args.duration is not None:
         overrides.append(f"duration={args.duration!r}")
-    return load_scenario(args.scenario or DEFAULT_SCENARIO_FILE, overrides)
+    return load_scenario_checked(args.scenario or DEFAULT_SCENARIO_FILE,
+                                 overrides)
 
 
 def format_table(metrics: dict) -> str:
@@ -75,30 +82,44 @@ def format_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def default_out(kind: str) -> Path:
+    """``runs/<date>-<kind>`` (``-2``, ``-3``, ... if taken)."""
+    from exo_drake.run_folder import fresh_default_folder
+    return fresh_default_folder(Path("runs") / (time.strftime("%Y%m%d-%H%M%S")
+                                                + f"-{kind}"))
+
+
 def run(args: argparse.Namespace) -> int:
+    from exo_drake.cli import one_line
+    from exo_drake.params import ParamError
+    from exo_drake.run_folder import RunFolderError
     from exo_drake.station.scenario import ScenarioError
 
     try:
         scenario = resolve_scenario(args)
     except ScenarioError as e:
-        raise SystemExit(f"exo-drake simulate: error: {e}")
+        raise SystemExit(f"exo-drake simulate: error: {one_line(e)}")
     from exo_drake.simulation import controller_config, run_simulation
 
     try:
         controller = controller_config(scenario,
                                        form=args.controller_form).validate()
     except ValueError as e:
-        raise SystemExit(f"exo-drake simulate: error: {e}")
+        raise SystemExit(f"exo-drake simulate: error: {one_line(e)}")
 
-    out = Path(args.out) if args.out else Path("runs") / (
-        time.strftime("%Y%m%d-%H%M%S") + f"-{scenario.controller}-{scenario.mode}")
+    out = Path(args.out) if args.out else default_out(
+        f"{scenario.controller}-{scenario.mode}")
     meshcat = None
     if args.meshcat:
         from pydrake.geometry import StartMeshcat
         meshcat = StartMeshcat()
-    result = run_simulation(scenario, out_dir=out, progress=args.progress,
-                            meshcat=meshcat, record_html=args.record,
-                            controller=controller)
+    try:
+        result = run_simulation(scenario, out_dir=out, progress=args.progress,
+                                meshcat=meshcat, record_html=args.record,
+                                controller=controller,
+                                overwrite=args.overwrite)
+    except (RunFolderError, ParamError) as e:
+        raise SystemExit(f"exo-drake simulate: error: {one_line(e)}")
     print(format_table(result.metrics))
     if result.interrupted:
         print("interrupted: the log so far was written")

@@ -15,7 +15,19 @@ listen -- :class:`LcmLogRecorder` subscribes to the channels on the shared
 message's own ``utime`` (the publisher's clock when it was sent; both
 ``exo_status`` and ``exo_command`` start with it), so the log is
 deterministic. :func:`read_events` returns the events of a log, from either
-source.
+source; :func:`read_log` also says what it skipped.
+
+Reading is done here, not with ``lcm.EventLog``, because that reader stops
+at the first corrupt event header as if the file ended there (a log with
+garbage in the middle reads as its first half, silently). The format
+(lcm's ``eventlog.c``) is a sequence of events, each a 28-byte big-endian
+header -- sync word ``0xEDA1DA01``, int64 event number, int64 timestamp
+[us], int32 channel length, int32 data length -- then the channel name and
+the data. An event whose header is not plausible (no sync word, a channel
+length outside 1..``MAX_CHANNEL``, a channel name that is not printable
+ASCII, data running past the end of the file) starts a corrupt region,
+which is skipped up to the next sync word that begins a plausible event;
+the regions and their bytes are counted.
 """
 
 from __future__ import annotations
@@ -31,12 +43,24 @@ from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
 # An lcm-gen message starts with its 8-byte fingerprint; both exo messages
 # then start with ``int64_t utime`` (big-endian).
 _UTIME = struct.Struct(">q")
+_HEADER = struct.Struct(">IqqII")     # sync, event number, timestamp, lengths
+_SYNC = 0xEDA1DA01
+_SYNC_BYTES = _SYNC.to_bytes(4, "big")
+MAX_CHANNEL = 256
 
 
 class LogEvent(NamedTuple):
     timestamp: int   # us
     channel: str
     data: bytes
+
+
+class LogRead(NamedTuple):
+    """The events of a log and what was skipped reading it."""
+
+    events: list
+    skipped_regions: int     # corrupt regions skipped
+    skipped_bytes: int       # their bytes (a truncated last event included)
 
 
 def message_utime(data: bytes) -> int | None:
@@ -81,28 +105,60 @@ class LcmLogRecorder:
             self._log = None
 
 
-def read_events(path: str | Path,
-                channels: Iterable[str] | None = None) -> list[LogEvent]:
+def _event_at(buf: bytes, pos: int):
+    """(LogEvent, end) of a plausible event starting at ``pos``, or None."""
+    if pos + _HEADER.size > len(buf):
+        return None
+    sync, _, ts, clen, dlen = _HEADER.unpack_from(buf, pos)
+    if sync != _SYNC or not 1 <= clen <= MAX_CHANNEL:
+        return None
+    start = pos + _HEADER.size
+    end = start + clen + dlen
+    if end > len(buf):
+        return None
+    raw = buf[start:start + clen]
+    if not all(0x21 <= b < 0x7F for b in raw):
+        return None
+    return LogEvent(ts, raw.decode("ascii"), buf[start + clen:end]), end
+
+
+def read_log(path: str | Path, channels: Iterable[str] | None = None
+             ) -> LogRead:
     """Events of an LCM log (all channels, or only ``channels``), in file
-    order. Raises ``FileNotFoundError`` / ``ValueError`` for a missing or
-    unreadable file."""
+    order, skipping corrupt regions (module doc). Raises
+    ``FileNotFoundError`` for a missing file and ``ValueError`` for one
+    with no event at all."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"LCM log {path} does not exist")
+    try:
+        buf = path.read_bytes()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read ({e.strerror or e})") from e
     wanted = None if channels is None else set(channels)
-    out = []
-    try:
-        log = lcm_py.EventLog(str(path), "r")
-    except Exception as e:  # lcm raises IOError / ValueError
-        raise ValueError(f"{path}: not an LCM log ({e})") from e
-    try:
-        while True:
-            ev = log.read_next_event()
-            if ev is None:
-                break
+    events, regions, skipped, pos, found = [], 0, 0, 0, 0
+    while pos < len(buf):
+        got = _event_at(buf, pos)
+        if got is not None:
+            ev, pos = got
+            found += 1
             if wanted is None or ev.channel in wanted:
-                out.append(LogEvent(int(ev.timestamp), ev.channel,
-                                    bytes(ev.data)))
-    finally:
-        log.close()
-    return out
+                events.append(ev)
+            continue
+        nxt = buf.find(_SYNC_BYTES, pos + 1)
+        while nxt != -1 and _event_at(buf, nxt) is None:
+            nxt = buf.find(_SYNC_BYTES, nxt + 1)
+        end = len(buf) if nxt == -1 else nxt
+        regions += 1
+        skipped += end - pos
+        pos = end
+    if found == 0 and len(buf):
+        raise ValueError(f"{path}: not an LCM log (no event in "
+                         f"{len(buf)} bytes)")
+    return LogRead(events, regions, skipped)
+
+
+def read_events(path: str | Path,
+                channels: Iterable[str] | None = None) -> list[LogEvent]:
+    """The events of :func:`read_log` (corrupt regions skipped)."""
+    return read_log(path, channels).events

@@ -66,10 +66,12 @@ from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
 from exo_drake.hardware.lcm_log import LcmLogRecorder, read_events
 from exo_drake.hardware.loop_stats import AnswerStats, TickTiming
 from exo_drake.hardware.robot_loop import RobotLoop
+from exo_drake.hardware.robot_safety import RobotFault
 from exo_drake.hardware.sim_robot import SimRobot, make_sim_robot_diagram
 from exo_drake.hardware.tick_sampler import TickSampler
 from exo_drake.params import ExoParams
-from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
+from exo_drake.run_folder import RunFolder, save_npz, write_text
+from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS, Fault
 from exo_drake.station import Scenario, scenario_to_yaml
 
 # What the controller side logs each tick: controller outputs and the
@@ -163,7 +165,9 @@ class Lockstep:
     subject-fitted parameters). ``record``: path of an LCM event log of
     both channels (:class:`~exo_drake.hardware.lcm_log.LcmLogRecorder`).
     ``timeout``: the controller's status watchdog (decoder and loop);
-    ``robot_timeout``: the robot's command watchdog.
+    ``robot_timeout``: the robot's command watchdog; ``robot_limits``: the
+    robot side's shutdowns and position limits
+    (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`).
     """
 
     def __init__(self, scenario: Scenario, params: ExoParams | None = None, *,
@@ -174,6 +178,7 @@ class Lockstep:
                  command_channel: str = COMMAND_CHANNEL,
                  timeout: float | None = None,
                  robot_timeout: float | None = None,
+                 robot_limits: bool = True,
                  record: str | Path | None = None) -> None:
         self.scenario = scenario
         self.lcm = lcm if lcm is not None else DrakeLcm("memq://")
@@ -182,7 +187,8 @@ class Lockstep:
                          if record is not None else None)
         rb = DiagramBuilder()
         self.robot: SimRobot = make_sim_robot_diagram(
-            scenario, params, timeout=robot_timeout, builder=rb)
+            scenario, params, timeout=robot_timeout,
+            robot_limits=robot_limits, builder=rb)
         p = self.params = self.robot.params
         self.period = p.control_period
         from exo_drake.simulation import STATION_LOGS
@@ -228,6 +234,10 @@ class Lockstep:
     def set_dead_man(self, pressed: bool) -> None:
         """Press (True) or release (False) the robot's dead-man switch."""
         self.robot_loop.set_dead_man(pressed)
+
+    def set_e_stop(self, pressed: bool) -> None:
+        """Press (True) or release (False) the robot's e-stop."""
+        self.robot_loop.set_e_stop(pressed)
 
     def step(self, *, controller: bool = True) -> None:
         """One tick (module doc). ``controller=False``: the controller is
@@ -308,6 +318,13 @@ class Lockstep:
         return log
 
 
+def bit_counts(bits: np.ndarray, flags) -> dict[str, int]:
+    """Ticks with each bit of the IntFlag ``flags`` set (non-zero only)."""
+    b = np.asarray(bits, dtype=np.int64)
+    out = {f.name: int(np.count_nonzero(b & int(f))) for f in flags if f}
+    return {k: v for k, v in out.items() if v}
+
+
 @dc.dataclass
 class LockstepResult:
     scenario: Scenario
@@ -326,26 +343,44 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
                  record_lcm: bool = True,
                  status_channel: str = STATUS_CHANNEL,
                  command_channel: str = COMMAND_CHANNEL,
-                 progress: bool = False) -> LockstepResult:
+                 robot_timeout: float | None = None,
+                 robot_limits: bool = True,
+                 progress: bool = False,
+                 overwrite: bool = False) -> LockstepResult:
     """``exo-drake sim-hardware --lockstep``: run ``scenario`` with the
     simulated exo and the hardware controller over memq:// LCM; write the
     run folder of ``exo-drake simulate`` (scenario.yaml, log.npz,
     metrics.json) plus ``exo.lcmlog`` (both channels) when ``record_lcm``.
+    ``robot_timeout`` / ``robot_limits``: the robot side's command watchdog
+    and limits (:class:`Lockstep`). The run folder is claimed as
+    :func:`exo_drake.simulation.run_simulation` claims it (``overwrite``).
     Ctrl-C / SIGTERM stop early; what was logged is written."""
-    from exo_drake.simulation import (add_paper_basis, compute_metrics,
-                                      controller_config)
 
     out = Path(out_dir) if out_dir is not None else None
+    folder = RunFolder(out, overwrite=overwrite).claim() if out else None
+    try:
+        return _run_lockstep(scenario, out, params, realtime, record_lcm,
+                             status_channel, command_channel, robot_timeout,
+                             robot_limits, progress)
+    finally:
+        if folder is not None:
+            folder.release()
+
+
+def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
+                  command_channel, robot_timeout, robot_limits, progress
+                  ) -> LockstepResult:
+    from exo_drake.simulation import (add_paper_basis, compute_metrics,
+                                      controller_config)
     lcm_path = None
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "scenario.yaml").write_text(scenario_to_yaml(scenario))
+        write_text(out / "scenario.yaml", scenario_to_yaml(scenario))
         if record_lcm:
             lcm_path = out / LCM_LOG_NAME
     ls = Lockstep(scenario, params, status_channel=status_channel,
-                  command_channel=command_channel, record=lcm_path)
-    from exo_drake.simulation import (SigtermAsInterrupt, atomic_save_npz,
-                                      progress_bar)
+                  command_channel=command_channel, record=lcm_path,
+                  robot_timeout=robot_timeout, robot_limits=robot_limits)
+    from exo_drake.simulation import SigtermAsInterrupt, progress_bar
     bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
@@ -373,6 +408,9 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
         "status_channel": status_channel, "command_channel": command_channel,
         "robot_fault_ticks": int(np.count_nonzero(log["bridge_fault"])),
         "status_fault_ticks": int(np.count_nonzero(log["status_fault"])),
+        "robot_faults": bit_counts(log["bridge_fault"], RobotFault),
+        "status_faults": bit_counts(log["status_fault"], Fault),
+        "robot_limits": bool(robot_limits),
         "lcm_events": ls.recorder.num_events if ls.recorder else None,
         "answers": (AnswerStats.from_events(
             read_events(lcm_path), period=ls.period,
@@ -381,7 +419,7 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
         "timing": timing.as_dict(),
     }
     if out is not None:
-        atomic_save_npz(out / "log.npz", log)
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        save_npz(out / "log.npz", log)
+        write_text(out / "metrics.json", json.dumps(metrics, indent=2))
     return LockstepResult(scenario, metrics, log, timing, rtf, wall,
                           interrupted, out, lcm_path)
