@@ -8,8 +8,8 @@ sweeps the same 0..6 Hz range, only faster.
 import numpy as np
 import pytest
 
-from exo_drake.analysis.friction_id import (FrictionData, chirp_torque,
-                                            identify_friction,
+from exo_drake.analysis.friction_id import (FrictionCheckError, FrictionData,
+                                            chirp_torque, identify_friction,
                                             load_friction_csv,
                                             lowpass_zero_phase,
                                             nine_point_derivative,
@@ -37,11 +37,16 @@ def test_recovers_simulated_coefficients(params, rig):
 
 def test_rotor_inertia_matters(params, rig):
     # Without the 1.87 kg m² apparent rotor inertia in M, I_r q̈ becomes an
-    # unmodelled torque: the fit degrades below the paper's R² and c1 is off.
-    res = identify_friction(rig["left"], params, include_rotor=False)
+    # unmodelled torque: the fit degrades below the paper's R² and c1 is off
+    # -- so far that the fit's own checks refuse it (R² < 0.8, c1 < 0)
+    with pytest.raises(FrictionCheckError, match="left_knee: R² = 0.44"):
+        identify_friction(rig["left"], params, include_rotor=False)
+    res = identify_friction(rig["left"], params, include_rotor=False,
+                            force=True)
     knee = res.fits["left_knee"]
     assert knee.r2 < 0.8
     assert abs(knee.c1 / params.drive.viscous[1] - 1) > 0.3
+    assert any("negative friction" in w for w in res.warnings)
 
 
 def test_csv_roundtrip_without_velocities(params, rig, tmp_path):

@@ -13,7 +13,10 @@ import lcm
 import numpy as np
 import pytest
 
-from exo_drake.analysis.friction_id import identify_friction, save_friction_csv
+from exo_drake.analysis.friction_id import (FrictionCheckError, FrictionData,
+                                            identify_friction,
+                                            load_friction_csv,
+                                            save_friction_csv)
 from exo_drake.analysis.friction_log import (FrictionLogError,
                                              friction_data_from_events,
                                              load_friction_log)
@@ -27,13 +30,13 @@ def rig(friction_rig):
     return friction_rig["left"]
 
 
-def _status(seq, utime, q, v, theta0):
+def _status(seq, utime, q, v, theta0, fz=0.0):
     m = exo_status()
     m.utime, m.sequence, m.num_joints = int(utime), int(seq), 4
     m.joint_position, m.joint_velocity = list(q), list(v)
     m.joint_torque = [0.0] * 4
     m.backpack_pitch, m.backpack_rate = float(theta0), 0.0
-    m.grf_left, m.grf_right = [0.0, 0.0], [0.0, 0.0]
+    m.grf_left, m.grf_right = [0.0, fz], [0.0, fz]
     m.has_horizontal_grf, m.enable = False, True
     return m.encode()
 
@@ -46,16 +49,17 @@ def _command(utime, answers, tau, enable=True):
     return m.encode()
 
 
-def _events(data, *, start_seq=100, skip=()):
+def _events(data, *, start_seq=100, skip=(), fz=0.0):
     """Status j and, 1 ms later, the command answering it, which carries the
-    torque of sample j+1. Statuses in ``skip`` are not recorded."""
+    torque of sample j+1. Statuses in ``skip`` are not recorded; ``fz``:
+    the vertical force on each foot."""
     ev = []
     n = len(data.t)
     for j in range(n):
         u = int(round(data.t[j] * 1e6)) + 1_000_000
         if j not in skip:
             ev.append(LogEvent(u, "EXO_STATUS", _status(
-                start_seq + j, u, data.q[j], data.v[j], data.theta0[j])))
+                start_seq + j, u, data.q[j], data.v[j], data.theta0[j], fz)))
         if j + 1 < n:
             ev.append(LogEvent(u + 1000, "EXO_COMMAND", _command(
                 u + 1000, start_seq + j, data.tau_motor[j + 1])))
@@ -173,3 +177,96 @@ def test_cli_from_log_errors_name_the_problem(tmp_path, capsys, argv, needle):
     code = main([*argv, "--out", str(tmp_path / "o")])
     assert code == 2
     assert needle in capsys.readouterr().err
+
+
+def _first_chirp(rig):
+    seg = rig.segment == 0
+    return type(rig)(rig.t[seg], rig.q[seg], rig.tau_motor[seg], rig.v[seg],
+                     rig.theta0[seg])
+
+
+def test_corrupt_region_is_skipped_and_counted(params, rig, tmp_path):
+    # 500 bytes of garbage in the middle of the file: lcm.EventLog stops
+    # there as if the log ended; the reader skips the region, counts it,
+    # and the fit uses both halves
+    one = _first_chirp(rig)
+    path = _write_log(tmp_path / "ok.lcmlog", _events(one))
+    raw = path.read_bytes()
+    mid = len(raw) // 2 + 7
+    bad = tmp_path / "corrupt.lcmlog"
+    bad.write_bytes(raw[:mid] + bytes(np.random.default_rng(1).integers(
+        0, 256, 500, dtype=np.uint8)) + raw[mid:])
+    log = lcm.EventLog(str(bad), "r")
+    n_lcm = 0
+    while log.read_next_event() is not None:
+        n_lcm += 1
+    assert n_lcm < 0.55 * 2 * len(one.t)        # the first half only
+    data, summary = load_friction_log(bad)
+    assert summary.skipped_regions == 1 and summary.skipped_bytes >= 500
+    # at most one status or command lost with the region (+ the first sample)
+    assert len(one.t) - 3 <= len(data.t) <= len(one.t) - 1
+    assert data.t[-1] == pytest.approx(one.t[-1] + 1.0, abs=1e-6)
+    assert any("1 corrupt region" in n for n in data.notes)
+    res = identify_friction(data, params)
+    assert res.notes == list(data.notes)
+    k = JOINT_NAMES.index("left_knee")
+    assert res.fits["left_knee"].c1 == pytest.approx(params.drive.viscous[k],
+                                                     rel=0.10)
+
+
+def test_walking_log_is_refused_or_forced(params, rig, tmp_path, capsys):
+    # a log whose feet carry the body (walking, standing): not a hung exo
+    one = _first_chirp(rig)
+    path = _write_log(tmp_path / "walk.lcmlog", _events(one, fz=400.0))
+    data, _ = load_friction_log(path)
+    with pytest.raises(FrictionCheckError, match="the feet carry load"):
+        identify_friction(data, params)
+    out = tmp_path / "out"
+    argv = ["experiment", "friction", "--from-log", str(path), "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "not a hung-exo chirp recording" in err and "--force" in err
+    assert not (out / "report.md").exists()
+    assert main([*argv, "--force"]) == 0
+    err = capsys.readouterr().err
+    assert "WARNING (--force): the feet carry load (800 N" in err
+    md = (out / "report.md").read_text()
+    assert "**WARNING (identified with --force): the feet carry load" in md
+
+
+def test_non_chirp_command_and_bad_fit_are_refused(params, rig):
+    one = _first_chirp(rig)
+    # a constant offset: not the zero-mean chirp of eq. 12
+    off = type(one)(one.t, one.q, one.tau_motor + np.where(
+        np.abs(one.tau_motor).max(axis=0) > 0.5, 10.0, 0.0), one.v, one.theta0)
+    with pytest.raises(FrictionCheckError, match="not the zero-mean chirp"):
+        identify_friction(off, params)
+    # a stationary sine (its zero crossings do not speed up)
+    sine = type(one)(one.t, one.q, np.where(
+        np.abs(one.tau_motor).max(axis=0) > 0.5,
+        10.0 * np.sin(2 * np.pi * 2.0 * one.t)[:, None], 0.0),
+        one.v, one.theta0)
+    with pytest.raises(FrictionCheckError, match="chirp speeds up"):
+        identify_friction(sine, params)
+    # the reversed sign of the torque column: friction "pushes" the motion
+    flip = type(one)(one.t, one.q, -one.tau_motor, one.v, one.theta0)
+    with pytest.raises(FrictionCheckError, match="negative friction"):
+        identify_friction(flip, params)
+
+
+@pytest.mark.parametrize("make_t, needle", [
+    (lambda t: np.zeros_like(t), "t: constant"),
+    (lambda t: t[::-1].copy(), "t: not increasing at sample 1, CSV row 3"),
+    (lambda t: np.where(np.arange(t.size) >= 100, t + 0.5, t),
+     "t: the sample period changes at sample 100, CSV row 102"),
+])
+def test_csv_time_errors_name_the_row(params, rig, tmp_path, capsys, make_t,
+                                      needle):
+    one = _first_chirp(rig)
+    path = save_friction_csv(tmp_path / "bad_t.csv", FrictionData(
+        make_t(one.t), one.q, one.tau_motor, one.v, one.theta0))
+    with pytest.raises(FrictionCheckError, match=needle.replace("(", r"\(")):
+        identify_friction(load_friction_csv(path), params)
+    code = main(["experiment", "friction", "--from-log", str(path),
+                 "--out", str(tmp_path / "o")])
+    assert code == 2 and needle in capsys.readouterr().err

@@ -125,3 +125,50 @@ def test_bad_meta():
         TrialMeta("haptic", "no-drive", "s1", 0, 70.0)
     with pytest.raises(ValueError, match="body_mass"):
         TrialMeta("transparency", "wecc", "s1", 0, -1.0)
+
+
+def _one_trial_each(tmp_path, *, n_subjects, noise):
+    analyses = []
+    for c in BASE:
+        for s in list(MASS)[:n_subjects]:
+            lv = Levels(tau_true={"hip": (BASE[c], 4.0), "knee": (5.0, 2.0)},
+                        desired={"hip": (0.0, 0.0), "knee": (0.0, 0.0)},
+                        human={"hip": (20.0, 8.0), "knee": (10.0, 5.0)})
+            log, _ = synthetic_log(duration=14.0, levels=lv, seed=0)
+            analyses.append(analyze_trial(log, TrialMeta(
+                "transparency", c, s, 1, MASS[s], noise=noise)))
+    return analyses
+
+
+def test_one_trial_report_has_tables_and_says_why_no_test(tmp_path):
+    # `--subjects 1 --trials 1`: the ANOVA has no residual degrees of
+    # freedom; the report is still written, with the descriptive tables
+    analyses = _one_trial_each(tmp_path, n_subjects=1, noise={})
+    res = write_report(tmp_path, analyses)
+    block = res["transparency"]["interaction_torque_nm_per_kg"]["hip/stance"]
+    assert block["p_condition"] is None and block["ordering"] == ""
+    assert "no residual degrees of freedom" in block["test_note"]
+    assert block["mean"]["wecc"] == pytest.approx(6.0 / 60.0, rel=1e-9)
+    md = (tmp_path / "report.md").read_text()
+    row = next(l for l in md.splitlines() if l.startswith("| Hip/Stance"))
+    assert "0.100 (" in row and "| – | <0.001 |" in row  # ours – | paper
+    assert "no test: 3 data points for 3 conditions" in md
+    # no noise: the report says the trials are identical
+    assert "trials of one condition and subject are identical" in md
+    assert (tmp_path / "fig5_transparency.png").is_file()
+
+
+def test_report_states_trial_noise_and_unit(tmp_path):
+    analyses = _one_trial_each(tmp_path, n_subjects=2,
+                               noise={"torque_noise_std": 0.1})
+    res = write_report(tmp_path / "t", analyses)
+    md = (tmp_path / "t" / "report.md").read_text()
+    assert "Trials differ only by their sensor noise" in md
+    assert "torque_noise_std = 0.1" in md and "per-trial means" in md
+    assert res["statistics"]["unit"] == "trial"
+    # two subjects, one trial each: the additive model has 2 residual dof
+    block = res["transparency"]["interaction_torque_nm_per_kg"]["hip/stance"]
+    assert block["formula"] == "y ~ C(cond) + C(subj)"
+    res = write_report(tmp_path / "c", analyses, statistics="cycle")
+    md = (tmp_path / "c" / "report.md").read_text()
+    assert "pseudo-replication" in md and res["statistics"]["unit"] == "cycle"

@@ -1,4 +1,6 @@
-"""ANOVA, Tukey HSD and inter-subject adjustment (exo_drake.analysis.statistics)."""
+"""ANOVA, Tukey HSD and inter-subject adjustment (exo_drake.analysis.statistics);
+the test unit (per-trial means vs pooled cycles) and data that cannot be
+tested."""
 
 import numpy as np
 import pandas as pd
@@ -28,7 +30,7 @@ def test_table_vi_like_effects_are_found_and_ordered():
     df = _data({"no-drive": 0.13, "simplified": 0.16, "wecc": 0.08},
                {"s1": 0.0, "s2": 0.03, "s3": -0.02})
     r = compare_conditions(df, "value", ["no-drive", "simplified", "wecc"],
-                           labels=LABELS)
+                           labels=LABELS, unit="cycle")
     assert r.p_condition < 1e-6
     assert r.ordering == "c3 < c1 < c2"
     # After removing inter-subject variability the condition mean is the
@@ -47,7 +49,7 @@ def test_no_effect_gives_large_p_and_comma_ordering():
     df = _data({"simplified": 0.07, "wecc": 0.07, "no-drive": 0.07},
                {"s1": 0.0, "s2": 0.02}, seed=4)
     r = compare_conditions(df, "value", ["no-drive", "simplified", "wecc"],
-                           labels=LABELS)
+                           labels=LABELS, unit="cycle")
     assert r.p_condition > 0.05
     assert "<" not in r.ordering and r.ordering.count(",") == 2
 
@@ -93,3 +95,75 @@ def test_ordering_reports_non_neighbour_pairs():
     tk = TukeyResult({("a", "b"): (0.1, 0.3, False), ("a", "c"): (0.2, 0.01, True),
                       ("b", "c"): (0.1, 0.3, False)}, 0.05)
     assert hsd_ordering({"a": 1.0, "b": 2.0, "c": 3.0}, tk) == "a, b, c; a < c"
+
+
+def _trials(effects, subjects, *, trials=3, cycles=20, trial_sd=0.01,
+            cycle_sd=0.001, seed=0):
+    """Cycles grouped in trials: each trial has its own offset (a person
+    walks a little differently each time), its cycles scatter around it."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for c, m in effects.items():
+        for s, o in subjects.items():
+            for k in range(trials):
+                off = trial_sd * rng.standard_normal()
+                for _ in range(cycles):
+                    rows.append({"condition": c, "subject": s, "trial": k,
+                                 "value": m + o + off
+                                 + cycle_sd * rng.standard_normal()})
+    return pd.DataFrame(rows)
+
+
+def test_pooled_cycles_are_pseudo_replication():
+    # the issue's 0.257 vs 0.258: 0.001 apart, trials scatter by 0.01
+    df = _trials({"simplified": 0.257, "wecc": 0.258}, {"s1": 0.0, "s2": 0.01},
+                 seed=5)
+    cyc = compare_conditions(df, "value", ["simplified", "wecc"], unit="cycle")
+    tri = compare_conditions(df, "value", ["simplified", "wecc"])
+    # 240 cycles tested as independent: "significant"; 12 trial means: not
+    assert cyc.p_condition < 1e-3 and tri.p_condition > 0.05
+    assert tri.unit == "trial" and tri.n_test == {"simplified": 6, "wecc": 6}
+    assert tri.n == {"simplified": 120, "wecc": 120}   # descriptive: cycles
+    assert tri.mean == cyc.mean and tri.anova.formula == "y ~ C(cond) * C(subj)"
+    # a real effect (0.02, twice the trial scatter) survives the trial unit
+    big = _trials({"simplified": 0.257, "wecc": 0.277}, {"s1": 0.0, "s2": 0.01},
+                  seed=5)
+    assert compare_conditions(big, "value", ["simplified", "wecc"]).p_condition \
+        < 0.01
+
+
+def test_one_trial_one_subject_no_test_but_tables():
+    # `--subjects 1 --trials 1`: no residual degrees of freedom
+    df = _trials({"no-drive": 0.2, "simplified": 0.3, "wecc": 0.1}, {"s1": 0.0},
+                 trials=1, cycles=3)
+    r = compare_conditions(df, "value", ["no-drive", "simplified", "wecc"],
+                           labels=LABELS)
+    assert np.isnan(r.p_condition) and r.ordering == "" and r.tukey is None
+    assert "no residual degrees of freedom" in r.note
+    assert r.mean["wecc"] == pytest.approx(0.1, abs=0.01) and r.n["wecc"] == 3
+    d = r.to_dict()
+    assert d["p_condition"] is None and d["test_note"] == r.note
+
+
+def test_one_trial_two_subjects_uses_the_additive_model():
+    df = _trials({"simplified": 0.3, "wecc": 0.1},
+                 {"s1": 0.0, "s2": 0.02, "s3": -0.01}, trials=1)
+    r = compare_conditions(df, "value", ["simplified", "wecc"])
+    assert r.anova.formula == "y ~ C(cond) + C(subj)"   # 2 residual dof
+    assert r.p_condition < 0.01
+
+
+def test_identical_trials_are_not_tested():
+    # a deterministic simulation: every trial of a condition the same
+    rows = []
+    for c, m in {"simplified": 0.257, "wecc": 0.258}.items():
+        for k in range(3):
+            for i in range(10):
+                rows.append({"condition": c, "subject": "s1", "trial": k,
+                             "value": m + 0.001 * np.sin(i)})
+    df = pd.DataFrame(rows)
+    r = compare_conditions(df, "value", ["simplified", "wecc"])
+    assert np.isnan(r.p_condition) and "identical" in r.note
+    # pooled cycles would call it significant
+    assert compare_conditions(df, "value", ["simplified", "wecc"],
+                              unit="cycle").p_condition < 0.05

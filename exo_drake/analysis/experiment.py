@@ -44,11 +44,18 @@ is at least 10 s long; shorter trials discard only the first
 ``SHORT_DISCARD_S`` (the standing start at t = 0 would otherwise count as a
 heel strike), so that test-sized trials still have complete cycles.
 
-Seeds: :func:`trial_seed` derives each trial's ``Scenario.seed`` from the
-base seed and (experiment, condition, subject, trial). The seed drives the
-sensor noise models only; with the default noiseless sensors the trials of
-one condition and subject are identical (add noise with an override such as
-``sensors.torque_noise_std=0.2``).
+Seeds and trial variation: :func:`trial_seed` derives each trial's
+``Scenario.seed`` from the base seed and (experiment, condition, subject,
+trial). The seed drives the sensor noise models only, so that trials
+differ at all each walking trial has strain-gauge noise of
+``ExperimentConfig.noise`` (default 0.1 Nm, the order of the gauges'
+0.1-0.3 Nm resolution; ``--noise 0`` gives noiseless, identical trials;
+a ``--set sensors.torque_noise_std=...`` override wins). The report says
+what made the trials differ and tests per-trial means
+(:mod:`exo_drake.analysis.statistics`).
+
+Workers: ``--jobs`` is capped by the cores and by the available memory at
+``WORKER_MEMORY_GB`` a worker (:func:`cap_jobs`), with a note saying so.
 """
 
 from __future__ import annotations
@@ -95,6 +102,12 @@ DISCARD_S = 5.0             # Section IV-A
 SHORT_DISCARD_S = 1.0       # trials < 2 * DISCARD_S (see module doc)
 MAX_DURATION_S = 3600.0
 LEGS = ("left", "right")
+DEFAULT_NOISE_NM = 0.1      # strain-gauge noise of every trial (module doc)
+NOISE_FIELDS = ("torque_noise_std", "imu_pitch_noise_std",
+                "imu_rate_noise_std", "grf_noise_std")
+# Resident memory of one trial worker (Drake, the station, numba kernels,
+# a 65 s log): measured 0.39 GB; budgeted with a margin.
+WORKER_MEMORY_GB = 0.5
 
 
 class ExperimentError(ValueError):
@@ -120,6 +133,8 @@ class ExperimentConfig:
     friction_legs: tuple[str, ...] = LEGS
     progress: bool = True
     command: str = ""                 # recorded in the report
+    noise: float = DEFAULT_NOISE_NM   # strain-gauge noise std [Nm] of trials
+    statistics: str = "trial"         # test unit: "trial" means or "cycle"
 
     def validate(self) -> "ExperimentConfig":
         def bad(flag: str, msg: str):
@@ -143,6 +158,11 @@ class ExperimentConfig:
                 f"are discarded), got {d!r}")
         if self.jobs is not None and (not _is_int(self.jobs) or self.jobs < 1):
             bad("--jobs", f"must be an integer >= 1, got {self.jobs!r}")
+        if not (_is_num(self.noise) and 0 <= self.noise <= 10):
+            bad("--noise", f"must be in [0, 10] Nm, got {self.noise!r}")
+        if self.statistics not in ("trial", "cycle"):
+            bad("--statistics", f"must be 'trial' or 'cycle', got "
+                f"{self.statistics!r}")
         if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
             bad("--seed", f"must be an integer in [0, 2^32), got {self.seed!r}")
         if self.discard_s is not None and not (
@@ -165,7 +185,9 @@ class ExperimentConfig:
 
     @property
     def n_jobs(self) -> int:
-        return int(self.jobs or os.cpu_count() or 1)
+        """Workers to start: ``--jobs`` (default: the cores), capped by
+        :func:`cap_jobs`."""
+        return cap_jobs(self.jobs)[0]
 
     def discard_for(self, duration: float) -> float:
         if self.discard_s is not None:
@@ -187,7 +209,61 @@ class ExperimentConfig:
             out.append(f"--duration {self.duration:g} s: a gait cycle is two "
                        "1.5 s steps; trials this short will likely have no "
                        "complete cycle and add no data to the tables")
+        n, why = cap_jobs(self.jobs)
+        if why:
+            out.append(why)
+        if walking and self.noise == 0 and not any(
+                o.startswith("sensors.") for o in self.overrides):
+            out.append("--noise 0: noiseless sensors make the trials of a "
+                       "condition and subject identical; the report will "
+                       "show no test")
         return out
+
+
+def available_memory_gb() -> float | None:
+    """Memory available to new processes [GB] (Linux ``MemAvailable``),
+    ``None`` if unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 2 ** 20
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2 ** 30
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def cap_jobs(jobs: int | None, *, cores: int | None = None,
+             memory_gb: float | None = -1.0) -> tuple[int, str]:
+    """(workers, note): ``jobs`` (``None``: one per core) capped by the
+    cores and by the available memory at ``WORKER_MEMORY_GB`` a worker;
+    the note says why when capped (``""`` otherwise)."""
+    cores = usable_cores() if cores is None else cores
+    mem = available_memory_gb() if memory_gb == -1.0 else memory_gb
+    want = cores if jobs is None else int(jobs)
+    n, reasons = want, []
+    if n > cores:
+        n = cores
+        reasons.append(f"{cores} core(s)")
+    if mem is not None:
+        by_mem = max(1, int(mem // WORKER_MEMORY_GB))
+        if n > by_mem:
+            n = by_mem
+            reasons.append(f"{mem:.1f} GB available at ~{WORKER_MEMORY_GB:g} "
+                           "GB a worker")
+    if n == want or jobs is None and not reasons:
+        return n, ""
+    return n, (f"--jobs {want} capped to {n} ({'; '.join(reasons)}): more "
+               "workers than that only compete for the same cores and memory")
 
 
 def _is_int(x) -> bool:
@@ -219,6 +295,7 @@ class TrialSpec:
     out_dir: str
     discard_s: float
     reuse: bool = False  # analyse the existing run folder, do not simulate
+    overwrite: bool = False  # replace a run already in the folder
 
     @property
     def key(self) -> str:
@@ -273,8 +350,8 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
     condition and subject of its first trials. ``reuse``: analyse the run
     folders already under ``out_dir`` instead of simulating."""
     from exo_drake.params import ParamError, load_params
-    from exo_drake.station.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
-                                            load_scenario)
+    from exo_drake.simulation import load_scenario_checked
+    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE, ScenarioError
 
     config.validate()
     out = Path(out_dir)
@@ -286,11 +363,13 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
             for exp in config.experiments:
                 for cond, cond_over in PROTOCOLS.get(exp, {}).items():
                     seed = trial_seed(config.seed, exp, cond, subject, k)
-                    over = [f"subject={subject}", *config.overrides, *cond_over,
+                    over = [f"subject={subject}",
+                            f"sensors.torque_noise_std={float(config.noise)!r}",
+                            *config.overrides, *cond_over,
                             f"duration={float(config.duration)!r}", f"seed={seed}"]
                     try:
-                        sc = load_scenario(config.scenario_file or
-                                           DEFAULT_SCENARIO_FILE, over)
+                        sc = load_scenario_checked(config.scenario_file or
+                                                   DEFAULT_SCENARIO_FILE, over)
                     except ScenarioError as e:
                         raise ExperimentError(f"--scenario/--set: {e}") from e
                     if sc.params_file not in checked_params:
@@ -322,11 +401,25 @@ def plan_friction(config: ExperimentConfig, out_dir: str | Path | None = None, *
 
 
 def _params_file(config: ExperimentConfig) -> str:
-    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE, load_scenario
+    from exo_drake.simulation import load_scenario_checked
+    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE, ScenarioError
 
-    sc = load_scenario(config.scenario_file or DEFAULT_SCENARIO_FILE,
-                       list(config.overrides))
+    try:
+        sc = load_scenario_checked(config.scenario_file or DEFAULT_SCENARIO_FILE,
+                                   list(config.overrides))
+    except ScenarioError as e:
+        raise ExperimentError(f"--scenario/--set: {e}") from e
     return sc.params_file
+
+
+REPORT_FILES = ("report.md", "results.json")
+
+
+def taken_trial_folders(trials: Sequence[TrialSpec]) -> list[str]:
+    """The planned trials whose run folder already holds a run."""
+    from exo_drake.run_folder import RUN_FILES
+    return [t.out_dir for t in trials
+            if any((Path(t.out_dir) / f).exists() for f in RUN_FILES)]
 
 
 # -- worker side ---------------------------------------------------------------
@@ -391,7 +484,8 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
             seed = sc.seed
         else:
             sc = spec.scenario
-            result = run_simulation(sc, out_dir=spec.out_dir, progress=False)
+            result = run_simulation(sc, out_dir=spec.out_dir, progress=False,
+                                    overwrite=spec.overwrite)
             log, rtf = result.log, float(result.realtime_factor)
             interrupted = result.interrupted
         base = dict(out_dir=spec.out_dir, seed=seed, realtime_factor=rtf)
@@ -405,8 +499,10 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
                             make_anthropometry(sub.body_mass, sub.height,
                                                thigh_length=sub.thigh_length,
                                                shank_length=sub.shank_length))
+        noise = {f: float(getattr(sc.sensors, f)) for f in NOISE_FIELDS
+                 if getattr(sc.sensors, f) > 0}
         meta = TrialMeta(spec.experiment, spec.condition, spec.subject,
-                         spec.trial, sub.body_mass, seed)
+                         spec.trial, sub.body_mass, seed, noise)
         analysis = analyze_trial(log, meta, discard_s=spec.discard_s,
                                  params=params)
         return TaskOutcome(spec.key, "ok", analysis,
@@ -689,8 +785,17 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
     exps = sorted({s.experiment for s in trials} | ({"friction"} if chirps else set()),
                   key=EXPERIMENTS.index)
     title = "exo_drake experiments: " + ", ".join(exps) if exps else "exo_drake experiments"
-    res = write_report(out, analyses, friction=friction, friction_truth=truth,
-                       title=title)
+    try:
+        res = write_report(out, analyses, friction=friction,
+                           friction_truth=truth, title=title,
+                           statistics=config.statistics if config else "trial")
+    except Exception as e:  # the trials ran: keep their status, say why
+        res = {"report_error": f"{type(e).__name__}: {e}",
+               "report_traceback": traceback.format_exc()}
+        (out / "report.md").write_text(
+            f"# {title}\n\n**The report could not be built ({type(e).__name__}: "
+            f"{e}); the trials' run folders are listed below and "
+            "`--report-only` rebuilds it (traceback in results.json).**\n")
     res = _add_run_status(out, res, trials, chirps, outcomes, interrupted,
                           wall, jobs, config, fnotes)
     return ExperimentResult(out, res, outcomes, interrupted, analyses, friction)

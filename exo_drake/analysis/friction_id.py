@@ -59,6 +59,21 @@ Signal processing (Section II-C)
   ``limit_margin`` of its range limits (eq. 14 has no joint-limit torque),
   with a guard of ``guard_s`` around every such excursion (the filter
   spreads the impact); 5 samples at each end of each segment are dropped.
+
+Checks (:func:`identify_friction` raises :class:`FrictionCheckError`, or
+with ``force=True`` returns the fit with the reasons in
+``FrictionResult.warnings``):
+
+* the sampling: ``t`` strictly increasing, one sample period within each
+  segment (a gap or a period change must start a new segment);
+* the recording is a hung-exo chirp (:func:`chirp_problems`): the feet
+  carry no load (where the log has the ground reaction forces: at most
+  ``LOAD_MAX`` in 95 % of the samples), the backpack stays put (pitch
+  range at most ``PITCH_RANGE_MAX``), and each driven joint's command is
+  a zero-mean chirp whose zero crossings come faster in the second half of
+  each recording than in the first (eq. 12's frequency rises with t);
+* the fit: c0 and c1 non-negative (friction resists motion) and R² of at
+  least ``R2_MIN`` (the paper's fits have R² 0.94-0.96, Table III).
 """
 
 from __future__ import annotations
@@ -75,6 +90,15 @@ from scipy.signal import butter, filtfilt
 from exo_drake.params import JOINT_NAMES, ExoParams
 
 AMPLITUDES = (7.5, 10.0, 12.5, 15.0)  # Nm, Section II-C
+R2_MIN = 0.8             # below: eq. 14 does not describe the recording
+LOAD_MAX = 50.0          # N on both feet together: the load-cell margin
+PITCH_RANGE_MAX = 0.2    # rad: a hung backpack swings less than this
+CHIRP_MEAN_MAX = 0.2     # |mean| / max |command| of a zero-mean chirp
+CHIRP_RISE_MIN = 1.3     # zero crossings, second half / first half
+
+
+class FrictionCheckError(ValueError):
+    """The recording or its fit fails a check of the module doc."""
 CHIRP_T = 60.0  # s, Section II-C
 SHORT = ("LH", "LK", "RH", "RK")  # CSV column suffixes, joint order
 NINE_POINT = np.array([1 / 280, -4 / 105, 1 / 5, -4 / 5, 0.0,
@@ -133,7 +157,10 @@ class FrictionData:
     ``q``, ``tau_motor``: (N, 4) [LH, LK, RH, RK] rad / Nm; ``v`` (N, 4)
     rad/s or ``None`` (differentiated from ``q``); ``theta0`` (N,) backpack
     pitch (0 when hung level); ``segment`` (N,) integer id of contiguous
-    recordings (one per amplitude) -- derivatives never cross a segment.
+    recordings (one per amplitude) -- derivatives never cross a segment;
+    ``load`` (N,) vertical force on both feet together [N] where the log
+    has it (LCM statuses), else ``None``; ``notes``: what reading the log
+    skipped (corrupt regions, dropped messages), for the report.
     """
 
     t: np.ndarray
@@ -143,6 +170,8 @@ class FrictionData:
     theta0: np.ndarray | None = None
     segment: np.ndarray | None = None
     source: str = ""
+    load: np.ndarray | None = None
+    notes: tuple = ()
 
     def __post_init__(self):
         self.t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -155,17 +184,22 @@ class FrictionData:
                        else _arr(self.theta0, (n,), "theta0"))
         self.segment = (np.zeros(n, dtype=int) if self.segment is None
                         else np.asarray(self.segment).astype(int).reshape(n))
+        if self.load is not None:
+            self.load = _arr(self.load, (n,), "load")
 
     def concatenate(self, other: "FrictionData") -> "FrictionData":
         """Both recordings, ``other``'s segments renumbered after ours."""
         off = int(self.segment.max()) + 1 if self.segment.size else 0
         v = (None if self.v is None or other.v is None
              else np.vstack([self.v, other.v]))
+        load = (None if self.load is None or other.load is None
+                else np.r_[self.load, other.load])
         return FrictionData(np.r_[self.t, other.t], np.vstack([self.q, other.q]),
                             np.vstack([self.tau_motor, other.tau_motor]), v,
                             np.r_[self.theta0, other.theta0],
                             np.r_[self.segment, other.segment + off],
-                            self.source or other.source)
+                            self.source or other.source, load,
+                            (*self.notes, *other.notes))
 
 
 def _arr(x, shape, name) -> np.ndarray:
@@ -194,11 +228,101 @@ class FrictionResult:
     include_rotor: bool
     cutoff_hz: float
     filtering: str = "equation"
+    warnings: list[str] = dc.field(default_factory=list)  # checks forced past
+    notes: list[str] = dc.field(default_factory=list)     # what was skipped
 
     def to_dict(self) -> dict:
         return {"include_rotor": self.include_rotor, "cutoff_hz": self.cutoff_hz,
-                "filtering": self.filtering,
+                "filtering": self.filtering, "warnings": list(self.warnings),
+                "notes": list(self.notes),
                 "joints": {k: dc.asdict(f) for k, f in self.fits.items()}}
+
+
+def _where(data: FrictionData, i: int) -> str:
+    row = (f", CSV row {i + 2}" if data.source.lower().endswith(".csv")
+           else "")
+    return f"sample {i}{row}"
+
+
+def check_sampling(data: FrictionData) -> None:
+    """:class:`FrictionCheckError` unless ``t`` increases strictly with one
+    sample period inside each segment (module doc)."""
+    src = f"{data.source}: " if data.source else ""
+    t = data.t
+    if t.size < 2:
+        raise FrictionCheckError(f"{src}t: need at least 2 samples")
+    d = np.diff(t)
+    bad = np.flatnonzero(d <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        what = ("constant" if np.all(d == 0) else
+                f"not increasing at {_where(data, i)} (t = {t[i]:g} after "
+                f"{t[i - 1]:g})")
+        raise FrictionCheckError(f"{src}t: {what}; the samples must be in "
+                                 "time order, one sample period apart")
+    same = data.segment[1:] == data.segment[:-1]
+    dt = float(np.median(d[same])) if same.any() else float(np.median(d))
+    off = np.flatnonzero(same & (np.abs(d - dt) > 0.5 * dt))
+    if off.size:
+        i = int(off[0]) + 1
+        raise FrictionCheckError(
+            f"{src}t: the sample period changes at {_where(data, i)} "
+            f"({d[i - 1]:g} s, median {dt:g} s); a gap must start a new "
+            "segment (the CSV column 'segment')")
+
+
+def chirp_problems(data: FrictionData, joints: Sequence[int]) -> list[str]:
+    """Why ``data`` is not a hung-exo chirp recording (module doc); empty
+    if it is one."""
+    out = []
+    if data.load is not None:
+        high = float(np.quantile(np.abs(data.load), 0.95))
+        if high > LOAD_MAX:
+            out.append(f"the feet carry load ({high:.0f} N in 5 % of the "
+                       f"samples, more than {LOAD_MAX:g} N): the exo was not "
+                       "hung by its backpack (a walking or standing log?)")
+    pitch = float(np.ptp(data.theta0))
+    if pitch > PITCH_RANGE_MAX:
+        out.append(f"the backpack pitch ranges over {pitch:.2f} rad (more "
+                   f"than {PITCH_RANGE_MAX:g}): the backpack was not held")
+    for j in joints:
+        name = JOINT_NAMES[j]
+        for sid in np.unique(data.segment):
+            tau = data.tau_motor[data.segment == sid, j]
+            amp = float(np.max(np.abs(tau)))
+            if tau.size < 40 or amp <= 0.5:
+                continue
+            if abs(float(np.mean(tau))) > CHIRP_MEAN_MAX * amp:
+                out.append(f"{name}: the command has a mean of "
+                           f"{np.mean(tau):.1f} Nm for a peak of {amp:.1f} Nm "
+                           "-- not the zero-mean chirp of eq. 12")
+                break
+            half = tau.size // 2
+            first = np.count_nonzero(np.diff(np.sign(tau[:half])) != 0)
+            second = np.count_nonzero(np.diff(np.sign(tau[half:])) != 0)
+            if second < CHIRP_RISE_MIN * max(first, 1):
+                out.append(f"{name}: the command crosses zero {first} times "
+                           f"in the first half of a recording and {second} in "
+                           "the second -- eq. 12's chirp speeds up")
+                break
+    return out
+
+
+def fit_problems(result: "FrictionResult") -> list[str]:
+    """Coefficients that friction cannot have, fits that explain too
+    little (module doc)."""
+    out = []
+    for name, f in result.fits.items():
+        if not (math.isfinite(f.c0) and math.isfinite(f.c1)):
+            out.append(f"{name}: no fit ({f.n_samples} usable samples)")
+            continue
+        if f.c0 < 0 or f.c1 < 0:
+            out.append(f"{name}: c0 = {f.c0:.2f} Nm, c1 = {f.c1:.2f} Nm s -- "
+                       "negative friction (it resists motion)")
+        if not f.r2 >= R2_MIN:
+            out.append(f"{name}: R² = {f.r2:.2f} below {R2_MIN:g}: eq. 14 "
+                       "does not describe the recording")
+    return out
 
 
 def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
@@ -218,7 +342,8 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
                       cutoff_hz: float = 10.0, filtering: str = "equation",
                       v_min: float = 0.05, limit_margin_deg: float = 3.0,
                       guard_s: float = 0.15,
-                      include_rotor: bool = True) -> FrictionResult:
+                      include_rotor: bool = True,
+                      force: bool = False) -> FrictionResult:
     """Least squares on eq. 14 (signs as derived in the module doc) for
     c0 [Nm], c1 [Nm s] and R² of each joint in ``joints`` (names of
     ``JOINT_NAMES``; default: every joint with a commanded torque).
@@ -234,6 +359,10 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
     sign(θ̇); that biases c1 (simulated rig, left knee, true 3.25 Nm s:
     two 15 s chirps 3.94 (+21 %), the full 4 x 60 s protocol 3.56 (+10 %);
     equation filtering 3.34 and 3.32 (+3 %, +2 %)).
+
+    The checks of the module doc raise :class:`FrictionCheckError` naming
+    every problem found; ``force=True`` fits anyway (a bad sampling still
+    raises) and lists them in ``FrictionResult.warnings``.
     """
     from exo_drake.dynamics import WholeBodyDynamics
 
@@ -250,6 +379,13 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
             jidx.append(JOINT_NAMES.index(name))
     if not jidx:
         raise ValueError("identify_friction: no joint has a commanded torque")
+    check_sampling(data)
+    src = f"{data.source}: " if data.source else ""
+    problems = chirp_problems(data, jidx)
+    if problems and not force:
+        raise FrictionCheckError(
+            f"{src}not a hung-exo chirp recording: " + "; ".join(problems)
+            + " (force=True / --force fits anyway)")
     dt = float(np.median(np.diff(data.t)))
     n = data.t.shape[0]
     v = np.full((n, 4), np.nan)
@@ -326,7 +462,15 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
         r2 = 1.0 - float(res @ res) / ss_tot if ss_tot > 0 else float("nan")
         fits[name] = JointFit(name, float(coef[0]), float(coef[1]), r2,
                               int(rows.size))
-    return FrictionResult(fits, include_rotor, cutoff_hz, filtering)
+    result = FrictionResult(fits, include_rotor, cutoff_hz, filtering,
+                            notes=list(data.notes))
+    bad_fit = fit_problems(result)
+    if bad_fit and not force:
+        raise FrictionCheckError(f"{src}implausible friction fit: "
+                                 + "; ".join(bad_fit)
+                                 + " (force=True / --force reports it anyway)")
+    result.warnings = problems + bad_fit
+    return result
 
 
 # -- CSV -----------------------------------------------------------------------

@@ -20,21 +20,29 @@ A sample whose previous status has no answer, a status whose sequence does
 not follow its predecessor's, and a jump of the clock by more than 1.5
 sample periods end a segment (derivatives never cross one, eq. 14 is fitted
 over all of them). Messages that do not decode, or have the wrong joint
-count or non-finite values, are dropped and counted in
-:attr:`LogSummary.rejected`.
+count, non-finite values or angles, speeds or pitch beyond
+``params.plausibility`` (a corrupt message that still decodes), are
+dropped and counted in :attr:`LogSummary.rejected`; corrupt regions of the
+file are skipped and counted (:func:`~exo_drake.hardware.lcm_log.
+read_log`). Both counts go to
+``FrictionData.notes`` and so into the report. The feet's vertical forces
+of the statuses become ``FrictionData.load``, which the identification
+checks (a hung exo's feet carry nothing).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 from pathlib import Path
 
 import numpy as np
 
 from exo_drake.analysis.friction_id import FrictionData, load_friction_csv
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
-from exo_drake.hardware.lcm_log import LogEvent, read_events
+from exo_drake.hardware.lcm_log import LogEvent, read_log
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
+from exo_drake.params import ExoParams
 
 NUM_JOINTS = 4
 MIN_SAMPLES = 20
@@ -54,9 +62,37 @@ class LogSummary:
     unanswered: int = 0        # samples dropped: no command for the previous status
     segments: int = 0
     first_error: str = ""
+    skipped_regions: int = 0   # corrupt regions of the file skipped
+    skipped_bytes: int = 0
+
+    def notes(self) -> list[str]:
+        """What was dropped, for the report (empty if nothing)."""
+        out = []
+        if self.skipped_regions:
+            out.append(f"{self.skipped_regions} corrupt region(s) of the log "
+                       f"({self.skipped_bytes} bytes) skipped")
+        if self.rejected:
+            out.append(f"{self.rejected} malformed message(s) dropped"
+                       + (f" (first: {self.first_error})"
+                          if self.first_error else ""))
+        if self.unanswered:
+            out.append(f"{self.unanswered} status(es) without the command "
+                       "that acted on them dropped")
+        return out
 
 
-def _status(data: bytes):
+def _plausible_range(params: ExoParams):
+    """(q_min, q_max, speed, pitch) of params.plausibility: a status beyond
+    them is a corrupt or faulty one (hardware/decoder.py holds such
+    readings; here the sample is dropped)."""
+    lim, pl = params.limits, params.plausibility
+    m = math.radians(pl.angle_margin_deg)
+    lo = np.radians([lim.hip_min_deg, lim.knee_min_deg] * 2) - m
+    hi = np.radians([lim.hip_max_deg, lim.knee_max_deg] * 2) + m
+    return lo, hi, pl.joint_speed_shutdown, pl.pitch_max
+
+
+def _status(data: bytes, ranges):
     m = exo_status.decode(data)
     if int(m.num_joints) != NUM_JOINTS:
         raise ValueError(f"num_joints={m.num_joints}, expected {NUM_JOINTS}")
@@ -65,11 +101,18 @@ def _status(data: bytes):
     th = float(m.backpack_pitch)
     if q.shape != (NUM_JOINTS,) or v.shape != (NUM_JOINTS,):
         raise ValueError("joint_position/joint_velocity must have 4 entries")
+    fz = float(np.asarray(m.grf_left, float)[-1]
+               + np.asarray(m.grf_right, float)[-1])
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
-            and np.isfinite(th)):
+            and np.isfinite(th) and np.isfinite(fz)):
         raise ValueError("NaN or inf in joint_position/joint_velocity/"
-                         "backpack_pitch")
-    return int(m.sequence), int(m.utime), q, v, th
+                         "backpack_pitch/grf")
+    lo, hi, speed, pitch = ranges
+    if (np.any(q < lo) or np.any(q > hi) or np.any(np.abs(v) >= speed)
+            or abs(th) > pitch):
+        raise ValueError("implausible joint angle, speed or pitch "
+                         "(params.plausibility)")
+    return int(m.sequence), int(m.utime), q, v, th, fz
 
 
 def _command(data: bytes):
@@ -85,16 +128,22 @@ def _command(data: bytes):
 def friction_data_from_events(events: list[LogEvent], *,
                               status_channel: str = STATUS_CHANNEL,
                               command_channel: str = COMMAND_CHANNEL,
-                              torque_max: float = 80.0, source: str = ""
+                              torque_max: float = 80.0, source: str = "",
+                              summary: LogSummary | None = None,
+                              params: ExoParams | None = None
                               ) -> tuple[FrictionData, LogSummary]:
-    """The recording of an LCM log's events (module doc: pairing)."""
-    summary = LogSummary()
-    statuses = []                  # (sequence, utime, q, v, θ0), file order
+    """The recording of an LCM log's events (module doc: pairing);
+    ``summary``: counts so far (the reader's skipped regions); ``params``:
+    the joint ranges and ``plausibility`` a status must respect (default
+    the X2's)."""
+    summary = summary or LogSummary()
+    ranges = _plausible_range(params or ExoParams())
+    statuses = []                  # (sequence, utime, q, v, θ0, Fz), file order
     answers: dict[int, np.ndarray] = {}   # status sequence -> torque
     for ev in events:
         try:
             if ev.channel == status_channel:
-                statuses.append(_status(ev.data))
+                statuses.append(_status(ev.data, ranges))
                 summary.statuses += 1
             elif ev.channel == command_channel:
                 seq, tau = _command(ev.data)
@@ -129,7 +178,7 @@ def friction_data_from_events(events: list[LogEvent], *,
             summary.unanswered += 1
             seg += 1
             continue
-        rows.append((utime * 1e-6, s[2], s[3], s[4], tau))
+        rows.append((utime * 1e-6, s[2], s[3], s[4], tau, s[5]))
         seg_ids.append(seg)
     if len(rows) < MIN_SAMPLES:
         raise FrictionLogError(
@@ -141,7 +190,8 @@ def friction_data_from_events(events: list[LogEvent], *,
         t=np.array([r[0] for r in rows]), q=np.array([r[1] for r in rows]),
         tau_motor=np.array([r[4] for r in rows]),
         v=np.array([r[2] for r in rows]), theta0=np.array([r[3] for r in rows]),
-        segment=seg_ids, source=source)
+        segment=seg_ids, source=source, load=np.array([r[5] for r in rows]),
+        notes=tuple(summary.notes()))
     return data, summary
 
 
@@ -162,10 +212,12 @@ def load_friction_log(path: str | Path, *,
         except ValueError as e:
             raise FrictionLogError(str(e)) from e
     try:
-        events = read_events(path, (status_channel, command_channel))
+        log = read_log(path, (status_channel, command_channel))
     except ValueError as e:
         raise FrictionLogError(str(e)) from e
     return friction_data_from_events(
-        events, status_channel=status_channel,
+        log.events, status_channel=status_channel,
         command_channel=command_channel, torque_max=torque_max,
-        source=str(path))
+        source=str(path), summary=LogSummary(
+            skipped_regions=log.skipped_regions,
+            skipped_bytes=log.skipped_bytes))

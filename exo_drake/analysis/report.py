@@ -50,6 +50,14 @@ from exo_drake.analysis import plots
 from exo_drake.analysis.log_schema import JOINTS, load_log, validate_log
 from exo_drake.analysis.metrics import (PHASES, auto_discard, cycle_curves,
                                         cycle_table, human_effort_table)
+from exo_drake.analysis.report_tables import (floor_markdown, inertia_markdown,
+                                             notes_markdown,
+                                             pairwise_p,
+                                             plain_table, step_line,
+                                             table_iii_markdown,
+                                             table_vi_markdown,
+                                             table_vii_markdown,
+                                             table_viii_markdown)
 from exo_drake.analysis.segmentation import SegmentationConfig, segment
 from exo_drake.analysis.statistics import compare_conditions
 
@@ -71,6 +79,10 @@ class TrialMeta:
     trial: int
     body_mass: float
     seed: int | None = None
+    # What makes this trial differ from the others of its condition and
+    # subject: the scenario's non-zero sensor noise levels
+    # (``SensorOptions`` field -> std), seeded by ``seed``; empty = none.
+    noise: dict = dc.field(default_factory=dict)
 
     def __post_init__(self):
         if self.experiment not in EXPERIMENTS:
@@ -204,22 +216,50 @@ def normalized_effort(effort: pd.DataFrame) -> tuple[pd.DataFrame, str]:
 
 
 def _compare(df: pd.DataFrame, value: str, conds: Sequence[str],
-             posthoc: bool) -> dict:
+             posthoc: bool, unit: str) -> dict:
     out = {}
     for j in JOINTS:
         for ph in PHASES:
             d = df[(df["joint"] == j) & (df["phase"] == ph)]
             r = compare_conditions(d, value, conds, labels=pv.CONDITION_LABELS,
-                                   posthoc=posthoc)
+                                   posthoc=posthoc, unit=unit)
             out[f"{j}/{ph}"] = r.to_dict()
     return out
 
 
+def trial_variation(analyses: Sequence[TrialAnalysis]) -> str:
+    """One sentence on what makes the trials of a condition and subject
+    differ (their seeded sensor noise), for the report."""
+    if not analyses:
+        return ""
+    levels = sorted({tuple(sorted(a.meta.noise.items())) for a in analyses})
+    if levels == [()]:
+        return ("The trials of one condition and subject are identical: the "
+                "simulated person walks the same way every trial and the "
+                "sensors are noiseless, so there is no trial-to-trial "
+                "variance to test against (add e.g. --set "
+                "sensors.torque_noise_std=0.1).")
+    text = "; ".join(", ".join(f"{k} = {v:g}" for k, v in lv) or "no noise"
+                     for lv in levels)
+    return ("Trials differ only by their sensor noise, drawn from each "
+            f"trial's seed ({text}); the simulated person walks the same "
+            "way every trial, so trial-to-trial variance is far below a "
+            "real cohort's and a p value says whether a difference is "
+            "systematic in the simulation, not whether it would be in "
+            "people.")
+
+
 def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
-                  friction_truth=None) -> dict:
-    """Everything of the report as a JSON-ready dict (``results.json``)."""
+                  friction_truth=None, statistics: str = "trial") -> dict:
+    """Everything of the report as a JSON-ready dict (``results.json``);
+    ``statistics``: the sample unit of the tests, ``"trial"`` (per-trial
+    means) or ``"cycle"`` (pooled cycles, as the paper;
+    :mod:`exo_drake.analysis.statistics`)."""
     cyc = pooled_cycles(analyses)
-    res: dict = {"trials": [
+    u = statistics
+    res: dict = {"statistics": {"unit": u,
+                                "trial_variation": trial_variation(analyses)},
+                 "trials": [
         {**dc.asdict(a.meta), "n_cycles": a.n_cycles, "duration_s": a.duration_s,
          "discard_s": a.discard_s, "n_fault_samples": a.n_fault_samples,
          "max_abs_motor_torque_nm": a.max_abs_motor_torque,
@@ -235,30 +275,33 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
             # (Appendix A); the simulation's ground truth beside it.
             if d["tau_wb"].notna().all():
                 r["paper_basis_interaction_torque_nm_per_kg"] = _compare(
-                    d, "tau_wb", conds, True)
-            r["interaction_torque_nm_per_kg"] = _compare(d, "tau_true", conds, True)
+                    d, "tau_wb", conds, True, u)
+            r["interaction_torque_nm_per_kg"] = _compare(d, "tau_true", conds,
+                                                         True, u)
             r["estimated_interaction_torque_nm_per_kg"] = _compare(
-                d, "tau_est", conds, False)
-            r["human_effort"] = _effort_results(pooled_effort(analyses))
+                d, "tau_est", conds, False, u)
+            r["human_effort"] = _effort_results(pooled_effort(analyses), u)
         else:
             if d["tracking_error_wb"].notna().all():
                 r["paper_basis_tracking_error_nm_per_kg"] = _compare(
-                    d, "tracking_error_wb", conds, False)
+                    d, "tracking_error_wb", conds, False, u)
             r["tracking_error_nm_per_kg"] = _compare(d, "tracking_error", conds,
-                                                     False)
-            r["desired_torque_nm_per_kg"] = _compare(d, "desired", conds, False)
+                                                     False, u)
+            r["desired_torque_nm_per_kg"] = _compare(d, "desired", conds,
+                                                     False, u)
         if (d["est_error_wb"].notna().all()
                 and d["est_error_inertia"].notna().all()):
             # Section VI: the whole-body estimate with and without the
             # measured inertial term M_i q̈, against the truth.
             r["estimator_error_inertia_nm_per_kg"] = {
-                "none": _compare(d, "est_error_wb", conds, False),
-                "measured": _compare(d, "est_error_inertia", conds, False)}
+                "none": _compare(d, "est_error_wb", conds, False, u),
+                "measured": _compare(d, "est_error_inertia", conds, False, u)}
         active = [c for c in conds if c != "no-drive"]
         if active:
             r["estimator_error_nm_per_kg"] = _compare(d, "est_error", active,
-                                                      len(active) > 2)
-            r["control_law_floor_nm_per_kg"] = _compare(d, "floor", active, False)
+                                                      len(active) > 2, u)
+            r["control_law_floor_nm_per_kg"] = _compare(d, "floor", active,
+                                                        False, u)
             r["floor_ratio"] = _floor_ratios(d, active)
         r["hip_power_w_per_kg"] = {
             c: _mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
@@ -306,7 +349,7 @@ def _mean_or_none(x) -> float | None:
     return float(x.mean()) if x.size else None
 
 
-def _effort_results(effort: pd.DataFrame) -> dict:
+def _effort_results(effort: pd.DataFrame, statistics: str) -> dict:
     d, unit = normalized_effort(effort)
     if d.empty:
         return {}
@@ -317,7 +360,8 @@ def _effort_results(effort: pd.DataFrame) -> dict:
         if dj.empty:
             continue
         out["joints"][j] = compare_conditions(
-            dj, "effort_norm", conds, labels=pv.CONDITION_LABELS).to_dict()
+            dj, "effort_norm", conds, labels=pv.CONDITION_LABELS,
+            unit=statistics).to_dict()
     return out
 
 
@@ -335,137 +379,6 @@ def _friction_results(friction, truth) -> dict:
     return out
 
 
-# -- markdown --------------------------------------------------------------------
-def _f(x, nd: int = 3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    return f"{x:.{nd}f}"
-
-
-def _p(p) -> str:
-    if p is None or not math.isfinite(p):
-        return "–"
-    return "<0.001" if p < 0.001 else f"{p:.3f}"
-
-
-def _ms(mean, sd, nd=3) -> str:
-    return f"{_f(mean, nd)} ({_f(sd, nd)})"
-
-
-def _paper_num(x: float) -> str:
-    return f"{x:.3f}" if 0 < abs(x) < 0.01 else f"{x:.2f}"
-
-
-def _paper_ms(t) -> str:
-    return f"{_paper_num(t[0])} ({_paper_num(t[1])})"
-
-
-def pairwise_p(block: Mapping) -> dict:
-    """``{row key: {(a, b): p}}`` from a results block: Tukey's adjusted p
-    for each pair, or, with exactly two conditions and no post-hoc, the
-    ANOVA p of the condition effect (as Fig. 8 marks it)."""
-    out = {}
-    for key, r in block.items():
-        if r.get("tukey"):
-            out[key] = {(t["a"], t["b"]): t["p_adj"] for t in r["tukey"]
-                        if t["p_adj"] is not None}
-        else:
-            present = [c for c, n in r["n"].items() if n > 0]
-            if len(present) == 2 and r["p_condition"] is not None:
-                out[key] = {(present[0], present[1]): r["p_condition"]}
-    return out
-
-
-def _row_label(key: str) -> str:
-    j, ph = key.split("/")
-    return f"{j.capitalize()}/{'WC' if ph == 'whole' else ph.capitalize()}"
-
-
-def table_vi_markdown(block: Mapping, conds: Sequence[str]) -> str:
-    """Table VI-shaped: mean (SD), p, Tukey's HSD; paper values alongside."""
-    head = ["Joint/Phase"]
-    for c in conds:
-        head += [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})", "paper"]
-    head += ["p", "paper p", "Tukey's HSD", "paper HSD"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for key, r in block.items():
-        j, ph = key.split("/")
-        paper = pv.TABLE_VI.get((j, ph), {})
-        row = [_row_label(key)]
-        for c in conds:
-            row += [_ms(r["mean"][c], r["sd"][c]),
-                    _paper_ms(paper[c]) if c in paper else "–"]
-        row += [_p(r["p_condition"]), paper.get("p", "–"), r["ordering"] or "–",
-                paper.get("hsd", "–")]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
-
-
-def table_viii_markdown(block: Mapping, conds: Sequence[str]) -> str:
-    """Table VIII-shaped: mean (SD) and the ANOVA p; paper alongside."""
-    head = ["Joint/Phase"]
-    for c in conds:
-        head += [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})", "paper"]
-    head += ["p", "paper p"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for key, r in block.items():
-        j, ph = key.split("/")
-        paper = pv.TABLE_VIII.get((j, ph), {})
-        row = [_row_label(key)]
-        for c in conds:
-            row += [_ms(r["mean"][c], r["sd"][c]),
-                    _paper_ms(paper[c]) if c in paper else "–"]
-        row += [_p(r["p_condition"]), paper.get("p", "–")]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
-
-
-def _plain_table(block: Mapping, conds: Sequence[str], hsd: bool) -> str:
-    head = ["Joint/Phase"] + [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})"
-                              for c in conds] + ["p"] + (["Tukey's HSD"] if hsd else [])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for key, r in block.items():
-        row = [_row_label(key)] + [_ms(r["mean"][c], r["sd"][c]) for c in conds]
-        row += [_p(r["p_condition"])] + ([r["ordering"] or "–"] if hsd else [])
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
-
-
-def table_vii_markdown(effort: Mapping) -> str:
-    """Table VII-shaped (joints of the person instead of muscles)."""
-    if not effort or not effort.get("joints"):
-        return "_No human-effort data._"
-    any_j = next(iter(effort["joints"].values()))
-    conds = [c for c in CONDITIONS if c in any_j["mean"]]
-    head = ["Person's joint"] + [f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})"
-                                 for c in conds] + ["p", "Tukey's HSD"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for j, r in effort["joints"].items():
-        row = [j] + [_ms(r["mean"][c], r["sd"][c], 2) for c in conds]
-        row += [_p(r["p_condition"]), r["ordering"] or "–"]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
-
-
-def table_iii_markdown(fr: Mapping) -> str:
-    """Table III-shaped: identified vs simulated truth vs paper."""
-    head = ["Joint", "c0 [Nm]", "c0 true", "c0 paper", "c1 [Nm s]", "c1 true",
-            "c1 paper", "R²", "paper R²", "samples"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    order = ("left_hip", "right_hip", "left_knee", "right_knee")  # as printed
-    for name in order:
-        if name not in fr["joints"]:
-            continue
-        f = fr["joints"][name]
-        p = pv.TABLE_III[name]
-        lines.append("| " + " | ".join([
-            name.replace("_", " ").capitalize(), _f(f["c0"], 2),
-            _f(f.get("c0_true"), 2), f"{p['c0']:.2f}", _f(f["c1"], 2),
-            _f(f.get("c1_true"), 2), f"{p['c1']:.2f}", _f(f["r2"], 3),
-            f"{p['r2']:.2f}", str(f["n_samples"])]) + " |")
-    return "\n".join(lines)
-
-
 def _representative(analyses: Sequence[TrialAnalysis], experiment: str) -> str | None:
     """The subject whose curves are drawn: the cohort-mean one if present."""
     subs = sorted({a.meta.subject for a in analyses if a.meta.experiment == experiment})
@@ -474,36 +387,78 @@ def _representative(analyses: Sequence[TrialAnalysis], experiment: str) -> str |
     return subs[0] if subs else None
 
 
+_UNIT_TEXT = {
+    "trial": ("p: condition effect of the two-way ANOVA (condition × subject, "
+              "fixed effects) on per-trial means (each trial's mean over its "
+              "cycles, both legs: the cycles of one trial are not independent "
+              "samples); Tukey's HSD ordering at α = 0.05 on the same means"),
+    "cycle": ("p: condition effect of the two-way ANOVA (condition × subject, "
+              "fixed effects) with every cycle a data point, pooled as in the "
+              "paper's Section IV-C; cycles of one trial are not independent, "
+              "so these p values overstate the evidence (pseudo-replication); "
+              "Tukey's HSD ordering at α = 0.05"),
+}
+
+
+class _Figures:
+    """Draws the report's figures; one that fails is skipped with a note
+    in the report, never stopping it (the trials have already run)."""
+
+    def __init__(self, out: Path, md: list[str]):
+        self.out, self.md, self.files = out, md, {}
+
+    def draw(self, key: str, make) -> None:
+        try:
+            path = make()
+        except Exception as e:  # matplotlib / too little data
+            self.md += [f"_{key} skipped: {type(e).__name__}: {e}._", ""]
+            return
+        if path is not None:
+            self.files[key] = Path(path).name
+
+
+def _table(md: list[str], table: str, block: Mapping) -> None:
+    md += [table, ""]
+    notes = notes_markdown(block)
+    if notes:
+        md += [notes, ""]
+
+
 def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
                  friction=None, friction_truth=None,
-                 title: str = "exo_drake experiments") -> dict:
+                 title: str = "exo_drake experiments",
+                 statistics: str = "trial") -> dict:
     """Write ``report.md``, ``results.json`` and the figures into
     ``out_dir``; returns the results dict with ``"files"`` added.
 
     ``friction``: a :class:`exo_drake.analysis.friction_id.FrictionResult`;
     ``friction_truth``: the :class:`ExoParams` the rig simulated (for the
-    "true" columns), ``None`` for a user's recording.
+    "true" columns), ``None`` for a user's recording. ``statistics``: the
+    sample unit of the tests (:func:`build_results`). With too few trials
+    or cycles for a test the tables are written with "–" and a note why; a
+    figure that cannot be drawn is skipped with a note.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    res = build_results(analyses, friction=friction, friction_truth=friction_truth)
+    res = build_results(analyses, friction=friction, friction_truth=friction_truth,
+                        statistics=statistics)
     cyc = pooled_cycles(analyses)
-    files: dict[str, str] = {}
     md = [f"# {title}", ""]
+    figs = _Figures(out, md)
     n_subj = len({a.meta.subject for a in analyses})
     if analyses:  # (a user's friction recording alone has no trials)
         md += [f"{len(analyses)} trials, {n_subj} subject(s). Values are "
                "per-cycle mean absolute values (both legs and all subjects "
-               "pooled), Nm/kg of body mass, mean (SD) after removing "
-               "inter-subject variability (Section IV-C); p: condition effect "
-               "of the two-way ANOVA (condition × subject, fixed effects); "
-               "Tukey's HSD ordering at α = 0.05. The paper's Tables VI and "
+               "pooled), Nm/kg of body mass, mean (SD) over cycles after "
+               "removing inter-subject variability (Section IV-C); "
+               f"{_UNIT_TEXT[statistics]}. The paper's Tables VI and "
                "VIII are the whole-body model's estimate for every condition "
                "(Appendix A): the first table of each section is on that "
                "basis (WECC's online estimate; for no-drive and simplified "
                "the WECC estimator run on the trial's logged sensors); the "
                "simulation's ground truth follows it. Paper: Küçüktabak et "
                "al., T-RO 2024.", ""]
+        md += [res["statistics"]["trial_variation"], ""]
     if "transparency" in res:
         r = res["transparency"]
         conds = r["conditions"]
@@ -511,46 +466,50 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
         md += ["## Transparency (Table VI)", ""]
         if "paper_basis_interaction_torque_nm_per_kg" in r:
             md += ["The paper's basis -- the whole-body estimate of the "
-                   "interaction torque, Nm/kg:", "",
-                   table_vi_markdown(r["paper_basis_interaction_torque_nm_per_kg"],
-                                     conds), ""]
+                   "interaction torque, Nm/kg:", ""]
+            _table(md, table_vi_markdown(
+                r["paper_basis_interaction_torque_nm_per_kg"], conds),
+                r["paper_basis_interaction_torque_nm_per_kg"])
         md += ["Ground truth -- the interaction torque between the person and "
                "the exo in the simulation (cuffs, trunk brace; strap and shoe "
-               "of a lifted foot), Nm/kg:", "",
-               table_vi_markdown(r["interaction_torque_nm_per_kg"], conds), ""]
+               "of a lifted foot), Nm/kg:", ""]
+        _table(md, table_vi_markdown(r["interaction_torque_nm_per_kg"], conds),
+               r["interaction_torque_nm_per_kg"])
         md += ["Controller's own estimate of the same quantity (what each "
-               "controller believes), Nm/kg:", "",
-               _plain_table(r["estimated_interaction_torque_nm_per_kg"], conds,
-                            False), ""]
+               "controller believes), Nm/kg:", ""]
+        _table(md, plain_table(r["estimated_interaction_torque_nm_per_kg"],
+                               conds, False),
+               r["estimated_interaction_torque_nm_per_kg"])
         if "estimator_error_nm_per_kg" in r:
             act = [c for c in conds if c != "no-drive"]
-            md += ["Estimator error |estimate − truth|, Nm/kg:", "",
-                   _plain_table(r["estimator_error_nm_per_kg"], act, len(act) > 2), ""]
-            md += _floor_markdown(r, act)
-        md += _inertia_markdown(r, conds)
+            md += ["Estimator error |estimate − truth|, Nm/kg:", ""]
+            _table(md, plain_table(r["estimator_error_nm_per_kg"], act,
+                                   len(act) > 2), r["estimator_error_nm_per_kg"])
+            md += floor_markdown(r, act)
+        md += inertia_markdown(r, conds)
         md += ["### Human effort (Table VII stand-in)", "",
                "The person's mean |joint torque| per whole cycle, normalised "
                f"per subject to the no-drive mean (unit: {r['human_effort'].get('unit', '–')}); "
-               "the paper reports EMG (Table VII).", "",
-               table_vii_markdown(r["human_effort"]), ""]
-        md += [_step_line(r["step_time_s"], "transparency"), ""]
-        f = plots.interaction_figure(
+               "the paper reports EMG (Table VII).", ""]
+        _table(md, table_vii_markdown(r["human_effort"]),
+               r["human_effort"].get("joints", {}))
+        md += [step_line(r["step_time_s"], "transparency"), ""]
+        figs.draw("fig5", lambda: plots.interaction_figure(
             analyses, cyc, out / "fig5_transparency.png", experiment="transparency",
             signal="tau_true", value="tau_true", conditions=conds,
             representative=rep, ylabel="τ_int [Nm/kg]",
             title="Interaction torques during transparency (Fig. 5)",
-            pairwise_p=pairwise_p(r["interaction_torque_nm_per_kg"]))
-        files["fig5"] = f.name
+            pairwise_p=pairwise_p(r["interaction_torque_nm_per_kg"])))
         ed, unit = normalized_effort(pooled_effort(analyses))
         if len(ed):
-            files["fig6"] = plots.human_effort_figure(
+            figs.draw("fig6", lambda: plots.human_effort_figure(
                 ed, out / "fig6_human_effort.png", unit=unit,
-                pairwise_p=pairwise_p(r["human_effort"].get("joints", {}))).name
-        files["fig9"] = plots.hip_power_figure(analyses, out / "fig9_hip_power.png").name
-        g = plots.gamma_figure(analyses, out / "fig10_gamma.png")
-        if g is not None:
-            files["fig10"] = g.name
-        else:
+                pairwise_p=pairwise_p(r["human_effort"].get("joints", {}))))
+        figs.draw("fig9", lambda: plots.hip_power_figure(
+            analyses, out / "fig9_hip_power.png"))
+        figs.draw("fig10", lambda: plots.gamma_figure(analyses,
+                                                      out / "fig10_gamma.png"))
+        if "fig10" not in figs.files and not md[-2].startswith("_fig10"):
             md += ["_Fig. 10 skipped: no WECC transparency trial logged "
                    "`tau_int_estimate_gamma0`._", ""]
     if "haptic" in res:
@@ -560,38 +519,46 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
         md += ["## Haptic rendering (Table VIII)", ""]
         if "paper_basis_tracking_error_nm_per_kg" in r:
             md += ["The paper's basis -- |whole-body estimate − τ_int*|, Nm/kg:",
-                   "", table_viii_markdown(
-                       r["paper_basis_tracking_error_nm_per_kg"], conds), ""]
-        md += ["Ground truth -- |τ_int − τ_int*|, Nm/kg:",
-               "", table_viii_markdown(r["tracking_error_nm_per_kg"], conds), ""]
+                   ""]
+            _table(md, table_viii_markdown(
+                r["paper_basis_tracking_error_nm_per_kg"], conds),
+                r["paper_basis_tracking_error_nm_per_kg"])
+        md += ["Ground truth -- |τ_int − τ_int*|, Nm/kg:", ""]
+        _table(md, table_viii_markdown(r["tracking_error_nm_per_kg"], conds),
+               r["tracking_error_nm_per_kg"])
         if "estimator_error_nm_per_kg" in r:
-            md += ["Estimator error |estimate − truth|, Nm/kg:", "",
-                   _plain_table(r["estimator_error_nm_per_kg"], conds,
-                                len(conds) > 2), ""]
-            md += _floor_markdown(r, conds)
-        md += _inertia_markdown(r, conds)
-        md += [_step_line(r["step_time_s"], "haptic"), ""]
-        files["fig7"] = plots.desired_torque_figure(
-            analyses, out / "fig7_desired_torque.png").name
-        files["fig8"] = plots.interaction_figure(
+            md += ["Estimator error |estimate − truth|, Nm/kg:", ""]
+            _table(md, plain_table(r["estimator_error_nm_per_kg"], conds,
+                                   len(conds) > 2), r["estimator_error_nm_per_kg"])
+            md += floor_markdown(r, conds)
+        md += inertia_markdown(r, conds)
+        md += [step_line(r["step_time_s"], "haptic"), ""]
+        figs.draw("fig7", lambda: plots.desired_torque_figure(
+            analyses, out / "fig7_desired_torque.png"))
+        figs.draw("fig8", lambda: plots.interaction_figure(
             analyses, cyc, out / "fig8_haptic.png", experiment="haptic",
             signal="tracking_error", value="tracking_error", conditions=conds,
             representative=rep, ylabel="τ_int − τ_int* [Nm/kg]",
             title="Interaction torque error during haptic rendering (Fig. 8)",
-            pairwise_p=pairwise_p(r["tracking_error_nm_per_kg"])).name
+            pairwise_p=pairwise_p(r["tracking_error_nm_per_kg"])))
     if any(a.meta.condition in ("simplified", "wecc") for a in analyses):
-        files["fig12"] = plots.joint_position_figure(
+        figs.draw("fig12", lambda: plots.joint_position_figure(
             analyses, out / "fig12_joint_positions.png",
             representative=_representative(analyses, "transparency")
-            or _representative(analyses, "haptic")).name
+            or _representative(analyses, "haptic")))
     if "friction" in res:
         fr = res["friction"]
-        md += ["## Friction identification (Table III)", "",
-               "Chirp torques of eq. 12 on one leg at a time, the exo hung by the "
+        md += ["## Friction identification (Table III)", ""]
+        for w in fr.get("warnings") or ():
+            md += [f"**WARNING (identified with --force): {w}**", ""]
+        if fr.get("notes"):
+            md += ["Reading the recording: " + "; ".join(fr["notes"]) + ".", ""]
+        md += ["Chirp torques of eq. 12 on one leg at a time, the exo hung by the "
                "backpack; least squares on eq. 14 (friction resisting motion, "
                f"rotor inertia {'included' if fr['include_rotor'] else 'ignored'}, "
                f"{fr['cutoff_hz']:g} Hz zero-phase low-pass, filtering: "
                f"{fr['filtering']}).", "", table_iii_markdown(fr), ""]
+    files = figs.files
     if files:
         md += ["## Figures", ""] + [f"![{k}]({v})" for k, v in files.items()] + [""]
     res["files"] = {"report": "report.md", "results": "results.json", **files}
@@ -599,54 +566,6 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
     (out / "results.json").write_text(json.dumps(_jsonable(res), indent=1,
                                                  allow_nan=False))
     return res
-
-
-def _floor_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
-    """The control-law floor m_virt |q̈| and the ratios to it."""
-    if "control_law_floor_nm_per_kg" not in r:
-        return []
-    head = ["Joint/Phase"] + [f"{pv.CONDITION_NAMES[c]} floor" for c in conds] \
-        + [f"{pv.CONDITION_NAMES[c]} true / est. ratio" for c in conds]
-    rows = ["| " + " | ".join(head) + " |",
-            "|" + "---|" * len(head)]
-    for key, blk in r["control_law_floor_nm_per_kg"].items():
-        row = [_row_label(key)] + [_f(blk["mean"][c]) for c in conds]
-        for c in conds:
-            fr = r["floor_ratio"][c][key]
-            row.append(f"{_f(fr['true'], 2)} / {_f(fr['estimated'], 2)}")
-        rows.append("| " + " | ".join(row) + " |")
-    return ["Control-law floor m_virt |q̈| (eq. 21 with perfect estimation and "
-            "tracking; Table IV masses by gait state, the exo's measured q̈ "
-            "low-passed at 10 Hz), Nm/kg, and |τ_int − τ_int*| over it (ground "
-            "truth / the controller's estimate):", "", *rows, ""]
-
-
-def _inertia_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
-    """The whole-body estimate's error without and with M_i q̈."""
-    if "estimator_error_inertia_nm_per_kg" not in r:
-        return []
-    blk = r["estimator_error_inertia_nm_per_kg"]
-    head = ["Joint/Phase"] + [f"{pv.CONDITION_NAMES[c]} eq. 15 / + M q̈"
-                              for c in conds]
-    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for key in blk["none"]:
-        rows.append("| " + " | ".join(
-            [_row_label(key)] + [f"{_f(blk['none'][key]['mean'][c])} / "
-                                 f"{_f(blk['measured'][key]['mean'][c])}"
-                                 for c in conds]) + " |")
-    return ["Whole-body estimate's error |estimate − truth| without (eq. 15, "
-            "the paper's) and with the inertial term M_i q̈ from the measured "
-            "rates (10 Hz zero-phase, offline; Section VI), Nm/kg:", "",
-            *rows, ""]
-
-
-def _step_line(st: Mapping, exp: str) -> str:
-    parts = []
-    for c, v in st.items():
-        paper = pv.STEP_TIMES.get(exp, {}).get(c)
-        parts.append(f"{pv.CONDITION_NAMES[c]}: {_f(v['mean'], 2)} ± {_f(v['sd'], 2)} s"
-                     + (f" (paper {paper[0]:.2f} ± {paper[1]:.2f})" if paper else ""))
-    return "Step times: " + "; ".join(parts) + "."
 
 
 def _jsonable(x):

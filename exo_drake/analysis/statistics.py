@@ -1,6 +1,27 @@
 """Statistics as Section IV-C: two-way ANOVA, Tukey's HSD, display
 adjustment for inter-subject variability. statsmodels does the arithmetic.
 
+The sample unit of the tests (:func:`compare_conditions`, ``unit``):
+
+* ``"trial"`` (default): one data point per trial, the mean of its cycles
+  (both legs) -- the cycles of one trial share the person, the exo and
+  the run and are not independent samples, so testing them as such
+  (pseudo-replication) reports p < 0.001 for differences the trials do
+  not support;
+* ``"cycle"``: every gait cycle of each leg is a data point, as the
+  paper's Section IV-C pools them ("the mean absolute value ... for each
+  gait cycle were used as sample points"), for comparison with its p
+  values.
+
+The descriptive mean (SD) is always over cycles (the paper's box plots and
+tables). A test needs residual degrees of freedom: the two-way model with
+interaction, else the additive model ``condition + subject``, else the
+one-way model; with none left (e.g. one trial per condition and one
+subject), or when the data points of every condition are identical (a
+deterministic simulation without noise), no test is run and
+:attr:`ConditionComparison.note` says why. Nothing here raises on such
+data: the descriptive tables are always there.
+
 * :func:`anova_two_way` -- ``value ~ C(condition) * C(subject)`` fitted by
   ordinary least squares (``statsmodels.formula.api.ols``) and tested with
   ``statsmodels.stats.anova.anova_lm(typ=2)``: condition and subject as
@@ -60,6 +81,13 @@ class TukeyResult:
         return float(self.pairs[key][1])
 
 
+UNITS = ("trial", "cycle")
+
+
+class NoTest(ValueError):
+    """The data cannot be tested (the message says why)."""
+
+
 @dc.dataclass
 class ConditionComparison:
     """Everything one row of Table VI / VIII needs."""
@@ -72,11 +100,17 @@ class ConditionComparison:
     ordering: str
     tukey: TukeyResult | None
     anova: AnovaResult | None
+    unit: str = "trial"
+    n_test: dict[str, int] = dc.field(default_factory=dict)
+    note: str = ""           # why no test (or no post-hoc) was run
 
     def to_dict(self) -> dict:
         return {
             "mean": self.mean, "sd": self.sd, "n": self.n,
+            "test_unit": self.unit, "n_test": self.n_test,
+            "test_note": self.note or None,
             "p_condition": _json_float(self.p_condition),
+            "formula": self.anova.formula if self.anova else None,
             "ordering": self.ordering,
             "tukey": None if self.tukey is None else [
                 {"a": a, "b": b, "meandiff": _json_float(d),
@@ -103,17 +137,34 @@ def _clean(df: pd.DataFrame, value: str, condition: str,
     return d
 
 
+def _formula(d: pd.DataFrame) -> str:
+    """The richest model with residual degrees of freedom (module doc);
+    :class:`NoTest` if there is none."""
+    n, nc, ns = len(d), d["cond"].nunique(), d["subj"].nunique()
+    cells = len(d[["cond", "subj"]].drop_duplicates())
+    if ns > 1 and n - cells >= 1:
+        return "y ~ C(cond) * C(subj)"
+    if ns > 1 and n - (nc + ns - 1) >= 1:
+        return "y ~ C(cond) + C(subj)"
+    if n - nc >= 1:
+        return "y ~ C(cond)"
+    raise NoTest(f"{n} data points for {nc} conditions and {ns} subject(s) "
+                 "leave no residual degrees of freedom")
+
+
 def anova_two_way(df: pd.DataFrame, value: str, *, condition: str = "condition",
                   subject: str = "subject") -> AnovaResult:
-    """Two-way ANOVA with interaction, type-2 sums of squares (module doc)."""
+    """Two-way ANOVA with interaction, type-2 sums of squares (module doc;
+    the additive or one-way model when the data leave no residual degrees
+    of freedom for it). Raises :class:`NoTest` for data that cannot be
+    tested (module doc)."""
     from statsmodels.formula.api import ols
     from statsmodels.stats.anova import anova_lm
 
     d = _clean(df, value, condition, subject)
     if d["cond"].nunique() < 2:
-        raise ValueError("anova: need at least two conditions")
-    formula = ("y ~ C(cond) * C(subj)" if d["subj"].nunique() > 1
-               else "y ~ C(cond)")
+        raise NoTest("fewer than two conditions")
+    formula = _formula(d)
     y = d["y"].to_numpy(dtype=float)
     if np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
         # Constant data: no effect (least squares would return F from
@@ -122,9 +173,16 @@ def anova_two_way(df: pd.DataFrame, value: str, *, condition: str = "condition",
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         model = ols(formula, data=d).fit()
+        sst = float(np.sum((y - y.mean()) ** 2))
+        if float(model.ssr) <= 1e-20 * sst:
+            raise NoTest("the data points of each condition (and subject) "
+                         "are identical: no variance to test against")
         table = anova_lm(model, typ=2)
     row = table.loc["C(cond)"]
-    return AnovaResult(float(row["PR(>F)"]), float(row["F"]), table, formula)
+    p, f = float(row["PR(>F)"]), float(row["F"])
+    if not (np.isfinite(p) and np.isfinite(f)):
+        raise NoTest(f"the ANOVA gave p = {p}, F = {f}")
+    return AnovaResult(p, f, table, formula)
 
 
 def remove_intersubject_variability(df: pd.DataFrame, value: str, *,
@@ -149,9 +207,16 @@ def tukey_hsd(df: pd.DataFrame, value: str, *, condition: str = "condition",
                                          subject=subject)
          if adjusted else d[value].astype(float))
     groups = d[condition].astype(str).to_numpy()
+    sizes = pd.Series(groups).value_counts()
+    if len(sizes) < 2 or sizes.min() < 2:
+        raise NoTest("Tukey's HSD needs at least two data points per "
+                     f"condition, got {dict(sizes)}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = pairwise_tukeyhsd(y.to_numpy(), groups, alpha=alpha)
+    if not np.all(np.isfinite(np.asarray(res.pvalues, dtype=float))):
+        raise NoTest("Tukey's HSD gave no p values (no variance within "
+                     "the conditions)")
     names = [str(g) for g in res.groupsunique]
     pairs = {}
     for k, (i, j) in enumerate(combinations(range(len(names)), 2)):
@@ -185,18 +250,37 @@ def hsd_ordering(means: Mapping[str, float], tukey: TukeyResult,
     return text
 
 
+def trial_means(df: pd.DataFrame, value: str, *, condition: str = "condition",
+                subject: str = "subject", trial: str = "trial") -> pd.DataFrame:
+    """One row per (condition, subject, trial): the mean of ``value`` over
+    that trial's rows (its cycles, both legs)."""
+    if trial not in df.columns:
+        raise ValueError(f"data: missing column {trial!r} (needed for "
+                         "unit='trial')")
+    d = df[np.isfinite(df[value].astype(float))]
+    return (d.groupby([condition, subject, trial], as_index=False)[value]
+            .mean())
+
+
 def compare_conditions(df: pd.DataFrame, value: str,
                        conditions: Sequence[str], *,
                        condition: str = "condition", subject: str = "subject",
                        labels: Mapping[str, str] | None = None,
-                       alpha: float = 0.05, posthoc: bool = True
+                       alpha: float = 0.05, posthoc: bool = True,
+                       unit: str = "trial", trial: str = "trial"
                        ) -> ConditionComparison:
-    """One table row: adjusted mean (SD) per condition, ANOVA p of the
-    condition effect and (``posthoc``) the Tukey HSD ordering.
+    """One table row: adjusted mean (SD) per condition over the rows of
+    ``df`` (cycles), ANOVA p of the condition effect and (``posthoc``) the
+    Tukey HSD ordering, tested on per-trial means (``unit="trial"``, the
+    column ``trial`` numbering the trials of a subject) or on the rows
+    themselves (``"cycle"``; module doc).
 
     Conditions in ``conditions`` without data get NaN / 0 and are left out
-    of the tests; with fewer than two conditions p is NaN.
+    of the tests; with fewer than two conditions, or data that cannot be
+    tested, p is NaN and ``note`` says why.
     """
+    if unit not in UNITS:
+        raise ValueError(f"unit: one of {UNITS}, got {unit!r}")
     d = df[df[condition].astype(str).isin([str(c) for c in conditions])]
     d = d[np.isfinite(d[value].astype(float))].copy()
     present = [c for c in conditions if (d[condition].astype(str) == str(c)).any()]
@@ -212,13 +296,32 @@ def compare_conditions(df: pd.DataFrame, value: str,
     else:
         for c in conditions:
             mean[c], sd[c], n[c] = float("nan"), float("nan"), 0
-    p, anova, tk, ordering = float("nan"), None, None, ""
-    if len(present) >= 2:
-        anova = anova_two_way(d, value, condition=condition, subject=subject)
-        p = anova.p_condition
-        if posthoc:
-            tk = tukey_hsd(d, value, condition=condition, subject=subject,
-                           alpha=alpha)
-            ordering = hsd_ordering({c: mean[c] for c in present}, tk, labels)
+    p, anova, tk, ordering, note = float("nan"), None, None, "", ""
+    test = (trial_means(d, value, condition=condition, subject=subject,
+                        trial=trial) if unit == "trial" and len(d) else d)
+    n_test = {c: int((test[condition].astype(str) == str(c)).sum())
+              for c in conditions}
+    if len(present) < 2:
+        note = "no test: fewer than two conditions with data"
+    else:
+        try:
+            anova = anova_two_way(test, value, condition=condition,
+                                  subject=subject)
+            p = anova.p_condition
+        except NoTest as e:
+            note = f"no test: {e}"
+        except Exception as e:  # statsmodels on degenerate data
+            note = f"no test: the ANOVA failed ({type(e).__name__}: {e})"
+        if posthoc and anova is not None:
+            try:
+                tk = tukey_hsd(test, value, condition=condition,
+                               subject=subject, alpha=alpha)
+                ordering = hsd_ordering({c: mean[c] for c in present}, tk,
+                                        labels)
+            except NoTest as e:
+                note = f"no post-hoc test: {e}"
+            except Exception as e:
+                note = (f"no post-hoc test: Tukey's HSD failed "
+                        f"({type(e).__name__}: {e})")
     return ConditionComparison(list(conditions), mean, sd, n, p, ordering, tk,
-                               anova)
+                               anova, unit, n_test, note)

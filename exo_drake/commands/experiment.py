@@ -4,6 +4,7 @@ with one report (exo_drake.analysis.experiment)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import sys
 from pathlib import Path
 
@@ -38,7 +39,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "first 5 s are discarded; trials shorter than 10 s "
                         "discard only the first 1 s)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="parallel worker processes, >= 1 (default: all cores)")
+                   help="parallel worker processes, >= 1 (default: all cores; "
+                        "capped by the cores and the available memory)")
+    p.add_argument("--noise", type=float, default=None, metavar="NM",
+                   help="strain-gauge noise std of every trial, seeded per "
+                        "trial so that trials differ (default 0.1 Nm; 0: "
+                        "noiseless, identical trials, no test)")
+    p.add_argument("--statistics", choices=("trial", "cycle"), default="trial",
+                   help="sample unit of the ANOVA and Tukey tests: per-trial "
+                        "means (default) or every cycle pooled as in the "
+                        "paper (pseudo-replication)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="base seed; each trial's seed is derived from it "
                         "(default 0)")
@@ -62,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "report, e.g. after a change to the analysis")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the report and the trials already in --out "
+                        "(refused otherwise)")
     p.add_argument("--from-log", metavar="FILE",
                    help="friction only: identify c0, c1 (eq. 14) from your own "
                         "recording of the hung exo instead of simulating the "
@@ -70,6 +83,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", metavar="FILE",
                    help="with --from-log: the exo's parameter YAML (link "
                         "lengths, inertias; default models/x2_params.yaml)")
+    p.add_argument("--force", action="store_true",
+                   help="with --from-log: identify even a recording that is "
+                        "not a hung-exo chirp or gives implausible "
+                        "coefficients, with a loud warning")
 
 
 def command_line(args: argparse.Namespace) -> list[str]:
@@ -80,6 +97,10 @@ def command_line(args: argparse.Namespace) -> list[str]:
             "--duration", f"{args.duration:g}", "--seed", str(args.seed)]
     if args.jobs is not None:
         argv += ["--jobs", str(args.jobs)]
+    if args.noise is not None:
+        argv += ["--noise", f"{args.noise:g}"]
+    if args.statistics != "trial":
+        argv += ["--statistics", args.statistics]
     if args.scenario:
         argv += ["--scenario", args.scenario]
     for o in args.overrides:
@@ -97,7 +118,8 @@ def command_line(args: argparse.Namespace) -> list[str]:
 
 
 def build_config(args: argparse.Namespace):
-    from exo_drake.analysis.experiment import ExperimentConfig, format_command
+    from exo_drake.analysis.experiment import (DEFAULT_NOISE_NM,
+                                               ExperimentConfig, format_command)
     from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
 
     names = list(args.experiment)
@@ -113,6 +135,8 @@ def build_config(args: argparse.Namespace):
         friction_period=(args.friction_period
                          if args.friction_period is not None else CHIRP_T),
         progress=not args.no_progress,
+        noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
+        statistics=args.statistics,
         command=format_command(command_line(args)))
     return cfg.validate()
 
@@ -139,14 +163,28 @@ def _original_command(out) -> str:
         return "(unknown)"
 
 
+def _claim(out, *, overwrite: bool, files):
+    """The experiment folder, locked (RunFolder); ``None`` after printing a
+    one-line error."""
+    from exo_drake.run_folder import RunFolder, RunFolderError
+
+    try:
+        return RunFolder(out, overwrite=overwrite, files=files).claim()
+    except RunFolderError as e:
+        print(f"exo-drake experiment: error: --out {e}", file=sys.stderr)
+        return None
+
+
 def run_from_log(args: argparse.Namespace) -> int:
     """``experiment friction --from-log FILE``: Table III of a user's
     recording (analysis/friction_log.py), no simulation."""
     from exo_drake.analysis.friction_id import identify_friction
     from exo_drake.analysis.friction_log import (FrictionLogError,
                                                  load_friction_log)
+    from exo_drake.analysis.experiment import REPORT_FILES
     from exo_drake.analysis.report import write_report
     from exo_drake.params import ParamError, load_params
+    from exo_drake.run_folder import RunFolderError
 
     def fail(msg: str) -> int:
         print(f"exo-drake experiment: error: {msg}", file=sys.stderr)
@@ -168,13 +206,25 @@ def run_from_log(args: argparse.Namespace) -> int:
               f"{summary.commands} command messages, {len(data.t)} paired "
               f"samples in {summary.segments} segment(s); "
               f"{summary.rejected} rejected, {summary.unanswered} without a "
-              "command", file=sys.stderr)
+              f"command, {summary.skipped_regions} corrupt region(s) "
+              f"({summary.skipped_bytes} bytes) skipped", file=sys.stderr)
     try:
-        result = identify_friction(data, params)
+        result = identify_friction(data, params, force=args.force)
     except ValueError as e:
         return fail(f"--from-log: {e}")
-    out = write_report(args.out, [], friction=result, friction_truth=None,
-                       title=f"exo_drake friction identification: {args.from_log}")
+    for w in result.warnings:
+        print(f"exo-drake experiment: WARNING (--force): {w}", file=sys.stderr)
+    folder = _claim(args.out, overwrite=args.overwrite, files=REPORT_FILES)
+    if folder is None:
+        return 2
+    try:
+        out = write_report(args.out, [], friction=result, friction_truth=None,
+                           title=f"exo_drake friction identification: "
+                                 f"{args.from_log}")
+    except RunFolderError as e:
+        return fail(str(e))
+    finally:
+        folder.release()
     report = Path(args.out) / out["files"]["report"]
     print(printable_report(report.read_text()))
     print(f"report: {report}")
@@ -182,16 +232,19 @@ def run_from_log(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from exo_drake.analysis.experiment import (ExperimentError, plan_friction,
-                                               plan_trials, run_planned)
+    from exo_drake.analysis.experiment import (REPORT_FILES, ExperimentError,
+                                               plan_friction, plan_trials,
+                                               run_planned,
+                                               taken_trial_folders)
 
     if args.from_log:
         return run_from_log(args)
-    if args.params:
-        print("exo-drake experiment: error: --params: only with --from-log "
-              "(simulated trials take the scenario's params_file)",
-              file=sys.stderr)
-        return 2
+    for flag, used in (("--params", args.params), ("--force", args.force)):
+        if used:
+            print(f"exo-drake experiment: error: {flag}: only with --from-log "
+                  "(simulated trials take the scenario's params_file; the "
+                  "simulated rig is a hung-exo chirp)", file=sys.stderr)
+            return 2
 
     try:
         cfg = build_config(args)
@@ -203,13 +256,31 @@ def run(args: argparse.Namespace) -> int:
     if args.report_only:
         cfg.command = _original_command(args.out) + " (report rebuilt by: " \
             + cfg.command + ")"
+    elif not args.overwrite:
+        taken = taken_trial_folders(trials)
+        if taken:
+            print(f"exo-drake experiment: error: --out {args.out}: "
+                  f"{len(taken)} trial folder(s) already hold a run (e.g. "
+                  f"{taken[0]}); --overwrite replaces them, --report-only "
+                  "re-analyses them, or choose another --out", file=sys.stderr)
+            return 2
+    if args.overwrite and not args.report_only:
+        trials = [dc.replace(t, overwrite=True) for t in trials]
+    # --report-only rewrites the report of the run it re-analyses
+    folder = _claim(args.out, overwrite=args.overwrite or args.report_only,
+                    files=REPORT_FILES)
+    if folder is None:
+        return 2
     for note in cfg.notes():
         print(f"note: {note}", file=sys.stderr)
     print(f"{len(trials)} trial(s) and {len(chirps)} friction chirp(s) on "
           f"{min(cfg.n_jobs, max(1, len(trials) + len(chirps)))} worker(s) -> "
           f"{args.out}", file=sys.stderr)
-    result = run_planned(args.out, trials, chirps, jobs=cfg.n_jobs,
-                         progress=cfg.progress, config=cfg)
+    try:
+        result = run_planned(args.out, trials, chirps, jobs=cfg.n_jobs,
+                             progress=cfg.progress, config=cfg)
+    finally:
+        folder.release()
     print(printable_report(result.report_path.read_text()))
     print(f"report: {result.report_path}")
     if result.interrupted:
