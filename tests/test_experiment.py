@@ -11,8 +11,9 @@ import pytest
 
 from exo_drake.analysis.experiment import (PROTOCOLS, ExperimentConfig,
                                            ExperimentError, FrictionSpec,
-                                           plan_friction, plan_trials,
-                                           run_planned, trial_seed)
+                                           cap_jobs, plan_friction,
+                                           plan_trials, run_planned,
+                                           trial_seed)
 from exo_drake.cli import main
 
 # One subject, one 8 s trial per condition: with the 1 s start discarded
@@ -63,6 +64,26 @@ def test_tiny_transparency_run_writes_report(tiny, capsys):
         assert p.is_file() and p.stat().st_size > 5000, fig
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert set(res["transparency"]["conditions"]) == {"no-drive", "simplified", "wecc"}
+    # one subject, one trial a condition: no test is possible, the report
+    # says so instead of dying in the ANOVA; the trials differ by their
+    # seeded 0.1 Nm gauge noise, and the report says that too
+    block = res["transparency"]["interaction_torque_nm_per_kg"]["hip/stance"]
+    assert block["p_condition"] is None
+    assert "no residual degrees of freedom" in block["test_note"]
+    assert "Trials differ only by their sensor noise" in md
+    assert "torque_noise_std = 0.1" in md
+    assert res["statistics"]["unit"] == "trial"
+    assert "torque_noise_std: 0.1" in wc
+
+
+def test_second_run_into_the_same_out_is_refused(tiny, capsys):
+    out, _, res = tiny
+    log = out / "trials/transparency/wecc/mean/trial1/log.npz"
+    mtime = log.stat().st_mtime_ns
+    assert main([*TINY, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "3 trial folder(s) already hold a run" in err and "--overwrite" in err
+    assert log.stat().st_mtime_ns == mtime
 
 
 def test_report_only_rebuilds_from_run_folders(tiny):
@@ -170,6 +191,17 @@ def test_plan_protocols_and_short_trial_note(tmp_path):
     assert not ExperimentConfig(duration=65.0).notes()
     with pytest.raises(ExperimentError, match="--subjects"):
         ExperimentConfig(subjects=2.5).validate()
+    with pytest.raises(ExperimentError, match="--noise"):
+        ExperimentConfig(noise=-1.0).validate()
+    noiseless = ExperimentConfig(noise=0.0)
+    assert any("--noise 0" in n for n in noiseless.notes())
+    assert all(s.scenario.sensors.torque_noise_std == 0.0
+               for s in plan_trials(noiseless, tmp_path))
+    assert {s.scenario.sensors.torque_noise_std for s in specs} == {0.1}
+    # an explicit override wins over --noise
+    over = ExperimentConfig(overrides=("sensors.torque_noise_std=0.3",))
+    assert plan_trials(over, tmp_path)[0].scenario.sensors.torque_noise_std \
+        == 0.3
     # "friction" alone plans no walking trial, one chirp per leg x amplitude.
     fr = ExperimentConfig(experiments=("friction",))
     assert plan_trials(fr, tmp_path) == []
@@ -211,3 +243,14 @@ def test_crashed_trial_is_reported_and_friction_is_identified(tmp_path):
     for leg in ("left", "right"):
         assert (tmp_path / "out" / "trials" / "friction" / f"chirp_{leg}.csv").is_file()
     assert not r.interrupted and np.isfinite(res["run"]["wall_time_s"])
+
+
+def test_jobs_capped_by_cores_and_memory():
+    # the issue: --jobs 100 started 27 workers using 10.4 GB on 2 cores
+    n, why = cap_jobs(100, cores=2, memory_gb=10.4)
+    assert n == 2 and "--jobs 100 capped to 2 (2 core(s))" in why
+    n, why = cap_jobs(8, cores=16, memory_gb=2.2)   # 0.5 GB a worker
+    assert n == 4 and "2.2 GB available" in why
+    assert cap_jobs(None, cores=2, memory_gb=20.0) == (2, "")
+    assert cap_jobs(1, cores=2, memory_gb=None) == (1, "")
+    assert cap_jobs(3, cores=2, memory_gb=0.1)[0] == 1   # at least one

@@ -355,3 +355,39 @@ def test_station_ports_and_contract_check():
     b.AddSystem(FakeController(gain=1.0))
     with pytest.raises(ValueError, match="joint_position"):
         make_hardware_diagram(PARAMS, controller=b.Build())
+
+
+@pytest.mark.parametrize("jump", [dict(utime=2 ** 62),
+                                  dict(sequence=100_050)],
+                         ids=["utime_2^62", "sequence+100000"])
+def test_one_jump_never_locks_the_loop_out(jump):
+    # the issue: one otherwise valid status with utime = 2^62 (or sequence
+    # + 100000) left 0 of the next 2000 commands enabled
+    loop = Loop(gain=0.0, offset=10.0)
+    for _ in range(50):
+        loop.step(loop.next_status())
+    fields = {"sequence": loop.seq + 1, "utime": H_US * (loop.seq + 1), **jump}
+    cmd = loop.step(status(fields.pop("sequence"), **fields))
+    assert cmd.fault_bits == Fault.STATUS_RESYNC and cmd.enable
+    cmds = [loop.step(loop.next_status()) for _ in range(2000)]
+    assert sum(c.enable for c in cmds) == 2000
+    assert all(c.fault_bits == 0 and c.status_sequence == s
+               for c, s in zip(cmds, range(loop.seq - 1999, loop.seq + 1)))
+
+
+@pytest.mark.parametrize("utime0", [0, None], ids=["clock_reset",
+                                                   "clock_continues"])
+def test_restarted_bridge_is_taken_over(utime0):
+    loop = Loop(gain=0.0, offset=10.0)
+    loop.seq = 4999
+    for _ in range(50):
+        loop.step(loop.next_status())
+    base = loop.seq * H_US + H_US if utime0 is None else utime0
+    cmds = [loop.step(status(k, utime=base + k * H_US)) for k in range(2000)]
+    # the first two statuses of the new stream are held (they name the old
+    # stream's last status), the third is taken: torque all along, since
+    # the watchdog (3 periods) never went stale
+    assert [c.status_sequence for c in cmds[:3]] == [5049, 5049, 2]
+    assert [c.fault_bits for c in cmds[:3]] == [Fault.STATUS_RESYNC] * 2 + [0]
+    assert all(c.enable for c in cmds)
+    assert [c.status_sequence for c in cmds[2:]] == list(range(2, 2000))

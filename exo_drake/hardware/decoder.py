@@ -82,8 +82,6 @@ from exo_drake.ports import SENSOR_PORTS, Fault
 NUM_JOINTS = 4
 RESYNC_COUNT = 3
 _GRF = ("grf_left", "grf_right")
-_IMU_JOINT = ("joint_position", "joint_velocity", "joint_torque_measured",
-              "backpack_pitch", "backpack_rate")
 
 
 def _frozen(d: dict) -> dict:
@@ -101,6 +99,8 @@ class DecoderState:
     #                          last plausible reading (-inf: never)
     held: dict               # port name -> bool array: the last accepted
     #                          message's element was implausible (held)
+    t_field_min: float = -math.inf   # min of t_field: the oldest element
+    held_bits: int = 0               # SENSOR_INVALID / GRF_INVALID of held
     has_horizontal_grf: bool = True
     enable: bool = False
     sequence: int | None = None     # last accepted sequence
@@ -313,18 +313,24 @@ class StatusDecoder(LeafSystem):
         """The state changes of accepting readings ``r`` at time ``t``."""
         ok = self.plausible(r, s, t)
         sensors, t_field, held = {}, {}, {}
-        n_held, bad = 0, []
+        n_held, bad, bits = 0, [], Fault.NONE
         for name in SENSOR_PORTS:
             good = ok[name]
+            held[name] = ~good
+            if good.all():
+                sensors[name] = r[name]
+                t_field[name] = np.full(good.shape, t)
+                continue
             sensors[name] = np.where(good, r[name], s.sensors[name])
             t_field[name] = np.where(good, t, s.t_field[name])
-            held[name] = ~good
-            if not good.all():
-                n_held += int(np.count_nonzero(~good))
-                bad.append(f"{name}={np.round(r[name], 3).tolist()}")
+            n_held += int(np.count_nonzero(~good))
+            bad.append(f"{name}={np.round(r[name], 3).tolist()}")
+            bits |= Fault.GRF_INVALID if name in _GRF else Fault.SENSOR_INVALID
         changes = dict(
             sensors=_frozen(sensors), t_field=_frozen(t_field),
-            held=_frozen(held), has_horizontal_grf=r["has_horizontal_grf"],
+            held=_frozen(held), held_bits=int(bits),
+            t_field_min=min(float(v.min()) for v in t_field.values()),
+            has_horizontal_grf=r["has_horizontal_grf"],
             enable=r["enable"], sequence=r["sequence"], utime=r["utime"],
             t_last_valid=t, last_invalid=False, resync=False, candidate=None,
             num_accepted=s.num_accepted + 1, num_held=s.num_held + n_held)
@@ -379,10 +385,9 @@ class StatusDecoder(LeafSystem):
         # Small tolerance so that exactly `timeout` after acceptance counts
         # as stale despite floating-point tick times.
         limit = self._timeout - 1e-9 * self._period
-        stale = (t - s.t_last_valid) >= limit
-        if s.num_accepted > 0 and not stale:
-            stale = any(np.any(t - v >= limit) for v in s.t_field.values())
-        fault = Fault.NONE
+        stale = (t - s.t_last_valid) >= limit or (
+            s.num_accepted > 0 and (t - s.t_field_min) >= limit)
+        fault = Fault(s.held_bits)
         if s.last_invalid:
             fault |= Fault.STATUS_INVALID
         if s.resync:
@@ -391,10 +396,6 @@ class StatusDecoder(LeafSystem):
             fault |= Fault.STATUS_STALE
         if s.num_accepted > 0 and not s.enable:
             fault |= Fault.DISABLED
-        if any(s.held[n].any() for n in _IMU_JOINT):
-            fault |= Fault.SENSOR_INVALID
-        if any(s.held[n].any() for n in _GRF):
-            fault |= Fault.GRF_INVALID
         valid = (not stale) and (not s.last_invalid) and s.enable
         state.get_mutable_abstract_state(self._state_index).set_value(
             dc.replace(s, stale=stale, fault=int(fault), valid=valid))

@@ -1,0 +1,157 @@
+"""One run per folder (exo_drake/run_folder.py) and one-line errors for bad
+run folders, config files and overrides, a full disk and Ctrl-C at start-up
+(`exo-drake simulate`, `sim-hardware --lockstep`)."""
+
+import errno
+import json
+import os
+
+import numpy as np
+import pytest
+
+from exo_drake.cli import main
+from exo_drake.run_folder import (LOCK_NAME, RunFolder, RunFolderError,
+                                  fresh_default_folder, save_npz)
+
+
+def test_claim_creates_locks_and_releases(tmp_path):
+    d = tmp_path / "a" / "run"
+    with RunFolder(d) as f:
+        assert d.is_dir() and (d / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+        # a second run on the same folder while the first writes: refused
+        with pytest.raises(RunFolderError, match=r"another run \(pid \d+\) is "
+                           "writing it"):
+            RunFolder(d).claim()
+    assert not (d / LOCK_NAME).exists()
+    RunFolder(d).claim().release()   # free again
+
+
+def test_stale_lock_of_a_dead_run_is_taken_over(tmp_path):
+    # a run killed with SIGKILL leaves its lock file; the kernel dropped
+    # its flock, so the folder is free
+    tmp_path.joinpath(LOCK_NAME).write_text("12345\n")
+    RunFolder(tmp_path).claim().release()
+
+
+def test_folder_with_a_run_refused_unless_overwrite(tmp_path):
+    for f in ("scenario.yaml", "log.npz", "metrics.json"):
+        (tmp_path / f).write_text("x")
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(RunFolderError, match=r"already holds a run "
+                       r"\(scenario.yaml, log.npz, metrics.json\); "
+                       "--overwrite replaces it"):
+        RunFolder(tmp_path).claim()
+    assert (tmp_path / "log.npz").exists()           # nothing removed
+    RunFolder(tmp_path, overwrite=True).claim().release()
+    # exactly the run's files are gone, nothing else
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda p: p / "file.txt", "exists and is not a folder"),
+    (lambda p: p / "file.txt" / "run", "cannot create the folder"),
+    (lambda p: "/proc/exo_drake_run", "cannot create the folder"),
+])
+def test_unusable_folders_named(tmp_path, make, needle):
+    (tmp_path / "file.txt").write_text("x")
+    target = make(tmp_path)
+    with pytest.raises(RunFolderError, match=needle) as e:
+        RunFolder(target).claim()
+    assert str(target) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_full_disk_names_the_file_and_leaves_no_partial(tmp_path, monkeypatch):
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(np, "savez_compressed", full)
+    with pytest.raises(RunFolderError, match="log.npz: cannot write "
+                       r"\(No space left on device\)"):
+        save_npz(tmp_path / "log.npz", {"t": np.zeros(3)})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_default_folder_names_never_collide(tmp_path):
+    base = tmp_path / "20250101-000000-wecc-transparent"
+    assert fresh_default_folder(base) == base
+    base.mkdir()
+    assert fresh_default_folder(base).name == base.name + "-2"
+
+
+# -- the commands -----------------------------------------------------------
+def _one_line_error(capsys_or_exc) -> str:
+    msg = str(capsys_or_exc)
+    assert "\n" not in msg.strip() and "Traceback" not in msg, msg
+    return msg
+
+
+@pytest.mark.parametrize("files, argv, needle", [
+    ({"bad.yaml": "duration: [1, 2\n"}, ["--scenario", "bad.yaml"],
+     "scenario file bad.yaml: YAML syntax error at line 2, column 1"),
+    ({"ten.yaml": 'duration: "ten"\n'}, ["--scenario", "ten.yaml"],
+     "scenario file ten.yaml: duration: cannot read 'ten'"),
+    ({}, ["--set", "duration=ten"],
+     "override 'duration=ten': duration: cannot read 'ten'"),
+    ({}, ["--set", "durationx=3"], "durationx"),
+    ({}, ["--duration", "-1"], "duration: must be in (0, 3600] s"),
+    ({"x": "file"}, ["--out", "x"], "x: exists and is not a folder"),
+    ({}, ["--out", "/proc/exo_drake_run"],
+     "/proc/exo_drake_run: cannot create the folder"),
+])
+def test_simulate_config_and_folder_errors_are_one_line(
+        tmp_path, monkeypatch, files, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--duration", "0.01", *argv])
+    msg = _one_line_error(e.value)
+    assert msg.startswith("exo-drake simulate: error: ") and needle in msg, msg
+
+
+def test_simulate_twice_into_one_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--duration", "0.03", "--out", str(out)]) == 0
+    first = (out / "metrics.json").read_text()
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--duration", "0.06", "--out", str(out)])
+    assert "already holds a run" in _one_line_error(e.value)
+    assert (out / "metrics.json").read_text() == first   # nothing mixed
+    assert main(["simulate", "--duration", "0.06", "--out", str(out),
+                 "--overwrite"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["duration_s"] == pytest.approx(0.06)
+    assert "duration: 0.06" in (out / "scenario.yaml").read_text()
+
+
+def test_full_disk_during_simulate_is_one_line(tmp_path, monkeypatch):
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(np, "savez_compressed", full)
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--duration", "0.03", "--out", str(tmp_path / "r")])
+    msg = _one_line_error(e.value)
+    assert "log.npz: cannot write (No space left on device)" in msg
+
+
+def test_ctrl_c_during_start_up(monkeypatch, capsys, tmp_path):
+    import exo_drake.simulation as simulation
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(simulation, "build_simulation", interrupted)
+    assert main(["simulate", "--out", str(tmp_path / "r")]) == 130
+    assert capsys.readouterr().err.strip() == "exo-drake simulate: interrupted"
+    assert not (tmp_path / "r" / LOCK_NAME).exists()   # the lock released
+
+
+def test_lockstep_passes_timeout_and_limits(monkeypatch, tmp_path):
+    import exo_drake.hardware.lockstep as lockstep
+    seen = {}
+
+    def fake(scenario, **kw):
+        seen.update(kw)
+        raise KeyboardInterrupt
+    monkeypatch.setattr(lockstep, "run_lockstep", fake)
+    assert main(["sim-hardware", "--lockstep", "--timeout", "0.5",
+                 "--no-robot-limits", "--out", str(tmp_path / "r")]) == 130
+    assert seen["robot_timeout"] == 0.5 and seen["robot_limits"] is False
