@@ -49,6 +49,7 @@ class LcmFuzzResult:
     commands: list                 # (kind answered, exo_command)
     watchdog: int                  # watchdog commands (silences)
     exceptions: int
+    tail_start: int = 0            # index of the first answer to the clean tail
 
     def count(self, pred) -> int:
         return sum(1 for k, c in self.commands if pred(k, c))
@@ -144,7 +145,10 @@ def fuzz_lcm(params, controller, *, n: int, seed: int,
     exceptions = watchdog = 0
     seq, utime, k = 0, 0, 0      # the bridge's own counters
     names, probs = list(kinds), np.array(list(kinds.values()))
+    tail_start = 0
     for i in range(n + clean_tail):
+        if i == n:
+            tail_start = len(commands)
         clock[0] += H
         msg = status_of(stream.tick(_pingpong(k, stream.n)), seq, utime)
         kind = "valid"
@@ -225,7 +229,9 @@ def fuzz_lcm(params, controller, *, n: int, seed: int,
         lcm.HandleSubscriptions(0)
         commands += [(kind, c) for c in got[before:]]
         seq, utime, k = seq + 1, utime + 3000, k + 1
-    return LcmFuzzResult(sent, commands, watchdog, exceptions)
+    if clean_tail == 0:
+        tail_start = len(commands)
+    return LcmFuzzResult(sent, commands, watchdog, exceptions, tail_start)
 
 
 def random_readings(rng, n: int) -> list[dict]:

@@ -13,7 +13,8 @@ import lcm
 import numpy as np
 import pytest
 
-from exo_drake.analysis.friction_id import (FrictionCheckError, FrictionData,
+from exo_drake.analysis.friction_checks import FrictionCheckError
+from exo_drake.analysis.friction_id import (FrictionData,
                                             identify_friction,
                                             load_friction_csv,
                                             save_friction_csv)

@@ -11,9 +11,9 @@ import pytest
 
 from exo_drake.analysis.experiment import (PROTOCOLS, ExperimentConfig,
                                            ExperimentError, FrictionSpec,
-                                           cap_jobs, plan_friction,
-                                           plan_trials, run_planned,
-                                           trial_seed)
+                                           plan_friction, plan_trials,
+                                           run_planned, trial_seed)
+from exo_drake.analysis.workers import cap_jobs
 from exo_drake.cli import main
 
 # One subject, one 8 s trial per condition: with the 1 s start discarded

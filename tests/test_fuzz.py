@@ -62,7 +62,8 @@ def test_lcm_fuzz_no_lockout_and_held_samples_keep_torque(lcm_fuzz):
     r = lcm_fuzz
     # the 200 clean statuses after the fuzz: all answered with torque once
     # the decoder has taken the bridge's stream (at most 3 statuses)
-    tail = [c for k, c in r.commands[-200:]]
+    tail = [c for k, c in r.commands[r.tail_start:]]
+    assert len(tail) == 200
     assert all(c.enable for c in tail[3:])
     assert all(not c.fault_bits & ~HELD for c in tail[3:])
 

@@ -17,7 +17,8 @@ from exo_drake.run_folder import (LOCK_NAME, RunFolder, RunFolderError,
 def test_claim_creates_locks_and_releases(tmp_path):
     d = tmp_path / "a" / "run"
     with RunFolder(d) as f:
-        assert d.is_dir() and (d / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+        assert f.path == d and d.is_dir()
+        assert (d / LOCK_NAME).read_text() == f"{os.getpid()}\n"
         # a second run on the same folder while the first writes: refused
         with pytest.raises(RunFolderError, match=r"another run \(pid \d+\) is "
                            "writing it"):

@@ -54,8 +54,8 @@ a ``--set sensors.torque_noise_std=...`` override wins). The report says
 what made the trials differ and tests per-trial means
 (:mod:`exo_drake.analysis.statistics`).
 
-Workers: ``--jobs`` is capped by the cores and by the available memory at
-``WORKER_MEMORY_GB`` a worker (:func:`cap_jobs`), with a note saying so.
+Workers: ``--jobs`` is capped by the cores and by the available memory
+(:func:`exo_drake.analysis.workers.cap_jobs`), with a note saying so.
 """
 
 from __future__ import annotations
@@ -80,6 +80,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
+from exo_drake.analysis.workers import cap_jobs
 
 EXPERIMENTS = ("transparency", "haptic", "friction")
 # Condition -> scenario overrides, as Section IV.
@@ -105,9 +106,7 @@ LEGS = ("left", "right")
 DEFAULT_NOISE_NM = 0.1      # strain-gauge noise of every trial (module doc)
 NOISE_FIELDS = ("torque_noise_std", "imu_pitch_noise_std",
                 "imu_rate_noise_std", "grf_noise_std")
-# Resident memory of one trial worker (Drake, the station, numba kernels,
-# a 65 s log): measured 0.39 GB; budgeted with a margin.
-WORKER_MEMORY_GB = 0.5
+
 
 
 class ExperimentError(ValueError):
@@ -218,52 +217,6 @@ class ExperimentConfig:
                        "condition and subject identical; the report will "
                        "show no test")
         return out
-
-
-def available_memory_gb() -> float | None:
-    """Memory available to new processes [GB] (Linux ``MemAvailable``),
-    ``None`` if unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) / 2 ** 20
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2 ** 30
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def usable_cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def cap_jobs(jobs: int | None, *, cores: int | None = None,
-             memory_gb: float | None = -1.0) -> tuple[int, str]:
-    """(workers, note): ``jobs`` (``None``: one per core) capped by the
-    cores and by the available memory at ``WORKER_MEMORY_GB`` a worker;
-    the note says why when capped (``""`` otherwise)."""
-    cores = usable_cores() if cores is None else cores
-    mem = available_memory_gb() if memory_gb == -1.0 else memory_gb
-    want = cores if jobs is None else int(jobs)
-    n, reasons = want, []
-    if n > cores:
-        n = cores
-        reasons.append(f"{cores} core(s)")
-    if mem is not None:
-        by_mem = max(1, int(mem // WORKER_MEMORY_GB))
-        if n > by_mem:
-            n = by_mem
-            reasons.append(f"{mem:.1f} GB available at ~{WORKER_MEMORY_GB:g} "
-                           "GB a worker")
-    if n == want or jobs is None and not reasons:
-        return n, ""
-    return n, (f"--jobs {want} capped to {n} ({'; '.join(reasons)}): more "
-               "workers than that only compete for the same cores and memory")
 
 
 def _is_int(x) -> bool:
