@@ -104,11 +104,18 @@ def main(argv=None) -> int:
     worst_key, worst = max(((k, abs(last[k] / first[k] - 1.0))
                             for k in first if first[k]),
                            key=lambda kv: kv[1])
+    true_key, true_worst = max(((k, abs(last[k] / first[k] - 1.0))
+                                for k in first if first[k]
+                                and k.endswith("/true")), key=lambda kv: kv[1])
     qp = int(np.count_nonzero(fault & Fault.QP_FAILED))
     ok = qp == 0 and worst <= TOLERANCE
+    if qp:
+        at = ", ".join(f"{x:.3f}" for x in t[(fault & Fault.QP_FAILED) != 0][:10])
+        print(f"QP_FAILED at t = {at} s")
     print(f"QP_FAILED ticks: {qp}; largest change of an interaction metric "
           f"from the first to the last {args.window:g} s: {worst * 100:.1f} % "
-          f"({worst_key}); limit {TOLERANCE * 100:.0f} %: "
+          f"({worst_key}; of the ground truth: {true_worst * 100:.1f} %, "
+          f"{true_key}); limit {TOLERANCE * 100:.0f} %: "
           + ("PASS" if ok else "FAIL"))
     return 0 if ok else 1
 

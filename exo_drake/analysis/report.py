@@ -242,11 +242,12 @@ def trial_variation(analyses: Sequence[TrialAnalysis]) -> str:
     text = "; ".join(", ".join(f"{k} = {v:g}" for k, v in lv) or "no noise"
                      for lv in levels)
     return ("Trials differ only by their sensor noise, drawn from each "
-            f"trial's seed ({text}); the simulated person walks the same "
-            "way every trial, so trial-to-trial variance is far below a "
-            "real cohort's and a p value says whether a difference is "
-            "systematic in the simulation, not whether it would be in "
-            "people.")
+            f"trial's seed ({text}); under no-drive the exo is passive and "
+            "the noise changes only the readings and the estimate, not the "
+            "motion. The simulated person walks the same way every trial, "
+            "so trial-to-trial variance is far below a real cohort's and a p "
+            "value says whether a difference is systematic in the "
+            "simulation, not whether it would be in people.")
 
 
 def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
