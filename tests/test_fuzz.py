@@ -23,7 +23,8 @@ from _fuzz import (base_stream, fuzz_controller, fuzz_lcm, make_loop,
                    status_of)
 from exo_drake.hardware.lcmtypes import exo_command
 from exo_drake.ports import Fault
-from exo_drake.simulation import make_controller
+from exo_drake.controllers import make_controller
+from exo_drake.simulation import controller_config
 from exo_drake.station.scenario import load_scenario
 
 BLOCKING = int(Fault.STATUS_STALE | Fault.STATUS_INVALID | Fault.DISABLED)
@@ -32,7 +33,7 @@ HELD = int(Fault.SENSOR_INVALID | Fault.GRF_INVALID)
 
 def _wecc(params, **over):
     sc = load_scenario(None, [f"{k}={v}" for k, v in over.items()])
-    return make_controller(sc, params)
+    return make_controller(controller_config(sc), params)
 
 
 @pytest.fixture(scope="module")

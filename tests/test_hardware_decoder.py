@@ -286,6 +286,31 @@ def test_element_held_for_the_timeout_is_stale():
     assert h2.valid() == 0.0
 
 
+def test_end_stop_impact_on_the_gauge_is_held_fresh_without_fault():
+    """The knee-stop impact of a simulated heel strike (knee gauge 13 -> 136
+    -> 256 -> 247 -> 202 Nm over 4 ticks with the knee 0.1-0.3 deg past its
+    0 deg stop, docs/architecture.md "Joint stops"): out of range (100 Nm)
+    and rate (60 Nm a period), so held at 13 Nm, but the leg is at its stop:
+    fresh, no fault, valid (the controllers ignore that leg's gauges there).
+    The same readings with the knee 5 deg off its stop go stale at the third
+    (test above)."""
+    for knee, stale_at in ((math.radians(0.2), None), (-0.09, 4)):
+        h = Harness()
+        h.send(status(1, 1000, joint_torque=[5.0, 13.0, 7.0, 8.0]))
+        h.tick()
+        for k, tau in enumerate((136.0, 256.0, 247.0, 202.0), start=2):
+            h.send(status(k, 1000 + 3000 * (k - 1),
+                          joint_position=[0.3, knee, 0.3, -0.4],
+                          joint_torque=[5.0, tau, 7.0, 8.0]))
+            h.tick()
+            assert h.out("joint_torque_measured")[1] == 13.0, (knee, k)
+            if stale_at is None:
+                assert h.fault() == 0 and h.valid() == 1.0, k
+            else:
+                assert h.fault() & Fault.SENSOR_INVALID
+                assert h.valid() == (0.0 if k >= stale_at else 1.0), k
+
+
 def test_plausibility_checks_can_be_disabled():
     p = dc.replace(PARAMS, plausibility=dc.replace(PARAMS.plausibility,
                                                    enabled=False))

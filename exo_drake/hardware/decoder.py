@@ -42,7 +42,15 @@ lost statuses). A new message goes through three checks.
    value (``Fault.SENSOR_INVALID`` for joints and IMU, ``Fault.GRF_INVALID``
    for a foot's force, both components), the rest of the message is
    accepted and the command is what the controller computes from the held
-   value -- never driven to a limit by one sample. An element held for the
+   value -- never driven to a limit by one sample. One exception: a gauge
+   reading out of range or rate on a leg with a joint at its mechanical
+   stop (the plausible angle within ``conditioning.joint_stop_margin_deg``
+   of ``limits``, as the controllers' joint-stop gate,
+   :func:`~exo_drake.control.estimate_conditioning.joint_stop_bounds`) is
+   the stop's impact, real physics that the controllers ignore there
+   anyway: it is held as well, but fresh and without a fault bit (an
+   end-stop impact holds the knee gauge above 100 Nm for 15-25 ms, which
+   would otherwise go stale and zero the torque at every heel strike). An element held for the
    watchdog timeout (its third implausible reading in a row, or one never
    plausible) is stale: ``Fault.STATUS_STALE``, zero torque, until a
    plausible reading arrives.
@@ -73,6 +81,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from exo_drake.control.estimate_conditioning import (joint_stop_bounds,
+                                                     joints_at_stop)
 from exo_drake.hardware.lcmtypes import exo_status
 from exo_drake.hardware.serializer import UndecodableMessage, message_key
 from exo_drake.hardware.stream import Continuity, classify
@@ -173,6 +183,7 @@ class StatusDecoder(LeafSystem):
                             math.radians(lim.knee_max_deg))
         self._q_min = np.array([lo_hip, lo_knee, lo_hip, lo_knee]) - m
         self._q_max = np.array([hi_hip, hi_knee, hi_hip, hi_knee]) + m
+        self._stop_lo, self._stop_hi = joint_stop_bounds(params)
 
         self.DeclareAbstractInputPort("lcm_status",
                                       AbstractValue.Make(exo_status()))
@@ -309,6 +320,14 @@ class StatusDecoder(LeafSystem):
             ok[f] = np.array([good, good])
         return ok
 
+    def at_stop(self, r: dict, ok: dict) -> np.ndarray:
+        """Joints (4) whose leg has a joint at its mechanical stop in the
+        readings ``r`` (plausible angles only; module doc, check 3)."""
+        q = np.where(ok["joint_position"], r["joint_position"], np.nan)
+        stop = joints_at_stop(self._stop_lo, self._stop_hi,
+                              np.r_[0.0, q])
+        return stop[1:]
+
     def _accept(self, r: dict, s: DecoderState, t: float) -> dict:
         """The state changes of accepting readings ``r`` at time ``t``."""
         ok = self.plausible(r, s, t)
@@ -322,8 +341,13 @@ class StatusDecoder(LeafSystem):
                 t_field[name] = np.full(good.shape, t)
                 continue
             sensors[name] = np.where(good, r[name], s.sensors[name])
-            t_field[name] = np.where(good, t, s.t_field[name])
             n_held += int(np.count_nonzero(~good))
+            # An end-stop impact on the gauge: held, fresh, no fault.
+            fresh = (good | self.at_stop(r, ok)
+                     if name == "joint_torque_measured" else good)
+            t_field[name] = np.where(fresh, t, s.t_field[name])
+            if fresh.all():
+                continue
             bad.append(f"{name}={np.round(r[name], 3).tolist()}")
             bits |= Fault.GRF_INVALID if name in _GRF else Fault.SENSOR_INVALID
         changes = dict(
