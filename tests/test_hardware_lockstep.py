@@ -85,22 +85,25 @@ def test_lcm_wiring_equals_direct_wiring(walking):
 
 def test_checks_change_nothing_while_plausible(walking):
     # with the default checks on, the run is the direct one tick for tick
-    # up to the first status the decoder flags (a gauge beyond +-100 Nm or
-    # changing by more than 60 Nm a period; in this walk, the first knee
-    # end-stop contact), and that flagged status is answered from the held
-    # gauge, never with torque beyond 80 Nm
+    # up to the first status whose gauge the decoder holds (beyond +-100 Nm
+    # or changing by more than 60 Nm a period: in this walk the first knee
+    # end-stop contact, at 0.59 s). The leg is at its stop there, so the
+    # reading is held without a fault (docs/architecture.md "Joint stops"):
+    # no status of the 1 s walk is flagged and no torque exceeds 80 Nm
     scenario, direct, _, _, _ = walking
     ls = Lockstep(scenario)
     ls.run(1.0)
     log, ref = ls.collect_log(), direct.log
-    flagged = np.flatnonzero(log["status_fault"])
-    first = flagged[0] if flagged.size else len(log["t"])
-    assert first > 100, first          # not flagged from the start
+    g = log["joint_torque_measured"]
+    step = np.abs(np.diff(g, axis=0, prepend=g[:1]))
+    held = np.flatnonzero((np.abs(g) > 100.0).any(axis=1)
+                          | (step > 60.0).any(axis=1))
+    assert held.size and 150 < held[0] < 250, held[:5]
+    first = held[0]
     for key in ("q", "v", "motor_torque", "tau_int_true"):
         np.testing.assert_allclose(log[key][:first + 1], ref[key][:first + 1],
                                    rtol=0, atol=TOL, err_msg=key)
-    bits = log["status_fault"][flagged].astype(int)
-    assert np.all(bits & (Fault.SENSOR_INVALID | Fault.STATUS_STALE)), bits
+    assert not np.any(log["status_fault"]), np.flatnonzero(log["status_fault"])
     assert np.max(np.abs(log["bridge_motor_torque"])) <= 80.0
 
 
