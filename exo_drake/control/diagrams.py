@@ -11,6 +11,9 @@ by :func:`exo_drake.controllers.make_controller`.)
 WECC, form "diagram" -- the reference structure, one LeafSystem per block
 (systems by name: inputs -> outputs):
 
+* sensor_plausibility: the seven sensor ports -> the same ports, every
+  implausible reading NaN, fault (:mod:`exo_drake.control.
+  sensor_plausibility`; every other block reads its outputs)
 * sensor_assembly: joint_position, joint_velocity, backpack_pitch,
   backpack_rate -> q, v, fault
 * gait_state_machine: grf_left, grf_right -> gait_state, alpha, gamma, fault
@@ -27,7 +30,7 @@ WECC, form "diagram" -- the reference structure, one LeafSystem per block
 * virtual_mass_qp: dynamics, tau_int_conditioned (its tau_int_estimate
   input), tau_int_desired, v, tau_friction -> motor_torque, qdd_command, …,
   fault
-* fault_or: the four faults -> fault
+* fault_or: the five faults -> fault
 
 WECC, form "fused" -- what runs: the same blocks' compiled step functions
 in that order in ONE LeafSystem ``wecc_tick``
@@ -36,7 +39,8 @@ in that order in ONE LeafSystem ``wecc_tick``
 identical outputs (tests/test_wecc_tick.py), a fraction of the Python
 overhead per tick.
 
-Simplified: SensorAssembly, GaitStateMachine, HapticReference and
+Simplified: SensorPlausibility, SensorAssembly, GaitStateMachine,
+HapticReference and
 FrictionCompensation as above feed :class:`SimplifiedController` (which
 low-passes its measured residual the same way); FaultOr of the assembly,
 the state machine and the controller. It has the "diagram" form only.
@@ -65,6 +69,7 @@ from exo_drake.control.friction import FrictionCompensation
 from exo_drake.control.gait_state_machine import GaitStateMachine
 from exo_drake.control.haptic_reference import HapticReference
 from exo_drake.control.sensor_assembly import SensorAssembly
+from exo_drake.control.sensor_plausibility import SensorPlausibility
 from exo_drake.control.simplified import SimplifiedController
 from exo_drake.control.stance_dynamics import StanceDynamics
 from exo_drake.control.virtual_mass_qp import VirtualMassQP
@@ -82,7 +87,12 @@ FORMS = ("fused", "diagram")
 
 def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
             use_horizontal_grf: bool | None, haptic_filter_order: int = 1):
-    """Sensor assembly, gait state machine, haptic reference, friction."""
+    """Sensor plausibility, sensor assembly, gait state machine, haptic
+    reference, friction."""
+    plaus = builder.AddNamedSystem("sensor_plausibility",
+                                   SensorPlausibility(params))
+    for name in SENSOR_PORTS:
+        builder.ExportInput(plaus.GetInputPort(name), name)
     sensors = builder.AddNamedSystem("sensor_assembly", SensorAssembly())
     gait = builder.AddNamedSystem(
         "gait_state_machine",
@@ -94,11 +104,11 @@ def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
                                       FrictionCompensation(params))
     for name in ("joint_position", "joint_velocity", "backpack_pitch",
                  "backpack_rate"):
-        builder.ExportInput(sensors.GetInputPort(name), name)
-    builder.ConnectInput("joint_velocity",
-                         friction.GetInputPort("joint_velocity"))
-    builder.ExportInput(gait.GetInputPort("grf_left"), "grf_left")
-    builder.ExportInput(gait.GetInputPort("grf_right"), "grf_right")
+        builder.Connect(plaus.GetOutputPort(name), sensors.GetInputPort(name))
+    builder.Connect(plaus.GetOutputPort("joint_velocity"),
+                    friction.GetInputPort("joint_velocity"))
+    for name in ("grf_left", "grf_right"):
+        builder.Connect(plaus.GetOutputPort(name), gait.GetInputPort(name))
     builder.Connect(sensors.GetOutputPort("q"), haptic.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), haptic.GetInputPort("v"))
     builder.Connect(gait.GetOutputPort("gait_state"),
@@ -107,7 +117,7 @@ def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
         builder.ExportOutput(gait.GetOutputPort(name), name)
     builder.ExportOutput(haptic.GetOutputPort("tau_int_desired"),
                          "tau_int_desired")
-    return sensors, gait, haptic, friction
+    return plaus, sensors, gait, haptic, friction
 
 
 def _check_contract(diagram: Diagram) -> Diagram:
@@ -217,7 +227,7 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                   dynamics) -> None:
     """The multi-system WECC Diagram's systems and wiring (module
     docstring), into ``builder``."""
-    sensors, gait, haptic, friction = _common(
+    plaus, sensors, gait, haptic, friction = _common(
         builder, params, mode, use_horizontal_grf, haptic_filter_order)
     dyn = builder.AddNamedSystem("stance_dynamics",
                                  StanceDynamics(params, dynamics=dynamics))
@@ -229,7 +239,7 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
         "virtual_mass_qp",
         VirtualMassQP(params, solver=qp_solver,
                       include_rotor_inertia=include_rotor_inertia))
-    faults = builder.AddNamedSystem("fault_or", FaultOr(4))
+    faults = builder.AddNamedSystem("fault_or", FaultOr(5))
     builder.Connect(sensors.GetOutputPort("q"), dyn.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), dyn.GetInputPort("v"))
     builder.Connect(gait.GetOutputPort("gait_state"),
@@ -237,8 +247,8 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
     builder.Connect(gait.GetOutputPort("alpha"), dyn.GetInputPort("alpha"))
     builder.Connect(dyn.GetOutputPort("dynamics"),
                     est.GetInputPort("dynamics"))
-    builder.ExportInput(est.GetInputPort("joint_torque_measured"),
-                        "joint_torque_measured")
+    builder.Connect(plaus.GetOutputPort("joint_torque_measured"),
+                    est.GetInputPort("joint_torque_measured"))
     builder.Connect(gait.GetOutputPort("gamma"), est.GetInputPort("gamma"))
     builder.Connect(dyn.GetOutputPort("dynamics"), qp.GetInputPort("dynamics"))
     if estimator_inertia == "commanded":  # discrete state: last tick's q̈
@@ -267,7 +277,7 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
     builder.Connect(sensors.GetOutputPort("v"), qp.GetInputPort("v"))
     builder.Connect(friction.GetOutputPort("tau_friction"),
                     qp.GetInputPort("tau_friction"))
-    for i, src in enumerate((sensors, gait, est, qp)):
+    for i, src in enumerate((plaus, sensors, gait, est, qp)):
         builder.Connect(src.GetOutputPort("fault"),
                         faults.GetInputPort(f"fault_{i}"))
     builder.ExportOutput(qp.GetOutputPort("motor_torque"), COMMAND_PORT[0])
@@ -286,24 +296,24 @@ def make_simplified_controller(params: ExoParams, *,
     ports as :func:`make_wecc_controller`."""
     validate(params)
     builder = DiagramBuilder()
-    sensors, gait, haptic, friction = _common(
+    plaus, sensors, gait, haptic, friction = _common(
         builder, params, mode, use_horizontal_grf, haptic_filter_order)
     ctrl = builder.AddNamedSystem(
         "simplified_controller",
         SimplifiedController(params,
                              include_rotor_inertia=include_rotor_inertia))
-    faults = builder.AddNamedSystem("fault_or", FaultOr(3))
+    faults = builder.AddNamedSystem("fault_or", FaultOr(4))
     builder.Connect(sensors.GetOutputPort("q"), ctrl.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), ctrl.GetInputPort("v"))
-    builder.ExportInput(ctrl.GetInputPort("joint_torque_measured"),
-                        "joint_torque_measured")
+    builder.Connect(plaus.GetOutputPort("joint_torque_measured"),
+                    ctrl.GetInputPort("joint_torque_measured"))
     builder.Connect(gait.GetOutputPort("gait_state"),
                     ctrl.GetInputPort("gait_state"))
     builder.Connect(haptic.GetOutputPort("tau_int_desired"),
                     ctrl.GetInputPort("tau_int_desired"))
     builder.Connect(friction.GetOutputPort("tau_friction"),
                     ctrl.GetInputPort("tau_friction"))
-    for i, src in enumerate((sensors, gait, ctrl)):
+    for i, src in enumerate((plaus, sensors, gait, ctrl)):
         builder.Connect(src.GetOutputPort("fault"),
                         faults.GetInputPort(f"fault_{i}"))
     builder.ExportOutput(ctrl.GetOutputPort("motor_torque"), COMMAND_PORT[0])

@@ -11,6 +11,8 @@ discrete update: one compiled kernel, :func:`wecc_update_core`, that calls
 the blocks' compiled step functions -- the very functions their LeafSystems
 call -- in the order and with the timing the Diagram wires them:
 
+0. sensor plausibility (:func:`~exo_drake.control.sensor_plausibility.
+   check_core`: an implausible reading becomes NaN);
 1. sensor assembly (:func:`~exo_drake.control.sensor_assembly.
    assemble_core`): q, q̇, the sensor fault bit;
 2. stance dynamics (:func:`~exo_drake.control.stance_dynamics.
@@ -60,6 +62,9 @@ from exo_drake._jit import B1, C1, F8, R1, Tuple, core, kernel, record
 from exo_drake.control.acceleration import (ACCEL_T, DEFAULT_CUTOFF_HZ,
                                             AccelerationConfig,
                                             acceleration_step)
+from exo_drake.control.sensor_plausibility import (PLAUSIBILITY_T,
+                                                   PlausibilityConfig,
+                                                   check_core)
 from exo_drake.control.estimate_conditioning import (CONDITIONING_T, HELD_SIZE,
                                                      ConditioningConfig,
                                                      condition_step)
@@ -137,6 +142,7 @@ class WeccConfig(NamedTuple):
     friction: FrictionConfig
     qp: QpConfig
     haptic: HapticConfig
+    plausibility: PlausibilityConfig
 
     @classmethod
     def from_params(cls, params: ExoParams, *, mode: str = "transparent",
@@ -168,13 +174,14 @@ class WeccConfig(NamedTuple):
             QpConfig.from_params(params,
                                  include_rotor_inertia=include_rotor_inertia),
             HapticConfig.from_params(params, mode=mode,
-                                     filter_order=haptic_filter_order))
+                                     filter_order=haptic_filter_order),
+            PlausibilityConfig.from_params(params))
 
 
 WECC_T = record(WeccConfig, model=PLANAR_T, gait=GAIT_T,
                 acceleration=ACCEL_T, estimator=ESTIMATOR_T,
                 conditioning=CONDITIONING_T, friction=FRICTION_T, qp=QP_T,
-                haptic=HAPTIC_T)
+                haptic=HAPTIC_T, plausibility=PLAUSIBILITY_T)
 
 
 def state_layout(cfg: WeccConfig) -> dict:
@@ -203,8 +210,11 @@ def initial_state(cfg: WeccConfig) -> np.ndarray:
 def wecc_feedthrough_core(cfg, u, x):
     """Steps 1-4 (module docstring) from the sensor vector ``u`` and the
     state ``x``: (q, q̇, gait state, α, valid, M, b, g, J (2, 2, 5), τ_int,
-    estimator fault, sensor fault, new measured-acceleration state)."""
+    estimator fault, sensor fault, new measured-acceleration state). An
+    implausible input is NaN from step 0 on (sensor_plausibility)."""
+    u, f_plaus = check_core(cfg.plausibility, u)
     q, v, f_sensor = assemble_core(u[0:4], u[4:8], u[12:13], u[13:14])
+    f_sensor |= f_plaus
     state, alpha, valid, M, b, g, S, J = tick_dynamics_core(
         cfg.model, q, v, x[_STATE], x[_ALPHA])
     if cfg.inertia == 2:                               # measured
@@ -238,6 +248,7 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     """One WECC tick at time ``t`` (module docstring): (new state, the QP
     step vector). Unless the QP step's flags say NEED_QP the QP entries of
     the new state are complete; else the caller solves."""
+    u = check_core(cfg.plausibility, u)[0]
     q, v, state, alpha, valid, M, b, g, J, tau, _, _, acc = \
         wecc_feedthrough_core(cfg, u, x)
     new = np.empty(x.shape[0])
