@@ -193,8 +193,12 @@ def add_paper_basis(log: dict, config: ControllerConfig,
 
 
 def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
-                    duration: float) -> dict:
-    """The ``metrics.json`` dict (issue: simulation; schema kept stable)."""
+                    duration: float, torque_max: float | None = None) -> dict:
+    """The ``metrics.json`` dict (schema kept stable; ``saturated_ticks``:
+    ticks with a motor command at ``torque_max``, default
+    ``limits.torque_max`` of the default parameters, 80 Nm)."""
+    if torque_max is None:
+        torque_max = ExoParams().limits.torque_max
 
     m = {"subject": scenario.subject.name, "controller": scenario.controller,
          "mode": scenario.mode, "drive": scenario.drive,
@@ -205,6 +209,9 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     m["max_abs_motor_torque_nm"] = float(np.max(np.abs(log["motor_torque"]))) \
         if len(log["t"]) else 0.0
     m["faults"] = int(np.count_nonzero(log["fault"])) if len(log["t"]) else 0
+    m["saturated_ticks"] = int(np.count_nonzero(np.any(
+        np.abs(log["motor_torque"]) >= torque_max - 1e-6, axis=1))) \
+        if len(log["t"]) else 0
     return m
 
 
@@ -345,8 +352,9 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
                               controller or controller_config(scenario),
                               sim.station.params)
         rtf = sim_t / wall if wall > 0 else float("inf")
-        metrics = compute_metrics(scenario, log, realtime_factor=rtf,
-                                  duration=sim_t)
+        metrics = compute_metrics(
+            scenario, log, realtime_factor=rtf, duration=sim_t,
+            torque_max=sim.station.params.limits.torque_max)
         metrics["interrupted"] = interrupted
         if out is not None:
             save_npz(out / "log.npz", log)

@@ -116,6 +116,7 @@ def test_interaction_metrics_equal(walking):
             ref["interaction_torque_nm_per_kg"])
     _nested(m["estimator_error_nm_per_kg"], ref["estimator_error_nm_per_kg"])
     assert m["max_abs_motor_torque_nm"] == ref["max_abs_motor_torque_nm"]
+    assert m["saturated_ticks"] == ref["saturated_ticks"]
 
 
 def test_replay_reproduces_online_estimate(walking):

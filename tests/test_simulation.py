@@ -16,7 +16,7 @@ import exo_drake.simulation as simulation
 
 METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
                "interaction_torque_nm_per_kg", "estimator_error_nm_per_kg",
-               "max_abs_motor_torque_nm", "faults"}
+               "max_abs_motor_torque_nm", "faults", "saturated_ticks"}
 
 
 def test_run_folder_has_scenario_log_and_metrics(tmp_path):
@@ -38,7 +38,7 @@ def test_run_folder_has_scenario_log_and_metrics(tmp_path):
     assert len(log["t"]) == pytest.approx(1.2 / 0.003 + 1, abs=1)
     np.testing.assert_allclose(np.diff(log["t"]), 0.003, atol=1e-9)
     # Controller none commands nothing.
-    assert m["max_abs_motor_torque_nm"] == 0.0
+    assert m["max_abs_motor_torque_nm"] == 0.0 and m["saturated_ticks"] == 0
     assert r.metrics == m
 
 

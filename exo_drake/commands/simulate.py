@@ -77,8 +77,13 @@ def format_table(metrics: dict) -> str:
             c = it[joint][phase]
             lines.append(f"  {joint:4s} {phase:6s}          {num(c['true'])}    "
                          f"{num(c['estimated'])}      {num(err[joint][phase])}")
-    lines.append(f"max |motor torque| {metrics['max_abs_motor_torque_nm']:.1f} Nm, "
-                 f"fault ticks {metrics['faults']}")
+    sat = metrics.get("saturated_ticks")
+    lines.append(f"max |motor torque| {metrics['max_abs_motor_torque_nm']:.1f} Nm"
+                 + (f" ({sat} ticks at the limit)" if sat is not None else "")
+                 + f", fault ticks {metrics['faults']}")
+    lines.append("true: the simulation's ground truth; estimated: the "
+                 "controller's own estimate (WECC's is the whole-body model's,"
+                 " the basis of the paper's Table VI)")
     return "\n".join(lines)
 
 

@@ -400,7 +400,8 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
     sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
     rtf = sim_t / wall if wall > 0 else float("inf")
     metrics = compute_metrics(scenario, log, realtime_factor=rtf,
-                              duration=sim_t)
+                              duration=sim_t,
+                              torque_max=ls.params.limits.torque_max)
     metrics["interrupted"] = interrupted
     timing = ls.timing()
     metrics["lcm"] = {
