@@ -208,13 +208,11 @@ def initial_state(cfg: WeccConfig) -> np.ndarray:
 # -- the compiled tick -------------------------------------------------------
 @core(inline=False)
 def wecc_feedthrough_core(cfg, u, x):
-    """Steps 1-4 (module docstring) from the sensor vector ``u`` and the
-    state ``x``: (q, q̇, gait state, α, valid, M, b, g, J (2, 2, 5), τ_int,
-    estimator fault, sensor fault, new measured-acceleration state). An
-    implausible input is NaN from step 0 on (sensor_plausibility)."""
-    u, f_plaus = check_core(cfg.plausibility, u)
+    """Steps 1-4 (module docstring) from the sensor vector ``u`` after step
+    0 (its callers run :func:`check_core` once) and the state ``x``: (q, q̇,
+    gait state, α, valid, M, b, g, J (2, 2, 5), τ_int, estimator fault,
+    sensor fault, new measured-acceleration state)."""
     q, v, f_sensor = assemble_core(u[0:4], u[4:8], u[12:13], u[13:14])
-    f_sensor |= f_plaus
     state, alpha, valid, M, b, g, S, J = tick_dynamics_core(
         cfg.model, q, v, x[_STATE], x[_ALPHA])
     if cfg.inertia == 2:                               # measured
@@ -235,10 +233,11 @@ def wecc_feedthrough_core(cfg, u, x):
 def wecc_feedthrough(cfg, u, x):
     """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]: the OR
     of the sensor, estimator, held gait and held QP faults (FaultOr)."""
+    u, f_plaus = check_core(cfg.plausibility, u)
     r = wecc_feedthrough_core(cfg, u, x)
     out = np.empty(6)
     out[:5] = r[9]
-    out[5] = float(r[11] | fault_bits_core(x[_GFAULT]) | r[10]
+    out[5] = float(f_plaus | r[11] | fault_bits_core(x[_GFAULT]) | r[10]
                    | fault_bits_core(x[_QPFAULT]))
     return out
 
@@ -248,7 +247,7 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     """One WECC tick at time ``t`` (module docstring): (new state, the QP
     step vector). Unless the QP step's flags say NEED_QP the QP entries of
     the new state are complete; else the caller solves."""
-    u = check_core(cfg.plausibility, u)[0]
+    u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
     q, v, state, alpha, valid, M, b, g, J, tau, _, _, acc = \
         wecc_feedthrough_core(cfg, u, x)
     new = np.empty(x.shape[0])
