@@ -81,8 +81,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from exo_drake._jit import config_array
 from exo_drake.control.estimate_conditioning import (joint_stop_bounds,
                                                      joints_at_stop)
+from exo_drake.control.sensor_plausibility import (PlausibilityConfig,
+                                                   check_sensors)
 from exo_drake.hardware.lcmtypes import exo_status
 from exo_drake.hardware.serializer import UndecodableMessage, message_key
 from exo_drake.hardware.stream import Continuity, classify
@@ -174,15 +177,13 @@ class StatusDecoder(LeafSystem):
         self._stream = dict(period_us=period * 1e6,
                             tolerance_us=self._timeout * 1e6,
                             window=self._window)
-        pl = params.plausibility
-        self._plausibility = pl
-        lim = params.limits
-        m = math.radians(pl.angle_margin_deg)
-        lo_hip, hi_hip = math.radians(lim.hip_min_deg), math.radians(lim.hip_max_deg)
-        lo_knee, hi_knee = (math.radians(lim.knee_min_deg),
-                            math.radians(lim.knee_max_deg))
-        self._q_min = np.array([lo_hip, lo_knee, lo_hip, lo_knee]) - m
-        self._q_max = np.array([hi_hip, hi_knee, hi_hip, hi_knee]) + m
+        self._plausibility = params.plausibility
+        # The controllers' range checks (control/sensor_plausibility.py)
+        # without their end-stop pass: an out-of-range gauge at a stop is
+        # held here (fresh, module doc), not passed on.
+        off = config_array(np.full(5, np.inf))
+        self._ranges = PlausibilityConfig.from_params(params)._replace(
+            stop_lo=-off, stop_hi=off)
         self._stop_lo, self._stop_hi = joint_stop_bounds(params)
 
         self.DeclareAbstractInputPort("lcm_status",
@@ -300,24 +301,16 @@ class StatusDecoder(LeafSystem):
         pl = self._plausibility
         if not pl.enabled:
             return {n: np.ones(k, bool) for n, k in SENSOR_PORTS.items()}
+        checked, _ = check_sensors(
+            self._ranges, np.concatenate([r[n] for n in SENSOR_PORTS]))
+        ok, k0 = {}, 0
+        for name, k in SENSOR_PORTS.items():
+            ok[name] = ~np.isnan(checked[k0:k0 + k])
+            k0 += k
         tau = r["joint_torque_measured"]
         band = pl.joint_torque_rate_max * (t - s.t_field["joint_torque_measured"])
-        ok = {
-            "joint_position": (r["joint_position"] >= self._q_min)
-            & (r["joint_position"] <= self._q_max),
-            "joint_velocity": np.abs(r["joint_velocity"])
-            < pl.joint_speed_shutdown,
-            "joint_torque_measured": (np.abs(tau) <= pl.joint_torque_max)
-            & ~(np.abs(tau - s.sensors["joint_torque_measured"]) > band),
-            "backpack_pitch": np.abs(r["backpack_pitch"]) <= pl.pitch_max,
-            "backpack_rate": np.abs(r["backpack_rate"]) <= pl.pitch_rate_max,
-        }
-        for f in _GRF:
-            fx, fz = r[f]
-            good = (pl.grf_vertical_min <= fz <= pl.grf_vertical_max
-                    and abs(fx) <= pl.grf_friction_max * max(fz, 0.0)
-                    + pl.grf_margin)
-            ok[f] = np.array([good, good])
+        ok["joint_torque_measured"] &= ~(
+            np.abs(tau - s.sensors["joint_torque_measured"]) > band)
         return ok
 
     def at_stop(self, r: dict, ok: dict) -> np.ndarray:
