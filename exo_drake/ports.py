@@ -57,3 +57,6 @@ class Fault(enum.IntFlag):
     COMMAND_CLIPPED = 64    # a command had to be clipped to the limits
     STATUS_RESYNC = 128     # status sequence/clock jumped: held until the new
                             # stream is consistent for a few messages
+    SPEED_LIMITED = 256     # a joint beyond the eq. 27 speed limit that the
+                            # torque limits cannot bring back in one tick:
+                            # it brakes as hard as eqs. 25-26 allow

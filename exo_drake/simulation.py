@@ -209,10 +209,28 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     m["max_abs_motor_torque_nm"] = float(np.max(np.abs(log["motor_torque"]))) \
         if len(log["t"]) else 0.0
     m["faults"] = int(np.count_nonzero(log["fault"])) if len(log["t"]) else 0
-    m["saturated_ticks"] = int(np.count_nonzero(np.any(
-        np.abs(log["motor_torque"]) >= torque_max - 1e-6, axis=1))) \
-        if len(log["t"]) else 0
+    m["saturated_ticks"], m["saturated_ticks_needed"] = saturation_counts(
+        log, torque_max)
     return m
+
+
+def saturation_counts(log: dict, torque_max: float) -> tuple[int, int]:
+    """(ticks with a motor command at ±``torque_max``, those of them at
+    which the motion itself needs more: on a joint at the limit, the
+    ground-truth transparent command τ_motor + τ_int_true − τ_int* (the
+    motor torque that would have removed the true interaction error of
+    that tick, eqs. 1 and 21 with the motion unchanged) is beyond the
+    limit with the same sign)."""
+    if not len(log["t"]):
+        return 0, 0
+    u = np.asarray(log["motor_torque"])
+    at = np.abs(u) >= torque_max - 1e-6
+    ideal = u + np.asarray(log["tau_int_true"])[:, 1:] \
+        - np.asarray(log["tau_int_desired"])[:, 1:]
+    needed = at & (np.sign(ideal) == np.sign(u)) \
+        & (np.abs(ideal) >= torque_max - 1e-6)
+    return (int(np.count_nonzero(np.any(at, axis=1))),
+            int(np.count_nonzero(np.any(needed, axis=1))))
 
 
 class SigtermAsInterrupt:

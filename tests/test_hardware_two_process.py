@@ -106,8 +106,10 @@ def _two_processes(tmp: Path, *sim_args: str) -> tuple[list, str, str]:
     hw = _exo_drake("hardware", "--lcm-url", url, "--watchdog", "0.2",
                     "--timing", out=tmp / "hardware.out")
     try:
-        # the controller is up when it prints its first line
-        end = time.monotonic() + 120
+        # the controller is up when it prints its first line (start-up
+        # includes loading or, after a source change, compiling the
+        # kernels: minutes on a loaded 2-core machine)
+        end = time.monotonic() + 300
         while not (tmp / "hardware.out").read_text().strip():
             assert hw.poll() is None, (tmp / "hardware.out").read_text()
             assert time.monotonic() < end, "controller did not start"

@@ -16,7 +16,8 @@ import exo_drake.simulation as simulation
 
 METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
                "interaction_torque_nm_per_kg", "estimator_error_nm_per_kg",
-               "max_abs_motor_torque_nm", "faults", "saturated_ticks"}
+               "max_abs_motor_torque_nm", "faults", "saturated_ticks",
+               "saturated_ticks_needed"}
 
 
 def test_run_folder_has_scenario_log_and_metrics(tmp_path):
@@ -137,3 +138,24 @@ def test_human_q_logs_the_persons_joint_angles():
                                log["q"][0, 1:], atol=1e-12)
     # A walking knee is flexed (negative, DESIGN signs) somewhere.
     assert np.min(log["human_q"][:, [1, 4]]) < np.radians(-5)
+
+
+def test_saturation_counts_separate_needed_from_controller_made_limits():
+    """Tick 0: +80 Nm at the left hip while the person still pushes +10 Nm
+    the same way (true τ_int 10, τ_int* 0) -> the transparent command is
+    90 Nm, beyond the limit: needed. Tick 1: +80 Nm while the person pulls
+    -30 Nm -> 50 Nm would have been transparent: the controller made that
+    limit. Tick 2: 20 Nm, not at the limit. Tick 3: -80 Nm at the right
+    knee with τ_int* = +5 and true τ_int -10 -> -95 Nm: needed. So 3 ticks
+    at the limit, 2 of them needed."""
+    n = 4
+    log = {"t": np.arange(n) * 0.003,
+           "motor_torque": np.zeros((n, 4)),
+           "tau_int_true": np.zeros((n, 5)),
+           "tau_int_desired": np.zeros((n, 5))}
+    log["motor_torque"][:, 0] = [80.0, 80.0, 20.0, 0.0]
+    log["tau_int_true"][:, 1] = [10.0, -30.0, 50.0, 0.0]
+    log["motor_torque"][3, 3] = -80.0
+    log["tau_int_true"][3, 4] = -10.0
+    log["tau_int_desired"][3, 4] = 5.0
+    assert simulation.saturation_counts(log, 80.0) == (3, 2)

@@ -7,7 +7,8 @@ from exo_drake.control.stance_dynamics import compute_tick_dynamics
 from exo_drake.control.qp_formulation import VirtualMassQpSolver
 from exo_drake.control.qp_problem import (QpConfig, QpStatus,
                                           acceleration_bounds, build_problem,
-                                          desired_acceleration, safe_command,
+                                          desired_acceleration,
+                                          relax_speed_box, safe_command,
                                           torque_limit)
 from exo_drake.control.virtual_mass_qp import VirtualMassQP
 from exo_drake.control.virtual_mass_qp_reference import (RebuiltSolver,
@@ -229,6 +230,59 @@ def test_infeasible_gives_safe_command_and_fault(wbd, params, qp):
     tau, *_, status, fault = qp.compute(d, np.zeros(5), np.zeros(5), v, tau_f,
                                         int(LS))
     assert status == QpStatus.SOLVED and fault == 0
+
+
+def test_over_speed_joint_brakes_at_its_torque_limit(wbd, params, qp):
+    """The left knee at 3.06 rad/s, beyond eq. 27's 3 rad/s, pushed on by
+    200 Nm of interaction: eq. 27 asks q̈ <= (3 − 3.06)/0.003 = −20 rad/s²
+    of a knee held by eq. 26 to 100 W / 3.06 rad/s = 32.68 Nm, which cannot
+    brake that hard -> the QP of eqs. 22-27 is infeasible. The tick then
+    solves it with the knee braking as hard as the limits allow: SOLVED,
+    ``SPEED_LIMITED`` (not ``QP_FAILED``), the knee torque at −32.68 Nm
+    (braking against q̇ > 0), the other joints within their own boxes."""
+    q = np.array([0.0, 0.3, -0.6, -0.1, -0.2])
+    v = np.array([0.0, 0.5, 3.06, -0.5, 0.0])
+    d = tick(wbd, q, v, LS)
+    tau_int = np.array([0.0, 0.0, 200.0, 0.0, 0.0])
+    tau_f = np.zeros(4)
+    p = build_problem(d.current.M, d.current.b, d.current.g, LS, tau_int,
+                      np.zeros(5), v, tau_f, qp.config)
+    assert p.qdd_hi[1] == pytest.approx(-20.0)
+    assert solve_rebuilt(p).status == QpStatus.INFEASIBLE
+    tau, qdd, _, status, fault = qp.compute(d, tau_int, np.zeros(5), v,
+                                            tau_f, int(LS))
+    assert status == QpStatus.SOLVED
+    assert fault == Fault.SPEED_LIMITED
+    assert tau[1] == pytest.approx(-100.0 / 3.06, abs=1e-4)
+    # The person's 200 Nm still wins: q̈ stays above eq. 27's −20 rad/s²
+    # (that is why the box was infeasible), with all the braking allowed.
+    assert qdd[2] > -20.0
+    lim = torque_limit(v[1:], 80.0, 100.0)
+    assert (np.abs(tau) <= lim + 1e-9).all()
+    other = [0, 2, 3]
+    assert (qdd[1:][other] >= p.qdd_lo[other] - 1e-6).all()
+    assert (qdd[1:][other] <= p.qdd_hi[other] + 1e-6).all()
+    ref = solve_rebuilt(relax_speed_box(p))
+    np.testing.assert_allclose(tau, ref.x[5:], atol=1e-4)
+
+
+def test_relax_speed_box_only_for_joints_beyond_the_limit(cfg):
+    """Boxes that contain q̈ = 0 (|q̇| <= q̇_max) are not the cause of an
+    infeasibility: nothing to relax. A joint at −3.3 rad/s: lo =
+    (−3 + 3.3)/0.003 = 100 rad/s² > 0, so its q̈* becomes 100 and its box
+    is dropped."""
+    M, z = np.eye(5), np.zeros(5)
+    p = build_problem(M, z, z, LS, z, z, np.array([0, 1.0, 0, 0, 0]),
+                      np.zeros(4), cfg)
+    assert relax_speed_box(p) is None
+    p = build_problem(M, z, z, LS, z, z, np.array([0, 1.0, -3.3, 0, 0]),
+                      np.zeros(4), cfg)
+    r = relax_speed_box(p)
+    assert r.qdd_star[2] == pytest.approx(100.0)
+    assert r.qdd_lo[1] <= -1e29 and r.qdd_hi[1] >= 1e29
+    np.testing.assert_array_equal(r.qdd_lo[[0, 2, 3]], p.qdd_lo[[0, 2, 3]])
+    np.testing.assert_array_equal(r.qdd_star[[0, 1, 3, 4]],
+                                  p.qdd_star[[0, 1, 3, 4]])
 
 
 def test_safe_command_is_clipped():

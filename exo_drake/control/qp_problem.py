@@ -73,6 +73,7 @@ from exo_drake.ports import GaitState
 NQ, NJ, NX = 5, 4, 9
 S_T = np.vstack([np.zeros((1, NJ)), np.eye(NJ)])  # Sᵀ
 CLIP_TOLERANCE = 1e-2  # Nm; a larger change by the final clip is flagged
+UNBOUNDED = 1e30      # a dropped bound (OSQP's infinity)
 _SINGLE = (GaitState.LEFT_STANCE, GaitState.RIGHT_STANCE)
 
 # The output vector of one QP step (qp_step): the result [τ (4), q̈ (5),
@@ -434,6 +435,26 @@ def closed_form_point(p: QpProblem) -> tuple[np.ndarray, bool]:
     x = _closed_form(p.A_M, p.b_eq, p.qdd_star, p.qdd_lo, p.qdd_hi,
                      p.tau_lim)
     return x[:NX], bool(x[NX] > 0.0)
+
+
+def relax_speed_box(p: QpProblem) -> QpProblem | None:
+    """The problem to solve when ``p`` is infeasible because a joint is
+    already beyond q̇_max (eq. 27's box then excludes q̈ = 0) and eqs. 25-26
+    cannot brake it back within one tick (e.g. 3.06 rad/s: q̈ <= -20
+    rad/s² asked of a knee held to P_max/|q̇| = 32.7 Nm). For each such
+    joint the box is dropped and its q̈* becomes the box's bound nearest
+    zero, so the QP brakes it as hard as the torque limits allow while
+    the other joints keep eqs. 21 and 27. None when no joint's box excludes
+    zero (the infeasibility is not the speed box's)."""
+    lo, hi = np.asarray(p.qdd_lo), np.asarray(p.qdd_hi)
+    over = (lo > 0.0) | (hi < 0.0)
+    if not over.any():
+        return None
+    qs = np.array(p.qdd_star, dtype=float)
+    qs[1:] = np.where(over, np.where(hi < 0.0, hi, lo), qs[1:])
+    return p._replace(qdd_star=qs,
+                      qdd_lo=np.where(over, -UNBOUNDED, lo),
+                      qdd_hi=np.where(over, UNBOUNDED, hi))
 
 
 def safe_command(g, tau_friction, tau_lim) -> np.ndarray:

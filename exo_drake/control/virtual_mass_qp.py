@@ -35,9 +35,10 @@ from exo_drake.control.qp_problem import (INVALID, NEED_QP, NJ, NQ, R_FAULT,
                                           R_FLAGS, R_QDD, R_QDS, R_STATUS,
                                           R_TAU, RESULT_SIZE, SWITCH, QpConfig,
                                           QpStatus, qp_finish, qp_tick,
-                                          step_problem)
+                                          relax_speed_box, step_problem)
 from exo_drake.control.stance_dynamics import TickDynamics
 from exo_drake.params import ExoParams, validate
+from exo_drake.ports import Fault
 
 _EYE, _Z5, _Z4 = np.eye(NQ), np.zeros(NQ), np.zeros(NJ)
 
@@ -95,7 +96,11 @@ class VirtualMassController:
         the warm start dropped on invalid inputs or a gait-state switch;
         None when the step's result stands (closed-form point, safe zero
         command), else the solver's result after the safe command on
-        failure and the final clip."""
+        failure and the final clip. A problem infeasible only because a
+        joint is already beyond q̇_max is solved once more with that joint
+        braking as hard as the torque limits allow
+        (:func:`~exo_drake.control.qp_problem.relax_speed_box`,
+        ``Fault.SPEED_LIMITED``) before the safe command is used."""
         flags = int(step[R_FLAGS])
         qp = self.qp
         if flags & INVALID:
@@ -106,11 +111,23 @@ class VirtualMassController:
         if not flags & NEED_QP:
             qp.closed_form_tick()
             return None
-        qp.update(step_problem(step))
+        problem = step_problem(step)
+        qp.update(problem)
         sol = self.last_solution = qp.solve()
+        relaxed = False
         if not sol.success:
             qp.reset_warm_start()
-        return self._finish(step, sol.success, int(sol.status), sol.x)
+            braking = relax_speed_box(problem)
+            if braking is not None:   # eq. 27 infeasible: brake instead
+                qp.update(braking)
+                sol = self.last_solution = qp.solve()
+                relaxed = sol.success
+                if not sol.success:
+                    qp.reset_warm_start()
+        res = self._finish(step, sol.success, int(sol.status), sol.x)
+        if relaxed:
+            res[R_FAULT] = float(int(res[R_FAULT]) | Fault.SPEED_LIMITED)
+        return res
 
     def compute(self, dyn, tau_int, tau_des, v, tau_f,
                 prev_state: int) -> QpTickResult:
