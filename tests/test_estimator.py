@@ -138,8 +138,9 @@ def test_limits_equal_single_stance_for_any_data(wbd, params, rng):
         gamma = 0.2
         ls = estimate(tick(wbd, q, v, LS), tau_joint, gamma).tau_int
         rs = estimate(tick(wbd, q, v, RS), tau_joint, gamma).tau_int
-        at = lambda a: estimate(tick(wbd, q, v, DS, a), tau_joint,
-                                gamma).tau_int
+        def at(a):
+            return estimate(tick(wbd, q, v, DS, a), tau_joint, gamma).tau_int
+
         np.testing.assert_allclose(at(1.0), ls, atol=1e-12)
         np.testing.assert_allclose(at(0.0), rs, atol=1e-12)
         for eps in (1e-3, 1e-6):

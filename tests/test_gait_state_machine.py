@@ -46,7 +46,9 @@ class Ticker:
         return self.out()
 
     def out(self):
-        get = lambda n: float(self.s.GetOutputPort(n).Eval(self.ctx)[0])
+        def get(n):
+            return float(self.s.GetOutputPort(n).Eval(self.ctx)[0])
+
         return dict(state=GaitState(int(get("gait_state"))),
                     alpha=get("alpha"), gamma=get("gamma"),
                     fault=int(get("fault")))

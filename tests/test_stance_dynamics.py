@@ -114,7 +114,9 @@ def _counting_diagram(params, wbd):
     q_src = b.AddSystem(Sine(amplitudes=np.full(5, 0.2),
                              frequencies=np.full(5, 3.0),
                              phases=np.array([0.0, 0.5, 1.0, 1.5, 2.0])))
-    const = lambda x: b.AddSystem(ConstantVectorSource(np.asarray(x, float)))
+    def const(x):
+        return b.AddSystem(ConstantVectorSource(np.asarray(x, float)))
+
     b.Connect(q_src.get_output_port(0), dyn.GetInputPort("q"))
     b.Connect(const(np.zeros(5)).get_output_port(), dyn.GetInputPort("v"))
     b.Connect(const([float(DS)]).get_output_port(),

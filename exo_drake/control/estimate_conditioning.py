@@ -290,7 +290,9 @@ def condition(tau_int, b, g, J_r_ls, alpha: float, held, a: float,
     """:func:`condition_step` with coefficients ``a``, ``a_n`` (``a_n`` < 0
     turns the co-contraction channel off, >= 1 removes the component) and
     no joint-stop gate."""
-    f = (lambda x: np.asarray(x, dtype=float))
+    def f(x):
+        return np.asarray(x, dtype=float)
+
     off = config_array(np.full(NQ, np.inf))
     return condition_tick(ConditioningConfig(float(a), float(a_n), -off, off),
                           True, f(tau_int), f(b), f(g), f(J_r_ls),

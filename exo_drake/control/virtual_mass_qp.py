@@ -133,7 +133,9 @@ class VirtualMassController:
                 prev_state: int) -> QpTickResult:
         """:meth:`tick` on a :class:`TickDynamics` (anything else: invalid
         input)."""
-        f = (lambda x: np.asarray(x, dtype=float))
+        def f(x):
+            return np.asarray(x, dtype=float)
+
         valid, state, M, b, g = dynamics_args(dyn)
         r = self.tick(valid, state, int(prev_state), M, b, g, f(tau_int),
                       f(tau_des), f(v), f(tau_f))
