@@ -9,7 +9,9 @@ into a run folder, or re-analyses an existing ``log.npz`` with ``--log``,
 and checks, window by window of ``--window`` seconds:
 
 * no ``QP_FAILED`` tick anywhere (Fault bit 4: the virtual-mass QP of eq.
-  21-27 infeasible or failed, the safe command used instead);
+  21-27 infeasible or failed, the safe command used instead; ticks at which
+  a joint beyond q̇_max brakes at its torque limit, ``SPEED_LIMITED``, are
+  counted per window but are not failures);
 * the interaction metrics of ``metrics.json`` (mean |tau_int| of the
   ground truth and of the estimate per joint and phase, Nm/kg) of the last
   window within 5 % of the first (which starts after the usual 5 s
@@ -81,7 +83,8 @@ def main(argv=None) -> int:
     fault = log["fault"].astype(int)
     print(f"{sc.controller} / {sc.mode}, {end:.0f} s simulated"
           + (f" in {wall / 60:.1f} min" if wall else ""))
-    print(f"{'window [s]':>14} {'QP_FAILED':>9} {'faults':>6} {'at 80 Nm':>8} "
+    print(f"{'window [s]':>14} {'QP_FAILED':>9} {'SPEED_LIMITED':>13} "
+          f"{'faults':>6} {'at 80 Nm':>8} "
           f"{'max|v|':>6} {'hip/st true':>11} {'knee/st true':>12} "
           f"{'hip/sw true':>11} {'knee/sw true':>12}")
     starts = np.arange(DISCARD_S, end - args.window + 1e-9, args.window)
@@ -93,6 +96,7 @@ def main(argv=None) -> int:
         rows[a] = m
         print(f"{a:6.0f}-{a + args.window:<7.0f} "
               f"{np.count_nonzero(f & Fault.QP_FAILED):9d} "
+              f"{np.count_nonzero(f & Fault.SPEED_LIMITED):13d} "
               f"{np.count_nonzero(f):6d} "
               f"{int(np.sum(np.abs(w['motor_torque']) >= 79.99)):8d} "
               f"{np.max(np.abs(w['v'][:, 1:])):6.2f} "
