@@ -18,14 +18,12 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 
+from exo_drake.analysis.friction_data import FrictionData, FrictionResult
 from exo_drake.params import JOINT_NAMES
-
-if TYPE_CHECKING:  # the data classes live in friction_id, which imports us
-    from exo_drake.analysis.friction_id import FrictionData, FrictionResult
 
 R2_MIN = 0.8             # below: eq. 14 does not describe the recording
 LOAD_MAX = 50.0          # N on both feet together: the load-cell margin
