@@ -25,6 +25,7 @@ import functools
 import hashlib
 import math
 import os
+import re
 from pathlib import Path
 
 import numba
@@ -47,14 +48,41 @@ __all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
 UniTuple = types.UniTuple
 
 
+_IMPORT = re.compile(rb"^\s*(?:from|import)\s+exo_drake\.([\w.]+)", re.M)
+
+
+def kernel_sources(root: Path) -> list[Path]:
+    """The modules compiled code can depend on: every module that imports
+    this one (it defines a kernel or a :func:`core` function) and, with
+    them, every package module they import, transitively (numba freezes
+    the globals a kernel reads, constants of other modules included)."""
+    files = {f.relative_to(root): f.read_bytes() for f in root.rglob("*.py")}
+    todo = [r for r, b in files.items()
+            if r.name == "_jit.py" and len(r.parts) == 1
+            or b"exo_drake._jit" in b or b"from exo_drake import _jit" in b]
+    seen = set(todo)
+    while todo:
+        for name in _IMPORT.findall(files[todo.pop()]):
+            parts = name.decode().split(".")
+            for n in range(len(parts), 0, -1):   # a module or a package
+                for rel in (Path(*parts[:n]).with_suffix(".py"),
+                            Path(*parts[:n], "__init__.py")):
+                    if rel in files and rel not in seen:
+                        seen.add(rel)
+                        todo.append(rel)
+    return [root / r for r in sorted(seen)]
+
+
 def source_hash(root: Path | None = None) -> str:
-    """Hash of every module of the package: numba's on-disk cache keys a
-    kernel only by its own file, so a kernel that inlines a :func:`core`
-    function of another file would load stale machine code after that file
-    changed. The cache therefore lives in a directory per source state."""
+    """Hash of the modules of :func:`kernel_sources`: numba's on-disk cache
+    keys a kernel only by its own file, so a kernel that inlines a
+    :func:`core` function of another file would load stale machine code
+    after that file changed. The cache therefore lives in a directory per
+    state of those sources (an edit elsewhere, e.g. in the experiments or
+    the commands, keeps the compiled kernels)."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parent if root is None else Path(root)
-    for f in sorted(root.rglob("*.py")):
+    for f in kernel_sources(root):
         h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]

@@ -13,7 +13,7 @@ import exo_drake
 from exo_drake import _jit
 
 
-def test_cache_dir_is_keyed_by_every_source_file(tmp_path):
+def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
     pkg = Path(exo_drake.__file__).parent
     assert numba.config.CACHE_DIR.endswith(_jit.source_hash())
     copy = tmp_path / "pkg"
@@ -24,3 +24,20 @@ def test_cache_dir_is_keyed_by_every_source_file(tmp_path):
     f = copy / "control" / "estimate_conditioning.py"
     f.write_text(f.read_text() + "\n")
     assert _jit.source_hash(copy) != h0
+    h1 = _jit.source_hash(copy)
+    # A module imported by a kernel's module (ports.py: fault bits, port
+    # sizes) changes it too; the CLI's commands, which no kernel reaches,
+    # do not (editing them keeps the compiled kernels).
+    f = copy / "ports.py"
+    f.write_text(f.read_text() + "\n")
+    assert _jit.source_hash(copy) != h1
+    h2 = _jit.source_hash(copy)
+    f = copy / "commands" / "simulate.py"
+    f.write_text(f.read_text() + "\n")
+    assert _jit.source_hash(copy) == h2
+    sources = {p.relative_to(copy).as_posix()
+               for p in _jit.kernel_sources(copy)}
+    assert {"_jit.py", "control/qp_problem.py", "control/wecc_tick.py",
+            "params.py", "ports.py"} <= sources
+    assert "cli.py" not in sources and "simulation.py" not in sources
+
