@@ -45,8 +45,6 @@ from pydrake.multibody.tree import (JacobianWrtVariable, PdControllerGains,
                                     PrismaticJoint, RevoluteJoint,
                                     SpatialInertia, RotationalInertia,
                                     UnitInertia)
-from pydrake.systems.framework import BasicVector, LeafSystem
-from scipy.interpolate import CubicSpline
 
 from exo_drake.model import CONTACT_RADIUS
 from exo_drake.station.anthropometry import Anthropometry
@@ -289,74 +287,3 @@ def design_feedforward(ref: GaitReference, anthro: Anthropometry, *,
             gen -= J.T @ np.array([fx, 0.0, fz])
         tau[k] = gen[vi]
     return FeedForward(tau, grf, com)
-
-
-class PersonReference(LeafSystem):
-    """Reference and feed-forward of the person's 9 PD actuators.
-
-    Output ports:
-        desired_state (18): [q_d, v_d] in actuator order (= PERSON_COORDS).
-        feedforward (9): actuation-input torques/forces [N m, N].
-        desired_state_and_feedforward (27): both in one vector (the
-            station splits it with a C++ Demultiplexer: one Python call per
-            plant step instead of two).
-        reference_phase (2): gait phase [left, right] in [0, 1).
-        reference_stance (2): 1 where that leg's reference is in stance.
-    """
-
-    def __init__(self, ref: GaitReference, ff: FeedForward,
-                 actuator_order: list[str] | None = None):
-        super().__init__()
-        order = actuator_order or list(PERSON_COORDS)
-        perm = np.array([PERSON_COORDS.index(c) for c in order])
-        self._ref = ref
-        q = ref.q_samples.copy()
-        q[:, 0] -= ref.speed * ref.t
-        v = ref.v_samples.copy()
-        v[:, 0] -= ref.speed
-        data = np.hstack([q[:, perm], v[:, perm], ff.tau[:, perm]])
-        tt = np.append(ref.t, ref.period)
-        spline = CubicSpline(tt, np.vstack([data, data[:1]]), axis=0,
-                             bc_type="periodic")
-        # Uniform breakpoints: evaluate the cubic pieces directly (fast).
-        self._c = np.ascontiguousarray(np.moveaxis(spline.c, 1, 0))  # (N,4,27)
-        self._dt = ref.period / len(ref.t)
-        self._x_col = int(np.where(perm == 0)[0][0])
-        self._memo_t, self._memo = None, None
-        time_only = {self.time_ticket()}
-        self.DeclareVectorOutputPort("desired_state", 18, self._calc_state,
-                                     time_only)
-        self.DeclareVectorOutputPort("feedforward", 9, self._calc_ff,
-                                     time_only)
-        self.DeclareVectorOutputPort("desired_state_and_feedforward", 27,
-                                     self._calc_all, time_only)
-        self.DeclareVectorOutputPort("reference_phase", 2, self._calc_phase)
-        self.DeclareVectorOutputPort("reference_stance", 2, self._calc_stance)
-
-    def _eval(self, t: float) -> np.ndarray:
-        if t == self._memo_t:
-            return self._memo
-        tau = t % self._ref.period
-        i = min(int(tau / self._dt), len(self._c) - 1)
-        h = tau - i * self._dt
-        c = self._c[i]
-        y = ((c[0] * h + c[1]) * h + c[2]) * h + c[3]
-        y[self._x_col] += self._ref.speed * t
-        y[9 + self._x_col] += self._ref.speed
-        self._memo_t, self._memo = t, y
-        return y
-
-    def _calc_all(self, context, out: BasicVector):
-        out.set_value(self._eval(context.get_time()))
-
-    def _calc_state(self, context, out: BasicVector):
-        out.SetFromVector(self._eval(context.get_time())[:18])
-
-    def _calc_ff(self, context, out: BasicVector):
-        out.SetFromVector(self._eval(context.get_time())[18:])
-
-    def _calc_phase(self, context, out: BasicVector):
-        out.SetFromVector(self._ref.phase(context.get_time()))
-
-    def _calc_stance(self, context, out: BasicVector):
-        out.SetFromVector(self._ref.in_stance(context.get_time()))

@@ -35,6 +35,7 @@ MODES = ("transparent", "haptic")
 DRIVES = ("on", "no-drive")
 GRF_MODES = ("force_plate", "insole")
 MOTIONS = ("walk", "stand", "stand_left")
+MAX_DURATION = 3600.0   # s, the longest trial (person_reference.py builds for it)
 
 
 class ScenarioError(ValueError):
@@ -219,7 +220,7 @@ def validate_scenario(s: Scenario, *, control_period: float = 0.003) -> Scenario
     _one_of(s.drive_model, DRIVE_MODELS, "drive_model")
     _in(s.speed_kmh, 0.0, 4.0, "speed_kmh", " km/h", open_lo=True)
     _in(s.step_time, 0.5, 3.0, "step_time", " s")
-    _in(s.duration, 0.0, 3600.0, "duration", " s", open_lo=True)
+    _in(s.duration, 0.0, MAX_DURATION, "duration", " s", open_lo=True)
     _in(s.time_step, 1e-4, 5e-3, "time_step", " s")
     ratio = control_period / s.time_step
     _check(abs(ratio - round(ratio)) < 1e-6, "time_step",

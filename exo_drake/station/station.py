@@ -46,7 +46,7 @@ import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, MatrixGain
+from pydrake.systems.primitives import MatrixGain
 
 from exo_drake.params import GRAVITY, JOINT_NAMES, ExoParams, load_params, validate
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
@@ -61,9 +61,10 @@ from exo_drake.station.exo_plant import (PLATE_STIFFNESS_FACTOR, ExoModel,
 from exo_drake.station.gait_reference import (PERSON_COORDS, GaitReference,
                                               load_gait_design)
 from exo_drake.station.person import (LEG_JOINTS, FeedForward, PersonModel,
-                                      PersonReference, add_person,
-                                      design_feedforward, load_shares,
-                                      person_coordinate_map, set_person_gains)
+                                      add_person, design_feedforward,
+                                      load_shares, person_coordinate_map,
+                                      set_person_gains)
+from exo_drake.station.person_reference import make_person_reference
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.station.scenario import Scenario, validate_scenario
 from exo_drake.station.sensors import (BackpackImu, ContactForces,
@@ -217,9 +218,27 @@ def _set_default_posture(plant, exo: ExoModel, person: PersonModel, q9):
         exo.joints[name].set_default_angle(q9[k])
 
 
-def make_station(scenario: Scenario, params: ExoParams | None = None, *,
-                 builder: DiagramBuilder | None = None) -> Station:
-    """Build the station Diagram for ``scenario`` (see module doc).
+@dc.dataclass
+class StationPlant:
+    """The station's MultibodyPlant and what it is built from (before any
+    system around it): exo, person, cuffs, ground, contact, the subject-
+    fitted parameters, the person's reference and feed-forward."""
+
+    plant: object
+    scene_graph: object
+    exo: ExoModel
+    person: PersonModel
+    reference: GaitReference
+    feedforward: FeedForward
+    params: ExoParams
+    anthro: Anthropometry
+    cuffs: dict
+
+
+def add_station_plant(builder: DiagramBuilder, scenario: Scenario,
+                      params: ExoParams | None = None) -> StationPlant:
+    """Add the station's plant and scene graph to ``builder`` (finalized,
+    default posture on the reference at t = 0, collision filters set).
 
     ``params``: exo parameters before the subject fit (default: the
     scenario's ``params_file`` or models/x2_params.yaml).
@@ -232,7 +251,6 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                                 thigh_length=sub.thigh_length,
                                 shank_length=sub.shank_length)
     params = fit_params(params, anthro)
-    period = params.control_period
     design = load_gait_design(scenario.person.gait_file or None)
     ref = GaitReference(anthro, design, speed=scenario.speed,
                         step_time=scenario.step_time,
@@ -242,7 +260,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     ff = design_feedforward(ref, anthro, hip_width=params.geometry.hip_width,
                             rail_weight_support=scenario.person.rail_weight_support)
 
-    b = DiagramBuilder()
+    b = builder
     config = MultibodyPlantConfig(time_step=scenario.time_step,
                                   discrete_contact_approximation="sap",
                                   contact_model="point")
@@ -260,8 +278,8 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                                stiffness=PLATE_STIFFNESS_FACTOR * c.sole_stiffness,
                                relaxation_time=c.sole_relaxation_time)
     add_ground(plant, ground)
-    drive_on = scenario.drive == "on"
-    exo = add_exo_plant(plant, scene_graph, params, drive_on=drive_on,
+    exo = add_exo_plant(plant, scene_graph, params,
+                        drive_on=scenario.drive == "on",
                         contact=tread, plate_contact=plate,
                         drive_model=scenario.drive_model)
     person = add_person(plant, anthro, hip_width=params.geometry.hip_width,
@@ -278,6 +296,24 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     plant.Finalize()
     _set_default_posture(plant, exo, person, ref.evaluate(0.0)[0])
     _filter_collisions(plant, scene_graph, exo, person)
+    return StationPlant(plant, scene_graph, exo, person, ref, ff, params,
+                        anthro, cuffs)
+
+
+def make_station(scenario: Scenario, params: ExoParams | None = None, *,
+                 builder: DiagramBuilder | None = None) -> Station:
+    """Build the station Diagram for ``scenario`` (see module doc).
+
+    ``params``: exo parameters before the subject fit (default: the
+    scenario's ``params_file`` or models/x2_params.yaml).
+    """
+    b = DiagramBuilder()
+    sp = add_station_plant(b, scenario, params)
+    plant, scene_graph, exo, person = sp.plant, sp.scene_graph, sp.exo, sp.person
+    ref, ff, params, anthro, cuffs = (sp.reference, sp.feedforward, sp.params,
+                                      sp.anthro, sp.cuffs)
+    period = params.control_period
+    drive_on = scenario.drive == "on"
 
     nq, nv = plant.num_positions(), plant.num_velocities()
     eq, ev, _, _ = exo_index_map(plant, exo)
@@ -286,17 +322,15 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     acts = sorted(exo.actuators.items(), key=lambda kv: int(kv[1].index()))
     order = [JOINT_NAMES.index(name) for name, _ in acts]
 
-    # Person: reference + feed-forward into the PD actuators.
+    # Person: reference + feed-forward into the PD actuators (C++
+    # trajectory sources, person_reference.py).
     p_order = sorted(person.actuators.items(), key=lambda kv: int(kv[1].index()))
     p_names = [name for name, _ in p_order]
-    person_ref = b.AddNamedSystem("person_reference",
-                                  PersonReference(ref, ff, p_names))
-    split = b.AddNamedSystem("person_reference_split", Demultiplexer([18, 9]))
-    b.Connect(person_ref.GetOutputPort("desired_state_and_feedforward"),
-              split.get_input_port())
-    b.Connect(split.get_output_port(0),
+    person_ref = b.AddSystem(make_person_reference(ref, ff,
+                                                   actuator_order=p_names))
+    b.Connect(person_ref.GetOutputPort("desired_state"),
               plant.get_desired_state_input_port(person.instance))
-    b.Connect(split.get_output_port(1),
+    b.Connect(person_ref.GetOutputPort("feedforward"),
               plant.get_actuation_input_port(person.instance))
     sel = np.zeros((6, 9))
     for r, name in enumerate(LEG_JOINTS):
