@@ -7,7 +7,8 @@ from pydrake.systems.analysis import Simulator
 import pytest
 
 from exo_drake.params import load_params
-from exo_drake.station.drive import TRUE_COULOMB_BAND, DriveModel
+from exo_drake.station.drive import (TRUE_COULOMB_BAND, make_drive,
+                                     true_friction)
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.station.sensors import (BackpackImu, GroundReactionSensor,
                                        StrainGauges, gaussian, quantise)
@@ -20,7 +21,7 @@ def params():
 
 def _drive(params, on=True):
     # A fake plant layout: nq = 3, nv = 6; the 4 joints at v indices 1..4.
-    return DriveModel(params, drive_on=on, nq=3, nv=6,
+    return make_drive(params, drive_on=on, nq=3, nv=6,
                       velocity_indices=[1, 2, 3, 4], actuator_order=[0, 2, 1, 3])
 
 
@@ -72,13 +73,16 @@ def test_rigid_gauge_window_is_the_mean_over_the_last_steps():
                          reflected_inertia=i_r, time_step=h, window_steps=0)
 
 
-def test_drive_saturates_and_sanitises(params):
+def test_drive_saturates(params):
     d = _drive(params)
     x = np.zeros(9)
-    u = np.array([100.0, -95.0, np.nan, 12.0])
+    u = np.array([100.0, -95.0, np.inf, 12.0])
     act, _ = _eval(d, "actuation", {"motor_torque": u, "plant_state": x})
-    # ±80 Nm (Section II-A), NaN -> 0, then the actuator order [0, 2, 1, 3].
-    np.testing.assert_allclose(act, [80.0, 0.0, -80.0, 12.0])
+    # ±80 Nm (Section II-A; +inf too), then the actuator order [0, 2, 1, 3].
+    np.testing.assert_allclose(act, [80.0, 80.0, -80.0, 12.0])
+    applied, _ = _eval(d, "motor_torque_applied",
+                       {"motor_torque": u, "plant_state": x})
+    np.testing.assert_allclose(applied, [80.0, -80.0, 80.0, 12.0])
 
 
 def test_true_friction_resists_motion(params):
@@ -98,23 +102,28 @@ def test_true_friction_resists_motion(params):
     assert np.all(gf[1:5] * qd <= 0)  # never adds energy
 
 
-def test_station_gains_equal_the_drive_ports(params):
-    # The station feeds the plant through C++ MatrixGains of the drive's
-    # motor_torque_applied / friction_torque (fewer Python calls per plant
-    # step); they must give exactly the drive's own actuation and
-    # generalized_force ports.
+def test_drive_ports_agree(params):
+    # actuation = motor_torque_applied in the actuator order [0, 2, 1, 3];
+    # generalized_force = -friction_torque at v indices 1..4, 0 elsewhere;
+    # the C++ friction is the numpy law (drive.true_friction) to rounding.
     d = _drive(params)
     x = np.zeros(9)
-    x[3 + 1: 3 + 5] = [0.5, -1.0, 0.003, 2.0]
-    inputs = {"motor_torque": np.array([100.0, -95.0, np.nan, 12.0]),
+    qd = np.array([0.5, -1.0, 0.003, 2.0])
+    x[3 + 1: 3 + 5] = qd
+    inputs = {"motor_torque": np.array([100.0, -95.0, -3.0, 12.0]),
               "plant_state": x}
     act, _ = _eval(d, "actuation", inputs)
     gf, _ = _eval(d, "generalized_force", inputs)
     u, _ = _eval(d, "motor_torque_applied", inputs)
     f, _ = _eval(d, "friction_torque", inputs)
-    np.testing.assert_array_equal(d.actuation_matrix() @ u, act)
-    np.testing.assert_array_equal(d.generalized_force_matrix() @ f, gf)
-    assert d.generalized_force_matrix().shape == (6, 4)
+    np.testing.assert_array_equal(act, u[[0, 2, 1, 3]])
+    np.testing.assert_array_equal(gf, np.r_[0.0, -f, 0.0])
+    np.testing.assert_allclose(
+        f, true_friction(qd, params.drive.coulomb, params.drive.viscous),
+        rtol=1e-14, atol=0.0)
+    # In the Coulomb band: 0.003 rad/s gives tanh(0.3) of c0 (plus c1 q̇).
+    assert f[2] == pytest.approx(params.drive.coulomb[2] * np.tanh(0.3)
+                                 + params.drive.viscous[2] * 0.003, rel=1e-12)
 
 
 def test_no_drive_applies_nothing(params):

@@ -16,8 +16,10 @@ for the rigid one (exo_plant.py).
         M q̈ + b + g = Sᵀ τ_joint + τ_int.
 
 * ``τ_motor`` is the commanded torque (link-side units, the controller's
-  ``motor_torque``), saturated here at ±``limits.torque_max`` (80 Nm);
-  non-finite commands give 0.
+  ``motor_torque``), saturated here at ±``limits.torque_max`` (80 Nm) by
+  Drake's C++ ``Saturation`` (±inf gives ±80 Nm; a NaN would pass: the
+  controllers never send one -- on non-finite inputs they fall back to
+  their safe command and set a fault bit).
 * ``τ_fric(θ̇) = c0 ⊙ tanh(θ̇ / band) + c1 ⊙ θ̇`` with Table III c0, c1
   points along the motion and is *subtracted*: the true friction resists
   motion. It acts where the gear is, on the drive coordinate. (The
@@ -30,22 +32,36 @@ for the rigid one (exo_plant.py).
 
 In the plant, ``τ_motor`` enters through the exo's actuation input and
 ``−τ_fric`` through the applied-generalized-force input, at the drive
-coordinates' velocities. Drive "no-drive" (the paper's passive exo):
+coordinates' velocities. Both are C++ systems (:func:`make_drive`): the
+plant reads them at every plant step. Drive "no-drive" (the paper's passive exo):
 τ_motor = 0, τ_fric = 0, I_r = 0.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.symbolic import Expression, MakeVectorVariable
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (MatrixGain, Saturation,
+                                        SymbolicVectorSystem)
 
 from exo_drake.params import ExoParams
 
 TRUE_COULOMB_BAND = 0.01  # rad/s
 
 
-class DriveModel(LeafSystem):
-    """Saturation and true friction of the four drives.
+def true_friction(qdot, coulomb, viscous):
+    """τ_fric = c0 ⊙ tanh(θ̇ / band) + c1 ⊙ θ̇ along the motion (subtracted
+    from τ_motor). ``qdot``: numbers or pydrake.symbolic variables (the
+    drive's C++ system is this expression)."""
+    return (np.asarray(coulomb, float) * np.tanh(qdot / TRUE_COULOMB_BAND)
+            + np.asarray(viscous, float) * qdot)
+
+
+def make_drive(params: ExoParams, *, drive_on: bool, nq: int, nv: int,
+               velocity_indices, actuator_order) -> Diagram:
+    """Saturation and true friction of the four drives, in C++ (Drake
+    primitives: nothing in Python runs at the plant step).
 
     Input ports:
         motor_torque (4): commanded τ_motor [Nm], [LH, LK, RH, RK].
@@ -59,77 +75,45 @@ class DriveModel(LeafSystem):
             joint order, τ_fric positive along the motion.
 
     ``velocity_indices``: the plant velocities of the drive coordinates
-    (exo_plant.drive_index_map). The station feeds the plant
-    ``actuation_matrix() @ motor_torque_applied`` and
-    ``generalized_force_matrix() @ friction_torque`` through C++
-    ``MatrixGain`` systems (the same numbers as the ``actuation`` and
-    ``generalized_force`` ports, which stay for standalone use). Each output
-    declares the one input it depends on, so Drake's cache recomputes the
-    saturation only when the command changes -- every control period -- and
-    the friction once per plant step.
+    (exo_plant.drive_index_map); ``actuator_order[k]``: the joint of the
+    exo instance's actuator k.
+
+    Parts: a ``Saturation`` at ±``limits.torque_max`` (0 for no-drive); a
+    ``MatrixGain`` picking the drive velocities out of the state into a
+    ``SymbolicVectorSystem`` of :func:`true_friction` (zero for no-drive);
+    ``MatrixGain`` permutation / scatter to the plant's inputs.
     """
-
-    def __init__(self, params: ExoParams, *, drive_on: bool, nq: int, nv: int,
-                 velocity_indices: np.ndarray, actuator_order: list[int]):
-        super().__init__()
-        self._on = bool(drive_on)
-        self._tmax = float(params.limits.torque_max)
-        self._c0 = np.asarray(params.drive.coulomb, float)
-        self._c1 = np.asarray(params.drive.viscous, float)
-        self._nq, self._nv = nq, nv
-        self._vi = np.asarray(velocity_indices, int)     # 4 drives in plant v
-        self._xi = nq + self._vi                         # ... in plant state
-        self._order = np.asarray(actuator_order, int)    # actuator k <- joint
-        self._gf0 = np.zeros(nv)
-        self._in_u = self.DeclareVectorInputPort("motor_torque", 4)
-        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
-        u_dep = {self._in_u.ticket()}
-        x_dep = {self._in_x.ticket()}
-        self.DeclareVectorOutputPort("actuation", 4, self._calc_actuation,
-                                     u_dep)
-        self.DeclareVectorOutputPort("generalized_force", nv, self._calc_gf,
-                                     x_dep)
-        self._out_u = self.DeclareVectorOutputPort(
-            "motor_torque_applied", 4, self._calc_applied, u_dep)
-        self._out_f = self.DeclareVectorOutputPort(
-            "friction_torque", 4, self._calc_friction, x_dep)
-
-    def actuation_matrix(self) -> np.ndarray:
-        """(4, 4) map motor_torque_applied (joint order) -> ``actuation``
-        (the exo instance's actuator order)."""
-        P = np.zeros((4, 4))
-        P[np.arange(4), self._order] = 1.0
-        return P
-
-    def generalized_force_matrix(self) -> np.ndarray:
-        """(nv, 4) map friction_torque -> ``generalized_force`` (−τ_fric at
-        the drive velocities)."""
-        S = np.zeros((self._nv, 4))
-        S[self._vi, np.arange(4)] = -1.0
-        return S
-
-    def applied_torque(self, u: np.ndarray) -> np.ndarray:
-        if not self._on:
-            return np.zeros(4)
-        u = np.where(np.isfinite(u), u, 0.0)
-        return np.minimum(np.maximum(u, -self._tmax), self._tmax)
-
-    def true_friction(self, qdot: np.ndarray) -> np.ndarray:
-        """τ_fric along the motion (subtracted from τ_motor)."""
-        if not self._on:
-            return np.zeros(4)
-        return self._c0 * np.tanh(qdot / TRUE_COULOMB_BAND) + self._c1 * qdot
-
-    def _calc_actuation(self, context, out: BasicVector):
-        out.set_value(self.applied_torque(self._in_u.Eval(context))[self._order])
-
-    def _calc_gf(self, context, out: BasicVector):
-        gf = self._gf0.copy()
-        gf[self._vi] = -self._out_f.Eval(context)
-        out.set_value(gf)
-
-    def _calc_applied(self, context, out: BasicVector):
-        out.set_value(self.applied_torque(self._in_u.Eval(context)))
-
-    def _calc_friction(self, context, out: BasicVector):
-        out.set_value(self.true_friction(self._in_x.Eval(context)[self._xi]))
+    vi = np.asarray(velocity_indices, int)
+    order = np.asarray(actuator_order, int)
+    on = bool(drive_on)
+    tmax = float(params.limits.torque_max) if on else 0.0
+    b = DiagramBuilder()
+    sat = b.AddNamedSystem("saturation", Saturation(np.full(4, -tmax),
+                                                    np.full(4, tmax)))
+    pick = np.zeros((4, nq + nv))
+    pick[np.arange(4), nq + vi] = 1.0
+    rates = b.AddNamedSystem("drive_rates", MatrixGain(pick))
+    qdot = MakeVectorVariable(4, "qdot")
+    with np.errstate(invalid="ignore"):   # numpy's object loops flag nothing real
+        law = (true_friction(qdot, params.drive.coulomb, params.drive.viscous)
+               if on else np.full(4, Expression(0.0)))
+    friction = b.AddNamedSystem("friction",
+                                SymbolicVectorSystem(input=qdot, output=law))
+    b.Connect(rates.get_output_port(), friction.get_input_port())
+    perm = np.zeros((4, 4))
+    perm[np.arange(4), order] = 1.0
+    to_act = b.AddNamedSystem("to_actuation", MatrixGain(perm))
+    b.Connect(sat.get_output_port(), to_act.get_input_port())
+    scatter = np.zeros((nv, 4))
+    scatter[vi, np.arange(4)] = -1.0
+    to_gf = b.AddNamedSystem("to_generalized_force", MatrixGain(scatter))
+    b.Connect(friction.get_output_port(), to_gf.get_input_port())
+    b.ExportInput(sat.get_input_port(), "motor_torque")
+    b.ExportInput(rates.get_input_port(), "plant_state")
+    b.ExportOutput(to_act.get_output_port(), "actuation")
+    b.ExportOutput(to_gf.get_output_port(), "generalized_force")
+    b.ExportOutput(sat.get_output_port(), "motor_torque_applied")
+    b.ExportOutput(friction.get_output_port(), "friction_torque")
+    d = b.Build()
+    d.set_name("drive")
+    return d

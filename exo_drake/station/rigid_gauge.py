@@ -24,8 +24,8 @@ class RigidGaugeWindow(LeafSystem):
     """Mean link-side torque of the rigid drive over the last n plant steps.
 
     Input ports:
-        motor_torque_applied (4), friction_torque (4): DriveModel outputs
-            (τ_fric along the motion).
+        motor_torque_applied (4), friction_torque (4): the drive's
+            outputs (drive.make_drive; τ_fric along the motion).
         plant_state (nq + nv).
     Output port:
         joint_torque_link (4): mean τ_motor − τ_fric − I_r q̈ [Nm],

@@ -52,7 +52,7 @@ from exo_drake.params import GRAVITY, JOINT_NAMES, ExoParams, load_params, valid
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
 from exo_drake.station.anthropometry import Anthropometry, make_anthropometry
 from exo_drake.station.cuffs import CuffGroundTruth, add_cuffs
-from exo_drake.station.drive import DriveModel
+from exo_drake.station.drive import make_drive
 from exo_drake.station.exo_plant import (PLATE_STIFFNESS_FACTOR, ExoModel,
                                          add_exo_plant, add_ground,
                                          contact_properties, drive_index_map,
@@ -346,23 +346,15 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     human_q = b.AddNamedSystem("human_q", MatrixGain(sel_q))
     b.Connect(plant.get_state_output_port(), human_q.get_input_port())
 
-    # Drives: saturation and gear friction on the drive coordinates.
-    drive = b.AddNamedSystem("drive", DriveModel(
+    # Drives: saturation and gear friction on the drive coordinates (C++
+    # primitives, drive.py).
+    drive = b.AddSystem(make_drive(
         params, drive_on=drive_on, nq=nq, nv=nv, velocity_indices=dv,
         actuator_order=order))
     b.Connect(plant.get_state_output_port(), drive.GetInputPort("plant_state"))
-    # Permutation / scatter in C++ (drive.py): the same numbers as the
-    # drive's "actuation" and "generalized_force" ports, fewer Python calls.
-    to_act = b.AddNamedSystem("drive_actuation",
-                              MatrixGain(drive.actuation_matrix()))
-    b.Connect(drive.GetOutputPort("motor_torque_applied"),
-              to_act.get_input_port())
-    b.Connect(to_act.get_output_port(),
+    b.Connect(drive.GetOutputPort("actuation"),
               plant.get_actuation_input_port(exo.instance))
-    to_gf = b.AddNamedSystem("drive_friction_force",
-                             MatrixGain(drive.generalized_force_matrix()))
-    b.Connect(drive.GetOutputPort("friction_torque"), to_gf.get_input_port())
-    b.Connect(to_gf.get_output_port(),
+    b.Connect(drive.GetOutputPort("generalized_force"),
               plant.get_applied_generalized_force_input_port())
     # The torque in the gauged link section: the compliant drive's
     # transmission torque (a linear map of the state), or the rigid drive's
