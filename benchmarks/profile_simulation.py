@@ -16,6 +16,12 @@ Groups (exclusive time of each function, summed):
   kernels' Python entry points);
 * ``numpy / other Python`` (what those callbacks call).
 
+Before the profile, two unprofiled runs give the reference: the scenario's
+closed loop and the bare plant (``exo_drake.station.bare_plant``: the same
+MultibodyPlant and person reference, no Python system), in µs per tick;
+their difference is what the station's and the controller's systems, the
+loggers and the event dispatch cost.
+
 cProfile's overhead inflates the Python groups (each call costs ~1 µs more);
 use ``exo-drake bench`` for real-time factors and this for shares.
 """
@@ -29,6 +35,7 @@ from collections import defaultdict
 
 from pydrake.systems.analysis import Simulator
 
+from exo_drake.benchmarking import bare_plant_realtime_factor
 from exo_drake.simulation import (build_simulation, controller_config,
                                   run_simulation)
 from exo_drake.station import load_scenario
@@ -56,6 +63,9 @@ def main(argv=None) -> int:
     ap.add_argument("--controller-form", choices=("fused", "diagram"),
                     help="WECC fused (default) or the multi-system Diagram")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--top", type=int, default=15,
+                    help="list the N functions of most exclusive time, with "
+                         "their calls per tick (0: none)")
     args = ap.parse_args(argv)
     s = load_scenario(None, [f"duration={args.duration}",
                              f"controller={args.controller}",
@@ -63,6 +73,7 @@ def main(argv=None) -> int:
     ctrl = controller_config(s, form=args.controller_form)
     # Unprofiled run first: the real-time factor without cProfile's cost.
     plain = run_simulation(s, controller=ctrl)
+    bare_rtf = bare_plant_realtime_factor(s)
     # Profiled: only the simulation loop (the build, numba loading and the
     # first events are outside it).
     sim = build_simulation(s, controller=ctrl)
@@ -87,10 +98,26 @@ def main(argv=None) -> int:
           f"{plain.realtime_factor:.2f}x unprofiled "
           f"({plain.wall_time / ticks * 1e6:.0f} us per 3 ms tick, build "
           f"included); profiled loop {wall / ticks * 1e6:.0f} us per tick")
+    loop_us = 0.003 / plain.realtime_factor * 1e6
+    bare_us = 0.003 / bare_rtf * 1e6
+    print(f"unprofiled, us per 3 ms tick: closed loop {loop_us:.0f} "
+          f"(RTF {plain.realtime_factor:.2f}x), bare plant {bare_us:.0f} "
+          f"(RTF {bare_rtf:.2f}x): ratio {plain.realtime_factor / bare_rtf:.2f}; "
+          f"{loop_us - bare_us:.0f} us per tick beyond the plant")
     total = sum(groups.values())
     print(f"{'where':52s} {'us/tick':>8s} {'share':>6s}")
     for name, sec in sorted(groups.items(), key=lambda kv: -kv[1]):
         print(f"{name:52s} {sec / ticks * 1e6:8.0f} {sec / total:6.1%}")
+    if args.top:
+        rows = sorted(((tt, nc, f, ln, fn) for (f, ln, fn), (_cc, nc, tt, _ct,
+                                                             _cl)
+                       in st.stats.items()), reverse=True)[:args.top]
+        print(f"\n{'function (file:line)':60s} {'calls/tick':>10s} "
+              f"{'us/tick':>8s}")
+        for tt, nc, f, ln, fn in rows:
+            where = f"{fn} ({f.rsplit('/', 1)[-1]}:{ln})"
+            print(f"{where[:60]:60s} {nc / ticks:10.2f} "
+                  f"{tt / ticks * 1e6:8.0f}")
     return 0
 
 

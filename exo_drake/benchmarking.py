@@ -267,6 +267,22 @@ def _rss_main(duration: float, out_dir: str) -> None:
                       "sim_time": float(res.metrics.get("duration", duration))}))
 
 
+def bare_plant_realtime_factor(scenario) -> float:
+    """Real-time factor of the station's bare MultibodyPlant (no Python
+    system, station/bare_plant.py) over ``scenario.duration``: simulated
+    time / wall time of ``Simulator.AdvanceTo`` (the build and
+    ``Initialize`` outside the clock, as in ``run_simulation``)."""
+    from pydrake.systems.analysis import Simulator
+    from exo_drake.station.bare_plant import make_bare_plant
+    bare = make_bare_plant(scenario)
+    sim = Simulator(bare.diagram)
+    bare.set_initial_state(sim.get_mutable_context())
+    sim.Initialize()
+    t0 = time.perf_counter()
+    sim.AdvanceTo(scenario.duration)
+    return scenario.duration / (time.perf_counter() - t0)
+
+
 def stream_statistics(params: ExoParams, stream: SensorStream) -> dict:
     """How the WECC tick sees the stream: ticks per gait state, share of
     ticks whose QP needs the solver (a limit active), share with the
@@ -331,6 +347,9 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
                                                           period=period),
                                             stream))
     rtf = {}
+    base = load_scenario(None, [f"duration={sim_duration}"])
+    log(f"bare plant (no Python system), {sim_duration} s ...")
+    rtf["bare_plant"] = bare_plant_realtime_factor(base)
     for ctrl in ("wecc", "none"):
         log(f"closed-loop simulation, controller {ctrl}, {sim_duration} s ...")
         scenario = load_scenario(None, [f"duration={sim_duration}",
@@ -345,12 +364,14 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
         "speedup_vs_rebuilt": (ticks_us["rebuilt"]["median"]
                                / ticks_us["wecc"]["median"]),
         "realtime_factor": rtf,
+        "wecc_vs_bare_plant": rtf["wecc"] / rtf["bare_plant"],
         "peak_rss_mb": peak,
         "machine": machine_description(),
     }
     details = {"wecc_diagram_tick_us": ticks_us["wecc_diagram"],
                "stream": stream_statistics(params, stream),
-               "sim_duration": sim_duration, "rss_duration": rss_duration}
+               "sim_duration": sim_duration, "rss_duration": rss_duration,
+               "time_step": base.time_step}
     return result, details
 
 

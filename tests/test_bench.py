@@ -15,16 +15,19 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     assert bench.run(args) == 0
     data = json.loads((tmp_path / "bench.json").read_text())
     assert set(data) == {*TICK_KEYS, "speedup_vs_rebuilt", "realtime_factor",
-                         "peak_rss_mb", "machine"}
+                         "wecc_vs_bare_plant", "peak_rss_mb", "machine"}
     for key in TICK_KEYS:
         t = data[key]
         assert set(t) == {"median", "p99", "max"}
         assert 0 < t["median"] <= t["p99"] <= t["max"]
     assert data["speedup_vs_rebuilt"] == (
         data["rebuilt_qp_tick_us"]["median"] / data["wecc_tick_us"]["median"])
-    assert set(data["realtime_factor"]) == {"wecc", "none"}
+    assert set(data["realtime_factor"]) == {"bare_plant", "wecc", "none"}
     assert all(v > 0 for v in data["realtime_factor"].values())
+    assert data["wecc_vs_bare_plant"] == (data["realtime_factor"]["wecc"]
+                                          / data["realtime_factor"]["bare_plant"])
     assert data["peak_rss_mb"] > 50  # pydrake alone is larger than that
     assert "cores" in data["machine"] and "drake" in data["machine"]
     table = capsys.readouterr().out
     assert "WECC (fused, fast path)" in table and "real-time factor" in table
+    assert "bare plant (no Python system)" in table

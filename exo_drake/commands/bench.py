@@ -44,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "models/x2_params.yaml)")
 
 
+CLOSED_LOOP_GOAL = 0.6   # closed loop / bare plant real-time factor
+
+
 def _row(name: str, t: dict) -> str:
     return (f"  {name:<34s} {t['median']:9.1f} {t['p99']:9.1f} "
             f"{t['max']:9.1f}")
@@ -69,9 +72,16 @@ def format_table(result: dict, details: dict) -> str:
              f"  speed-up vs rebuilt QP (medians): "
              f"{result['speedup_vs_rebuilt']:.1f}x",
              "",
-             f"  real-time factor ({details['sim_duration']:g} s simulated): "
-             f"WECC transparency {result['realtime_factor']['wecc']:.2f}x, "
-             f"no controller {result['realtime_factor']['none']:.2f}x",
+             f"  real-time factor ({details['sim_duration']:g} s simulated, "
+             f"{details['time_step'] * 1e3:g} ms plant step):",
+             f"    bare plant (no Python system)    "
+             f"{result['realtime_factor']['bare_plant']:7.2f}x",
+             f"    WECC transparency closed loop    "
+             f"{result['realtime_factor']['wecc']:7.2f}x   "
+             f"{result['wecc_vs_bare_plant']:.2f} of the bare plant's "
+             f"(goal >= {CLOSED_LOOP_GOAL:g})",
+             f"    no controller (WECC observing)   "
+             f"{result['realtime_factor']['none']:7.2f}x",
              f"  peak RSS of a {details['rss_duration']:g} s trial incl. its "
              f"log: {result['peak_rss_mb']:.0f} MB"]
     return "\n".join(lines)

@@ -111,13 +111,15 @@ class ReferencePhase(LeafSystem):
 
 def make_person_reference(ref: GaitReference, ff: FeedForward, *,
                           actuator_order: list[str] | None = None,
-                          end_time: float | None = None):
+                          end_time: float | None = None,
+                          phase_outputs: bool = True):
     """The reference Diagram (module doc).
 
     Output ports: desired_state (18) [q_d, v_d] and feedforward (9) in
     ``actuator_order`` (default PERSON_COORDS) -- the plant's desired-state
     and actuation inputs of the person --, desired_state_and_feedforward
-    (27) (both), reference_phase (2), reference_stance (2).
+    (27) (both), and with ``phase_outputs`` reference_phase (2),
+    reference_stance (2) (:class:`ReferencePhase`, the one Python system).
     """
     periodic, ramp = reference_trajectories(ref, ff, actuator_order,
                                             end_time=end_time)
@@ -129,13 +131,15 @@ def make_person_reference(ref: GaitReference, ff: FeedForward, *,
     b.Connect(drift.get_output_port(), add.get_input_port(1))
     split = b.AddNamedSystem("split", Demultiplexer([18, 9]))
     b.Connect(add.get_output_port(), split.get_input_port())
-    phase = b.AddNamedSystem("phase", ReferencePhase(ref))
     b.ExportOutput(split.get_output_port(0), "desired_state")
     b.ExportOutput(split.get_output_port(1), "feedforward")
     b.ExportOutput(add.get_output_port(), "desired_state_and_feedforward")
-    b.ExportOutput(phase.GetOutputPort("reference_phase"), "reference_phase")
-    b.ExportOutput(phase.GetOutputPort("reference_stance"),
-                   "reference_stance")
+    if phase_outputs:
+        phase = b.AddNamedSystem("phase", ReferencePhase(ref))
+        b.ExportOutput(phase.GetOutputPort("reference_phase"),
+                       "reference_phase")
+        b.ExportOutput(phase.GetOutputPort("reference_stance"),
+                       "reference_stance")
     d = b.Build()
     d.set_name("person_reference")
     return d
