@@ -73,8 +73,8 @@ FOOT_ON_GROUND_FORCE = 20.0
 def airborne(grf: np.ndarray) -> np.ndarray:
     """Per side [left, right] the weight, 1 (plate off the ground) to 0 (on
     it), of the foot's human wrenches in the interaction (module doc)."""
-    fz = np.array([grf[1], grf[3]], float)
-    return np.clip(2.0 - fz / FOOT_ON_GROUND_FORCE, 0.0, 1.0)
+    return np.array([min(max(2.0 - float(fz) / FOOT_ON_GROUND_FORCE, 0.0), 1.0)
+                     for fz in (grf[1], grf[3])])
 
 
 @dc.dataclass

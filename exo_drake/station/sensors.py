@@ -59,6 +59,8 @@ def gaussian(seed: int, channel: int, k: int, n: int) -> np.ndarray:
 def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
     """Round to the nearest multiple of the resolution (0 = no rounding)."""
     res = np.asarray(resolution, float)
+    if res.min() > 0:        # every channel quantised (the gauges): 3 ops
+        return np.round(x / res) * res
     safe = np.where(res > 0, res, 1.0)
     return np.where(res > 0, np.round(x / safe) * safe, x)
 
