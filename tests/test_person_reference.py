@@ -8,7 +8,6 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from exo_drake.station import load_scenario
-from exo_drake.station.gait_reference import PERSON_COORDS
 from exo_drake.station.person_reference import (make_person_reference,
                                                 stride_spline)
 from exo_drake.station.scenario import MAX_DURATION
