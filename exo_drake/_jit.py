@@ -177,7 +177,7 @@ def core(func=None, *, inline: bool = True):
     """A generic ``numba.njit`` function, compiled for the argument types of
     the kernels that call it (not meant to be called from Python).
     ``inline``: numba inlines it into its callers (the fused controller
-    tick is then as fast as one hand-written kernel, docs/architecture.md
+    tick is then as fast as one hand-written kernel, docs/performance.md
     "Performance"); False for the planar recursion and the fused tick's
     sensor path, which several kernels call (inlining them would multiply
     the compile time)."""
