@@ -34,7 +34,7 @@ def rng():
 
 
 def random_posture(rng, params, n=1):
-    """Postures inside the joint ranges (DESIGN.md): hips -40..120 deg,
+    """Postures inside the joint ranges (docs/architecture.md): hips -40..120 deg,
     knees -120..0 deg, backpack +-0.4 rad."""
     lim = params.limits
     d = np.deg2rad

@@ -69,7 +69,7 @@ def test_plant_has_actuated_hips_and_knees_passive_ankles(params):
 
 
 def test_positive_hip_swings_leg_forward(params):
-    # DESIGN.md sign convention checked by hand: hip +90 deg puts the knee
+    # The sign convention of docs/architecture.md checked by hand: hip +90 deg puts the knee
     # 0.39 m ahead of the hip at hip height.
     plant = MultibodyPlant(0.0)
     add_exo(plant, params)

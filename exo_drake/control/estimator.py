@@ -18,7 +18,7 @@ the estimate is, per gait state:
       γ row (eq. 18):                  F_l,x − γ F_l,y = 0.
 
   (The α row printed in eq. 19, [0, 1][0, −α/(1−α)], swaps α and 1 − α and
-  divides by 1 − α; DESIGN.md pitfalls.)
+  divides by 1 − α; docs/architecture.md, InteractionTorqueEstimator.)
 * flight: not estimated by the paper; treated as double stance at the α the
   gait state machine holds (consistent with :mod:`stance_dynamics`).
 

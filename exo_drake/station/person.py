@@ -5,7 +5,7 @@ Bodies (Winter 2009 Table 4.1 / Drillis & Contini scaling, see
 shanks and feet. Frames coincide with the exo's when the joints are aligned:
 the HAT frame is on the hip axis (like the exo's backpack frame), each thigh
 frame at its hip, shank frame at its knee, foot frame at its ankle, legs at
-``y = +-hip_width/2``; every joint turns about world -y (DESIGN.md signs).
+``y = +-hip_width/2``; every joint turns about world -y (docs/architecture.md signs).
 
 Hands on the rails (Section IV). The pelvis is carried along the prescribed
 treadmill trajectory by three PD-controlled joints -- ``pelvis_x``,
