@@ -17,6 +17,8 @@ from exo_drake.analysis.friction_id import (FrictionData,
                                             save_friction_csv)
 from exo_drake.params import JOINT_NAMES
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 @pytest.fixture(scope="module")
 def rig(friction_rig):
     return friction_rig

@@ -12,6 +12,8 @@ from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.params import GRAVITY, load_params
 from exo_drake.ports import GaitState
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 
 def test_gamma0_recovers_interaction_torque_without_horizontal_grf():
     # A static double stance whose ground forces are vertical and carry the

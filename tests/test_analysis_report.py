@@ -11,6 +11,8 @@ from exo_drake.analysis.report import TrialMeta, analyze_trial, write_report
 from exo_drake.analysis.synthetic import Levels, synthetic_log
 from exo_drake.params import load_params
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 MASS = {"s1": 60.0, "s2": 80.0}
 # Hip stance level [Nm] per condition; subjects and trials add offsets.
 BASE = {"no-drive": 10.0, "simplified": 12.0, "wecc": 6.0}

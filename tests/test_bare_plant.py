@@ -9,6 +9,9 @@ from pydrake.systems.framework import Diagram
 from exo_drake.station import load_scenario
 from exo_drake.station.bare_plant import make_bare_plant
 from exo_drake.station.person import person_coordinate_map
+import pytest
+
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
 
 
 def _leaves(d):

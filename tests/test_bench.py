@@ -5,6 +5,9 @@ import argparse
 import json
 
 from exo_drake.commands import bench
+import pytest
+
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
 
 TICK_KEYS = ("wecc_tick_us", "simplified_tick_us", "rebuilt_qp_tick_us")
 

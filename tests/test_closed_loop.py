@@ -19,6 +19,8 @@ from exo_drake.analysis.metrics import summarize
 from exo_drake.simulation import run_simulation
 from exo_drake.station import load_scenario
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 SKIP = int(round(0.3 / 0.003))   # the first 0.3 s: start-up transient
 _RUNS: dict = {}
 

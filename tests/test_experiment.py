@@ -16,6 +16,8 @@ from exo_drake.analysis.experiment import (PROTOCOLS, ExperimentConfig,
 from exo_drake.analysis.workers import cap_jobs
 from exo_drake.cli import main
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 # One subject, one 8 s trial per condition: with the 1 s start discarded
 # (trials < 10 s) that is 3 complete gait cycles per condition (left heel
 # strikes at ~2.9 and ~5.9 s, right at ~1.4, ~4.4 and ~7.4 s at the 1.5 s

@@ -20,6 +20,8 @@ from exo_drake.simulation import (add_paper_basis, compute_metrics,
                                   controller_config, run_simulation)
 from exo_drake.station.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 # Expected difference between the two wirings: none. The lockstep timing is
 # that of the direct wiring (docs/architecture.md, "Hardware over LCM"):
 # status k carries the sensor holds a direct controller reads at t_k,

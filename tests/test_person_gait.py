@@ -19,6 +19,8 @@ from exo_drake.analysis.gait_features import log_gait_features
 from exo_drake.simulation import run_simulation
 from exo_drake.station import load_scenario, make_station
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 DURATION = 9.0   # s: two complete cycles per leg after the discarded 2 s
 
 

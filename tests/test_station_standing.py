@@ -20,6 +20,8 @@ from _station_sim import run_station
 from exo_drake.model import link_inertials
 from exo_drake.params import GRAVITY, JOINT_NAMES
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 STAND_GAIT = """
 stand_ankle_behind_hip: 0.10
 stand_knee_flexion_deg: 5.0

@@ -15,6 +15,8 @@ from _station_sim import (body_point_track, contact_segments, heel_strikes,
 
 from exo_drake.station.exo_plant import drive_index_map
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 DURATION = 4.6   # s: three heel strikes of each foot
 
 

@@ -22,6 +22,8 @@ import pytest
 from exo_drake.simulation import run_simulation
 from exo_drake.station import Scenario, load_scenario
 
+pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
+
 DURATION = 7.0   # s: two complete strides after the auto-discarded start
 
 
