@@ -27,13 +27,13 @@ def _load(module: str):
     return importlib.import_module(f"exo_drake.commands.{module}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+def build_parser(wanted: str | None = None) -> argparse.ArgumentParser:
+    """The ``exo-drake`` parser: every subcommand listed, the flags of
+    ``wanted`` only (all of them if ``None``)."""
     parser = argparse.ArgumentParser(
         prog="exo-drake",
         description="WECC and simplified exoskeleton controllers on Drake.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    wanted = argv[0] if argv and not argv[0].startswith("-") else None
     for name, module in SUBCOMMANDS.items():
         try:
             mod = _load(module) if (wanted is None or wanted == name) else None
@@ -46,6 +46,13 @@ def main(argv: list[str] | None = None) -> int:
         if mod is not None:
             mod.add_arguments(p)
             p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    wanted = argv[0] if argv and not argv[0].startswith("-") else None
+    parser = build_parser(wanted)
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
@@ -61,6 +68,41 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{e.filename}: " if e.filename else ""
         raise SystemExit(f"exo-drake {args.command}: error: {where}"
                          f"{e.strerror or e}") from None
+
+
+def progress_wanted(args) -> bool:
+    """Whether a command shows its progress bar: ``--progress`` forces it,
+    ``--quiet`` turns it off, else on only when both stdout and stderr are
+    terminals (not in a pipe, a file or a test's captured output)."""
+    if getattr(args, "progress", False):
+        return True
+    if getattr(args, "quiet", False):
+        return False
+    return sys.stdout.isatty() and sys.stderr.isatty()
+
+
+def add_progress_flags(p: argparse.ArgumentParser) -> None:
+    """``--progress`` / ``--quiet`` (:func:`progress_wanted`)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true",
+                   help="show the progress bar even when the output is not "
+                        "a terminal")
+    g.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar (default: a bar on stderr when "
+                        "stdout and stderr are terminals)")
+
+
+def add_controller_flags(p: argparse.ArgumentParser) -> None:
+    """``--controller`` and ``--mode`` (scenario overrides)."""
+    p.add_argument("--controller", choices=("wecc", "simplified", "none"),
+                   help="wecc: whole-exoskeleton closed-loop compensation "
+                        "(the paper's); simplified: the double-pendulum "
+                        "baseline; none: zero motor torque (scenario "
+                        "default: wecc)")
+    p.add_argument("--mode", choices=("transparent", "haptic"),
+                   help="transparent: interaction torque target zero; "
+                        "haptic: render the springs and dampers of Table V "
+                        "(scenario default: transparent)")
 
 
 def one_line(message: str) -> str:

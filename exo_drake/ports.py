@@ -60,3 +60,17 @@ class Fault(enum.IntFlag):
     SPEED_LIMITED = 256     # a joint beyond the eq. 27 speed limit that the
                             # torque limits cannot bring back in one tick:
                             # it brakes as hard as eqs. 25-26 allow
+
+
+def fault_tick_counts(fault_bits) -> dict[str, int]:
+    """Ticks with each :class:`Fault` bit set, by bit name in bit order
+    (every bit, zeros included); a tick with two bits counts for both.
+    ``fault_bits``: the logged ``fault`` column (floats or ints)."""
+    bits = [int(b) for b in fault_bits]
+    return {f.name: sum(1 for b in bits if b & f) for f in Fault if f}
+
+
+def format_fault_counts(counts: dict[str, int]) -> str:
+    """``"QP_FAILED 6, COMMAND_CLIPPED 8"`` (the non-zero ones) or
+    ``"none"``."""
+    return ", ".join(f"{k} {v}" for k, v in counts.items() if v) or "none"

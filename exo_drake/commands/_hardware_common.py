@@ -7,6 +7,7 @@ import argparse
 import math
 import re
 
+from exo_drake.cli import add_controller_flags
 from exo_drake.hardware.interface import (COMMAND_CHANNEL, DEFAULT_LCM_URL,
                                           STATUS_CHANNEL)
 
@@ -39,8 +40,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *,
                    metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set subject=light "
                         "(repeatable)")
-    p.add_argument("--controller", choices=("wecc", "simplified", "none"))
-    p.add_argument("--mode", choices=("transparent", "haptic"))
+    add_controller_flags(p)
     p.add_argument("--no-drive", action="store_true",
                    help="passive exo: no rotor inertia, friction or torque")
     if duration_help is None:

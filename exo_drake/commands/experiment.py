@@ -8,6 +8,9 @@ import dataclasses as dc
 import sys
 from pathlib import Path
 
+from exo_drake.analysis.warning_log import LOG_NAME, captured_warnings
+from exo_drake.cli import add_progress_flags, progress_wanted
+
 HELP = ("run the paper's experiments (transparency, haptic rendering, friction "
         "identification) and write report.md, results.json and figures")
 
@@ -23,6 +26,11 @@ def _floats(text: str) -> tuple[float, ...]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from exo_drake.analysis.friction_id import CSV_COLUMNS_DOC
+
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = ("friction --from-log FILE.csv, the columns:\n"
+                + CSV_COLUMNS_DOC)
     p.add_argument("experiment", nargs="+", choices=CHOICES,
                    help="which protocol(s): transparency (Table VI), haptic "
                         "(Table VIII), friction (Table III) or all")
@@ -70,8 +78,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="simulate nothing: re-analyse the run folders already "
                         "under --out (same flags as the run) and rewrite the "
                         "report, e.g. after a change to the analysis")
+    add_progress_flags(p)
     p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar")
+                   help="the same as --quiet")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the report and the trials already in --out "
                         "(refused otherwise)")
@@ -89,24 +98,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "coefficients, with a loud warning")
 
 
+def trials_planned(args: argparse.Namespace) -> bool:
+    """Whether the flags ask for walking trials (transparency, haptic)."""
+    return any(e != "friction" for e in args.experiment)
+
+
 def command_line(args: argparse.Namespace) -> list[str]:
     """The flags of ``args`` as an ``exo-drake experiment`` argv (recorded
     in the report, so a report says how to reproduce it)."""
-    argv = ["experiment", *args.experiment, "--out", str(args.out),
-            "--subjects", str(args.subjects), "--trials", str(args.trials),
-            "--duration", f"{args.duration:g}", "--seed", str(args.seed)]
+    argv = ["experiment", *args.experiment, "--out", str(args.out)]
+    if trials_planned(args):  # friction alone: no walking trial to describe
+        argv += ["--subjects", str(args.subjects), "--trials",
+                 str(args.trials), "--duration", f"{args.duration:g}",
+                 "--seed", str(args.seed)]
     if args.jobs is not None:
         argv += ["--jobs", str(args.jobs)]
-    if args.noise is not None:
-        argv += ["--noise", f"{args.noise:g}"]
-    if args.statistics != "trial":
-        argv += ["--statistics", args.statistics]
-    if args.scenario:
+    if trials_planned(args):
+        if args.noise is not None:
+            argv += ["--noise", f"{args.noise:g}"]
+        if args.statistics != "trial":
+            argv += ["--statistics", args.statistics]
+    if args.scenario:  # (friction too: the scenario names the params file)
         argv += ["--scenario", args.scenario]
     for o in args.overrides:
         argv += ["--set", o]
-    if args.discard is not None:
-        argv += ["--discard", f"{args.discard:g}"]
+    if trials_planned(args):
+        if args.discard is not None:
+            argv += ["--discard", f"{args.discard:g}"]
     if args.friction_amplitudes is not None:
         argv += ["--friction-amplitudes",
                  ",".join(f"{a:g}" for a in args.friction_amplitudes)]
@@ -134,7 +152,7 @@ def build_config(args: argparse.Namespace):
                              if args.friction_amplitudes is not None else AMPLITUDES),
         friction_period=(args.friction_period
                          if args.friction_period is not None else CHIRP_T),
-        progress=not args.no_progress,
+        progress=progress_wanted(args) and not args.no_progress,
         noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
         statistics=args.statistics,
         command=format_command(command_line(args)))
@@ -277,10 +295,13 @@ def run(args: argparse.Namespace) -> int:
           f"{min(cfg.n_jobs, max(1, len(trials) + len(chirps)))} worker(s) -> "
           f"{args.out}", file=sys.stderr)
     try:
-        result = run_planned(args.out, trials, chirps, jobs=cfg.n_jobs,
-                             progress=cfg.progress, config=cfg)
+        with captured_warnings(Path(args.out) / LOG_NAME) as caught:
+            result = run_planned(args.out, trials, chirps, jobs=cfg.n_jobs,
+                                 progress=cfg.progress, config=cfg)
     finally:
         folder.release()
+    if caught.total:
+        print(f"exo-drake experiment: {caught.summary()}", file=sys.stderr)
     print(printable_report(result.report_path.read_text()))
     print(f"report: {result.report_path}")
     if result.interrupted:

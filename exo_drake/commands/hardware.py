@@ -69,10 +69,10 @@ def run(args: argparse.Namespace) -> int:
     from exo_drake.hardware.driven_loop import ControllerLoop
     from exo_drake.hardware.loop_stats import AnswerStats, TickTiming
     from exo_drake.params import ParamError
-    from exo_drake.ports import Fault
+    from exo_drake.ports import Fault, format_fault_counts
     from exo_drake.simulation import SigtermAsInterrupt
 
-    counts = {f: 0 for f in Fault if f}
+    counts = {f.name: 0 for f in Fault if f}
     stats = {"commands": 0, "enabled": 0, "max_torque": 0.0}
 
     def on_command(m) -> None:
@@ -80,9 +80,9 @@ def run(args: argparse.Namespace) -> int:
         stats["enabled"] += int(m.enable)
         stats["max_torque"] = max(stats["max_torque"],
                                   max(abs(x) for x in m.motor_torque))
-        for f in counts:
-            if m.fault_bits & f:
-                counts[f] += 1
+        for f in Fault:
+            if f and m.fault_bits & f:
+                counts[f.name] += 1
 
     lcm = open_bus(url)
     try:
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     with SigtermAsInterrupt():  # SIGTERM ends the loop like Ctrl-C
         if loop.run(args.duration):
             print("interrupted")
-    faults = ", ".join(f"{f.name} {c}" for f, c in counts.items() if c) or "none"
+    faults = format_fault_counts(counts)
     print(f"{loop.num_received} statuses received, {loop.num_answered} "
           f"answered, {loop.num_ignored} ignored (undecodable, duplicate or "
           f"overtaken); {loop.num_watchdog} watchdog zero commands")

@@ -6,6 +6,9 @@ import argparse
 import time
 from pathlib import Path
 
+from exo_drake.cli import (add_controller_flags, add_progress_flags,
+                           progress_wanted)
+
 HELP = "simulate a person walking on a treadmill in the exo (default: WECC transparency)"
 
 
@@ -16,8 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set subject=light "
                         "--set sensors.torque_noise_std=0.2 (repeatable)")
-    p.add_argument("--controller", choices=("wecc", "simplified", "none"))
-    p.add_argument("--mode", choices=("transparent", "haptic"))
+    add_controller_flags(p)
     p.add_argument("--no-drive", action="store_true",
                    help="passive exo: no rotor inertia, friction or torque")
     p.add_argument("--duration", type=float, metavar="S",
@@ -31,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="show the run live in Meshcat (prints the URL)")
     p.add_argument("--record", metavar="FILE.html",
                    help="save a self-contained Meshcat replay")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    add_progress_flags(p)
     p.add_argument("--controller-form", choices=("fused", "diagram"),
                    help="WECC as one fused LeafSystem (default) or as the "
                         "multi-system reference Diagram (same outputs, "
@@ -80,11 +82,20 @@ def format_table(metrics: dict) -> str:
     sat = metrics.get("saturated_ticks")
     lines.append(f"max |motor torque| {metrics['max_abs_motor_torque_nm']:.1f} Nm"
                  + (f" ({sat} ticks at the limit)" if sat is not None else "")
-                 + f", fault ticks {metrics['faults']}")
+                 + f", fault ticks {metrics['faults']}"
+                 + _fault_detail(metrics))
     lines.append("true: the simulation's ground truth; estimated: the "
                  "controller's own estimate (WECC's is the whole-body model's,"
                  " the basis of the paper's Table VI)")
     return "\n".join(lines)
+
+
+def _fault_detail(metrics: dict) -> str:
+    """`` (QP_FAILED 6, COMMAND_CLIPPED 8)``: the ticks per fault bit."""
+    from exo_drake.ports import format_fault_counts
+    by_bit = metrics.get("fault_ticks_by_bit")
+    return f" ({format_fault_counts(by_bit)})" if metrics.get("faults") \
+        and by_bit else ""
 
 
 def default_out(kind: str) -> Path:
@@ -119,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         from pydrake.geometry import StartMeshcat
         meshcat = StartMeshcat()
     try:
-        result = run_simulation(scenario, out_dir=out, progress=args.progress,
+        result = run_simulation(scenario, out_dir=out, progress=progress_wanted(args),
                                 meshcat=meshcat, record_html=args.record,
                                 controller=controller,
                                 overwrite=args.overwrite)
