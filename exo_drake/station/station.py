@@ -43,7 +43,8 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.geometry import (CollisionFilterDeclaration, GeometrySet,
+                              SceneGraphConfig)
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
@@ -235,6 +236,19 @@ class StationPlant:
     cuffs: dict
 
 
+def point_contact_only() -> SceneGraphConfig:
+    """SceneGraph's defaults without the hydroelastic resolution hint that
+    it otherwise adds to every proximity geometry: the station's contact is
+    point contact only (``contact_model="point"``), and with a resolution
+    hint the ground half space is also offered to the deformable-contact
+    engine, which does not support half spaces and says so on every run.
+    Every other default (friction, dissipation) is unchanged, so is the
+    contact."""
+    config = SceneGraphConfig()
+    config.default_proximity_properties.resolution_hint = None
+    return config
+
+
 def add_station_plant(builder: DiagramBuilder, scenario: Scenario,
                       params: ExoParams | None = None) -> StationPlant:
     """Add the station's plant and scene graph to ``builder`` (finalized,
@@ -264,7 +278,7 @@ def add_station_plant(builder: DiagramBuilder, scenario: Scenario,
     config = MultibodyPlantConfig(time_step=scenario.time_step,
                                   discrete_contact_approximation="sap",
                                   contact_model="point")
-    plant, scene_graph = AddMultibodyPlant(config, b)
+    plant, scene_graph = AddMultibodyPlant(config, point_contact_only(), b)
     plant.set_name("plant")
     c = scenario.contact
     tread = contact_properties(friction=c.friction, stiffness=c.stiffness,
