@@ -129,9 +129,12 @@ def test_curves_are_time_normalised(synth):
     curves, fr = cycle_curves(log, seg, "q", "hip")
     assert curves.shape == (14, 101)
     assert fr == pytest.approx(0.6)
-    # q_hip = 0.1 + 0.35 cos(2π phase): 0.45 at heel strike, -0.25 at 50 %.
-    assert curves[:, 0] == pytest.approx(0.45, abs=1e-6)
-    assert curves[:, 50] == pytest.approx(-0.25, abs=1e-4)
+    # q_hip = 0.1 + 0.35 cos(2π phase): 0.45 at heel strike, -0.25 at 50 %,
+    # averaged over 1 % bins (binned_cycle): the cosine's part times
+    # sinc(0.01) = 0.99984.
+    k = 0.35 * np.sinc(0.01)
+    assert curves[:, 0] == pytest.approx(0.1 + k, abs=1e-5)
+    assert curves[:, 50] == pytest.approx(0.1 - k, abs=1e-4)
     c = seg.cycles[0]
     x = np.arange(len(log["t"]), dtype=float)
     # A ramp maps linearly onto 0..100 %.
