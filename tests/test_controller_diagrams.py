@@ -134,15 +134,25 @@ def test_diagrams_command_writes_dot(tmp_path, monkeypatch):
         assert not (tmp_path / f"{name}.svg").exists()  # no `dot` binary
     # The exported WECC is the form that runs; the multi-system Diagram is
     # exported as the reference structure.
-    running = (tmp_path / "wecc_controller.dot").read_text()
-    reference = (tmp_path / "wecc_controller_reference.dot").read_text()
+    running = (tmp_path / "wecc_controller.ports.dot").read_text()
+    reference = (tmp_path / "wecc_controller_reference.ports.dot").read_text()
     assert "name=wecc_tick" in running and "stance_dynamics" not in running
     assert "name=stance_dynamics" in reference and "wecc_tick" not in reference
+    # The top level: one box per subsystem, the ports in each one's graph.
+    top = (tmp_path / "wecc_controller_reference.dot").read_text()
+    assert "<B>stance_dynamics</B>" in top and "<TABLE" not in top
+    assert "tau_int_conditioned -&gt; tau_int_estimate" in top
+    subs = sorted(p.stem for p in (tmp_path / "wecc_controller_reference")
+                  .glob("*.dot"))
+    assert len(subs) == 10 and "virtual_mass_qp" in subs
+    assert "name=virtual_mass_qp" in (tmp_path / "wecc_controller_reference"
+                                      / "virtual_mass_qp.dot").read_text()
     # Deterministic: exported again after other Diagrams were built (other
-    # system ids, other addresses), the same bytes.
+    # system ids, other addresses), the same bytes, every file.
     again = tmp_path / "again"
     args.out, args.only = again, ["hardware", "wecc_controller"]
     assert diagrams_cmd.run(args) == 0
-    for name in args.only:
-        assert ((again / f"{name}.dot").read_text()
-                == (tmp_path / f"{name}.dot").read_text()), name
+    files = sorted(p.relative_to(again) for p in again.rglob("*.dot"))
+    assert len(files) == 2 * 2 + 3 + 3  # 2 graphs each + their subsystems
+    for f in files:
+        assert (again / f).read_bytes() == (tmp_path / f).read_bytes(), f

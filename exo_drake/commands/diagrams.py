@@ -1,9 +1,11 @@
 """`exo-drake diagrams`: export the Graphviz graphs of the system Diagrams.
 
 For every entry of :data:`REGISTRY` (name -> builder taking the parameters
-and returning a Drake ``Diagram``) this writes ``<out>/<name>.dot``
-(``GetGraphvizString(max_depth=...)``) and, when the ``dot`` binary
-(Debian package ``graphviz``) is on the PATH, ``<out>/<name>.svg``.
+and returning a Drake ``Diagram``) this writes ``<out>/<name>.dot`` (the top
+level on one screen, :func:`overview_graphviz`), ``<out>/<name>.ports.dot``
+(``GetGraphvizString(max_depth=...)``, every port) and
+``<out>/<name>/<subsystem>.dot`` per named subsystem, and, when the ``dot``
+binary (Debian package ``graphviz``) is on the PATH, an ``.svg`` of each.
 Registered: ``wecc_controller`` (WECC as it runs: the fused tick of
 :func:`exo_drake.controllers.make_controller`'s default config),
 ``wecc_controller_reference`` (the multi-system WECC Diagram, the reference
@@ -134,20 +136,121 @@ def canonical_graphviz(text: str) -> str:
     return "\n".join(out)
 
 
+def _label(system) -> str:
+    name = system.get_name()
+    return type(system).__name__ if _unnamed(system) else name
+
+
+def _unnamed(system) -> bool:
+    return "@" in system.get_name()  # Drake's default name: class@address
+
+
+def _html(text: str) -> str:
+    return (text.replace("&", "&amp;").replace("<", "&lt;")
+            .replace(">", "&gt;"))
+
+
+def overview_graphviz(diagram) -> str:
+    """The top level of ``diagram`` on one screen: one box per subsystem
+    (its name and class, no port list), one edge per pair of connected
+    boxes labelled with the signals it carries (``output -> input`` where
+    the names differ), the Diagram's own inputs and outputs as two boxes.
+    Unnamed subsystems of one class without outputs (the loggers) are one
+    box ``Class xN``. Built from ``Diagram.connection_map()``; the ports of
+    each subsystem are in its own graph (:func:`export`)."""
+    systems = list(diagram.GetSystems())
+    node: dict[int, str] = {}
+    boxes: dict[str, str] = {}
+    merged: dict[str, int] = {}
+    for i, s in enumerate(systems):
+        if _unnamed(s) and s.num_output_ports() == 0:
+            key = f"many_{type(s).__name__}"
+            merged[key] = merged.get(key, 0) + 1
+            node[id(s)] = key
+            continue
+        node[id(s)] = f"n{i}"
+        title = (f"<B>{_html(_label(s))}</B>" if _unnamed(s) else
+                 f"<B>{_html(s.get_name())}</B><BR/>"
+                 f"<FONT POINT-SIZE=\"10\">{type(s).__name__}</FONT>")
+        boxes[f"n{i}"] = title
+    for key, n in merged.items():
+        boxes[key] = f"<B>{key[5:]}</B> x{n}"
+    edges: dict[tuple[str, str], list[str]] = {}
+
+    def signal(out_name: str, in_name: str) -> str:
+        return out_name if out_name == in_name else f"{out_name} -> {in_name}"
+
+    for (dst, i_in), (src, i_out) in diagram.connection_map().items():
+        edges.setdefault((node[id(src)], node[id(dst)]), []).append(signal(
+            src.get_output_port(i_out).get_name(),
+            dst.get_input_port(i_in).get_name()))
+    for k in range(diagram.num_input_ports()):
+        port = diagram.get_input_port(k)
+        for dst, i_in in diagram.GetInputPortLocators(port.get_index()):
+            edges.setdefault(("inputs", node[id(dst)]), []).append(signal(
+                port.get_name(), dst.get_input_port(i_in).get_name()))
+    for k in range(diagram.num_output_ports()):
+        port = diagram.get_output_port(k)
+        src, i_out = diagram.get_output_port_locator(port.get_index())
+        edges.setdefault((node[id(src)], "outputs"), []).append(signal(
+            src.get_output_port(i_out).get_name(), port.get_name()))
+    lines = ["digraph overview {", "rankdir=TB", "node [shape=box, "
+             "style=rounded, fontname=Helvetica]", "edge [fontname=Helvetica,"
+             " fontsize=9]",
+             f"labelloc=t; label=<<B>{_html(diagram.get_name())}</B> "
+             f"({len(systems)} subsystems; ports: one graph per subsystem)>"]
+    if diagram.num_input_ports():
+        lines.append("inputs [shape=cds, style=filled, fillcolor=lightblue,"
+                     " label=\"inputs\"]")
+    if diagram.num_output_ports():
+        lines.append("outputs [shape=cds, style=filled, fillcolor="
+                     "palegreen, label=\"outputs\"]")
+    lines += [f"{k} [label=<{v}>]" for k, v in boxes.items()]
+    for (a, b), names in sorted(edges.items()):
+        label = "\\l".join(_html(n) for n in sorted(set(names))) + "\\l"
+        lines.append(f'{a} -> {b} [label="{label}"]')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _render(dot_path: Path, svg: bool) -> list[Path]:
+    dot = shutil.which("dot")
+    if not (svg and dot):
+        return []
+    svg_path = dot_path.with_suffix(".svg")
+    subprocess.run([dot, "-Tsvg", str(dot_path), "-o", str(svg_path)],
+                   check=True, timeout=120)
+    return [svg_path]
+
+
 def export(name: str, diagram, out: Path, *, max_depth: int = 1,
            svg: bool = True) -> list[Path]:
-    """Write ``name``.dot (and .svg if asked and ``dot`` exists)."""
+    """Write, with .svg beside each .dot if asked and ``dot`` exists:
+    ``name``.dot, the top level (:func:`overview_graphviz`);
+    ``name``.ports.dot, Drake's ``GetGraphvizString(max_depth)`` of the
+    whole Diagram (every port; wide); and ``name``/<subsystem>.dot, Drake's
+    graph of each named subsystem (``GetSubsystemByName``, depth 1)."""
     out.mkdir(parents=True, exist_ok=True)
-    dot_path = out / f"{name}.dot"
-    dot_path.write_text(canonical_graphviz(
-        diagram.GetGraphvizString(max_depth=max_depth)))
-    written = [dot_path]
-    dot = shutil.which("dot")
-    if svg and dot:
-        svg_path = out / f"{name}.svg"
-        subprocess.run([dot, "-Tsvg", str(dot_path), "-o", str(svg_path)],
-                       check=True, timeout=120)
-        written.append(svg_path)
+    written = []
+    for path, text in (
+            (out / f"{name}.dot", overview_graphviz(diagram)),
+            (out / f"{name}.ports.dot", canonical_graphviz(
+                diagram.GetGraphvizString(max_depth=max_depth)))):
+        path.write_text(text)
+        written += [path, *_render(path, svg)]
+    sub_dir = out / name
+    if sub_dir.is_dir():  # subsystems renamed or removed since: no stale file
+        for old in sub_dir.glob("*.*"):
+            if old.suffix in (".dot", ".svg"):
+                old.unlink()
+    for s in diagram.GetSystems():
+        if _unnamed(s):
+            continue
+        sub_dir.mkdir(exist_ok=True)
+        path = sub_dir / f"{s.get_name()}.dot"
+        sub = diagram.GetSubsystemByName(s.get_name())
+        path.write_text(canonical_graphviz(sub.GetGraphvizString(max_depth=1)))
+        written += [path, *_render(path, svg)]
     return written
 
 
