@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import enum
 
+import numpy as np
+
 # Plant side -> controller (station outputs == controller inputs).
 SENSOR_PORTS = {
     "joint_position": 4,          # rad, encoders
@@ -62,12 +64,14 @@ class Fault(enum.IntFlag):
                             # it brakes as hard as eqs. 25-26 allow
 
 
-def fault_tick_counts(fault_bits) -> dict[str, int]:
-    """Ticks with each :class:`Fault` bit set, by bit name in bit order
-    (every bit, zeros included); a tick with two bits counts for both.
-    ``fault_bits``: the logged ``fault`` column (floats or ints)."""
-    bits = [int(b) for b in fault_bits]
-    return {f.name: sum(1 for b in bits if b & f) for f in Fault if f}
+def bit_counts(bits, flags: type[enum.IntFlag] = Fault, *,
+               zeros: bool = False) -> dict[str, int]:
+    """Ticks with each bit of the IntFlag ``flags`` set, by bit name in bit
+    order (only the non-zero ones unless ``zeros``); a tick with two bits
+    counts for both. ``bits``: a logged bit-mask column (floats or ints)."""
+    b = np.asarray(bits, dtype=np.int64)
+    out = {f.name: int(np.count_nonzero(b & int(f))) for f in flags if f}
+    return out if zeros else {k: v for k, v in out.items() if v}
 
 
 def format_fault_counts(counts: dict[str, int]) -> str:

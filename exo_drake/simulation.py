@@ -36,7 +36,7 @@ from exo_drake.analysis.reestimate import (add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.controllers import ControllerConfig, EstimatorOptions, make_controller
 from exo_drake.params import ExoParams, load_typed_yaml
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, fault_tick_counts
+from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts
 from exo_drake.run_folder import RunFolder, save_npz, write_text
 from exo_drake.station import Scenario, make_station, scenario_to_yaml
 from exo_drake.station.scenario import ScenarioError, load_scenario
@@ -211,7 +211,7 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     m["max_abs_motor_torque_nm"] = float(np.max(np.abs(log["motor_torque"]))) \
         if len(log["t"]) else 0.0
     m["faults"] = int(np.count_nonzero(log["fault"])) if len(log["t"]) else 0
-    m["fault_ticks_by_bit"] = fault_tick_counts(log["fault"][:len(log["t"])])
+    m["fault_ticks_by_bit"] = bit_counts(log["fault"][:len(log["t"])], zeros=True)
     m["saturated_ticks"], m["saturated_ticks_needed"] = saturation_counts(
         log, torque_max)
     return m

@@ -19,7 +19,7 @@ from exo_drake import cli
 from exo_drake.analysis.warning_log import captured_warnings
 from exo_drake.commands import experiment as experiment_cmd
 from exo_drake.commands.simulate import format_table
-from exo_drake.ports import Fault, fault_tick_counts, format_fault_counts
+from exo_drake.ports import Fault, bit_counts, format_fault_counts
 
 
 def _subparsers(parser: argparse.ArgumentParser):
@@ -77,12 +77,12 @@ def test_progress_and_quiet_exclude_each_other(capsys):
 def test_fault_ticks_counted_per_bit():
     f = np.array([0, Fault.QP_FAILED, Fault.QP_FAILED | Fault.COMMAND_CLIPPED,
                   Fault.COMMAND_CLIPPED, 0], dtype=float)
-    counts = fault_tick_counts(f)
+    counts = bit_counts(f, zeros=True)
     assert list(counts) == [b.name for b in Fault if b]  # all 8, bit order
     assert counts["QP_FAILED"] == 2 and counts["COMMAND_CLIPPED"] == 2
     assert sum(counts.values()) == 4  # the tick with both bits counts twice
     assert format_fault_counts(counts) == "QP_FAILED 2, COMMAND_CLIPPED 2"
-    assert format_fault_counts(fault_tick_counts([0, 0])) == "none"
+    assert format_fault_counts(bit_counts([0, 0])) == "none"
 
 
 def test_summary_names_the_fault_bits():

@@ -146,6 +146,7 @@ def _lockstep(args, scenario) -> int:
     from exo_drake.commands.simulate import default_out, format_table
     from exo_drake.hardware.lockstep import run_lockstep
     from exo_drake.params import ParamError
+    from exo_drake.ports import format_fault_counts
     from exo_drake.run_folder import RunFolderError
 
     out = Path(args.out) if args.out else default_out(
@@ -170,8 +171,7 @@ def _lockstep(args, scenario) -> int:
     for side, counts in (("robot-side", lcm["robot_faults"]),
                          ("status", lcm["status_faults"])):
         if counts:
-            print(f"  {side} faults (ticks): " + ", ".join(
-                f"{k} {v}" for k, v in counts.items()))
+            print(f"  {side} faults (ticks): {format_fault_counts(counts)}")
     if args.timing:
         print("timing: " + r.timing.summary())
     if r.interrupted:

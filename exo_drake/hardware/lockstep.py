@@ -71,7 +71,8 @@ from exo_drake.hardware.sim_robot import SimRobot, make_sim_robot_diagram
 from exo_drake.hardware.tick_sampler import TickSampler
 from exo_drake.params import ExoParams
 from exo_drake.run_folder import RunFolder, save_npz, write_text
-from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS, Fault
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS, Fault,
+                             bit_counts)
 from exo_drake.station import Scenario, scenario_to_yaml
 
 # What the controller side logs each tick: controller outputs and the
@@ -316,13 +317,6 @@ class Lockstep:
         for key in ("status_fault", "status_sequence"):
             log[key] = np.array([self.rows[i][key][0] for i in keep])
         return log
-
-
-def bit_counts(bits: np.ndarray, flags) -> dict[str, int]:
-    """Ticks with each bit of the IntFlag ``flags`` set (non-zero only)."""
-    b = np.asarray(bits, dtype=np.int64)
-    out = {f.name: int(np.count_nonzero(b & int(f))) for f in flags if f}
-    return {k: v for k, v in out.items() if v}
 
 
 @dc.dataclass
