@@ -161,3 +161,11 @@ def test_captured_warnings_go_to_the_log_with_a_count(tmp_path):
     with captured_warnings(path) as log:
         pass
     assert log.total == 0 and not path.exists() and log.summary() == ""
+
+
+def test_readme_lists_the_friction_csv_columns_as_the_code_reads_them():
+    from pathlib import Path
+
+    from exo_drake.analysis.friction_id import CSV_COLUMNS_DOC
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert CSV_COLUMNS_DOC in readme

@@ -98,6 +98,18 @@ class TrialMeta:
         self.subject = str(self.subject)
 
 
+def scenario_meta(scenario, trial: int = 1) -> TrialMeta:
+    """The :class:`TrialMeta` of a simulated scenario: experiment from its
+    mode, condition from its controller and drive (no controller or no
+    drive: ``"no-drive"``). ``ValueError`` for a combination the paper did
+    not run (no-drive haptic rendering)."""
+    experiment = "haptic" if scenario.mode == "haptic" else "transparency"
+    condition = ("no-drive" if scenario.controller == "none"
+                 or scenario.drive == "no-drive" else scenario.controller)
+    return TrialMeta(experiment, condition, scenario.subject.name, trial,
+                     scenario.subject.body_mass, seed=scenario.seed)
+
+
 @dc.dataclass
 class TrialAnalysis:
     """Per-trial results; small and picklable (no raw log)."""

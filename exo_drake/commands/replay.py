@@ -49,22 +49,19 @@ def write_plots(log: dict, out: Path, scenario) -> list[Path]:
     import numpy as np
 
     from exo_drake.analysis import plots
-    from exo_drake.analysis.report import (EXPERIMENT_CONDITIONS,
-                                           TrialMeta, analyze_trial)
+    from exo_drake.analysis.report import analyze_trial, scenario_meta
 
-    experiment = "haptic" if scenario.mode == "haptic" else "transparency"
-    condition = ("no-drive" if scenario.controller == "none"
-                 or scenario.drive == "no-drive" else scenario.controller)
-    if condition not in EXPERIMENT_CONDITIONS[experiment]:
+    try:
+        meta = scenario_meta(scenario)
+    except ValueError:  # a condition the paper has no figure of
         return []
+    experiment, condition = meta.experiment, meta.condition
     # analyze_trial validates against the schema, whose required keys must
     # be finite: zeros stand in for the absent ground truth; only the
     # estimate and the angles are plotted.
     a_log = {k: v for k, v in log.items()}
     a_log["tau_int_true"] = np.zeros_like(log["tau_int_true"])
     a_log["human_joint_torque"] = np.zeros_like(log["human_joint_torque"])
-    meta = TrialMeta(experiment, condition, scenario.subject.name, 1,
-                     scenario.subject.body_mass)
     a = analyze_trial(a_log, meta)
     if a.n_cycles == 0:
         return []
