@@ -20,8 +20,9 @@ with the seeded faults, the same run every time). Stated
 bounds: no QP_FAILED tick (the lockstep run has none), peak joint speeds
 within 0.1 rad/s of the lockstep's (eq. 27 holds them near 3 rad/s; the
 free-running loops this replaced reached 3.5-4.2), and ``replay`` of the
-recording equal to the logged commands to 1e-9 Nm (it runs the same loop
-on the same statuses). With 1 ms of status jitter and 1 % of the statuses
+recording equal to the logged commands and to the controller's own record
+of its estimate (``hardware --log``), tick by tick, to 1e-9 Nm (it runs the
+same loop on the same statuses). With 1 ms of status jitter and 1 % of the statuses
 dropped the run stays stable by the same bounds.
 """
 
@@ -104,7 +105,8 @@ def _two_processes(tmp: Path, *sim_args: str) -> tuple[list, str, str]:
          "--quiet", str(log)], stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL)
     hw = _exo_drake("hardware", "--lcm-url", url, "--watchdog", "0.2",
-                    "--timing", out=tmp / "hardware.out")
+                    "--timing", "--log", str(tmp / "online.npz"),
+                    out=tmp / "hardware.out")
     try:
         # the controller is up when it prints its first line (start-up
         # includes loading or, after a source change, compiling the
@@ -171,10 +173,23 @@ def _closed_loop(events):
     return statuses, peak, qp_failed
 
 
-def _replay_exact(events, scenario, params):
+def _replay_exact(events, scenario, params, online: Path):
+    """``replay`` of the recording against the controller's own record of
+    the run (``hardware --log``): the same commands and, tick by tick, the
+    same interaction-torque estimate, gait state and fault bits, to 1e-9
+    (the same loop on the same statuses)."""
     r = replay_events(events, params,
                       controller=scenario_controller(scenario, params))
     assert r.commands_matched == r.ticks and r.command_max_abs_diff <= 1e-9
+    with np.load(online) as f:
+        live = {k: f[k] for k in f.files}
+    assert len(live["tick"]) == r.ticks
+    np.testing.assert_allclose(r.log["t"], live["t"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.log["tau_int_estimate"],
+                               live["tau_int_estimate"], rtol=0, atol=1e-9)
+    assert np.abs(live["tau_int_estimate"]).max() > 1.0  # a real estimate
+    np.testing.assert_array_equal(r.log["gait_state"], live["gait_state"][:, 0])
+    np.testing.assert_array_equal(r.log["fault"], live["fault"][:, 0])
     return r
 
 
@@ -195,7 +210,7 @@ def test_two_processes_over_udpm_as_stable_as_lockstep(tmp_path, lockstep):
         n, n, 0, 0), a
     assert qp_failed == 0
     np.testing.assert_allclose(peak, peak_ls, atol=0.1)
-    r = _replay_exact(events, scenario, params)
+    r = _replay_exact(events, scenario, params, tmp_path / "online.npz")
     assert r.commands_matched == n
     assert f"{n} statuses received, {n} answered, 0 ignored" in hw_out
     assert "timing: " in hw_out and "latency median" in hw_out
@@ -217,5 +232,5 @@ def test_jitter_and_dropped_statuses_stay_stable(tmp_path, lockstep):
     assert a.answered_once == len(statuses) and a.answered_twice == 0, a
     assert qp_failed == 0
     np.testing.assert_allclose(peak, peak_ls, atol=0.1)
-    _replay_exact(events, scenario, params)
+    _replay_exact(events, scenario, params, tmp_path / "online.npz")
     assert f"{len(statuses)} answered, 0 ignored" in hw_out

@@ -38,22 +38,53 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller-form", choices=("fused", "diagram"),
                    help="WECC as one fused LeafSystem (default) or as the "
                         "multi-system reference Diagram (same outputs)")
+    p.add_argument("--log", metavar="FILE.npz",
+                   help="write the controller's signals of every tick "
+                        "(estimate, commands, gait state, decoder state; "
+                        "the signals `replay` recomputes offline) to "
+                        "FILE.npz when the loop stops")
     p.add_argument("--timing", action="store_true",
                    help="print the loop timing: status-to-command latency "
                         "(from the receive and publish times), statuses "
                         "answered once / twice / never, compute per tick")
 
 
+def _controller(args, scenario, params):
+    from exo_drake.hardware.lockstep import (controller_mode_of,
+                                             scenario_controller)
+    return (scenario_controller(scenario, params, form=args.controller_form),
+            controller_mode_of(scenario.mode))
+
+
 def build(args, scenario, params):
     """The hardware Diagram for the parsed flags."""
     from exo_drake.hardware.interface import make_hardware_diagram
-    from exo_drake.hardware.lockstep import (controller_mode_of,
-                                             scenario_controller)
 
-    ctrl = scenario_controller(scenario, params, form=args.controller_form)
-    return make_hardware_diagram(
-        params, controller=ctrl, timeout=args.timeout,
-        controller_mode=controller_mode_of(scenario.mode))
+    ctrl, mode = _controller(args, scenario, params)
+    return make_hardware_diagram(params, controller=ctrl, timeout=args.timeout,
+                                 controller_mode=mode)
+
+
+def build_side(args, scenario, params):
+    """``--log``: the same Diagram plus a sampler of its signals
+    (:class:`~exo_drake.hardware.lockstep.ControllerSide`)."""
+    from exo_drake.hardware.lockstep import make_controller_side
+
+    ctrl, mode = _controller(args, scenario, params)
+    return make_controller_side(params, controller=ctrl, timeout=args.timeout,
+                                controller_mode=mode)
+
+
+def write_tick_log(path: str, rows: list[dict], period: float) -> None:
+    """The sampled signals of every answered tick, stacked, with ``t`` (s,
+    the tick number times the control period) and ``tick``."""
+    import numpy as np
+
+    stack = {name: np.array([r[name] for r in rows]) for name in
+             (rows[0] if rows else {})}
+    ticks = np.array([r["_tick"] for r in rows], dtype=np.int64)
+    stack.pop("_tick", None)
+    np.savez(path, t=ticks * period, tick=ticks, **stack)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,13 +116,19 @@ def run(args: argparse.Namespace) -> int:
                 counts[f.name] += 1
 
     lcm = open_bus(url)
+    rows: list[dict] = []
     try:
+        side = build_side(args, scenario, params) if args.log else None
+        diagram = side.diagram if side else build(args, scenario, params)
+
+        def on_tick(k: int, context) -> None:
+            rows.append({**side.read_tick(context), "_tick": k})
         loop = ControllerLoop(
-            build(args, scenario, params), params, lcm=lcm,
+            diagram, params, lcm=lcm,
             status_channel=args.status_channel,
             command_channel=args.command_channel, timeout=args.timeout,
             watchdog=args.watchdog, on_command=on_command,
-            record=args.timing)
+            record=args.timing, on_tick=on_tick if side else None)
     except (ParamError, ControllerConfigError) as e:
         raise fail("hardware", str(e))
     h = params.control_period
@@ -103,6 +140,9 @@ def run(args: argparse.Namespace) -> int:
     with SigtermAsInterrupt():  # SIGTERM ends the loop like Ctrl-C
         if loop.run(args.duration):
             print("interrupted")
+    if side is not None:
+        write_tick_log(args.log, rows, params.control_period)
+        print(f"{len(rows)} ticks of controller signals written to {args.log}")
     faults = format_fault_counts(counts)
     print(f"{loop.num_received} statuses received, {loop.num_answered} "
           f"answered, {loop.num_ignored} ignored (undecodable, duplicate or "
