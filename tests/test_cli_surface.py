@@ -78,7 +78,7 @@ def test_fault_ticks_counted_per_bit():
     f = np.array([0, Fault.QP_FAILED, Fault.QP_FAILED | Fault.COMMAND_CLIPPED,
                   Fault.COMMAND_CLIPPED, 0], dtype=float)
     counts = bit_counts(f, zeros=True)
-    assert list(counts) == [b.name for b in Fault if b]  # all 8, bit order
+    assert list(counts) == [b.name for b in Fault if b]  # every bit, in bit order
     assert counts["QP_FAILED"] == 2 and counts["COMMAND_CLIPPED"] == 2
     assert sum(counts.values()) == 4  # the tick with both bits counts twice
     assert format_fault_counts(counts) == "QP_FAILED 2, COMMAND_CLIPPED 2"

@@ -9,7 +9,6 @@ discard no start-up (analysis.metrics.auto_discard)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
