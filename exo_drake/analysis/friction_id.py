@@ -289,7 +289,7 @@ def identify_friction(data: FrictionData, params: ExoParams, *,
 CSV_COLUMNS_DOC = """\
 CSV friction log (one header row, comma separated, SI units):
   t                          s, constant sample period
-  q_LH, q_LK, q_RH, q_RK     rad, joint angles (DESIGN signs: hip + flexion,
+  q_LH, q_LK, q_RH, q_RK     rad, joint angles (hip + flexion,
                              knee 0 straight, negative flexion)
   tau_motor_LH .. _RK        Nm, commanded motor torque
 optional:
