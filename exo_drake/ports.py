@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import enum
 
+import numpy as np
+
 # Plant side -> controller (station outputs == controller inputs).
 SENSOR_PORTS = {
     "joint_position": 4,          # rad, encoders
@@ -60,3 +62,19 @@ class Fault(enum.IntFlag):
     SPEED_LIMITED = 256     # a joint beyond the eq. 27 speed limit that the
                             # torque limits cannot bring back in one tick:
                             # it brakes as hard as eqs. 25-26 allow
+
+
+def bit_counts(bits, flags: type[enum.IntFlag] = Fault, *,
+               zeros: bool = False) -> dict[str, int]:
+    """Ticks with each bit of the IntFlag ``flags`` set, by bit name in bit
+    order (only the non-zero ones unless ``zeros``); a tick with two bits
+    counts for both. ``bits``: a logged bit-mask column (floats or ints)."""
+    b = np.asarray(bits, dtype=np.int64)
+    out = {f.name: int(np.count_nonzero(b & int(f))) for f in flags if f}
+    return out if zeros else {k: v for k, v in out.items() if v}
+
+
+def format_fault_counts(counts: dict[str, int]) -> str:
+    """``"QP_FAILED 6, COMMAND_CLIPPED 8"`` (the non-zero ones) or
+    ``"none"``."""
+    return ", ".join(f"{k} {v}" for k, v in counts.items() if v) or "none"
