@@ -4,19 +4,27 @@ t = k·period − offset and at initialization, outputs = state, so no direct
 feedthrough) and adds what the real sensor adds. Output port names are
 exactly ``exo_drake.ports.SENSOR_PORTS``.
 
-Timing (``offset``; the station passes one plant step). Drake runs all
+Timing (``offset``; the station passes half a plant step). Drake runs all
 discrete updates of one instant on the same pre-update context, so a
 sensor sampled at the controller's tick t_k would be read by the
 controller only at t_{k+1}: with the command's own zero-order hold that is
 a two-tick (6 ms) loop delay, one more than the hardware's read -> compute
--> send tick. Sampling one plant step before the tick (t_k − h) gives the
-controller at t_k readings one step old that already show the command of
-the previous tick: a one-tick loop (docs/architecture.md, "Closed-loop
-stability"). (The rigid drive's gauge window -- the plant steps since the
-previous sample -- starts with the step at the previous tick, which Drake's
-discrete plant still runs with the command before it, so at the 1.5 ms
-default that reading is half the new command's step and half the previous
-one's.)
+-> send tick. Sampling between the plant's steps, half a step before the
+tick (t_k − h/2), gives the controller at t_k the state after the plant's
+step at t_k − h, which already shows the command of the previous tick: a
+one-tick loop (docs/architecture.md, "Closed-loop stability"). Not at a
+plant step itself: the discrete plant steps in an unrestricted update,
+which Drake runs before the discrete updates of the same instant, but
+t_k − h computed as offset + k·period and the plant's own step time
+m·h differ by one rounding in a fraction of the ticks that changes with
+the exponent of t (none below 64 s, half of them from 64 to 128 s, none
+from 256 to 512 s), and each such tick read the state one step older: the
+loop's delay, and with it the swing command's 35 Hz ripple, changed at
+64, 128, 256 and 512 s of every long run. (The rigid drive's gauge window
+-- the plant steps since the previous sample -- starts with the step at
+the previous tick, which Drake's discrete plant still runs with the
+command before it, so at the 1.5 ms default that reading is half the new
+command's step and half the previous one's.)
 
 Noise is Gaussian and reproducible: sample k of channel c uses
 ``numpy.random.default_rng([seed, c, k])``, so the same scenario seed gives

@@ -393,11 +393,13 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                   link_torque.GetInputPort("plant_state"))
         link_torque_out = link_torque.GetOutputPort("joint_torque_link")
 
-    # Sensors (sampled at the control period, one plant step before each
-    # controller tick: a one-tick loop delay, sensors.py "Timing"). The
-    # encoders are on the motors: they read the drive coordinates.
+    # Sensors (sampled at the control period, half a plant step before each
+    # controller tick, after the plant's step one step before it: a
+    # one-tick loop delay, sensors.py "Timing"). The encoders are on the
+    # motors: they read the drive coordinates.
     se = scenario.sensors
-    lead = scenario.time_step if scenario.time_step < period - 1e-12 else 0.0
+    lead = (0.5 * scenario.time_step
+            if scenario.time_step < period - 1e-12 else 0.0)
     enc = b.AddNamedSystem("encoders", JointEncoders(
         period=period, nq=nq, nv=nv, position_indices=dq,
         velocity_indices=dv, offset=lead))
