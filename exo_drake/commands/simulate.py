@@ -79,15 +79,28 @@ def format_table(metrics: dict) -> str:
             c = it[joint][phase]
             lines.append(f"  {joint:4s} {phase:6s}          {num(c['true'])}    "
                          f"{num(c['estimated'])}      {num(err[joint][phase])}")
-    sat = metrics.get("saturated_ticks")
     lines.append(f"max |motor torque| {metrics['max_abs_motor_torque_nm']:.1f} Nm"
-                 + (f" ({sat} ticks at the limit)" if sat is not None else "")
+                 + _saturation_detail(metrics)
                  + f", fault ticks {metrics['faults']}"
                  + _fault_detail(metrics))
     lines.append("true: the simulation's ground truth; estimated: the "
                  "controller's own estimate (WECC's is the whole-body model's,"
                  " the basis of the paper's Table VI)")
     return "\n".join(lines)
+
+
+def _saturation_detail(metrics: dict) -> str:
+    """`` (10 ticks at the limit, 10 of them needed by the motion)``: the
+    ground-truth transparent command was beyond the limit too
+    (``simulation.saturation_counts``)."""
+    sat = metrics.get("saturated_ticks")
+    if sat is None:
+        return ""
+    need = metrics.get("saturated_ticks_needed")
+    if not sat or need is None:
+        return f" ({sat} ticks at the limit)"
+    return (f" ({sat} ticks at the limit; at {need} of them the true "
+            "interaction needed more)")
 
 
 def _fault_detail(metrics: dict) -> str:
