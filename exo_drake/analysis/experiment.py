@@ -16,14 +16,16 @@ Protocols (:data:`PROTOCOLS`):
   :func:`exo_drake.analysis.friction_id.identify_friction` and reported
   against the simulated coefficients.
 
-Each walking trial is one :class:`TrialSpec`: a resolved
-:class:`~exo_drake.station.scenario.Scenario` (subject of
+Each walking trial is one :class:`~exo_drake.analysis.tasks.TrialSpec`: a
+resolved :class:`~exo_drake.station.scenario.Scenario` (subject of
 ``models/subjects.yaml``, condition, duration, a per-trial seed) and its
 run folder ``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``
 (``scenario.yaml``, ``log.npz``, ``metrics.json`` of
 :func:`exo_drake.simulation.run_simulation`, all kept). Trials and friction
-chirps (one task per leg and amplitude) are independent and run in a
-``ProcessPoolExecutor`` (``spawn``); each worker simulates and then calls
+chirps (one task per leg and amplitude) are independent and run on Dask
+(:mod:`exo_drake.analysis.cluster`: a ``LocalCluster`` of ``--jobs``
+processes, or ``--scheduler ADDRESS``; Dask's logs in ``OUT/dask*.log``);
+each worker simulates and then calls
 :func:`exo_drake.analysis.report.analyze_trial`, returning only the small
 :class:`~exo_drake.analysis.report.TrialAnalysis`. The main process then
 calls :func:`~exo_drake.analysis.report.write_report` once and adds the
@@ -31,13 +33,13 @@ status of every task (``ok`` / ``error`` with the exception and traceback /
 ``interrupted`` / ``cancelled``) to ``report.md`` and ``results.json``: a
 trial that crashes is reported, never silently dropped.
 
-Ctrl-C (or SIGTERM of the main process): pending tasks are cancelled,
-running simulations are stopped through a shared event (each worker then
-raises SIGTERM in itself, which :func:`run_simulation` turns into an
-orderly stop that writes the log so far), and the report of every task
-that *finished* is still written; interrupted trials are listed but kept
-out of the statistics. A second Ctrl-C stops waiting and terminates the
-workers.
+Ctrl-C (or SIGTERM of the main process): tasks not started are cancelled,
+running simulations are stopped (:mod:`~exo_drake.analysis.cluster`: an
+interrupt in the worker's task thread, which :func:`run_simulation` turns
+into an orderly stop that writes the log so far), and the report of every
+task that *finished* is still written; interrupted trials are listed but
+kept out of the statistics. A second Ctrl-C stops waiting; the local
+cluster and its worker processes are closed either way.
 
 Discarded start: the first 5 s of each trial (Section IV-A) when the trial
 is at least 10 s long; shorter trials discard only the first
@@ -62,24 +64,22 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import logging
 import math
-import multiprocessing as mp
 import os
 import shlex
-import signal
-import threading
 import time
 import traceback
 import zlib
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from exo_drake.analysis.cluster import TaskResult, dask_client, run_tasks
 from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
+from exo_drake.analysis.tasks import (FrictionSpec, TaskOutcome, TrialSpec,
+                                      cancelled_outcome,
+                                      run_friction_chirp, run_trial)
 from exo_drake.analysis.workers import cap_jobs
 
 EXPERIMENTS = ("transparency", "haptic", "friction")
@@ -104,8 +104,6 @@ SHORT_DISCARD_S = 1.0       # trials < 2 * DISCARD_S (see module doc)
 MAX_DURATION_S = 3600.0
 LEGS = ("left", "right")
 DEFAULT_NOISE_NM = 0.1      # strain-gauge noise of every trial (module doc)
-NOISE_FIELDS = ("torque_noise_std", "imu_pitch_noise_std",
-                "imu_rate_noise_std", "grf_noise_std")
 
 
 
@@ -134,6 +132,7 @@ class ExperimentConfig:
     command: str = ""                 # recorded in the report
     noise: float = DEFAULT_NOISE_NM   # strain-gauge noise std [Nm] of trials
     statistics: str = "trial"         # test unit: "trial" means or "cycle"
+    scheduler: str | None = None      # Dask scheduler address; None: local
 
     def validate(self) -> "ExperimentConfig":
         def bad(flag: str, msg: str):
@@ -235,67 +234,6 @@ def trial_seed(base: int, experiment: str, condition: str, subject: str,
     return int(np.random.SeedSequence([int(base), key]).generate_state(1)[0])
 
 
-# -- tasks ---------------------------------------------------------------------
-@dc.dataclass
-class TrialSpec:
-    """One walking trial: what to simulate and where its run folder goes."""
-
-    experiment: str
-    condition: str
-    subject: str
-    trial: int          # 1-based
-    scenario: Any       # exo_drake.station.scenario.Scenario (picklable)
-    out_dir: str
-    discard_s: float
-    reuse: bool = False  # analyse the existing run folder, do not simulate
-    overwrite: bool = False  # replace a run already in the folder
-
-    @property
-    def key(self) -> str:
-        return f"{self.experiment}/{self.condition}/{self.subject}/trial{self.trial}"
-
-
-@dc.dataclass
-class FrictionSpec:
-    """One chirp of the hanging-exo rig (one leg, one amplitude)."""
-
-    leg: str
-    index: int          # position in the amplitude list
-    amplitude: float
-    period: float
-    params_file: str = ""
-    reuse_csv: str = ""  # --report-only: take segment ``index`` of this CSV
-
-    @property
-    def key(self) -> str:
-        return f"friction/{self.leg}/A{self.amplitude:g}"
-
-
-@dc.dataclass
-class TaskOutcome:
-    """What came back for one task (``status`` ok | error | interrupted |
-    cancelled). ``analysis`` is a TrialAnalysis (trials) or FrictionData
-    (friction chirps)."""
-
-    key: str
-    status: str
-    analysis: Any = None
-    error: str | None = None
-    traceback: str | None = None
-    wall_time: float = 0.0
-    realtime_factor: float | None = None
-    n_cycles: int | None = None
-    out_dir: str | None = None
-    seed: int | None = None
-
-    def row(self) -> dict:
-        return {"task": self.key, "status": self.status, "error": self.error,
-                "wall_time_s": round(self.wall_time, 2),
-                "realtime_factor": self.realtime_factor,
-                "n_cycles": self.n_cycles, "out_dir": self.out_dir,
-                "seed": self.seed}
-
-
 def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
                 reuse: bool = False) -> list[TrialSpec]:
     """Every walking trial of ``config`` (validated scenarios), in the order
@@ -375,274 +313,44 @@ def taken_trial_folders(trials: Sequence[TrialSpec]) -> list[str]:
             if any((Path(t.out_dir) / f).exists() for f in RUN_FILES)]
 
 
-# -- worker side ---------------------------------------------------------------
-_STOP = None     # multiprocessing Event shared with the main process
-_BUSY = False    # a task is running in this worker
-
-
-def _worker_init(stop) -> None:
-    """Pool initializer: Ctrl-C is the main process's business; SIGTERM
-    interrupts a running task; a watcher turns the shared stop event into
-    SIGTERM while a task runs."""
-    global _STOP
-    _STOP = stop
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.getLogger("drake").addFilter(_quiet_known_warning)
-    signal.signal(signal.SIGTERM, _on_sigterm)
-    threading.Thread(target=_watch_stop, name="stop-watcher", daemon=True).start()
-
-
-def _quiet_known_warning(record) -> bool:
-    """Drop Drake's per-trial note that the ground half space takes no part
-    in deformable contact (there is none); it would scroll the progress bar."""
-    return "half spaces are not currently supported for deformable" \
-        not in record.getMessage()
-
-
-def _on_sigterm(signum, frame):
-    if _BUSY:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-
-def _watch_stop() -> None:
-    _STOP.wait()
-    while True:
-        if _BUSY:
-            os.kill(os.getpid(), signal.SIGTERM)
-            return
-        time.sleep(0.05)
-
-
-def _stopped() -> bool:
-    return _STOP is not None and _STOP.is_set()
-
-
-def run_trial(spec: TrialSpec) -> TaskOutcome:
-    """Simulate one trial into its run folder and analyse it (worker)."""
-    global _BUSY
-    seed = spec.scenario.seed
-    if _stopped():
-        return _cancelled(spec)
-    t0 = time.perf_counter()
-    _BUSY = True
-    try:
-        from exo_drake.analysis.report import TrialMeta, analyze_trial
-        from exo_drake.params import load_params
-        from exo_drake.simulation import run_simulation
-        from exo_drake.station.anthropometry import make_anthropometry
-        from exo_drake.station.station import fit_params
-
-        if spec.reuse:
-            sc, log, rtf, interrupted = _load_run_folder(Path(spec.out_dir))
-            seed = sc.seed
-        else:
-            sc = spec.scenario
-            result = run_simulation(sc, out_dir=spec.out_dir, progress=False,
-                                    overwrite=spec.overwrite)
-            log, rtf = result.log, float(result.realtime_factor)
-            interrupted = result.interrupted
-        base = dict(out_dir=spec.out_dir, seed=seed, realtime_factor=rtf)
-        if interrupted:
-            return TaskOutcome(spec.key, "interrupted",
-                               error="stopped before the end; the partial log "
-                                     "is in the run folder",
-                               wall_time=time.perf_counter() - t0, **base)
-        sub = sc.subject
-        params = fit_params(load_params(sc.params_file or None),
-                            make_anthropometry(sub.body_mass, sub.height,
-                                               thigh_length=sub.thigh_length,
-                                               shank_length=sub.shank_length))
-        noise = {f: float(getattr(sc.sensors, f)) for f in NOISE_FIELDS
-                 if getattr(sc.sensors, f) > 0}
-        meta = TrialMeta(spec.experiment, spec.condition, spec.subject,
-                         spec.trial, sub.body_mass, seed, noise)
-        analysis = analyze_trial(log, meta, discard_s=spec.discard_s,
-                                 params=params)
-        return TaskOutcome(spec.key, "ok", analysis,
-                           wall_time=time.perf_counter() - t0,
-                           n_cycles=analysis.n_cycles, **base)
-    except KeyboardInterrupt:
-        return TaskOutcome(spec.key, "interrupted", error="stopped",
-                           wall_time=time.perf_counter() - t0,
-                           out_dir=spec.out_dir, seed=seed)
-    except Exception as e:  # reported, never dropped
-        return TaskOutcome(spec.key, "error", error=f"{type(e).__name__}: {e}",
-                           traceback=traceback.format_exc(),
-                           wall_time=time.perf_counter() - t0,
-                           out_dir=spec.out_dir, seed=seed)
-    finally:
-        _BUSY = False
-
-
-def _load_run_folder(d: Path):
-    """(scenario, log, realtime factor, interrupted) of a finished run folder
-    (``--report-only``)."""
-    from exo_drake.analysis.log_schema import load_log
-    from exo_drake.station.scenario import load_scenario
-
-    for f in ("scenario.yaml", "metrics.json", "log.npz"):
-        if not (d / f).is_file():
-            raise FileNotFoundError(f"no {f} in {d} (trial never simulated?)")
-    sc = load_scenario(d / "scenario.yaml")
-    m = json.loads((d / "metrics.json").read_text())
-    return (sc, load_log(d / "log.npz"), m.get("realtime_factor"),
-            bool(m.get("interrupted", False)))
-
-
-def _csv_segment(spec: FrictionSpec):
-    """Segment ``spec.index`` of a saved ``chirp_<leg>.csv``, checked to be
-    the chirp of ``spec.amplitude``."""
-    from exo_drake.analysis.friction_id import FrictionData, load_friction_csv
-
-    d = load_friction_csv(spec.reuse_csv)
-    sel = d.segment == spec.index
-    if not sel.any():
-        raise ValueError(f"{spec.reuse_csv}: no segment {spec.index} "
-                         f"(the chirp of A = {spec.amplitude:g} Nm)")
-    amp = float(np.max(np.abs(d.tau_motor[sel])))
-    if abs(amp - spec.amplitude) > 0.02 * spec.amplitude:
-        raise ValueError(f"{spec.reuse_csv}: segment {spec.index} peaks at "
-                         f"{amp:.2f} Nm, expected A = {spec.amplitude:g} Nm "
-                         "(different --friction-amplitudes than the run?)")
-    return FrictionData(d.t[sel], d.q[sel], d.tau_motor[sel],
-                        None if d.v is None else d.v[sel], d.theta0[sel],
-                        np.zeros(int(sel.sum()), dtype=int), source=d.source)
-
-
-def run_friction_chirp(spec: FrictionSpec) -> TaskOutcome:
-    """One chirp of the hanging exo (worker); ``analysis`` = FrictionData."""
-    global _BUSY
-    if _stopped():
-        return _cancelled(spec)
-    t0 = time.perf_counter()
-    _BUSY = True
-    try:
-        from exo_drake.analysis.friction_rig import RigConfig, simulate_hanging_chirp
-        from exo_drake.params import load_params
-
-        if spec.reuse_csv:
-            data = _csv_segment(spec)
-        else:
-            params = load_params(spec.params_file or None)
-            cfg = RigConfig(amplitudes=(spec.amplitude,), period=spec.period)
-            data = simulate_hanging_chirp(params, leg=spec.leg, config=cfg)
-        wall = time.perf_counter() - t0
-        rtf = spec.period / wall if wall > 0 and not spec.reuse_csv else None
-        return TaskOutcome(spec.key, "ok", data, wall_time=wall,
-                           realtime_factor=rtf)
-    except KeyboardInterrupt:
-        return TaskOutcome(spec.key, "interrupted", error="stopped",
-                           wall_time=time.perf_counter() - t0)
-    except Exception as e:
-        return TaskOutcome(spec.key, "error", error=f"{type(e).__name__}: {e}",
-                           traceback=traceback.format_exc(),
-                           wall_time=time.perf_counter() - t0)
-    finally:
-        _BUSY = False
-
-
 # -- main side -----------------------------------------------------------------
 def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
+            scheduler: str | None = None, log_dir: str | Path,
             progress: bool = True, grace_s: float = 60.0
             ) -> tuple[dict[str, TaskOutcome], bool]:
-    """Run ``tasks`` in a process pool of ``jobs`` workers. Returns
-    ({task key: outcome} for every task, interrupted). See the module doc
-    for Ctrl-C."""
-    from exo_drake.simulation import SigtermAsInterrupt
-    keys = [t.key for t in tasks]
-    if len(set(keys)) != len(keys):
-        raise ValueError("execute: task keys must be unique")
-    outcomes: dict[str, TaskOutcome] = {}
+    """Run ``tasks`` on Dask (:mod:`exo_drake.analysis.cluster`: a local
+    cluster of ``jobs`` workers, or ``scheduler``). Returns ({task key:
+    outcome} for every task, interrupted); Dask's logs go to ``log_dir``."""
     if not tasks:
-        return outcomes, False
-    ctx = mp.get_context("spawn")
-    stop = ctx.Event()
-    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))),
-                               mp_context=ctx, initializer=_worker_init,
-                               initargs=(stop,))
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(tasks), unit="task", disable=not progress,
-               desc="experiment", dynamic_ncols=True)
-    futures = {}
-    interrupted = hard = False
-
-    def collect(f):
-        task = futures[f]
-        outcomes[task.key] = _outcome_of(f, task)
-        o = outcomes[task.key]
-        bar.update(1)
-        bar.set_postfix_str(f"{task.key}: {o.status}", refresh=True)
-
-    try:
-        with SigtermAsInterrupt():
-            for t in tasks:
-                fn = run_trial if isinstance(t, TrialSpec) else run_friction_chirp
-                futures[pool.submit(fn, t)] = t
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    collect(f)
-    except KeyboardInterrupt:
-        interrupted = True
-        stop.set()
-        for f in futures:
-            f.cancel()
-        bar.write("interrupted: cancelling pending tasks, stopping running "
-                  "ones (Ctrl-C again to stop waiting)")
-        try:
-            with SigtermAsInterrupt():
-                rest = [f for f in futures if futures[f].key not in outcomes
-                        and not f.cancelled()]
-                done, _ = wait(rest, timeout=grace_s)
-                for f in done:
-                    collect(f)
-        except KeyboardInterrupt:
-            hard = True
-        if hard or any(futures[f].key not in outcomes and not f.cancelled()
-                       for f in futures):
-            hard = True
-            _terminate_workers(pool)
-    finally:
-        bar.close()
-        pool.shutdown(wait=not hard, cancel_futures=True)
-    for f, t in futures.items():
-        if t.key not in outcomes:
-            outcomes[t.key] = (_outcome_of(f, t) if f.done() and not f.cancelled()
-                               else _cancelled(t))
-    for t in tasks:  # never submitted (interrupted while submitting)
-        outcomes.setdefault(t.key, _cancelled(t))
-    return {k: outcomes[k] for k in keys}, interrupted
+        return {}, False
+    with dask_client(jobs=max(1, min(jobs, len(tasks))), scheduler=scheduler,
+                     log_dir=log_dir) as client:
+        results, interrupted = run_tasks(
+            client, tasks, run_task, key=lambda t: t.key, progress=progress,
+            desc="experiment", grace_s=grace_s,
+            status_of=lambda r: getattr(r.value, "status", r.status))
+    by_key = {t.key: t for t in tasks}
+    return {k: outcome_of(r, by_key[k]) for k, r in results.items()}, interrupted
 
 
-def _cancelled(task) -> TaskOutcome:
+def run_task(task: TrialSpec | FrictionSpec) -> TaskOutcome:
+    """One task in a worker (what :func:`execute` submits)."""
+    return run_trial(task) if isinstance(task, TrialSpec) \
+        else run_friction_chirp(task)
+
+
+def outcome_of(r: TaskResult, task) -> TaskOutcome:
+    """The :class:`TaskOutcome` of a task's Dask result."""
+    if r.status == "ok":
+        return r.value
+    if r.status == "cancelled":
+        return cancelled_outcome(task)
     sc = getattr(task, "scenario", None)
-    return TaskOutcome(task.key, "cancelled", error="not run",
+    return TaskOutcome(task.key, r.status, error=r.error,
+                       traceback=r.traceback,
                        out_dir=getattr(task, "out_dir", None),
                        seed=sc.seed if sc is not None else None)
 
-
-def _outcome_of(f, task) -> TaskOutcome:
-    if f.cancelled():
-        return _cancelled(task)
-    exc = f.exception()
-    if exc is None:
-        return f.result()
-    msg = ("the worker process died (crash or killed)"
-           if isinstance(exc, BrokenProcessPool) else f"{type(exc).__name__}: {exc}")
-    return TaskOutcome(task.key, "error", error=msg,
-                       traceback="".join(traceback.format_exception(exc)),
-                       out_dir=getattr(task, "out_dir", None))
-
-
-def _terminate_workers(pool: ProcessPoolExecutor) -> None:
-    """Last resort after a second Ctrl-C or a stuck worker."""
-    for p in list((getattr(pool, "_processes", None) or {}).values()):
-        try:
-            p.terminate()
-        except Exception:
-            pass
 
 
 @dc.dataclass
@@ -707,12 +415,13 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path) -> ExperimentR
     trials = plan_trials(config, out)
     chirps = plan_friction(config)
     return run_planned(out, trials, chirps, jobs=config.n_jobs,
-                       progress=config.progress, config=config)
+                       scheduler=config.scheduler, progress=config.progress,
+                       config=config)
 
 
 def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
                 chirps: Sequence[FrictionSpec] = (), *, jobs: int = 1,
-                progress: bool = False,
+                scheduler: str | None = None, progress: bool = False,
                 config: ExperimentConfig | None = None) -> ExperimentResult:
     """Run given tasks and write the report (``run_experiment`` without the
     planning; tests use it to inject a trial that crashes)."""
@@ -723,6 +432,7 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     outcomes, interrupted = execute([*trials, *chirps], jobs=jobs,
+                                    scheduler=scheduler, log_dir=out,
                                     progress=progress)
     wall = time.perf_counter() - t0
     analyses = [outcomes[s.key].analysis for s in trials

@@ -13,6 +13,11 @@ import os
 from pathlib import Path
 
 WORKER_MEMORY_GB = 0.5
+# Dask's per-worker memory limit: 4x the budget, so a normal trial never
+# comes near the nanny's pause (80 %) or restart (95 %) thresholds, while a
+# runaway one is stopped (its task reported as failed) before it swaps the
+# machine; at most an equal share of the available memory.
+WORKER_MEMORY_LIMIT_GB = 2.0
 
 
 def available_memory_gb() -> float | None:
@@ -59,3 +64,14 @@ def cap_jobs(jobs: int | None, *, cores: int | None = None,
         return n, ""
     return n, (f"--jobs {want} capped to {n} ({'; '.join(reasons)}): more "
                "workers than that only compete for the same cores and memory")
+
+
+def worker_memory_limit(jobs: int, *, memory_gb: float | None = -1.0) -> int:
+    """Memory limit of one Dask worker [bytes]: ``WORKER_MEMORY_LIMIT_GB``,
+    or an equal share of the available memory among ``jobs`` workers if
+    less, never under ``WORKER_MEMORY_GB``."""
+    mem = available_memory_gb() if memory_gb == -1.0 else memory_gb
+    gb = WORKER_MEMORY_LIMIT_GB
+    if mem is not None:
+        gb = max(WORKER_MEMORY_GB, min(gb, mem / max(1, int(jobs))))
+    return int(gb * 2 ** 30)

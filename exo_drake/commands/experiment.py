@@ -48,7 +48,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "discard only the first 1 s)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="parallel worker processes, >= 1 (default: all cores; "
-                        "capped by the cores and the available memory)")
+                        "capped by the cores and the available memory): the "
+                        "size of the local Dask cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the trials on an existing Dask cluster, e.g. "
+                        "tcp://10.0.0.5:8786 (docs/sweeps.md; --jobs is then "
+                        "the cluster's business); default: a local cluster")
     p.add_argument("--noise", type=float, default=None, metavar="NM",
                    help="strain-gauge noise std of every trial, seeded per "
                         "trial so that trials differ (default 0.1 Nm; 0: "
@@ -113,6 +118,8 @@ def command_line(args: argparse.Namespace) -> list[str]:
                  "--seed", str(args.seed)]
     if args.jobs is not None:
         argv += ["--jobs", str(args.jobs)]
+    if args.scheduler:
+        argv += ["--scheduler", args.scheduler]
     if trials_planned(args):
         if args.noise is not None:
             argv += ["--noise", f"{args.noise:g}"]
@@ -154,7 +161,7 @@ def build_config(args: argparse.Namespace):
                          if args.friction_period is not None else CHIRP_T),
         progress=progress_wanted(args) and not args.no_progress,
         noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
-        statistics=args.statistics,
+        statistics=args.statistics, scheduler=args.scheduler,
         command=format_command(command_line(args)))
     return cfg.validate()
 
@@ -291,12 +298,15 @@ def run(args: argparse.Namespace) -> int:
         return 2
     for note in cfg.notes():
         print(f"note: {note}", file=sys.stderr)
+    where = (f"the Dask cluster at {cfg.scheduler}" if cfg.scheduler else
+             f"{min(cfg.n_jobs, max(1, len(trials) + len(chirps)))} local "
+             "worker(s)")
     print(f"{len(trials)} trial(s) and {len(chirps)} friction chirp(s) on "
-          f"{min(cfg.n_jobs, max(1, len(trials) + len(chirps)))} worker(s) -> "
-          f"{args.out}", file=sys.stderr)
+          f"{where} -> {args.out}", file=sys.stderr)
     try:
         with captured_warnings(Path(args.out) / LOG_NAME) as caught:
             result = run_planned(args.out, trials, chirps, jobs=cfg.n_jobs,
+                                 scheduler=cfg.scheduler,
                                  progress=cfg.progress, config=cfg)
     finally:
         folder.release()
