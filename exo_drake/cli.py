@@ -14,6 +14,7 @@ import sys
 SUBCOMMANDS = {
     "simulate": "simulate",
     "experiment": "experiment",
+    "sweep": "sweep",
     "diagrams": "diagrams",
     "hardware": "hardware",
     "sim-hardware": "sim_hardware",
