@@ -1,9 +1,8 @@
 """Trials on Dask (exo_drake.analysis.cluster): what crosses the wire, the
-same metrics on a 2-worker LocalCluster as with --jobs 1, and SIGTERM of
+same metrics on a 2-worker LocalCluster as with --jobs 1, and Ctrl-C of
 `exo-drake experiment` (finished trials reported, running ones stopped
 with their log written, no worker process left)."""
 
-import dataclasses as dc
 import json
 import os
 import pickle
@@ -105,9 +104,12 @@ def test_worker_memory_limit():
     assert worker_memory_limit(8, memory_gb=2.0) == gib // 2
 
 
-def test_sigterm_stops_cleanly_and_keeps_finished_and_partial_trials(tmp_path):
-    """3 trials on 2 workers, SIGTERM once both running trials have written
-    their first log checkpoint (10 s simulated): exit 130, the third trial
+def test_ctrl_c_stops_cleanly_and_keeps_partial_trials(tmp_path):
+    """3 trials on 2 workers, Ctrl-C as a terminal sends it (SIGINT to the
+    whole process group: the workers must ignore it, the main process stops
+    them; SIGTERM of the main process takes the same path) once both
+    running trials have written their first log checkpoint (10 s
+    simulated): exit 130, the third trial
     cancelled, the two running ones interrupted with their log to the stop
     written (more than the 10 s checkpoint, less than the 60 s asked), the
     report written, no worker process left behind."""
@@ -117,17 +119,23 @@ def test_sigterm_stops_cleanly_and_keeps_finished_and_partial_trials(tmp_path):
         [sys.executable, "-m", "exo_drake.cli", "experiment", "transparency",
          "--subjects", "1", "--trials", "1", "--duration", "60", "--jobs",
          "2", "--no-progress", "--out", str(out)],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
     trials = out / "trials" / "transparency"
-    deadline = time.monotonic() + 300
-    while len(list(trials.glob("*/mean/trial1/log.npz"))) < 2:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no checkpoint in 300 s"
-        time.sleep(0.5)
-    children = psutil.Process(proc.pid).children(recursive=True)
-    assert len(children) >= 2  # the two workers (and Dask's helpers)
-    proc.send_signal(signal.SIGTERM)
-    stdout, stderr = proc.communicate(timeout=180)
+    try:
+        deadline = time.monotonic() + 600
+        while len(list(trials.glob("*/mean/trial1/log.npz"))) < 2:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no checkpoint in 600 s"
+            time.sleep(0.5)
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert len(children) >= 2  # the two workers (and Dask's helpers)
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:  # a failed check: leave nothing running
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "distributed" not in stderr, stderr
     res = json.loads((out / "results.json").read_text())

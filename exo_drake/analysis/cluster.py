@@ -21,7 +21,7 @@ turns into an orderly stop that writes the log so far -- the same path as
 SIGTERM of a single ``exo-drake simulate``. The main process waits up to
 ``grace_s`` for them, collects what finished, then closes the client and
 the local cluster (its worker processes end with it). A second Ctrl-C stops
-waiting. The local workers are started with SIGINT blocked, so the
+waiting. The local workers are started with SIGINT ignored, so the
 terminal's Ctrl-C (sent to the whole process group) reaches only the main
 process, which stops them as above instead of killing them mid-write.
 
@@ -186,18 +186,21 @@ def captured_logs(path: Path) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """SIGINT blocked in this thread while the local cluster starts: its
-    event-loop thread and the worker processes it spawns inherit the mask;
-    a Ctrl-C pressed meanwhile is delivered when it ends."""
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the local cluster starts: the worker processes
+    it spawns inherit the disposition (an ignored signal stays ignored
+    across exec, and Python keeps it so), so a terminal's Ctrl-C, sent to
+    the whole process group, reaches only this process. A Ctrl-C during
+    those seconds is lost; a worker the nanny restarts later gets the same
+    from :class:`WorkerSetup`."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        signal.signal(signal.SIGINT, old)
 
 
 @contextlib.contextmanager
@@ -213,7 +216,7 @@ def dask_client(*, jobs: int, scheduler: str | None = None,
         if scheduler:
             client = Client(scheduler, timeout="30s")
         else:
-            with _sigint_blocked(), dask.config.set({
+            with _sigint_ignored(), dask.config.set({
                     # a dead worker fails its task at once (as a crashed
                     # process did), the nanny restarts the worker
                     "distributed.scheduler.allowed-failures": 0,
