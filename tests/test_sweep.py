@@ -69,6 +69,7 @@ def test_random_sample_and_params_override(tmp_path):
     assert p["virtual_mass_double"]["thigh"] == 1.2  # the rest as the base
 
 
+@pytest.mark.slow  # closed-loop simulations
 def test_two_point_sweep_on_two_workers_resumes_and_follows_physics(tmp_path):
     """controller none: the drives get zero command whatever the gauges
     read, so gauge noise cannot change the motion -- the ground-truth
