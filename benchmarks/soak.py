@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.analysis.log_schema import load_log
-from exo_drake.analysis.metrics import summarize
+from exo_drake.logs.log_schema import load_log
+from exo_drake.logs.metrics import summarize
 from exo_drake.ports import Fault
 from exo_drake.simulation import load_scenario_checked, run_simulation
 

@@ -31,15 +31,15 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from exo_drake.analysis.log_schema import load_log
-from exo_drake.analysis.metrics import auto_discard
-from exo_drake.analysis.report import (TrialAnalysis, analyze_trial,
-                                       scenario_meta, write_report)
-from exo_drake.analysis.segmentation import Segmentation, segment
+from exo_drake.logs.log_schema import load_log
+from exo_drake.logs.metrics import auto_discard
+from exo_drake.experiments.trial_analysis import TrialAnalysis, analyze_trial, scenario_meta
+from exo_drake.experiments.report import write_report
+from exo_drake.logs.segmentation import Segmentation, segment
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
 from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
-from exo_drake.hardware.lockstep import LCM_LOG_NAME, run_lockstep
+from exo_drake.lockstep import LCM_LOG_NAME, run_lockstep
 from exo_drake.hardware.serializer import decode_message
 from exo_drake.simulation import (controller_config, load_scenario_checked,
                                   run_simulation)
@@ -122,7 +122,7 @@ class Run:
 
     @property
     def log(self) -> dict[str, np.ndarray]:
-        """log.npz as a dict of arrays (:mod:`exo_drake.analysis.log_schema`)."""
+        """log.npz as a dict of arrays (:mod:`exo_drake.logs.log_schema`)."""
         if self._log is None:
             self._log = load_log(self.folder / "log.npz")
         return self._log
@@ -217,7 +217,7 @@ def log_dataframe(log: Mapping[str, np.ndarray]) -> pd.DataFrame:
 def segment_cycles(log: Mapping[str, np.ndarray], *,
                    discard_s: float | None = None) -> Segmentation:
     """Heel strikes, toe-offs and gait cycles of both legs (Section IV-C,
-    :func:`exo_drake.analysis.segmentation.segment`); ``discard_s`` seconds
+    :func:`exo_drake.logs.segmentation.segment`); ``discard_s`` seconds
     at the start are left out (default: 5 s for runs of at least 10 s, else
     none). ``Segmentation.cycles`` holds sample indices into the log."""
     t = np.asarray(log["t"], dtype=float)

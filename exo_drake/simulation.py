@@ -9,7 +9,7 @@ then runs as an observer so the log still carries a whole-body estimate
 Appendix A).
 
 A run folder holds ``scenario.yaml`` (the resolved scenario, written first),
-``log.npz`` (every signal of :mod:`exo_drake.analysis.log_schema` at the
+``log.npz`` (every signal of :mod:`exo_drake.logs.log_schema` at the
 control rate) and ``metrics.json``, of one run only
 (:mod:`exo_drake.run_folder`). The log is checkpointed every
 ``checkpoint_s`` simulated seconds and written again when the run ends for
@@ -31,8 +31,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from exo_drake.analysis.metrics import summarize
-from exo_drake.analysis.reestimate import (add_inertia_estimate,
+from exo_drake.logs.metrics import summarize
+from exo_drake.control.reestimate import (add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.controllers import ControllerConfig, EstimatorOptions, make_controller
 from exo_drake.params import ExoParams, load_typed_yaml
@@ -139,7 +139,7 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
 
 
 def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
-    """The logs so far as the :mod:`~exo_drake.analysis.log_schema` dict."""
+    """The logs so far as the :mod:`~exo_drake.logs.log_schema` dict."""
     raw = {}
     t = None
     for key, sink in sim.sinks.items():
@@ -152,7 +152,7 @@ def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
                  ) -> dict[str, np.ndarray]:
-    """The :mod:`~exo_drake.analysis.log_schema` dict from the logged
+    """The :mod:`~exo_drake.logs.log_schema` dict from the logged
     signals ``raw`` (keys of ``STATION_LOGS`` and ``CONTROLLER_LOGS``, rows
     = control ticks at times ``t``); also used by the LCM lockstep run."""
     n = min(len(t), *(len(v) for v in raw.values()))

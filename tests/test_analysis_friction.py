@@ -8,8 +8,8 @@ sweeps the same 0..6 Hz range, only faster.
 import numpy as np
 import pytest
 
-from exo_drake.analysis.friction_checks import FrictionCheckError
-from exo_drake.analysis.friction_id import (FrictionData,
+from exo_drake.experiments.friction_checks import FrictionCheckError
+from exo_drake.experiments.friction_id import (FrictionData,
                                             chirp_torque, identify_friction,
                                             load_friction_csv,
                                             lowpass_zero_phase,

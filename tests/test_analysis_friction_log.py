@@ -13,12 +13,12 @@ import lcm
 import numpy as np
 import pytest
 
-from exo_drake.analysis.friction_checks import FrictionCheckError
-from exo_drake.analysis.friction_id import (FrictionData,
+from exo_drake.experiments.friction_checks import FrictionCheckError
+from exo_drake.experiments.friction_id import (FrictionData,
                                             identify_friction,
                                             load_friction_csv,
                                             save_friction_csv)
-from exo_drake.analysis.friction_log import (FrictionLogError,
+from exo_drake.experiments.friction_log import (FrictionLogError,
                                              friction_data_from_events,
                                              load_friction_log)
 from exo_drake.cli import main

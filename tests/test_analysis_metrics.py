@@ -1,18 +1,18 @@
-"""Per-cycle metrics, summarize() and the log schema (exo_drake.analysis)."""
+"""Per-cycle metrics, summarize() and the log schema (exo_drake.experiments)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from exo_drake.analysis.log_schema import (LogError, load_log, save_log,
+from exo_drake.logs.log_schema import (LogError, load_log, save_log,
                                            validate_log)
-from exo_drake.analysis.metrics import (add_control_law_floor, cycle_curves,
+from exo_drake.logs.metrics import (add_control_law_floor, cycle_curves,
                                         cycle_table, human_effort_table,
                                         joint_accelerations, normalized_cycle,
                                         summarize, virtual_masses)
-from exo_drake.analysis.segmentation import segment
-from exo_drake.analysis.synthetic import Levels, synthetic_log
+from exo_drake.logs.segmentation import segment
+from exo_drake.logs.synthetic import Levels, synthetic_log
 from exo_drake.params import ExoParams
 from exo_drake.ports import GaitState
 

@@ -5,7 +5,7 @@ WECC estimate of a simulated walk exactly."""
 import numpy as np
 import pytest
 
-from exo_drake.analysis.reestimate import whole_body_estimate
+from exo_drake.control.reestimate import whole_body_estimate
 from exo_drake.simulation import run_simulation
 from exo_drake.station import load_scenario, make_station
 from exo_drake.dynamics import WholeBodyDynamics

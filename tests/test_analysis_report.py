@@ -6,9 +6,10 @@ import pickle
 import numpy as np
 import pytest
 
-from exo_drake.analysis.friction_id import FrictionResult, JointFit
-from exo_drake.analysis.report import TrialMeta, analyze_trial, write_report
-from exo_drake.analysis.synthetic import Levels, synthetic_log
+from exo_drake.experiments.friction_id import FrictionResult, JointFit
+from exo_drake.experiments.trial_analysis import TrialMeta, analyze_trial
+from exo_drake.experiments.report import write_report
+from exo_drake.logs.synthetic import Levels, synthetic_log
 from exo_drake.params import load_params
 
 pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips

@@ -1,11 +1,11 @@
-"""Gait segmentation from the vertical GRF (exo_drake.analysis.segmentation)."""
+"""Gait segmentation from the vertical GRF (exo_drake.logs.segmentation)."""
 
 import numpy as np
 import pytest
 
-from exo_drake.analysis.segmentation import (SegmentationConfig, detect_events,
+from exo_drake.logs.segmentation import (SegmentationConfig, detect_events,
                                              hysteresis_contact, segment)
-from exo_drake.analysis.synthetic import synthetic_log
+from exo_drake.logs.synthetic import synthetic_log
 
 
 @pytest.mark.parametrize("smooth, noise", [(False, 0.0), (False, 3.0),

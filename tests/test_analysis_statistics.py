@@ -1,4 +1,4 @@
-"""ANOVA, Tukey HSD and inter-subject adjustment (exo_drake.analysis.statistics);
+"""ANOVA, Tukey HSD and inter-subject adjustment (exo_drake.experiments.statistics);
 the test unit (per-trial means vs pooled cycles) and data that cannot be
 tested."""
 
@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from exo_drake.analysis.statistics import (TukeyResult, anova_two_way,
+from exo_drake.experiments.statistics import (TukeyResult, anova_two_way,
                                            compare_conditions, hsd_ordering,
                                            remove_intersubject_variability,
                                            tukey_hsd)

@@ -10,7 +10,7 @@ import pytest
 
 import exo_drake
 from exo_drake import api
-from exo_drake.analysis.synthetic import synthetic_log
+from exo_drake.logs.synthetic import synthetic_log
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.station.scenario import ScenarioError
 

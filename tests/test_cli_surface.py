@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from exo_drake import cli
-from exo_drake.analysis.warning_log import captured_warnings
+from exo_drake.experiments.warning_log import captured_warnings
 from exo_drake.commands import experiment as experiment_cmd
 from exo_drake.commands.simulate import format_table
 from exo_drake.ports import Fault, bit_counts, format_fault_counts
@@ -166,6 +166,6 @@ def test_captured_warnings_go_to_the_log_with_a_count(tmp_path):
 def test_readme_lists_the_friction_csv_columns_as_the_code_reads_them():
     from pathlib import Path
 
-    from exo_drake.analysis.friction_id import CSV_COLUMNS_DOC
+    from exo_drake.experiments.friction_id import CSV_COLUMNS_DOC
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert CSV_COLUMNS_DOC in readme

@@ -15,7 +15,7 @@ time.
 import numpy as np
 import pytest
 
-from exo_drake.analysis.metrics import summarize
+from exo_drake.logs.metrics import summarize
 from exo_drake.simulation import run_simulation
 from exo_drake.station import load_scenario
 

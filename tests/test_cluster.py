@@ -1,4 +1,4 @@
-"""Trials on Dask (exo_drake.analysis.cluster): what crosses the wire, the
+"""Trials on Dask (exo_drake.experiments.cluster): what crosses the wire, the
 same metrics on a 2-worker LocalCluster as with --jobs 1, and Ctrl-C of
 `exo-drake experiment` (finished trials reported, running ones stopped
 with their log written, no worker process left)."""
@@ -17,10 +17,10 @@ import cloudpickle
 import psutil
 import pytest
 
-from exo_drake.analysis.cluster import TaskResult, dask_client, run_tasks
-from exo_drake.analysis.experiment import (ExperimentConfig, plan_trials,
+from exo_drake.experiments.cluster import TaskResult, dask_client, run_tasks
+from exo_drake.experiments.experiment import (ExperimentConfig, plan_trials,
                                            run_planned, run_task)
-from exo_drake.analysis.workers import worker_memory_limit
+from exo_drake.experiments.workers import worker_memory_limit
 
 
 def _modules(blob: bytes) -> set[str]:

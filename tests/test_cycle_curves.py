@@ -13,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_drake.analysis.metrics import (binned_cycle, cycle_curves,
+from exo_drake.logs.metrics import (binned_cycle, cycle_curves,
                                         normalized_cycle)
-from exo_drake.analysis.segmentation import segment
-from exo_drake.analysis.synthetic import synthetic_log
+from exo_drake.logs.segmentation import segment
+from exo_drake.logs.synthetic import synthetic_log
 
 A = 0.3      # Nm/kg, height of the heel-strike transient
 TICKS = 3    # its length in control ticks
@@ -73,7 +73,7 @@ def test_cycle_curves_pool_the_binned_curves(log_and_seg):
 
 
 def test_a_bin_wider_than_the_log_edge_is_clipped():
-    from exo_drake.analysis.segmentation import Cycle
+    from exo_drake.logs.segmentation import Cycle
     x = np.arange(101, dtype=float)
     c = Cycle("left", 0, 50, 100)
     m = binned_cycle(x, c)

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_drake.analysis.experiment import (PROTOCOLS, ExperimentConfig,
+from exo_drake.experiments.experiment import (PROTOCOLS, ExperimentConfig,
                                            ExperimentError, FrictionSpec,
                                            plan_friction, plan_trials,
                                            run_planned, trial_seed)
-from exo_drake.analysis.workers import cap_jobs
+from exo_drake.experiments.workers import cap_jobs
 from exo_drake.cli import main
 
 pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from exo_drake.hardware.lcm_log import read_events
-from exo_drake.hardware.lockstep import Lockstep, scenario_controller
-from exo_drake.hardware.replay import replay_log
+from exo_drake.lockstep import Lockstep, scenario_controller
+from exo_drake.replay import replay_log
 from exo_drake.hardware.robot_safety import RobotFault
 from exo_drake.params import load_params
 from exo_drake.ports import Fault

@@ -43,9 +43,9 @@ import pytest
 from exo_drake.hardware.bus import LcmBus
 from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
-from exo_drake.hardware.lockstep import scenario_controller, subject_params
+from exo_drake.lockstep import scenario_controller, subject_params
 from exo_drake.hardware.loop_stats import AnswerStats
-from exo_drake.hardware.replay import replay_events
+from exo_drake.replay import replay_events
 from exo_drake.ports import Fault
 from exo_drake.station.scenario import load_scenario
 

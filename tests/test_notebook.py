@@ -5,7 +5,7 @@ and the LCM log the notebook records is read back.
 
 5 s is the shortest run with a whole gait cycle (right heel strikes at
 1.6 s and 4.6 s with the default 1.5 s step time); runs shorter than 10 s
-discard no start-up (analysis.metrics.auto_discard). Measured 41 s alone on
+discard no start-up (logs.metrics.auto_discard). Measured 41 s alone on
 the shared 2-core machine at a load of 9 (three simulations in the
 kernel), 114 s inside the whole suite with ``-n 2``: marked slow."""
 

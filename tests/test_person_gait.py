@@ -15,7 +15,7 @@ gait features of the logged walk are those of the reference
 import numpy as np
 import pytest
 
-from exo_drake.analysis.gait_features import log_gait_features
+from exo_drake.logs.gait_features import log_gait_features
 from exo_drake.simulation import run_simulation
 from exo_drake.station import load_scenario, make_station
 

@@ -146,7 +146,7 @@ def test_ctrl_c_during_start_up(monkeypatch, capsys, tmp_path):
 
 
 def test_lockstep_passes_timeout_and_limits(monkeypatch, tmp_path):
-    import exo_drake.hardware.lockstep as lockstep
+    import exo_drake.lockstep as lockstep
     seen = {}
 
     def fake(scenario, **kw):

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from exo_drake.analysis.log_schema import validate_log
+from exo_drake.logs.log_schema import validate_log
 from exo_drake.station import load_scenario
 import exo_drake.simulation as simulation
 

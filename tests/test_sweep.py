@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from exo_drake.analysis.sweep import (SweepConfig, parse_grid,
+from exo_drake.experiments.sweep import (SweepConfig, parse_grid,
                                       parse_random, plan_sweep)
 from exo_drake.cli import main
 

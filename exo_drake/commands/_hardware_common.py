@@ -87,7 +87,7 @@ def check_positive(command: str, flag: str, value, *, allow_none=True,
 def resolve(command: str, args):
     """(scenario, subject-fitted params) from the scenario flags."""
     from exo_drake.commands.simulate import resolve_scenario
-    from exo_drake.hardware.lockstep import subject_params
+    from exo_drake.lockstep import subject_params
     from exo_drake.params import ParamError
     from exo_drake.station.scenario import ScenarioError
 

@@ -1,5 +1,5 @@
 """`exo-drake experiment`: the paper's experiments in simulation, in parallel,
-with one report (exo_drake.analysis.experiment)."""
+with one report (exo_drake.experiments.experiment)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import dataclasses as dc
 import sys
 from pathlib import Path
 
-from exo_drake.analysis.warning_log import LOG_NAME, captured_warnings
+from exo_drake.experiments.warning_log import LOG_NAME, captured_warnings
 from exo_drake.cli import add_progress_flags, progress_wanted
 
 HELP = ("run the paper's experiments (transparency, haptic rendering, friction "
@@ -26,7 +26,7 @@ def _floats(text: str) -> tuple[float, ...]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from exo_drake.analysis.friction_id import CSV_COLUMNS_DOC
+    from exo_drake.experiments.friction_id import CSV_COLUMNS_DOC
 
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.epilog = ("friction --from-log FILE.csv, the columns:\n"
@@ -143,9 +143,9 @@ def command_line(args: argparse.Namespace) -> list[str]:
 
 
 def build_config(args: argparse.Namespace):
-    from exo_drake.analysis.experiment import (DEFAULT_NOISE_NM,
+    from exo_drake.experiments.experiment import (DEFAULT_NOISE_NM,
                                                ExperimentConfig, format_command)
-    from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
+    from exo_drake.experiments.friction_id import AMPLITUDES, CHIRP_T
 
     names = list(args.experiment)
     exps = (("transparency", "haptic", "friction") if "all" in names
@@ -203,11 +203,11 @@ def _claim(out, *, overwrite: bool, files):
 def run_from_log(args: argparse.Namespace) -> int:
     """``experiment friction --from-log FILE``: Table III of a user's
     recording (analysis/friction_log.py), no simulation."""
-    from exo_drake.analysis.friction_id import identify_friction
-    from exo_drake.analysis.friction_log import (FrictionLogError,
+    from exo_drake.experiments.friction_id import identify_friction
+    from exo_drake.experiments.friction_log import (FrictionLogError,
                                                  load_friction_log)
-    from exo_drake.analysis.experiment import REPORT_FILES
-    from exo_drake.analysis.report import write_report
+    from exo_drake.experiments.experiment import REPORT_FILES
+    from exo_drake.experiments.report import write_report
     from exo_drake.params import ParamError, load_params
     from exo_drake.run_folder import RunFolderError
 
@@ -257,7 +257,7 @@ def run_from_log(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from exo_drake.analysis.experiment import (REPORT_FILES, ExperimentError,
+    from exo_drake.experiments.experiment import (REPORT_FILES, ExperimentError,
                                                plan_friction, plan_trials,
                                                run_planned,
                                                taken_trial_folders)

@@ -50,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _controller(args, scenario, params):
-    from exo_drake.hardware.lockstep import (controller_mode_of,
+    from exo_drake.lockstep import (controller_mode_of,
                                              scenario_controller)
     return (scenario_controller(scenario, params, form=args.controller_form),
             controller_mode_of(scenario.mode))
@@ -67,8 +67,8 @@ def build(args, scenario, params):
 
 def build_side(args, scenario, params):
     """``--log``: the same Diagram plus a sampler of its signals
-    (:class:`~exo_drake.hardware.lockstep.ControllerSide`)."""
-    from exo_drake.hardware.lockstep import make_controller_side
+    (:class:`~exo_drake.lockstep.ControllerSide`)."""
+    from exo_drake.lockstep import make_controller_side
 
     ctrl, mode = _controller(args, scenario, params)
     return make_controller_side(params, controller=ctrl, timeout=args.timeout,

@@ -10,7 +10,7 @@ truth ``tau_int_true`` / ``human_joint_torque`` are NaN -- a hardware log
 has none), ``metrics.json`` (the metrics of `exo-drake simulate` with
 ``"true"`` and the estimator errors null) and, when the log has complete
 gait cycles, the plots ``interaction_estimate.png`` and
-``joint_position.png`` (:mod:`exo_drake.analysis.plots`).
+``joint_position.png`` (:mod:`exo_drake.experiments.plots`).
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ def write_plots(log: dict, out: Path, scenario) -> list[Path]:
     and the joint angles (Fig. 12). Empty when no complete gait cycle."""
     import numpy as np
 
-    from exo_drake.analysis import plots
-    from exo_drake.analysis.report import analyze_trial, scenario_meta
+    from exo_drake.experiments import plots
+    from exo_drake.experiments.trial_analysis import analyze_trial, scenario_meta
 
     try:
         meta = scenario_meta(scenario)
@@ -89,9 +89,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from exo_drake.commands.simulate import format_table
-    from exo_drake.hardware.lockstep import (controller_mode_of,
+    from exo_drake.lockstep import (controller_mode_of,
                                              scenario_controller)
-    from exo_drake.hardware.replay import (ReplayError, estimate_only_metrics,
+    from exo_drake.replay import (ReplayError, estimate_only_metrics,
                                            replay_log)
     from exo_drake.simulation import compute_metrics
 

@@ -12,7 +12,7 @@ Two modes:
   status timing faults (:class:`exo_drake.hardware.robot_loop.
   StatusFaults`).
 * ``--lockstep``: the simulated exo and the hardware controller in ONE
-  process over ``memq://`` (:mod:`exo_drake.hardware.lockstep`), writing the
+  process over ``memq://`` (:mod:`exo_drake.lockstep`), writing the
   run folder of `exo-drake simulate` (scenario.yaml, log.npz, metrics.json)
   plus ``exo.lcmlog`` (both channels, for `exo-drake replay`).
 """
@@ -144,7 +144,7 @@ def _check_faults(faults, period: float):
 def _lockstep(args, scenario) -> int:
     from exo_drake.cli import one_line
     from exo_drake.commands.simulate import default_out, format_table
-    from exo_drake.hardware.lockstep import run_lockstep
+    from exo_drake.lockstep import run_lockstep
     from exo_drake.params import ParamError
     from exo_drake.ports import format_fault_counts
     from exo_drake.run_folder import RunFolderError

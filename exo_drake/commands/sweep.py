@@ -1,5 +1,5 @@
 """`exo-drake sweep`: trials over a grid or a random sample of scenario or
-exo-parameter fields, on Dask, into one table (exo_drake.analysis.sweep)."""
+exo-parameter fields, on Dask, into one table (exo_drake.experiments.sweep)."""
 
 from __future__ import annotations
 
@@ -83,10 +83,10 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from exo_drake.analysis.experiment import DEFAULT_NOISE_NM
-    from exo_drake.analysis.sweep import (SweepConfig, SweepError, plan_sweep,
+    from exo_drake.experiments.experiment import DEFAULT_NOISE_NM
+    from exo_drake.experiments.sweep import (SweepConfig, SweepError, plan_sweep,
                                           run_sweep)
-    from exo_drake.analysis.workers import cap_jobs
+    from exo_drake.experiments.workers import cap_jobs
     from exo_drake.run_folder import RunFolder, RunFolderError
 
     def fail(msg: str) -> int:

@@ -25,7 +25,7 @@ Choices (derived; they differ from the equations as printed):
   compensation (τ_motor = … + τ_fc), which is what compensating means. The
   printed ``+ Sᵀ τ_friction`` with the along-motion torque of eq. 11 would
   double the friction instead (the same sign issue as eq. 14, see
-  ``exo_drake.analysis.friction_id``).
+  ``exo_drake.experiments.friction_id``).
 * Rotor inertia (``include_rotor_inertia``, default True). The motor also
   accelerates its rotor, apparent inertia I_r = J_rotor ρ² = 1.87 kg m²
   (Table II) per joint -- larger than any link inertia. The strain gauges do

@@ -2,7 +2,7 @@
 
 dairlib's ``LcmDrivenLoop`` pattern, and what a CANopen master's cycle
 does: the controller Diagram (:func:`~exo_drake.hardware.interface.
-make_hardware_diagram`, or :func:`~exo_drake.hardware.lockstep.
+make_hardware_diagram`, or :func:`~exo_drake.lockstep.
 make_controller_side` with its tick sampler) has no clock of its own. For
 each received ``exo_status`` the loop
 
@@ -21,7 +21,7 @@ So every status gets exactly one command and the loop delay is one tick by
 construction, whatever the scheduling of the two processes. The same loop
 runs ``exo-drake hardware`` (:meth:`ControllerLoop.run`, waiting on
 ``DrakeLcm.HandleSubscriptions``), the lockstep run (the robot and this
-loop on one ``memq://`` bus, :mod:`~exo_drake.hardware.lockstep`) and
+loop on one ``memq://`` bus, :mod:`~exo_drake.lockstep`) and
 ``exo-drake replay`` (the statuses of a log fed to
 :meth:`ControllerLoop.handle_status` in file order), so a replay computes
 the online commands exactly.

@@ -65,7 +65,7 @@ is that latched value (zero-order hold). With ``latch_offset`` shorter than
 the plant's time step the station sees a command latched at
 ``t_k + latch_offset`` from its step at ``t_k + time_step`` on -- exactly
 when a directly wired controller's command, updated at ``t_k``, reaches a
-discrete plant (:mod:`exo_drake.hardware.lockstep`). The last sent status
+discrete plant (:mod:`exo_drake.lockstep`). The last sent status
 sequence is the robot's tick index at the update,
 :func:`~exo_drake.hardware.robot_status.status_tick` (the status publisher
 runs at offset 0 of the same clock).

@@ -30,7 +30,7 @@ every output of the station (SENSOR_PORTS, ground truth, ``plant_state``,
 message to publish). ``robot_limits=False`` builds the gate without the
 robot-side limits (shutdowns, position limits).
 
-Timing (see :mod:`exo_drake.hardware.lockstep` for the proof that one
+Timing (see :mod:`exo_drake.lockstep` for the proof that one
 process in lockstep reproduces the directly wired simulation bit for bit):
 the status of tick ``t_k`` carries what the station's sensor ports hold at
 ``t_k`` (the sample of ``t_k - time_step``, what a directly wired

@@ -5,10 +5,10 @@ A task is a plain picklable dataclass -- :class:`TrialSpec` (a resolved
 :class:`FrictionSpec` (one chirp of the hanging-exo rig) -- and
 :func:`run_trial` / :func:`run_friction_chirp` build every Drake object
 from it inside the worker and return a :class:`TaskOutcome` holding only
-numbers (the :class:`~exo_drake.analysis.report.TrialAnalysis` or
-:class:`~exo_drake.analysis.friction_id.FrictionData`). Any exception is
+numbers (the :class:`~exo_drake.experiments.trial_analysis.TrialAnalysis` or
+:class:`~exo_drake.experiments.friction_id.FrictionData`). Any exception is
 returned as an ``error`` outcome with its traceback; a ``KeyboardInterrupt``
-(the stop of :mod:`exo_drake.analysis.cluster`) as ``interrupted``, after
+(the stop of :mod:`exo_drake.experiments.cluster`) as ``interrupted``, after
 :func:`~exo_drake.simulation.run_simulation` has written the log so far.
 """
 
@@ -102,7 +102,7 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
     seed = spec.scenario.seed
     t0 = time.perf_counter()
     try:
-        from exo_drake.analysis.report import TrialMeta, analyze_trial
+        from exo_drake.experiments.trial_analysis import TrialMeta, analyze_trial
         from exo_drake.params import load_params
         from exo_drake.simulation import run_simulation
         from exo_drake.station.anthropometry import make_anthropometry
@@ -151,7 +151,7 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
 def _load_run_folder(d: Path):
     """(scenario, log, realtime factor, interrupted) of a finished run folder
     (``--report-only``)."""
-    from exo_drake.analysis.log_schema import load_log
+    from exo_drake.logs.log_schema import load_log
     from exo_drake.station.scenario import load_scenario
 
     for f in ("scenario.yaml", "metrics.json", "log.npz"):
@@ -166,7 +166,7 @@ def _load_run_folder(d: Path):
 def _csv_segment(spec: FrictionSpec):
     """Segment ``spec.index`` of a saved ``chirp_<leg>.csv``, checked to be
     the chirp of ``spec.amplitude``."""
-    from exo_drake.analysis.friction_id import FrictionData, load_friction_csv
+    from exo_drake.experiments.friction_id import FrictionData, load_friction_csv
 
     d = load_friction_csv(spec.reuse_csv)
     sel = d.segment == spec.index
@@ -187,7 +187,7 @@ def run_friction_chirp(spec: FrictionSpec) -> TaskOutcome:
     """One chirp of the hanging exo (worker); ``analysis`` = FrictionData."""
     t0 = time.perf_counter()
     try:
-        from exo_drake.analysis.friction_rig import RigConfig, simulate_hanging_chirp
+        from exo_drake.experiments.friction_rig import RigConfig, simulate_hanging_chirp
         from exo_drake.params import load_params
 
         if spec.reuse_csv:

@@ -295,7 +295,7 @@ class Lockstep:
             self.robot_sim.get_context()).data().T.copy()
 
     def collect_log(self) -> dict[str, np.ndarray]:
-        """The run as the :mod:`~exo_drake.analysis.log_schema` dict, the
+        """The run as the :mod:`~exo_drake.logs.log_schema` dict, the
         same keys as the direct simulation's ``log.npz`` (plus
         ``bridge_motor_torque``, ``bridge_fault``, ``status_fault``,
         ``status_sequence``: the robot side's applied torque and faults,

@@ -49,9 +49,9 @@ import numpy as np
 import pandas as pd
 from scipy.signal import butter, filtfilt
 
-from exo_drake.analysis.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
+from exo_drake.logs.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
                                            LEGS, MOTOR_COLUMNS, human_column)
-from exo_drake.analysis.segmentation import (Cycle, Segmentation,
+from exo_drake.logs.segmentation import (Cycle, Segmentation,
                                              SegmentationConfig, segment)
 from exo_drake.params import ExoParams
 from exo_drake.ports import GaitState

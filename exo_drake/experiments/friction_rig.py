@@ -17,7 +17,7 @@ The chirp torques of eq. 12 drive the hip and knee of one leg at once,
 one simulation per amplitude, each starting from rest hanging straight.
 The recording (joint positions and velocities as the encoders give them,
 commanded motor torques) is sampled at the control period and returned as
-:class:`exo_drake.analysis.friction_id.FrictionData`.
+:class:`exo_drake.experiments.friction_id.FrictionData`.
 
 The discrete plant (SAP) integrates the joint limits (the hanging knee
 rests on its 0 rad stop); the friction force is evaluated at the start of
@@ -37,7 +37,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from exo_drake.analysis.friction_id import (AMPLITUDES, CHIRP_T, FrictionData,
+from exo_drake.experiments.friction_id import (AMPLITUDES, CHIRP_T, FrictionData,
                                             chirp_torque)
 from exo_drake.model import add_exo
 from exo_drake.params import JOINT_NAMES, ExoParams
@@ -186,9 +186,9 @@ def identify_simulated(params: ExoParams, *, config: RigConfig | None = None,
                        legs: Sequence[str] = ("left", "right"), **id_kw):
     """The whole simulated Section II-C experiment: chirp each leg of the
     hanging exo in turn and identify its hip and knee. Returns
-    (:class:`~exo_drake.analysis.friction_id.FrictionResult` of all joints,
+    (:class:`~exo_drake.experiments.friction_id.FrictionResult` of all joints,
     {leg: FrictionData}). ``id_kw`` go to ``identify_friction``."""
-    from exo_drake.analysis.friction_id import FrictionResult, identify_friction
+    from exo_drake.experiments.friction_id import FrictionResult, identify_friction
 
     fits, data, res = {}, {}, None
     for leg in legs:

@@ -8,7 +8,7 @@ Input: an LCM event log with the ``exo_status`` (and optionally
 The statuses are fed, in the order of the file (the order the bus
 delivered them), to the very loop and controller Diagram that run online:
 :class:`~exo_drake.hardware.driven_loop.ControllerLoop` around
-:func:`~exo_drake.hardware.lockstep.make_controller_side` (decoder ->
+:func:`~exo_drake.lockstep.make_controller_side` (decoder ->
 controller -> encoder), publishing on a private ``DrakeLcm("memq://")``.
 The loop's tick for each status depends only on the statuses before it
 (the robot's clock, the decoder's acceptance), never on when the
@@ -23,7 +23,7 @@ clock: the tick) -- the first logged command of each utime; the
 watchdog's zero commands repeat the utime of the last tick and are not
 replayed (the loop's timer does not touch the Diagram).
 
-Output: the log dict of :mod:`~exo_drake.analysis.log_schema` keys, with
+Output: the log dict of :mod:`~exo_drake.logs.log_schema` keys, with
 ``tau_int_true`` and ``human_joint_torque`` all NaN: a hardware log has no
 ground truth (so such a log does not pass ``validate_log``, whose required
 keys must be finite).
@@ -43,7 +43,7 @@ from exo_drake.hardware.encoder import ControllerMode
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
 from exo_drake.hardware.lcm_log import LogEvent, read_events
 from exo_drake.hardware.lcmtypes import exo_command
-from exo_drake.hardware.lockstep import make_controller_side
+from exo_drake.lockstep import make_controller_side
 from exo_drake.hardware.loop_stats import AnswerStats
 from exo_drake.hardware.serializer import decode_message
 from exo_drake.params import ExoParams

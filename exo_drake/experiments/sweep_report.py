@@ -1,4 +1,4 @@
-"""The outputs of a sweep (:mod:`exo_drake.analysis.sweep`):
+"""The outputs of a sweep (:mod:`exo_drake.experiments.sweep`):
 
 * ``results.csv`` (and ``results.parquet`` where pyarrow is installed): one
   row per point and seed -- the swept values, the trial's status and seed,
@@ -101,10 +101,9 @@ def _figure(df: pd.DataFrame, field: str, path: Path) -> bool:
     return True
 
 
-def write_sweep_report(config, result) -> dict:
-    """results.csv, figures and report.md of ``result`` (a SweepResult)."""
-    from exo_drake.analysis.sweep import axes_of
-
+def write_sweep_report(config, result, axes) -> dict:
+    """results.csv, figures and report.md of ``result`` (a SweepResult) over
+    the swept ``axes`` (``sweep.axes_of(config)``)."""
     out = Path(result.out_dir)
     df = results_table(result)
     df.to_csv(out / "results.csv", index=False)
@@ -113,7 +112,6 @@ def write_sweep_report(config, result) -> dict:
         df.to_parquet(out / "results.parquet", index=False)
     except ImportError:
         pass
-    axes = axes_of(config)
     figs = {}
     for a in axes:
         path = out / f"fig_{a.field}.png"

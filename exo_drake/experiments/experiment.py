@@ -11,30 +11,30 @@ Protocols (:data:`PROTOCOLS`):
   ``mode: haptic`` -- the Table V spring-dampers and the 5 Hz low-pass of
   ``params.haptic``;
 * ``"friction"`` (Section II-C, Table III): the hanging exo of
-  :mod:`exo_drake.analysis.friction_rig`, eq. 12 chirps (default A ∈ {7.5,
+  :mod:`exo_drake.experiments.friction_rig`, eq. 12 chirps (default A ∈ {7.5,
   10, 12.5, 15} Nm, T = 60 s) on each leg, identified with
-  :func:`exo_drake.analysis.friction_id.identify_friction` and reported
+  :func:`exo_drake.experiments.friction_id.identify_friction` and reported
   against the simulated coefficients.
 
-Each walking trial is one :class:`~exo_drake.analysis.tasks.TrialSpec`: a
+Each walking trial is one :class:`~exo_drake.experiments.tasks.TrialSpec`: a
 resolved :class:`~exo_drake.station.scenario.Scenario` (subject of
 ``models/subjects.yaml``, condition, duration, a per-trial seed) and its
 run folder ``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``
 (``scenario.yaml``, ``log.npz``, ``metrics.json`` of
 :func:`exo_drake.simulation.run_simulation`, all kept). Trials and friction
 chirps (one task per leg and amplitude) are independent and run on Dask
-(:mod:`exo_drake.analysis.cluster`: a ``LocalCluster`` of ``--jobs``
+(:mod:`exo_drake.experiments.cluster`: a ``LocalCluster`` of ``--jobs``
 processes, or ``--scheduler ADDRESS``; Dask's logs in ``OUT/dask*.log``);
 each worker simulates and then calls
-:func:`exo_drake.analysis.report.analyze_trial`, returning only the small
-:class:`~exo_drake.analysis.report.TrialAnalysis`. The main process then
-calls :func:`~exo_drake.analysis.report.write_report` once and adds the
+:func:`exo_drake.experiments.trial_analysis.analyze_trial`, returning only the small
+:class:`~exo_drake.experiments.trial_analysis.TrialAnalysis`. The main process then
+calls :func:`~exo_drake.experiments.report.write_report` once and adds the
 status of every task (``ok`` / ``error`` with the exception and traceback /
 ``interrupted`` / ``cancelled``) to ``report.md`` and ``results.json``: a
 trial that crashes is reported, never silently dropped.
 
 Ctrl-C (or SIGTERM of the main process): tasks not started are cancelled,
-running simulations are stopped (:mod:`~exo_drake.analysis.cluster`: an
+running simulations are stopped (:mod:`~exo_drake.experiments.cluster`: an
 interrupt in the worker's task thread, which :func:`run_simulation` turns
 into an orderly stop that writes the log so far), and the report of every
 task that *finished* is still written; interrupted trials are listed but
@@ -54,10 +54,10 @@ differ at all each walking trial has strain-gauge noise of
 0.1-0.3 Nm resolution; ``--noise 0`` gives noiseless, identical trials;
 a ``--set sensors.torque_noise_std=...`` override wins). The report says
 what made the trials differ and tests per-trial means
-(:mod:`exo_drake.analysis.statistics`).
+(:mod:`exo_drake.experiments.statistics`).
 
 Workers: ``--jobs`` is capped by the cores and by the available memory
-(:func:`exo_drake.analysis.workers.cap_jobs`), with a note saying so.
+(:func:`exo_drake.experiments.workers.cap_jobs`), with a note saying so.
 """
 
 from __future__ import annotations
@@ -75,12 +75,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from exo_drake.analysis.cluster import TaskResult, dask_client, run_tasks
-from exo_drake.analysis.friction_id import AMPLITUDES, CHIRP_T
-from exo_drake.analysis.tasks import (FrictionSpec, TaskOutcome, TrialSpec,
+from exo_drake.experiments.cluster import TaskResult, dask_client, run_tasks
+from exo_drake.experiments.friction_id import AMPLITUDES, CHIRP_T
+from exo_drake.experiments.tasks import (FrictionSpec, TaskOutcome, TrialSpec,
                                       cancelled_outcome,
                                       run_friction_chirp, run_trial)
-from exo_drake.analysis.workers import cap_jobs
+from exo_drake.experiments.workers import cap_jobs
 
 EXPERIMENTS = ("transparency", "haptic", "friction")
 # Condition -> scenario overrides, as Section IV.
@@ -318,7 +318,7 @@ def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
             scheduler: str | None = None, log_dir: str | Path,
             progress: bool = True, grace_s: float = 60.0
             ) -> tuple[dict[str, TaskOutcome], bool]:
-    """Run ``tasks`` on Dask (:mod:`exo_drake.analysis.cluster`: a local
+    """Run ``tasks`` on Dask (:mod:`exo_drake.experiments.cluster`: a local
     cluster of ``jobs`` workers, or ``scheduler``). Returns ({task key:
     outcome} for every task, interrupted); Dask's logs go to ``log_dir``."""
     if not tasks:
@@ -378,7 +378,7 @@ def identify_from_chirps(outcomes: Sequence[TaskOutcome],
     """Join each leg's finished chirps (in amplitude order, consecutive
     segments as :func:`friction_rig.simulate_hanging_chirp` does) and
     identify its hip and knee. Returns (FrictionResult or None, notes)."""
-    from exo_drake.analysis.friction_id import (FrictionResult, identify_friction,
+    from exo_drake.experiments.friction_id import (FrictionResult, identify_friction,
                                                 save_friction_csv)
 
     by_key = {o.key: o for o in outcomes}
@@ -425,7 +425,7 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
                 config: ExperimentConfig | None = None) -> ExperimentResult:
     """Run given tasks and write the report (``run_experiment`` without the
     planning; tests use it to inject a trial that crashes)."""
-    from exo_drake.analysis.report import write_report
+    from exo_drake.experiments.report import write_report
     from exo_drake.params import load_params
 
     out = Path(out_dir)
@@ -467,7 +467,7 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
 def _add_run_status(out: Path, res: dict, trials, chirps, outcomes, interrupted,
                     wall, jobs, config, fnotes) -> dict:
     """Add every task's status to results.json and report.md."""
-    from exo_drake.analysis.report import _jsonable
+    from exo_drake.experiments.report import _jsonable
 
     rows = [outcomes[t.key].row() for t in [*trials, *chirps]]
     for t, r in zip(trials, rows):

@@ -24,7 +24,7 @@ import dataclasses as dc
 
 import numpy as np
 
-from exo_drake.analysis.log_schema import JOINT_COLUMNS, LEGS, MOTOR_COLUMNS
+from exo_drake.logs.log_schema import JOINT_COLUMNS, LEGS, MOTOR_COLUMNS
 from exo_drake.ports import GaitState
 
 PH = ("stance", "swing")

@@ -60,8 +60,8 @@ Signal processing (Section II-C)
   with a guard of ``guard_s`` around every such excursion (the filter
   spreads the impact); 5 samples at each end of each segment are dropped.
 
-Checks (:mod:`exo_drake.analysis.friction_checks`): :func:`identify_friction`
-raises :class:`~exo_drake.analysis.friction_checks.FrictionCheckError` for a
+Checks (:mod:`exo_drake.experiments.friction_checks`): :func:`identify_friction`
+raises :class:`~exo_drake.experiments.friction_checks.FrictionCheckError` for a
 recording that is not a hung-exo chirp, a bad time column or an
 implausible fit, or with ``force=True`` returns the fit with the reasons in
 ``FrictionResult.warnings``.
@@ -77,10 +77,10 @@ from typing import Sequence
 import numpy as np
 from scipy.signal import butter, filtfilt
 
-from exo_drake.analysis.friction_checks import (FrictionCheckError,
+from exo_drake.experiments.friction_checks import (FrictionCheckError,
                                                 chirp_problems, check_sampling,
                                                 fit_problems)
-from exo_drake.analysis.friction_data import (FrictionData, FrictionResult,
+from exo_drake.experiments.friction_data import (FrictionData, FrictionResult,
                                               JointFit)
 from exo_drake.params import JOINT_NAMES, ExoParams
 

@@ -1,13 +1,13 @@
 """Markdown tables of the experiment report (Tables III, VI, VII, VIII-shaped,
 with the paper's values alongside) from the results dict of
-:func:`exo_drake.analysis.report.build_results`."""
+:func:`exo_drake.experiments.report.build_results`."""
 
 from __future__ import annotations
 
 import math
 from typing import Mapping, Sequence
 
-from exo_drake.analysis import paper_values as pv
+from exo_drake.logs import paper_values as pv
 
 CONDITIONS = tuple(pv.CONDITION_LABELS)   # no-drive, simplified, wecc
 

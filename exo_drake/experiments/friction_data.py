@@ -1,8 +1,8 @@
 """The data of friction identification (Section II-C, eq. 14): a
 recording (:class:`FrictionData`) and its least-squares fit per joint
 (:class:`JointFit`, a Table III row; :class:`FrictionResult`). Fitted by
-:func:`exo_drake.analysis.friction_id.identify_friction`, checked by
-:mod:`exo_drake.analysis.friction_checks`."""
+:func:`exo_drake.experiments.friction_id.identify_friction`, checked by
+:mod:`exo_drake.experiments.friction_checks`."""
 
 from __future__ import annotations
 

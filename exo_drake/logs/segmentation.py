@@ -36,7 +36,7 @@ from typing import Mapping
 
 import numpy as np
 
-from exo_drake.analysis.log_schema import LEGS
+from exo_drake.logs.log_schema import LEGS
 
 
 @dc.dataclass
@@ -258,7 +258,7 @@ def segment(log: Mapping[str, np.ndarray],
     """Heel strikes, toe-offs and gait cycles of both legs of ``log``.
 
     ``log`` needs ``t``, ``grf_left`` and ``grf_right`` (schema in
-    :mod:`exo_drake.analysis.log_schema`). Keyword ``overrides`` replace
+    :mod:`exo_drake.logs.log_schema`). Keyword ``overrides`` replace
     fields of ``config`` (e.g. ``discard_s=0``).
     """
     cfg = dc.replace(config or SegmentationConfig(), **overrides).validate()

@@ -1,5 +1,5 @@
 """Checks of a friction-identification recording and of its fit
-(:func:`exo_drake.analysis.friction_id.identify_friction`, Section II-C):
+(:func:`exo_drake.experiments.friction_id.identify_friction`, Section II-C):
 
 * the sampling (:func:`check_sampling`): ``t`` strictly increasing, one
   sample period within each segment (a gap or a period change must start a
@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from exo_drake.analysis.friction_data import FrictionData, FrictionResult
+from exo_drake.experiments.friction_data import FrictionData, FrictionResult
 from exo_drake.params import JOINT_NAMES
 
 R2_MIN = 0.8             # below: eq. 14 does not describe the recording

@@ -2,7 +2,7 @@
 
 The simulation (``exo-drake simulate``, ``log.npz``), the hardware recorder
 and the experiment runner all produce exactly this; everything in
-:mod:`exo_drake.analysis` consumes it. ``N`` is the number of control ticks
+:mod:`exo_drake.experiments` consumes it. ``N`` is the number of control ticks
 (333 Hz, Section II-A). Joint order everywhere: left hip, left knee, right
 hip, right knee; 5-vectors prepend the backpack (θ0).
 

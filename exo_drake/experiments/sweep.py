@@ -1,5 +1,5 @@
 """``exo-drake sweep``: trials over a grid or a random sample of scenario and
-exo-parameter fields, on Dask (:mod:`exo_drake.analysis.cluster`).
+exo-parameter fields, on Dask (:mod:`exo_drake.experiments.cluster`).
 
 Fields are the dotted keys of ``--set`` (:mod:`exo_drake.station.scenario`,
 e.g. ``cuffs.thigh.stiffness``, ``person.joint_stiffness``, ``controller``)
@@ -22,7 +22,7 @@ values, not by their noise draw).
 Folder: ``OUT/sweep.json`` (the definition; a rerun with another one is
 refused), ``OUT/points/<field=value,...>/seed<k>/`` (a run folder of
 :func:`~exo_drake.simulation.run_simulation`), and the outputs of
-:mod:`exo_drake.analysis.sweep_report`. Resumable: a trial is finished when
+:mod:`exo_drake.experiments.sweep_report`. Resumable: a trial is finished when
 its ``metrics.json`` exists, is not marked ``interrupted`` and its
 ``scenario.yaml`` is the planned one; a rerun runs only the others.
 """
@@ -41,9 +41,10 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
-from exo_drake.analysis.cluster import dask_client, run_tasks
-from exo_drake.analysis.experiment import DEFAULT_NOISE_NM, trial_seed
-from exo_drake.analysis.workers import cap_jobs
+from exo_drake.experiments.cluster import dask_client, run_tasks
+from exo_drake.experiments.experiment import DEFAULT_NOISE_NM, trial_seed
+from exo_drake.experiments.workers import cap_jobs
+from exo_drake.experiments.sweep_report import write_sweep_report
 
 PARAMS_PREFIX = "params."
 MAX_POINTS = 10000
@@ -376,9 +377,7 @@ class SweepResult:
 def run_sweep(config: SweepConfig, trials: Sequence[PointTrial],
               out_dir: str | Path) -> SweepResult:
     """Run the unfinished trials, then write the table, figures and report
-    (:func:`~exo_drake.analysis.sweep_report.write_sweep_report`)."""
-    from exo_drake.analysis.sweep_report import write_sweep_report
-
+    (:func:`~exo_drake.experiments.sweep_report.write_sweep_report`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / DEFINITION).write_text(json.dumps(config.definition(), indent=1))
@@ -401,5 +400,5 @@ def run_sweep(config: SweepConfig, trials: Sequence[PointTrial],
                          "traceback": r.traceback, "resumed": False}
     wall = time.perf_counter() - t0
     result = SweepResult(out, list(trials), status, interrupted, len(todo), wall)
-    write_sweep_report(config, result)
+    write_sweep_report(config, result, axes_of(config))
     return result

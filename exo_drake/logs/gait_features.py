@@ -19,7 +19,7 @@ strike; hip flexion, knee flexion positive, degrees):
 
 :func:`gait_features` takes one leg's cycle-ordered curves (the reference,
 a data set); :func:`log_gait_features` the logged ``human_q`` of a walk,
-cycles from the force plates (:mod:`~exo_drake.analysis.segmentation`),
+cycles from the force plates (:mod:`~exo_drake.logs.segmentation`),
 features of the mean of both legs' normalised cycles, speeds and
 accelerations over every analysed cycle's samples.
 """
@@ -31,9 +31,9 @@ from typing import Mapping
 
 import numpy as np
 
-from exo_drake.analysis.log_schema import LEGS, human_column
-from exo_drake.analysis.metrics import normalized_cycle
-from exo_drake.analysis.segmentation import Segmentation, segment
+from exo_drake.logs.log_schema import LEGS, human_column
+from exo_drake.logs.metrics import normalized_cycle
+from exo_drake.logs.segmentation import Segmentation, segment
 
 LOADING_WINDOW = 0.25     # fraction of the cycle of the loading response
 N_POINTS = 101

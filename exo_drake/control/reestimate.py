@@ -18,7 +18,7 @@ reproduces the online estimate exactly (tests/test_analysis_reestimate.py).
   "the neglected inertial torques were around 14% of the total dynamical
   forces" in the paper's post-experiment analysis): ``"none"`` (eq. 15, the
   paper's estimator), ``"measured"`` (q̈ of the logged q̇ low-passed at 10 Hz
-  with zero phase, :func:`~exo_drake.analysis.metrics.joint_accelerations`:
+  with zero phase, :func:`~exo_drake.logs.metrics.joint_accelerations`:
   offline the filter's delay is compensated, as the paper's offline
   analysis does) or ``"online"`` (the controller's causal estimate,
   :func:`~exo_drake.control.acceleration.acceleration_estimate`: reproduces
@@ -33,7 +33,7 @@ from typing import Mapping
 
 import numpy as np
 
-from exo_drake.analysis.metrics import joint_accelerations
+from exo_drake.logs.metrics import joint_accelerations
 from exo_drake.control.acceleration import acceleration_estimate
 from exo_drake.control.estimator import estimate
 from exo_drake.control.stance_dynamics import compute_tick_dynamics

@@ -4,7 +4,7 @@ No pyplot and no global backend switch: each function builds a
 ``matplotlib.figure.Figure``, draws and saves it, so importing this module
 never changes anyone's matplotlib state and it runs headless.
 
-Every function takes the per-trial :class:`exo_drake.analysis.report.TrialAnalysis`
+Every function takes the per-trial :class:`exo_drake.experiments.trial_analysis.TrialAnalysis`
 list (or the pooled tables built from it) and a file path, and returns the
 path. Conditions are drawn in ``CONDITION_ORDER`` with fixed colours.
 """
@@ -19,11 +19,11 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from exo_drake.analysis.paper_values import CONDITION_LABELS, CONDITION_NAMES
-from exo_drake.analysis.statistics import remove_intersubject_variability
+from exo_drake.logs.paper_values import CONDITION_LABELS, CONDITION_NAMES
+from exo_drake.experiments.statistics import remove_intersubject_variability
 
 if TYPE_CHECKING:  # pragma: no cover
-    from exo_drake.analysis.report import TrialAnalysis
+    from exo_drake.experiments.trial_analysis import TrialAnalysis
 
 CONDITION_ORDER = ("no-drive", "simplified", "wecc")
 COLORS = {"no-drive": "#7f7f7f", "simplified": "#1f77b4", "wecc": "#d62728"}

@@ -50,7 +50,7 @@ from distributed import Client, LocalCluster
 from distributed.diagnostics.plugin import WorkerPlugin
 from distributed.scheduler import KilledWorker
 
-from exo_drake.analysis.workers import worker_memory_limit
+from exo_drake.experiments.workers import worker_memory_limit
 
 DASK_LOG = "dask.log"
 # loggers of the main process that Dask writes to (scheduler, nanny, client)
