@@ -267,7 +267,8 @@ def joint_position_figure(analyses: Sequence["TrialAnalysis"], path: str | Path,
         ax[0, j].set_xlabel("gait cycle [%]")
         ax[0, j].set_ylabel("exo joint angle [deg] (hip + flexion, knee − flexion)")
         ax[0, j].set_title(JOINT_TITLES[joint])
-    ax[0, 0].legend(fontsize=7)
+    if ax[0, 0].get_legend_handles_labels()[0]:  # no complete cycle: no curve
+        ax[0, 0].legend(fontsize=7)
     return _save(fig, path)
 
 
