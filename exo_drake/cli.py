@@ -115,3 +115,22 @@ def one_line(message: str) -> str:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def resolve_scenario(args: argparse.Namespace):
+    """The scenario of the flags; ``ScenarioError`` (one line, naming the
+    file or override and the field) if it cannot be loaded."""
+    from exo_drake.simulation import load_scenario_checked
+    from exo_drake.station.scenario import DEFAULT_SCENARIO_FILE
+
+    overrides = list(args.overrides)
+    if args.controller:
+        overrides.append(f"controller={args.controller}")
+    if args.mode:
+        overrides.append(f"mode={args.mode}")
+    if args.no_drive:
+        overrides.append("drive=no-drive")
+    if args.duration is not None:
+        overrides.append(f"duration={args.duration!r}")
+    return load_scenario_checked(args.scenario or DEFAULT_SCENARIO_FILE,
+                                 overrides)

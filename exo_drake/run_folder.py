@@ -150,3 +150,9 @@ def save_npz(path: Path, arrays: dict) -> None:
         except OSError:
             pass
         raise RunFolderError(f"{path}: cannot write ({_why(e)})") from e
+
+
+def default_out(kind: str) -> Path:
+    """``runs/<date>-<kind>`` (``-2``, ``-3``, ... if taken)."""
+    return fresh_default_folder(Path("runs") / (time.strftime("%Y%m%d-%H%M%S")
+                                                + f"-{kind}"))

@@ -18,7 +18,7 @@ import pytest
 from exo_drake import cli
 from exo_drake.experiments.warning_log import captured_warnings
 from exo_drake.commands import experiment as experiment_cmd
-from exo_drake.commands.simulate import format_table
+from exo_drake.logs.summary import format_table
 from exo_drake.ports import Fault, bit_counts, format_fault_counts
 
 

@@ -2,7 +2,8 @@
 only from its own floor or below (imports inside functions included), the
 controller side (``control/``) never imports the plant side (``station/``,
 ``robot``-side ``hardware`` modules), and no two modules import each other
-in a cycle. Parsed from the sources with ``ast``; nothing is imported."""
+in a cycle, and no subcommand imports another. Parsed from the sources
+with ``ast``; nothing is imported."""
 
 import ast
 from pathlib import Path
@@ -83,6 +84,17 @@ def test_imports_point_down(module):
     banned = sorted(t for t in GRAPH[module]
                     if _top(t) in NEVER.get(_top(module), ()))
     assert not banned, f"{module} imports {banned}"
+
+
+def test_commands_never_import_each_other():
+    """A subcommand parses arguments and calls the library; only the
+    private helpers of the commands package (``commands._*``) are shared."""
+    for m in MODULES:
+        if m.startswith("exo_drake.commands."):
+            other = sorted(t for t in GRAPH[m]
+                           if t.startswith("exo_drake.commands.")
+                           and not t.rsplit(".", 1)[1].startswith("_"))
+            assert not other, f"{m} imports {other}"
 
 
 def test_no_import_cycles():

@@ -32,7 +32,7 @@ def add_lcm_arguments(p: argparse.ArgumentParser, *, url: bool = True) -> None:
 def add_scenario_arguments(p: argparse.ArgumentParser, *,
                            duration_help: str | None) -> None:
     """The scenario flags of `exo-drake simulate` (same dest names, so
-    :func:`exo_drake.commands.simulate.resolve_scenario` reads them);
+    :func:`exo_drake.cli.resolve_scenario` reads them);
     ``duration_help=None``: no --duration flag."""
     p.add_argument("--scenario", metavar="FILE",
                    help="scenario YAML (default: models/scenarios/default.yaml)")
@@ -86,7 +86,7 @@ def check_positive(command: str, flag: str, value, *, allow_none=True,
 
 def resolve(command: str, args):
     """(scenario, subject-fitted params) from the scenario flags."""
-    from exo_drake.commands.simulate import resolve_scenario
+    from exo_drake.cli import resolve_scenario
     from exo_drake.lockstep import subject_params
     from exo_drake.params import ParamError
     from exo_drake.station.scenario import ScenarioError

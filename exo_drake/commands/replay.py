@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     scenario, params = resolve("replay", args)
     import numpy as np
 
-    from exo_drake.commands.simulate import format_table
+    from exo_drake.logs.summary import format_table
     from exo_drake.lockstep import (controller_mode_of,
                                              scenario_controller)
     from exo_drake.replay import (ReplayError, estimate_only_metrics,

@@ -143,7 +143,8 @@ def _check_faults(faults, period: float):
 
 def _lockstep(args, scenario) -> int:
     from exo_drake.cli import one_line
-    from exo_drake.commands.simulate import default_out, format_table
+    from exo_drake.logs.summary import format_table
+    from exo_drake.run_folder import default_out
     from exo_drake.lockstep import run_lockstep
     from exo_drake.params import ParamError
     from exo_drake.ports import format_fault_counts
