@@ -181,7 +181,7 @@ def add_paper_basis(log: dict, config: ControllerConfig,
     estimate where ``config`` ran that estimator (WECC, and WECC as the
     observer of no controller), else computed offline from the logged
     sensors -- and ``log["tau_int_estimate_wb_inertia"]``, the same with
-    the measured inertial term (analysis/reestimate.py, Section VI).
+    the measured inertial term (control/reestimate.py, Section VI).
     ``params``: the subject-fitted exo."""
     if config.kind == "wecc" and config.estimator == EstimatorOptions():
         log["tau_int_estimate_wb"] = np.array(log["tau_int_estimate"], copy=True)

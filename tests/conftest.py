@@ -21,7 +21,7 @@ def wbd(params):
 @pytest.fixture(scope="session")
 def friction_rig(params):
     """Simulated hanging-exo chirps (eq. 12, A = 10 and 15 Nm, T = 12 s) on
-    each leg: {leg: FrictionData} (analysis/friction_rig.py)."""
+    each leg: {leg: FrictionData} (experiments/friction_rig.py)."""
     from exo_drake.experiments.friction_rig import RigConfig, simulate_hanging_chirp
     cfg = RigConfig(amplitudes=(10.0, 15.0), period=12.0)
     return {leg: simulate_hanging_chirp(params, leg=leg, config=cfg)

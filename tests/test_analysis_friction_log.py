@@ -1,4 +1,4 @@
-"""Friction identification from a user's LCM log (analysis/friction_log.py)
+"""Friction identification from a user's LCM log (experiments/friction_log.py)
 and `exo-drake experiment friction --from-log`.
 
 The log is written the way ``lcm-logger`` records the bus of ``exo-drake

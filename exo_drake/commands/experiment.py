@@ -202,7 +202,7 @@ def _claim(out, *, overwrite: bool, files):
 
 def run_from_log(args: argparse.Namespace) -> int:
     """``experiment friction --from-log FILE``: Table III of a user's
-    recording (analysis/friction_log.py), no simulation."""
+    recording (experiments/friction_log.py), no simulation."""
     from exo_drake.experiments.friction_id import identify_friction
     from exo_drake.experiments.friction_log import (FrictionLogError,
                                                  load_friction_log)

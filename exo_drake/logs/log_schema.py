@@ -34,7 +34,7 @@ Optional keys
 ``tau_int_estimate_gamma0`` (N, 5) the WECC estimate recomputed with γ = 0
 (horizontal GRF ignored, Section VI-C, Fig. 10); ``tau_int_estimate_wb``
 (N, 5) the whole-body (WECC) estimate of any condition's log, the paper's
-basis of Tables VI and VIII (Appendix A; analysis/reestimate.py);
+basis of Tables VI and VIII (Appendix A; control/reestimate.py);
 ``tau_int_estimate_wb_inertia`` (N, 5) the same with the measured inertial
 term M_i q̈ (Section VI);
 ``human_q`` (N, k) the person's joint angles [rad] in the same order as

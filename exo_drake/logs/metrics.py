@@ -25,7 +25,7 @@ leg it came from. Quantities (columns of :func:`cycle_table`):
 ``est_error_wb``     mean |whole-body estimate − true|, Nm/kg (NaN without
                      ``tau_int_estimate_wb``)
 ``est_error_inertia`` the same with the measured inertial term M_i q̈
-                     (``tau_int_estimate_wb_inertia``, analysis/reestimate.py)
+                     (``tau_int_estimate_wb_inertia``, control/reestimate.py)
 ``floor``            the control-law floor m_virt |q̈| (eq. 21 with perfect
                      estimation and tracking: |τ_int − τ_int*| = M_virt q̈),
                      Table IV mass of the joint's link by the logged gait
