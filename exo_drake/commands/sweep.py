@@ -7,6 +7,8 @@ import argparse
 import shlex
 import sys
 
+from exo_drake.cli import add_progress_flags, progress_wanted
+
 HELP = ("sweep scenario or parameter fields over a grid or a random sample "
         "(each point a trial, on a local Dask cluster or --scheduler) into "
         "results.csv, a figure per field and report.md; a rerun resumes")
@@ -60,8 +62,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="discard a sweep already in --out and run every "
                         "point again")
+    add_progress_flags(p)
     p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar")
+                   help="the same as --quiet")
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -101,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         controller=args.controller, mode=args.mode, duration=args.duration,
         noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
         scenario_file=args.scenario, jobs=args.jobs, scheduler=args.scheduler,
-        progress=not args.no_progress,
+        progress=progress_wanted(args) and not args.no_progress,
         command=command_line(args))
     try:
         folder = RunFolder(args.out, files=()).claim()  # the lock only
