@@ -69,11 +69,17 @@ from exo_drake.hardware.robot_loop import RobotLoop
 from exo_drake.hardware.robot_safety import RobotFault
 from exo_drake.hardware.sim_robot import SimRobot, make_sim_robot_diagram
 from exo_drake.hardware.tick_sampler import TickSampler
-from exo_drake.params import ExoParams
+from exo_drake.params import ExoParams, load_params
 from exo_drake.run_folder import RunFolder, save_npz, write_text
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS, Fault,
                              bit_counts)
+from exo_drake.simulation import (CONTROLLER_LOGS, STATION_LOGS,
+                                  SigtermAsInterrupt, add_paper_basis,
+                                  assemble_log, compute_metrics,
+                                  controller_config, progress_bar)
 from exo_drake.station import Scenario, scenario_to_yaml
+from exo_drake.station.anthropometry import make_anthropometry
+from exo_drake.station.station import fit_params
 
 # What the controller side logs each tick: controller outputs and the
 # decoder's outputs (the readings the controller used, its status faults).
@@ -91,7 +97,6 @@ def scenario_controller(scenario: Scenario, params: ExoParams, *,
     as the direct simulation's (:func:`exo_drake.controllers.
     make_controller` of :func:`exo_drake.simulation.controller_config`),
     commanding zero torque for ``controller: none`` or ``drive: no-drive``."""
-    from exo_drake.simulation import controller_config
 
     return make_controller(controller_config(scenario, form=form), params)
 
@@ -102,10 +107,6 @@ def subject_params(scenario: Scenario, params: ExoParams | None = None
     :func:`~exo_drake.station.make_station` fits them (``station.params``:
     link lengths, ankle height, heel and toe) -- what the controller of a
     hardware run or a replay must be given."""
-    from exo_drake.params import load_params
-    from exo_drake.station.anthropometry import make_anthropometry
-    from exo_drake.station.station import fit_params
-
     if params is None:
         params = load_params(scenario.params_file or None)
     sub = scenario.subject
@@ -192,7 +193,6 @@ class Lockstep:
             robot_limits=robot_limits, builder=rb)
         p = self.params = self.robot.params
         self.period = p.control_period
-        from exo_drake.simulation import STATION_LOGS
         rd = self.robot.diagram
         self.robot_sinks = {
             key: LogVectorOutput(rd.GetOutputPort(port), rb, self.period)
@@ -301,8 +301,6 @@ class Lockstep:
         ``status_sequence``: the robot side's applied torque and faults,
         the controller side's status faults). Robot ticks the controller
         has not answered are dropped."""
-        from exo_drake.simulation import (CONTROLLER_LOGS, STATION_LOGS,
-                                          assemble_log)
         ctx = self.robot_sim.get_context()
         sink = self.robot_sinks["grf_left"].FindLog(ctx)
         t = sink.sample_times().copy()
@@ -364,8 +362,6 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
 def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
                   command_channel, robot_timeout, robot_limits, progress
                   ) -> LockstepResult:
-    from exo_drake.simulation import (add_paper_basis, compute_metrics,
-                                      controller_config)
     lcm_path = None
     if out is not None:
         write_text(out / "scenario.yaml", scenario_to_yaml(scenario))
@@ -374,7 +370,6 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
     ls = Lockstep(scenario, params, status_channel=status_channel,
                   command_channel=command_channel, record=lcm_path,
                   robot_timeout=robot_timeout, robot_limits=robot_limits)
-    from exo_drake.simulation import SigtermAsInterrupt, progress_bar
     bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()

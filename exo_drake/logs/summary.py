@@ -39,9 +39,9 @@ def format_table(metrics: dict) -> str:
 
 
 def _saturation_detail(metrics: dict) -> str:
-    """`` (10 ticks at the limit, 10 of them needed by the motion)``: the
-    ground-truth transparent command was beyond the limit too
-    (``simulation.saturation_counts``)."""
+    """`` (10 ticks at the limit; at 9 of them the true interaction needed
+    more)``: at those the ground-truth transparent command was beyond the
+    limit too (``simulation.saturation_counts``)."""
     sat = metrics.get("saturated_ticks")
     if sat is None:
         return ""
