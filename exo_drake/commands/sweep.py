@@ -6,8 +6,10 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from pathlib import Path
 
 from exo_drake.cli import add_progress_flags, progress_wanted
+from exo_drake.experiments.warning_log import LOG_NAME, captured_warnings
 
 HELP = ("sweep scenario or parameter fields over a grid or a random sample "
         "(each point a trial, on a local Dask cluster or --scheduler) into "
@@ -124,9 +126,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"{len(trials)} trial(s), {len(trials) - todo} already "
               f"finished, {todo} to run on {where} -> {args.out}",
               file=sys.stderr)
-        result = run_sweep(cfg, trials, args.out)
+        with captured_warnings(Path(args.out) / LOG_NAME) as caught:
+            result = run_sweep(cfg, trials, args.out)
     finally:
         folder.release()
+    if caught.total:
+        print(f"exo-drake sweep: {caught.summary()}", file=sys.stderr)
     print(f"report: {result.out_dir / 'report.md'}; table: "
           f"{result.out_dir / 'results.csv'}")
     if result.interrupted:
