@@ -3,6 +3,7 @@ systems: FixValue the inputs, evaluate outputs / the periodic update,
 compare with hand numbers."""
 
 import numpy as np
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 import pytest
 
@@ -10,8 +11,11 @@ from exo_drake.params import load_params
 from exo_drake.station.drive import (TRUE_COULOMB_BAND, make_drive,
                                      true_friction)
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
-from exo_drake.station.sensors import (BackpackImu, GroundReactionSensor,
-                                       StrainGauges, gaussian, quantise)
+from exo_drake.station.scenario import SensorOptions
+from exo_drake.station.sensors import (NOISE_BLOCK, SAMPLE_SIZE,
+                                       SAMPLE_SLICES, ContactTotals,
+                                       SensorSampler, _Noise, gaussian,
+                                       quantise)
 
 
 @pytest.fixture(scope="module")
@@ -138,24 +142,65 @@ def test_no_drive_applies_nothing(params):
     np.testing.assert_array_equal(gf, 0.0)
 
 
+def _sampler(params, **options):
+    """The sensors on a fake plant layout: nq = nv = 5, the encoders at
+    positions / velocities 0..3, the backpack at 4; no contact bodies (the
+    force plates read what ``measure`` is given)."""
+    plant = MultibodyPlant(0.0)
+    plant.Finalize()
+    seed = options.pop("seed", 0)
+    s = SensorSampler(params, ContactTotals(plant, left_bodies=[],
+                                            right_bodies=[]),
+                      period=0.003, nq=5, nv=5,
+                      position_indices=[0, 1, 2, 3],
+                      velocity_indices=[0, 1, 2, 3], pitch_index=4,
+                      rate_index=4, options=SensorOptions(**options),
+                      seed=seed)
+    ctx = s.CreateDefaultContext()
+    s.GetInputPort("plant_state").FixValue(ctx, np.zeros(10))
+    s.GetInputPort("joint_torque_link").FixValue(ctx, np.zeros(4))
+    s.GetInputPort("contact_results").FixValue(ctx, ContactResults())
+    return s, ctx
+
+
+def _port(sample, name):
+    return sample[SAMPLE_SLICES[name]]
+
+
+def test_sensor_sample_layout_is_the_sensor_ports(params):
+    # One state vector holding the contract's sensor ports in order
+    # (4 + 4 + 4 + 1 + 1 + 2 + 2 = 18); the encoders read the plant state
+    # entries they are given, positions then rates.
+    assert SAMPLE_SIZE == 18
+    s, ctx = _sampler(params)
+    x = np.arange(10.0) / 10.0
+    s.GetInputPort("plant_state").FixValue(ctx, x)
+    out = s.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    np.testing.assert_allclose(_port(out, "joint_position"), [0, .1, .2, .3])
+    np.testing.assert_allclose(_port(out, "joint_velocity"), [.5, .6, .7, .8])
+    np.testing.assert_allclose(_port(out, "backpack_pitch"), [0.4])
+    np.testing.assert_allclose(_port(out, "backpack_rate"), [0.9])
+    # No contact in the results: the plates read 0 N.
+    np.testing.assert_array_equal(_port(out, "grf_left"), 0.0)
+
+
 def test_strain_gauge_samples_and_quantises(params):
-    g = StrainGauges(params, period=0.003)
-    ctx = g.CreateDefaultContext()
-    g.GetInputPort("joint_torque_link").FixValue(ctx, [6.13, 11.0, -9.24, 1.87])
-    state = g.EvalUniquePeriodicDiscreteUpdate(ctx)
+    s, ctx = _sampler(params)
+    s.GetInputPort("joint_torque_link").FixValue(ctx, [6.13, 11.0, -9.24, 1.87])
+    state = s.EvalUniquePeriodicDiscreteUpdate(ctx)
     # Quantised to 0.3 (hips) / 0.1 (knees): 6.0, 11.0, -9.3, 1.9.
-    np.testing.assert_allclose(state.get_vector(0).CopyToVector(),
-                               [6.0, 11.0, -9.3, 1.9], atol=1e-12)
+    np.testing.assert_allclose(
+        _port(state.get_vector(0).CopyToVector(), "joint_torque_measured"),
+        [6.0, 11.0, -9.3, 1.9], atol=1e-12)
 
 
 def test_strain_gauge_noise_is_seeded(params):
     def reading(seed, t):
-        g = StrainGauges(params, period=0.003, noise_std=0.5,
-                         quantise_readings=False, seed=seed)
-        ctx = g.CreateDefaultContext()
+        s, ctx = _sampler(params, torque_noise_std=0.5,
+                          torque_quantise=False, seed=seed)
         ctx.SetTime(t)
-        g.GetInputPort("joint_torque_link").FixValue(ctx, np.zeros(4))
-        return g.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+        out = s.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0)
+        return _port(out.CopyToVector(), "joint_torque_measured")
     a, b, c = reading(7, 0.3), reading(7, 0.3), reading(8, 0.3)
     np.testing.assert_array_equal(a, b)           # same seed and sample
     assert not np.allclose(a, c)                  # another seed differs
@@ -168,22 +213,56 @@ def test_quantise_rounds_to_nearest_step():
                                [0.3, 0.6, -0.2])
 
 
-def test_imu_bias_and_grf_modes():
-    imu = BackpackImu(period=0.003, nq=3, nv=3, pitch_index=2, rate_index=2,
-                      pitch_bias=0.01, rate_bias=-0.02)
-    ctx = imu.CreateDefaultContext()
-    imu.get_input_port(0).FixValue(ctx, [0, 0, 0.1, 0, 0, 0.5])
-    st = imu.EvalUniquePeriodicDiscreteUpdate(ctx)
-    assert st.get_vector(0).GetAtIndex(0) == pytest.approx(0.11)
-    assert st.get_vector(1).GetAtIndex(0) == pytest.approx(0.48)
+def test_imu_bias_and_grf_modes(params):
+    s, ctx = _sampler(params, imu_pitch_bias=0.01, imu_rate_bias=-0.02)
+    x = np.zeros(10)
+    x[4], x[9] = 0.1, 0.5
+    s.GetInputPort("plant_state").FixValue(ctx, x)
+    out = s.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    assert _port(out, "backpack_pitch")[0] == pytest.approx(0.11)
+    assert _port(out, "backpack_rate")[0] == pytest.approx(0.48)
     f = [12.0, 400.0, -8.0, 300.0]
     for mode, expect in (("force_plate", f), ("insole", [0, 400.0, 0, 300.0])):
-        s = GroundReactionSensor(period=0.003, mode=mode)
-        c = s.CreateDefaultContext()
-        s.get_input_port(0).FixValue(c, f)
-        d = s.EvalUniquePeriodicDiscreteUpdate(c)
+        s, ctx = _sampler(params, grf_mode=mode)
+        out = s.measure(ctx, np.array(f))
         np.testing.assert_allclose(np.concatenate(
-            [d.get_vector(0).CopyToVector(), d.get_vector(1).CopyToVector()]),
-            expect)
-    with pytest.raises(ValueError, match="mode"):
-        GroundReactionSensor(period=0.003, mode="plates")
+            [_port(out, "grf_left"), _port(out, "grf_right")]), expect)
+    with pytest.raises(ValueError, match="sensors.grf_mode"):
+        _sampler(params, grf_mode="plates")
+
+
+def test_force_plates_hold_their_value_at_initialization(params):
+    # The initialization sample reads every sensor but the plates, which
+    # keep the state's value (the station writes the static load there:
+    # before the plant's first step its contact results are empty).
+    s, ctx = _sampler(params)
+    held = np.zeros(SAMPLE_SIZE)
+    held[SAMPLE_SLICES["grf_left"]] = [1.0, 350.0]
+    held[SAMPLE_SLICES["grf_right"]] = [-2.0, 250.0]
+    ctx.SetDiscreteState(0, held)
+    x = np.full(10, 0.2)
+    s.GetInputPort("plant_state").FixValue(ctx, x)
+    sim = Simulator(s, ctx)
+    sim.Initialize()
+    out = ctx.get_discrete_state(0).CopyToVector()
+    np.testing.assert_allclose(_port(out, "grf_left"), [1.0, 350.0])
+    np.testing.assert_allclose(_port(out, "grf_right"), [-2.0, 250.0])
+    np.testing.assert_allclose(_port(out, "joint_position"), 0.2)
+
+
+def test_noise_is_the_same_in_any_order_and_across_blocks():
+    # Channel noise is drawn NOISE_BLOCK samples at a time, but sample k is
+    # a function of (seed, channel, k) alone: read forwards, backwards,
+    # jumping across block boundaries, it equals gaussian(seed, c, k).
+    ks = [0, 1, NOISE_BLOCK - 1, NOISE_BLOCK, 5 * NOISE_BLOCK + 3, 2, 7000]
+    ref = {k: gaussian(11, 1, k, 4) for k in ks}
+    noise = _Noise(11, 1, 4)
+    for k in ks + ks[::-1]:
+        np.testing.assert_array_equal(noise(k), ref[k])
+    # Neighbouring samples, also across a block boundary, are not equal.
+    assert not np.allclose(ref[NOISE_BLOCK - 1], ref[NOISE_BLOCK])
+    assert not np.allclose(ref[0], ref[1])
+    # Over many samples: N(0, 1) (10^4 values: mean within 0.05, std
+    # within 0.03 of 1, about 5 standard errors).
+    v = np.concatenate([gaussian(3, 1, k, 4) for k in range(2500)])
+    assert abs(v.mean()) < 0.05 and abs(v.std() - 1.0) < 0.03

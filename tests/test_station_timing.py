@@ -16,7 +16,7 @@ import numpy as np
 from exo_drake.station import load_scenario
 from exo_drake.station.station import make_station
 
-SENSORS = ("encoders", "strain_gauges", "imu", "grf_sensor")
+SENSORS = ("sensors",)   # every sensor and the ground truth: one sampler
 
 
 def test_sensor_samples_sit_half_a_step_from_every_plant_step():

@@ -43,7 +43,7 @@ def posture():
                        (0.05, -0.04, -0.03, 0.06, 0.02, -0.05)):
         exo.joints[name].set_angle(ctx, exo.joints[name].get_angle(ctx) + d)
     plant.SetVelocities(ctx, np.zeros(plant.num_velocities()))
-    truth = station.diagram.GetSubsystemByName("ground_truth")
+    truth = station.truth
     # Left footplate on the ground (300 N), right one lifted (10 N < 20 N):
     # alpha = 300 / 310.
     grf = np.array([10.0, 300.0, -1.0, 10.0])
@@ -197,7 +197,7 @@ def test_fast_truth_equals_drake_jacobian_form(posture):
     # stretched and moving): equal to rounding (1e-9 Nm / N).
     station, ctx, _, _ = posture
     plant = station.plant
-    truth = station.diagram.GetSubsystemByName("ground_truth")
+    truth = station.truth
     x0 = plant.GetPositionsAndVelocities(ctx)
     rng = np.random.default_rng(3)
     for _ in range(20):

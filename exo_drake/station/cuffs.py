@@ -58,7 +58,6 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable,
                                     LinearBushingRollPitchYaw)
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from exo_drake._jit import C1, I1, R1, R2, Tuple, kernel
 from exo_drake.station.exo_plant import exo_index_map
@@ -125,21 +124,32 @@ def add_cuffs(plant, person, exo, cuffs, anthro) -> dict[str, CuffHandle]:
     return handles
 
 
-class CuffGroundTruth(LeafSystem):
+# The ground truth's sampled outputs, in the order of its state vector.
+TRUTH_PORTS = {
+    "tau_int_true": 5,        # user on exo, stance coords, α-blend (eq. 1, 5-8)
+    "tau_int_joint_true": 5,  # felt at the joints
+    "tau_int_fly_true": 7,    # flight coords (eq. 9)
+    "alpha_true": 1,          # eq. (8) from the true GRF
+    "cuff_wrench": 21,        # per cuff [Fx, Fz, My] on the exo
+    "grf_true": 4,            # ground on the footplates
+    "shoe_wrench": 6,         # per side [Fx, Fz, My] shoe on the footplate
+}
+TRUTH_SIZE = sum(TRUTH_PORTS.values())
+
+
+class CuffGroundTruth:
     """Ground-truth interaction torques from the cuff bushings (module doc).
 
-    Owns a private context of the (finalized) station plant.
-
-    Input ports:
-        plant_state (nq + nv), grf_true (4) [FLx, FLz, FRx, FRz],
-        shoe_wrench (6): per side [Fx, Fz, My about the world origin] the
-            shoe applies to the footplate (sensors.ContactForces).
-    Output ports:
-        tau_int_true (5), tau_int_joint_true (5), tau_int_fly_true (7),
-        alpha_true (1),
-        cuff_wrench (21): per cuff (CUFF_NAMES order) [Fx, Fz, My] the user
-            applies to the exo at the exo cuff frame, world x/z force [N]
-            and moment about -y [N m].
+    Owns a private context of the (finalized) station plant. The station's
+    sensor sampler (sensors.SensorSampler) evaluates it at every sample,
+    on the state its sensors read, and holds :meth:`packed` as its
+    ``truth`` output, which the station splits into the ``TRUTH_PORTS``:
+    tau_int_true (5), tau_int_joint_true (5), tau_int_fly_true (7),
+    alpha_true (1), cuff_wrench (21: per cuff, CUFF_NAMES order, [Fx, Fz,
+    My] the user applies to the exo at the exo cuff frame, world x/z force
+    [N] and moment about -y [N m]), grf_true (4: [FLx, FLz, FRx, FRz]),
+    shoe_wrench (6: per side [Fx, Fz, My about the world origin] the shoe
+    applies to the footplate).
 
     Speed: Drake computes the seven bushing wrenches (the plant's own force
     law, one call each); the projection J_cᵀ W_c is the planar chain's
@@ -150,9 +160,10 @@ class CuffGroundTruth(LeafSystem):
     Jacobian form, kept as the test reference; equal to 1e-9).
     """
 
+    size = TRUTH_SIZE
+
     def __init__(self, plant, exo, handles: dict[str, CuffHandle], *,
                  flight_velocity_indices):
-        super().__init__()
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._h = [handles[n] for n in CUFF_NAMES]
@@ -164,18 +175,14 @@ class CuffGroundTruth(LeafSystem):
         self._qi = np.asarray(eq, int)          # [x0, z0, θ0, LH, LK, RH, RK]
         self._aq = np.asarray(aq, int)          # [left ankle, right ankle]
         self._init_chain(exo)
-        nx = plant.num_positions() + plant.num_velocities()
-        self._in_x = self.DeclareVectorInputPort("plant_state", nx)
-        self._in_grf = self.DeclareVectorInputPort("grf_true", 4)
-        self._in_shoe = self.DeclareVectorInputPort("shoe_wrench", 6)
-        self.DeclareVectorOutputPort("tau_int_true", 5, self._out("stance"))
-        self.DeclareVectorOutputPort("tau_int_joint_true", 5,
-                                     self._out("joint"))
-        self.DeclareVectorOutputPort("tau_int_fly_true", 7, self._out("fly"))
-        self.DeclareVectorOutputPort("alpha_true", 1, self._out("alpha"))
-        self.DeclareVectorOutputPort("cuff_wrench", 21, self._out("wrench"))
-        self._last_key = None
-        self._last = None
+
+    def packed(self, x: np.ndarray, grf: np.ndarray,
+               shoe: np.ndarray) -> np.ndarray:
+        """The ``truth`` output for a plant state, the true GRF and the
+        shoes' wrenches (:meth:`evaluate`), in ``TRUTH_PORTS`` order."""
+        r = self.evaluate(x, grf, shoe)
+        return np.concatenate([r["stance"], r["joint"], r["fly"], r["alpha"],
+                               r["wrench"], grf, shoe])
 
     def _init_chain(self, exo) -> None:
         """Planar chain data: joint offsets (x, z) in the parent body frame
@@ -216,23 +223,6 @@ class CuffGroundTruth(LeafSystem):
                       np.ones(2),
                       self._k_side, self._k_level, self._k_point,
                       self._k_joint_off)   # compile / load now, not in a run
-
-    def _out(self, key):
-        def calc(context, out: BasicVector):
-            out.SetFromVector(self.compute(context)[key])
-        return calc
-
-    def compute(self, context) -> dict[str, np.ndarray]:
-        """Memoised on (time, inputs): the five outputs share one solve."""
-        x = self._in_x.Eval(context)
-        grf = self._in_grf.Eval(context)
-        shoe = self._in_shoe.Eval(context)
-        key = (context.get_time(), x.tobytes(), grf.tobytes(), shoe.tobytes())
-        if key == self._last_key:
-            return self._last
-        self._last = self.evaluate(x, grf, shoe)
-        self._last_key = key
-        return self._last
 
     @staticmethod
     def _alpha(grf) -> float:

@@ -1,8 +1,12 @@
-"""Simulated X2 sensors, each a LeafSystem that samples its inputs every
-control period (a zero-order hold: discrete state updated at
-t = k·period − offset and at initialization, outputs = state, so no direct
-feedthrough) and adds what the real sensor adds. Output port names are
-exactly ``exo_drake.ports.SENSOR_PORTS``.
+"""Simulated X2 sensors: one LeafSystem, :class:`SensorSampler`, samples
+every sensor each control period (a zero-order hold: one discrete state
+vector updated at t = k·period − offset and at initialization, output =
+state, so no direct feedthrough) and adds what each real sensor adds. Its
+one output holds the ``exo_drake.ports.SENSOR_PORTS`` in their order; the
+station splits it into the named ports with a C++ ``Demultiplexer``. (One
+system and one event per tick instead of one per sensor: every Python
+system in the loop costs its event dispatch, port evaluations and
+callbacks each tick, docs/performance.md.)
 
 Timing (``offset``; the station passes half a plant step). Drake runs all
 discrete updates of one instant on the same pre-update context, so a
@@ -26,42 +30,77 @@ the previous tick, which Drake's discrete plant still runs with the
 command before it, so at the 1.5 ms default that reading is half the new
 command's step and half the previous one's.)
 
-Noise is Gaussian and reproducible: sample k of channel c uses
-``numpy.random.default_rng([seed, c, k])``, so the same scenario seed gives
-the same noise whatever the context or the order of evaluation.
+Noise is Gaussian and reproducible: sample k of channel c is row k mod B
+of the block ``numpy.random.default_rng([seed, c, k div B])`` draws
+(B = NOISE_BLOCK samples), so the same scenario seed gives the same noise
+whatever the context, the order of evaluation or the run's length.
 
-* :class:`JointEncoders` -- exo hip/knee angles and rates (exact).
-* :class:`StrainGauges` -- link-side joint torque (drive.py): the
+What each sensor reads (:meth:`SensorSampler.measure`):
+
+* encoders -- exo hip/knee angles and rates (exact; on the motors: the
+  drive coordinates).
+* strain gauges -- link-side joint torque (drive.py): the
   transmission torque of the compliant drive (a plant state), or, for the
   rigid drive, τ_motor − τ_fric − I_r q̈ averaged over the sample period
   (rigid_gauge.py); optional noise, then quantised to the resolution
   (0.3 Nm hip, 0.1 Nm knee, Section II-A).
-* :class:`BackpackImu` -- θ0 and θ̇0 of the backpack with optional noise and
-  a constant bias.
-* :class:`GroundReactionSensor` -- per-foot GRF from :class:`ContactForces`:
-  ``force_plate`` gives [Fx, Fz], ``insole`` gives [0, Fz] (vertical only,
-  an FSR insole).
-* :class:`ContactForces` (ground truth, not sampled) -- the ground's force
-  on each side's footplate (what a force plate under the foot measures)
-  and the shoe's wrench on the footplate (part of the interaction).
+* IMU -- θ0 and θ̇0 of the backpack with optional noise and a constant
+  bias.
+* force plates -- per-foot GRF summed from the plant's contact results
+  (:class:`ContactTotals`): ``force_plate`` gives [Fx, Fz], ``insole``
+  gives [0, Fz] (vertical only, an FSR insole).
+
+The ground truth (cuffs.CuffGroundTruth) is sampled in the same update, on
+the same state, with the shoes' wrenches on the footplates from the same
+:class:`ContactTotals` pass.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.plant import ContactResults
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import (BasicVector,
-                                       LeafSystem)
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import LeafSystem
 
 from exo_drake.params import ExoParams
+from exo_drake.ports import SENSOR_PORTS
+from exo_drake.station.cuffs import CuffGroundTruth
+from exo_drake.station.scenario import SensorOptions
 
 CH_TORQUE, CH_PITCH, CH_RATE, CH_GRF, CH_BIAS = 1, 2, 3, 4, 5
 
 
+NOISE_BLOCK = 1024   # samples of a channel drawn together
+
+
+def noise_block(seed: int, channel: int, block: int, n: int) -> np.ndarray:
+    """N(0, 1) samples (NOISE_BLOCK, n) of block ``block`` of a channel:
+    samples k = block·NOISE_BLOCK ... (block + 1)·NOISE_BLOCK − 1."""
+    return np.random.default_rng([seed, channel, block]).standard_normal(
+        (NOISE_BLOCK, n))
+
+
 def gaussian(seed: int, channel: int, k: int, n: int) -> np.ndarray:
-    """Reproducible N(0, 1) samples for sample index k of a channel."""
-    return np.random.default_rng([seed, channel, max(int(k), 0)]).standard_normal(n)
+    """Reproducible N(0, 1) samples (n) for sample index k of a channel."""
+    k = max(int(k), 0)
+    return noise_block(seed, channel, k // NOISE_BLOCK, n)[k % NOISE_BLOCK]
+
+
+class _Noise:
+    """:func:`gaussian` of one channel, its current block kept (one
+    generator per NOISE_BLOCK samples instead of one per sample, ~20 µs)."""
+
+    def __init__(self, seed: int, channel: int, n: int):
+        self._seed, self._channel, self._n = int(seed), int(channel), int(n)
+        self._block, self._values = -1, None
+
+    def __call__(self, k: int) -> np.ndarray:
+        k = max(int(k), 0)
+        b = k // NOISE_BLOCK
+        if b != self._block:
+            self._values = noise_block(self._seed, self._channel, b, self._n)
+            self._block = b
+        return self._values[k % NOISE_BLOCK]
 
 
 def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
@@ -73,142 +112,35 @@ def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
     return np.where(res > 0, np.round(x / safe) * safe, x)
 
 
-class _Sampled(LeafSystem):
-    """Base: discrete state groups sampled at ``period`` and at init.
-
-    ``measure(context)`` returns the new values of the groups, in the order
-    they were declared (one sequence per group)."""
-
-    def __init__(self, period: float, sizes: dict[str, int], *,
-                 offset: float = 0.0, sample_at_init: bool = True):
-        super().__init__()
-        self._period = float(period)
-        self._offset = float(offset)
-        self._groups = {}
-        for name, n in sizes.items():
-            idx = self.DeclareDiscreteState(n)
-            self._groups[name] = idx
-            self.DeclareStateOutputPort(name, idx)
-        self._group_idx = tuple(int(i) for i in self._groups.values())
-        # Samples at t = k·period − offset (first at period − offset).
-        first = (self._period - self._offset) % self._period
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, first,
-                                                self._update)
-        if sample_at_init:
-            self.DeclareInitializationDiscreteUpdateEvent(self._update)
-
-    def _k(self, context) -> int:
-        """Index of the control tick this sample is read by."""
-        return int(round((context.get_time() + self._offset) / self._period))
-
-    def _update(self, context, discrete_state):
-        for idx, value in zip(self._group_idx, self.measure(context)):
-            discrete_state.set_value(idx, value)
-
-    def measure(self, context) -> tuple:
-        raise NotImplementedError
+# The sampler's state: the SENSOR_PORTS in their order, one vector.
+SAMPLE_SLICES = {}
+_start = 0
+for _name, _n in SENSOR_PORTS.items():
+    SAMPLE_SLICES[_name] = slice(_start, _start + _n)
+    _start += _n
+SAMPLE_SIZE = _start
+_ENC = slice(SAMPLE_SLICES["joint_position"].start,
+             SAMPLE_SLICES["joint_velocity"].stop)
+_TAU = SAMPLE_SLICES["joint_torque_measured"]
+_IMU = slice(SAMPLE_SLICES["backpack_pitch"].start,
+             SAMPLE_SLICES["backpack_rate"].stop)
+_GRF = slice(SAMPLE_SLICES["grf_left"].start, SAMPLE_SLICES["grf_right"].stop)
 
 
-class JointEncoders(_Sampled):
-    """Input plant_state; outputs joint_position (4), joint_velocity (4)."""
+class ContactTotals:
+    """Ground reaction and shoe-footplate wrench on each side, summed from
+    the plant's ContactResults (one pass over the point contacts).
 
-    def __init__(self, *, period: float, nq: int, nv: int,
-                 position_indices, velocity_indices, offset: float = 0.0):
-        super().__init__(period, {"joint_position": 4, "joint_velocity": 4},
-                         offset=offset)
-        self._nq = nq
-        self._qi = np.asarray(position_indices, int)
-        self._vi = np.asarray(velocity_indices, int)
-        self._xi = nq + self._vi
-        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
-
-    def measure(self, context):
-        x = self._in_x.Eval(context)
-        return x[self._qi], x[self._xi]
-
-
-class StrainGauges(_Sampled):
-    """The link-side joint-torque reading (Section II-A).
-
-    Input port:
-        joint_torque_link (4): the true torque in the gauged link section
-            [Nm] -- the transmission torque of the compliant drive
-            (exo_plant.transmission_torque_matrix), or the rigid drive's
-            window mean (rigid_gauge.py).
-    Output port:
-        joint_torque_measured (4): the sample, with optional noise, then
-            quantised to the resolution [Nm].
+    ``(results) -> (grf, shoe)``: grf (4) = [F_left_x, F_left_z, F_right_x,
+    F_right_z] [N], the ground's force on that side's footplate (the
+    person's shoe touches only the plate) -- what a force plate under the
+    foot measures; shoe (6) = per side [Fx, Fz, My] the shoe applies to the
+    exo's footplate: world x/z force [N] and moment about the world origin,
+    about -y (the planar sign of every wrench here) [N m].
     """
 
-    def __init__(self, params: ExoParams, *, period: float,
-                 noise_std: float = 0.0, quantise_readings: bool = True,
-                 seed: int = 0, offset: float = 0.0):
-        super().__init__(period, {"joint_torque_measured": 4}, offset=offset)
-        s = params.sensors
-        self._res = np.array([s.torque_resolution_hip, s.torque_resolution_knee,
-                              s.torque_resolution_hip, s.torque_resolution_knee])
-        if not quantise_readings:
-            self._res = np.zeros(4)
-        self._std, self._seed = float(noise_std), int(seed)
-        self._quantise = bool(np.any(self._res > 0))
-        self._in_tau = self.DeclareVectorInputPort("joint_torque_link", 4)
-
-    def measure(self, context):
-        tau = self._in_tau.Eval(context)
-        if self._std > 0:
-            tau = tau + self._std * gaussian(self._seed, CH_TORQUE,
-                                             self._k(context), 4)
-        return (quantise(tau, self._res) if self._quantise else tau,)
-
-
-class BackpackImu(_Sampled):
-    """Backpack pitch θ0 and rate from the plant state, + noise and bias."""
-
-    def __init__(self, *, period: float, nq: int, nv: int, pitch_index: int,
-                 rate_index: int, pitch_noise_std: float = 0.0,
-                 rate_noise_std: float = 0.0, pitch_bias: float = 0.0,
-                 rate_bias: float = 0.0, seed: int = 0, offset: float = 0.0):
-        super().__init__(period, {"backpack_pitch": 1, "backpack_rate": 1},
-                         offset=offset)
-        self._nq, self._qi, self._vi = nq, int(pitch_index), int(rate_index)
-        self._std = (float(pitch_noise_std), float(rate_noise_std))
-        self._bias = (float(pitch_bias), float(rate_bias))
-        self._seed = int(seed)
-        self._xi = nq + self._vi
-        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
-
-    def measure(self, context):
-        x = self._in_x.Eval(context)
-        pitch = x[self._qi] + self._bias[0]
-        rate = x[self._xi] + self._bias[1]
-        if self._std[0] > 0:
-            pitch += self._std[0] * gaussian(self._seed, CH_PITCH,
-                                             self._k(context), 1)[0]
-        if self._std[1] > 0:
-            rate += self._std[1] * gaussian(self._seed, CH_RATE,
-                                            self._k(context), 1)[0]
-        return (pitch,), (rate,)
-
-
-class ContactForces(LeafSystem):
-    """Ground reaction and shoe-footplate wrench on each side, from the
-    plant's ContactResults.
-
-    Input ports:
-        contact_results (abstract ContactResults).
-    Output ports:
-        grf_true (4): [F_left_x, F_left_z, F_right_x, F_right_z] [N], the
-            ground's force on that side's feet (the exo's footplate; the
-            person's shoe touches only the plate) -- what a force plate
-            under the foot measures.
-        shoe_wrench (6): per side [Fx, Fz, My] the shoe applies to the exo's
-            footplate: world x/z force [N] and moment about the world
-            origin, about -y (the planar sign of every wrench here) [N m].
-    """
-
-    def __init__(self, plant, *, left_bodies, right_bodies,
-                 plates=None, shoes=None):
-        super().__init__()
+    def __init__(self, plant, *, left_bodies, right_bodies, plates=(),
+                 shoes=()):
         self._side = {}
         for b in left_bodies:
             self._side[int(b.index())] = 0
@@ -216,29 +148,10 @@ class ContactForces(LeafSystem):
             self._side[int(b.index())] = 1
         self._world = int(plant.world_body().index())
         # (plate body, shoe body) index -> side
-        self._plate = {int(b.index()): k for k, b in enumerate(plates or ())}
-        self._shoe = {int(b.index()): k for k, b in enumerate(shoes or ())}
-        self._in_res = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
-        self.DeclareVectorOutputPort("grf_true", 4, self._calc)
-        self.DeclareVectorOutputPort("shoe_wrench", 6, self._calc_shoe)
-        self._memo_t, self._memo = None, None
+        self._plate = {int(b.index()): k for k, b in enumerate(plates)}
+        self._shoe = {int(b.index()): k for k, b in enumerate(shoes)}
 
-    def _totals(self, context):
-        t = context.get_time()
-        if t != self._memo_t:
-            self._memo, self._memo_t = self.total(context), t
-        return self._memo
-
-    def _calc(self, context, out: BasicVector):
-        out.set_value(self._totals(context)[0])
-
-    def _calc_shoe(self, context, out: BasicVector):
-        out.set_value(self._totals(context)[1])
-
-    def total(self, context) -> tuple[np.ndarray, np.ndarray]:
-        """([FLx, FLz, FRx, FRz], shoe wrench (6)) from the contact results."""
-        res = self._in_res.Eval(context)
+    def __call__(self, res: ContactResults) -> tuple[np.ndarray, np.ndarray]:
         f = [0.0, 0.0, 0.0, 0.0]
         w = [0.0] * 6
         side, world = self._side, self._world
@@ -272,36 +185,131 @@ class ContactForces(LeafSystem):
         return np.array(f), np.array(w)
 
 
-class GroundReactionSensor(_Sampled):
-    """Force plates ([Fx, Fz] per foot) or insoles ([0, Fz]), sampled.
+class SensorSampler(LeafSystem):
+    """The X2's sensors, sampled together (module doc).
 
     Input ports:
-        grf_true (4) from :class:`ContactForces`.
+        plant_state (nq + nv);
+        joint_torque_link (4): the true torque in the gauged link section
+            [Nm] -- the transmission torque of the compliant drive
+            (exo_plant.transmission_torque_matrix), or the rigid drive's
+            window mean (rigid_gauge.py);
+        contact_results (abstract ContactResults).
     Output ports:
-        grf_left (2), grf_right (2).
+        samples (SAMPLE_SIZE): the ``SENSOR_PORTS`` in their order
+            (``SAMPLE_SLICES``), the station splits it into the named ports;
+        truth (with ``truth``, cuffs.TRUTH_SIZE): the ground truth
+            (cuffs.CuffGroundTruth.packed) of the same sample: the state
+            and contact results the sensors read, summed once.
 
-    No sample at initialization: before the plant's first step its
-    (sampled) contact results are empty, so the plates would read 0 N at
-    t = 0 and the gait state machine would start in flight and hold it for
-    its 150 ms debounce. The state starts at zero; the station's
-    ``set_initial_state`` writes the static load of the initial posture
-    (:meth:`Station.initial_grf`).
+    One periodic update at t = k·period − offset (first at period − offset)
+    and one at initialization; outputs = state (no direct feedthrough).
+    With the station's offset (half a plant step) a sample shows the state
+    after the plant's step one step before the tick, which is also the
+    state a log at the tick reads (Drake publishes at the end of a step,
+    before the updates of that instant): the logged ground truth is the
+    truth of the state the controller's sensors saw.
+    The force plates are not sampled at initialization: before the plant's
+    first step its (sampled) contact results are empty, so they would read
+    0 N at t = 0 and the gait state machine would start in flight and hold
+    it for its 150 ms debounce. Their entries keep the state's value, which
+    the station's ``set_initial_state`` sets to the static load of the
+    initial posture (:meth:`Station.initial_grf`).
     """
 
-    def __init__(self, *, period: float, mode: str = "force_plate",
-                 noise_std: float = 0.0, seed: int = 0, offset: float = 0.0):
-        if mode not in ("force_plate", "insole"):
-            raise ValueError(f"mode: must be 'force_plate' or 'insole', got {mode!r}")
-        super().__init__(period, {"grf_left": 2, "grf_right": 2},
-                         offset=offset, sample_at_init=False)
-        self._insole = mode == "insole"
-        self._std, self._seed = float(noise_std), int(seed)
-        self._in_f = self.DeclareVectorInputPort("grf_true", 4)
+    def __init__(self, params: ExoParams, contact: ContactTotals, *,
+                 period: float, nq: int, nv: int, position_indices,
+                 velocity_indices, pitch_index: int, rate_index: int,
+                 options: SensorOptions | None = None, seed: int = 0,
+                 offset: float = 0.0, truth: CuffGroundTruth | None = None):
+        super().__init__()
+        options = SensorOptions() if options is None else options
+        if options.grf_mode not in ("force_plate", "insole"):
+            raise ValueError("sensors.grf_mode: must be 'force_plate' or "
+                             f"'insole', got {options.grf_mode!r}")
+        self._period, self._offset = float(period), float(offset)
+        self._contact = contact
+        self._opt = options
+        s = params.sensors
+        res = np.array([s.torque_resolution_hip, s.torque_resolution_knee,
+                        s.torque_resolution_hip, s.torque_resolution_knee])
+        self._res = res if options.torque_quantise else np.zeros(4)
+        self._quantise = bool(np.any(self._res > 0))
+        self._noise = {c: _Noise(seed, c, n) for c, n in (
+            (CH_TORQUE, 4), (CH_PITCH, 1), (CH_RATE, 1), (CH_GRF, 4))}
+        # State entries read off the plant state, in sample order:
+        # encoders (positions, rates), then IMU pitch and rate.
+        xq = np.asarray(position_indices, int)
+        xv = nq + np.asarray(velocity_indices, int)
+        self._enc = np.concatenate([xq, xv])
+        self._imu = np.array([pitch_index, nq + rate_index], int)
+        self._imu_bias = np.array([options.imu_pitch_bias,
+                                   options.imu_rate_bias])
+        self._insole = options.grf_mode == "insole"
+        self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
+        self._in_tau = self.DeclareVectorInputPort("joint_torque_link", 4)
+        self._in_res = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self._state = self.DeclareDiscreteState(SAMPLE_SIZE)
+        self.DeclareStateOutputPort("samples", self._state)
+        self._truth = truth
+        if truth is not None:
+            self._truth_state = self.DeclareDiscreteState(truth.size)
+            self.DeclareStateOutputPort("truth", self._truth_state)
+        first = (self._period - self._offset) % self._period
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, first,
+                                                self._periodic)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initial)
 
-    def measure(self, context):
-        f = self._in_f.Eval(context)
-        if self._std > 0:
-            f = f + self._std * gaussian(self._seed, CH_GRF, self._k(context), 4)
+    def _k(self, context) -> int:
+        """Index of the control tick this sample is read by."""
+        return int(round((context.get_time() + self._offset) / self._period))
+
+    def _periodic(self, context, discrete_state):
+        self._sample(context, discrete_state, None)
+
+    def _initial(self, context, discrete_state):
+        held = context.get_discrete_state(self._state).value()[_GRF].copy()
+        self._sample(context, discrete_state, held)
+
+    def _sample(self, context, discrete_state, held) -> None:
+        x = self._in_x.Eval(context)
+        grf, shoe = self._contact(self._in_res.Eval(context))
+        out = self.measure(context, grf, x)
+        if held is not None:
+            out[_GRF] = held
+        discrete_state.set_value(self._state, out)
+        if self._truth is not None:
+            discrete_state.set_value(self._truth_state,
+                                     self._truth.packed(x, grf, shoe))
+
+    def measure(self, context, grf: np.ndarray,
+                x: np.ndarray | None = None) -> np.ndarray:
+        """One sample of every sensor; ``grf`` the true ground forces (4),
+        ``x`` the plant state (None: the input's)."""
+        o, noise, k = self._opt, self._noise, None
+        if x is None:
+            x = self._in_x.Eval(context)
+        out = np.empty(SAMPLE_SIZE)
+        out[_ENC] = x[self._enc]
+        tau = self._in_tau.Eval(context)
+        if o.torque_noise_std > 0:
+            k = self._k(context)
+            tau = tau + o.torque_noise_std * noise[CH_TORQUE](k)
+        out[_TAU] = quantise(tau, self._res) if self._quantise else tau
+        imu = x[self._imu] + self._imu_bias
+        if o.imu_pitch_noise_std > 0 or o.imu_rate_noise_std > 0:
+            k = self._k(context) if k is None else k
+            if o.imu_pitch_noise_std > 0:
+                imu[0] += o.imu_pitch_noise_std * noise[CH_PITCH](k)[0]
+            if o.imu_rate_noise_std > 0:
+                imu[1] += o.imu_rate_noise_std * noise[CH_RATE](k)[0]
+        out[_IMU] = imu
+        f = np.array(grf, float)
+        if o.grf_noise_std > 0:
+            k = self._k(context) if k is None else k
+            f += o.grf_noise_std * noise[CH_GRF](k)
         if self._insole:
             f[[0, 2]] = 0.0
-        return f[:2], f[2:]
+        out[_GRF] = f
+        return out

@@ -47,13 +47,13 @@ from pydrake.geometry import (CollisionFilterDeclaration, GeometrySet,
                               SceneGraphConfig)
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, MatrixGain
+from pydrake.systems.primitives import Adder, Demultiplexer, MatrixGain
 
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.params import GRAVITY, JOINT_NAMES, ExoParams, load_params, validate
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
 from exo_drake.station.anthropometry import Anthropometry, make_anthropometry
-from exo_drake.station.cuffs import CuffGroundTruth, add_cuffs
+from exo_drake.station.cuffs import TRUTH_PORTS, CuffGroundTruth, add_cuffs
 from exo_drake.station.drive import make_drive
 from exo_drake.station.exo_plant import (PLATE_STIFFNESS_FACTOR, ExoModel,
                                          add_exo_plant, add_ground,
@@ -77,9 +77,8 @@ from exo_drake.station.person_learning import make_feedforward_learner
 from exo_drake.station.person_reference import make_person_reference
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.station.scenario import Scenario, check_time_step
-from exo_drake.station.sensors import (BackpackImu, ContactForces,
-                                       GroundReactionSensor, JointEncoders,
-                                       StrainGauges)
+from exo_drake.station.sensors import (SAMPLE_SLICES, ContactTotals,
+                                       SensorSampler)
 
 
 def fit_params(params: ExoParams, anthro: Anthropometry) -> ExoParams:
@@ -112,6 +111,7 @@ class Station:
     params: ExoParams
     anthro: Anthropometry
     cuffs: dict
+    truth: CuffGroundTruth     # the ground truth the sensor sampler holds
 
     def initial_person_state(self, t: float = 0.0):
         """Reference (q, v) of the 9 person coordinates at time t."""
@@ -155,12 +155,15 @@ class Station:
         plant.SetVelocities(ctx, v)
         # Drake's sampled contact results are empty before the plant's
         # first step, so the force plates are not sampled at initialization
-        # (sensors.GroundReactionSensor): they start at the static load.
-        grf = self.diagram.GetSubsystemByName("grf_sensor")
-        gctx = grf.GetMyMutableContextFromRoot(root_context)
+        # (sensors.SensorSampler): they start at the static load.
+        sensors = self.diagram.GetSubsystemByName("sensors")
+        sample = sensors.GetMyMutableContextFromRoot(
+            root_context).get_mutable_discrete_state(0)
         f = self.initial_grf(t)
-        gctx.SetDiscreteState(0, f[:2])
-        gctx.SetDiscreteState(1, f[2:])
+        grf = slice(SAMPLE_SLICES["grf_left"].start,
+                    SAMPLE_SLICES["grf_right"].stop)
+        for i, value in zip(range(grf.start, grf.stop), f):
+            sample.SetAtIndex(i, value)
 
     def holding_torque(self, t: float = 0.0) -> np.ndarray:
         """[LH, LK, RH, RK] joint torques [Nm] that hold the exo still in
@@ -414,6 +417,15 @@ def connect_person(b: DiagramBuilder, sp: StationPlant, scenario: Scenario,
               plant.get_actuation_input_port(person.instance))
 
 
+def _split(b: DiagramBuilder, name: str, port, sizes: dict[str, int]
+           ) -> dict:
+    """A C++ ``Demultiplexer`` named ``name`` splitting ``port`` into
+    ``sizes`` (name -> size, in order); returns name -> output port."""
+    demux = b.AddNamedSystem(name, Demultiplexer(list(sizes.values())))
+    b.Connect(port, demux.get_input_port())
+    return {n: demux.get_output_port(i) for i, n in enumerate(sizes)}
+
+
 def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                  builder: DiagramBuilder | None = None) -> Station:
     """Build the station Diagram for ``scenario`` (see module doc).
@@ -497,58 +509,39 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     se = scenario.sensors
     lead = (0.5 * scenario.time_step
             if scenario.time_step < period - 1e-12 else 0.0)
-    enc = b.AddNamedSystem("encoders", JointEncoders(
-        period=period, nq=nq, nv=nv, position_indices=dq,
-        velocity_indices=dv, offset=lead))
-    b.Connect(plant.get_state_output_port(), enc.GetInputPort("plant_state"))
-    gauges = b.AddNamedSystem("strain_gauges", StrainGauges(
-        params, period=period, noise_std=se.torque_noise_std,
-        quantise_readings=se.torque_quantise, seed=scenario.seed,
-        offset=lead))
-    b.Connect(link_torque_out, gauges.GetInputPort("joint_torque_link"))
-    imu = b.AddNamedSystem("imu", BackpackImu(
-        period=period, nq=nq, nv=nv, pitch_index=int(eq[2]),
-        rate_index=int(ev[2]), pitch_noise_std=se.imu_pitch_noise_std,
-        rate_noise_std=se.imu_rate_noise_std, pitch_bias=se.imu_pitch_bias,
-        rate_bias=se.imu_rate_bias, seed=scenario.seed, offset=lead))
-    b.Connect(plant.get_state_output_port(), imu.GetInputPort("plant_state"))
-    contact = b.AddNamedSystem("contact_forces", ContactForces(
+    contact = ContactTotals(
         plant, left_bodies=[exo.bodies["left_foot"]],
         right_bodies=[exo.bodies["right_foot"]],
         plates=[exo.bodies[f"{s}_foot"] for s in ("left", "right")],
-        shoes=[person.bodies[f"{s}_foot"] for s in ("left", "right")]))
+        shoes=[person.bodies[f"{s}_foot"] for s in ("left", "right")])
+    truth = CuffGroundTruth(plant, exo, cuffs, flight_velocity_indices=ev)
+    sensors = b.AddNamedSystem("sensors", SensorSampler(
+        params, contact, period=period, nq=nq, nv=nv, position_indices=dq,
+        velocity_indices=dv, pitch_index=int(eq[2]), rate_index=int(ev[2]),
+        options=se, seed=scenario.seed, offset=lead, truth=truth))
+    b.Connect(plant.get_state_output_port(),
+              sensors.GetInputPort("plant_state"))
+    b.Connect(link_torque_out, sensors.GetInputPort("joint_torque_link"))
     b.Connect(plant.get_contact_results_output_port(),
-              contact.GetInputPort("contact_results"))
-    grf = b.AddNamedSystem("grf_sensor", GroundReactionSensor(
-        period=period, mode=se.grf_mode, noise_std=se.grf_noise_std,
-        seed=scenario.seed, offset=lead))
-    b.Connect(contact.GetOutputPort("grf_true"), grf.GetInputPort("grf_true"))
-
-    truth = b.AddNamedSystem("ground_truth", CuffGroundTruth(
-        plant, exo, cuffs, flight_velocity_indices=ev))
-    b.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
-    b.Connect(contact.GetOutputPort("grf_true"), truth.GetInputPort("grf_true"))
-    b.Connect(contact.GetOutputPort("shoe_wrench"),
-              truth.GetInputPort("shoe_wrench"))
+              sensors.GetInputPort("contact_results"))
+    sensor_out = _split(b, "sensor_ports", sensors.GetOutputPort("samples"),
+                        SENSOR_PORTS)
+    # Ground truth, sampled with the sensors on the same state (cuffs.py).
+    truth_out = _split(b, "truth_ports", sensors.GetOutputPort("truth"),
+                       TRUTH_PORTS)
 
     # Exports.
     b.ExportInput(drive.GetInputPort("motor_torque"), COMMAND_PORT[0])
-    sensor_src = {"joint_position": enc, "joint_velocity": enc,
-                  "joint_torque_measured": gauges, "backpack_pitch": imu,
-                  "backpack_rate": imu, "grf_left": grf, "grf_right": grf}
     for name in SENSOR_PORTS:
-        b.ExportOutput(sensor_src[name].GetOutputPort(name), name)
-    for name in ("tau_int_true", "tau_int_joint_true", "tau_int_fly_true",
-                 "alpha_true", "cuff_wrench"):
-        b.ExportOutput(truth.GetOutputPort(name), name)
-    b.ExportOutput(contact.GetOutputPort("grf_true"), "grf_true")
+        b.ExportOutput(sensor_out[name], name)
+    for name in TRUTH_PORTS:
+        b.ExportOutput(truth_out[name], name)
     b.ExportOutput(human.get_output_port(), "human_joint_torque")
     b.ExportOutput(human_q.get_output_port(), "human_q")
     b.ExportOutput(drive.GetOutputPort("motor_torque_applied"),
                    "motor_torque_applied")
     b.ExportOutput(drive.GetOutputPort("friction_torque"), "friction_torque")
     b.ExportOutput(link_torque_out, "joint_torque_link")
-    b.ExportOutput(contact.GetOutputPort("shoe_wrench"), "shoe_wrench")
     b.ExportOutput(person_ref.GetOutputPort("reference_phase"),
                    "reference_phase")
     b.ExportOutput(person_ref.GetOutputPort("reference_stance"),
@@ -561,4 +554,4 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     if builder is not None:
         builder.AddSystem(diagram)
     return Station(diagram, plant, scene_graph, exo, person, ref, ff,
-                   scenario, params, anthro, cuffs)
+                   scenario, params, anthro, cuffs, truth)
