@@ -59,8 +59,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable,
                                     LinearBushingRollPitchYaw)
 
-from exo_drake._jit import C1, I1, R1, R2, Tuple, kernel
+from exo_drake._jit import C1, I1, R1, R2, Tuple, core, kernel
 from exo_drake.station.exo_plant import exo_index_map
+from exo_drake.station.person import person_coordinate_map
 
 CUFF_NAMES = ("trunk_brace", "left_thigh", "left_shank", "left_foot_strap",
               "right_thigh", "right_shank", "right_foot_strap")
@@ -73,8 +74,9 @@ FOOT_ON_GROUND_FORCE = 20.0
 def airborne(grf: np.ndarray) -> np.ndarray:
     """Per side [left, right] the weight, 1 (plate off the ground) to 0 (on
     it), of the foot's human wrenches in the interaction (module doc)."""
-    return np.array([min(max(2.0 - float(fz) / FOOT_ON_GROUND_FORCE, 0.0), 1.0)
-                     for fz in (grf[1], grf[3])])
+    fl, fr = float(grf[1]), float(grf[3])
+    return np.array([min(max(2.0 - fl / FOOT_ON_GROUND_FORCE, 0.0), 1.0),
+                     min(max(2.0 - fr / FOOT_ON_GROUND_FORCE, 0.0), 1.0)])
 
 
 @dc.dataclass
@@ -151,19 +153,21 @@ class CuffGroundTruth:
     shoe_wrench (6: per side [Fx, Fz, My about the world origin] the shoe
     applies to the footplate).
 
-    Speed: Drake computes the seven bushing wrenches (the plant's own force
-    law, one call each); the projection J_cᵀ W_c is the planar chain's
-    moment-arm form of the same Jacobians (:meth:`evaluate`), from the
-    joint offsets read off the finalized plant, so one evaluation costs
-    ~10 Drake calls and one numba kernel instead of ~40 calls
-    (:meth:`evaluate_reference` is the
-    Jacobian form, kept as the test reference; equal to 1e-9).
+    Speed: one numba kernel, no Drake call (:meth:`evaluate`). The person's
+    and the exo's planar chains give each cuff's two frames, their
+    velocities and angles, from the joint offsets read off the finalized
+    plant; the bushing wrench is Drake's LinearBushingRollPitchYaw law in
+    the plane (:func:`_bushing`); the projection J_cᵀ W_c is the chain's
+    moment-arm form of the same Jacobians. :meth:`evaluate_reference` is
+    the straightforward form -- Drake's bushing wrenches, frame rotations
+    and Jacobians -- kept as the test reference (equal to 1e-9). (Seven
+    Drake bushing calls alone cost ~50 µs of the tick, binding overhead.)
     """
 
     size = TRUTH_SIZE
 
-    def __init__(self, plant, exo, handles: dict[str, CuffHandle], *,
-                 flight_velocity_indices):
+    def __init__(self, plant, exo, person, handles: dict[str, CuffHandle],
+                 *, flight_velocity_indices):
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._h = [handles[n] for n in CUFF_NAMES]
@@ -171,23 +175,39 @@ class CuffGroundTruth:
         self._vi = np.asarray(flight_velocity_indices, int)
         self._ankle = {s: exo.bodies[f"{s}_foot"].body_frame()
                        for s in ("left", "right")}
-        eq, _, aq, _ = exo_index_map(plant, exo)
+        eq, _, aq, av = exo_index_map(plant, exo)
+        nq = plant.num_positions()
+        pq, pv = person_coordinate_map(plant, person)
+        # One gather of the state: exo flight q (7), its v (7), ankle q (2)
+        # and v (2), the person's q (9) and v (9) (PERSON_COORDS order).
+        self._gather = np.concatenate([eq, nq + self._vi, aq, nq + av, pq,
+                                       nq + pv]).astype(int)
         self._qi = np.asarray(eq, int)          # [x0, z0, θ0, LH, LK, RH, RK]
         self._aq = np.asarray(aq, int)          # [left ankle, right ankle]
-        self._init_chain(exo)
+        self._kernel = _truth_kernel.entry()
+        self._init_chain(exo, person)
 
     def packed(self, x: np.ndarray, grf: np.ndarray,
                shoe: np.ndarray) -> np.ndarray:
         """The ``truth`` output for a plant state, the true GRF and the
         shoes' wrenches (:meth:`evaluate`), in ``TRUTH_PORTS`` order."""
-        r = self.evaluate(x, grf, shoe)
-        return np.concatenate([r["stance"], r["joint"], r["fly"], r["alpha"],
-                               r["wrench"], grf, shoe])
+        fly, st_l, st_r, wrench = self._packed_core(x, grf, shoe)
+        alpha = self._alpha(grf)
+        out = np.empty(TRUTH_SIZE)
+        out[:5] = alpha * st_l + (1 - alpha) * st_r
+        out[5:10] = fly[2:]
+        out[10:17] = fly
+        out[17] = alpha
+        out[18:39] = wrench
+        out[39:43] = grf
+        out[43:49] = shoe
+        return out
 
-    def _init_chain(self, exo) -> None:
-        """Planar chain data: joint offsets (x, z) in the parent body frame
-        and each cuff's link (level 0 backpack, 1 thigh, 2 shank, 3 foot)
-        and point (x, z) in that link's frame."""
+    def _init_chain(self, exo, person) -> None:
+        """Planar chain data: joint offsets (x, z) in the parent body frame,
+        of the exo and of the person, each cuff's link (level 0 backpack /
+        HAT, 1 thigh, 2 shank, 3 foot) and point (x, z) in that link's
+        frame (the same on both), and its bushing constants."""
         def xz(frame):
             X = frame.GetFixedPoseInBodyFrame()
             if not np.allclose(X.rotation().matrix(), np.eye(3), atol=1e-12):
@@ -195,34 +215,61 @@ class CuffGroundTruth:
                                  "the planar ground truth needs none")
             p = X.translation()
             return (float(p[0]), float(p[2]))
-        self._joint_off = {}
-        for s in ("left", "right"):
-            for j in ("hip", "knee", "ankle"):
-                joint = exo.joints[f"{s}_{j}"]
-                if xz(joint.frame_on_child()) != (0.0, 0.0):
-                    raise ValueError(f"{s}_{j}: child frame off the body origin")
-                self._joint_off[(s, j)] = xz(joint.frame_on_parent())
-        body_level = {"backpack": (None, 0)}
+
+        def offsets(joints, who):
+            out = []
+            for s in ("left", "right"):
+                for j in ("hip", "knee", "ankle"):
+                    joint = joints[f"{s}_{j}"]
+                    if xz(joint.frame_on_child()) != (0.0, 0.0):
+                        raise ValueError(f"{who} {s}_{j}: child frame off "
+                                         "the body origin")
+                    if not np.allclose(joint.revolute_axis(), [0, -1, 0]):
+                        raise ValueError(f"{who} {s}_{j}: the planar ground "
+                                         "truth needs joints about -y")
+                    out.append(xz(joint.frame_on_parent()))
+            return np.array(out)
+        self._k_joint_off = offsets(exo.joints, "exo")
+        self._k_person_off = offsets(person.joints, "person")
+        for name, axis in (("pelvis_x", [1, 0, 0]), ("pelvis_z", [0, 0, 1])):
+            j = person.joints[name]
+            if not np.allclose(j.translation_axis(), axis):
+                raise ValueError(f"person {name}: axis {j.translation_axis()}, "
+                                 f"the planar ground truth needs {axis}")
+        if not np.allclose(person.joints["trunk_pitch"].revolute_axis(),
+                           [0, -1, 0]):
+            raise ValueError("person trunk_pitch: the planar ground truth "
+                             "needs a joint about -y")
+        body_level = {"backpack": (None, 0), "hat": (None, 0)}
         for s in ("left", "right"):
             for lvl, part in ((1, "thigh"), (2, "shank"), (3, "foot")):
                 body_level[exo.bodies[f"{s}_{part}"].name()] = (s, lvl)
         self._cuff_link = []
+        gains = []
         for h in self._h:
             side, lvl = body_level[h.exo_frame.body().name()]
+            if (body_level[h.person_frame.body().name()] != (side, lvl)
+                    or xz(h.person_frame) != xz(h.exo_frame)):
+                raise ValueError(f"{h.name}: person and exo cuff frames not "
+                                 "at the same place of the same segment")
             self._cuff_link.append((side, lvl, xz(h.exo_frame)))
+            b = h.bushing
+            k, d = b.force_stiffness_constants(), b.force_damping_constants()
+            if k[0] != k[2] or d[0] != d[2]:
+                raise ValueError(f"{h.name}: the planar bushing law needs "
+                                 "equal x and z force constants")
+            gains.append([k[0], d[0], b.torque_stiffness_constants()[1],
+                          b.torque_damping_constants()[1]])
+        self._k_gains = np.array(gains)
         # The same as arrays for the kernel (side -1 = backpack, 0, 1).
         self._k_side = np.array([-1 if s is None else ("left", "right").index(s)
                                  for s, _, _ in self._cuff_link], np.int64)
         self._k_level = np.array([lvl for _, lvl, _ in self._cuff_link],
                                  np.int64)
         self._k_point = np.array([p for _, _, p in self._cuff_link])
-        self._k_joint_off = np.array([self._joint_off[(s, j)]
-                                      for s in ("left", "right")
-                                      for j in ("hip", "knee", "ankle")])
-        _truth_kernel(np.zeros(7), np.zeros(2), np.zeros((7, 6)), np.zeros(6),
-                      np.ones(2),
-                      self._k_side, self._k_level, self._k_point,
-                      self._k_joint_off)   # compile / load now, not in a run
+        self.evaluate(np.zeros(self._plant.num_positions()
+                               + self._plant.num_velocities()),
+                      np.zeros(4))   # compile / load now, not in a run
 
     @staticmethod
     def _alpha(grf) -> float:
@@ -239,19 +286,19 @@ class CuffGroundTruth:
         every rotational entry whose joint O is proximal to the cuff is
         m + (P − O) × f (× = moment about -y); likewise Jₐᵀ g = (A − O) × g.
         """
-        ctx = self._ctx
-        self._plant.SetPositionsAndVelocities(ctx, x)
-        F = np.array([b.CalcBushingSpatialForceOnFrameC(ctx).get_coeffs()
-                      for b in self._bushings])
-        shoe = np.zeros(6) if shoe is None else np.asarray(shoe, float)
-        fly, st_l, st_r, wrench = _truth_kernel(
-            x[self._qi], x[self._aq], F, shoe, airborne(grf), self._k_side,
-            self._k_level, self._k_point, self._k_joint_off)
+        fly, st_l, st_r, wrench = self._packed_core(x, grf, shoe)
         alpha = self._alpha(grf)
         return {"fly": fly, "joint": fly[2:].copy(),
                 "stance": alpha * st_l + (1 - alpha) * st_r,
                 "alpha": np.array([alpha]), "wrench": wrench,
                 "stance_left": st_l, "stance_right": st_r}
+
+    def _packed_core(self, x, grf, shoe):
+        g = np.asarray(x, float)[self._gather]
+        shoe = np.zeros(6) if shoe is None else np.asarray(shoe, float)
+        return self._kernel(g, shoe, airborne(grf), self._k_side,
+                            self._k_level, self._k_point, self._k_joint_off,
+                            self._k_person_off, self._k_gains)
 
     def evaluate_reference(self, x: np.ndarray, grf: np.ndarray,
                            shoe: np.ndarray | None = None
@@ -301,39 +348,103 @@ class CuffGroundTruth:
                 "stance_left": stance["left"], "stance_right": stance["right"]}
 
 
-@kernel(Tuple((C1, C1, C1, C1))(R1, R1, R2, R1, R1, I1, I1, R2, R2))
-def _truth_kernel(q, ankle, F, shoe, airborne, side, level, point, joint_off):
-    """Planar J_cᵀ W_c of :meth:`CuffGroundTruth.evaluate`.
-
-    q: flight coordinates [x0, z0, θ0, LH, LK, RH, RK]; ankle: [left,
-    right] ankle angles; F (7, 6): per cuff Drake's F_C_C = [τ; f] at the
-    exo cuff frame origin, expressed in that frame; shoe (6): per side the
-    shoe's [fx, fz, m] on the footplate (world force, moment about the
-    world origin, about -y); airborne (2): per side the weight of that
-    foot's human wrenches (strap and shoe) in the interaction, 1 with the
-    footplate off the ground, 0 on it; side (7): -1 backpack, 0 left, 1 right; level
-    (7): 0 backpack, 1 thigh, 2 shank, 3 foot; point (7, 2): cuff (x, z) in
-    its link frame; joint_off (6, 2): hip, knee, ankle offsets (x, z) in the
-    parent link frame, left then right. Returns fly (7), stance_left (5),
-    stance_right (5), wrench (21).
-    """
-    obx, obz, th0 = q[0], q[1], q[2]
-    # Per side s: angle[s, lvl] of backpack/thigh/shank/foot, joint points
-    # pts[s, j] (j = 0 hip axis, 1 hip, 2 knee, 3 ankle).
+@core
+def _chain(x, z, th, vx, vz, w, q, qd, off):
+    """A planar body (backpack / HAT) at (x, z), angle th, and its two legs
+    (joints [LH, LK, LA, RH, RK, RA] at angles q, rates qd; off (6, 2)
+    their offsets in the parent frame): per side s the link angles ang[s,
+    lvl] and rates om[s, lvl] (level 0 body, 1 thigh, 2 shank, 3 foot),
+    the joint points pts[s, j] and their velocities vel[s, j] (j = 0 the
+    body's origin, 1 hip, 2 knee, 3 ankle). Angles about -y: a link at
+    angle φ maps its (x, z) to (c x − s z, s x + c z), and a point r of it
+    moves at φ̇ (−r_z, r_x) relative to the link origin."""
     ang = np.empty((2, 4))
+    om = np.empty((2, 4))
     pts = np.empty((2, 4, 2))
+    vel = np.empty((2, 4, 2))
     for s_ in range(2):
-        k = 3 + 2 * s_
-        ang[s_, 0] = th0
-        ang[s_, 1] = th0 + q[k]
-        ang[s_, 2] = ang[s_, 1] + q[k + 1]
-        ang[s_, 3] = ang[s_, 2] + ankle[s_]
-        pts[s_, 0, 0], pts[s_, 0, 1] = obx, obz
+        k = 3 * s_
+        ang[s_, 0], om[s_, 0] = th, w
+        for lvl in range(3):
+            ang[s_, lvl + 1] = ang[s_, lvl] + q[k + lvl]
+            om[s_, lvl + 1] = om[s_, lvl] + qd[k + lvl]
+        pts[s_, 0, 0], pts[s_, 0, 1] = x, z
+        vel[s_, 0, 0], vel[s_, 0, 1] = vx, vz
         for j in range(3):
             c, sn = math.cos(ang[s_, j]), math.sin(ang[s_, j])
-            off = joint_off[3 * s_ + j]
-            pts[s_, j + 1, 0] = pts[s_, j, 0] + c * off[0] - sn * off[1]
-            pts[s_, j + 1, 1] = pts[s_, j, 1] + sn * off[0] + c * off[1]
+            rx = c * off[k + j, 0] - sn * off[k + j, 1]
+            rz = sn * off[k + j, 0] + c * off[k + j, 1]
+            pts[s_, j + 1, 0] = pts[s_, j, 0] + rx
+            pts[s_, j + 1, 1] = pts[s_, j, 1] + rz
+            vel[s_, j + 1, 0] = vel[s_, j, 0] - om[s_, j] * rz
+            vel[s_, j + 1, 1] = vel[s_, j, 1] + om[s_, j] * rx
+    return ang, om, pts, vel
+
+
+@core
+def _cuff_point(ang, om, pts, vel, s_, lvl, r):
+    """World (x, z), velocity, angle and rate of the point r (x, z) of link
+    ``lvl`` of side ``s_`` (s_ < 0: the body, level 0) of a :func:`_chain`."""
+    if s_ < 0:
+        s_, lvl = 0, 0
+    phi, w = ang[s_, lvl], om[s_, lvl]
+    c, sn = math.cos(phi), math.sin(phi)
+    rx = c * r[0] - sn * r[1]
+    rz = sn * r[0] + c * r[1]
+    return (pts[s_, lvl, 0] + rx, pts[s_, lvl, 1] + rz,
+            vel[s_, lvl, 0] - w * rz, vel[s_, lvl, 1] + w * rx, phi, w)
+
+
+@core
+def _bushing(px, pz, vx, vz, phi, w, w_mid, gains):
+    """Drake's LinearBushingRollPitchYaw in the plane, on its frame C (the
+    exo's) at Co, with equal x/z force constants: p (px, pz) = Co − Ao and
+    its rate (vx, vz) in world, φ = the pitch of C relative to A (about
+    -y) and its rate w, w_mid = the mean of the two frames' rates (frame B
+    of the bushing is halfway between A and C). f = −k p − d (ṗ − w_mid ×
+    p) (the rate of p in B); moment about -y at Co = −(k_t φ + d_t φ̇) +
+    the moment of f at the midpoint of Ao and Co. Returns (fx, fz, m),
+    world force and moment about -y."""
+    k, d, kt, dt = gains[0], gains[1], gains[2], gains[3]
+    dx = vx + w_mid * pz
+    dz = vz - w_mid * px
+    fx = -k * px - d * dx
+    fz = -k * pz - d * dz
+    # Lever from Co to the midpoint: -p/2; moment about -y of f there.
+    m = -(kt * phi + dt * w) + (-0.5 * px) * fz - (-0.5 * pz) * fx
+    return fx, fz, m
+
+
+@kernel(Tuple((C1, C1, C1, C1))(R1, R1, R1, I1, I1, R2, R2, R2, R2))
+def _truth_kernel(g, shoe, airborne, side, level, point, joint_off,
+                  person_off, gains):
+    """Planar ground truth of :meth:`CuffGroundTruth.evaluate`.
+
+    g: the gathered state, [0:7] the exo's flight coordinates [x0, z0, θ0,
+    LH, LK, RH, RK], [7:14] their rates, [14:16] / [16:18] the ankles'
+    angles / rates [left, right], [18:27] / [27:36] the person's
+    PERSON_COORDS and rates; shoe (6): per side the shoe's [fx, fz, m] on
+    the footplate (world force, moment about the world origin, about -y);
+    airborne (2): per side the weight of that foot's human wrenches (strap
+    and shoe) in the interaction, 1 with the footplate off the ground, 0
+    on it; side (7): -1 backpack, 0 left, 1 right; level (7): 0 backpack,
+    1 thigh, 2 shank, 3 foot; point (7, 2): cuff (x, z) in its link frame
+    (the same on the person's segment); joint_off / person_off (6, 2): hip,
+    knee, ankle offsets (x, z) in the parent link frame, left then right;
+    gains (7, 4): per cuff [k, d, k_t, d_t]. Returns fly (7), stance_left
+    (5), stance_right (5), wrench (21).
+    """
+    eq = np.empty(6)
+    ed = np.empty(6)
+    for s_ in range(2):
+        eq[3 * s_], eq[3 * s_ + 1] = g[3 + 2 * s_], g[4 + 2 * s_]
+        ed[3 * s_], ed[3 * s_ + 1] = g[10 + 2 * s_], g[11 + 2 * s_]
+        eq[3 * s_ + 2], ed[3 * s_ + 2] = g[14 + s_], g[16 + s_]
+    ang, om, pts, vel = _chain(g[0], g[1], g[2], g[7], g[8], g[9], eq, ed,
+                               joint_off)
+    pang, pom, ppts, pvel = _chain(g[18], g[19], g[20], g[27], g[28], g[29],
+                                   g[21:27], g[30:36], person_off)
+    obx, obz = g[0], g[1]
     fly = np.zeros(7)
     wrench = np.empty(21)
     # Per side: the foot's wrenches (strap and shoe) [fx, fz, θ0, hip, knee]:
@@ -342,17 +453,14 @@ def _truth_kernel(q, ankle, F, shoe, airborne, side, level, point, joint_off):
     for i in range(9):
         if i < 7:
             s_, lvl = side[i], level[i]
-            if s_ < 0:
-                phi, ox, oz = th0, obx, obz
-            else:
-                phi = ang[s_, lvl]
-                ox, oz = pts[s_, lvl, 0], pts[s_, lvl, 1]
-            c, sn = math.cos(phi), math.sin(phi)
-            fx = c * F[i, 3] - sn * F[i, 5]
-            fz = sn * F[i, 3] + c * F[i, 5]
-            m = -F[i, 1]
-            px = ox + c * point[i, 0] - sn * point[i, 1]
-            pz = oz + sn * point[i, 0] + c * point[i, 1]
+            cx, cz, cvx, cvz, cphi, cw = _cuff_point(ang, om, pts, vel, s_,
+                                                     lvl, point[i])
+            ax, az, avx, avz, aphi, aw = _cuff_point(pang, pom, ppts, pvel,
+                                                     s_, lvl, point[i])
+            fx, fz, m = _bushing(cx - ax, cz - az, cvx - avx, cvz - avz,
+                                 cphi - aphi, cw - aw, 0.5 * (aw + cw),
+                                 gains[i])
+            px, pz = cx, cz
             wrench[3 * i], wrench[3 * i + 1], wrench[3 * i + 2] = fx, fz, m
         else:  # the shoes, on the footplates: moment given about the origin
             s_, lvl = i - 7, 3

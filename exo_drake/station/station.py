@@ -514,7 +514,8 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         right_bodies=[exo.bodies["right_foot"]],
         plates=[exo.bodies[f"{s}_foot"] for s in ("left", "right")],
         shoes=[person.bodies[f"{s}_foot"] for s in ("left", "right")])
-    truth = CuffGroundTruth(plant, exo, cuffs, flight_velocity_indices=ev)
+    truth = CuffGroundTruth(plant, exo, person, cuffs,
+                            flight_velocity_indices=ev)
     sensors = b.AddNamedSystem("sensors", SensorSampler(
         params, contact, period=period, nq=nq, nv=nv, position_indices=dq,
         velocity_indices=dv, pitch_index=int(eq[2]), rate_index=int(ev[2]),
