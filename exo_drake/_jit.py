@@ -43,7 +43,6 @@ C2 = types.Array(F8, 2, "C")
 C3 = types.Array(F8, 3, "C")
 Tuple = types.Tuple
 __all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
-           "compile_all",
            "UniTuple", "all_finite", "config_array", "core", "kernel", "record",
            "sumsq", "types"]
 UniTuple = types.UniTuple
@@ -102,22 +101,6 @@ def _cache_dir() -> str:
 numba.config.CACHE_DIR = _cache_dir()
 
 
-# Every kernel of the modules imported so far (:func:`compile_all`).
-_KERNELS: list = []
-
-
-def compile_all() -> int:
-    """Compile (or load from the on-disk cache) every kernel of the modules
-    imported so far; returns how many. A process that starts others using
-    them (a Dask cluster's workers, the two LCM processes of a hardware
-    run) can call it first: they then load the kernels instead of compiling
-    them at once, for minutes on a busy 2-core machine, while the first
-    process waits on them."""
-    for k in _KERNELS:
-        k.ready()
-    return len(_KERNELS)
-
-
 def kernel(signature):
     """A kernel called from Python: ``numba.njit`` (on-disk cache, no GIL)
     compiled for exactly ``signature`` at its first call -- not at import,
@@ -150,8 +133,6 @@ def kernel(signature):
 
         call.dispatcher = disp
         call.entry = entry
-        call.ready = ready
-        _KERNELS.append(call)
         return call
     return decorate
 

@@ -5,10 +5,6 @@ os.environ.setdefault("MPLBACKEND", "Agg")  # before anything imports matplotlib
 import numpy as np
 import pytest
 
-import exo_drake.commands.hardware  # noqa: F401  (their kernels: compiled_kernels)
-import exo_drake.commands.sim_hardware  # noqa: F401
-import exo_drake.experiments.tasks  # noqa: F401
-from exo_drake._jit import compile_all
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.experiments.friction_rig import RigConfig, simulate_hanging_chirp
 from exo_drake.params import load_params
@@ -41,17 +37,6 @@ def friction_rig(params):
     cfg = RigConfig(amplitudes=(10.0, 15.0), period=12.0)
     return {leg: simulate_hanging_chirp(params, leg=leg, config=cfg)
             for leg in ("left", "right")}
-
-
-@pytest.fixture(scope="session")
-def compiled_kernels():
-    """Every numba kernel of the simulation, the experiments and the two
-    hardware commands in the on-disk cache before a test starts processes
-    that use them (Dask workers, the two LCM processes): with a cold cache
-    they would compile them at once, 80-100 s each on this 2-core machine,
-    inside the test's timed waits. Returns how many kernels (39 when this
-    was written)."""
-    return compile_all()
 
 
 @pytest.fixture

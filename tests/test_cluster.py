@@ -53,7 +53,6 @@ def _metrics(trial) -> dict:
 
 
 @pytest.mark.slow  # closed-loop simulations
-@pytest.mark.usefixtures("compiled_kernels")  # the workers load them
 def test_two_workers_match_one_bit_for_bit_and_nothing_of_drake_is_pickled(
         tmp_path):
     """Each trial is deterministic in its seeded scenario, so where it runs
@@ -108,7 +107,6 @@ def test_worker_memory_limit():
 
 
 @pytest.mark.slow  # closed-loop simulations
-@pytest.mark.usefixtures("compiled_kernels")  # the workers load them
 def test_ctrl_c_stops_cleanly_and_keeps_partial_trials(tmp_path):
     """3 trials on 2 workers, Ctrl-C as a terminal sends it (SIGINT to the
     whole process group: the workers must ignore it, the main process stops

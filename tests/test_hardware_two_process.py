@@ -49,9 +49,7 @@ from exo_drake.replay import replay_events
 from exo_drake.ports import Fault
 from exo_drake.station.scenario import load_scenario
 
-# Slow; their processes load the kernels rather than compile them
-# (conftest, compiled_kernels).
-pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("compiled_kernels")]
+pytestmark = pytest.mark.slow
 
 DURATION = 10.0        # s of WECC walking (the default scenario)
 FAULT_DURATION = 5.0
