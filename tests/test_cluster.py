@@ -123,7 +123,10 @@ def test_ctrl_c_stops_cleanly_and_keeps_partial_trials(tmp_path):
          "--subjects", "1", "--trials", "1", "--duration", "60", "--jobs",
          "2", "--no-progress", "--out", str(out)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
+        start_new_session=True,
+        # SIGINT at its default in the child: a suite run as a shell's
+        # background job ignores it, and an ignored signal is inherited
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     trials = out / "trials" / "transparency"
     try:
         deadline = time.monotonic() + 600

@@ -83,11 +83,19 @@ def _loopback_multicast(url: str) -> str | None:
             "multicast on; ip route add 239.0.0.0/8 dev lo)")
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default, so that Python
+    there raises KeyboardInterrupt on it. (A suite run as a shell's
+    background job ignores SIGINT, and an ignored signal is inherited.)"""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _exo_drake(*args: str, out: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "exo_drake.cli", *args],
         stdout=out.open("w"), stderr=subprocess.STDOUT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=_default_sigint)
 
 
 def _two_processes(tmp: Path, *sim_args: str) -> tuple[list, str, str]:
@@ -103,7 +111,7 @@ def _two_processes(tmp: Path, *sim_args: str) -> tuple[list, str, str]:
     logger = subprocess.Popen(
         [str(LOGGER), f"--lcm-url={url}", "--channel=EXO_STATUS|EXO_COMMAND",
          "--quiet", str(log)], stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL)
+        stderr=subprocess.DEVNULL, preexec_fn=_default_sigint)
     hw = _exo_drake("hardware", "--lcm-url", url, "--watchdog", "0.2",
                     "--timing", "--log", str(tmp / "online.npz"),
                     out=tmp / "hardware.out")
