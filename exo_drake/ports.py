@@ -11,6 +11,16 @@ import enum
 
 import numpy as np
 
+def block_slices(blocks) -> dict[str, slice]:
+    """name -> slice of a vector holding the (name, size) ``blocks`` one
+    after the other, in order (a packed state or sample vector)."""
+    out, i = {}, 0
+    for name, n in blocks:
+        out[name] = slice(i, i + n)
+        i += n
+    return out
+
+
 # Plant side -> controller (station outputs == controller inputs).
 SENSOR_PORTS = {
     "joint_position": 4,          # rad, encoders

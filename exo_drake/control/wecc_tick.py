@@ -85,7 +85,7 @@ from exo_drake.control.virtual_mass_qp import VirtualMassController
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.dynamics_kernels import PLANAR_T, PlanarModel
 from exo_drake.params import ExoParams, validate
-from exo_drake.ports import SENSOR_PORTS
+from exo_drake.ports import SENSOR_PORTS, block_slices
 
 NQ, NJ = 5, 4
 INERTIA = ("none", "commanded", "measured")  # estimator's inertial term
@@ -109,15 +109,7 @@ _MEMORY = (("gait_fault", 1), ("t_change", 1), ("grf", 4),   # gait machine
 # inertia "measured" only).
 
 
-def _slices(blocks) -> dict:
-    out, i = {}, 0
-    for name, n in blocks:
-        out[name] = slice(i, i + n)
-        i += n
-    return out
-
-
-_S = {k: v.start for k, v in _slices(OUTPUT_BLOCKS + _MEMORY).items()}
+_S = {k: v.start for k, v in block_slices(OUTPUT_BLOCKS + _MEMORY).items()}
 _Z = sum(n for _, n in OUTPUT_BLOCKS + _MEMORY)   # start of filter_z
 # Compile-time offsets of the kernels.
 _TAU, _STATE, _ALPHA, _GAMMA = (_S["motor_torque"], _S["gait_state"],
@@ -189,7 +181,7 @@ def state_layout(cfg: WeccConfig) -> dict:
     the multi-system Diagram's discrete states)."""
     acc = (cfg.acceleration.held_size(NQ) if INERTIA[cfg.inertia] ==
            "measured" else 0)
-    return _slices(OUTPUT_BLOCKS + _MEMORY + (
+    return block_slices(OUTPUT_BLOCKS + _MEMORY + (
         ("filter_z", cfg.haptic.order * NQ), ("accel_held", acc)))
 
 

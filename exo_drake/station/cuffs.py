@@ -60,6 +60,7 @@ from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable,
                                     LinearBushingRollPitchYaw)
 
 from exo_drake._jit import C1, I1, R1, R2, Tuple, core, kernel
+from exo_drake.ports import block_slices
 from exo_drake.station.exo_plant import exo_index_map
 from exo_drake.station.person import person_coordinate_map
 
@@ -137,6 +138,7 @@ TRUTH_PORTS = {
     "shoe_wrench": 6,         # per side [Fx, Fz, My] shoe on the footplate
 }
 TRUTH_SIZE = sum(TRUTH_PORTS.values())
+_T = block_slices(TRUTH_PORTS.items())
 
 
 class CuffGroundTruth:
@@ -171,7 +173,6 @@ class CuffGroundTruth:
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._h = [handles[n] for n in CUFF_NAMES]
-        self._bushings = [h.bushing for h in self._h]
         self._vi = np.asarray(flight_velocity_indices, int)
         self._ankle = {s: exo.bodies[f"{s}_foot"].body_frame()
                        for s in ("left", "right")}
@@ -182,8 +183,6 @@ class CuffGroundTruth:
         # and v (2), the person's q (9) and v (9) (PERSON_COORDS order).
         self._gather = np.concatenate([eq, nq + self._vi, aq, nq + av, pq,
                                        nq + pv]).astype(int)
-        self._qi = np.asarray(eq, int)          # [x0, z0, θ0, LH, LK, RH, RK]
-        self._aq = np.asarray(aq, int)          # [left ankle, right ankle]
         self._kernel = _truth_kernel.entry()
         self._init_chain(exo, person)
 
@@ -194,13 +193,13 @@ class CuffGroundTruth:
         fly, st_l, st_r, wrench = self._packed_core(x, grf, shoe)
         alpha = self._alpha(grf)
         out = np.empty(TRUTH_SIZE)
-        out[:5] = alpha * st_l + (1 - alpha) * st_r
-        out[5:10] = fly[2:]
-        out[10:17] = fly
-        out[17] = alpha
-        out[18:39] = wrench
-        out[39:43] = grf
-        out[43:49] = shoe
+        out[_T["tau_int_true"]] = alpha * st_l + (1 - alpha) * st_r
+        out[_T["tau_int_joint_true"]] = fly[2:]
+        out[_T["tau_int_fly_true"]] = fly
+        out[_T["alpha_true"]] = alpha
+        out[_T["cuff_wrench"]] = wrench
+        out[_T["grf_true"]] = grf
+        out[_T["shoe_wrench"]] = shoe
         return out
 
     def _init_chain(self, exo, person) -> None:

@@ -63,7 +63,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
 from exo_drake.params import ExoParams
-from exo_drake.ports import SENSOR_PORTS
+from exo_drake.ports import SENSOR_PORTS, block_slices
 from exo_drake.station.cuffs import CuffGroundTruth
 from exo_drake.station.scenario import SensorOptions
 
@@ -113,18 +113,15 @@ def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
 
 
 # The sampler's state: the SENSOR_PORTS in their order, one vector.
-SAMPLE_SLICES = {}
-_start = 0
-for _name, _n in SENSOR_PORTS.items():
-    SAMPLE_SLICES[_name] = slice(_start, _start + _n)
-    _start += _n
-SAMPLE_SIZE = _start
+SAMPLE_SLICES = block_slices(SENSOR_PORTS.items())
+SAMPLE_SIZE = sum(SENSOR_PORTS.values())
 _ENC = slice(SAMPLE_SLICES["joint_position"].start,
              SAMPLE_SLICES["joint_velocity"].stop)
 _TAU = SAMPLE_SLICES["joint_torque_measured"]
 _IMU = slice(SAMPLE_SLICES["backpack_pitch"].start,
              SAMPLE_SLICES["backpack_rate"].stop)
-_GRF = slice(SAMPLE_SLICES["grf_left"].start, SAMPLE_SLICES["grf_right"].stop)
+GRF_SLICE = slice(SAMPLE_SLICES["grf_left"].start,
+                  SAMPLE_SLICES["grf_right"].stop)   # both force plates
 
 
 class ContactTotals:
@@ -269,7 +266,7 @@ class SensorSampler(LeafSystem):
         self._sample(context, discrete_state, None)
 
     def _initial(self, context, discrete_state):
-        held = context.get_discrete_state(self._state).value()[_GRF].copy()
+        held = context.get_discrete_state(self._state).value()[GRF_SLICE].copy()
         self._sample(context, discrete_state, held)
 
     def _sample(self, context, discrete_state, held) -> None:
@@ -277,7 +274,7 @@ class SensorSampler(LeafSystem):
         grf, shoe = self._contact(self._in_res.Eval(context))
         out = self.measure(context, grf, x)
         if held is not None:
-            out[_GRF] = held
+            out[GRF_SLICE] = held
         discrete_state.set_value(self._state, out)
         if self._truth is not None:
             discrete_state.set_value(self._truth_state,
@@ -311,5 +308,5 @@ class SensorSampler(LeafSystem):
             f += o.grf_noise_std * noise[CH_GRF](k)
         if self._insole:
             f[[0, 2]] = 0.0
-        out[_GRF] = f
+        out[GRF_SLICE] = f
         return out

@@ -77,7 +77,7 @@ from exo_drake.station.person_learning import make_feedforward_learner
 from exo_drake.station.person_reference import make_person_reference
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.station.scenario import Scenario, check_time_step
-from exo_drake.station.sensors import (SAMPLE_SLICES, ContactTotals,
+from exo_drake.station.sensors import (GRF_SLICE, ContactTotals,
                                        SensorSampler)
 
 
@@ -159,11 +159,9 @@ class Station:
         sensors = self.diagram.GetSubsystemByName("sensors")
         sample = sensors.GetMyMutableContextFromRoot(
             root_context).get_mutable_discrete_state(0)
-        f = self.initial_grf(t)
-        grf = slice(SAMPLE_SLICES["grf_left"].start,
-                    SAMPLE_SLICES["grf_right"].stop)
-        for i, value in zip(range(grf.start, grf.stop), f):
-            sample.SetAtIndex(i, value)
+        value = sample.CopyToVector()
+        value[GRF_SLICE] = self.initial_grf(t)
+        sample.SetFromVector(value)
 
     def holding_torque(self, t: float = 0.0) -> np.ndarray:
         """[LH, LK, RH, RK] joint torques [Nm] that hold the exo still in
