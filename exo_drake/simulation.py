@@ -32,7 +32,7 @@ from pydrake.geometry import (Meshcat, MeshcatVisualizer,
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 from pydrake.visualization import VisualizationConfig
 from tqdm import tqdm
 
@@ -42,7 +42,7 @@ from exo_drake.control.reestimate import (add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.controllers import ControllerConfig, EstimatorOptions, make_controller
 from exo_drake.params import ExoParams
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts
+from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts, block_slices
 from exo_drake.run_folder import RunFolder, save_npz, write_text
 from exo_drake.station import Scenario, make_station, scenario_to_yaml
 from exo_drake.station.scenario import load_scenario
@@ -79,7 +79,8 @@ class BuiltSimulation:
     diagram: Any
     station: Any
     controller: Any          # the controller (or observer) Diagram
-    sinks: dict              # log key -> VectorLogSink
+    sink: Any                # the one VectorLogSink of every logged signal
+    log_slices: dict         # log key -> its columns in the sink's rows
     meshcat: Any = None
     visualizer: Any = None   # the first Meshcat visualizer (it records)
 
@@ -163,12 +164,21 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
         builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
     builder.Connect(ctrl.GetOutputPort(COMMAND_PORT[0]),
                     sd.GetInputPort(COMMAND_PORT[0]))
-    period = p.control_period
-    sinks = {}
-    for key, port in STATION_LOGS.items():
-        sinks[key] = LogVectorOutput(sd.GetOutputPort(port), builder, period)
-    for key, port in CONTROLLER_LOGS.items():
-        sinks[key] = LogVectorOutput(ctrl.GetOutputPort(port), builder, period)
+    # One log of every signal: a C++ Multiplexer into one sink at the
+    # control period (one publish event per tick instead of one per signal,
+    # docs/performance.md).
+    logged = ([(key, sd.GetOutputPort(port))
+               for key, port in STATION_LOGS.items()]
+              + [(key, ctrl.GetOutputPort(port))
+                 for key, port in CONTROLLER_LOGS.items()])
+    mux = builder.AddNamedSystem("log_signals", Multiplexer(
+        [port.size() for _, port in logged]))
+    for i, (_, port) in enumerate(logged):
+        builder.Connect(port, mux.get_input_port(i))
+    sink = LogVectorOutput(mux.get_output_port(), builder,
+                           p.control_period)
+    sink.set_name("log")
+    log_slices = block_slices((key, port.size()) for key, port in logged)
     visualizers = (add_visualization(builder, sd, meshcat,
                                      scenario.visualization)
                    if meshcat is not None else [])
@@ -176,19 +186,16 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
                        if isinstance(v, MeshcatVisualizer)), None)
     diagram = builder.Build()
     diagram.set_name("simulation")
-    return BuiltSimulation(diagram, station, ctrl, sinks, meshcat, visualizer)
+    return BuiltSimulation(diagram, station, ctrl, sink, log_slices, meshcat,
+                           visualizer)
 
 
 def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
     """The logs so far as the :mod:`~exo_drake.logs.log_schema` dict."""
-    raw = {}
-    t = None
-    for key, sink in sim.sinks.items():
-        log = sink.FindLog(root_context)
-        raw[key] = log.data().T.copy()
-        if t is None:
-            t = log.sample_times().copy()
-    return assemble_log(raw, t, sim.station.scenario)
+    log = sim.sink.FindLog(root_context)
+    rows = log.data().T
+    raw = {key: rows[:, cols].copy() for key, cols in sim.log_slices.items()}
+    return assemble_log(raw, log.sample_times().copy(), sim.station.scenario)
 
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
 
 from exo_drake.logs.log_schema import validate_log
 from exo_drake.params import load_params
@@ -210,3 +211,35 @@ def test_a_stop_wrapped_by_a_compiled_kernel_is_an_interrupt():
             raise RuntimeError("while handling")   # implicit context
     except RuntimeError as e:
         assert not simulation.is_interrupt(e)
+
+
+def test_one_log_sink_holds_every_signal_as_its_port_gives_it():
+    # The run logs every signal through one Multiplexer into one sink at the
+    # control period; its column blocks (log_slices) are the ports' sizes in
+    # order, and each block equals what a sink of that port alone records.
+    s = load_scenario(None, ["duration=0.15"])
+    sim = simulation.build_simulation(s)
+    ports = {**{k: sim.station.diagram.GetOutputPort(p)
+                for k, p in simulation.STATION_LOGS.items()},
+             **{k: sim.controller.GetOutputPort(p)
+                for k, p in simulation.CONTROLLER_LOGS.items()}}
+    assert list(sim.log_slices) == list(ports)
+    assert [sl.stop - sl.start for sl in sim.log_slices.values()] == [
+        p.size() for p in ports.values()]
+    assert sim.sink.get_input_port().size() == sum(
+        p.size() for p in ports.values())
+    simulator = Simulator(sim.diagram)
+    root = simulator.get_mutable_context()
+    sim.station.set_initial_state(root, 0.0)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.15)
+    log = sim.sink.FindLog(root)
+    assert log.num_samples() == 51            # t = 0, 3 ms, ..., 150 ms
+    np.testing.assert_allclose(np.diff(log.sample_times()), 0.003, atol=1e-12)
+    # The last row is the ports' values now (published at t = 150 ms).
+    row = log.data()[:, -1]
+    for key, port in ports.items():
+        np.testing.assert_array_equal(
+            row[sim.log_slices[key]],
+            port.Eval(port.get_system().GetMyContextFromRoot(root)),
+            err_msg=key)

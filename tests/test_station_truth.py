@@ -17,7 +17,8 @@ import pytest
 
 from _station_sim import run_station
 from exo_drake.params import JOINT_NAMES
-from exo_drake.station.cuffs import CUFF_NAMES
+from exo_drake.ports import block_slices
+from exo_drake.station.cuffs import CUFF_NAMES, TRUTH_PORTS, TRUTH_SIZE
 from exo_drake.station.scenario import load_scenario
 from exo_drake.station.station import make_station
 
@@ -211,3 +212,31 @@ def test_fast_truth_equals_drake_jacobian_form(posture):
         for key in ref:
             np.testing.assert_allclose(fast[key], ref[key], rtol=0, atol=1e-9,
                                        err_msg=key)
+
+
+def test_packed_truth_is_evaluate_in_port_order(posture):
+    # packed() (one kernel: gather, airborne weights, α, the TRUTH_PORTS in
+    # order) holds exactly what evaluate() returns, bit for bit, and the
+    # given GRF and shoe wrenches; α of eq. (8) is 0.5 below 1 N in total.
+    station, ctx, _, _ = posture
+    truth = station.truth
+    x0 = station.plant.GetPositionsAndVelocities(ctx)
+    rng = np.random.default_rng(5)
+    sl = block_slices(TRUTH_PORTS.items())
+    for i in range(20):
+        x = x0 + rng.normal(0.0, 0.05, x0.size)
+        grf = rng.uniform(-50.0, 80.0, 4) if i else np.array([1, 0.3, 2, 0.4])
+        shoe = rng.uniform(-300.0, 300.0, 6)
+        out = truth.packed(x, grf, shoe)
+        ref = truth.evaluate(x, grf, shoe)
+        assert out.shape == (TRUTH_SIZE,)
+        np.testing.assert_array_equal(out[sl["tau_int_true"]], ref["stance"])
+        np.testing.assert_array_equal(out[sl["tau_int_joint_true"]],
+                                      ref["joint"])
+        np.testing.assert_array_equal(out[sl["tau_int_fly_true"]], ref["fly"])
+        np.testing.assert_array_equal(out[sl["alpha_true"]], ref["alpha"])
+        np.testing.assert_array_equal(out[sl["cuff_wrench"]], ref["wrench"])
+        np.testing.assert_array_equal(out[sl["grf_true"]], grf)
+        np.testing.assert_array_equal(out[sl["shoe_wrench"]], shoe)
+        if i == 0:
+            assert out[sl["alpha_true"]][0] == 0.5

@@ -72,12 +72,25 @@ CUFF_NAMES = ("trunk_brace", "left_thigh", "left_shank", "left_foot_strap",
 FOOT_ON_GROUND_FORCE = 20.0
 
 
+@core
+def _airborne_core(fl, fr):
+    """:func:`airborne` of the plates' vertical forces fl, fr [N]."""
+    return (min(max(2.0 - fl / FOOT_ON_GROUND_FORCE, 0.0), 1.0),
+            min(max(2.0 - fr / FOOT_ON_GROUND_FORCE, 0.0), 1.0))
+
+
 def airborne(grf: np.ndarray) -> np.ndarray:
     """Per side [left, right] the weight, 1 (plate off the ground) to 0 (on
     it), of the foot's human wrenches in the interaction (module doc)."""
-    fl, fr = float(grf[1]), float(grf[3])
-    return np.array([min(max(2.0 - fl / FOOT_ON_GROUND_FORCE, 0.0), 1.0),
-                     min(max(2.0 - fr / FOOT_ON_GROUND_FORCE, 0.0), 1.0)])
+    return np.array(_airborne_core.py_func(float(grf[1]), float(grf[3])))
+
+
+@core
+def _alpha_core(fl, fr):
+    """α of eq. (8) from the plates' vertical forces fl, fr [N] (0.5 when
+    both carry less than 1 N together)."""
+    fl, fr = max(fl, 0.0), max(fr, 0.0)
+    return fl / (fl + fr) if fl + fr > 1.0 else 0.5
 
 
 @dc.dataclass
@@ -139,6 +152,9 @@ TRUTH_PORTS = {
 }
 TRUTH_SIZE = sum(TRUTH_PORTS.values())
 _T = block_slices(TRUTH_PORTS.items())
+# Their offsets, for the packing kernel (numba freezes module constants).
+_T_TAU, _T_JOINT, _T_FLY, _T_ALPHA, _T_WRENCH, _T_GRF, _T_SHOE = (
+    _T[name].start for name in TRUTH_PORTS)
 
 
 class CuffGroundTruth:
@@ -184,23 +200,16 @@ class CuffGroundTruth:
         self._gather = np.concatenate([eq, nq + self._vi, aq, nq + av, pq,
                                        nq + pv]).astype(int)
         self._kernel = _truth_kernel.entry()
+        self._packed = _packed_kernel.entry()
         self._init_chain(exo, person)
 
     def packed(self, x: np.ndarray, grf: np.ndarray,
                shoe: np.ndarray) -> np.ndarray:
         """The ``truth`` output for a plant state, the true GRF and the
         shoes' wrenches (:meth:`evaluate`), in ``TRUTH_PORTS`` order."""
-        fly, st_l, st_r, wrench = self._packed_core(x, grf, shoe)
-        alpha = self._alpha(grf)
-        out = np.empty(TRUTH_SIZE)
-        out[_T["tau_int_true"]] = alpha * st_l + (1 - alpha) * st_r
-        out[_T["tau_int_joint_true"]] = fly[2:]
-        out[_T["tau_int_fly_true"]] = fly
-        out[_T["alpha_true"]] = alpha
-        out[_T["cuff_wrench"]] = wrench
-        out[_T["grf_true"]] = grf
-        out[_T["shoe_wrench"]] = shoe
-        return out
+        return self._packed(x, grf, shoe, self._gather, self._k_side,
+                            self._k_level, self._k_point, self._k_joint_off,
+                            self._k_person_off, self._k_gains)
 
     def _init_chain(self, exo, person) -> None:
         """Planar chain data: joint offsets (x, z) in the parent body frame,
@@ -266,14 +275,14 @@ class CuffGroundTruth:
         self._k_level = np.array([lvl for _, lvl, _ in self._cuff_link],
                                  np.int64)
         self._k_point = np.array([p for _, _, p in self._cuff_link])
-        self.evaluate(np.zeros(self._plant.num_positions()
-                               + self._plant.num_velocities()),
-                      np.zeros(4))   # compile / load now, not in a run
+        x0 = np.zeros(self._plant.num_positions()
+                      + self._plant.num_velocities())
+        self.evaluate(x0, np.zeros(4))   # compile / load now, not in a run
+        self.packed(x0, np.zeros(4), np.zeros(6))
 
     @staticmethod
     def _alpha(grf) -> float:
-        fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
-        return fl / (fl + fr) if fl + fr > 1.0 else 0.5
+        return _alpha_core.py_func(float(grf[1]), float(grf[3]))
 
     def evaluate(self, x: np.ndarray, grf: np.ndarray,
                  shoe: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -414,9 +423,9 @@ def _bushing(px, pz, vx, vz, phi, w, w_mid, gains):
     return fx, fz, m
 
 
-@kernel(Tuple((C1, C1, C1, C1))(R1, R1, R1, I1, I1, R2, R2, R2, R2))
-def _truth_kernel(g, shoe, airborne, side, level, point, joint_off,
-                  person_off, gains):
+@core(inline=False)
+def _truth_core(g, shoe, airborne, side, level, point, joint_off,
+                person_off, gains):
     """Planar ground truth of :meth:`CuffGroundTruth.evaluate`.
 
     g: the gathered state, [0:7] the exo's flight coordinates [x0, z0, θ0,
@@ -503,3 +512,41 @@ def _truth_kernel(g, shoe, airborne, side, level, point, joint_off,
         out[s_, k - 2] -= (ax - pts[s_, 1, 0]) * gz - (az - pts[s_, 1, 1]) * gx
         out[s_, k - 1] -= (ax - pts[s_, 2, 0]) * gz - (az - pts[s_, 2, 1]) * gx
     return fly, out[0].copy(), out[1].copy(), wrench
+
+
+@kernel(Tuple((C1, C1, C1, C1))(R1, R1, R1, I1, I1, R2, R2, R2, R2))
+def _truth_kernel(g, shoe, airborne, side, level, point, joint_off,
+                  person_off, gains):
+    """:func:`_truth_core` (:meth:`CuffGroundTruth.evaluate`)."""
+    return _truth_core(g, shoe, airborne, side, level, point, joint_off,
+                       person_off, gains)
+
+
+@kernel(C1(R1, R1, R1, I1, I1, I1, R2, R2, R2, R2))
+def _packed_kernel(x, grf, shoe, gather, side, level, point, joint_off,
+                   person_off, gains):
+    """:meth:`CuffGroundTruth.packed`: the plant state ``x`` gathered
+    (``gather``), :func:`_truth_core` with the feet's :func:`airborne`
+    weights, α of eq. (8) and the ``TRUTH_PORTS`` in order, in one call."""
+    g = np.empty(gather.shape[0])
+    for i in range(gather.shape[0]):
+        g[i] = x[gather[i]]
+    air = np.empty(2)
+    air[0], air[1] = _airborne_core(grf[1], grf[3])
+    fly, st_l, st_r, wrench = _truth_core(g, shoe, air, side, level, point,
+                                          joint_off, person_off, gains)
+    alpha = _alpha_core(grf[1], grf[3])
+    out = np.empty(TRUTH_SIZE)
+    for j in range(5):
+        out[_T_TAU + j] = alpha * st_l[j] + (1.0 - alpha) * st_r[j]
+        out[_T_JOINT + j] = fly[2 + j]
+    for j in range(7):
+        out[_T_FLY + j] = fly[j]
+    out[_T_ALPHA] = alpha
+    for j in range(21):
+        out[_T_WRENCH + j] = wrench[j]
+    for j in range(4):
+        out[_T_GRF + j] = grf[j]
+    for j in range(6):
+        out[_T_SHOE + j] = shoe[j]
+    return out

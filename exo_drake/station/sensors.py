@@ -53,6 +53,13 @@ What each sensor reads (:meth:`SensorSampler.measure`):
 The ground truth (cuffs.CuffGroundTruth) is sampled in the same update, on
 the same state, with the shoes' wrenches on the footplates from the same
 :class:`ContactTotals` pass.
+
+Speed (docs/performance.md): the sample is one numba kernel
+(:func:`_measure_kernel`, ≈ 19 µs per tick with its port evaluation; the
+NumPy code it replaced took ≈ 45 µs) and so is the packed ground truth
+(``cuffs._packed_kernel``, ≈ 9 µs instead of ≈ 34 µs); the contact pass
+stays Python, ≈ 5 pybind calls per contact (no vectorised accessor of
+``ContactResults`` in pydrake).
 """
 
 from __future__ import annotations
@@ -62,6 +69,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
+from exo_drake._jit import B1, C1, I1, R1, core, kernel
 from exo_drake.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
 from exo_drake.station.cuffs import CuffGroundTruth
@@ -103,25 +111,57 @@ class _Noise:
         return self._values[k % NOISE_BLOCK]
 
 
+@core
+def _quantise_core(x, res):
+    """:func:`quantise` (ties to even, as ``numpy.round``)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = np.round(x[i] / res[i]) * res[i] if res[i] > 0 else x[i]
+    return out
+
+
 def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
     """Round to the nearest multiple of the resolution (0 = no rounding)."""
-    res = np.asarray(resolution, float)
-    if res.min() > 0:        # every channel quantised (the gauges): 3 ops
-        return np.round(x / res) * res
-    safe = np.where(res > 0, res, 1.0)
-    return np.where(res > 0, np.round(x / safe) * safe, x)
+    return _quantise_core(np.asarray(x, float),
+                          np.broadcast_to(np.asarray(resolution, float),
+                                          np.shape(x)).copy())
+
+
 
 
 # The sampler's state: the SENSOR_PORTS in their order, one vector.
 SAMPLE_SLICES = block_slices(SENSOR_PORTS.items())
 SAMPLE_SIZE = sum(SENSOR_PORTS.values())
-_ENC = slice(SAMPLE_SLICES["joint_position"].start,
-             SAMPLE_SLICES["joint_velocity"].stop)
-_TAU = SAMPLE_SLICES["joint_torque_measured"]
-_IMU = slice(SAMPLE_SLICES["backpack_pitch"].start,
-             SAMPLE_SLICES["backpack_rate"].stop)
 GRF_SLICE = slice(SAMPLE_SLICES["grf_left"].start,
                   SAMPLE_SLICES["grf_right"].stop)   # both force plates
+
+# Offsets of the sample's blocks, for the kernel.
+_ENC0, _TAU0, _IMU0, _GRF0 = (SAMPLE_SLICES[n].start for n in (
+    "joint_position", "joint_torque_measured", "backpack_pitch", "grf_left"))
+
+
+@kernel(C1(R1, R1, R1, R1, I1, I1, R1, R1, B1))
+def _measure_kernel(x, tau, grf, noise, enc, imu, res, bias, insole):
+    """:meth:`SensorSampler.measure`'s sample from the plant state ``x``,
+    the link torque ``tau`` (4) and the true GRF (4), with ``noise`` (10:
+    torque 4, pitch, rate, GRF 4; already scaled by the channels' σ, zero
+    where off) added: encoders x[enc] (8), gauges quantised to ``res``,
+    IMU x[imu] + bias, force plates (only Fz with ``insole``)."""
+    out = np.empty(SAMPLE_SIZE)
+    for i in range(enc.shape[0]):
+        out[_ENC0 + i] = x[enc[i]]
+    t = np.empty(4)
+    for i in range(4):
+        t[i] = tau[i] + noise[i]
+    t = _quantise_core(t, res)
+    for i in range(4):
+        out[_TAU0 + i] = t[i]
+    for i in range(2):
+        out[_IMU0 + i] = x[imu[i]] + bias[i] + noise[4 + i]
+    for i in range(4):
+        f = grf[i] + noise[6 + i]
+        out[_GRF0 + i] = 0.0 if insole and i % 2 == 0 else f
+    return out
 
 
 class ContactTotals:
@@ -231,7 +271,12 @@ class SensorSampler(LeafSystem):
         res = np.array([s.torque_resolution_hip, s.torque_resolution_knee,
                         s.torque_resolution_hip, s.torque_resolution_knee])
         self._res = res if options.torque_quantise else np.zeros(4)
-        self._quantise = bool(np.any(self._res > 0))
+        self._noisy = (options.torque_noise_std > 0
+                       or options.imu_pitch_noise_std > 0
+                       or options.imu_rate_noise_std > 0
+                       or options.grf_noise_std > 0)
+        self._no_noise = np.zeros(10)
+        self._measure = _measure_kernel.entry()
         self._noise = {c: _Noise(seed, c, n) for c, n in (
             (CH_TORQUE, 4), (CH_PITCH, 1), (CH_RATE, 1), (CH_GRF, 4))}
         # State entries read off the plant state, in sample order:
@@ -284,29 +329,21 @@ class SensorSampler(LeafSystem):
                 x: np.ndarray | None = None) -> np.ndarray:
         """One sample of every sensor; ``grf`` the true ground forces (4),
         ``x`` the plant state (None: the input's)."""
-        o, noise, k = self._opt, self._noise, None
+        o, noise = self._opt, self._noise
         if x is None:
             x = self._in_x.Eval(context)
-        out = np.empty(SAMPLE_SIZE)
-        out[_ENC] = x[self._enc]
-        tau = self._in_tau.Eval(context)
-        if o.torque_noise_std > 0:
+        n = self._no_noise
+        if self._noisy:
             k = self._k(context)
-            tau = tau + o.torque_noise_std * noise[CH_TORQUE](k)
-        out[_TAU] = quantise(tau, self._res) if self._quantise else tau
-        imu = x[self._imu] + self._imu_bias
-        if o.imu_pitch_noise_std > 0 or o.imu_rate_noise_std > 0:
-            k = self._k(context) if k is None else k
+            n = np.zeros(10)
+            if o.torque_noise_std > 0:
+                n[0:4] = o.torque_noise_std * noise[CH_TORQUE](k)
             if o.imu_pitch_noise_std > 0:
-                imu[0] += o.imu_pitch_noise_std * noise[CH_PITCH](k)[0]
+                n[4] = o.imu_pitch_noise_std * noise[CH_PITCH](k)[0]
             if o.imu_rate_noise_std > 0:
-                imu[1] += o.imu_rate_noise_std * noise[CH_RATE](k)[0]
-        out[_IMU] = imu
-        f = np.array(grf, float)
-        if o.grf_noise_std > 0:
-            k = self._k(context) if k is None else k
-            f += o.grf_noise_std * noise[CH_GRF](k)
-        if self._insole:
-            f[[0, 2]] = 0.0
-        out[GRF_SLICE] = f
-        return out
+                n[5] = o.imu_rate_noise_std * noise[CH_RATE](k)[0]
+            if o.grf_noise_std > 0:
+                n[6:10] = o.grf_noise_std * noise[CH_GRF](k)
+        return self._measure(x, self._in_tau.Eval(context),
+                             np.asarray(grf, float), n, self._enc, self._imu,
+                             self._res, self._imu_bias, self._insole)
