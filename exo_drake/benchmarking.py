@@ -316,10 +316,45 @@ def stream_statistics(params: ExoParams, stream: SensorStream) -> dict:
             "velocity_bound_active": qdd_act / n}
 
 
+def realtime_rounds(sim_duration: float, *, rounds: int,
+                    log=print) -> list[dict]:
+    """Real-time factors of the bare plant, the default WECC closed loop and
+    no controller, ``sim_duration`` simulated seconds each, measured one
+    after the other in each of ``rounds`` rounds (interleaved: the machine's
+    speed drifts between minutes, the ratio within a round compares)."""
+    if int(rounds) < 1:
+        raise ValueError(f"rounds: must be >= 1, got {rounds!r}")
+    base = load_scenario(None, [f"duration={sim_duration}"])
+    out = []
+    for r in range(int(rounds)):
+        rtf = {}
+        log(f"round {r + 1}/{rounds}: bare plant (no Python system), "
+            f"{sim_duration} s ...")
+        rtf["bare_plant"] = bare_plant_realtime_factor(base)
+        for ctrl in ("wecc", "none"):
+            log(f"round {r + 1}/{rounds}: closed-loop simulation, controller "
+                f"{ctrl}, {sim_duration} s ...")
+            scenario = load_scenario(None, [f"duration={sim_duration}",
+                                            f"controller={ctrl}"])
+            rtf[ctrl] = float(run_simulation(scenario).realtime_factor)
+        out.append(rtf)
+    return out
+
+
+def median_round(runs: list[dict]) -> int:
+    """Index of the round whose WECC / bare-plant ratio is the median (the
+    lower one of the middle two for an even count)."""
+    ratios = [r["wecc"] / r["bare_plant"] for r in runs]
+    return sorted(range(len(runs)), key=ratios.__getitem__)[(len(runs) - 1) // 2]
+
+
 def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
-              rss_duration: float, log=print) -> tuple[dict, dict]:
+              rss_duration: float, rounds: int = 3,
+              log=print) -> tuple[dict, dict]:
     """Everything ``exo-drake bench`` measures, in one run. Returns
-    (bench.json dict, extra details for the printed table)."""
+    (bench.json dict, extra details for the printed table). The real-time
+    factors are those of the round (:func:`realtime_rounds`) whose WECC /
+    bare-plant ratio is the median of ``rounds``."""
     period = params.control_period
     log(f"recording {ticks} ticks of walking ...")
     stream = walking_stream(params, ticks)
@@ -339,15 +374,9 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
         ticks_us[name] = summary(time_ticks(DiagramTicker(make(),
                                                           period=period),
                                             stream))
-    rtf = {}
     base = load_scenario(None, [f"duration={sim_duration}"])
-    log(f"bare plant (no Python system), {sim_duration} s ...")
-    rtf["bare_plant"] = bare_plant_realtime_factor(base)
-    for ctrl in ("wecc", "none"):
-        log(f"closed-loop simulation, controller {ctrl}, {sim_duration} s ...")
-        scenario = load_scenario(None, [f"duration={sim_duration}",
-                                        f"controller={ctrl}"])
-        rtf[ctrl] = float(run_simulation(scenario).realtime_factor)
+    runs = realtime_rounds(sim_duration, rounds=rounds, log=log)
+    rtf = runs[median_round(runs)]
     log(f"peak memory of a {rss_duration} s trial (subprocess) ...")
     peak = peak_rss_of_trial(rss_duration)
     result = {
@@ -364,7 +393,8 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
     details = {"wecc_diagram_tick_us": ticks_us["wecc_diagram"],
                "stream": stream_statistics(params, stream),
                "sim_duration": sim_duration, "rss_duration": rss_duration,
-               "time_step": base.time_step}
+               "time_step": base.time_step,
+               "round_ratios": [r["wecc"] / r["bare_plant"] for r in runs]}
     return result, details
 
 

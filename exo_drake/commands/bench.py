@@ -38,6 +38,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-duration", type=float, default=None,
                    help="simulated seconds per real-time-factor run "
                         "(default 10; --quick 0.5)")
+    p.add_argument("--rounds", type=int, default=None,
+                   help="interleaved rounds of the real-time factors (bare "
+                        "plant, WECC, no controller); the round with the "
+                        "median ratio is reported (default 3; --quick 1)")
     p.add_argument("--rss-duration", type=float, default=None,
                    help="simulated seconds of the peak-memory trial "
                         "(default 65; --quick 1)")
@@ -85,6 +89,9 @@ def format_table(result: dict, details: dict) -> str:
              f"(goal >= {CLOSED_LOOP_GOAL:g})",
              f"    no controller (WECC observing)   "
              f"{result['realtime_factor']['none']:7.2f}x",
+             "    WECC / bare plant per round: "
+             + ", ".join(f"{x:.2f}" for x in details["round_ratios"])
+             + " (the median round shown)",
              f"  peak RSS of a {details['rss_duration']:g} s trial incl. its "
              f"log: {result['peak_rss_mb']:.0f} MB"]
     return "\n".join(lines)
@@ -95,9 +102,14 @@ def run(args: argparse.Namespace) -> int:
     ticks = args.ticks or (400 if quick else 6000)
     sim = args.sim_duration or (0.5 if quick else 10.0)
     rss = args.rss_duration or (1.0 if quick else 65.0)
+    rounds = getattr(args, "rounds", None)
+    rounds = (1 if quick else 3) if rounds is None else rounds
+    if rounds < 1:
+        raise SystemExit(f"exo-drake bench: error: --rounds: must be >= 1, "
+                         f"got {rounds}")
     params = load_params(args.params)
     result, details = run_bench(params, ticks=ticks, sim_duration=sim,
-                                rss_duration=rss,
+                                rss_duration=rss, rounds=rounds,
                                 log=lambda m: print(m, flush=True))
     print()
     print(format_table(result, details))
