@@ -102,8 +102,7 @@ def run(args: argparse.Namespace) -> int:
     ticks = args.ticks or (400 if quick else 6000)
     sim = args.sim_duration or (0.5 if quick else 10.0)
     rss = args.rss_duration or (1.0 if quick else 65.0)
-    rounds = getattr(args, "rounds", None)
-    rounds = (1 if quick else 3) if rounds is None else rounds
+    rounds = (1 if quick else 3) if args.rounds is None else args.rounds
     if rounds < 1:
         raise SystemExit(f"exo-drake bench: error: --rounds: must be >= 1, "
                          f"got {rounds}")

@@ -294,14 +294,16 @@ class CuffGroundTruth:
         every rotational entry whose joint O is proximal to the cuff is
         m + (P − O) × f (× = moment about -y); likewise Jₐᵀ g = (A − O) × g.
         """
-        fly, st_l, st_r, wrench = self._packed_core(x, grf, shoe)
+        fly, st_l, st_r, wrench = self._truth_terms(x, grf, shoe)
         alpha = self._alpha(grf)
         return {"fly": fly, "joint": fly[2:].copy(),
                 "stance": alpha * st_l + (1 - alpha) * st_r,
                 "alpha": np.array([alpha]), "wrench": wrench,
                 "stance_left": st_l, "stance_right": st_r}
 
-    def _packed_core(self, x, grf, shoe):
+    def _truth_terms(self, x, grf, shoe):
+        """(fly, stance_left, stance_right, wrench) of :func:`_truth_core`
+        for a plant state (:meth:`evaluate`)."""
         g = np.asarray(x, float)[self._gather]
         shoe = np.zeros(6) if shoe is None else np.asarray(shoe, float)
         return self._kernel(g, shoe, airborne(grf), self._k_side,

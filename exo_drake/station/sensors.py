@@ -127,8 +127,6 @@ def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
                                           np.shape(x)).copy())
 
 
-
-
 # The sampler's state: the SENSOR_PORTS in their order, one vector.
 SAMPLE_SLICES = block_slices(SENSOR_PORTS.items())
 SAMPLE_SIZE = sum(SENSOR_PORTS.values())
