@@ -1,6 +1,6 @@
 """Controller tick timings only (no simulation): the WECC fast path, the
 WECC multi-system Diagram, the rebuilt-QP reference and the simplified
-controller over the recorded walking stream.
+controller (fused and multi-system) over the recorded walking stream.
 
     python benchmarks/controller_tick.py [--ticks 6000]
 
@@ -35,7 +35,9 @@ def main() -> None:
             lambda: make_wecc_controller(params, form="fused",
                                          qp_solver=RebuiltSolver(),
                                          dynamics=wbd),
-        "simplified Diagram": lambda: make_simplified_controller(params),
+        "simplified fused": lambda: make_simplified_controller(params),
+        "simplified Diagram":
+            lambda: make_simplified_controller(params, form="diagram"),
     }
     print(stream_statistics(params, stream))
     print(f"{'tick [µs]':<28s} {'median':>8s} {'p99':>8s} {'max':>8s}")

@@ -2,7 +2,8 @@
 periodic discrete update per tick over the recorded walking stream.
 
     pip install pyinstrument
-    python benchmarks/profile_tick.py [--diagram fused|diagram|simplified]
+    python benchmarks/profile_tick.py
+        [--diagram fused|diagram|simplified|simplified-diagram]
         [--ticks 3000] [--interval 0.0001]
 
 The profiler's own overhead inflates Python-heavy paths; use it for shares,
@@ -19,7 +20,8 @@ from exo_drake.params import load_params
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--diagram", choices=("fused", "diagram", "simplified"),
+    ap.add_argument("--diagram", choices=("fused", "diagram", "simplified",
+                                          "simplified-diagram"),
                     default="fused")
     ap.add_argument("--ticks", type=int, default=3000)
     ap.add_argument("--interval", type=float, default=1e-4)
@@ -30,9 +32,9 @@ def main() -> None:
         sys.exit("profile_tick.py needs pyinstrument: pip install pyinstrument")
     params = load_params()
     stream = walking_stream(params, args.ticks)
-    cfg = (ControllerConfig(kind="simplified", form="diagram")
-           if args.diagram == "simplified"
-           else ControllerConfig(form=args.diagram))
+    kind, _, form = args.diagram.partition("-")
+    cfg = (ControllerConfig(kind="simplified", form=form or "fused")
+           if kind == "simplified" else ControllerConfig(form=args.diagram))
     ticker = DiagramTicker(make_controller(cfg, params),
                            period=params.control_period)
     for k in range(100):  # warm up

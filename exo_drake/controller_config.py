@@ -19,8 +19,8 @@ Loadable with ``pydrake.common.yaml.yaml_load_typed``:
                                # measured
       acceleration_cutoff_hz: 10.0   # the low-pass of "measured"
 
-Both WECC forms give the same outputs (tests/test_wecc_tick.py); the
-simplified controller has the "diagram" form only. ``observer`` is the
+Both forms give the same outputs (tests/test_wecc_tick.py,
+tests/test_simplified_tick.py), for either kind. ``observer`` is the
 no-controller and no-drive conditions of the experiments: the controller
 runs and logs its estimate, its command is replaced by zeros.
 
@@ -84,10 +84,6 @@ class ControllerConfig:
         _one_of(self.kind, KINDS, p + "kind")
         _one_of(self.mode, MODES, p + "mode")
         _one_of(self.form, FORMS, p + "form")
-        if self.kind == "simplified" and self.form != "diagram":
-            raise ControllerConfigError(
-                f"{p}form: the simplified controller has only the 'diagram' "
-                f"form, got {self.form!r}")
         for name in ("observer", "use_horizontal_grf",
                      "include_rotor_inertia"):
             if not isinstance(getattr(self, name), bool):

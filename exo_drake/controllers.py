@@ -64,7 +64,7 @@ def make_controller(config: ControllerConfig, params: ExoParams, *,
     with validated_once(params):
         if config.kind == "simplified":
             ctrl = make_simplified_controller(
-                params, mode=config.mode,
+                params, form=config.form, mode=config.mode,
                 use_horizontal_grf=config.use_horizontal_grf,
                 include_rotor_inertia=config.include_rotor_inertia,
                 haptic_filter_order=config.haptic_filter_order)

@@ -52,11 +52,13 @@ PLANAR_T = record(PlanarModel,
                   inertia=1, ankle=2)
 
 
-
 @core(inline=False)
-def _point_terms(b, px, pz, parent, o, om, J, acc):
-    """Jacobian (2x7, into J) and q̈ = 0 acceleration (into acc) of the
-    point (px, pz) of body b (module docstring)."""
+def point_terms_core(b, px, pz, parent, o, om, J, acc):
+    """Jacobian (into J: 2 x (2 + bodies), the base's x and z, then one
+    column per body's joint) and q̈ = 0 acceleration (into acc) of the point
+    (px, pz) of body b (module docstring); ``o``: the joints' positions,
+    ``om``: the bodies' absolute rates. Also the fixed-base chains of
+    :mod:`exo_drake.dynamics_simplified` (their base columns unused)."""
     J[:, :] = 0.0
     J[0, 0] = 1.0
     J[1, 1] = 1.0
@@ -107,7 +109,7 @@ def planar_flight_core(model, q, v):
         c, s = np.cos(phi[b]), np.sin(phi[b])
         px = o[b, 0] + c * com[b, 0] - s * com[b, 1]
         pz = o[b, 1] + s * com[b, 0] + c * com[b, 1]
-        _point_terms(b, px, pz, parent, o, om, J, acc)
+        point_terms_core(b, px, pz, parent, o, om, J, acc)
         e[:] = 0.0
         k = b
         while k >= 0:
@@ -127,7 +129,7 @@ def planar_flight_core(model, q, v):
         c, s = np.cos(phi[b]), np.sin(phi[b])
         px = o[b, 0] + c * ankle[side, 0] - s * ankle[side, 1]
         pz = o[b, 1] + s * ankle[side, 0] + c * ankle[side, 1]
-        _point_terms(b, px, pz, parent, o, om, J, acc)
+        point_terms_core(b, px, pz, parent, o, om, J, acc)
         for j in range(7):
             JJ[side, 0, j] = J[0, j]
             JJ[side, 2, j] = J[1, j]

@@ -33,7 +33,9 @@ def diagrams(params, wbd):
     return {"wecc": make_wecc_controller(params, dynamics=wbd),
             "wecc_diagram": make_wecc_controller(params, form="diagram",
                                                  dynamics=wbd),
-            "simplified": make_simplified_controller(params)}
+            "simplified": make_simplified_controller(params),
+            "simplified_diagram": make_simplified_controller(params,
+                                                             form="diagram")}
 
 
 def ports(system, kind):
@@ -53,7 +55,8 @@ def run_ticks(diagram, params, inputs, n):
                  for name in ports(diagram, "out")}
 
 
-@pytest.mark.parametrize("name", ["wecc", "wecc_diagram", "simplified"])
+@pytest.mark.parametrize("name", ["wecc", "wecc_diagram", "simplified",
+                                  "simplified_diagram"])
 def test_port_contract(diagrams, name):
     d = diagrams[name]
     assert ports(d, "in") == SENSOR_PORTS
@@ -128,7 +131,7 @@ def test_diagrams_command_writes_dot(tmp_path, monkeypatch):
                               only=None, no_svg=False)
     assert diagrams_cmd.run(args) == 0
     for name in ("wecc_controller", "wecc_controller_reference",
-                 "simplified_controller"):
+                 "simplified_controller", "simplified_controller_reference"):
         text = (tmp_path / f"{name}.dot").read_text()
         assert text.startswith("digraph") and "motor_torque" in text
         assert not (tmp_path / f"{name}.svg").exists()  # no `dot` binary
@@ -138,6 +141,13 @@ def test_diagrams_command_writes_dot(tmp_path, monkeypatch):
     reference = (tmp_path / "wecc_controller_reference.ports.dot").read_text()
     assert "name=wecc_tick" in running and "stance_dynamics" not in running
     assert "name=stance_dynamics" in reference and "wecc_tick" not in reference
+    running = (tmp_path / "simplified_controller.ports.dot").read_text()
+    reference = (tmp_path /
+                 "simplified_controller_reference.ports.dot").read_text()
+    assert ("name=simplified_tick" in running
+            and "haptic_reference" not in running)
+    assert ("name=simplified_controller" in reference
+            and "simplified_tick" not in reference)
     # The top level: one box per subsystem, the ports in each one's graph.
     top = (tmp_path / "wecc_controller_reference.dot").read_text()
     assert "<B>stance_dynamics</B>" in top and "<TABLE" not in top

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import Diagram
 
-from exo_drake.cli import build_parser, main, resolve_scenario
+from exo_drake.cli import build_parser, resolve_scenario
 from exo_drake.commands import hardware as hardware_cmd
 from exo_drake.control import (acceleration, estimate_conditioning, estimator,
                                friction, gait_state_machine, haptic_reference,
@@ -83,8 +83,8 @@ estimator:
 @pytest.mark.parametrize("text, message", [
     ("kind: pid", "kind: must be one of ['wecc', 'simplified'], got 'pid'"),
     ("form: multi", "form: must be one of ['fused', 'diagram']"),
-    ("kind: simplified", "form: the simplified controller has only the "
-                         "'diagram' form"),
+    ("{kind: simplified, solver: drake}",
+     "estimator, solver: options of the WECC controller"),
     ("solver: rebuilt", "solver: must be one of ['osqp', 'drake']"),
     ("haptic_filter_order: 3", "haptic_filter_order: must be one of [1, 2]"),
     ("estimator: {inertia: acceleration}",
@@ -113,6 +113,9 @@ def test_bad_config_is_one_line_naming_the_field(text, message):
      {"acceleration_estimate", "estimator"}, {"wecc_tick"}),
     (ControllerConfig(kind="simplified", form="diagram"),
      {"simplified_controller", "haptic_reference"}, {"wecc_tick"}),
+    (ControllerConfig(kind="simplified"),
+     {"simplified_tick", "sensor_mux", "state_demux"},
+     {"simplified_controller", "haptic_reference"}),
 ])
 def test_make_controller_builds_what_the_config_says(params, wbd, config,
                                                      has, lacks):
@@ -148,7 +151,7 @@ def test_the_inertial_term_changes_the_estimate(params, wbd):
               use_horizontal_grf=True)),
     (["controller=none"], dict(kind="wecc", observer=True)),
     (["drive=no-drive"], dict(kind="wecc", observer=True)),
-    (["controller=simplified"], dict(kind="simplified", form="diagram")),
+    (["controller=simplified"], dict(kind="simplified", form="fused")),
     (["sensors.grf_mode=insole", "mode=haptic"],
      dict(use_horizontal_grf=False, mode="haptic")),
 ])
@@ -179,14 +182,6 @@ def test_one_flag_name_for_the_controller_form(command):
             "--controller-form", "diagram"]
     args = build_parser(command).parse_args(argv)
     assert resolve_scenario(args).controller.form == "diagram"
-
-
-def test_simulate_rejects_a_fused_simplified_controller():
-    with pytest.raises(SystemExit) as e:
-        main(["simulate", "--controller", "simplified", "--controller-form",
-              "fused", "--duration", "0.01"])
-    assert "form: the simplified controller has only the 'diagram' form" \
-        in str(e.value.code)
 
 
 def test_block_configs_are_the_struct_types_the_kernels_take(params, wbd):
@@ -226,7 +221,8 @@ def _calls_of(code, fn) -> int:
 
 @pytest.mark.parametrize("config", [
     ControllerConfig(), ControllerConfig(form="diagram"),
-    ControllerConfig(kind="simplified", form="diagram")])
+    ControllerConfig(kind="simplified", form="diagram"),
+    ControllerConfig(kind="simplified")])
 def test_make_controller_validates_the_params_once(params, wbd, config):
     # Each block of control/ checks its params (3 of them in the fused
     # WECC, 11 in the multi-system Diagram); the factory checks them once.

@@ -167,9 +167,9 @@ def test_yaml_round_trip(tmp_path):
      "visualization.lcm_bus: must be one of ['default']"),
     ("controller: {kind: pid}",
      "controller.kind: must be one of ['wecc', 'simplified'], got 'pid'"),
-    ("controller: {kind: simplified}",
-     "controller.form: the simplified controller has only the 'diagram' "
-     "form"),
+    ("controller: {kind: simplified, solver: drake}",
+     "controller.estimator, controller.solver: options of the WECC "
+     "controller"),
     ("controller: {estimator: {inertia: acceleration}}",
      "controller.estimator.inertia: must be one of"),
     ("controller: {colour: red}", "controller.colour: unknown field"),
@@ -187,7 +187,7 @@ def test_bad_file_field_is_one_line_naming_it(tmp_path, text, message):
 
 @pytest.mark.parametrize("shorthand, fields", [
     ("controller=simplified", {"controller.kind": "simplified",
-                               "controller.form": "diagram",
+                               "controller.form": "fused",
                                "controller.observer": False}),
     ("controller=none", {"controller.kind": "wecc", "controller.form": "fused",
                          "controller.observer": True}),
@@ -220,7 +220,7 @@ def test_shorthands_keep_the_other_controller_fields():
         "measured", "haptic", True, "none")
     # a later shorthand wins over an earlier one
     assert load_scenario(None, ["controller=simplified",
-                                "controller=wecc"]).controller.form == "fused"
+                                "controller=wecc"]).controller.kind == "wecc"
 
 
 def test_an_old_flat_run_folder_loads_through_the_shorthands(tmp_path):
@@ -234,7 +234,7 @@ def test_an_old_flat_run_folder_loads_through_the_shorthands(tmp_path):
                  .replace("time_step: 0.0015", "time_step: 0.001"))
     s = load_scenario(f)
     assert (s.controller.kind, s.controller.form, s.controller.mode,
-            s.plant_config.time_step) == ("simplified", "diagram", "haptic",
+            s.plant_config.time_step) == ("simplified", "fused", "haptic",
                                           0.001)
     f.write_text(FLAT_DEFAULT.replace("record_html: ''", "record_html: a.html"))
     with pytest.raises(ScenarioError, match="record_html: no longer a "

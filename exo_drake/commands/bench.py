@@ -12,7 +12,8 @@ collector frozen as in a real-time loop):
   the compiled tick; persistent OSQP workspace when a limit is active);
 * ``rebuilt_qp_tick_us``: the same tick with the QP rebuilt as a fresh
   ``MathematicalProgram`` and solved by Drake's OsqpSolver every tick;
-* ``simplified_tick_us``: the simplified controller Diagram (Appendix A);
+* ``simplified_tick_us``: the simplified controller (Appendix A) as it
+  runs, ``make_simplified_controller(form="fused")``;
 * the multi-system WECC Diagram (the documented structure) is printed too.
 """
 
@@ -74,7 +75,7 @@ def format_table(result: dict, details: dict) -> str:
              _row("WECC (fused, fast path)", result["wecc_tick_us"]),
              _row("WECC, QP rebuilt every tick", result["rebuilt_qp_tick_us"]),
              _row("WECC multi-system Diagram", details["wecc_diagram_tick_us"]),
-             _row("simplified (Appendix A) Diagram",
+             _row("simplified (Appendix A), fused",
                   result["simplified_tick_us"]),
              f"  speed-up vs rebuilt QP (medians): "
              f"{result['speedup_vs_rebuilt']:.1f}x",

@@ -9,7 +9,9 @@ binary (Debian package ``graphviz``) is on the PATH, an ``.svg`` of each.
 Registered: ``wecc_controller`` (WECC as it runs: the fused tick of
 :func:`exo_drake.controllers.make_controller`'s default config),
 ``wecc_controller_reference`` (the multi-system WECC Diagram, the reference
-structure with one LeafSystem per block), ``simplified_controller``,
+structure with one LeafSystem per block), ``simplified_controller`` and
+``simplified_controller_reference`` (the same two forms of Appendix A's
+controller),
 ``hardware`` (the running WECC controller behind the LCM interface),
 ``sim_robot`` (the simulated exo over LCM) and ``simulation`` (the directly
 wired station + controller); further ones by :func:`register` or by adding
@@ -58,6 +60,12 @@ def _wecc_reference(params):
 
 
 def _simplified(params):
+    """The simplified controller as it runs (the fused tick)."""
+    return _controller(params, kind="simplified")
+
+
+def _simplified_reference(params):
+    """The multi-system simplified Diagram: the reference structure."""
     return _controller(params, kind="simplified", form="diagram")
 
 
@@ -85,6 +93,7 @@ REGISTRY: Dict[str, Callable] = {
     "wecc_controller": _wecc,
     "wecc_controller_reference": _wecc_reference,
     "simplified_controller": _simplified,
+    "simplified_controller_reference": _simplified_reference,
     "hardware": _hardware,
     "sim_robot": _sim_robot,
     "simulation": _simulation,

@@ -39,11 +39,14 @@ in that order in ONE LeafSystem ``wecc_tick``
 identical outputs (tests/test_wecc_tick.py), a fraction of the Python
 overhead per tick.
 
-Simplified: SensorPlausibility, SensorAssembly, GaitStateMachine,
-HapticReference and
-FrictionCompensation as above feed :class:`SimplifiedController` (which
-low-passes its measured residual the same way); FaultOr of the assembly,
-the state machine and the controller. It has the "diagram" form only.
+Simplified, form "diagram" (the reference structure): SensorPlausibility,
+SensorAssembly, GaitStateMachine, HapticReference and FrictionCompensation
+as above feed :class:`SimplifiedController` (which low-passes its measured
+residual the same way); FaultOr of the plausibility, the assembly, the
+state machine and the controller. Form "fused" (what runs): the same
+blocks' compiled step functions in ONE LeafSystem ``simplified_tick``
+(:class:`~exo_drake.control.simplified_tick.SimplifiedTick`) behind the
+same Multiplexer and Demultiplexer (tests/test_simplified_tick.py).
 
 Timing (one tick at t_k): the gait state machine and the haptic reference
 output discrete state, i.e. what they computed at t_{k−1} (one period of
@@ -71,6 +74,9 @@ from exo_drake.control.haptic_reference import HapticReference
 from exo_drake.control.sensor_assembly import SensorAssembly
 from exo_drake.control.sensor_plausibility import SensorPlausibility
 from exo_drake.control.simplified import SimplifiedController
+from exo_drake.control.simplified_tick import (
+    OUTPUT_BLOCKS as SIMPLIFIED_BLOCKS, SimplifiedTick, SimplifiedTickConfig,
+    state_layout as simplified_layout)
 from exo_drake.control.stance_dynamics import StanceDynamics
 from exo_drake.control.virtual_mass_qp import VirtualMassQP
 from exo_drake.control.wecc_tick import (OUTPUT_BLOCKS, SENSOR_ORDER,
@@ -134,20 +140,23 @@ def _check_contract(diagram: Diagram) -> Diagram:
     return diagram
 
 
-def _export_fused(builder: DiagramBuilder, tick: WeccTick) -> None:
-    """The contract's ports around a :class:`WeccTick`: a Multiplexer packs
-    the sensor ports into its one input, a Demultiplexer splits the held
-    outputs off its state (both C++ systems: no Python per tick)."""
+def _export_fused(builder: DiagramBuilder, tick, blocks,
+                  state_size: int) -> None:
+    """The contract's ports around a fused tick (:class:`WeccTick`,
+    :class:`SimplifiedTick`) whose state starts with the held outputs
+    ``blocks`` ((name, size) in order) and has ``state_size`` entries: a
+    Multiplexer packs the sensor ports into its one input, a Demultiplexer
+    splits the held outputs off its state (both C++ systems: no Python per
+    tick)."""
     mux = builder.AddNamedSystem("sensor_mux", Multiplexer(list(SENSOR_SIZES)))
     for i, name in enumerate(SENSOR_ORDER):
         builder.ExportInput(mux.get_input_port(i), name)
     builder.Connect(mux.get_output_port(0), tick.GetInputPort("sensors"))
-    held = sum(n for _, n in OUTPUT_BLOCKS)
-    sizes = [n for _, n in OUTPUT_BLOCKS] + [
-        state_layout(tick.config)["accel_held"].stop - held]
+    held = sum(n for _, n in blocks)
+    sizes = [n for _, n in blocks] + [state_size - held]
     demux = builder.AddNamedSystem("state_demux", Demultiplexer(sizes))
     builder.Connect(tick.GetOutputPort("state"), demux.get_input_port(0))
-    held = {name: i for i, (name, _) in enumerate(OUTPUT_BLOCKS)}
+    held = {name: i for i, (name, _) in enumerate(blocks)}
     for name in (COMMAND_PORT[0], *DIAGNOSTIC_PORTS):
         if name in held:
             builder.ExportOutput(demux.get_output_port(held[name]), name)
@@ -204,7 +213,8 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
     if form == "fused":
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
             config, period=params.control_period, solver=qp_solver))
-        _export_fused(builder, tick)
+        _export_fused(builder, tick, OUTPUT_BLOCKS,
+                      state_layout(config)["accel_held"].stop)
     else:
         _wecc_systems(builder, params, mode=mode,
                       use_horizontal_grf=use_horizontal_grf,
@@ -287,15 +297,44 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
     builder.ExportOutput(faults.GetOutputPort("fault"), "fault")
 
 
-def make_simplified_controller(params: ExoParams, *,
+def make_simplified_controller(params: ExoParams, *, form: str = "fused",
                                mode: str = "transparent",
                                use_horizontal_grf: bool | None = None,
                                include_rotor_inertia: bool = True,
                                haptic_filter_order: int = 1) -> Diagram:
     """The simplified controller Diagram (Appendix A, Fig. 13), with the same
-    ports as :func:`make_wecc_controller`."""
+    ports as :func:`make_wecc_controller`. ``form``: "fused" (one
+    LeafSystem, what runs) or "diagram" (one LeafSystem per block, the
+    reference structure); same outputs."""
     validate(params)
+    if form not in FORMS:
+        raise ValueError(f"form: must be one of {', '.join(FORMS)}; "
+                         f"got {form!r}")
     builder = DiagramBuilder()
+    if form == "fused":
+        config = SimplifiedTickConfig.from_params(
+            params, mode=mode, use_horizontal_grf=use_horizontal_grf,
+            include_rotor_inertia=include_rotor_inertia,
+            haptic_filter_order=haptic_filter_order)
+        tick = builder.AddNamedSystem("simplified_tick", SimplifiedTick(
+            config, period=params.control_period))
+        _export_fused(builder, tick, SIMPLIFIED_BLOCKS,
+                      simplified_layout(config)["filter_z"].stop)
+    else:
+        _simplified_systems(builder, params, mode=mode,
+                            use_horizontal_grf=use_horizontal_grf,
+                            include_rotor_inertia=include_rotor_inertia,
+                            haptic_filter_order=haptic_filter_order)
+    diagram = builder.Build()
+    diagram.set_name(SIMPLIFIED_NAME)
+    return _check_contract(diagram)
+
+
+def _simplified_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
+                        use_horizontal_grf, include_rotor_inertia,
+                        haptic_filter_order) -> None:
+    """The multi-system simplified Diagram's systems and wiring (module
+    docstring), into ``builder``."""
     plaus, sensors, gait, haptic, friction = _common(
         builder, params, mode, use_horizontal_grf, haptic_filter_order)
     ctrl = builder.AddNamedSystem(
@@ -321,6 +360,3 @@ def make_simplified_controller(params: ExoParams, *,
                          "tau_int_estimate")
     builder.ExportOutput(ctrl.GetOutputPort("qdd_command"), "qdd_command")
     builder.ExportOutput(faults.GetOutputPort("fault"), "fault")
-    diagram = builder.Build()
-    diagram.set_name(SIMPLIFIED_NAME)
-    return _check_contract(diagram)

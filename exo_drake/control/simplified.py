@@ -48,6 +48,11 @@ discrete state written by the periodic update at the control period.
 Invalid inputs: non-finite q or q̇ -> zero torque, q̈ 0, the estimate held,
 ``Fault.SENSOR_INVALID``; a non-finite τ_joint -> that leg's estimate held
 (the command then uses the held estimate), ``Fault.SENSOR_INVALID``.
+
+The tick is one compiled function, :func:`simplified_step` (both legs'
+double pendulums by :func:`~exo_drake.dynamics_simplified.
+leg_dynamics_core`): :class:`SimplifiedController` calls it, and so does
+the fused simplified tick (:mod:`exo_drake.control.simplified_tick`).
 """
 
 from __future__ import annotations
@@ -60,24 +65,26 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
                                        ValueProducer)
 
-from exo_drake.control.estimate_conditioning import (joint_stop_bounds,
-                                                     joints_at_stop)
+from exo_drake._jit import (C1, F8, I8, R1, Tuple, all_finite, config_array,
+                            core, kernel, record)
+from exo_drake.control.estimate_conditioning import (at_stop_core,
+                                                     joint_stop_bounds)
 from exo_drake.control.filters import lowpass_coefficient
-from exo_drake.control.haptic_reference import leg_phases
-from exo_drake.control.qp_problem import (CLIP_TOLERANCE, clip_command,
-                                          torque_limit)
-from exo_drake.control.stance_dynamics import gait_state_from_code
-from exo_drake.dynamics_simplified import SimplifiedDynamics
+from exo_drake.control.haptic_reference import leg_phases_core
+from exo_drake.control.qp_problem import (CLIP_TOLERANCE, clip_core,
+                                          torque_limit_core)
+from exo_drake.control.stance_dynamics import state_from_code_core
+from exo_drake.dynamics_simplified import (LEG_MODELS_T, STANCE, SWING,
+                                           LegModels, SimplifiedDynamics,
+                                           leg_dynamics_core)
 from exo_drake.params import ExoParams, validate
 from exo_drake.ports import Fault, GaitState
 
 NQ, NJ = 5, 4
 LEGS = ((1, 2), (3, 4))  # q indices of [hip, knee] of the left / right leg
-
-
-def _all_finite(x: np.ndarray) -> bool:
-    """All entries finite (x·x overflows only for |x| > 1e154: invalid too)."""
-    return math.isfinite(float(x @ x))
+_INVALID = int(Fault.SENSOR_INVALID)
+_CLIPPED = int(Fault.COMMAND_CLIPPED)
+_LS, _RS = int(GaitState.LEFT_STANCE), int(GaitState.RIGHT_STANCE)
 
 
 class SimplifiedResult(NamedTuple):
@@ -86,6 +93,120 @@ class SimplifiedResult(NamedTuple):
     qdd: np.ndarray       # 5, backpack 0
     fault: int
     filter_state: np.ndarray  # 5: low-passed residual (4), started (1)
+
+
+class SimplifiedConfig(NamedTuple):
+    """The simplified tick's configuration (:meth:`from_params`)."""
+
+    legs: LegModels
+    a: float                # residual low-pass coefficient per tick
+    stop_lo: np.ndarray     # (5,) joint-stop gate bounds [rad]
+    stop_hi: np.ndarray
+    torque_max: float       # eq. 25 [Nm]
+    power_max: float        # eq. 26 [W]
+    rotor: float            # I_r in the forward model (0: not included)
+    m_single: np.ndarray    # (2,) Table IV [thigh, shank], single stance
+    m_double: np.ndarray    # (2,) double stance and flight
+
+    @classmethod
+    def from_params(cls, params: ExoParams, *,
+                    include_rotor_inertia: bool = True,
+                    dynamics: SimplifiedDynamics | None = None
+                    ) -> "SimplifiedConfig":
+        validate(params)
+        simp = dynamics if dynamics is not None else SimplifiedDynamics(params)
+        lo, hi = joint_stop_bounds(params)
+        vs, vd = params.virtual_mass_single, params.virtual_mass_double
+        return cls(
+            simp.models,
+            lowpass_coefficient(params.conditioning.cutoff_hz,
+                                params.control_period),
+            config_array(lo), config_array(hi),
+            float(params.limits.torque_max), float(params.limits.power_max),
+            float(params.drive.apparent_inertia) if include_rotor_inertia
+            else 0.0,
+            config_array([vs.thigh, vs.shank]),
+            config_array([vd.thigh, vd.shank]))
+
+
+SIMPLIFIED_T = record(SimplifiedConfig, legs=LEG_MODELS_T, stop_lo=1,
+                      stop_hi=1, m_single=1, m_double=1)
+
+
+@core(inline=False)
+def simplified_step(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
+    """One tick for both legs (module docstring, steps 1-3): (τ_int (5),
+    the clipped command (4), q̈ (5), fault bits, the new filter state (5:
+    the low-passed residual (4), started)). ``held[4] > 0``: the filter has
+    started (else the residual is used unfiltered)."""
+    tau_int = np.zeros(5)
+    qdd = np.zeros(5)
+    tau = np.zeros(4)
+    if not (all_finite(q) and all_finite(v)):
+        return last.copy(), tau, qdd, _INVALID, held.copy()
+    des = np.empty(5)
+    for i in range(5):
+        des[i] = tau_des[i] if math.isfinite(tau_des[i]) else 0.0
+    fc = np.empty(4)
+    for i in range(4):
+        fc[i] = tau_f[i] if math.isfinite(tau_f[i]) else 0.0
+    started = held[4] > 0.0
+    new_held = held.copy()
+    new_held[4] = 1.0
+    a = cfg.a
+    state = state_from_code_core(code)
+    m_virt = cfg.m_single if (state == _LS or state == _RS) else cfg.m_double
+    stance = leg_phases_core(float(state))
+    at_stop = at_stop_core(cfg.stop_lo, cfg.stop_hi, q)
+    fault = 0
+    for leg in range(2):
+        h = 1 + 2 * leg                      # q index of the hip
+        M, b, g = leg_dynamics_core(cfg.legs, STANCE if stance[leg]
+                                    else SWING, q[h:h + 2], v[h:h + 2], q[0])
+        tj = tau_joint[h - 1:h + 1]
+        ok = all_finite(tj)
+        if not ok:
+            fault |= _INVALID
+        used = np.empty(2)
+        for i in range(2):
+            bg = b[i] + g[i]
+            if ok:
+                est = bg - tj[i]                       # eq. 20 (eq. 15's sign)
+                r = 0.0 if at_stop[h + i] else est - bg  # residual, 0 at a stop
+                y = a * held[h - 1 + i] + (1.0 - a) * r if started else r
+            else:                                      # held estimate
+                est = last[h + i]
+                y = held[h - 1 + i] if started else est - bg
+            new_held[h - 1 + i] = y
+            used[i] = bg + y                           # low-passed residual
+            tau_int[h + i] = est
+            qdd[h + i] = (used[i] - des[h + i]) / m_virt[i]   # eq. 21
+        for i in range(2):                             # eq. 10 forward model
+            t = cfg.rotor * qdd[h + i]
+            for j in range(2):
+                t += M[i, j] * qdd[h + j]
+            tau[h - 1 + i] = t + b[i] + g[i] - used[i] + fc[h - 1 + i]
+    clipped, moved = clip_core(
+        tau, torque_limit_core(v[1:], cfg.torque_max, cfg.power_max))
+    if moved > CLIP_TOLERANCE:
+        fault |= _CLIPPED
+    return tau_int, clipped, qdd, fault, new_held
+
+
+@kernel(Tuple((C1, C1, C1, I8, C1))(SIMPLIFIED_T, R1, R1, R1, F8, R1, R1,
+                                    R1, R1))
+def simplified_tick(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
+    """Kernel of :func:`simplified_step`."""
+    return simplified_step(cfg, q, v, tau_joint, code, tau_des, tau_f, last,
+                           held)
+
+
+def _vector(x, n: int, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float).reshape(-1)
+    if a.shape != (n,):
+        raise ValueError(f"{name}: expected {n} values, got shape "
+                         f"{np.shape(x)}")
+    return a
 
 
 class SimplifiedController(LeafSystem):
@@ -111,18 +232,11 @@ class SimplifiedController(LeafSystem):
         super().__init__()
         validate(params)
         self._simp = SimplifiedDynamics(params)
+        self._cfg = SimplifiedConfig.from_params(
+            params, include_rotor_inertia=include_rotor_inertia,
+            dynamics=self._simp)
         self._period = float(params.control_period)
-        self._tmax = float(params.limits.torque_max)
-        self._pmax = float(params.limits.power_max)
-        self._ir = (float(params.drive.apparent_inertia)
-                    if include_rotor_inertia else 0.0)
-        self._rotor = self._ir * np.eye(2)
-        self._a = lowpass_coefficient(params.conditioning.cutoff_hz,
-                                      self._period)
-        self._stop = joint_stop_bounds(params)
-        vs, vd = params.virtual_mass_single, params.virtual_mass_double
-        self._mv = {True: np.array([vs.thigh, vs.shank]),
-                    False: np.array([vd.thigh, vd.shank])}
+        self._step = simplified_tick.entry()  # compile / load it now
         self._q = self.DeclareVectorInputPort("q", NQ)
         self._v = self.DeclareVectorInputPort("v", NQ)
         self._tau_j = self.DeclareVectorInputPort("joint_torque_measured", NJ)
@@ -155,72 +269,27 @@ class SimplifiedController(LeafSystem):
         return self._period
 
     @property
+    def config(self) -> SimplifiedConfig:
+        return self._cfg
+
+    @property
     def simplified_dynamics(self) -> SimplifiedDynamics:
+        """The Drake reference of the pendulums :attr:`config` holds."""
         return self._simp
 
     def compute(self, q, v, tau_joint, gait_code: float, tau_des, tau_f,
-                last: np.ndarray,
-                filter_state: np.ndarray | None = None) -> SimplifiedResult:
-        """One tick for both legs (pure function; see the module doc).
+                last, filter_state=None) -> SimplifiedResult:
+        """One tick for both legs (:func:`simplified_step`; module doc).
         ``filter_state``: the held low-pass state (None = not started: the
         residual is used unfiltered, as at the first tick)."""
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
-        tau_joint = np.asarray(tau_joint, dtype=float)
-        tau_des = np.asarray(tau_des, dtype=float)
-        tau_f = np.asarray(tau_f, dtype=float)
-        if not _all_finite(tau_des):
-            tau_des = np.where(np.isfinite(tau_des), tau_des, 0.0)
-        if not _all_finite(tau_f):
-            tau_f = np.where(np.isfinite(tau_f), tau_f, 0.0)
-        last = np.asarray(last, dtype=float)
         held = (np.zeros(NJ + 1) if filter_state is None
-                else np.asarray(filter_state, dtype=float))
-        if not (_all_finite(q) and _all_finite(v)):
-            return SimplifiedResult(last.copy(), np.zeros(NJ), np.zeros(NQ),
-                                    int(Fault.SENSOR_INVALID), held.copy())
-        started = held[NJ] > 0.0
-        new_held = held.copy()
-        new_held[NJ] = 1.0
-        a = self._a
-        state = gait_state_from_code(float(gait_code))
-        single = state in (GaitState.LEFT_STANCE, GaitState.RIGHT_STANCE)
-        m_virt = self._mv[single]
-        stance = leg_phases(float(state))
-        tau_int = np.zeros(NQ)
-        qdd = np.zeros(NQ)
-        tau = np.zeros(NJ)
-        fault = 0
-        theta0 = q[0]
-        at_stop = joints_at_stop(*self._stop, q)
-        for leg, (h, k) in enumerate(LEGS):
-            jq = slice(h, k + 1)          # indices in q (5)
-            jt = slice(h - 1, k)          # indices in the joint vectors (4)
-            f = (self._simp.stance if stance[leg] else self._simp.swing)
-            dyn = f(q[jq], v[jq], theta0)
-            tj = tau_joint[jt]
-            bg = dyn.b + dyn.g
-            if _all_finite(tj):
-                est = bg - tj                      # eq. 20 (sign of eq. 15)
-                r = np.where(at_stop[jq], 0.0,     # measured residual,
-                             est - bg)             # 0 at a joint stop
-                y = a * held[jt] + (1.0 - a) * r if started else r
-            else:
-                est = last[jq]
-                fault |= int(Fault.SENSOR_INVALID)
-                y = held[jt] if started else est - bg
-            new_held[jt] = y
-            used = bg + y                          # low-passed residual
-            acc = (used - tau_des[jq]) / m_virt    # eq. 21
-            tau[jt] = ((dyn.M + self._rotor) @ acc + bg
-                       - used + tau_f[jt])         # eq. 10 forward model
-            tau_int[jq] = est
-            qdd[jq] = acc
-        clipped, moved = clip_command(
-            tau, torque_limit(v[1:], self._tmax, self._pmax))
-        if moved > CLIP_TOLERANCE:
-            fault |= int(Fault.COMMAND_CLIPPED)
-        return SimplifiedResult(tau_int, clipped, qdd, fault, new_held)
+                else _vector(filter_state, NJ + 1, "filter_state"))
+        tau_int, tau, qdd, fault, new_held = self._step(
+            self._cfg, _vector(q, NQ, "q"), _vector(v, NQ, "v"),
+            _vector(tau_joint, NJ, "tau_joint"), float(gait_code),
+            _vector(tau_des, NQ, "tau_des"), _vector(tau_f, NJ, "tau_f"),
+            _vector(last, NQ, "last"), held)
+        return SimplifiedResult(tau_int, tau, qdd, int(fault), new_held)
 
     def _calc(self, context: Context, value) -> None:
         value.set_value(self.compute(

@@ -505,7 +505,7 @@ def load_subjects(path: str | Path | None = None) -> dict[str, Subject]:
 # The controller conditions of the experiments by their names.
 CONTROLLER_SHORTHANDS = {
     "wecc": {"kind": "wecc", "form": "fused", "observer": False},
-    "simplified": {"kind": "simplified", "form": "diagram", "observer": False},
+    "simplified": {"kind": "simplified", "form": "fused", "observer": False},
     "none": {"kind": "wecc", "form": "fused", "observer": True},
 }
 
