@@ -74,6 +74,7 @@ from exo_drake.control.haptic_reference import leg_phases_core
 from exo_drake.control.qp_problem import (CLIP_TOLERANCE, clip_core,
                                           torque_limit_core)
 from exo_drake.control.stance_dynamics import state_from_code_core
+from exo_drake.dynamics_plant import as_vector
 from exo_drake.dynamics_simplified import (LEG_MODELS_T, STANCE, SWING,
                                            LegModels, SimplifiedDynamics,
                                            leg_dynamics_core)
@@ -81,7 +82,6 @@ from exo_drake.params import ExoParams, validate
 from exo_drake.ports import Fault, GaitState
 
 NQ, NJ = 5, 4
-LEGS = ((1, 2), (3, 4))  # q indices of [hip, knee] of the left / right leg
 _INVALID = int(Fault.SENSOR_INVALID)
 _CLIPPED = int(Fault.COMMAND_CLIPPED)
 _LS, _RS = int(GaitState.LEFT_STANCE), int(GaitState.RIGHT_STANCE)
@@ -201,14 +201,6 @@ def simplified_tick(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
                            held)
 
 
-def _vector(x, n: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float).reshape(-1)
-    if a.shape != (n,):
-        raise ValueError(f"{name}: expected {n} values, got shape "
-                         f"{np.shape(x)}")
-    return a
-
-
 class SimplifiedController(LeafSystem):
     """Appendix A controller: eq. 20 estimate, eq. 21, eq. 10 forward model.
 
@@ -283,12 +275,12 @@ class SimplifiedController(LeafSystem):
         ``filter_state``: the held low-pass state (None = not started: the
         residual is used unfiltered, as at the first tick)."""
         held = (np.zeros(NJ + 1) if filter_state is None
-                else _vector(filter_state, NJ + 1, "filter_state"))
+                else as_vector(filter_state, NJ + 1, "filter_state"))
         tau_int, tau, qdd, fault, new_held = self._step(
-            self._cfg, _vector(q, NQ, "q"), _vector(v, NQ, "v"),
-            _vector(tau_joint, NJ, "tau_joint"), float(gait_code),
-            _vector(tau_des, NQ, "tau_des"), _vector(tau_f, NJ, "tau_f"),
-            _vector(last, NQ, "last"), held)
+            self._cfg, as_vector(q, NQ, "q"), as_vector(v, NQ, "v"),
+            as_vector(tau_joint, NJ, "tau_joint"), float(gait_code),
+            as_vector(tau_des, NQ, "tau_des"), as_vector(tau_f, NJ, "tau_f"),
+            as_vector(last, NQ, "last"), held)
         return SimplifiedResult(tau_int, tau, qdd, int(fault), new_held)
 
     def _calc(self, context: Context, value) -> None:

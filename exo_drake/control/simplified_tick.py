@@ -42,14 +42,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
-                                       ValueProducer)
 
 from exo_drake._jit import C1, F8, R1, core, kernel, record
 from exo_drake.control.fault_or import fault_bits_core
 from exo_drake.control.friction import (FRICTION_T, FrictionConfig,
                                         friction_core)
+from exo_drake.control.fused_tick import FusedTick
 from exo_drake.control.gait_state_machine import (GAIT_T, GaitConfig,
                                                   GaitMemory, gait_step)
 from exo_drake.control.haptic_reference import (HAPTIC_T, HapticConfig,
@@ -61,7 +59,7 @@ from exo_drake.control.sensor_plausibility import (PLAUSIBILITY_T,
 from exo_drake.control.simplified import (SIMPLIFIED_T, SimplifiedConfig,
                                           simplified_step)
 from exo_drake.params import ExoParams, validate
-from exo_drake.ports import SENSOR_PORTS, block_slices
+from exo_drake.ports import block_slices
 
 NQ, NJ = 5, 4
 
@@ -192,7 +190,7 @@ def simplified_update(cfg, u, x, t):
     return simplified_update_core(cfg, u, x, t)
 
 
-class SimplifiedTick(LeafSystem):
+class SimplifiedTick(FusedTick):
     """The simplified controller (Fig. 13) as one LeafSystem (module
     docstring).
 
@@ -214,53 +212,11 @@ class SimplifiedTick(LeafSystem):
 
     def __init__(self, config: SimplifiedTickConfig, *,
                  period: float) -> None:
-        super().__init__()
-        self._cfg = config
-        self._period = float(period)
-        # Compile / load the kernels now, not in the first tick.
-        self._update_kernel = simplified_update.entry()
-        self._feedthrough = simplified_feedthrough.entry()
-        self._u = self.DeclareVectorInputPort(
-            "sensors", sum(SENSOR_PORTS.values()))
-        self._i_x = self.DeclareDiscreteState(initial_state(config))
-        self.DeclareStateOutputPort("state", self._i_x)
-        self._cache = self.DeclareCacheEntry(
-            "tick feedthrough",
-            ValueProducer(allocate=lambda: Value[object](None),
-                          calc=self._calc_feedthrough),
-            prerequisites_of_calc={self.all_input_ports_ticket(),
-                                   self.xd_ticket()})
-        deps = {self._cache.ticket()}
-        self.DeclareVectorOutputPort(
-            "tau_int_estimate", NQ,
-            lambda c, o: o.SetFromVector(self._cache.Eval(c)[:5]),
-            prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort(
-            "fault", 1, lambda c, o: o.SetAtIndex(0, self._cache.Eval(c)[5]),
-            prerequisites_of_calc=deps)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update)
-
-    @property
-    def period(self) -> float:
-        return self._period
+        super().__init__(config, period=period,
+                         initial_state=initial_state(config),
+                         update_kernel=simplified_update,
+                         feedthrough_kernel=simplified_feedthrough)
 
     @property
     def config(self) -> SimplifiedTickConfig:
         return self._cfg
-
-    def _calc_feedthrough(self, context: Context, value) -> None:
-        value.set_value(self._feedthrough(
-            self._cfg, self._u.Eval(context),
-            context.get_discrete_state_vector().get_value()))
-
-    def tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
-        """The new state vector after one tick at time ``t`` from the
-        sensor vector ``u`` and the state ``x`` (pure)."""
-        return self._update_kernel(self._cfg, u, x, t)
-
-    def _update(self, context: Context, xd: DiscreteValues) -> None:
-        xd.get_mutable_vector(0).SetFromVector(self.tick(
-            self._u.Eval(context),
-            context.get_discrete_state_vector().get_value(),
-            context.get_time()))

@@ -54,9 +54,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
-                                       ValueProducer)
 
 from exo_drake._jit import B1, C1, F8, R1, Tuple, core, kernel, record
 from exo_drake.control.acceleration import (ACCEL_T, DEFAULT_CUTOFF_HZ,
@@ -73,6 +70,7 @@ from exo_drake.control.estimator import (ESTIMATOR_T, EstimatorConfig,
 from exo_drake.control.fault_or import fault_bits_core
 from exo_drake.control.friction import (FRICTION_T, FrictionConfig,
                                         friction_core)
+from exo_drake.control.fused_tick import FusedTick
 from exo_drake.control.gait_state_machine import (GAIT_T, GaitConfig,
                                                   GaitMemory, gait_step)
 from exo_drake.control.haptic_reference import (HAPTIC_T, HapticConfig,
@@ -287,7 +285,7 @@ def wecc_update(cfg, u, x, t, closed_form):
     return wecc_update_core(cfg, u, x, t, closed_form)
 
 
-class WeccTick(LeafSystem):
+class WeccTick(FusedTick):
     """The WECC controller (Fig. 4) as one LeafSystem (module docstring).
 
     Input port:
@@ -313,37 +311,12 @@ class WeccTick(LeafSystem):
 
     def __init__(self, config: WeccConfig, *, period: float,
                  solver="osqp") -> None:
-        super().__init__()
-        self._cfg = config
-        self._period = float(period)
+        super().__init__(config, period=period,
+                         initial_state=initial_state(config),
+                         update_kernel=wecc_update,
+                         feedthrough_kernel=wecc_feedthrough)
         self._qp = VirtualMassController(config.qp, solver=solver)
         self._closed_form = self._qp.closed_form
-        # Compile / load the kernels now, not in the first tick.
-        self._update_kernel = wecc_update.entry()
-        self._feedthrough = wecc_feedthrough.entry()
-        self._u = self.DeclareVectorInputPort("sensors", sum(SENSOR_SIZES))
-        self._i_x = self.DeclareDiscreteState(initial_state(config))
-        self.DeclareStateOutputPort("state", self._i_x)
-        self._cache = self.DeclareCacheEntry(
-            "tick feedthrough",
-            ValueProducer(allocate=lambda: Value[object](None),
-                          calc=self._calc_feedthrough),
-            prerequisites_of_calc={self.all_input_ports_ticket(),
-                                   self.xd_ticket()})
-        deps = {self._cache.ticket()}
-        self.DeclareVectorOutputPort(
-            "tau_int_estimate", NQ,
-            lambda c, o: o.SetFromVector(self._cache.Eval(c)[:5]),
-            prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort(
-            "fault", 1, lambda c, o: o.SetAtIndex(0, self._cache.Eval(c)[5]),
-            prerequisites_of_calc=deps)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update)
-
-    @property
-    def period(self) -> float:
-        return self._period
 
     @property
     def config(self) -> WeccConfig:
@@ -354,15 +327,11 @@ class WeccTick(LeafSystem):
         """The QP part (its solver workspace, last solution)."""
         return self._qp
 
-    def _calc_feedthrough(self, context: Context, value) -> None:
-        value.set_value(self._feedthrough(
-            self._cfg, self._u.Eval(context),
-            context.get_discrete_state_vector().get_value()))
-
     def tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
         """The new state vector after one tick at time ``t`` from the
         sensor vector ``u`` and the state ``x`` (pure apart from the QP
-        solver's warm start)."""
+        solver's warm start): the kernel, then the QP's solve when a limit
+        is active."""
         new, step = self._update_kernel(self._cfg, u, x, t,
                                         self._closed_form)
         res = self._qp.complete(step)
@@ -372,9 +341,3 @@ class WeccTick(LeafSystem):
             new[_STATUS] = res[R_STATUS]
             new[_QPFAULT] = res[R_FAULT]
         return new
-
-    def _update(self, context: Context, xd: DiscreteValues) -> None:
-        xd.get_mutable_vector(0).SetFromVector(self.tick(
-            self._u.Eval(context),
-            context.get_discrete_state_vector().get_value(),
-            context.get_time()))
