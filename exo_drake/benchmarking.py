@@ -261,12 +261,29 @@ def peak_rss_of_trial(duration: float, *, out_dir: str | None = None,
                      ["peak_rss_mb"])
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory [MB]: ``VmHWM`` of
+    ``/proc/self/status``, the high-water mark of this process image.
+    (``getrusage``'s ``ru_maxrss`` is not that for a child: Linux carries
+    the peak of the image an ``exec`` replaces into it, so a process that
+    ``subprocess`` starts reports at least its parent's resident size.)
+    Without ``/proc``: ``ru_maxrss`` (kB on Linux, bytes on macOS)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return r / 1024.0 ** (2 if sys.platform == "darwin" else 1)
+
+
 def _rss_main(duration: float, out_dir: str) -> None:
     scenario = load_scenario(None, [f"duration={duration}"])
     res = run_simulation(scenario, out_dir=out_dir)
     log_entries = sum(int(np.asarray(v).size) for v in res.log.values())
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # Linux: KB
-    print(json.dumps({"peak_rss_mb": peak_kb / 1024.0,
+    print(json.dumps({"peak_rss_mb": peak_rss_mb(),
                       "log_values": log_entries,
                       "sim_time": float(res.metrics.get("duration", duration))}))
 

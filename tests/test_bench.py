@@ -3,6 +3,8 @@ schema of issue 7 (a smoke test: tiny tick counts, no timing asserts)."""
 
 import argparse
 import json
+import subprocess
+import sys
 
 from exo_drake.benchmarking import median_round
 from exo_drake.commands import bench
@@ -57,3 +59,22 @@ def test_bench_rejects_zero_rounds(tmp_path):
                               rounds=0)
     with pytest.raises(SystemExit, match="--rounds: must be >= 1, got 0"):
         bench.run(args)
+
+
+def test_a_trials_peak_memory_is_its_own_not_its_parents():
+    # The bench starts the 65 s trial from its own large process. With 1.5 GB
+    # resident here, a child reading getrusage's ru_maxrss reports >= 1.5 GB
+    # (Linux keeps the replaced image's peak across exec); peak_rss_mb()
+    # reads the child's own high-water mark: the interpreter with
+    # exo_drake.benchmarking imported, measured ~300 MB, far below 1 GB.
+    held = bytearray(1536 * 1024 * 1024)
+    held[::4096] = b"\x01" * len(held[::4096])    # touch every page
+    code = ("import resource, json\n"
+            "from exo_drake.benchmarking import peak_rss_mb\n"
+            "print(json.dumps([peak_rss_mb(), resource.getrusage("
+            "resource.RUSAGE_SELF).ru_maxrss / 1024]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                         text=True, check=True).stdout
+    own, rusage = json.loads(out.strip().splitlines()[-1])
+    del held
+    assert 50 < own < 1024, (own, rusage)   # rusage: >= 1536 on Linux
