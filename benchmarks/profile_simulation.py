@@ -60,7 +60,7 @@ def main(argv=None) -> int:
     ap.add_argument("--controller", choices=("wecc", "simplified", "none"),
                     default="wecc")
     ap.add_argument("--controller-form", choices=("fused", "diagram"),
-                    help="WECC fused (default) or the multi-system Diagram")
+                    help="the fused tick (default) or the multi-system Diagram")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--top", type=int, default=15,
                     help="list the N functions of most exclusive time, with "
