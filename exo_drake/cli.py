@@ -128,10 +128,10 @@ def add_controller_flags(p: argparse.ArgumentParser) -> None:
                         "haptic: render the springs and dampers of Table V "
                         "(scenario default: transparent)")
     p.add_argument("--controller-form", choices=("fused", "diagram"),
-                   help="WECC as one fused LeafSystem (default, what runs) "
-                        "or as the multi-system Diagram, one LeafSystem per "
-                        "block (same outputs, slower); the simplified "
-                        "controller is a Diagram (controller.form)")
+                   help="the controller (WECC or simplified) as one fused "
+                        "LeafSystem (default, what runs) or as the "
+                        "multi-system Diagram, one LeafSystem per block "
+                        "(same outputs, slower) (controller.form)")
 
 
 def one_line(message: str) -> str:
