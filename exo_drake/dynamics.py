@@ -32,7 +32,7 @@ from pydrake.multibody.tree import FixedOffsetFrame, PlanarJoint, RevoluteJoint
 from exo_drake._jit import config_array
 from exo_drake.dynamics_plant import (AXIS, Dynamics, JointModel, as_vector,
                                       coordinate_map, offset_frame,
-                                      spatial_inertia)
+                                      spatial_inertia, vertical_gravity)
 from exo_drake.dynamics_kernels import (PlanarModel, blend_arrays,
                                         planar_stances)
 from exo_drake.model import link_inertials
@@ -241,9 +241,6 @@ def planar_model(params: ExoParams, flight_plant: MultibodyPlant
     ine = [inertials["backpack"], inertials["thigh"],
            inertials["shank_foot"], inertials["thigh"],
            inertials["shank_foot"]]
-    gvec = flight_plant.gravity_field().gravity_vector()
-    if abs(gvec[0]) > 0 or abs(gvec[1]) > 0:
-        raise AssertionError("flight plant: gravity not along -z")
     return PlanarModel(
         config_array([-1, 0, 1, 0, 3], np.int64),
         config_array([[0.0, 0.0], [0.0, 0.0], [0.0, -lt], [0.0, 0.0],
@@ -252,7 +249,7 @@ def planar_model(params: ExoParams, flight_plant: MultibodyPlant
         config_array([[p.com_x, p.com_z] for p in ine]),
         config_array([p.inertia for p in ine]),
         config_array([[0.0, -ls], [0.0, -ls]]),  # on bodies 2, 4
-        float(-gvec[2]))
+        vertical_gravity(flight_plant, "flight plant"))
 
 
 def stance_set(S: np.ndarray, J: np.ndarray) -> StanceSet:

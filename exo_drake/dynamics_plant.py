@@ -47,6 +47,16 @@ def offset_frame(plant: MultibodyPlant, name: str, parent, z: float = 0.0):
         name, parent, RigidTransform([0.0, 0.0, z])))
 
 
+def vertical_gravity(plant: MultibodyPlant, name: str) -> float:
+    """g0 [m/s^2] of ``plant``'s gravity, which must point along −z (the
+    compiled planar models take it as one number); ``name`` for the
+    error."""
+    gvec = plant.gravity_field().gravity_vector()
+    if abs(gvec[0]) > 0 or abs(gvec[1]) > 0:
+        raise AssertionError(f"{name}: gravity not along -z")
+    return float(-gvec[2])
+
+
 def as_vector(x, n: int, name: str) -> np.ndarray:
     """``x`` as a float vector of ``n`` entries (ValueError naming it)."""
     a = np.asarray(x, dtype=float).reshape(-1)

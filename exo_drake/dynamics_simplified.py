@@ -6,7 +6,7 @@ the recursion of :mod:`exo_drake.dynamics_kernels` with the base pinned) of
 the links' inertials of :func:`exo_drake.model.link_inertials`, in
 :class:`LegModels`; :class:`SimplifiedDynamics` builds the same two
 pendulums as Drake plants (:mod:`exo_drake.dynamics_plant`), the reference
-the kernel is tested against (tests/test_dynamics.py).
+the kernel is tested against (tests/test_simplified_tick.py).
 
 Each model's joint frames: body 0 turns about the pinned joint (the ankle in
 stance, the hip in swing), body 1 about the knee; a CoM is given in its
@@ -24,11 +24,12 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
-from exo_drake._jit import B1, C1, C2, F8, R1, Tuple, core, kernel, record
+from exo_drake._jit import (B1, C1, C2, F8, R1, Tuple, config_array, core,
+                            kernel, record)
 from exo_drake.dynamics_kernels import point_terms_core
 from exo_drake.dynamics_plant import (AXIS, Dynamics, JointModel, as_vector,
                                       coordinate_map, offset_frame,
-                                      spatial_inertia)
+                                      spatial_inertia, vertical_gravity)
 from exo_drake.model import link_inertials
 from exo_drake.params import ExoParams
 
@@ -62,11 +63,12 @@ def leg_models(params: ExoParams, g0: float) -> LegModels:
     com = [[[sh.com_x, sh.com_z + ls], [th.com_x, th.com_z + lt]],
            [[th.com_x, th.com_z], [sh.com_x, sh.com_z]]]
     return LegModels(
-        mass=np.array([[sh.mass, th.mass], [th.mass, sh.mass]]),
-        com=np.array(com), inertia=np.array([[sh.inertia, th.inertia],
-                                             [th.inertia, sh.inertia]]),
-        knee=np.array([[0.0, ls], [0.0, -lt]]),
-        P=np.array([[[1.0, 1.0], [0.0, -1.0]], np.eye(2)]), g0=float(g0))
+        mass=config_array([[sh.mass, th.mass], [th.mass, sh.mass]]),
+        com=config_array(com), inertia=config_array([[sh.inertia, th.inertia],
+                                                     [th.inertia, sh.inertia]]),
+        knee=config_array([[0.0, ls], [0.0, -lt]]),
+        P=config_array([[[1.0, 1.0], [0.0, -1.0]], np.eye(2)]),
+        g0=float(g0))
 
 
 @core(inline=False)
@@ -162,8 +164,8 @@ class SimplifiedDynamics:
         self._sw = JointModel(plant, coordinate_map(plant, {"hip": [1.0, 0.0],
                                                         "knee": [0.0, 1.0]}))
         self._sw_offset = coordinate_map(plant, {"hip": [1.0], "knee": [0.0]})
-        self.models = leg_models(
-            params, -float(plant.gravity_field().gravity_vector()[2]))
+        self.models = leg_models(params,
+                                 vertical_gravity(plant, "swing pendulum"))
 
     def _eval(self, m: JointModel, offset: np.ndarray, q_leg, v_leg,
               theta0: float) -> Dynamics:

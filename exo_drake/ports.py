@@ -11,6 +11,7 @@ import enum
 
 import numpy as np
 
+
 def block_slices(blocks) -> dict[str, slice]:
     """name -> slice of a vector holding the (name, size) ``blocks`` one
     after the other, in order (a packed state or sample vector)."""

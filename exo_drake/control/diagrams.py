@@ -75,13 +75,11 @@ from exo_drake.control.sensor_assembly import SensorAssembly
 from exo_drake.control.sensor_plausibility import SensorPlausibility
 from exo_drake.control.simplified import SimplifiedController
 from exo_drake.control.simplified_tick import (
-    OUTPUT_BLOCKS as SIMPLIFIED_BLOCKS, SimplifiedTick, SimplifiedTickConfig,
-    state_layout as simplified_layout)
+    OUTPUT_BLOCKS as SIMPLIFIED_BLOCKS, SimplifiedTick, SimplifiedTickConfig)
 from exo_drake.control.stance_dynamics import StanceDynamics
 from exo_drake.control.virtual_mass_qp import VirtualMassQP
 from exo_drake.control.wecc_tick import (OUTPUT_BLOCKS, SENSOR_ORDER,
-                                         SENSOR_SIZES, WeccConfig, WeccTick,
-                                         state_layout)
+                                         SENSOR_SIZES, WeccConfig, WeccTick)
 from exo_drake.controller_config import FORMS
 from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.params import ExoParams, validate
@@ -140,20 +138,25 @@ def _check_contract(diagram: Diagram) -> Diagram:
     return diagram
 
 
-def _export_fused(builder: DiagramBuilder, tick, blocks,
-                  state_size: int) -> None:
+def _check_form(form: str) -> None:
+    if form not in FORMS:
+        raise ValueError(f"form: must be one of {', '.join(FORMS)}; "
+                         f"got {form!r}")
+
+
+def _export_fused(builder: DiagramBuilder, tick, blocks) -> None:
     """The contract's ports around a fused tick (:class:`WeccTick`,
     :class:`SimplifiedTick`) whose state starts with the held outputs
-    ``blocks`` ((name, size) in order) and has ``state_size`` entries: a
-    Multiplexer packs the sensor ports into its one input, a Demultiplexer
-    splits the held outputs off its state (both C++ systems: no Python per
-    tick)."""
+    ``blocks`` ((name, size) in order): a Multiplexer packs the sensor ports
+    into its one input, a Demultiplexer splits the held outputs off its
+    state (both C++ systems: no Python per tick)."""
     mux = builder.AddNamedSystem("sensor_mux", Multiplexer(list(SENSOR_SIZES)))
     for i, name in enumerate(SENSOR_ORDER):
         builder.ExportInput(mux.get_input_port(i), name)
     builder.Connect(mux.get_output_port(0), tick.GetInputPort("sensors"))
     held = sum(n for _, n in blocks)
-    sizes = [n for _, n in blocks] + [state_size - held]
+    sizes = [n for _, n in blocks] + [
+        tick.GetOutputPort("state").size() - held]
     demux = builder.AddNamedSystem("state_demux", Demultiplexer(sizes))
     builder.Connect(tick.GetOutputPort("state"), demux.get_input_port(0))
     held = {name: i for i, (name, _) in enumerate(blocks)}
@@ -198,9 +201,7 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
         dynamics: a :class:`WholeBodyDynamics` to share (built if None).
     """
     validate(params)
-    if form not in FORMS:
-        raise ValueError(f"form: must be one of {', '.join(FORMS)}; "
-                         f"got {form!r}")
+    _check_form(form)
     dynamics = dynamics if dynamics is not None else WholeBodyDynamics(params)
     config = WeccConfig.from_params(
         params, mode=mode, use_horizontal_grf=use_horizontal_grf,
@@ -213,8 +214,7 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
     if form == "fused":
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
             config, period=params.control_period, solver=qp_solver))
-        _export_fused(builder, tick, OUTPUT_BLOCKS,
-                      state_layout(config)["accel_held"].stop)
+        _export_fused(builder, tick, OUTPUT_BLOCKS)
     else:
         _wecc_systems(builder, params, mode=mode,
                       use_horizontal_grf=use_horizontal_grf,
@@ -307,9 +307,7 @@ def make_simplified_controller(params: ExoParams, *, form: str = "fused",
     LeafSystem, what runs) or "diagram" (one LeafSystem per block, the
     reference structure); same outputs."""
     validate(params)
-    if form not in FORMS:
-        raise ValueError(f"form: must be one of {', '.join(FORMS)}; "
-                         f"got {form!r}")
+    _check_form(form)
     builder = DiagramBuilder()
     if form == "fused":
         config = SimplifiedTickConfig.from_params(
@@ -318,8 +316,7 @@ def make_simplified_controller(params: ExoParams, *, form: str = "fused",
             haptic_filter_order=haptic_filter_order)
         tick = builder.AddNamedSystem("simplified_tick", SimplifiedTick(
             config, period=params.control_period))
-        _export_fused(builder, tick, SIMPLIFIED_BLOCKS,
-                      simplified_layout(config)["filter_z"].stop)
+        _export_fused(builder, tick, SIMPLIFIED_BLOCKS)
     else:
         _simplified_systems(builder, params, mode=mode,
                             use_horizontal_grf=use_horizontal_grf,

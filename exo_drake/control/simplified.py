@@ -133,6 +133,15 @@ SIMPLIFIED_T = record(SimplifiedConfig, legs=LEG_MODELS_T, stop_lo=1,
                       stop_hi=1, m_single=1, m_double=1)
 
 
+@core
+def _finite_or_zero(x):
+    """A copy of the vector ``x`` with its non-finite entries 0."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = x[i] if math.isfinite(x[i]) else 0.0
+    return out
+
+
 @core(inline=False)
 def simplified_step(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
     """One tick for both legs (module docstring, steps 1-3): (τ_int (5),
@@ -144,12 +153,8 @@ def simplified_step(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
     tau = np.zeros(4)
     if not (all_finite(q) and all_finite(v)):
         return last.copy(), tau, qdd, _INVALID, held.copy()
-    des = np.empty(5)
-    for i in range(5):
-        des[i] = tau_des[i] if math.isfinite(tau_des[i]) else 0.0
-    fc = np.empty(4)
-    for i in range(4):
-        fc[i] = tau_f[i] if math.isfinite(tau_f[i]) else 0.0
+    des = _finite_or_zero(tau_des)
+    fc = _finite_or_zero(tau_f)
     started = held[4] > 0.0
     new_held = held.copy()
     new_held[4] = 1.0
