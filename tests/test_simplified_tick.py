@@ -10,7 +10,8 @@ import pytest
 
 from exo_drake.benchmarking import DiagramTicker, SensorStream, walking_stream
 from exo_drake.controllers import (ControllerConfig, make_controller,
-                                   make_simplified_controller)
+                                   make_simplified_controller,
+                                   make_wecc_controller)
 from exo_drake.control.simplified import SIMPLIFIED_T
 from exo_drake.control.simplified_tick import (SIMPLIFIED_TICK_T,
                                                SimplifiedTickConfig)
@@ -123,3 +124,12 @@ def test_configs_are_the_struct_types_the_kernels_take(params):
     assert numba.typeof(cfg) == SIMPLIFIED_TICK_T
     assert numba.typeof(cfg.control) == SIMPLIFIED_T
     assert numba.typeof(cfg.control.legs) == LEG_MODELS_T
+
+
+@pytest.mark.parametrize("make", [make_simplified_controller,
+                                  make_wecc_controller])
+def test_an_unknown_form_is_a_one_line_error(params, make):
+    with pytest.raises(ValueError) as e:
+        make(params, form="multi")
+    assert str(e.value) == ("form: must be one of fused, diagram; "
+                            "got 'multi'")
