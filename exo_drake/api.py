@@ -32,7 +32,7 @@ import numpy as np
 import pandas as pd
 
 from exo_drake.logs.log_schema import load_log
-from exo_drake.logs.metrics import auto_discard
+from exo_drake.logs.metrics import auto_discard, window_table
 from exo_drake.experiments.trial_analysis import TrialAnalysis, analyze_trial, scenario_meta
 from exo_drake.experiments.report import write_report
 from exo_drake.logs.segmentation import Segmentation, segment
@@ -59,8 +59,11 @@ LOG_UNITS = {
     "tau_int_estimate_gamma0": "Nm", "motor_torque": "Nm",
     "joint_torque_measured": "Nm", "human_joint_torque": "Nm",
     "human_q": "rad", "qdd_command": "rad/s^2", "gait_state": "",
-    "alpha": "", "gamma": "", "fault": "",
+    "alpha": "", "gamma": "", "fault": "", "tau_int_joint_true": "Nm",
 }
+# Keys whose components have different units: part names and units.
+_MIXED = {"tau_int_fly_true": (("Fx", "Fz") + _FIVE,
+                               ("N", "N", "Nm", "Nm", "Nm", "Nm", "Nm"))}
 LCM_UNITS = {
     "utime": "us", "joint_position": "rad", "joint_velocity": "rad/s",
     "joint_torque": "Nm", "backpack_pitch": "rad", "backpack_rate": "rad/s",
@@ -140,6 +143,15 @@ class Run:
         """:func:`segment_cycles` of this run's log."""
         return segment_cycles(self.log)
 
+    def windows(self) -> pd.DataFrame:
+        """Per gait cycle, joint and window (initial double stance, single
+        stance, terminal double stance, swing): mean |true|, |estimated|,
+        |felt| and |whole-body estimate| [Nm/kg] and the person's mean
+        |net force| on the exo, horizontal and vertical [N/kg]
+        (:func:`exo_drake.logs.metrics.window_table`)."""
+        return window_table(self.log, self.scenario.subject.body_mass,
+                            self.cycles())
+
     def analysis(self) -> TrialAnalysis:
         """The per-trial tables and gait-cycle curves of the report."""
         sc = self.scenario
@@ -207,10 +219,12 @@ def log_dataframe(log: Mapping[str, np.ndarray]) -> pd.DataFrame:
             cols[_column(key, unit)] = a
             units[_column(key, unit)] = unit
             continue
-        for i, part in enumerate(_parts(key, a.shape[1])):
-            name = _column(f"{key}_{part}", unit)
+        parts, part_units = _MIXED.get(key, (_parts(key, a.shape[1]),
+                                             (unit,) * a.shape[1]))
+        for i, (part, u) in enumerate(zip(parts, part_units)):
+            name = _column(f"{key}_{part}", u)
             cols[name] = a[:, i]
-            units[name] = unit
+            units[name] = u
     df = pd.DataFrame(cols, index=pd.Index(t, name="t [s]"))
     df.attrs["units"] = units
     return df

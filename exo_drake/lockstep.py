@@ -390,7 +390,8 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
     rtf = sim_t / wall if wall > 0 else float("inf")
     metrics = compute_metrics(scenario, log, realtime_factor=rtf,
                               duration=sim_t,
-                              torque_max=ls.params.limits.torque_max)
+                              torque_max=ls.params.limits.torque_max,
+                              params=ls.params)
     metrics["interrupted"] = interrupted
     timing = ls.timing()
     metrics["lcm"] = {

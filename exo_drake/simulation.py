@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from scipy.optimize import linprog
 from pydrake.geometry import (Meshcat, MeshcatVisualizer,
                               MeshcatVisualizerParams, Role)
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
@@ -41,8 +42,11 @@ from exo_drake.logs.stability import stability_indicators, verdict
 from exo_drake.control.reestimate import (add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.controllers import ControllerConfig, EstimatorOptions, make_controller
+from exo_drake.dynamics import WholeBodyDynamics
+from exo_drake.dynamics_kernels import planar_flight
 from exo_drake.params import ExoParams
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts, block_slices
+from exo_drake.ports import (COMMAND_PORT, SENSOR_PORTS, GaitState, bit_counts,
+                             block_slices)
 from exo_drake.run_folder import RunFolder, save_npz, write_text
 from exo_drake.station import Scenario, make_station, scenario_to_yaml
 from exo_drake.station.scenario import load_scenario
@@ -59,6 +63,8 @@ STATION_LOGS = {
     "human_joint_torque": "human_joint_torque",
     "human_q": "human_q",
     "joint_torque_measured": "joint_torque_measured",
+    "tau_int_joint_true": "tau_int_joint_true",
+    "tau_int_fly_true": "tau_int_fly_true",
 }
 CONTROLLER_LOGS = {
     "tau_int_estimate": "tau_int_estimate",
@@ -218,6 +224,9 @@ def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
         out["motor_torque"] = np.zeros_like(out["motor_torque"])
     for key in ("gait_state", "alpha", "gamma", "fault"):
         out[key] = raw[key][:, 0]
+    for key in ("tau_int_joint_true", "tau_int_fly_true"):
+        if key in raw:   # the felt torque and the person's net force
+            out[key] = raw[key]
     return out
 
 
@@ -241,14 +250,18 @@ def add_paper_basis(log: dict, config: ControllerConfig,
 
 
 def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
-                    duration: float, torque_max: float | None = None) -> dict:
+                    duration: float, torque_max: float | None = None,
+                    params: ExoParams | None = None) -> dict:
     """The ``metrics.json`` dict (schema kept stable; ``faults``: ticks with
     any fault bit, ``fault_ticks_by_bit``: ticks per bit name (ports.Fault);
     ``saturated_ticks``:
     ticks with a motor command at ``torque_max``, default
-    ``limits.torque_max`` of the default parameters, 80 Nm; ``stability``:
-    :func:`~exo_drake.logs.stability.stability_indicators` and their
-    :func:`~exo_drake.logs.stability.verdict`)."""
+    ``limits.torque_max`` of the default parameters, 80 Nm, and
+    ``saturated_ticks_needed``, ``saturated_ticks_double_stance``
+    (:func:`saturation_counts`; ``params``: the subject-fitted exo whose
+    kinematics close the chain, default the default parameters);
+    ``stability``: :func:`~exo_drake.logs.stability.stability_indicators`
+    and their :func:`~exo_drake.logs.stability.verdict`)."""
     if torque_max is None:
         torque_max = ExoParams().limits.torque_max
 
@@ -263,8 +276,9 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
         if len(log["t"]) else 0.0
     m["faults"] = int(np.count_nonzero(log["fault"])) if len(log["t"]) else 0
     m["fault_ticks_by_bit"] = bit_counts(log["fault"][:len(log["t"])], zeros=True)
-    m["saturated_ticks"], m["saturated_ticks_needed"] = saturation_counts(
-        log, torque_max)
+    (m["saturated_ticks"], m["saturated_ticks_needed"],
+     m["saturated_ticks_double_stance"]) = saturation_counts(
+        log, torque_max, params)
     if len(log["t"]):
         ind = stability_indicators(log, period=ExoParams().control_period,
                                    torque_max=torque_max)
@@ -275,23 +289,84 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     return m
 
 
-def saturation_counts(log: dict, torque_max: float) -> tuple[int, int]:
+def saturation_counts(log: dict, torque_max: float,
+                      params: ExoParams | None = None
+                      ) -> tuple[int, int, int]:
     """(ticks with a motor command at ±``torque_max``, those of them at
-    which the motion itself needs more: on a joint at the limit, the
-    ground-truth transparent command τ_motor + τ_int_true − τ_int* (the
-    motor torque that would have removed the true interaction error of
-    that tick, eqs. 1 and 21 with the motion unchanged) is beyond the
-    limit with the same sign)."""
+    which the motion itself needs more, those of them in double stance).
+
+    "Needed" asks whether a command within the limit would have removed the
+    true interaction error with the motion unchanged:
+
+    * single stance and flight (the open chain; eqs. 1 and 21): the
+      transparent command τ_motor + τ_int_true − τ_int* on a joint at the
+      limit is beyond it with the same sign (unique: rows 1-4 of eq. 1);
+    * double stance (the logged gait state; both ankles on the ground, a
+      closed chain with 3 degrees of freedom): the transparent command is
+      not unique. In flight coordinates (eq. 9) the same motion with the
+      person's wrench τ_fly replaced by τ_int* needs Sᵀ Δτ = τ_fly − τ_int*
+      − J_Lᵀ δ_L − J_Rᵀ δ_R for some change δ of the two ankle forces; the
+      three base rows leave a one-parameter family (the co-contraction
+      direction of the closed chain, Section II-B), and the tick counts as
+      needed when even its best member, min over it of max_j |τ_motor,j +
+      Δτ_j|, is at the limit. The ground forces are left free there (no
+      friction cone), so this count is what the motion certainly needs.
+      It takes the logged ``tau_int_fly_true`` and the exo's kinematics
+      (``params``, subject-fitted); a log without the key counts no double
+      stance tick as needed.
+    """
     if not len(log["t"]):
-        return 0, 0
+        return 0, 0, 0
     u = np.asarray(log["motor_torque"])
     at = np.abs(u) >= torque_max - 1e-6
     ideal = u + np.asarray(log["tau_int_true"])[:, 1:] \
         - np.asarray(log["tau_int_desired"])[:, 1:]
     needed = at & (np.sign(ideal) == np.sign(u)) \
         & (np.abs(ideal) >= torque_max - 1e-6)
-    return (int(np.count_nonzero(np.any(at, axis=1))),
-            int(np.count_nonzero(np.any(needed, axis=1))))
+    sat = np.any(at, axis=1)
+    ds = (np.round(np.asarray(log.get("gait_state", np.zeros(len(u))),
+                              dtype=float)) == GaitState.DOUBLE_STANCE)
+    need = np.any(needed, axis=1) & ~ds
+    ds_sat = np.flatnonzero(sat & ds)
+    if ds_sat.size and "tau_int_fly_true" in log:
+        model = WholeBodyDynamics(params if params is not None
+                                  else ExoParams()).planar
+        for k in ds_sat:
+            best = closed_chain_command(
+                model, np.asarray(log["q"][k], float), u[k],
+                np.asarray(log["tau_int_fly_true"][k], float),
+                np.asarray(log["tau_int_desired"][k], float))
+            need[k] = np.max(np.abs(best)) >= torque_max - 1e-6
+    return (int(np.count_nonzero(sat)), int(np.count_nonzero(need)),
+            int(ds_sat.size))
+
+
+def closed_chain_command(model, q: np.ndarray, tau_motor: np.ndarray,
+                         tau_fly: np.ndarray, tau_desired: np.ndarray
+                         ) -> np.ndarray:
+    """The motor command (4) closest to zero in the max norm that keeps the
+    motion of a double-stance tick with the person's wrench ``tau_fly``
+    (7, flight coordinates) replaced by ``tau_desired`` (5, stance
+    coordinates: its joint rows, the backpack row's entry on θ0), the two
+    ankle forces free (:func:`saturation_counts`). ``model``: the planar
+    model (:attr:`WholeBodyDynamics.planar`), ``q`` = [θ0, joints]."""
+    _, _, _, JL, JR, _, _ = planar_flight(model, q, np.zeros(5))
+    J = np.vstack([JL[[0, 2]], JR[[0, 2]]])      # 4x7: [δ_L; δ_R] -> force
+    r = np.asarray(tau_fly, float).copy()
+    r[2:] -= tau_desired
+    # Base rows: J[:, :3]ᵀ δ = r[:3] (3 equations, 4 unknowns).
+    A = J[:, :3].T
+    d0 = np.linalg.lstsq(A, r[:3], rcond=None)[0]
+    n = np.linalg.svd(A)[2][-1]                  # its null direction
+    a = tau_motor + r[3:] - J[:, 3:].T @ d0      # τ'(s) = a + s c
+    c = -J[:, 3:].T @ n
+    # min_s max_j |a_j + s c_j|: a linear program in (s, t).
+    res = linprog([0.0, 1.0], A_ub=np.r_[np.c_[c, -np.ones(4)],
+                                         np.c_[-c, -np.ones(4)]],
+                  b_ub=np.r_[-a, a], bounds=[(None, None), (0, None)],
+                  method="highs")
+    s_best = float(res.x[0]) if res.success else 0.0
+    return a + s_best * c
 
 
 def is_interrupt(exc: BaseException) -> bool:
@@ -424,7 +499,8 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
                                   sim.station.params)
             metrics = compute_metrics(
                 scenario, log, realtime_factor=rtf, duration=sim_t,
-                torque_max=sim.station.params.limits.torque_max)
+                torque_max=sim.station.params.limits.torque_max,
+                params=sim.station.params)
             metrics["interrupted"] = interrupted
             if out is not None:
                 save_npz(out / "log.npz", log)

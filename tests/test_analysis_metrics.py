@@ -10,8 +10,9 @@ from exo_drake.logs.log_schema import (LogError, load_log, save_log,
 from exo_drake.logs.metrics import (add_control_law_floor, cycle_curves,
                                         cycle_table, human_effort_table,
                                         joint_accelerations, normalized_cycle,
-                                        summarize, virtual_masses)
-from exo_drake.logs.segmentation import segment
+                                        summarize, virtual_masses,
+                                        window_table)
+from exo_drake.logs.segmentation import WINDOWS, segment
 from exo_drake.logs.synthetic import Levels, synthetic_log
 from exo_drake.params import ExoParams
 from exo_drake.ports import GaitState
@@ -88,9 +89,17 @@ def test_summarize_schema_and_values(synth):
     s = summarize(log, MASS)  # 24 s >= 10 s: first 5 s discarded
     # Issue 4's two blocks, and (issue 11) the paper's basis -- null here:
     # the synthetic log has no whole-body estimate -- and the floor.
+    # Issue 26: felt torque, the person's net force and the windows --
+    # null here: the synthetic log has no felt torque and no net force.
     assert set(s) == {"interaction_torque_nm_per_kg", "estimator_error_nm_per_kg",
                       "paper_basis_nm_per_kg", "control_law_floor_nm_per_kg",
-                      "floor_ratio", "estimator_error_inertia_nm_per_kg"}
+                      "floor_ratio", "estimator_error_inertia_nm_per_kg",
+                      "felt_nm_per_kg", "person_net_force_n_per_kg",
+                      "windows_nm_per_kg"}
+    assert s["felt_nm_per_kg"]["hip"]["stance"] is None
+    assert s["person_net_force_n_per_kg"]["single_stance"] == {
+        "horizontal": None, "vertical": None}
+    assert set(s["windows_nm_per_kg"]["knee"]) == set(WINDOWS)
     assert s["estimator_error_inertia_nm_per_kg"]["hip"]["swing"] == {
         "none": None, "measured": None}
     assert s["paper_basis_nm_per_kg"]["hip"]["stance"] is None
@@ -220,3 +229,59 @@ def test_control_law_floor_is_virtual_mass_times_acceleration():
     s = p.virtual_mass_single
     want = 4.0 * np.array([s.backpack, s.thigh, s.shank, s.thigh, s.shank])
     np.testing.assert_allclose(floor[mid].mean(axis=0), want, rtol=2e-3)
+
+
+def test_windows_split_stance_by_the_other_foot():
+    """Synthetic gait (noiseless): 1000-sample cycles, 600 of stance, the
+    right leg half a cycle (500 samples) after the left. The right foot is
+    down until 100 samples after the left heel strike and again from 500:
+    initial double stance 100 samples, single stance 400, terminal double
+    stance 100, swing 400 -- for each leg."""
+    log, truth = synthetic_log(duration=24.0)
+    seg = segment(log, discard_s=0.0)
+    for c in seg.cycles:
+        w = seg.windows(c)
+        assert list(w) == list(WINDOWS)
+        n = {k: v.stop - v.start for k, v in w.items()}
+        assert n == {"initial_double_stance": 100, "single_stance": 400,
+                     "terminal_double_stance": 100, "swing": 400}
+        assert w["initial_double_stance"].start == c.start
+        assert w["terminal_double_stance"].stop == c.toe_off
+
+
+def test_window_table_and_summary_of_felt_torque_and_net_force():
+    """Felt hip torque 2 Nm in the left leg's single stance and 6 Nm
+    elsewhere; the person's net force on the exo (−4, +9) N everywhere:
+    at 50 kg the left hip's single stance reads 0.04 Nm/kg felt, its other
+    windows 0.12, the net force 0.08 / 0.18 N/kg in every window, and the
+    stance phase (100 + 400 + 100 samples) (6·200 + 2·400)/600/50."""
+    log, truth = synthetic_log(duration=24.0)
+    n = len(log["t"])
+    seg = segment(log, discard_s=0.0)
+    felt = np.full((n, 5), 6.0)
+    for c in seg.cycles_of("left"):
+        felt[seg.windows(c)["single_stance"], 1] = 2.0
+    log["tau_int_joint_true"] = felt
+    fly = np.zeros((n, 7))
+    fly[:, 0], fly[:, 1] = -4.0, 9.0
+    fly[:, 2:] = felt
+    log["tau_int_fly_true"] = fly
+    tab = window_table(log, 50.0, seg)
+    left_hip = tab[(tab.leg == "left") & (tab.joint == "hip")]
+    for w in WINDOWS:
+        x = left_hip[left_hip.window == w]
+        assert x.felt.to_numpy() == pytest.approx(
+            0.04 if w == "single_stance" else 0.12)
+        assert x.force_x.to_numpy() == pytest.approx(0.08)
+        assert x.force_z.to_numpy() == pytest.approx(0.18)
+    s = summarize(log, 50.0, discard_s=0.0)
+    # Pooled over both legs: the right hip feels 6 Nm in every window.
+    assert s["windows_nm_per_kg"]["hip"]["single_stance"]["felt"] == \
+        pytest.approx(0.5 * (0.04 + 0.12))
+    assert s["felt_nm_per_kg"]["hip"]["stance"] == pytest.approx(
+        0.5 * ((6.0 * 200 + 2.0 * 400) / 600 / 50 + 0.12))
+    assert s["felt_nm_per_kg"]["knee"]["swing"] == pytest.approx(0.12)
+    assert s["person_net_force_n_per_kg"]["terminal_double_stance"] == {
+        "horizontal": pytest.approx(0.08), "vertical": pytest.approx(0.18)}
+    assert s["person_net_force_n_per_kg"]["stance"]["vertical"] == \
+        pytest.approx(0.18)

@@ -44,6 +44,13 @@ def report(tmp_path_factory):
                     log, _ = synthetic_log(duration=14.0, levels=lv, seed=k)
                     if exp == "transparency" and c == "wecc":
                         log["tau_int_estimate_gamma0"] = 0.9 * log["tau_int_estimate"]
+                    # Felt = half the truth; the person's net force on the
+                    # exo (3, -6) N per 10 kg of body mass.
+                    felt = 0.5 * log["tau_int_true"]
+                    log["tau_int_joint_true"] = felt
+                    log["tau_int_fly_true"] = np.c_[
+                        np.full(len(felt), 0.3 * MASS[s]),
+                        np.full(len(felt), -0.6 * MASS[s]), felt]
                     a = analyze_trial(log, TrialMeta(exp, c, s, k, MASS[s]))
                     analyses.append(pickle.loads(pickle.dumps(a)))  # picklable
     fr = FrictionResult({"left_hip": JointFit("left_hip", 4.9, 4.7, 0.99, 4000)},
@@ -85,6 +92,34 @@ def test_transparency_table_numbers(report):
     row = next(l for l in md.splitlines() if l.startswith("| Hip/Stance"))
     assert "c3 < c1 < c2 | c3 < c1 < c2" in row  # ours | paper
     assert "0.13 (0.03)" in row  # paper's no-drive value alongside
+
+
+def test_felt_table_and_windows(report):
+    """The felt table (Table VI-shaped, with HSD) holds half the truth; the
+    window block holds, per condition, the person's net force 0.3 / 0.6
+    N/kg in every window and in each window a felt torque half the true
+    one; report.md shows both."""
+    out, res, analyses = report
+    r = res["transparency"]
+    felt = r["felt_interaction_torque_nm_per_kg"]["hip/stance"]
+    true = r["interaction_torque_nm_per_kg"]["hip/stance"]
+    for c in BASE:
+        assert felt["mean"][c] == pytest.approx(0.5 * true["mean"][c],
+                                                rel=1e-9)
+    assert felt["ordering"]
+    w = r["windows"]
+    for c in BASE:
+        for win in ("initial_double_stance", "single_stance",
+                    "terminal_double_stance", "swing"):
+            f = w["person_net_force_n_per_kg"][c][win]
+            assert f["horizontal"] == pytest.approx(0.3)
+            assert f["vertical"] == pytest.approx(0.6)
+            x = w["interaction_torque_nm_per_kg"][c]["hip"][win]
+            assert x["felt"] == pytest.approx(0.5 * x["true"], rel=1e-9)
+    assert "haptic" in res and "windows" in res["haptic"]
+    md = (out / "report.md").read_text()
+    assert "Felt -- the moment of the person's wrenches" in md
+    assert "| terminal double stance | net force |" in md
 
 
 def test_haptic_table_numbers(report):

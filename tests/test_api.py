@@ -33,6 +33,20 @@ def test_log_dataframe_names_every_column_with_its_unit():
     assert df.attrs["units"]["alpha"] == ""
 
 
+def test_log_dataframe_gives_the_net_force_in_newtons():
+    """tau_int_fly_true mixes units: its base rows are the person's net
+    force on the exo [N], the rest the felt torque [Nm]."""
+    log, _ = synthetic_log(duration=2.0)
+    n = len(log["t"])
+    log["tau_int_fly_true"] = np.tile(np.arange(7.0), (n, 1))
+    log["tau_int_joint_true"] = log["tau_int_fly_true"][:, 2:]
+    df = api.log_dataframe(log)
+    np.testing.assert_array_equal(df["tau_int_fly_true_Fz [N]"], 1.0)
+    np.testing.assert_array_equal(df["tau_int_fly_true_RK [Nm]"], 6.0)
+    np.testing.assert_array_equal(df["tau_int_joint_true_LH [Nm]"], 3.0)
+    assert df.attrs["units"]["tau_int_fly_true_Fx [N]"] == "N"
+
+
 def test_api_is_an_attribute_of_the_package():
     assert exo_drake.api is api
     with pytest.raises(AttributeError):

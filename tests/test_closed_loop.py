@@ -15,9 +15,10 @@ time.
 import numpy as np
 import pytest
 
+from exo_drake.dynamics import WholeBodyDynamics
 from exo_drake.logs.metrics import summarize
 from exo_drake.simulation import run_simulation
-from exo_drake.station import load_scenario
+from exo_drake.station import load_scenario, make_station
 
 pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips
 
@@ -100,3 +101,28 @@ def test_walking_wecc_is_stable_and_lowers_stance_interaction():
     # which WECC's estimate misses: docs/results.md.)
     assert w["hip"]["stance"]["true"] < 0.9 * n["hip"]["stance"]["true"]
     assert w["knee"]["stance"]["true"] < 0.92 * n["knee"]["stance"]["true"]
+
+
+def test_stance_truth_is_felt_minus_the_net_force_lever():
+    """The logged felt torque and the person's net force close the
+    stance-coordinate truth (station/cuffs.py): with the right foot in the
+    air (its plate reads 0 N, so α = 1) the truth is the left-stance one,
+    τ_ls = felt − J_a,lᵀ f_int, J_a,l the left ankle's [x, z] Jacobian in
+    the flight model -- the moment of the person's net force about the
+    pinned ankle. The logged q are the encoders, on the motor side of the
+    compliant drive (a few mrad from the links): 0.5 Nm against truths of
+    tens of Nm."""
+    r = run("wecc", "walk", 5.0)
+    log = r.log
+    sel = np.flatnonzero((log["grf_right"][:, 1] == 0.0)
+                         & (log["grf_left"][:, 1] > 100.0))
+    assert sel.size > 100
+    wbd = WholeBodyDynamics(make_station(r.scenario).params)  # subject-fitted
+    err = []
+    for k in sel[::10]:
+        J = wbd.flight_ankle_jacobian("left", np.r_[0.0, 0.0, log["q"][k]])
+        fly = log["tau_int_fly_true"][k]
+        pred = log["tau_int_joint_true"][k] - J[:, 2:].T @ fly[:2]
+        err.append(np.abs(pred - log["tau_int_true"][k]).max())
+    assert np.max(np.abs(log["tau_int_true"][sel][:, 1])) > 20.0
+    assert max(err) < 0.5

@@ -13,7 +13,10 @@ import pytest
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
+from exo_drake.dynamics import WholeBodyDynamics
+from exo_drake.dynamics_kernels import planar_flight
 from exo_drake.logs.log_schema import validate_log
+from exo_drake.ports import GaitState
 from exo_drake.params import load_params
 from exo_drake.station import load_scenario
 import exo_drake.simulation as simulation
@@ -22,7 +25,7 @@ from exo_drake.cli import main
 METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
                "interaction_torque_nm_per_kg", "estimator_error_nm_per_kg",
                "max_abs_motor_torque_nm", "faults", "saturated_ticks",
-               "saturated_ticks_needed"}
+               "saturated_ticks_needed", "saturated_ticks_double_stance"}
 
 
 def test_run_folder_has_scenario_log_and_metrics(tmp_path):
@@ -185,7 +188,54 @@ def test_saturation_counts_separate_needed_from_controller_made_limits():
     log["motor_torque"][3, 3] = -80.0
     log["tau_int_true"][3, 4] = -10.0
     log["tau_int_desired"][3, 4] = 5.0
-    assert simulation.saturation_counts(log, 80.0) == (3, 2)
+    assert simulation.saturation_counts(log, 80.0) == (3, 2, 0)
+
+
+def test_double_stance_needed_is_the_best_command_of_the_closed_chain():
+    """In double stance the transparent command is a one-parameter family
+    (the closed chain's co-contraction direction). At a walking posture:
+    tick 0 commands 80 Nm along that direction alone with no interaction
+    -- the best member is zero torque, the limit was the controller's own
+    squeeze (the open-chain rule, blind to the family, would call it
+    needed: 80 Nm of command with nothing to remove is its own
+    "transparent command"); tick 1 carries a 300 Nm person torque about
+    the left hip on top: the best member, found by a dense search over the
+    family, is above 80 Nm -- needed. Every member keeps the motion: Sᵀ Δτ
+    + Jᵀ δ = τ_fly − τ* in all seven flight rows."""
+    q = np.radians([2.0, 20.0, -5.0, -10.0, -15.0])
+    model = WholeBodyDynamics(load_params()).planar
+    _, _, _, JL, JR, _, _ = planar_flight(model, q, np.zeros(5))
+    J = np.vstack([JL[[0, 2]], JR[[0, 2]]])
+    nul = np.linalg.svd(J[:, :3].T)[2][-1]
+    c = -J[:, 3:].T @ nul                      # the co-contraction pattern
+    squeeze = 80.0 * c / np.max(np.abs(c))
+    n = 2
+    log = {"t": np.arange(n) * 0.003, "q": np.tile(q, (n, 1)),
+           "motor_torque": np.tile(squeeze, (n, 1)),
+           "tau_int_true": np.zeros((n, 5)), "tau_int_desired": np.zeros((n, 5)),
+           "tau_int_fly_true": np.zeros((n, 7)),
+           "gait_state": np.full(n, float(GaitState.DOUBLE_STANCE))}
+    log["tau_int_fly_true"][1, 3] = 300.0
+    best0 = simulation.closed_chain_command(model, q, squeeze, np.zeros(7),
+                                            np.zeros(5))
+    np.testing.assert_allclose(best0, 0.0, atol=1e-6)
+    fly1 = log["tau_int_fly_true"][1]
+    best1 = simulation.closed_chain_command(model, q, squeeze, fly1,
+                                            np.zeros(5))
+    # The dense search over the family: τ'(s) = τ_m + Δτ(δ0 + s n).
+    d0 = np.linalg.lstsq(J[:, :3].T, fly1[:3], rcond=None)[0]
+    a = squeeze + fly1[3:] - J[:, 3:].T @ d0
+    grid = np.linspace(-2000.0, 2000.0, 400001)
+    worst = np.max(np.abs(a[None] + grid[:, None] * c[None]), axis=1)
+    assert np.max(np.abs(best1)) == pytest.approx(worst.min(), abs=0.05)
+    assert worst.min() > 80.0
+    # The family keeps the motion: the flight rows balance for any member.
+    delta = np.linalg.lstsq(J[:, 3:].T, (fly1[3:] - (best1 - squeeze)),
+                            rcond=None)[0]
+    np.testing.assert_allclose(J.T @ delta - fly1 + np.r_[0, 0, 0,
+                                                          best1 - squeeze],
+                               0.0, atol=1e-6)
+    assert simulation.saturation_counts(log, 80.0, load_params()) == (2, 1, 2)
 
 
 def test_a_stop_wrapped_by_a_compiled_kernel_is_an_interrupt():

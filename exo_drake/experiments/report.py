@@ -46,7 +46,8 @@ import pandas as pd
 from exo_drake.logs import paper_values as pv
 from exo_drake.experiments import plots
 from exo_drake.logs.log_schema import JOINTS
-from exo_drake.logs.metrics import (PHASES)
+from exo_drake.logs.metrics import PHASES
+from exo_drake.logs.segmentation import WINDOWS
 from exo_drake.params import JOINT_NAMES
 from exo_drake.experiments.report_tables import (floor_markdown, inertia_markdown,
                                              notes_markdown,
@@ -55,12 +56,13 @@ from exo_drake.experiments.report_tables import (floor_markdown, inertia_markdow
                                              table_iii_markdown,
                                              table_vi_markdown,
                                              table_vii_markdown,
-                                             table_viii_markdown)
+                                             table_viii_markdown,
+                                             window_markdown)
 from exo_drake.experiments.statistics import compare_conditions
 
 from exo_drake.experiments.trial_analysis import (
     CONDITIONS, EXPERIMENT_CONDITIONS, EXPERIMENTS, TrialAnalysis,
-    pooled_cycles, pooled_effort)
+    pooled_cycles, pooled_effort, pooled_windows)
 
 
 def normalized_effort(effort: pd.DataFrame) -> tuple[pd.DataFrame, str]:
@@ -150,6 +152,10 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
                                                          True, u)
             r["estimated_interaction_torque_nm_per_kg"] = _compare(
                 d, "tau_est", conds, False, u)
+            if "felt" in d and d["felt"].notna().all():
+                # The moment of the person's wrenches about each exo joint.
+                r["felt_interaction_torque_nm_per_kg"] = _compare(
+                    d, "felt", conds, True, u)
             r["human_effort"] = _effort_results(pooled_effort(analyses), u)
         else:
             if d["tracking_error_wb"].notna().all():
@@ -173,6 +179,10 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
             r["control_law_floor_nm_per_kg"] = _compare(d, "floor", active,
                                                         False, u)
             r["floor_ratio"] = _floor_ratios(d, active)
+        wd = pooled_windows(analyses)
+        wd = wd[wd["experiment"] == exp] if len(wd) else wd
+        if len(wd):
+            r["windows"] = _window_results(wd, conds)
         r["hip_power_w_per_kg"] = {
             c: _mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
                                & (d["phase"] == "whole")]["power"]) for c in conds}
@@ -210,6 +220,32 @@ def _floor_ratios(d: pd.DataFrame, conds: Sequence[str]) -> dict:
                     "true": _mean_or_none(x["tracking_error"]) / fl if fl > 0 else None,
                     "estimated": (_mean_or_none(x["tracking_error_est"]) / fl
                                   if fl > 0 else None)}
+    return out
+
+
+def _window_results(wd: pd.DataFrame, conds: Sequence[str]) -> dict:
+    """Per condition, joint and window (segmentation.WINDOWS): the mean over
+    all cycles (both legs, all subjects) of the per-cycle mean |true|,
+    |felt|, |estimate| and |whole-body estimate| [Nm/kg]; and per window
+    the person's mean |net force| on the exo, horizontal and vertical
+    [N/kg] (``person_net_force_n_per_kg``)."""
+    out: dict = {"interaction_torque_nm_per_kg": {},
+                 "person_net_force_n_per_kg": {}}
+    for c in conds:
+        dc_ = wd[wd["condition"] == c]
+        out["interaction_torque_nm_per_kg"][c] = {
+            j: {w: {"true": _mean_or_none(x["tau_true"]),
+                    "felt": _mean_or_none(x["felt"]),
+                    "estimated": _mean_or_none(x["tau_est"]),
+                    "paper_basis": _mean_or_none(x["tau_wb"])}
+                for w in WINDOWS
+                for x in [dc_[(dc_["joint"] == j) & (dc_["window"] == w)]]}
+            for j in JOINTS}
+        out["person_net_force_n_per_kg"][c] = {
+            w: {"horizontal": _mean_or_none(x["force_x"]),
+                "vertical": _mean_or_none(x["force_z"])}
+            for w in WINDOWS
+            for x in [dc_[(dc_["joint"] == "hip") & (dc_["window"] == w)]]}
     return out
 
 
@@ -343,6 +379,15 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
                "of a lifted foot), Nm/kg:", ""]
         _table(md, table_vi_markdown(r["interaction_torque_nm_per_kg"], conds),
                r["interaction_torque_nm_per_kg"])
+        if "felt_interaction_torque_nm_per_kg" in r:
+            md += ["Felt -- the moment of the person's wrenches about each "
+                   "exo joint (the ground truth above is this minus the "
+                   "moment of the person's net force about the stance "
+                   "ankle), Nm/kg:", ""]
+            _table(md, plain_table(r["felt_interaction_torque_nm_per_kg"],
+                                   conds, True),
+                   r["felt_interaction_torque_nm_per_kg"])
+        md += window_markdown(r, conds)
         md += ["Controller's own estimate of the same quantity (what each "
                "controller believes), Nm/kg:", ""]
         _table(md, plain_table(r["estimated_interaction_torque_nm_per_kg"],
@@ -394,6 +439,7 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
         md += ["Ground truth -- |τ_int − τ_int*|, Nm/kg:", ""]
         _table(md, table_viii_markdown(r["tracking_error_nm_per_kg"], conds),
                r["tracking_error_nm_per_kg"])
+        md += window_markdown(r, conds)
         if "estimator_error_nm_per_kg" in r:
             md += ["Estimator error |estimate − truth|, Nm/kg:", ""]
             _table(md, plain_table(r["estimator_error_nm_per_kg"], conds,

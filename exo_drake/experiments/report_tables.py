@@ -201,3 +201,43 @@ def inertia_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
             "the paper's) and with the inertial term M_i q̈ from the measured "
             "rates (10 Hz zero-phase, offline; Section VI), Nm/kg:", "",
             *rows, ""]
+
+
+_WINDOW_LABELS = {"initial_double_stance": "initial double stance",
+                  "single_stance": "single stance",
+                  "terminal_double_stance": "terminal double stance",
+                  "swing": "swing"}
+
+
+def window_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
+    """The by-window table of a results block (``r["windows"]``, report.
+    _window_results): per window and joint, true / felt / whole-body
+    estimate of each condition, then the person's net force on the exo.
+    Empty without the block."""
+    w = r.get("windows")
+    if not w:
+        return []
+    it, nf = w["interaction_torque_nm_per_kg"], w["person_net_force_n_per_kg"]
+    head = ["Window", "Joint"] + [
+        f"{pv.CONDITION_NAMES[c]} ({pv.CONDITION_LABELS[c]})" for c in conds]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, label in _WINDOW_LABELS.items():
+        for j in ("hip", "knee"):
+            cells = [label, j]
+            for c in conds:
+                x = it[c][j][key]
+                cells.append(f"{_f(x['true'])} / {_f(x['felt'])} / "
+                             f"{_f(x['paper_basis'])}")
+            lines.append("| " + " | ".join(cells) + " |")
+        cells = [label, "net force"]
+        for c in conds:
+            f = nf[c][key]
+            cells.append(f"{_f(f['horizontal'])} / {_f(f['vertical'])}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return ["By window of the gait cycle (initial double stance: own heel "
+            "strike until the other foot is off; terminal double stance: "
+            "the other foot down until own toe-off), mean over every cycle "
+            "of both legs and all subjects: true / felt / whole-body "
+            "estimate [Nm/kg]; net force: the person's mean |horizontal| / "
+            "|vertical| net force on the exo [N/kg]:", "",
+            "\n".join(lines), ""]

@@ -21,7 +21,8 @@ from exo_drake.control.reestimate import (add_gamma0_estimate,
                                            add_whole_body_estimate)
 from exo_drake.logs.log_schema import JOINTS, load_log, validate_log
 from exo_drake.logs.metrics import (auto_discard, cycle_curves,
-                                        cycle_table, human_effort_table)
+                                        cycle_table, human_effort_table,
+                                        window_table)
 from exo_drake.logs.segmentation import SegmentationConfig, segment
 
 EXPERIMENTS = ("transparency", "haptic")
@@ -90,6 +91,9 @@ class TrialAnalysis:
     discard_s: float
     n_fault_samples: int
     max_abs_motor_torque: float
+    # window_table rows + meta columns (initial double stance, single
+    # stance, terminal double stance, swing)
+    windows: pd.DataFrame = dc.field(default_factory=pd.DataFrame)
 
 
 def _with_meta(df: pd.DataFrame, meta: TrialMeta) -> pd.DataFrame:
@@ -130,6 +134,7 @@ def analyze_trial(log: Mapping[str, np.ndarray], meta: TrialMeta, *,
     seg = segment(log, config, discard_s=d)
     m = float(meta.body_mass)
     cyc = _with_meta(cycle_table(log, m, seg), meta)
+    win = _with_meta(window_table(log, m, seg), meta)
     eff = human_effort_table(log, seg)
     eff["effort_nm_per_kg"] = eff["effort"] / m
     eff = _with_meta(eff, meta)
@@ -149,7 +154,8 @@ def analyze_trial(log: Mapping[str, np.ndarray], meta: TrialMeta, *,
         step_times=seg.step_times(), n_cycles=len(seg.cycles),
         duration_s=float(t[-1] - t[0]), discard_s=d,
         n_fault_samples=int(np.count_nonzero(log["fault"])),
-        max_abs_motor_torque=float(np.max(np.abs(log["motor_torque"]))))
+        max_abs_motor_torque=float(np.max(np.abs(log["motor_torque"]))),
+        windows=win)
 
 
 def analyze_log_file(path: str | Path, meta: TrialMeta, **kw) -> TrialAnalysis:
@@ -162,6 +168,14 @@ def pooled_cycles(analyses: Sequence[TrialAnalysis]) -> pd.DataFrame:
     frames = [a.cycles for a in analyses if len(a.cycles)]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
         columns=["experiment", "condition", "subject", "trial", "joint", "phase"])
+
+
+def pooled_windows(analyses: Sequence[TrialAnalysis]) -> pd.DataFrame:
+    """The trials' :func:`~exo_drake.logs.metrics.window_table` rows."""
+    frames = [a.windows for a in analyses if len(a.windows)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
+        columns=["experiment", "condition", "subject", "trial", "joint",
+                 "window"])
 
 
 def pooled_effort(analyses: Sequence[TrialAnalysis]) -> pd.DataFrame:

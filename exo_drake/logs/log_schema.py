@@ -38,7 +38,11 @@ basis of Tables VI and VIII (Appendix A; control/reestimate.py);
 ``tau_int_estimate_wb_inertia`` (N, 5) the same with the measured inertial
 term M_i q̈ (Section VI);
 ``human_q`` (N, k) the person's joint angles [rad] in the same order as
-``human_joint_torque``.
+``human_joint_torque``; ``tau_int_joint_true`` (N, 5) the felt torque: the
+moment of the person's wrenches about each exo joint [Nm] (the backpack
+entry about the hip axis); ``tau_int_fly_true`` (N, 7) the person's
+generalized force in flight coordinates (eq. 9), [0:2] its net force on
+the exo [N], [2:7] the felt torque [Nm].
 
 A controller that does not estimate a component (the simplified controller
 has no backpack term; the no-drive exo estimates nothing) writes 0 there.
@@ -87,6 +91,8 @@ OPTIONAL_KEYS: dict[str, int | None] = {
     "tau_int_estimate_wb": 5,
     "tau_int_estimate_wb_inertia": 5,
     "human_q": -1,
+    "tau_int_joint_true": 5,
+    "tau_int_fly_true": 7,
 }
 # Optional keys that may hold NaN ("not available").
 _NAN_ALLOWED = {"gamma", "tau_int_estimate_gamma0", "tau_int_estimate_wb",

@@ -31,6 +31,18 @@ leg it came from. Quantities (columns of :func:`cycle_table`):
                      Table IV mass of the joint's link by the logged gait
                      state (single / double stance; flight as double), q̈
                      of the exo's joint (:func:`joint_accelerations`), Nm/kg
+``felt``             mean |felt torque|: the moment of the person's wrenches
+                     about the exo's joint (``tau_int_joint_true``; the
+                     stance-coordinate truth is this minus the moment of
+                     the person's net force about the stance ankle), Nm/kg
+                     (NaN without the key)
+``force_x``, ``force_z`` mean |horizontal| and |vertical| net force of the
+                     person on the exo (``tau_int_fly_true[:, 0:2]``), N/kg
+                     (the same in both joints' rows; NaN without the key)
+
+:func:`window_table` gives the same per cycle and window of
+:data:`~exo_drake.logs.segmentation.WINDOWS` (initial double stance, single
+stance, terminal double stance, swing).
 
 :func:`human_effort_table` gives mean |person joint torque| [Nm] per cycle,
 the simulation's stand-in for the EMG of Table VII; the normalisation to
@@ -51,7 +63,7 @@ from scipy.signal import butter, filtfilt
 
 from exo_drake.logs.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
                                            LEGS, MOTOR_COLUMNS, human_column)
-from exo_drake.logs.segmentation import (Cycle, Segmentation,
+from exo_drake.logs.segmentation import (WINDOWS, Cycle, Segmentation,
                                              SegmentationConfig, segment)
 from exo_drake.params import ExoParams
 from exo_drake.ports import GaitState
@@ -59,7 +71,11 @@ from exo_drake.ports import GaitState
 PHASES = ("stance", "swing", "whole")
 QUANTITIES = ("tau_true", "tau_est", "est_error", "tracking_error",
               "tracking_error_est", "desired", "power", "motor", "tau_wb",
-              "tracking_error_wb", "est_error_wb", "est_error_inertia", "floor")
+              "tracking_error_wb", "est_error_wb", "est_error_inertia", "floor",
+              "felt", "force_x", "force_z")
+# Columns of window_table (per cycle and window, WINDOWS).
+WINDOW_QUANTITIES = ("tau_true", "tau_est", "felt", "tau_wb", "force_x",
+                     "force_z")
 # Signals of :func:`signal`; True -> divided by body mass when given.
 SIGNALS = {
     "tau_true": True, "tau_est": True, "tau_desired": True,
@@ -67,7 +83,7 @@ SIGNALS = {
     "power": True, "q": False, "v": False, "motor": False,
     "human_torque": False, "human_q": False, "tau_wb": True,
     "tracking_error_wb": True, "est_error_wb": True,
-    "est_error_inertia": True, "floor": True,
+    "est_error_inertia": True, "floor": True, "felt": True,
 }
 # Low-pass of the measured accelerations of the floor metric: 10 Hz, zero
 # phase (Section II-C filters its numerically differentiated accelerations
@@ -157,6 +173,9 @@ def signal(log: Mapping[str, np.ndarray], name: str, leg: str, joint: str,
         if "control_law_floor" not in log:
             log = add_control_law_floor(dict(log))
         x = log["control_law_floor"][:, c]
+    elif name == "felt":
+        x = (log["tau_int_joint_true"][:, c] if "tau_int_joint_true" in log
+             else np.full(np.shape(log["t"]), np.nan))
     elif name == "tracking_error":
         x = log["tau_int_true"][:, c] - log["tau_int_desired"][:, c]
     elif name == "est_error":
@@ -173,6 +192,18 @@ def signal(log: Mapping[str, np.ndarray], name: str, leg: str, joint: str,
     if body_mass is not None and SIGNALS[name]:
         x = x / float(body_mass)
     return x
+
+
+def net_force(log: Mapping[str, np.ndarray],
+              body_mass: float | None = None) -> np.ndarray:
+    """(N, 2) [horizontal, vertical] net force of the person on the exo
+    (``tau_int_fly_true[:, 0:2]``, eq. 9's base rows) [N], divided by
+    ``body_mass`` when given; NaN without the key."""
+    if "tau_int_fly_true" in log:
+        f = np.asarray(log["tau_int_fly_true"], dtype=float)[:, 0:2]
+    else:
+        f = np.full((np.shape(log["t"])[0], 2), np.nan)
+    return f / float(body_mass) if body_mass is not None else f
 
 
 def _check_mass(body_mass: float) -> float:
@@ -219,6 +250,7 @@ def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
     t = np.asarray(log["t"], dtype=float)
     floor_log = (log if "control_law_floor" in log
                  else add_control_law_floor(dict(log), params))
+    force = np.abs(net_force(log, m))
     rows = []
     for leg in LEGS:
         sigs = {j: {
@@ -236,6 +268,8 @@ def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
             "est_error_wb": signal(log, "est_error_wb", leg, j, m),
             "est_error_inertia": signal(log, "est_error_inertia", leg, j, m),
             "floor": signal(floor_log, "floor", leg, j, m),
+            "felt": signal(log, "felt", leg, j, m),
+            "force_x": force[:, 0], "force_z": force[:, 1],
         } for j in JOINTS}
         for i, c in enumerate(seg.cycles_of(leg)):
             for j in JOINTS:
@@ -254,6 +288,45 @@ def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
     cols = ["leg", "cycle", "t_start", "duration", "stance_fraction", "joint",
             "phase", *QUANTITIES]
     return pd.DataFrame(rows, columns=cols)
+
+
+def _slice_mean_abs(x: np.ndarray, s: slice) -> float:
+    v = x[s]
+    return float(np.mean(np.abs(v))) if v.size else float("nan")
+
+
+def window_table(log: Mapping[str, np.ndarray], body_mass: float,
+                 seg: Segmentation | None = None, *,
+                 config: SegmentationConfig | None = None,
+                 discard_s: float | None = None) -> pd.DataFrame:
+    """One row per (leg, cycle, joint, window) of
+    :data:`~exo_drake.logs.segmentation.WINDOWS` with the
+    ``WINDOW_QUANTITIES`` columns: mean |true|, |estimate|, |felt|,
+    |whole-body estimate| [Nm/kg] and the person's mean |net force| on the
+    exo, horizontal and vertical [N/kg], over the window's samples (NaN for
+    an empty window or a missing log key); columns ``leg``, ``cycle``,
+    ``joint``, ``window``, ``n_samples``."""
+    m = _check_mass(body_mass)
+    seg = _segment(log, seg, config, discard_s)
+    force = np.abs(net_force(log, m))
+    rows = []
+    for leg in LEGS:
+        sigs = {j: {"tau_true": signal(log, "tau_true", leg, j, m),
+                    "tau_est": signal(log, "tau_est", leg, j, m),
+                    "felt": signal(log, "felt", leg, j, m),
+                    "tau_wb": signal(log, "tau_wb", leg, j, m),
+                    "force_x": force[:, 0], "force_z": force[:, 1]}
+                for j in JOINTS}
+        for i, c in enumerate(seg.cycles_of(leg)):
+            for w, sl in seg.windows(c).items():
+                for j in JOINTS:
+                    row = {"leg": leg, "cycle": i, "joint": j, "window": w,
+                           "n_samples": len(range(*sl.indices(len(force))))}
+                    for q, x in sigs[j].items():
+                        row[q] = _slice_mean_abs(x, sl)
+                    rows.append(row)
+    return pd.DataFrame(rows, columns=["leg", "cycle", "joint", "window",
+                                       "n_samples", *WINDOW_QUANTITIES])
 
 
 def human_effort_table(log: Mapping[str, np.ndarray],
@@ -393,6 +466,15 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
         "estimator_error_inertia_nm_per_kg": {joint: {phase: {
             "none": mean |whole-body estimate − true|,
             "measured": the same with M_i q̈ measured}}} (null without the keys)
+        "felt_nm_per_kg": {joint: {phase: mean |felt torque|}}
+            (tau_int_joint_true; null without the key)
+        "person_net_force_n_per_kg": {phase or window: {"horizontal": x,
+            "vertical": x}}  mean |net force of the person on the exo|
+            (tau_int_fly_true[:, 0:2]; null without the key)
+        "windows_nm_per_kg": {joint: {window: {"true", "estimated", "felt",
+            "paper_basis"}}}  per window of a cycle (segmentation.WINDOWS:
+            initial_double_stance, single_stance, terminal_double_stance,
+            swing)
     """
     m = _check_mass(body_mass)
     t = np.asarray(log["t"], dtype=float)
@@ -405,12 +487,16 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
     floor: dict = {}
     ratio: dict = {}
     inertia: dict = {}
+    felt: dict = {}
+    force: dict = {}
+    windows: dict = {}
     if seg.cycles:
         tab = cycle_table(log, m, seg, params=params)
         g = tab.groupby(["joint", "phase"])
         means = g[["tau_true", "tau_est", "est_error", "tracking_error",
                    "tracking_error_est", "tau_wb", "est_error_wb",
-                   "est_error_inertia", "floor"]].mean()
+                   "est_error_inertia", "floor", "felt", "force_x",
+                   "force_z"]].mean()
         for j in JOINTS:
             itq[j], err[j], trk[j] = {}, {}, {}
             basis[j], floor[j], ratio[j], inertia[j] = {}, {}, {}, {}
@@ -428,6 +514,26 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
                 ratio[j][ph] = {
                     "true": _finite_or_none(r.tracking_error / r.floor),
                     "estimated": _finite_or_none(r.tracking_error_est / r.floor)}
+        for j in JOINTS:
+            felt[j] = {ph: _finite_or_none(means.loc[(j, ph)].felt)
+                       for ph in PHASES}
+        force = {ph: {"horizontal": _finite_or_none(means.loc[("hip", ph)].force_x),
+                      "vertical": _finite_or_none(means.loc[("hip", ph)].force_z)}
+                 for ph in PHASES}
+        wm = window_table(log, m, seg).groupby(["joint", "window"])[
+            list(WINDOW_QUANTITIES)].mean()
+        for w in WINDOWS:
+            for j in JOINTS:
+                r = wm.loc[(j, w)]
+                windows.setdefault(j, {})[w] = {
+                    "true": _finite_or_none(r.tau_true),
+                    "estimated": _finite_or_none(r.tau_est),
+                    "felt": _finite_or_none(r.felt),
+                    "paper_basis": _finite_or_none(r.tau_wb)}
+            if w != "swing":
+                r = wm.loc[("hip", w)]
+                force[w] = {"horizontal": _finite_or_none(r.force_x),
+                            "vertical": _finite_or_none(r.force_z)}
         averaging = "cycles"
     else:
         fb = _fallback_means(log, seg, m, t[0] + d)
@@ -446,6 +552,9 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
         out["control_law_floor_nm_per_kg"] = floor
         out["floor_ratio"] = ratio
         out["estimator_error_inertia_nm_per_kg"] = inertia
+        out["felt_nm_per_kg"] = felt
+        out["person_net_force_n_per_kg"] = force
+        out["windows_nm_per_kg"] = windows
     if extra:
         out["tracking_error_nm_per_kg"] = trk
         out["n_cycles"] = len(seg.cycles)

@@ -18,6 +18,10 @@ force first crosses a threshold.
 A gait cycle of a leg runs from one of its heel strikes to the next
 (Section IV-C: "windowed between the heel strikes of the corresponding
 leg"): stance = [heel strike, toe-off), swing = [toe-off, next heel strike).
+Its stance splits by the other leg's contact into windows
+(:meth:`Segmentation.windows`): initial double stance (own heel strike
+until the other foot leaves the ground), single stance, terminal double
+stance (the other foot down again until own toe-off).
 Cycles starting before ``t[0] + discard_s`` (5 s in the paper: "the first
 five seconds of data were discarded") are dropped, as are cycles without
 exactly one toe-off or with a duration outside
@@ -37,6 +41,10 @@ from typing import Mapping
 import numpy as np
 
 from exo_drake.logs.log_schema import LEGS
+
+# The windows of a gait cycle (Segmentation.windows), in the order they come.
+WINDOWS = ("initial_double_stance", "single_stance", "terminal_double_stance",
+           "swing")
 
 
 @dc.dataclass
@@ -135,6 +143,25 @@ class Segmentation:
     on_threshold: float
     off_threshold: float
     onset_level: float
+
+    def windows(self, c: Cycle) -> dict[str, slice]:
+        """The stance windows of cycle ``c`` by the other leg's contact
+        signal, and its swing: ``WINDOWS`` name -> slice. Initial double
+        stance = [heel strike, first sample the other foot is off), single
+        stance = up to the last such sample, terminal double stance = the
+        rest of the stance; a stance whose other foot never leaves the
+        ground is all initial double stance."""
+        other = "right" if c.leg == "left" else "left"
+        off = ~self.events[other].contact[c.start:c.toe_off]
+        idx = np.flatnonzero(off)
+        if idx.size:
+            a, b = c.start + int(idx[0]), c.start + int(idx[-1]) + 1
+        else:
+            a = b = c.toe_off
+        return {"initial_double_stance": slice(c.start, a),
+                "single_stance": slice(a, b),
+                "terminal_double_stance": slice(b, c.toe_off),
+                "swing": c.swing}
 
     def cycles_of(self, leg: str) -> list[Cycle]:
         return [c for c in self.cycles if c.leg == leg]

@@ -17,7 +17,7 @@ set the thresholds):
   0.015; the single-stance shank mass at 0.3x: 0.20.
 * **riding the limit**: the share of ticks with a joint at the eq. 25
   torque limit, > ``max_saturated_share`` = 0.02. Table IV: 0.004 (the
-  double-stance hip events the motion needs); the single-stance backpack
+  double-stance co-contraction bursts at foot-flat); the single-stance backpack
   mass at 0.15x: 0.2, with 70 % more stance interaction.
 * **QP faults**: any tick with ``QP_FAILED`` or ``SPEED_LIMITED``
   (ports.Fault): the QP could not meet eqs. 25-27.
