@@ -78,12 +78,10 @@ def point_terms_core(b, px, pz, parent, o, om, J, acc):
 
 
 @core(inline=False)
-def planar_flight_core(model, q, v):
-    """The flight terms (module docstring; coordinate k of body b is
-    2 + b): (M_f, b_f, τ_g, J_L, J_R, a_L, a_R)."""
-    parent, offset, mass, com = (model.parent, model.offset, model.mass,
-                                 model.com)
-    inertia, ankle, g0 = model.inertia, model.ankle, model.g0
+def chain_core(model, q, v):
+    """The bodies' absolute angles phi, rates om and joint positions o
+    (5, 2) at q_fly = [0, 0, q], v_fly = [0, 0, v] (module docstring)."""
+    parent, offset = model.parent, model.offset
     nb = 5
     phi = np.empty(nb)
     om = np.empty(nb)
@@ -99,6 +97,39 @@ def planar_flight_core(model, q, v):
         o[b, 1] = oz + s * offset[b, 0] + c * offset[b, 1]
         phi[b] = phi_p + q[b]
         om[b] = om_p + v[b]
+    return phi, om, o
+
+
+@core(inline=False)
+def ankle_terms_core(model, q, v):
+    """Both ankles' [x, z] relative to the hip axis, A (2, 2), and their
+    accelerations with q̈ = 0 and the hip axis at rest, a (2, 2) (rows
+    left, right): the free ankle's J̇ q̇ of a stance model is a_free −
+    a_stance (the contact constraints of the closed-chain QP)."""
+    phi, om, o = chain_core(model, q, v)
+    J = np.zeros((2, 7))
+    acc = np.zeros(2)
+    A = np.empty((2, 2))
+    a = np.empty((2, 2))
+    for side in range(2):
+        b = 2 + 2 * side
+        c, s = np.cos(phi[b]), np.sin(phi[b])
+        px = o[b, 0] + c * model.ankle[side, 0] - s * model.ankle[side, 1]
+        pz = o[b, 1] + s * model.ankle[side, 0] + c * model.ankle[side, 1]
+        point_terms_core(b, px, pz, model.parent, o, om, J, acc)
+        A[side, 0], A[side, 1] = px, pz
+        a[side, 0], a[side, 1] = acc[0], acc[1]
+    return A, a
+
+
+@core(inline=False)
+def planar_flight_core(model, q, v):
+    """The flight terms (module docstring; coordinate k of body b is
+    2 + b): (M_f, b_f, τ_g, J_L, J_R, a_L, a_R)."""
+    parent, mass, com = model.parent, model.mass, model.com
+    inertia, ankle, g0 = model.inertia, model.ankle, model.g0
+    nb = 5
+    phi, om, o = chain_core(model, q, v)
     M = np.zeros((7, 7))
     bias = np.zeros(7)
     tau_g = np.zeros(7)
@@ -190,6 +221,12 @@ def project_core(M, b, tau_g, J_L, J_R, a_L, a_R):
 def project_stances(M, b, tau_g, J_L, J_R, a_L, a_R):
     """Kernel of :func:`project_core` (the Drake flight-plant path)."""
     return project_core(M, b, tau_g, J_L, J_R, a_L, a_R)
+
+@kernel(Tuple((C2, C2))(PLANAR_T, R1, R1))
+def ankle_terms(model, q, v):
+    """Kernel of :func:`ankle_terms_core`."""
+    return ankle_terms_core(model, q, v)
+
 
 @kernel(Tuple((C2, C1, C1, C2, C2, C2, C2))(PLANAR_T, R1, R1))
 def planar_flight(model, q, v):

@@ -86,6 +86,9 @@ from exo_drake.config.params import ExoParams, validate
 from exo_drake.ports import Fault
 
 NQ = 5
+# A footplate carrying less than this ground force [N] is off the ground
+# (plate_airborne_core); the ground truth's rule (station/cuffs.py).
+FOOT_ON_GROUND_FORCE = 20.0
 METHODS = ("bounded", "eq19")
 _EPS = float(np.finfo(float).eps)
 
@@ -96,10 +99,13 @@ class EstimatorConfig(NamedTuple):
     bounded: bool      # method "bounded" (else the literal "eq19")
     use_qdd: bool      # add M_i q̈ (the paper neglects it, eq. 15)
     mu: float          # friction coefficient of the right-foot cone
+    load_cells: bool = False    # the exo's own ankle forces (load cells)
+    inertia_gain: float = 1.0   # β of β M_i q̈ (use_qdd only)
 
     @classmethod
     def make(cls, *, method: str = "bounded", use_acceleration: bool = False,
-             friction_coefficient: float = 1.0) -> "EstimatorConfig":
+             friction_coefficient: float = 1.0, load_cells: bool = False,
+             inertia_gain: float = 1.0) -> "EstimatorConfig":
         if method not in METHODS:
             raise ValueError(f"method: must be one of {METHODS}, "
                              f"got {method!r}")
@@ -107,8 +113,12 @@ class EstimatorConfig(NamedTuple):
                 and friction_coefficient >= 0):
             raise ValueError("friction_coefficient: must be a finite value "
                              f">= 0, got {friction_coefficient}")
+        if not (math.isfinite(inertia_gain) and 0.0 <= inertia_gain <= 1.0):
+            raise ValueError("inertia_gain: must be in [0, 1], got "
+                             f"{inertia_gain}")
         return cls(method == "bounded", bool(use_acceleration),
-                   float(friction_coefficient))
+                   float(friction_coefficient), bool(load_cells),
+                   float(inertia_gain))
 
 
 ESTIMATOR_T = record(EstimatorConfig)
@@ -220,21 +230,24 @@ def eq19_core(m_ls, m_rs, Jr, Jl, alpha, gamma):
 
 
 @core
-def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
-                  Jl, tau_joint, gamma, qdd, last):
-    """One estimate (module docstring): (τ_int (5), Fault bits) from the
-    tick's dynamics (gait state, α, valid, both stance models, the
-    free-ankle Jacobians), τ_joint, γ, q̈ and the held estimate."""
+def estimate_forces_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
+                         grs, Jr, Jl, tau_joint, gamma, qdd, last):
+    """:func:`estimate_core` with the foot forces of its double-stance
+    solve: ([τ_int (5), F_l (2), F_r (2), 1], Fault bits); the forces are
+    zero in single stance and after an invalid input (the held estimate)."""
+    sol = np.zeros(10)
     if not valid or not all_finite(tau_joint) or (cfg.use_qdd
                                                and not all_finite(qdd)):
-        return last.copy(), 2                         # SENSOR_INVALID
+        sol[:5] = last
+        return sol, 2                                 # SENSOR_INVALID
+    qdd = qdd * cfg.inertia_gain                      # β M_i q̈
     fault = 0
     if not math.isfinite(gamma):
         gamma, fault = 0.0, 1                         # GRF_INVALID
     if state == 1:
-        tau = residual_core(Mls, bls, gls, tau_joint, qdd, cfg.use_qdd)
+        sol[:5] = residual_core(Mls, bls, gls, tau_joint, qdd, cfg.use_qdd)
     elif state == 2:
-        tau = residual_core(Mrs, brs, grs, tau_joint, qdd, cfg.use_qdd)
+        sol[:5] = residual_core(Mrs, brs, grs, tau_joint, qdd, cfg.use_qdd)
     else:
         m_ls = residual_core(Mls, bls, gls, tau_joint, qdd, cfg.use_qdd)
         m_rs = residual_core(Mrs, brs, grs, tau_joint, qdd, cfg.use_qdd)
@@ -242,10 +255,104 @@ def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
             sol = double_stance_core(m_ls, m_rs, Jr, Jl, alpha, gamma, cfg.mu)
         else:
             sol = eq19_core(m_ls, m_rs, Jr, Jl, alpha, gamma)
-        tau = sol[:5].copy()
-    if not all_finite(tau):  # cannot happen with finite inputs
-        return last.copy(), 2
-    return tau, fault
+    if not all_finite(sol[:5]):  # cannot happen with finite inputs
+        sol[:] = 0.0
+        sol[:5] = last
+        return sol, 2
+    return sol, fault
+
+
+@core
+def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
+                  Jl, tau_joint, gamma, qdd, last):
+    """One estimate (module docstring): (τ_int (5), Fault bits) from the
+    tick's dynamics (gait state, α, valid, both stance models, the
+    free-ankle Jacobians), τ_joint, γ, q̈ and the held estimate."""
+    sol, fault = estimate_forces_core(cfg, state, alpha, valid, Mls, bls,
+                                      gls, Mrs, brs, grs, Jr, Jl, tau_joint,
+                                      gamma, qdd, last)
+    return sol[:5].copy(), fault
+
+
+@core
+def plate_airborne_core(fz):
+    """Weight, 1 (plate off the ground) to 0 (on it), of the person's load
+    on a footplate in the interaction: a plate whose ground force fz [N]
+    is below FOOT_ON_GROUND_FORCE passes nothing to the ground, one above
+    twice it passes everything (linear between) -- the rule by which the
+    simulation's ground truth counts the shoe and strap of a grounded foot
+    as the ground's, not the person's (station/cuffs.py)."""
+    return min(max(2.0 - fz / FOOT_ON_GROUND_FORCE, 0.0), 1.0)
+
+
+@core
+def exo_ankle_forces_core(grf, load):
+    """Γ (4) = per side [x, z] the external force on the exo's foot other
+    than the person's interaction: the plate's ground force plus the
+    person's load on the plate (load cell: shoe and strap) weighted by
+    1 − :func:`plate_airborne_core` (a lifted foot's load is the person
+    carrying the exo's foot, part of τ_int)."""
+    out = np.empty(4)
+    for s_ in range(2):
+        w = 1.0 - plate_airborne_core(grf[2 * s_ + 1])
+        out[2 * s_] = grf[2 * s_] + w * load[2 * s_]
+        out[2 * s_ + 1] = grf[2 * s_ + 1] + w * load[2 * s_ + 1]
+    return out
+
+
+@core
+def plate_alpha_core(grf):
+    """α of eq. 8 from the plates' vertical forces (0.5 below 1 N in all),
+    every tick whatever the gait state: the α-blend in which the ground
+    truth is defined (station/cuffs.py)."""
+    fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
+    return fl / (fl + fr) if fl + fr > 1.0 else 0.5
+
+
+@core
+def estimate_split_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
+                        grs, Jr, Jl, tau_joint, gamma, qdd, last, grf, load):
+    """The estimate in both stance models: (τ_int (5), τ_ls (5), τ_rs (5),
+    Fault bits, whether the load cells were used).
+
+    With ``cfg.load_cells`` and finite readings, eqs. 16-17 with the exo's
+    own ankle forces Γ measured (:func:`exo_ankle_forces_core`) instead of
+    split by α and γ: τ_ls = m_ls − J_r,lsᵀ Γ_r, τ_rs = m_rs − J_l,rsᵀ Γ_l
+    -- the tension case (Γ_z < 0, the trailing exo leg pulling its foot
+    up) included -- and τ_int = α τ_ls + (1 − α) τ_rs with α of the plates
+    (:func:`plate_alpha_core`), exactly eq. 15 where the other plate is
+    unloaded. Otherwise (no load cells, or a non-finite reading) the
+    paper's estimate (:func:`estimate_forces_core`): τ_ls, τ_rs from its
+    foot forces in double stance, both τ_int in single stance."""
+    if (cfg.load_cells and valid and all_finite(load) and all_finite(grf)
+            and all_finite(tau_joint)
+            and not (cfg.use_qdd and not all_finite(qdd))):
+        qb = qdd * cfg.inertia_gain                   # β M_i q̈
+        m_ls = residual_core(Mls, bls, gls, tau_joint, qb, cfg.use_qdd)
+        m_rs = residual_core(Mrs, brs, grs, tau_joint, qb, cfg.use_qdd)
+        G = exo_ankle_forces_core(grf, load)
+        t_ls = np.empty(5)
+        t_rs = np.empty(5)
+        for i in range(5):
+            t_ls[i] = m_ls[i] - (Jr[0, i] * G[2] + Jr[1, i] * G[3])
+            t_rs[i] = m_rs[i] - (Jl[0, i] * G[0] + Jl[1, i] * G[1])
+        a = plate_alpha_core(grf)
+        tau = a * t_ls + (1.0 - a) * t_rs
+        return tau, t_ls, t_rs, 0, True
+    sol, fault = estimate_forces_core(cfg, state, alpha, valid, Mls, bls,
+                                      gls, Mrs, brs, grs, Jr, Jl, tau_joint,
+                                      gamma, qdd, last)
+    tau = sol[:5].copy()
+    t_ls = tau.copy()
+    t_rs = tau.copy()
+    if fault != 2 and state != 1 and state != 2:
+        qb = qdd * cfg.inertia_gain
+        m_ls = residual_core(Mls, bls, gls, tau_joint, qb, cfg.use_qdd)
+        m_rs = residual_core(Mrs, brs, grs, tau_joint, qb, cfg.use_qdd)
+        for i in range(5):
+            t_ls[i] = m_ls[i] - (Jr[0, i] * sol[7] + Jr[1, i] * sol[8])
+            t_rs[i] = m_rs[i] - (Jl[0, i] * sol[5] + Jl[1, i] * sol[6])
+    return tau, t_ls, t_rs, fault, False
 
 
 @kernel(Tuple((C1, I8))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1, R1, R2,
@@ -255,6 +362,16 @@ def estimate_tick(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
     """Kernel of :func:`estimate_core`."""
     return estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
                          grs, Jr, Jl, tau_joint, gamma, qdd, last)
+
+
+@kernel(Tuple((C1, C1, C1, I8, B1))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2,
+                                     R1, R1, R2, R2, R1, F8, R1, R1, R1, R1))
+def estimate_split_tick(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
+                        grs, Jr, Jl, tau_joint, gamma, qdd, last, grf, load):
+    """Kernel of :func:`estimate_split_core`."""
+    return estimate_split_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs,
+                               brs, grs, Jr, Jl, tau_joint, gamma, qdd, last,
+                               grf, load)
 
 
 @kernel(C1(R2, R1, R1, R1, R1, B1))

@@ -1,0 +1,391 @@
+"""The closed-chain QP: eq. 21's objective on the motion the feet allow
+(a WECC option, not in the paper; docs/architecture.md, "The closed-chain
+QP").
+
+The paper's QP (:mod:`exo_drake.control.blocks.qp_problem`) uses in double
+stance the α-blend of the two stance models (eqs. 4-7): a 5-DOF model in
+which q̈* of eq. 21 can always be pursued. With both feet on the ground the
+exo is a closed chain: a q̈ that moves one ankle relative to the other is
+not available, and the command that pursues it squeezes the ground along
+the co-contraction direction (Section II-B) -- the 80 Nm bursts at
+foot-flat. This QP is written in the stance model of one foot p, its ankle
+hinged to the ground (eq. 1), over x = [q̈ (5), y (2), τ_motor (4)]:
+
+    min ½ (q̈ − q̈*)ᵀ W (q̈ − q̈*) + ½ c W_c |C q̈ − d|² + ½ ε |τ|²
+    s.t. (M_p + I_r) q̈ − Sᵀ τ − J_fᵀ B y = −b_p − g_p + τ_int,p − Sᵀ τ_fc
+                                         + J_fᵀ (1 − w_f) L_f            (1, 2)
+         ground force B y: 0 <= (B y)_z <= c G_max, |(B y)_x| <= μ (B y)_z
+         eqs. 25-27
+
+with the other foot f's contact from the exo's own kinematics (flat
+treadmill, rigid footplates; :func:`contact_core`):
+
+* free (single stance): no constraint, y = 0;
+* pinned (both feet flat): C = J_f, d = −J̇_f q̇ (eq. 16's ankle fixed), y
+  its ground force;
+* pivoting about its toe (the trailing foot, its ankle higher than the
+  leading one's: the heel has lifted) or its heel (the leading foot before
+  foot-flat, its ankle lower): the ankle moves on a circle of radius r
+  about the contact: C = eᵀ J_f, d = −eᵀ J̇_f q̇ − |v_t|²/r (e from the
+  contact to the ankle, v_t the ankle's tangential velocity), and its force
+  along e (a massless foot on a hinge with one contact point passes a
+  force along the line between them): B = [e, e⊥], y_1 = 0.
+
+p is the flat foot (the leading one when the trailing foot pivots, the
+trailing one when the leading foot is still on its heel), the more loaded
+one when both are flat (then both formulations describe the same chain).
+The contact weight c rises from 0 to 1 with the free foot's share of the
+plates' load (up to ``contact_share``), so the constraint fades in and out
+with the load instead of switching. W = diag(M_virt) (Table IV) with a
+contact -- Gauss's principle for a virtual-mass system under constraints,
+which makes q̈ independent of which ankle the model pins (τ_int,ls − τ_int,rs
+lies in the range of J_fᵀ) -- and the paper's unweighted norm without one
+(the backpack row unactuated in single stance, eqs. 22-23). ε |τ|² (motor
+effort) resolves what the constraints leave free: the co-contraction
+direction of a pinned pair, and the near-null direction of a pivoting foot
+whose contact line runs along the ankle-to-ankle line. τ_int,p is the
+estimate in p's stance model (:func:`~exo_drake.control.blocks.estimator.
+estimate_split_core`), L_f the person's load on f's plate (load cells; 0
+without), w_f its airborne weight.
+
+One implementation: :func:`problem_core` (compiled) builds the QP's dense
+data; :class:`ClosedChainSolver` keeps one OSQP workspace of that fixed
+pattern (updated in place, warm started, warm start dropped on a change of
+the contact mode or the pinned foot and after a failed solve, as the
+paper's QP, DESIGN pitfalls); the command then passes the paper's safe
+command and final clip (:func:`~exo_drake.control.blocks.qp_problem.
+finish_core`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import osqp
+import scipy.sparse as sparse
+
+from exo_drake.config.params import ExoParams
+from exo_drake.control.blocks.estimator import plate_airborne_core
+from exo_drake.control.blocks.qp_formulation import OSQP_SETTINGS
+from exo_drake.control.blocks.qp_problem import (RESULT_SIZE, QpStatus,
+                                                 acceleration_bounds_core,
+                                                 desired_acceleration_core,
+                                                 finish_core,
+                                                 torque_limit_core,
+                                                 virtual_mass_diagonal)
+from exo_drake.dynamics.jit import (B1, C1, C2, F8, I8, R1, R2, Tuple,
+                                    config_array, core, kernel, record, types)
+from exo_drake.dynamics.model import CONTACT_RADIUS
+
+NQ, NJ = 5, 4
+NX = 11                # q̈ (5), y (2), τ (4)
+NC = 18                # constraint rows (ROWS)
+# Constraint rows: dynamics (5), y_0 and y_1 boxes, the ground force's
+# vertical component, its friction cone (2), the torque limits (4), the
+# acceleration box (4).
+ROWS = {"dynamics": slice(0, 5), "y0": 5, "y1": 6, "ground_z": 7,
+        "friction": slice(8, 10), "torque": slice(10, 14),
+        "qdd": slice(14, 18)}
+FREE, PINNED, TOE, HEEL = 0, 1, 2, 3
+MODES = ("free", "pinned", "toe", "heel")
+_INF = 1e30
+R3 = types.Array(F8, 3, "A", readonly=True)
+
+
+class ClosedChainConfig(NamedTuple):
+    """The numbers of the closed-chain QP (:meth:`from_params`)."""
+
+    toe: float            # ankle to the toe contact's centre, along the sole [m]
+    heel: float           # ankle to the heel contact's centre [m]
+    ankle_height: float   # ankle above the contact centres, foot flat [m]
+    rock_threshold: float  # ankle height difference of a rocking foot [m]
+    contact_share: float  # plate share at which a contact is fully on
+    contact_weight: float  # W_c of the soft contact [kg m² / (m/s²)² ...]
+    effort_weight: float  # ε [1/(N m)² in units of the objective]
+    friction: float       # μ of the ground force's cone
+    ground_max: float     # N, upper bound of a full contact's ground force
+    m_virt_single: np.ndarray  # Table IV, single stance (5)
+    m_virt_double: np.ndarray  # double stance, scaled (5)
+    rotor: float          # I_r on the joint diagonal of eq. 24 [kg m²]
+    torque_max: float
+    power_max: float
+    velocity_max: float
+    dt: float
+
+    @classmethod
+    def from_params(cls, params: ExoParams, *,
+                    double_stance_mass_scale: float = 0.3,
+                    effort_weight: float = 0.05,
+                    rock_threshold: float = 0.003,
+                    contact_share: float = 0.25,
+                    contact_weight: float = 1.0e4,
+                    friction: float = 0.8, ground_max: float = 3000.0,
+                    include_rotor_inertia: bool = True
+                    ) -> "ClosedChainConfig":
+        g, lim = params.geometry, params.limits
+        for name, x, lo in (("double_stance_mass_scale",
+                             double_stance_mass_scale, 0.0),
+                            ("effort_weight", effort_weight, 0.0),
+                            ("rock_threshold", rock_threshold, 0.0),
+                            ("contact_share", contact_share, 0.0),
+                            ("contact_weight", contact_weight, 0.0),
+                            ("friction", friction, 0.0),
+                            ("ground_max", ground_max, 0.0)):
+            if not (math.isfinite(x) and x > lo):
+                raise ValueError(f"{name}: must be a finite value > {lo:g}, "
+                                 f"got {x}")
+        return cls(
+            float(g.toe_forward), float(g.heel_back),
+            float(g.ankle_height - CONTACT_RADIUS), float(rock_threshold),
+            float(contact_share), float(contact_weight), float(effort_weight),
+            float(friction), float(ground_max),
+            config_array(virtual_mass_diagonal(params.virtual_mass_single)),
+            config_array(double_stance_mass_scale * virtual_mass_diagonal(
+                params.virtual_mass_double)),
+            float(params.drive.apparent_inertia
+                  if include_rotor_inertia else 0.0),
+            float(lim.torque_max), float(lim.power_max),
+            float(lim.velocity_max), float(params.control_period))
+
+
+CLOSED_CHAIN_T = record(ClosedChainConfig, m_virt_single=1, m_virt_double=1)
+
+
+@core
+def contact_core(cfg, state, ankles, grf):
+    """(p is the left foot, the other foot's mode, e (2), r [m], c) for the
+    gait state, the ankles' [x, z] relative to the hip axis (2, 2: left,
+    right) and the plates' forces (module docstring). e and r only for a
+    pivot (zeros otherwise)."""
+    e = np.zeros(2)
+    r = 0.0
+    fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
+    tot = fl + fr
+    if state == 1 or state == 2:
+        return state == 1, FREE, e, r, 0.0
+    lead_left = ankles[0, 0] > ankles[1, 0]
+    il = 0 if lead_left else 1
+    dz = ankles[1 - il, 1] - ankles[il, 1]     # trailing above leading
+    if dz > cfg.rock_threshold:                # trailing foot on its toe
+        left, mode = lead_left, TOE
+    elif dz < -cfg.rock_threshold:             # leading foot on its heel
+        left, mode = not lead_left, HEEL
+    else:
+        left, mode = (fl >= fr), PINNED
+    ip = 0 if left else 1
+    share = (fr if left else fl) / max(tot, 1.0)
+    c = min(1.0, share / cfg.contact_share)
+    if mode == TOE or mode == HEEL:
+        h = ankles[ip, 1] - cfg.ankle_height   # the contact centres' line
+        r = math.hypot(cfg.toe if mode == TOE else cfg.heel,
+                       cfg.ankle_height)
+        dzc = ankles[1 - ip, 1] - h
+        if dzc >= r:                           # the contact is off the ground
+            return left, FREE, np.zeros(2), 0.0, 0.0
+        dx = math.sqrt(r * r - dzc * dzc)
+        if mode == HEEL:
+            dx = -dx
+        e[0], e[1] = -dx / r, dzc / r
+    return left, mode, e, r, c
+
+
+@core
+def problem_core(cfg, state, v, S, J, ankles, accel, tau_hat, tau_ls,
+                 tau_rs, tau_des, tau_f, grf, load):
+    """The QP's data for one tick (module docstring): (P (11, 11) upper
+    triangle, q (11), A (18, 11), l (18), u (18), info [p left (0/1), mode,
+    c], g_p (5), τ limits (4)). ``S``, ``J``: both stance models and the
+    free-ankle Jacobians (stance_set_core); ``ankles``, ``accel``: the
+    ankles' positions and accelerations at q̈ = 0 (ankle_terms_core);
+    ``tau_hat``: the estimate eq. 21 uses, ``tau_ls``/``tau_rs``: it in
+    each stance model; ``load``: the person's load on each plate (4; zeros
+    without load cells)."""
+    left, mode, e, r, c = contact_core(cfg, state, ankles, grf)
+    k = 0 if left else 1
+    bp, gp = S[k, 25:30], S[k, 30:35]
+    Jf = J[k]
+    f = 1 - k                                   # the other foot
+    af = np.empty(2)
+    for i in range(2):
+        af[i] = accel[f, i] - accel[k, i]
+    tau_p = tau_ls if left else tau_rs
+    single = state == 1 or state == 2
+    mv = cfg.m_virt_single if single else cfg.m_virt_double
+    qs = desired_acceleration_core(tau_hat, tau_des, mv)
+    wf = 1.0 - plate_airborne_core(grf[2 * f + 1])
+    Lf = np.empty(2)
+    for i in range(2):
+        Lf[i] = wf * load[2 * f + i]
+    # B: the ground force's basis (pin: I; pivot: [e, e_perp])
+    B = np.zeros((2, 2))
+    if mode == TOE or mode == HEEL:
+        B[0, 0], B[1, 0] = e[0], e[1]
+        B[0, 1], B[1, 1] = -e[1], e[0]
+    else:
+        B[0, 0], B[1, 1] = 1.0, 1.0
+    P = np.zeros((NX, NX))
+    q = np.zeros(NX)
+    for i in range(5):
+        w = mv[i] if mode != FREE else 1.0
+        P[i, i] = w
+        q[i] = -w * qs[i]
+    for i in range(4):
+        P[7 + i, 7 + i] = cfg.effort_weight
+    P[5, 5] = P[6, 6] = 1e-8
+    if mode != FREE:
+        C = np.zeros((2, 5))
+        d = np.zeros(2)
+        if mode == PINNED:
+            for j in range(5):
+                C[0, j], C[1, j] = Jf[0, j], Jf[1, j]
+            d[0], d[1] = -af[0], -af[1]
+        else:
+            vf0 = vf1 = 0.0
+            for j in range(5):
+                C[0, j] = e[0] * Jf[0, j] + e[1] * Jf[1, j]
+                vf0 += Jf[0, j] * v[j]
+                vf1 += Jf[1, j] * v[j]
+            vr = e[0] * vf0 + e[1] * vf1
+            vt0, vt1 = vf0 - e[0] * vr, vf1 - e[1] * vr
+            d[0] = -(e[0] * af[0] + e[1] * af[1]) - (vt0 * vt0 + vt1 * vt1) / r
+        wc = cfg.contact_weight * c
+        for i in range(5):
+            for j in range(5):
+                P[i, j] += wc * (C[0, i] * C[0, j] + C[1, i] * C[1, j])
+            q[i] -= wc * (C[0, i] * d[0] + C[1, i] * d[1])
+    A = np.zeros((NC, NX))
+    lo = np.zeros(NC)
+    hi = np.zeros(NC)
+    rotor = cfg.rotor
+    for i in range(5):
+        for j in range(5):
+            A[i, j] = S[k, 5 * i + j]
+        if i > 0:
+            A[i, i] += rotor
+            A[i, 6 + i] = -1.0                  # −Sᵀ τ
+        for m in range(2):                      # −J_fᵀ B y
+            A[i, 5 + m] = -(Jf[0, i] * B[0, m] + Jf[1, i] * B[1, m])
+        rhs = -bp[i] - gp[i] + tau_p[i] + Jf[0, i] * Lf[0] + Jf[1, i] * Lf[1]
+        if i > 0:
+            rhs -= tau_f[i - 1]
+        lo[i] = hi[i] = rhs
+    A[5, 5] = 1.0
+    A[6, 6] = 1.0
+    if mode == FREE:
+        lo[5] = hi[5] = lo[6] = hi[6] = 0.0
+    else:
+        lo[5], hi[5] = -_INF, _INF
+        if mode == PINNED:
+            lo[6], hi[6] = -_INF, _INF
+    for m in range(2):                          # (B y)_z
+        A[7, 5 + m] = B[1, m]
+        A[8, 5 + m] = B[0, m] - cfg.friction * B[1, m]
+        A[9, 5 + m] = -B[0, m] - cfg.friction * B[1, m]
+    if mode == FREE:
+        lo[7], hi[7] = -_INF, _INF
+    else:
+        lo[7], hi[7] = 0.0, c * cfg.ground_max
+    lo[8] = lo[9] = -_INF
+    hi[8] = hi[9] = 0.0 if mode == PINNED else _INF
+    lim = torque_limit_core(v[1:], cfg.torque_max, cfg.power_max)
+    qlo, qhi = acceleration_bounds_core(v[1:], cfg.velocity_max, cfg.dt)
+    for j in range(4):
+        A[10 + j, 7 + j] = 1.0
+        lo[10 + j], hi[10 + j] = -lim[j], lim[j]
+        A[14 + j, 1 + j] = 1.0
+        lo[14 + j], hi[14 + j] = qlo[j], qhi[j]
+    info = np.empty(3)
+    info[0] = 1.0 if left else 0.0
+    info[1] = float(mode)
+    info[2] = c
+    return P, q, A, lo, hi, info, gp.copy(), lim, qs
+
+
+@kernel(Tuple((C2, C1, C2, C1, C1, C1, C1, C1, C1))(
+    CLOSED_CHAIN_T, I8, R1, R2, R3, R2, R2, R1, R1, R1, R1, R1, R1, R1))
+def closed_chain_problem(cfg, state, v, S, J, ankles, accel, tau_hat, tau_ls,
+                         tau_rs, tau_des, tau_f, grf, load):
+    """Kernel of :func:`problem_core`."""
+    return problem_core(cfg, state, v, S, J, ankles, accel, tau_hat, tau_ls,
+                        tau_rs, tau_des, tau_f, grf, load)
+
+
+@kernel(C1(R1, B1, I8, R1, R1, R1, R1))
+def closed_chain_finish(qs, success, status, x, lim, g, tau_f):
+    """The result vector (qp_problem.RESULT_SIZE: τ, q̈, q̈*, status,
+    fault, flags) of a solve: its τ and q̈ clipped, or the safe command
+    (qp_problem.finish_core)."""
+    res = np.zeros(RESULT_SIZE)
+    for i in range(5):
+        res[9 + i] = qs[i]
+    xx = np.empty(9)
+    for i in range(5):
+        xx[i] = x[i]
+    for j in range(4):
+        xx[5 + j] = x[7 + j]
+    finish_core(res, success, status, xx, lim, g, tau_f)
+    return res
+
+
+class ClosedChainSolver:
+    """One persistent OSQP workspace of the closed-chain QP (the dense
+    pattern of :func:`problem_core`: every entry of P's upper triangle and
+    of A), updated in place each tick and warm started; the warm start is
+    dropped when the contact mode or the pinned foot changes and after a
+    failed solve."""
+
+    def __init__(self) -> None:
+        iu = np.triu_indices(NX)
+        self._P_rows, self._P_cols = iu
+        P = sparse.csc_matrix((np.ones(len(iu[0])), iu), shape=(NX, NX))
+        self._P_order = self._csc_order(P, iu)
+        rows, cols = np.nonzero(np.ones((NC, NX)))
+        A = sparse.csc_matrix((np.ones(len(rows)), (rows, cols)),
+                              shape=(NC, NX))
+        self._A_order = self._csc_order(A, (rows, cols))
+        self._A_rows, self._A_cols = rows, cols
+        self._ws = osqp.OSQP()
+        self._ws.setup(P, np.zeros(NX), A, -np.ones(NC), np.ones(NC),
+                       **OSQP_SETTINGS)
+        self._key = None
+        self.last_status = QpStatus.NOT_RUN
+
+    @staticmethod
+    def _csc_order(M, idx):
+        """The permutation that puts values given at (rows, cols) ``idx``
+        into ``M``'s CSC data order."""
+        M = M.tocoo()
+        pos = {(int(r), int(c)): k for k, (r, c) in enumerate(zip(*idx))}
+        csc = sparse.csc_matrix(M)
+        csc.sort_indices()
+        order = np.empty(csc.nnz, dtype=np.int64)
+        for col in range(csc.shape[1]):
+            for k in range(csc.indptr[col], csc.indptr[col + 1]):
+                order[k] = pos[(int(csc.indices[k]), col)]
+        return order
+
+    def reset_warm_start(self) -> None:
+        self._key = None
+
+    def solve(self, P, q, A, lo, hi, key) -> tuple[np.ndarray, QpStatus]:
+        """x (11) and the status for the data of :func:`problem_core`;
+        ``key`` (pinned foot, mode) drops the warm start when it changes."""
+        Px = np.ascontiguousarray(P[self._P_rows, self._P_cols][self._P_order])
+        Ax = np.ascontiguousarray(A[self._A_rows, self._A_cols][self._A_order])
+        ws = self._ws
+        ws.update(q=q, l=lo, u=hi, Px=Px, Ax=Ax)
+        if key != self._key:
+            ws.warm_start(x=np.zeros(NX), y=np.zeros(NC))
+        res = ws.solve(raise_error=False)
+        x = np.asarray(res.x, dtype=float)
+        st = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED_INACCURATE,
+              3: QpStatus.INFEASIBLE, 4: QpStatus.INFEASIBLE}.get(
+                  int(res.info.status_val), QpStatus.SOLVER_FAILED)
+        if not np.all(np.isfinite(x)):
+            st = QpStatus.SOLVER_FAILED
+        ok = st in (QpStatus.SOLVED, QpStatus.SOLVED_INACCURATE)
+        self._key = key if ok else None
+        self.last_status = st
+        return (x if ok else np.zeros(NX)), st
