@@ -4,6 +4,7 @@ lists its subcommands explicitly)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import math
 import re
 import shlex
@@ -11,6 +12,9 @@ import sys
 from typing import Sequence
 
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
+from exo_drake.hardware.x2.config import (DEFAULT_X2_FILE, INTERFACES,
+                                          X2Config, check_x2_config,
+                                          load_x2_config)
 from exo_drake.runs.lockstep import subject_params
 from exo_drake.config.params import ParamError
 from exo_drake.runs.simulation import load_scenario_checked
@@ -157,12 +161,18 @@ def check_url(command: str, url: str | None) -> str | None:
     return url
 
 
+def check_channel(command: str, flag: str, channel) -> None:
+    """SystemExit naming ``flag`` unless ``channel`` is 1-100 characters of
+    [A-Za-z0-9_.-]."""
+    if not isinstance(channel, str) or not _CHANNEL.match(channel):
+        raise fail(command, f"{flag}: 1-100 characters of [A-Za-z0-9_.-], "
+                            f"got {channel!r}")
+
+
 def check_channels(command: str, args) -> None:
     for flag, ch in (("--status-channel", args.status_channel),
                      ("--command-channel", args.command_channel)):
-        if not _CHANNEL.match(ch or ""):
-            raise fail(command, f"{flag}: 1-100 characters of [A-Za-z0-9_.-], "
-                                f"got {ch!r}")
+        check_channel(command, flag, ch)
     if args.status_channel == args.command_channel:
         raise fail(command, "--status-channel and --command-channel must "
                             f"differ, both are {args.status_channel!r}")
@@ -185,3 +195,43 @@ def resolve(command: str, args):
     except (ScenarioError, ParamError) as e:
         raise fail(command, one_line(e))
     return scenario, params
+
+
+def add_x2_arguments(p: argparse.ArgumentParser) -> None:
+    """``--x2-config`` and ``--can``: the X2 network of x2-bridge and
+    sim-x2-can (:func:`x2_config` reads them)."""
+    p.add_argument("--x2-config", metavar="FILE",
+                   help=f"the X2 network config (default {DEFAULT_X2_FILE.name}"
+                        " in models/: node IDs, scales, signs, offsets)")
+    p.add_argument("--can", metavar="INTERFACE:CHANNEL[:PORT]",
+                   help="override the config's bus, e.g. socketcan:can0 or "
+                        "udp_multicast:239.74.163.2:43113 (hop limit 0; "
+                        "udp_multicast or virtual: the IMU on the same bus)")
+
+
+def x2_config(args) -> X2Config:
+    """The config of the flags (ParamError naming the field or flag)."""
+    c = load_x2_config(args.x2_config)
+    if args.can:
+        parts = args.can.split(":")
+        if parts[0] not in INTERFACES or len(parts) not in (2, 3):
+            raise ParamError(f"--can: must be INTERFACE:CHANNEL[:PORT] with "
+                             f"INTERFACE one of {', '.join(INTERFACES)}, got "
+                             f"{args.can!r}")
+        bus = dc.replace(c.bus, interface=parts[0], channel=parts[1])
+        if len(parts) == 3:
+            try:
+                bus = dc.replace(bus, port=int(parts[2]))
+            except ValueError:
+                raise ParamError(f"--can: port must be an integer, got "
+                                 f"{parts[2]!r}") from None
+        c = dc.replace(c, bus=bus)
+        if bus.interface != "socketcan":
+            # a separate IMU bus (imu.channel, e.g. can1) exists only on a
+            # robot: a simulated network carries the IMU's frames itself
+            c = dc.replace(c, imu=dc.replace(c.imu, channel=""))
+        try:
+            check_x2_config(c)
+        except ParamError as e:
+            raise ParamError(f"--can: {e}") from e
+    return c
