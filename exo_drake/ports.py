@@ -33,6 +33,17 @@ SENSOR_PORTS = {
     "grf_right": 2,               # N, [Fx forward, Fz up] on the right foot
 }
 
+# Plant side -> controller, optional: every plant side provides them (NaN
+# when the robot has no such sensor); a controller takes them only if its
+# configuration uses them (WECC's closed chain with the exo's own ankle
+# forces). [Fx forward, Fz up] the person's foot (shoe and strap) applies
+# to each footplate, N: two-axis load cells between shoe and footplate
+# (station/load_cells.py).
+LOAD_CELL_PORTS = {
+    "load_cell_left": 2,
+    "load_cell_right": 2,
+}
+
 # Controller -> plant side.
 COMMAND_PORT = ("motor_torque", 4)  # Nm, commanded motor torque
 

@@ -17,9 +17,13 @@ from exo_drake.control.blocks.estimator import (EstimatorConfig,
                                                 estimate_split_tick)
 from exo_drake.control.blocks.qp_problem import (R_QDD, R_TAU, QpConfig)
 from exo_drake.control.blocks.stance_dynamics import compute_tick_dynamics
+from exo_drake.control.blocks.sensor_plausibility import (
+    PlausibilityConfig, check_load_cells_core)
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassController
+from exo_drake.control.fused.wecc import WeccConfig, WeccTick, initial_state
 from exo_drake.dynamics.kernels import ankle_terms, planar_stances
-from exo_drake.ports import GaitState
+from exo_drake.runs.bench import walking_stream
+from exo_drake.ports import SENSOR_PORTS, Fault, GaitState
 from conftest import random_posture
 
 DS, LS = GaitState.DOUBLE_STANCE, GaitState.LEFT_STANCE
@@ -301,3 +305,52 @@ def test_finish_clips_and_falls_back_to_the_safe_command(params):
     np.testing.assert_allclose(res[R_TAU], g[1:] + tf)
     np.testing.assert_array_equal(res[R_QDD], 0.0)
     assert int(res[15]) == 4
+
+
+def test_load_cell_plausibility(params):
+    """A load cell pair beyond the plates' ranges (|F_z| > grf_vertical_max,
+    or |F_x| > μ|F_z| + margin) becomes NaN with GRF_INVALID; NaN (no load
+    cells) passes without a fault bit; the 18 contract entries untouched."""
+    cfg = PlausibilityConfig.from_params(params)
+    u = np.r_[np.zeros(18), 5.0, -400.0, 3.0, -300.0]
+    out, bits = check_load_cells_core.py_func(cfg, u, 18)
+    np.testing.assert_array_equal(out, u)
+    assert bits == 0
+    bad = u.copy()
+    bad[19] = -1.1 * params.plausibility.grf_vertical_max
+    out, bits = check_load_cells_core.py_func(cfg, bad, 18)
+    assert np.isnan(out[18:20]).all() and bits == int(Fault.GRF_INVALID)
+    np.testing.assert_array_equal(out[20:], u[20:])
+    slip = u.copy()
+    slip[20] = params.plausibility.grf_friction_max * 300.0 + \
+        params.plausibility.grf_margin + 1.0
+    assert check_load_cells_core.py_func(cfg, slip, 18)[1] == 1
+    none = np.r_[np.zeros(18), np.full(4, np.nan)]
+    out, bits = check_load_cells_core.py_func(cfg, none, 18)
+    assert bits == 0 and np.isnan(out[18:]).all()
+
+
+def test_fused_closed_chain_without_load_cells_falls_back_and_says_so_once(
+        params):
+    """The closed-chain WECC configured for load cells on a stream whose
+    load cells read NaN: eqs. 16-17 take α and γ (the command equals the
+    same controller configured without load cells, tick for tick), one
+    RuntimeWarning for the whole stream."""
+    kw = dict(double_stance="closed_chain", estimator_inertia="measured")
+    with_cells = WeccTick(WeccConfig.from_params(
+        params, foot_forces="load_cells", **kw), period=params.control_period)
+    without = WeccTick(WeccConfig.from_params(params, **kw),
+                       period=params.control_period)
+    stream = walking_stream(params, 60)
+    x1 = initial_state(with_cells.config)
+    x2 = initial_state(without.config)
+    with pytest.warns(RuntimeWarning, match="no load cell readings") as rec:
+        for k in range(stream.n):
+            d = stream.tick(k)
+            u = np.concatenate([d[name] for name in SENSOR_PORTS])
+            t = float(stream.t[k])
+            x1 = with_cells.tick(np.r_[u, np.full(4, np.nan)], x1, t)
+            x2 = without.tick(u, x2, t)
+            np.testing.assert_array_equal(x1[:4], x2[:4])
+    assert len([w for w in rec if "load cell" in str(w.message)]) == 1
+    assert np.all(np.abs(x1[:4]) <= params.limits.torque_max)

@@ -84,7 +84,8 @@ from exo_drake.control.fused.wecc import (OUTPUT_BLOCKS, SENSOR_ORDER,
 from exo_drake.config.controller import FORMS
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import ExoParams, validate
-from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, LOAD_CELL_PORTS,
+                             SENSOR_PORTS)
 
 WECC_NAME = "wecc_controller"
 SIMPLIFIED_NAME = "simplified_controller"
@@ -125,7 +126,7 @@ def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
     return plaus, sensors, gait, haptic, friction
 
 
-def _check_contract(diagram: Diagram) -> Diagram:
+def _check_contract(diagram: Diagram, *, load_cells: bool = False) -> Diagram:
     ins = {diagram.get_input_port(i).get_name(): diagram.get_input_port(i).size()
            for i in range(diagram.num_input_ports())}
     outs = {diagram.get_output_port(i).get_name():
@@ -133,7 +134,8 @@ def _check_contract(diagram: Diagram) -> Diagram:
             for i in range(diagram.num_output_ports())}
     want_out = dict(DIAGNOSTIC_PORTS)
     want_out[COMMAND_PORT[0]] = COMMAND_PORT[1]
-    if ins != SENSOR_PORTS or outs != want_out:  # a bug here, not user error
+    want_in = dict(SENSOR_PORTS, **(LOAD_CELL_PORTS if load_cells else {}))
+    if ins != want_in or outs != want_out:  # a bug here, not user error
         raise AssertionError(f"{diagram.get_name()}: ports {ins} -> {outs} "
                              "differ from exo_drake.ports")
     return diagram
@@ -145,14 +147,19 @@ def _check_form(form: str) -> None:
                          f"got {form!r}")
 
 
-def _export_fused(builder: DiagramBuilder, tick, blocks) -> None:
+def _export_fused(builder: DiagramBuilder, tick, blocks, *,
+                  load_cells: bool = False) -> None:
     """The contract's ports around a fused tick (:class:`WeccTick`,
     :class:`SimplifiedTick`) whose state starts with the held outputs
     ``blocks`` ((name, size) in order): a Multiplexer packs the sensor ports
-    into its one input, a Demultiplexer splits the held outputs off its
-    state (both C++ systems: no Python per tick)."""
-    mux = builder.AddNamedSystem("sensor_mux", Multiplexer(list(SENSOR_SIZES)))
-    for i, name in enumerate(SENSOR_ORDER):
+    (and the load cells' with ``load_cells``) into its one input, a
+    Demultiplexer splits the held outputs off its state (both C++ systems:
+    no Python per tick)."""
+    names = list(SENSOR_ORDER) + (list(LOAD_CELL_PORTS) if load_cells else [])
+    sizes = list(SENSOR_SIZES) + ([LOAD_CELL_PORTS[n] for n in LOAD_CELL_PORTS]
+                                  if load_cells else [])
+    mux = builder.AddNamedSystem("sensor_mux", Multiplexer(sizes))
+    for i, name in enumerate(names):
         builder.ExportInput(mux.get_input_port(i), name)
     builder.Connect(mux.get_output_port(0), tick.GetInputPort("sensors"))
     held = sum(n for _, n in blocks)
@@ -177,6 +184,10 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
                          estimator_inertia: str = "none",
                          acceleration_cutoff_hz: float = DEFAULT_CUTOFF_HZ,
                          haptic_filter_order: int = 1,
+                         double_stance: str = "blended",
+                         foot_forces: str = "plates",
+                         inertia_gain: float = 1.0,
+                         closed_chain: dict | None = None,
                          dynamics: WholeBodyDynamics | None = None
                          ) -> Diagram:
     """The WECC controller Diagram (Fig. 4; module docstring).
@@ -199,6 +210,15 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
             docs/architecture.md, "Closed-loop stability".
         acceleration_cutoff_hz: the low-pass of "measured" (10 Hz).
         haptic_filter_order: 1 or 2 (Butterworth, Section IV-B).
+        double_stance: "blended" (the paper's α-blend of eqs. 4-7 in the
+            QP) or "closed_chain" (control/blocks/closed_chain.py).
+        foot_forces: "plates" (α, γ of eqs. 8, 18 in eqs. 16-19) or
+            "load_cells" (the exo's own ankle forces; the Diagram then
+            takes the ``LOAD_CELL_PORTS`` of exo_drake.ports too).
+        inertia_gain: β of β M_i q̈ (estimator_inertia "measured").
+        closed_chain: keyword options of
+            :meth:`~exo_drake.control.blocks.closed_chain.ClosedChainConfig.
+            from_params`.
         dynamics: a :class:`WholeBodyDynamics` to share (built if None).
     """
     validate(params)
@@ -210,12 +230,20 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
         estimator_method=estimator_method,
         estimator_inertia=estimator_inertia,
         acceleration_cutoff_hz=acceleration_cutoff_hz,
-        haptic_filter_order=haptic_filter_order, dynamics=dynamics)
+        haptic_filter_order=haptic_filter_order,
+        double_stance=double_stance, foot_forces=foot_forces,
+        inertia_gain=inertia_gain, closed_chain=closed_chain,
+        dynamics=dynamics)
+    load_cells = foot_forces == "load_cells"
     builder = DiagramBuilder()
     if form == "fused":
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
             config, period=params.control_period, solver=qp_solver))
-        _export_fused(builder, tick, OUTPUT_BLOCKS)
+        _export_fused(builder, tick, OUTPUT_BLOCKS, load_cells=load_cells)
+    elif double_stance != "blended" or load_cells or inertia_gain != 1.0:
+        raise NotImplementedError("form diagram: the closed chain, the load "
+                                  "cells and the inertia gain are not wired "
+                                  "yet")
     else:
         _wecc_systems(builder, params, mode=mode,
                       use_horizontal_grf=use_horizontal_grf,
@@ -228,7 +256,7 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
                       dynamics=dynamics)
     diagram = builder.Build()
     diagram.set_name(WECC_NAME)
-    return _check_contract(diagram)
+    return _check_contract(diagram, load_cells=load_cells)
 
 
 def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,

@@ -46,8 +46,8 @@ from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
 from exo_drake.config.params import ExoParams
 from exo_drake.dynamics.kernels import planar_flight
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.ports import (COMMAND_PORT, SENSOR_PORTS, GaitState, bit_counts,
-                             block_slices)
+from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
+                             GaitState, bit_counts, block_slices)
 from exo_drake.runs.run_folder import RunFolder, save_npz, write_text
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
@@ -170,6 +170,9 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
         p))
     for name in SENSOR_PORTS:
         builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
+    for name in LOAD_CELL_PORTS:   # optional: only a controller that takes them
+        if ctrl.HasInputPort(name):
+            builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
     builder.Connect(ctrl.GetOutputPort(COMMAND_PORT[0]),
                     sd.GetInputPort(COMMAND_PORT[0]))
     # One log of every signal: a C++ Multiplexer into one sink at the

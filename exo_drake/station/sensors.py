@@ -72,10 +72,15 @@ from pydrake.systems.framework import LeafSystem
 from exo_drake.dynamics.jit import B1, C1, I1, R1, core, kernel
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
-from exo_drake.station.cuffs import CuffGroundTruth
+from exo_drake.station.cuffs import TRUTH_PORTS, CuffGroundTruth
+from exo_drake.station.load_cells import LoadCellModel, load_cell_reading
 from exo_drake.config.scenario import SensorOptions
 
 CH_TORQUE, CH_PITCH, CH_RATE, CH_GRF, CH_BIAS = 1, 2, 3, 4, 5
+CH_LOAD_CELL = 6
+# The strap's [F_x, F_z] of each foot in the truth's cuff_wrench (21: per
+# cuff of CUFF_NAMES [F_x, F_z, M]): left_foot_strap 3, right_foot_strap 6.
+_STRAP = np.array([9, 10, 18, 19])
 
 
 NOISE_BLOCK = 1024   # samples of a channel drawn together
@@ -126,6 +131,8 @@ def quantise(x: np.ndarray, resolution: np.ndarray) -> np.ndarray:
                           np.broadcast_to(np.asarray(resolution, float),
                                           np.shape(x)).copy())
 
+
+_T = block_slices(TRUTH_PORTS.items())
 
 # The sampler's state: the SENSOR_PORTS in their order, one vector.
 SAMPLE_SLICES = block_slices(SENSOR_PORTS.items())
@@ -256,7 +263,8 @@ class SensorSampler(LeafSystem):
                  period: float, nq: int, nv: int, position_indices,
                  velocity_indices, pitch_index: int, rate_index: int,
                  options: SensorOptions | None = None, seed: int = 0,
-                 offset: float = 0.0, truth: CuffGroundTruth | None = None):
+                 offset: float = 0.0, truth: CuffGroundTruth | None = None,
+                 load_cells: LoadCellModel | None = None):
         super().__init__()
         options = SensorOptions() if options is None else options
         if options.grf_mode not in ("force_plate", "insole"):
@@ -296,6 +304,16 @@ class SensorSampler(LeafSystem):
         if truth is not None:
             self._truth_state = self.DeclareDiscreteState(truth.size)
             self.DeclareStateOutputPort("truth", self._truth_state)
+        self._cells = load_cells
+        if load_cells is not None:
+            if truth is None:
+                raise ValueError("load cells: the sampler needs the ground "
+                                 "truth's strap forces")
+            self._cell_reading = load_cell_reading.entry()
+            self._cell_noise = _Noise(seed, CH_LOAD_CELL, 4)
+            self._cell_state = self.DeclareDiscreteState(
+                np.full(4, np.nan) if not load_cells.present else np.zeros(4))
+            self.DeclareStateOutputPort("load_cells", self._cell_state)
         first = (self._period - self._offset) % self._period
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, first,
                                                 self._periodic)
@@ -320,8 +338,15 @@ class SensorSampler(LeafSystem):
             out[GRF_SLICE] = held
         discrete_state.set_value(self._state, out)
         if self._truth is not None:
-            discrete_state.set_value(self._truth_state,
-                                     self._truth.packed(x, grf, shoe))
+            truth = self._truth.packed(x, grf, shoe)
+            discrete_state.set_value(self._truth_state, truth)
+            # The load cells, like the plates, keep the state's value at
+            # initialization (the static load, Station.set_initial_state).
+            if self._cells is not None and held is None:
+                wrench = truth[_T["cuff_wrench"]]
+                discrete_state.set_value(self._cell_state, self._cell_reading(
+                    self._cells, shoe, wrench[_STRAP],
+                    self._cell_noise(self._k(context))))
 
     def measure(self, context, grf: np.ndarray,
                 x: np.ndarray | None = None) -> np.ndarray:

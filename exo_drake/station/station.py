@@ -52,7 +52,7 @@ from pydrake.systems.primitives import Adder, Demultiplexer, MatrixGain
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import (GRAVITY, JOINT_NAMES, ExoParams,
                                      load_params, validate)
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.ports import COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS
 from exo_drake.station.anthropometry import Anthropometry, make_anthropometry
 from exo_drake.station.cuffs import TRUTH_PORTS, CuffGroundTruth, add_cuffs
 from exo_drake.station.drive import make_drive
@@ -76,6 +76,7 @@ from exo_drake.station.person_impedance import (PhaseImpedance,
                                                 relaxation_trajectory)
 from exo_drake.station.person_learning import make_feedforward_learner
 from exo_drake.station.person_reference import make_person_reference
+from exo_drake.station.load_cells import LoadCellModel
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.config.scenario import Scenario, check_time_step
 from exo_drake.station.sensors import (GRF_SLICE, ContactTotals,
@@ -113,6 +114,7 @@ class Station:
     anthro: Anthropometry
     cuffs: dict
     truth: CuffGroundTruth     # the ground truth the sensor sampler holds
+    load_cells: LoadCellModel  # the load cells' errors (present or not)
 
     def initial_person_state(self, t: float = 0.0):
         """Reference (q, v) of the 9 person coordinates at time t."""
@@ -163,6 +165,10 @@ class Station:
         value = sample.CopyToVector()
         value[GRF_SLICE] = self.initial_grf(t)
         sample.SetFromVector(value)
+        if self.load_cells.present:   # the load cells likewise (load_cells.py)
+            cells = sensors.GetMyMutableContextFromRoot(
+                root_context).get_mutable_discrete_state(2)
+            cells.SetFromVector(self.initial_load_cells(t))
 
     def holding_torque(self, t: float = 0.0) -> np.ndarray:
         """[LH, LK, RH, RK] joint torques [Nm] that hold the exo still in
@@ -198,6 +204,16 @@ class Station:
         w = GRAVITY * (self.params.exo_mass + (1.0 - sc.person.rail_weight_support)
                        * sc.subject.body_mass)
         return np.array([0.0, w * sl / (sl + sr), 0.0, w * sr / (sl + sr)])
+
+    def initial_load_cells(self, t: float = 0.0) -> np.ndarray:
+        """[L_lx, L_lz, L_rx, L_rz] [N] of the initial posture at time t:
+        the person's rail-unsupported weight on the two footplates, split
+        as :meth:`initial_grf` splits the load (downward: negative)."""
+        f = self.initial_grf(t)
+        sc = self.scenario
+        w = GRAVITY * (1.0 - sc.person.rail_weight_support) * sc.subject.body_mass
+        tot = f[1] + f[3]
+        return np.array([0.0, -w * f[1] / tot, 0.0, -w * f[3] / tot])
 
     def static_deflection(self) -> tuple[float, float]:
         """Penetrations [m] that carry the rail-unsupported weight: the
@@ -426,11 +442,14 @@ def _split(b: DiagramBuilder, name: str, port, sizes: dict[str, int]
 
 
 def make_station(scenario: Scenario, params: ExoParams | None = None, *,
-                 builder: DiagramBuilder | None = None) -> Station:
+                 builder: DiagramBuilder | None = None,
+                 load_cells: LoadCellModel | None = None) -> Station:
     """Build the station Diagram for ``scenario`` (see module doc).
 
     ``params``: exo parameters before the subject fit (default: the
-    scenario's ``params_file`` or models/x2_params.yaml).
+    scenario's ``params_file`` or models/x2_params.yaml). ``load_cells``:
+    the footplates' load cells (station/load_cells.py; None: none, the
+    ``load_cell_*`` ports read NaN).
     """
     b = DiagramBuilder()
     sp = add_station_plant(b, scenario, params)
@@ -515,10 +534,13 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         shoes=[person.bodies[f"{s}_foot"] for s in ("left", "right")])
     truth = CuffGroundTruth(plant, exo, person, cuffs,
                             flight_velocity_indices=ev)
+    cells = (load_cells if load_cells is not None
+             else LoadCellModel.make(present=False))
     sensors = b.AddNamedSystem("sensors", SensorSampler(
         params, contact, period=period, nq=nq, nv=nv, position_indices=dq,
         velocity_indices=dv, pitch_index=int(eq[2]), rate_index=int(ev[2]),
-        options=se, seed=scenario.seed, offset=lead, truth=truth))
+        options=se, seed=scenario.seed, offset=lead, truth=truth,
+        load_cells=cells))
     b.Connect(plant.get_state_output_port(),
               sensors.GetInputPort("plant_state"))
     b.Connect(link_torque_out, sensors.GetInputPort("joint_torque_link"))
@@ -529,6 +551,8 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     # Ground truth, sampled with the sensors on the same state (cuffs.py).
     truth_out = _split(b, "truth_ports", sensors.GetOutputPort("truth"),
                        TRUTH_PORTS)
+    cell_out = _split(b, "load_cell_ports", sensors.GetOutputPort("load_cells"),
+                      LOAD_CELL_PORTS)
 
     # Exports.
     b.ExportInput(drive.GetInputPort("motor_torque"), COMMAND_PORT[0])
@@ -536,6 +560,8 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         b.ExportOutput(sensor_out[name], name)
     for name in TRUTH_PORTS:
         b.ExportOutput(truth_out[name], name)
+    for name in LOAD_CELL_PORTS:
+        b.ExportOutput(cell_out[name], name)
     b.ExportOutput(human.get_output_port(), "human_joint_torque")
     b.ExportOutput(human_q.get_output_port(), "human_q")
     b.ExportOutput(drive.GetOutputPort("motor_torque_applied"),
@@ -554,4 +580,4 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     if builder is not None:
         builder.AddSystem(diagram)
     return Station(diagram, plant, scene_graph, exo, person, ref, ff,
-                   scenario, params, anthro, cuffs, truth)
+                   scenario, params, anthro, cuffs, truth, cells)

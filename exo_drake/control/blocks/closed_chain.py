@@ -312,6 +312,77 @@ def closed_chain_problem(cfg, state, v, S, J, ankles, accel, tau_hat, tau_ls,
                         tau_rs, tau_des, tau_f, grf, load)
 
 
+# One tick's problem as one vector (the fused tick's step, pack_core):
+# [used load cells (1), P (121, row-major), q (11), A (198, row-major),
+#  l (18), u (18), info (3), g_p (5), τ limits (4), q̈* (5), τ_fc (4)].
+_SIZES = (("used", 1), ("P", NX * NX), ("q", NX), ("A", NC * NX), ("l", NC),
+          ("u", NC), ("info", 3), ("g", 5), ("lim", 4), ("qs", 5),
+          ("tau_f", 4))
+STEP = {}
+_i = 0
+for _name, _n in _SIZES:
+    STEP[_name] = slice(_i, _i + _n)
+    _i += _n
+STEP_SIZE = _i
+_P0, _Q0, _A0, _L0, _U0 = (STEP[n].start for n in ("P", "q", "A", "l", "u"))
+_I0, _G0, _M0, _S0, _F0 = (STEP[n].start for n in ("info", "g", "lim", "qs",
+                                                    "tau_f"))
+
+
+@core
+def pack_core(used, P, q, A, lo, hi, info, gp, lim, qs, tau_f):
+    """The problem of :func:`problem_core` and the friction compensation as
+    one step vector (``STEP``)."""
+    out = np.empty(STEP_SIZE)
+    out[0] = 1.0 if used else 0.0
+    for i in range(NX):
+        for j in range(NX):
+            out[_P0 + NX * i + j] = P[i, j]
+        out[_Q0 + i] = q[i]
+    for i in range(NC):
+        for j in range(NX):
+            out[_A0 + NX * i + j] = A[i, j]
+        out[_L0 + i] = lo[i]
+        out[_U0 + i] = hi[i]
+    for i in range(3):
+        out[_I0 + i] = info[i]
+    for i in range(5):
+        out[_G0 + i] = gp[i]
+        out[_S0 + i] = qs[i]
+    for i in range(4):
+        out[_M0 + i] = lim[i]
+        out[_F0 + i] = tau_f[i]
+    return out
+
+
+class ClosedChainProblem(NamedTuple):
+    """A step vector's parts (:func:`unpack`)."""
+
+    used_load_cells: bool
+    P: np.ndarray
+    q: np.ndarray
+    A: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    left: bool          # the pinned foot p is the left one
+    mode: int           # the other foot's contact (MODES)
+    contact: float      # its weight c
+    g: np.ndarray       # g_p (5): the safe command's gravity
+    lim: np.ndarray     # τ limits (4)
+    qdd_star: np.ndarray
+    tau_f: np.ndarray
+
+
+def unpack(step: np.ndarray) -> ClosedChainProblem:
+    """:class:`ClosedChainProblem` views of a step vector."""
+    info = step[STEP["info"]]
+    return ClosedChainProblem(
+        bool(step[0] > 0.5), step[STEP["P"]].reshape(NX, NX), step[STEP["q"]],
+        step[STEP["A"]].reshape(NC, NX), step[STEP["l"]], step[STEP["u"]],
+        bool(info[0] > 0.5), int(info[1]), float(info[2]), step[STEP["g"]],
+        step[STEP["lim"]], step[STEP["qs"]], step[STEP["tau_f"]])
+
+
 @kernel(C1(R1, B1, I8, R1, R1, R1, R1))
 def closed_chain_finish(qs, success, status, x, lim, g, tau_f):
     """The result vector (qp_problem.RESULT_SIZE: τ, q̈, q̈*, status,
@@ -389,3 +460,28 @@ class ClosedChainSolver:
         self._key = key if ok else None
         self.last_status = st
         return (x if ok else np.zeros(NX)), st
+
+
+class ClosedChainController:
+    """One closed-chain tick after its compiled step (:func:`pack_core`):
+    the solve on the persistent workspace, then the safe command and the
+    final clip (:func:`closed_chain_finish`). Pure apart from the solver's
+    warm start; the fused tick and the LeafSystem :class:`ClosedChainQP`
+    both call :meth:`complete`."""
+
+    def __init__(self) -> None:
+        self.solver = ClosedChainSolver()
+        self._finish = closed_chain_finish.entry()
+        self.last: ClosedChainProblem | None = None
+
+    def reset_warm_start(self) -> None:
+        self.solver.reset_warm_start()
+
+    def complete(self, step: np.ndarray) -> np.ndarray:
+        """The result vector (qp_problem.RESULT_SIZE) of a step."""
+        p = self.last = unpack(step)
+        x, status = self.solver.solve(p.P, p.q, p.A, p.lo, p.hi,
+                                      (p.left, p.mode))
+        ok = status in (QpStatus.SOLVED, QpStatus.SOLVED_INACCURATE)
+        return self._finish(p.qdd_star, ok, int(status), x, p.lim, p.g,
+                            p.tau_f)

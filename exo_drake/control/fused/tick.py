@@ -35,18 +35,21 @@ class FusedTick(LeafSystem):
             functions; compiled (or loaded) here, not in the first tick.
             The default :meth:`tick` calls ``update_kernel(config, u, x,
             t)``.
+        sensor_size: the sensor vector's size (default: SENSOR_PORTS;
+            more when the controller takes optional ports too).
     """
 
     def __init__(self, config: Any, *, period: float,
                  initial_state: np.ndarray, update_kernel,
-                 feedthrough_kernel) -> None:
+                 feedthrough_kernel, sensor_size: int | None = None) -> None:
         super().__init__()
         self._cfg = config
         self._period = float(period)
         self._update_kernel = update_kernel.entry()
         self._feedthrough = feedthrough_kernel.entry()
         self._u = self.DeclareVectorInputPort(
-            "sensors", sum(SENSOR_PORTS.values()))
+            "sensors", sum(SENSOR_PORTS.values()) if sensor_size is None
+            else int(sensor_size))
         self._i_x = self.DeclareDiscreteState(initial_state)
         self.DeclareStateOutputPort("state", self._i_x)
         self._cache = self.DeclareCacheEntry(

@@ -51,6 +51,7 @@ walking stream with faults and requires equal outputs.
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -59,15 +60,17 @@ from exo_drake.dynamics.jit import B1, C1, F8, R1, Tuple, core, kernel, record
 from exo_drake.control.blocks.acceleration import (ACCEL_T, DEFAULT_CUTOFF_HZ,
                                                    AccelerationConfig,
                                                    acceleration_step)
-from exo_drake.control.blocks.sensor_plausibility import (PLAUSIBILITY_T,
-                                                          PlausibilityConfig,
-                                                          check_core)
+from exo_drake.control.blocks.sensor_plausibility import (
+    PLAUSIBILITY_T, PlausibilityConfig, check_core, check_load_cells_core)
 from exo_drake.control.blocks.estimate_conditioning import (CONDITIONING_T,
                                                             HELD_SIZE,
                                                             ConditioningConfig,
                                                             condition_step)
+from exo_drake.control.blocks.closed_chain import (
+    CLOSED_CHAIN_T, STEP_SIZE as CC_STEP_SIZE, ClosedChainConfig,
+    ClosedChainController, pack_core, problem_core)
 from exo_drake.control.blocks.estimator import (ESTIMATOR_T, EstimatorConfig,
-                                                estimate_core)
+                                                estimate_split_core)
 from exo_drake.control.blocks.fault_or import fault_bits_core
 from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
                                                friction_core)
@@ -83,16 +86,23 @@ from exo_drake.control.blocks.sensor_assembly import assemble_core
 from exo_drake.control.blocks.stance_dynamics import tick_dynamics_core
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassController
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.dynamics.kernels import PLANAR_T, PlanarModel
+from exo_drake.dynamics.kernels import PLANAR_T, PlanarModel, ankle_terms_core
 from exo_drake.config.params import ExoParams, validate
-from exo_drake.ports import SENSOR_PORTS, block_slices
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS, block_slices
 
 NQ, NJ = 5, 4
 INERTIA = ("none", "commanded", "measured")  # estimator's inertial term
+DOUBLE_STANCE = ("blended", "closed_chain")   # the QP's double-stance model
+FOOT_FORCES = ("plates", "load_cells")       # eqs. 16-17's foot forces
 
-# The sensor vector of the single input port: SENSOR_PORTS concatenated.
+# The sensor vector of the single input port: SENSOR_PORTS concatenated
+# (then LOAD_CELL_PORTS when the estimator uses the load cells).
 SENSOR_ORDER = tuple(SENSOR_PORTS)
 SENSOR_SIZES = tuple(SENSOR_PORTS[n] for n in SENSOR_ORDER)
+_LOAD0 = sum(SENSOR_SIZES)                    # the load cells' offset
+NO_LOAD_CELLS = ("WECC: no load cell readings (the robot has none, or they "
+                 "failed): the exo's ankle forces are split by the plates' "
+                 "alpha and gamma (the paper's eqs. 16-19)")
 
 # The discrete state vector: (name, size) in order. The first block holds
 # the zero-order-hold outputs in order (the Diagram splits it with a
@@ -135,6 +145,8 @@ class WeccConfig(NamedTuple):
     qp: QpConfig
     haptic: HapticConfig
     plausibility: PlausibilityConfig
+    double_stance: int              # index in DOUBLE_STANCE
+    closed_chain: ClosedChainConfig
 
     @classmethod
     def from_params(cls, params: ExoParams, *, mode: str = "transparent",
@@ -144,13 +156,21 @@ class WeccConfig(NamedTuple):
                     estimator_inertia: str = "none",
                     acceleration_cutoff_hz: float = DEFAULT_CUTOFF_HZ,
                     haptic_filter_order: int = 1,
+                    double_stance: str = "blended",
+                    foot_forces: str = "plates",
+                    inertia_gain: float = 1.0,
+                    closed_chain: dict | None = None,
                     dynamics: WholeBodyDynamics | None = None
                     ) -> "WeccConfig":
         validate(params)
-        if estimator_inertia not in INERTIA:
-            raise ValueError(
-                "estimator_inertia: must be one of "
-                f"{', '.join(INERTIA)}; got {estimator_inertia!r}")
+        for name, x, allowed in (("estimator_inertia", estimator_inertia,
+                                  INERTIA),
+                                 ("double_stance", double_stance,
+                                  DOUBLE_STANCE),
+                                 ("foot_forces", foot_forces, FOOT_FORCES)):
+            if x not in allowed:
+                raise ValueError(f"{name}: must be one of "
+                                 f"{', '.join(allowed)}; got {x!r}")
         wbd = dynamics if dynamics is not None else WholeBodyDynamics(params)
         period = float(params.control_period)
         return cls(
@@ -160,20 +180,34 @@ class WeccConfig(NamedTuple):
             INERTIA.index(estimator_inertia),
             AccelerationConfig.make(period, cutoff_hz=acceleration_cutoff_hz),
             EstimatorConfig.make(method=estimator_method,
-                                 use_acceleration=estimator_inertia != "none"),
+                                 use_acceleration=estimator_inertia != "none",
+                                 load_cells=foot_forces == "load_cells",
+                                 inertia_gain=inertia_gain),
             ConditioningConfig.from_params(params),
             FrictionConfig.from_params(params),
             QpConfig.from_params(params,
                                  include_rotor_inertia=include_rotor_inertia),
             HapticConfig.from_params(params, mode=mode,
                                      filter_order=haptic_filter_order),
-            PlausibilityConfig.from_params(params))
+            PlausibilityConfig.from_params(params),
+            DOUBLE_STANCE.index(double_stance),
+            ClosedChainConfig.from_params(
+                params, include_rotor_inertia=include_rotor_inertia,
+                **(closed_chain or {})))
+
+    @property
+    def sensor_size(self) -> int:
+        """The sensor vector's size: SENSOR_PORTS, and LOAD_CELL_PORTS with
+        the load cells."""
+        return _LOAD0 + (sum(LOAD_CELL_PORTS.values())
+                         if self.estimator.load_cells else 0)
 
 
 WECC_T = record(WeccConfig, model=PLANAR_T, gait=GAIT_T,
                 acceleration=ACCEL_T, estimator=ESTIMATOR_T,
                 conditioning=CONDITIONING_T, friction=FRICTION_T, qp=QP_T,
-                haptic=HAPTIC_T, plausibility=PLAUSIBILITY_T)
+                haptic=HAPTIC_T, plausibility=PLAUSIBILITY_T,
+                closed_chain=CLOSED_CHAIN_T)
 
 
 def state_layout(cfg: WeccConfig) -> dict:
@@ -203,7 +237,9 @@ def wecc_feedthrough_core(cfg, u, x):
     """Steps 1-4 (module docstring) from the sensor vector ``u`` after step
     0 (its callers run :func:`check_core` once) and the state ``x``: (q, q̇,
     gait state, α, valid, M, b, g, J (2, 2, 5), τ_int, estimator fault,
-    sensor fault, new measured-acceleration state)."""
+    sensor fault, new measured-acceleration state, both stance models S
+    (2, 35), τ_int in the left and right stance models, the load cells
+    used, the load cells' readings (4; zeros unused))."""
     q, v, f_sensor = assemble_core(u[0:4], u[4:8], u[12:13], u[13:14])
     state, alpha, valid, M, b, g, S, J = tick_dynamics_core(
         cfg.model, q, v, x[_STATE], x[_ALPHA])
@@ -214,11 +250,18 @@ def wecc_feedthrough_core(cfg, u, x):
     else:                                              # the held command
         qdd = x[_QDD:_QDD + 5].copy()
         acc = np.empty(0)
-    tau, f_est = estimate_core(
+    load = np.zeros(4)
+    if u.shape[0] >= _LOAD0 + 4:
+        load = u[_LOAD0:_LOAD0 + 4].copy()
+    tau, t_ls, t_rs, f_est, used = estimate_split_core(
         cfg.estimator, state, alpha, valid, S[0, :25].reshape((5, 5)),
         S[0, 25:30], S[0, 30:35], S[1, :25].reshape((5, 5)), S[1, 25:30],
-        S[1, 30:35], J[0], J[1], u[8:12], x[_GAMMA], qdd, x[_HELD:_HELD + 5])
-    return q, v, state, alpha, valid, M, b, g, J, tau, f_est, f_sensor, acc
+        S[1, 30:35], J[0], J[1], u[8:12], x[_GAMMA], qdd, x[_HELD:_HELD + 5],
+        u[14:18], load)
+    if not used:
+        load[:] = 0.0
+    return (q, v, state, alpha, valid, M, b, g, J, tau, f_est, f_sensor, acc,
+            S, t_ls, t_rs, used, load)
 
 
 @kernel(C1(WECC_T, R1, R1))
@@ -226,6 +269,9 @@ def wecc_feedthrough(cfg, u, x):
     """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]: the OR
     of the sensor, estimator, held gait and held QP faults (FaultOr)."""
     u, f_plaus = check_core(cfg.plausibility, u)
+    if cfg.estimator.load_cells:
+        u, f_cells = check_load_cells_core(cfg.plausibility, u, _LOAD0)
+        f_plaus |= f_cells
     r = wecc_feedthrough_core(cfg, u, x)
     out = np.empty(6)
     out[:5] = r[9]
@@ -240,18 +286,37 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     step vector). Unless the QP step's flags say NEED_QP the QP entries of
     the new state are complete; else the caller solves."""
     u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
-    q, v, state, alpha, valid, M, b, g, J, tau, _, _, acc = \
-        wecc_feedthrough_core(cfg, u, x)
+    if cfg.estimator.load_cells:
+        u = check_load_cells_core(cfg.plausibility, u, _LOAD0)[0]
+    (q, v, state, alpha, valid, M, b, g, J, tau, _, _, acc, S, t_ls, t_rs,
+     used, load) = wecc_feedthrough_core(cfg, u, x)
     new = np.empty(x.shape[0])
     # 5. conditioning of the estimate for the QP
     tau_used, cond = condition_step(cfg.conditioning, valid, tau, b, g, J[0],
                                     alpha, x[_COND:_COND + HELD_SIZE], q)
     # 6. friction compensation (eq. 11)
     tau_f = friction_core(cfg.friction, u[4:8])
-    # 7. the virtual-mass QP (eqs. 21-27), τ_int* held from the last tick
-    step = qp_step(cfg.qp, valid, state, int(x[_PREV]), M, b, g, tau_used,
-                   x[_YD:_YD + 5], v, tau_f, closed_form)
-    res = step[:17]
+    # 7. the virtual-mass QP (eqs. 21-27), τ_int* held from the last tick:
+    # the paper's (the α-blend in double stance) or the closed chain's
+    # (closed_chain.py: solved by the caller, which writes its result)
+    if cfg.double_stance == 1 and valid:
+        A_k, a_k = ankle_terms_core(cfg.model, q, v)
+        corr = tau_used - tau          # the conditioning, in both models
+        P, qv, Am, lo, hi, info, gp, lim, qs = problem_core(
+            cfg.closed_chain, state, v, S, J, A_k, a_k, tau_used, t_ls + corr,
+            t_rs + corr, x[_YD:_YD + 5], tau_f, u[14:18], load)
+        step = pack_core(used, P, qv, Am, lo, hi, info, gp, lim, qs, tau_f)
+        res = np.zeros(17)
+        for i in range(4):
+            res[i] = x[_TAU + i]      # the caller's solve overwrites these
+        for i in range(5):
+            res[4 + i] = x[_QDD + i]
+            res[9 + i] = x[_QDS + i]
+        res[14], res[15] = x[_STATUS], x[_QPFAULT]
+    else:
+        step = qp_step(cfg.qp, valid, state, int(x[_PREV]), M, b, g,
+                       tau_used, x[_YD:_YD + 5], v, tau_f, closed_form)
+        res = step[:17]
     # 8. gait state machine on this tick's GRFs
     mem = np.empty(9)
     mem[0], mem[1], mem[2], mem[3] = (x[_STATE], x[_TCHANGE], x[_ALPHA],
@@ -316,13 +381,24 @@ class WeccTick(FusedTick):
         super().__init__(config, period=period,
                          initial_state=initial_state(config),
                          update_kernel=wecc_update,
-                         feedthrough_kernel=wecc_feedthrough)
+                         feedthrough_kernel=wecc_feedthrough,
+                         sensor_size=config.sensor_size)
         self._qp = VirtualMassController(config.qp, solver=solver)
         self._closed_form = self._qp.closed_form
+        self._cc = (ClosedChainController() if config.double_stance == 1
+                    else None)
+        self._said_no_load_cells = False
 
     @property
     def config(self) -> WeccConfig:
         return self._cfg
+
+    def _say_no_load_cells(self) -> None:
+        """Once per controller: the load cells read NaN (the robot has none,
+        or a reading failed); eqs. 16-17 use the plates' α and γ."""
+        if not self._said_no_load_cells:
+            self._said_no_load_cells = True
+            warnings.warn(NO_LOAD_CELLS, RuntimeWarning, stacklevel=3)
 
     @property
     def controller(self) -> VirtualMassController:
@@ -336,7 +412,15 @@ class WeccTick(FusedTick):
         is active."""
         new, step = self._update_kernel(self._cfg, u, x, t,
                                         self._closed_form)
-        res = self._qp.complete(step)
+        if self._cc is not None and step.shape[0] == CC_STEP_SIZE:
+            if self._cfg.estimator.load_cells and step[0] < 0.5:
+                self._say_no_load_cells()
+            res = self._cc.complete(step)
+            new[_QDS:_QDS + NQ] = res[9:14]
+        else:
+            if self._cc is not None:   # invalid input: the safe zero command
+                self._cc.reset_warm_start()
+            res = self._qp.complete(step)
         if res is not None:  # the solver's result
             new[_TAU:_TAU + NJ] = res[R_TAU]
             new[_QDD:_QDD + NQ] = res[R_QDD]
