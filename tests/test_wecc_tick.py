@@ -3,6 +3,8 @@ LeafSystem, the blocks' compiled step functions in the Diagram's order,
 gives the multi-system Diagram's outputs, tick by tick, over a recorded
 walking stream with faults, in every configuration."""
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,36 @@ def test_fused_port_contract_and_period(params, wbd):
     assert outs == {**DIAGNOSTIC_PORTS, COMMAND_PORT[0]: COMMAND_PORT[1]}
     attr = d.GetUniquePeriodicDiscreteUpdateAttribute()
     assert attr.period_sec() == pytest.approx(0.003) and attr.offset_sec() == 0
+
+
+def _with_load_cells(stream):
+    """The stream with load cells: the person's load on each plate 70 % of
+    its vertical force (downward) and half its horizontal one, a NaN pair
+    at tick 120 (a dropped reading), an implausible one at 130."""
+    d = dict(stream.data)
+    for side in ("left", "right"):
+        g = stream.data[f"grf_{side}"]
+        d[f"load_cell_{side}"] = np.c_[-0.5 * g[:, 0], -0.7 * g[:, 1]]
+    d["load_cell_left"][120] = np.nan
+    d["load_cell_right"][130, 1] = -1.0e5
+    return SensorStream(stream.t, d)
+
+
+@pytest.mark.parametrize("kw", [
+    {"double_stance": "closed_chain"},
+    {"double_stance": "closed_chain", "foot_forces": "load_cells",
+     "estimator_inertia": "measured", "inertia_gain": 0.5},
+    {"foot_forces": "load_cells"}])
+def test_fused_closed_chain_and_load_cells(params, wbd, stream, kw):
+    """The closed-chain QP, the load cells in eqs. 16-17 and β M q̈: both
+    forms equal tick for tick over the faulted walk (a dropped and an
+    implausible load cell reading included), through single and double
+    stance and the flight."""
+    s = _with_load_cells(stream) if kw.get("foot_forces") else stream
+    with (pytest.warns(RuntimeWarning, match="no load cell readings")
+          if kw.get("foot_forces") else contextlib.nullcontext()):
+        _, seen = run_side_by_side(params, wbd, s, n=500, **kw)
+    assert seen["states"] == set(GaitState)
+    if kw.get("foot_forces"):
+        assert seen["faults"] & Fault.GRF_INVALID
+

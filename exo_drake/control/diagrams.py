@@ -63,6 +63,7 @@ from __future__ import annotations
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
+from exo_drake.control.blocks.closed_chain import ClosedChainQP
 from exo_drake.control.blocks.acceleration import (DEFAULT_CUTOFF_HZ,
                                                    AccelerationEstimate)
 from exo_drake.control.blocks.estimate_conditioning import EstimateConditioning
@@ -92,12 +93,14 @@ SIMPLIFIED_NAME = "simplified_controller"
 
 
 def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
-            use_horizontal_grf: bool | None, haptic_filter_order: int = 1):
-    """Sensor plausibility, sensor assembly, gait state machine, haptic
-    reference, friction."""
+            use_horizontal_grf: bool | None, haptic_filter_order: int = 1,
+            load_cells: bool = False):
+    """Sensor plausibility (of the load cells too with ``load_cells``),
+    sensor assembly, gait state machine, haptic reference, friction."""
     plaus = builder.AddNamedSystem("sensor_plausibility",
-                                   SensorPlausibility(params))
-    for name in SENSOR_PORTS:
+                                   SensorPlausibility(params,
+                                                      load_cells=load_cells))
+    for name in (*SENSOR_PORTS, *(LOAD_CELL_PORTS if load_cells else ())):
         builder.ExportInput(plaus.GetInputPort(name), name)
     sensors = builder.AddNamedSystem("sensor_assembly", SensorAssembly())
     gait = builder.AddNamedSystem(
@@ -240,12 +243,11 @@ def make_wecc_controller(params: ExoParams, *, form: str = "fused",
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
             config, period=params.control_period, solver=qp_solver))
         _export_fused(builder, tick, OUTPUT_BLOCKS, load_cells=load_cells)
-    elif double_stance != "blended" or load_cells or inertia_gain != 1.0:
-        raise NotImplementedError("form diagram: the closed chain, the load "
-                                  "cells and the inertia gain are not wired "
-                                  "yet")
     else:
         _wecc_systems(builder, params, mode=mode,
+                      double_stance=double_stance, load_cells=load_cells,
+                      inertia_gain=inertia_gain,
+                      closed_chain=config.closed_chain,
                       use_horizontal_grf=use_horizontal_grf,
                       qp_solver=qp_solver,
                       include_rotor_inertia=include_rotor_inertia,
@@ -263,21 +265,51 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                   use_horizontal_grf, qp_solver, include_rotor_inertia,
                   estimator_method, estimator_inertia,
                   acceleration_cutoff_hz, haptic_filter_order,
-                  dynamics) -> None:
+                  dynamics, double_stance="blended", load_cells=False,
+                  inertia_gain=1.0, closed_chain=None) -> None:
     """The multi-system WECC Diagram's systems and wiring (module
-    docstring), into ``builder``."""
+    docstring), into ``builder``; with the closed chain its QP is
+    :class:`ClosedChainQP` (fed the estimate in both stance models, the
+    plates and the load cells the estimate used)."""
+    cc = double_stance == "closed_chain"
     plaus, sensors, gait, haptic, friction = _common(
-        builder, params, mode, use_horizontal_grf, haptic_filter_order)
+        builder, params, mode, use_horizontal_grf, haptic_filter_order,
+        load_cells=load_cells)
     dyn = builder.AddNamedSystem("stance_dynamics",
                                  StanceDynamics(params, dynamics=dynamics))
     est = builder.AddNamedSystem(
         "estimator", InteractionTorqueEstimator(
             params, use_acceleration=estimator_inertia != "none",
-            method=estimator_method))
-    qp = builder.AddNamedSystem(
-        "virtual_mass_qp",
-        VirtualMassQP(params, solver=qp_solver,
-                      include_rotor_inertia=include_rotor_inertia))
+            method=estimator_method, load_cells=load_cells,
+            inertia_gain=inertia_gain, split=cc))
+    if cc or load_cells:
+        grf = builder.AddNamedSystem("grf_mux", Multiplexer([2, 2]))
+        for i, name in enumerate(("grf_left", "grf_right")):
+            builder.Connect(plaus.GetOutputPort(name), grf.get_input_port(i))
+        builder.Connect(grf.get_output_port(0), est.GetInputPort("grf"))
+    if load_cells:
+        cells = builder.AddNamedSystem("load_cell_mux", Multiplexer([2, 2]))
+        for i, name in enumerate(LOAD_CELL_PORTS):
+            builder.Connect(plaus.GetOutputPort(name),
+                            cells.get_input_port(i))
+        builder.Connect(cells.get_output_port(0),
+                        est.GetInputPort("load_cells"))
+    if cc:
+        qp = builder.AddNamedSystem("closed_chain_qp", ClosedChainQP(
+            closed_chain, dynamics=dynamics, period=params.control_period))
+        builder.Connect(sensors.GetOutputPort("q"), qp.GetInputPort("q"))
+        builder.Connect(est.GetOutputPort("tau_int_estimate"),
+                        qp.GetInputPort("tau_int_estimate"))
+        builder.Connect(est.GetOutputPort("tau_int_stances"),
+                        qp.GetInputPort("tau_int_stances"))
+        builder.Connect(est.GetOutputPort("load_cells_used"),
+                        qp.GetInputPort("load_cells"))
+        builder.Connect(grf.get_output_port(0), qp.GetInputPort("grf"))
+    else:
+        qp = builder.AddNamedSystem(
+            "virtual_mass_qp",
+            VirtualMassQP(params, solver=qp_solver,
+                          include_rotor_inertia=include_rotor_inertia))
     faults = builder.AddNamedSystem("fault_or", FaultOr(5))
     builder.Connect(sensors.GetOutputPort("q"), dyn.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), dyn.GetInputPort("v"))
@@ -310,7 +342,8 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                     cond.GetInputPort("tau_int_estimate"))
     builder.Connect(sensors.GetOutputPort("q"), cond.GetInputPort("q"))
     builder.Connect(cond.GetOutputPort("tau_int_conditioned"),
-                    qp.GetInputPort("tau_int_estimate"))
+                    qp.GetInputPort("tau_int_conditioned" if cc
+                                    else "tau_int_estimate"))
     builder.Connect(haptic.GetOutputPort("tau_int_desired"),
                     qp.GetInputPort("tau_int_desired"))
     builder.Connect(sensors.GetOutputPort("v"), qp.GetInputPort("v"))

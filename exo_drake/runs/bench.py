@@ -47,7 +47,7 @@ from exo_drake.control.factory import (make_simplified_controller,
                                        make_wecc_controller)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
-from exo_drake.ports import GaitState
+from exo_drake.ports import LOAD_CELL_PORTS, GaitState
 from exo_drake.runs.simulation import run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.bare_plant import make_bare_plant
@@ -157,7 +157,9 @@ class DiagramTicker:
         self.context = diagram.CreateDefaultContext()
         self.period = float(period)
         self._inputs = []
-        for name in SENSOR_ORDER:
+        for name in (*SENSOR_ORDER, *LOAD_CELL_PORTS):
+            if not diagram.HasInputPort(name):   # the optional ports
+                continue
             port = diagram.GetInputPort(name)
             fixed = port.FixValue(self.context, np.zeros(port.size()))
             self._inputs.append((name, fixed))

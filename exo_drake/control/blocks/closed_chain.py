@@ -65,6 +65,8 @@ from typing import NamedTuple
 import numpy as np
 import osqp
 import scipy.sparse as sparse
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem
 
 from exo_drake.config.params import ExoParams
 from exo_drake.control.blocks.estimator import plate_airborne_core
@@ -77,7 +79,10 @@ from exo_drake.control.blocks.qp_problem import (RESULT_SIZE, QpStatus,
                                                  virtual_mass_diagonal)
 from exo_drake.dynamics.jit import (B1, C1, C2, F8, I8, R1, R2, Tuple,
                                     config_array, core, kernel, record, types)
+from exo_drake.control.blocks.stance_dynamics import TickDynamics
+from exo_drake.dynamics.kernels import ankle_terms
 from exo_drake.dynamics.model import CONTACT_RADIUS
+from exo_drake.ports import Fault
 
 NQ, NJ = 5, 4
 NX = 11                # q̈ (5), y (2), τ (4)
@@ -485,3 +490,102 @@ class ClosedChainController:
         ok = status in (QpStatus.SOLVED, QpStatus.SOLVED_INACCURATE)
         return self._finish(p.qdd_star, ok, int(status), x, p.lim, p.g,
                             p.tau_f)
+
+
+class ClosedChainQP(LeafSystem):
+    """The closed-chain QP (module docstring) as the multi-system WECC
+    Diagram's last block, in place of
+    :class:`~exo_drake.control.blocks.virtual_mass_qp.VirtualMassQP`.
+
+    Input ports:
+        dynamics (abstract): :class:`TickDynamics` (both stance models and
+            the free-ankle Jacobians).
+        q (5), v (5): [θ0, joints] [rad], their rates [rad/s].
+        tau_int_estimate (5): the estimate of eqs. 15-19 [Nm];
+        tau_int_conditioned (5): it conditioned (estimate_conditioning);
+        tau_int_stances (10): the estimate in the left and the right stance
+            model (estimator, ``split``): each gets the conditioning's
+            correction.
+        tau_int_desired (5), tau_friction (4) [Nm].
+        grf (4): the plates [F_lx, F_lz, F_rx, F_rz] [N].
+        load_cells (4): the person's load on the plates the estimate used
+            (zeros without load cells) [N].
+    Output ports (discrete state): motor_torque (4) [Nm], qdd_command (5),
+    qdd_desired (5) [rad/s²], solver_status (1), fault (1) -- as
+    VirtualMassQP's.
+
+    Args:
+        config: :class:`ClosedChainConfig`.
+        dynamics: the :class:`WholeBodyDynamics` of the controller (its
+            planar model gives the ankles' kinematics).
+        period: the control period [s].
+    """
+
+    def __init__(self, config: ClosedChainConfig, *, dynamics, period: float
+                 ) -> None:
+        super().__init__()
+        self._cfg = config
+        self._model = dynamics.planar
+        self._period = float(period)
+        self._ctrl = ClosedChainController()
+        self._problem = closed_chain_problem.entry()
+        self._kin = ankle_terms.entry()
+        self._dyn = self.DeclareAbstractInputPort("dynamics",
+                                                  Value[object](None))
+        self._q = self.DeclareVectorInputPort("q", NQ)
+        self._v = self.DeclareVectorInputPort("v", NQ)
+        self._tau = self.DeclareVectorInputPort("tau_int_estimate", NQ)
+        self._tau_c = self.DeclareVectorInputPort("tau_int_conditioned", NQ)
+        self._split = self.DeclareVectorInputPort("tau_int_stances", 2 * NQ)
+        self._tau_des = self.DeclareVectorInputPort("tau_int_desired", NQ)
+        self._tau_f = self.DeclareVectorInputPort("tau_friction", NJ)
+        self._grf = self.DeclareVectorInputPort("grf", 4)
+        self._cells = self.DeclareVectorInputPort("load_cells", 4)
+        self._i_tau = self.DeclareDiscreteState(NJ)
+        self._i_qdd = self.DeclareDiscreteState(NQ)
+        self._i_qdd_star = self.DeclareDiscreteState(NQ)
+        self._i_status = self.DeclareDiscreteState([float(QpStatus.NOT_RUN)])
+        self._i_fault = self.DeclareDiscreteState(1)
+        for name, i in (("motor_torque", self._i_tau),
+                        ("qdd_command", self._i_qdd),
+                        ("qdd_desired", self._i_qdd_star),
+                        ("solver_status", self._i_status),
+                        ("fault", self._i_fault)):
+            self.DeclareStateOutputPort(name, i)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=0.0, update=self._update)
+
+    @property
+    def controller(self) -> ClosedChainController:
+        return self._ctrl
+
+    def _update(self, context, xd) -> None:
+        dyn = self._dyn.Eval(context)
+        res = np.zeros(RESULT_SIZE)
+        if isinstance(dyn, TickDynamics) and dyn.valid:
+            S = np.vstack([np.r_[d.M.ravel(), d.b, d.g]
+                           for d in (dyn.ls, dyn.rs)])
+            J = np.stack([dyn.J_r_ls, dyn.J_l_rs])
+            q, v = self._q.Eval(context), self._v.Eval(context)
+            A, a = self._kin(self._model, q, v)
+            tau = self._tau.Eval(context)
+            tau_c = self._tau_c.Eval(context)
+            corr = tau_c - tau
+            split = self._split.Eval(context)
+            tau_f = self._tau_f.Eval(context)
+            P, qv, Am, lo, hi, info, gp, lim, qs = self._problem(
+                self._cfg, int(dyn.gait_state), v, S, J, A, a, tau_c,
+                split[:NQ] + corr, split[NQ:] + corr,
+                self._tau_des.Eval(context), tau_f, self._grf.Eval(context),
+                self._cells.Eval(context))
+            res = self._ctrl.complete(np.r_[0.0, P.ravel(), qv, Am.ravel(),
+                                            lo, hi, info, gp, lim, qs, tau_f])
+        else:   # invalid input: the safe zero command, as the paper's QP
+            self._ctrl.reset_warm_start()
+            res[14] = float(QpStatus.INVALID_INPUT)
+            res[15] = float(Fault.SENSOR_INVALID)
+        xd.get_mutable_vector(self._i_tau).SetFromVector(res[0:4])
+        xd.get_mutable_vector(self._i_qdd).SetFromVector(res[4:9])
+        xd.get_mutable_vector(self._i_qdd_star).SetFromVector(res[9:14])
+        xd.get_mutable_vector(self._i_status).SetAtIndex(0, res[14])
+        xd.get_mutable_vector(self._i_fault).SetAtIndex(0, res[15])

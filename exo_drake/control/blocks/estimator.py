@@ -72,6 +72,7 @@ offline re-estimation (:func:`estimate`) call it.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -86,6 +87,9 @@ from exo_drake.config.params import ExoParams, validate
 from exo_drake.ports import Fault
 
 NQ = 5
+NO_LOAD_CELLS = ("WECC: no load cell readings (the robot has none, or they "
+                 "failed): the exo's ankle forces are split by the plates' "
+                 "alpha and gamma (the paper's eqs. 16-19)")
 # A footplate carrying less than this ground force [N] is off the ground
 # (plate_airborne_core); the ground truth's rule (station/cuffs.py).
 FOOT_ON_GROUND_FORCE = 20.0
@@ -437,6 +441,36 @@ class EstimatorResult(NamedTuple):
     fault: int
 
 
+class SplitEstimate(NamedTuple):
+    """:func:`estimate_split_core` as the LeafSystem's cached value."""
+
+    tau_int: np.ndarray
+    fault: int
+    stances: np.ndarray    # 10: τ_int in the left, then the right model
+    load: np.ndarray       # 4: the load cells eqs. 16-17 used (zeros: none)
+    used: bool
+
+
+def estimate_split_dynamics(cfg: EstimatorConfig, dyn, tau_joint,
+                            gamma: float, qdd, last, grf, load,
+                            step=estimate_split_tick) -> SplitEstimate:
+    """:func:`estimate_split_core` on a :class:`TickDynamics` (anything
+    else: the held estimate and ``Fault.SENSOR_INVALID``)."""
+    if not isinstance(dyn, TickDynamics):
+        held = np.array(last)
+        return SplitEstimate(held, int(Fault.SENSOR_INVALID),
+                             np.r_[held, held], np.zeros(4), False)
+    tau, t_ls, t_rs, fault, used = step(
+        cfg, int(dyn.gait_state), dyn.alpha, dyn.valid, dyn.ls.M, dyn.ls.b,
+        dyn.ls.g, dyn.rs.M, dyn.rs.b, dyn.rs.g, dyn.J_r_ls, dyn.J_l_rs,
+        np.asarray(tau_joint, float), float(gamma), np.asarray(qdd, float),
+        np.asarray(last, float), np.asarray(grf, float),
+        np.asarray(load, float))
+    return SplitEstimate(tau, int(fault), np.r_[t_ls, t_rs],
+                         np.asarray(load, float) if used else np.zeros(4),
+                         bool(used))
+
+
 def estimate_dynamics(cfg: EstimatorConfig, dyn, tau_joint, gamma: float,
                       qdd, last, step=estimate_tick) -> EstimatorResult:
     """:func:`estimate_core` on a :class:`TickDynamics` (anything else:
@@ -476,23 +510,40 @@ class InteractionTorqueEstimator(LeafSystem):
         tau_int_estimate (5): [backpack, LH, LK, RH, RK] [Nm].
         fault (1): Fault bits of this estimate, as a float.
 
+    With ``split`` (the closed-chain QP takes it) the estimate comes from
+    :func:`estimate_split_core`: input ports grf (4: [F_lx, F_lz, F_rx,
+    F_rz] the plates) and load_cells (4, ``LOAD_CELL_PORTS``; NaN: none)
+    with ``load_cells``, output ports tau_int_stances (10: τ_int in the
+    left, then the right stance model) and load_cells_used (4: the readings
+    eqs. 16-17 used, zeros when none).
+
     Args:
         params: ``params.control_period`` (the hold update period).
         use_acceleration: add M_i q̈ (the paper neglects it, Section III-A).
         method: "bounded" (default, continuous) or "eq19" (literal).
         friction_coefficient: μ of the right-foot cone, method "bounded".
+        load_cells: the exo's own ankle forces from load cells in eqs.
+            16-17 (:func:`estimate_split_core`; implies ``split``).
+        inertia_gain: β of β M_i q̈ (``use_acceleration``).
+        split: the two stance models' estimates out (above).
     """
 
     def __init__(self, params: ExoParams, *, use_acceleration: bool = False,
                  method: str = "bounded",
-                 friction_coefficient: float = 1.0) -> None:
+                 friction_coefficient: float = 1.0,
+                 load_cells: bool = False, inertia_gain: float = 1.0,
+                 split: bool = False) -> None:
         super().__init__()
         validate(params)
         self._cfg = EstimatorConfig.make(
             method=method, use_acceleration=use_acceleration,
-            friction_coefficient=friction_coefficient)
+            friction_coefficient=friction_coefficient, load_cells=load_cells,
+            inertia_gain=inertia_gain)
         self._method = method
+        self._split = bool(split or load_cells)
         self._step = estimate_tick.entry()
+        self._split_step = estimate_split_tick.entry() if self._split else None
+        self._said_no_cells = False
         self._period = float(params.control_period)
         self._dyn = self.DeclareAbstractInputPort(
             "dynamics", Value[object](None))
@@ -500,6 +551,10 @@ class InteractionTorqueEstimator(LeafSystem):
         self._gamma = self.DeclareVectorInputPort("gamma", 1)
         self._qdd = (self.DeclareVectorInputPort("qdd", NQ)
                      if self._cfg.use_qdd else None)
+        self._grf = (self.DeclareVectorInputPort("grf", 4)
+                     if self._split else None)
+        self._cells = (self.DeclareVectorInputPort("load_cells", 4)
+                       if load_cells else None)
         self._i_last = self.DeclareDiscreteState(NQ)
         self.num_calcs = 0
         self._cache = self.DeclareCacheEntry(
@@ -513,6 +568,15 @@ class InteractionTorqueEstimator(LeafSystem):
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("fault", 1, self._out_fault,
                                      prerequisites_of_calc=deps)
+        if self._split:
+            self.DeclareVectorOutputPort(
+                "tau_int_stances", 2 * NQ,
+                lambda c, o: o.SetFromVector(self._cache.Eval(c).stances),
+                prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort(
+                "load_cells_used", 4,
+                lambda c, o: o.SetFromVector(self._cache.Eval(c).load),
+                prerequisites_of_calc=deps)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update)
 
@@ -531,11 +595,22 @@ class InteractionTorqueEstimator(LeafSystem):
     def _calc(self, context: Context, value) -> None:
         self.num_calcs += 1
         qdd = self._qdd.Eval(context) if self._qdd is not None else _NO_QDD
-        value.set_value(estimate_dynamics(
+        last = context.get_discrete_state(self._i_last).get_value()
+        if not self._split:
+            value.set_value(estimate_dynamics(
+                self._cfg, self._dyn.Eval(context), self._tau_j.Eval(context),
+                float(self._gamma.Eval(context)[0]), qdd, last, self._step))
+            return
+        cells = (self._cells.Eval(context) if self._cells is not None
+                 else np.full(4, np.nan))
+        r = estimate_split_dynamics(
             self._cfg, self._dyn.Eval(context), self._tau_j.Eval(context),
-            float(self._gamma.Eval(context)[0]), qdd,
-            context.get_discrete_state(self._i_last).get_value(),
-            self._step))
+            float(self._gamma.Eval(context)[0]), qdd, last,
+            self._grf.Eval(context), cells, self._split_step)
+        if self._cfg.load_cells and not r.used and not self._said_no_cells:
+            self._said_no_cells = True
+            warnings.warn(NO_LOAD_CELLS, RuntimeWarning, stacklevel=2)
+        value.set_value(r)
 
     def _result(self, context: Context) -> EstimatorResult:
         return self._cache.Eval(context)

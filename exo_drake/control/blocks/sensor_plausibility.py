@@ -52,7 +52,7 @@ from exo_drake.dynamics.jit import (C1, I8, R1, Tuple, config_array, core,
 from exo_drake.control.blocks.estimate_conditioning import (at_stop_core,
                                                             joint_stop_bounds)
 from exo_drake.config.params import ExoParams, validate
-from exo_drake.ports import SENSOR_PORTS
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS
 
 __all__ = ["PLAUSIBILITY_T", "PlausibilityConfig", "SensorPlausibility",
            "check_core", "check_sensors"]
@@ -175,6 +175,15 @@ def check_sensors(cfg, u):
     return check_core(cfg, u)
 
 
+@kernel(Tuple((C1, I8))(PLAUSIBILITY_T, R1))
+def check_sensors_and_cells(cfg, u):
+    """:func:`check_core` on u[:18], then :func:`check_load_cells_core` on
+    u[18:22]: their entries and bits."""
+    out, bits = check_core(cfg, u)
+    out, cells = check_load_cells_core(cfg, out, SIZE)
+    return out, bits | cells
+
+
 class SensorPlausibility(LeafSystem):
     """The sensor ports in, the same ports out with every implausible entry
     NaN (module docstring), and ``fault`` (1, the bits as a float). Direct
@@ -183,22 +192,28 @@ class SensorPlausibility(LeafSystem):
     Args:
         params: ``params.plausibility``, ``params.limits``,
             ``params.conditioning.joint_stop_margin_deg``.
+        load_cells: the ``LOAD_CELL_PORTS`` in and out too
+            (:func:`check_load_cells_core`).
     """
 
-    def __init__(self, params: ExoParams) -> None:
+    def __init__(self, params: ExoParams, *, load_cells: bool = False) -> None:
         super().__init__()
         self._cfg = PlausibilityConfig.from_params(params)
-        self._check = check_sensors.entry()
+        ports = dict(SENSOR_PORTS, **(LOAD_CELL_PORTS if load_cells else {}))
+        self._check = (check_sensors_and_cells if load_cells
+                       else check_sensors).entry()
         self._in = [self.DeclareVectorInputPort(n, k)
-                    for n, k in SENSOR_PORTS.items()]
+                    for n, k in ports.items()]
         self._cache = self.DeclareCacheEntry(
             "checked sensors",
             ValueProducer(allocate=lambda: Value[object](None),
                           calc=self._calc),
             prerequisites_of_calc={self.all_input_ports_ticket()})
-        for name, k in SENSOR_PORTS.items():
+        offsets = dict(_OFFSETS, **{n: SIZE + 2 * i
+                                    for i, n in enumerate(LOAD_CELL_PORTS)})
+        for name, k in ports.items():
             self.DeclareVectorOutputPort(
-                name, BasicVector(k), self._port_calc(_OFFSETS[name], k),
+                name, BasicVector(k), self._port_calc(offsets[name], k),
                 prerequisites_of_calc={self._cache.ticket()})
         self.DeclareVectorOutputPort(
             "fault", 1, lambda c, o: o.SetAtIndex(

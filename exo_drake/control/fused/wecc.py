@@ -69,7 +69,8 @@ from exo_drake.control.blocks.estimate_conditioning import (CONDITIONING_T,
 from exo_drake.control.blocks.closed_chain import (
     CLOSED_CHAIN_T, STEP_SIZE as CC_STEP_SIZE, ClosedChainConfig,
     ClosedChainController, pack_core, problem_core)
-from exo_drake.control.blocks.estimator import (ESTIMATOR_T, EstimatorConfig,
+from exo_drake.control.blocks.estimator import (ESTIMATOR_T, NO_LOAD_CELLS,
+                                                EstimatorConfig,
                                                 estimate_split_core)
 from exo_drake.control.blocks.fault_or import fault_bits_core
 from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
@@ -100,9 +101,6 @@ FOOT_FORCES = ("plates", "load_cells")       # eqs. 16-17's foot forces
 SENSOR_ORDER = tuple(SENSOR_PORTS)
 SENSOR_SIZES = tuple(SENSOR_PORTS[n] for n in SENSOR_ORDER)
 _LOAD0 = sum(SENSOR_SIZES)                    # the load cells' offset
-NO_LOAD_CELLS = ("WECC: no load cell readings (the robot has none, or they "
-                 "failed): the exo's ankle forces are split by the plates' "
-                 "alpha and gamma (the paper's eqs. 16-19)")
 
 # The discrete state vector: (name, size) in order. The first block holds
 # the zero-order-hold outputs in order (the Diagram splits it with a
