@@ -15,7 +15,7 @@ from exo_drake.hardware.decoder import StatusDecoder
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.hardware.serializer import UndecodableMessage
 from exo_drake.config.params import ParamError, load_params
-from exo_drake.ports import SENSOR_PORTS, Fault
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS, Fault
 
 PARAMS = load_params()
 H = PARAMS.control_period
@@ -490,3 +490,30 @@ def test_dead_man_released_disables():
     h.send(status(3, 7000, enable=True))
     h.tick()
     assert h.fault() == 0 and h.valid() == 1.0
+
+
+def test_load_cells_pass_when_the_status_has_them_and_are_nan_without():
+    """has_load_cells true: the load_cell ports are the message's readings
+    (NaN for a non-finite one, for the controller's fallback); false (the
+    X2 as sold): NaN whatever the fields hold; neither is a fault."""
+    h = Harness()
+    h.send(status(1, 3000, has_load_cells=True,
+                  load_cell_left=[5.0, -400.0], load_cell_right=[-3.0, -250.0]))
+    h.tick()
+    np.testing.assert_array_equal(h.out("load_cell_left"), [5.0, -400.0])
+    np.testing.assert_array_equal(h.out("load_cell_right"), [-3.0, -250.0])
+    assert h.fault() == 0
+    h.send(status(2, 6000, has_load_cells=True,
+                  load_cell_left=[np.nan, -400.0],
+                  load_cell_right=[-3.0, -250.0]))
+    h.tick()
+    assert np.isnan(h.out("load_cell_left")[0])
+    assert h.out("load_cell_left")[1] == -400.0 and h.fault() == 0
+    h.send(status(3, 9000, has_load_cells=False, load_cell_left=[1.0, 2.0],
+                  load_cell_right=[3.0, 4.0]))
+    h.tick()
+    assert np.isnan(h.out("load_cell_left")).all()
+    assert np.isnan(h.out("load_cell_right")).all()
+    assert h.fault() == 0 and h.valid() == 1.0
+    for name, n in LOAD_CELL_PORTS.items():
+        assert h.dut.GetOutputPort(name).size() == n

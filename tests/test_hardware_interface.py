@@ -19,7 +19,7 @@ from exo_drake.hardware.interface import (STATUS_PORTS, make_hardware_diagram,
                                           make_hardware_station)
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.config.params import ParamError, load_params
-from exo_drake.ports import SENSOR_PORTS, Fault
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS, Fault
 
 PARAMS = load_params()
 H = PARAMS.control_period
@@ -346,7 +346,8 @@ def test_station_ports_and_contract_check():
     station = make_hardware_station(PARAMS)
     outs = {station.get_output_port(i).get_name()
             for i in range(station.num_output_ports())}
-    assert set(SENSOR_PORTS) | set(STATUS_PORTS) | {"lcm_command"} == outs
+    assert (set(SENSOR_PORTS) | set(LOAD_CELL_PORTS) | set(STATUS_PORTS)
+            | {"lcm_command"}) == outs
     for name, n in SENSOR_PORTS.items():
         assert station.GetOutputPort(name).size() == n
     assert station.GetInputPort("motor_torque").size() == 4

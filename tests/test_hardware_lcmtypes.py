@@ -53,8 +53,9 @@ def test_status_round_trip_and_size():
     m = _status()
     data = m.encode()
     # 8 fingerprint + 8 utime + 4 sequence + 1 num_joints + 3*4*8 joint
-    # arrays + 2*8 IMU + 2*2*8 GRF + 2 booleans = 165 bytes.
-    assert len(data) == 8 + 8 + 4 + 1 + 96 + 16 + 32 + 2
+    # arrays + 2*8 IMU + 2*2*8 GRF + 2 booleans + has_load_cells + 2*2*8
+    # load cells = 200 bytes.
+    assert len(data) == 8 + 8 + 4 + 1 + 96 + 16 + 32 + 2 + 1 + 32
     d = exo_status.decode(data)
     assert (d.utime, d.sequence, d.num_joints) == (1_234_567, 42, 4)
     assert list(d.joint_position) == [0.1, -0.2, 0.3, -0.4]

@@ -82,6 +82,7 @@ def test_status_encoder_fields_clock_and_sequence():
     assert m.backpack_pitch == values["backpack_pitch"][0]
     assert list(m.grf_right) == list(values["grf_right"])
     assert m.has_horizontal_grf is False
+    assert m.has_load_cells is False   # load_cell ports unconnected: none
     assert m.enable is True  # dead_man unconnected = pressed
     enc.GetInputPort("dead_man").FixValue(ctx, [0.0])
     assert enc.GetOutputPort("lcm_status").Eval(ctx).enable is False
@@ -305,3 +306,22 @@ def test_status_faults_draws_and_ranges():
                       (dict(seed=-1), "seed")):
         with pytest.raises(ParamError, match=field):
             StatusFaults(**kw).check(H)
+
+
+def test_status_encoder_carries_the_load_cells_a_robot_has():
+    """Both load_cell ports connected and finite: has_load_cells and their
+    values; NaN (a station without load cells) or one unconnected: false."""
+    enc = RobotStatusEncoder(PARAMS)
+    ctx = enc.CreateDefaultContext()
+    for name, n in SENSOR_PORTS.items():
+        enc.GetInputPort(name).FixValue(ctx, np.zeros(n))
+    enc.GetInputPort("load_cell_left").FixValue(ctx, [4.0, -380.0])
+    m = enc.GetOutputPort("lcm_status").Eval(ctx)
+    assert m.has_load_cells is False                  # right unconnected
+    enc.GetInputPort("load_cell_right").FixValue(ctx, [-2.0, -300.0])
+    m = enc.GetOutputPort("lcm_status").Eval(ctx)
+    assert m.has_load_cells is True
+    assert list(m.load_cell_left) == [4.0, -380.0]
+    assert list(m.load_cell_right) == [-2.0, -300.0]
+    enc.GetInputPort("load_cell_right").FixValue(ctx, [np.nan, np.nan])
+    assert enc.GetOutputPort("lcm_status").Eval(ctx).has_load_cells is False

@@ -90,7 +90,7 @@ from exo_drake.hardware.lcmtypes import exo_status
 from exo_drake.hardware.serializer import UndecodableMessage, message_key
 from exo_drake.hardware.stream import Continuity, classify
 from exo_drake.config.params import ExoParams, ParamError
-from exo_drake.ports import SENSOR_PORTS, Fault
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS, Fault
 
 NUM_JOINTS = 4
 RESYNC_COUNT = 3
@@ -116,6 +116,11 @@ class DecoderState:
     held_bits: int = 0               # SENSOR_INVALID / GRF_INVALID of held
     has_horizontal_grf: bool = True
     enable: bool = False
+    # The last accepted message's load cells (LOAD_CELL_PORTS; NaN when it
+    # had none): passed on as they are, checked by the controller that
+    # takes them (control/blocks/sensor_plausibility.check_load_cells_core).
+    load_cells: dict = dc.field(default_factory=lambda: _frozen(
+        {n: np.full(k, np.nan) for n, k in LOAD_CELL_PORTS.items()}))
     sequence: int | None = None     # last accepted sequence
     utime: int | None = None        # last accepted utime [us]
     t_last_valid: float = -math.inf  # context time of the last acceptance
@@ -149,7 +154,9 @@ class StatusDecoder(LeafSystem):
     Input ``lcm_status`` (abstract): the received ``exo_status`` (or an
     ``UndecodableMessage``), fixed by the LCM-driven loop.
     Outputs: every port of ``SENSOR_PORTS`` (same names and sizes, last
-    accepted values, zeros before the first), ``enable`` (1),
+    accepted values, zeros before the first), the ``LOAD_CELL_PORTS`` (the
+    last accepted message's load cells, NaN when it had none:
+    ``has_load_cells`` false; a non-finite reading NaN too), ``enable`` (1),
     ``fault`` (1, ``Fault`` bits as a float), ``valid`` (1),
     ``status_sequence`` (1) and ``status_utime`` (1, us) of the last
     accepted message, ``has_horizontal_grf`` (1).
@@ -202,6 +209,10 @@ class StatusDecoder(LeafSystem):
             self.DeclareVectorOutputPort(
                 name, BasicVector(n), self._make_sensor_calc(name),
                 prerequisites_of_calc={self.all_state_ticket()})
+        for name, n in LOAD_CELL_PORTS.items():
+            self.DeclareVectorOutputPort(
+                name, BasicVector(n), self._make_cell_calc(name),
+                prerequisites_of_calc={self.all_state_ticket()})
         scalars = {
             "enable": lambda s: float(s.enable),
             "fault": lambda s: float(s.fault),
@@ -236,6 +247,11 @@ class StatusDecoder(LeafSystem):
             output.SetFromVector(self.decoder_state(context).sensors[name])
         return calc
 
+    def _make_cell_calc(self, name):
+        def calc(context, output):
+            output.SetFromVector(self.decoder_state(context).load_cells[name])
+        return calc
+
     def _make_scalar_calc(self, fn):
         def calc(context, output):
             output.SetAtIndex(0, fn(self.decoder_state(context)))
@@ -263,6 +279,9 @@ class StatusDecoder(LeafSystem):
             utime = msg.utime
             horizontal = bool(msg.has_horizontal_grf)
             enable = bool(msg.enable)
+            cells = bool(msg.has_load_cells)
+            loads = {n: np.array(getattr(msg, n), dtype=float)
+                     for n in LOAD_CELL_PORTS}
         except (TypeError, ValueError, AttributeError) as e:
             return None, f"unreadable field ({e})"
         if n != NUM_JOINTS:
@@ -289,8 +308,14 @@ class StatusDecoder(LeafSystem):
              "grf_left": arrays["grf_left"], "grf_right": arrays["grf_right"]}
         if not all(np.all(np.isfinite(v)) for v in r.values()):
             return None, "NaN or inf in the message"
+        if cells and any(loads[n].shape != (2,) for n in LOAD_CELL_PORTS):
+            return None, "a load cell field is not of size 2"
         r.update(sequence=int(seq), utime=int(utime),
-                 has_horizontal_grf=horizontal, enable=enable)
+                 has_horizontal_grf=horizontal, enable=enable,
+                 load_cells=_frozen({
+                     n: (np.where(np.isfinite(loads[n]), loads[n], np.nan)
+                         if cells else np.full(2, np.nan))
+                     for n in LOAD_CELL_PORTS}))
         return r, None
 
     # -- check 3: plausible ----------------------------------------------------
@@ -348,6 +373,7 @@ class StatusDecoder(LeafSystem):
             held=_frozen(held), held_bits=int(bits),
             t_field_min=min(float(v.min()) for v in t_field.values()),
             has_horizontal_grf=r["has_horizontal_grf"],
+            load_cells=r["load_cells"],
             enable=r["enable"], sequence=r["sequence"], utime=r["utime"],
             t_last_valid=t, last_invalid=False, resync=False, candidate=None,
             num_accepted=s.num_accepted + 1, num_held=s.num_held + n_held)

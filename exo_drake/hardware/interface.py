@@ -28,7 +28,7 @@ from exo_drake.hardware.diagnostics import DIAGNOSTIC_INPUTS, DiagnosticsEncoder
 from exo_drake.hardware.encoder import CommandEncoder, ControllerMode
 from exo_drake.hardware.tick_sampler import TickSampler
 from exo_drake.config.params import ExoParams, ParamError
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.ports import COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS
 
 STATUS_CHANNEL = "EXO_STATUS"
 COMMAND_CHANNEL = "EXO_COMMAND"
@@ -65,7 +65,8 @@ def make_hardware_interface(
     """Add the decoder and the encoder to ``builder``; return their ports
     by name.
 
-    The returned dict maps every name of ``SENSOR_PORTS`` and of
+    The returned dict maps every name of ``SENSOR_PORTS``, of the optional
+    ``LOAD_CELL_PORTS`` (NaN when the status has no load cells) and of
     ``STATUS_PORTS`` and ``"lcm_command"`` to an ``OutputPort``, and
     ``"lcm_status"``, ``"motor_torque"`` and ``"controller_fault"``
     (optional: unconnected means no controller fault) to an ``InputPort``.
@@ -82,7 +83,8 @@ def make_hardware_interface(
                       ("status_sequence", "status_sequence"),
                       ("status_utime", "status_utime")):
         builder.Connect(decoder.GetOutputPort(src), encoder.GetInputPort(name))
-    ports = {name: decoder.GetOutputPort(name) for name in SENSOR_PORTS}
+    ports = {name: decoder.GetOutputPort(name)
+             for name in (*SENSOR_PORTS, *LOAD_CELL_PORTS)}
     ports.update({name: decoder.GetOutputPort(src)
                   for name, src in STATUS_PORTS.items()})
     ports["lcm_status"] = decoder.GetInputPort("lcm_status")
@@ -148,6 +150,9 @@ def make_hardware_diagram(
     ctrl = builder.AddSystem(controller)
     for name in SENSOR_PORTS:
         builder.Connect(ports[name], ctrl.GetInputPort(name))
+    for name in LOAD_CELL_PORTS:   # a controller that takes the load cells
+        if controller.HasInputPort(name):
+            builder.Connect(ports[name], ctrl.GetInputPort(name))
     builder.Connect(ctrl.GetOutputPort(COMMAND_PORT[0]), ports[COMMAND_PORT[0]])
     builder.Connect(ctrl.GetOutputPort("fault"), ports["controller_fault"])
     builder.ExportInput(ports["lcm_status"], "lcm_status")

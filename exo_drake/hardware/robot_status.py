@@ -43,7 +43,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from exo_drake.hardware.lcmtypes import exo_status
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import SENSOR_PORTS
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS
 
 _INT32 = 2 ** 32
 
@@ -70,7 +70,8 @@ def dead_man_pressed(port, context) -> bool:
 
 class RobotStatusEncoder(LeafSystem):
     """Inputs: every ``SENSOR_PORTS`` entry, ``dead_man`` and ``shut_down``
-    (1 each, optional).
+    (1 each, optional), the ``LOAD_CELL_PORTS`` (optional: all connected
+    and finite -> ``has_load_cells``).
     Abstract output ``lcm_status`` (``exo_status``), computed when the
     publisher evaluates it (module doc)."""
 
@@ -81,6 +82,10 @@ class RobotStatusEncoder(LeafSystem):
         self._horizontal = bool(has_horizontal_grf)
         for name, n in SENSOR_PORTS.items():
             self.DeclareVectorInputPort(name, BasicVector(n))
+        # Optional: a robot with load cells connects them (else or NaN:
+        # has_load_cells false).
+        self._cells = {n: self.DeclareVectorInputPort(n, BasicVector(k))
+                       for n, k in LOAD_CELL_PORTS.items()}
         self._dead_man = self.DeclareVectorInputPort("dead_man", BasicVector(1))
         self._shut_down = self.DeclareVectorInputPort("shut_down",
                                                       BasicVector(1))
@@ -108,6 +113,13 @@ class RobotStatusEncoder(LeafSystem):
         msg.grf_left = [float(v) for v in x["grf_left"]]
         msg.grf_right = [float(v) for v in x["grf_right"]]
         msg.has_horizontal_grf = self._horizontal
+        cells = {n: np.asarray(p.Eval(context), float)
+                 for n, p in self._cells.items() if p.HasValue(context)}
+        msg.has_load_cells = (len(cells) == len(LOAD_CELL_PORTS) and all(
+            np.all(np.isfinite(v)) for v in cells.values()))
+        for n in LOAD_CELL_PORTS:
+            msg.__setattr__(n, [float(v) for v in cells[n]]
+                            if msg.has_load_cells else [0.0, 0.0])
         shut_down = (self._shut_down.HasValue(context)
                      and not float(self._shut_down.Eval(context)[0]) < 0.5)
         msg.enable = dead_man_pressed(self._dead_man, context) and not shut_down

@@ -50,7 +50,7 @@ from pydrake.systems.framework import DiagramBuilder
 from exo_drake.hardware.robot_safety import RobotCommandGate
 from exo_drake.hardware.robot_status import RobotStatusEncoder
 from exo_drake.config.params import ExoParams, ParamError
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.ports import COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS
 from exo_drake.config.scenario import Scenario
 from exo_drake.station import Station, make_station
 
@@ -107,7 +107,7 @@ def make_sim_robot_diagram(
     gate = b.AddNamedSystem("command_gate", RobotCommandGate(
         p, timeout=timeout, max_status_lag=max_status_lag,
         latch_offset=latch_offset, limits=robot_limits))
-    for name in SENSOR_PORTS:
+    for name in (*SENSOR_PORTS, *LOAD_CELL_PORTS):   # NaN cells: none
         b.Connect(sd.GetOutputPort(name), encoder.GetInputPort(name))
     for name in ("joint_position", "joint_velocity"):
         b.Connect(sd.GetOutputPort(name), gate.GetInputPort(name))

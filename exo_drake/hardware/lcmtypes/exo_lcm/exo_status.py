@@ -19,11 +19,11 @@ class exo_status(object):
     backward (reclining).
     """
 
-    __slots__ = ["utime", "sequence", "num_joints", "joint_position", "joint_velocity", "joint_torque", "backpack_pitch", "backpack_rate", "grf_left", "grf_right", "has_horizontal_grf", "enable"]
+    __slots__ = ["utime", "sequence", "num_joints", "joint_position", "joint_velocity", "joint_torque", "backpack_pitch", "backpack_rate", "grf_left", "grf_right", "has_horizontal_grf", "enable", "has_load_cells", "load_cell_left", "load_cell_right"]
 
-    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double", "double", "double", "boolean", "boolean"]
+    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double", "double", "double", "boolean", "boolean", "boolean", "double", "double"]
 
-    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], None, None, [2], [2], None, None]
+    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], None, None, [2], [2], None, None, None, [2], [2]]
 
     def __init__(self):
         self.utime = 0
@@ -94,6 +94,20 @@ class exo_status(object):
         LCM Type: boolean
         """
 
+        self.has_load_cells = False
+        """
+        true: two-axis load cells between each shoe and its footplate; the
+        force the person's foot (shoe and strap) puts on the footplate,
+        [Fx forward, Fz up], N (pushing down: Fz < 0). false (the X2 as sold):
+        the fields are ignored and the controller splits the feet's forces by
+        the plates' ratios (the paper's eqs. 16-19).
+        LCM Type: boolean
+        """
+
+        self.load_cell_left = [ 0.0 for dim0 in range(2) ]
+        """ LCM Type: double[2] """
+        self.load_cell_right = [ 0.0 for dim0 in range(2) ]
+        """ LCM Type: double[2] """
 
     def encode(self):
         buf = BytesIO()
@@ -109,7 +123,9 @@ class exo_status(object):
         buf.write(struct.pack(">dd", self.backpack_pitch, self.backpack_rate))
         buf.write(struct.pack('>2d', *self.grf_left[:2]))
         buf.write(struct.pack('>2d', *self.grf_right[:2]))
-        buf.write(struct.pack(">bb", self.has_horizontal_grf, self.enable))
+        buf.write(struct.pack(">bbb", self.has_horizontal_grf, self.enable, self.has_load_cells))
+        buf.write(struct.pack('>2d', *self.load_cell_left[:2]))
+        buf.write(struct.pack('>2d', *self.load_cell_right[:2]))
 
     @staticmethod
     def decode(data: bytes):
@@ -133,12 +149,15 @@ class exo_status(object):
         self.grf_right = struct.unpack('>2d', buf.read(16))
         self.has_horizontal_grf = bool(struct.unpack('b', buf.read(1))[0])
         self.enable = bool(struct.unpack('b', buf.read(1))[0])
+        self.has_load_cells = bool(struct.unpack('b', buf.read(1))[0])
+        self.load_cell_left = struct.unpack('>2d', buf.read(16))
+        self.load_cell_right = struct.unpack('>2d', buf.read(16))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if exo_status in parents: return 0
-        tmphash = (0xba0b4d4e73ab3d6d) & 0xffffffffffffffff
+        tmphash = (0x76b7c2e6ab55becf) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -94,6 +94,25 @@ class exo_status
          */
         int8_t     enable;
 
+        /**
+         * true: two-axis load cells between each shoe and its footplate; the
+         * force the person's foot (shoe and strap) puts on the footplate,
+         * [Fx forward, Fz up], N (pushing down: Fz < 0). false (the X2 as sold):
+         * the fields are ignored and the controller splits the feet's forces by
+         * the plates' ratios (the paper's eqs. 16-19).
+         */
+        int8_t     has_load_cells;
+
+        /**
+         * LCM Type: double[2]
+         */
+        double     load_cell_left[2];
+
+        /**
+         * LCM Type: double[2]
+         */
+        double     load_cell_right[2];
+
     public:
         /**
          * Encode a message into binary form.
@@ -232,6 +251,15 @@ int exo_status::_encodeNoHash(void *buf, int offset, int maxlen) const
     tlen = __boolean_encode_array(buf, offset + pos, maxlen - pos, &this->enable, 1);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __boolean_encode_array(buf, offset + pos, maxlen - pos, &this->has_load_cells, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __double_encode_array(buf, offset + pos, maxlen - pos, &this->load_cell_left[0], 2);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __double_encode_array(buf, offset + pos, maxlen - pos, &this->load_cell_right[0], 2);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -284,6 +312,15 @@ int exo_status::_decodeNoHash(const void *buf, int offset, int maxlen)
     tlen = __boolean_decode_array(buf, offset + pos, maxlen - pos, &this->enable, 1);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __boolean_decode_array(buf, offset + pos, maxlen - pos, &this->has_load_cells, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __double_decode_array(buf, offset + pos, maxlen - pos, &this->load_cell_left[0], 2);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __double_decode_array(buf, offset + pos, maxlen - pos, &this->load_cell_right[0], 2);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -302,12 +339,15 @@ int exo_status::_getEncodedSizeNoHash() const
     enc_size += __double_encoded_array_size(NULL, 2);
     enc_size += __boolean_encoded_array_size(NULL, 1);
     enc_size += __boolean_encoded_array_size(NULL, 1);
+    enc_size += __boolean_encoded_array_size(NULL, 1);
+    enc_size += __double_encoded_array_size(NULL, 2);
+    enc_size += __double_encoded_array_size(NULL, 2);
     return enc_size;
 }
 
 uint64_t exo_status::_computeHash(const __lcm_hash_ptr *)
 {
-    uint64_t hash = 0xba0b4d4e73ab3d6dLL;
+    uint64_t hash = 0x76b7c2e6ab55becfLL;
     return (hash<<1) + ((hash>>63)&1);
 }
 

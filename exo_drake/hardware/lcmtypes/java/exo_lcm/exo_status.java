@@ -89,15 +89,36 @@ public final class exo_status implements lcm.lcm.LCMEncodable
      */
     public boolean enable;
 
+    /**
+     * true: two-axis load cells between each shoe and its footplate; the
+     * force the person's foot (shoe and strap) puts on the footplate,
+     * [Fx forward, Fz up], N (pushing down: Fz < 0). false (the X2 as sold):
+     * the fields are ignored and the controller splits the feet's forces by
+     * the plates' ratios (the paper's eqs. 16-19).
+     */
+    public boolean has_load_cells;
+
+    /**
+     * LCM Type: double[2]
+     */
+    public double load_cell_left[];
+
+    /**
+     * LCM Type: double[2]
+     */
+    public double load_cell_right[];
+
  
     public exo_status()
     {
         grf_left = new double[2];
         grf_right = new double[2];
+        load_cell_left = new double[2];
+        load_cell_right = new double[2];
     }
  
     public static final long LCM_FINGERPRINT;
-    public static final long LCM_FINGERPRINT_BASE = 0xba0b4d4e73ab3d6dL;
+    public static final long LCM_FINGERPRINT_BASE = 0x76b7c2e6ab55becfL;
  
     static {
         LCM_FINGERPRINT = _hashRecursive(new ArrayList<Class<?>>());
@@ -156,6 +177,16 @@ public final class exo_status implements lcm.lcm.LCMEncodable
         outs.writeByte( this.has_horizontal_grf ? 1 : 0); 
  
         outs.writeByte( this.enable ? 1 : 0); 
+ 
+        outs.writeByte( this.has_load_cells ? 1 : 0); 
+ 
+        for (int a = 0; a < 2; a++) {
+            outs.writeDouble(this.load_cell_left[a]); 
+        }
+ 
+        for (int a = 0; a < 2; a++) {
+            outs.writeDouble(this.load_cell_right[a]); 
+        }
  
     }
  
@@ -220,6 +251,18 @@ public final class exo_status implements lcm.lcm.LCMEncodable
  
         this.enable = ins.readByte()!=0;
  
+        this.has_load_cells = ins.readByte()!=0;
+ 
+        this.load_cell_left = new double[(int) 2];
+        for (int a = 0; a < 2; a++) {
+            this.load_cell_left[a] = ins.readDouble();
+        }
+ 
+        this.load_cell_right = new double[(int) 2];
+        for (int a = 0; a < 2; a++) {
+            this.load_cell_right[a] = ins.readDouble();
+        }
+ 
     }
  
     public exo_lcm.exo_status copy()
@@ -252,6 +295,12 @@ public final class exo_status implements lcm.lcm.LCMEncodable
  
         outobj.enable = this.enable;
  
+        outobj.has_load_cells = this.has_load_cells;
+ 
+        outobj.load_cell_left = new double[(int) 2];
+        System.arraycopy(this.load_cell_left, 0, outobj.load_cell_left, 0, 2); 
+        outobj.load_cell_right = new double[(int) 2];
+        System.arraycopy(this.load_cell_right, 0, outobj.load_cell_right, 0, 2); 
         return outobj;
     }
  
