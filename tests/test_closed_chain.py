@@ -308,9 +308,11 @@ def test_finish_clips_and_falls_back_to_the_safe_command(params):
 
 
 def test_load_cell_plausibility(params):
-    """A load cell pair beyond the plates' ranges (|F_z| > grf_vertical_max,
-    or |F_x| > μ|F_z| + margin) becomes NaN with GRF_INVALID; NaN (no load
-    cells) passes without a fault bit; the 18 contract entries untouched."""
+    """A load cell pair beyond the plates' range (|F_z| or |F_x| >
+    grf_vertical_max) becomes NaN with GRF_INVALID; a large shear with no
+    vertical load (the strap pulling a lifted foot) is plausible; NaN (no
+    load cells) passes without a fault bit; the 18 contract entries
+    untouched."""
     cfg = PlausibilityConfig.from_params(params)
     u = np.r_[np.zeros(18), 5.0, -400.0, 3.0, -300.0]
     out, bits = check_load_cells_core.py_func(cfg, u, 18)
@@ -321,10 +323,11 @@ def test_load_cell_plausibility(params):
     out, bits = check_load_cells_core.py_func(cfg, bad, 18)
     assert np.isnan(out[18:20]).all() and bits == int(Fault.GRF_INVALID)
     np.testing.assert_array_equal(out[20:], u[20:])
-    slip = u.copy()
-    slip[20] = params.plausibility.grf_friction_max * 300.0 + \
-        params.plausibility.grf_margin + 1.0
-    assert check_load_cells_core.py_func(cfg, slip, 18)[1] == 1
+    shear = u.copy()
+    shear[20], shear[21] = 80.0, 0.0
+    assert check_load_cells_core.py_func(cfg, shear, 18)[1] == 0
+    shear[20] = 1.1 * params.plausibility.grf_vertical_max
+    assert check_load_cells_core.py_func(cfg, shear, 18)[1] == 1
     none = np.r_[np.zeros(18), np.full(4, np.nan)]
     out, bits = check_load_cells_core.py_func(cfg, none, 18)
     assert bits == 0 and np.isnan(out[18:]).all()

@@ -40,7 +40,9 @@ with the load instead of switching. W = diag(M_virt) (Table IV) with a
 contact -- Gauss's principle for a virtual-mass system under constraints,
 which makes q̈ independent of which ankle the model pins (τ_int,ls − τ_int,rs
 lies in the range of J_fᵀ) -- and the paper's unweighted norm without one
-(the backpack row unactuated in single stance, eqs. 22-23). ε |τ|² (motor
+(the backpack row unactuated in single stance, eqs. 22-23), blended by c
+between the two so that the objective changes continuously as a foot lands
+or lifts: W = c diag(M_virt) + (1 − c) I. ε |τ|² (motor
 effort) resolves what the constraints leave free: the co-contraction
 direction of a pinned pair, and the near-null direction of a pivoting foot
 whose contact line runs along the ankle-to-ankle line. τ_int,p is the
@@ -233,7 +235,7 @@ def problem_core(cfg, state, v, S, J, ankles, accel, tau_hat, tau_ls,
     P = np.zeros((NX, NX))
     q = np.zeros(NX)
     for i in range(5):
-        w = mv[i] if mode != FREE else 1.0
+        w = c * mv[i] + (1.0 - c)        # c = 0 in the free mode
         P[i, i] = w
         q[i] = -w * qs[i]
     for i in range(4):

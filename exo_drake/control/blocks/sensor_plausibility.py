@@ -151,9 +151,10 @@ def check_core(cfg, u):
 def check_load_cells_core(cfg, u, k):
     """(``u`` with each implausible load cell pair NaN, ``Fault.GRF_INVALID``
     if any): the two load cells at u[k:k + 4] ([F_x, F_z] of the person's
-    foot on each footplate) within the force plates' ranges with the sign
-    of a load, |F_z| <= ``fz_max`` and |F_x| <= ``mu`` |F_z| + ``margin``.
-    NaN (a robot without load cells) passes unchanged and is no fault."""
+    foot on each footplate) within the force plates' range, |F_x|, |F_z| <=
+    ``fz_max`` (no friction cone: the strap passes shear without a normal
+    load, e.g. pulling a lifted foot forward). NaN (a robot without load
+    cells) passes unchanged and is no fault."""
     out = u.copy()
     bits = 0
     if not cfg.enabled:
@@ -162,7 +163,7 @@ def check_load_cells_core(cfg, u, k):
         fx, fz = u[f], u[f + 1]
         if not (math.isfinite(fx) and math.isfinite(fz)):
             continue
-        if abs(fz) > cfg.fz_max or abs(fx) > cfg.mu * abs(fz) + cfg.margin:
+        if abs(fz) > cfg.fz_max or abs(fx) > cfg.fz_max:
             out[f] = math.nan
             out[f + 1] = math.nan
             bits |= 1
