@@ -147,8 +147,8 @@ def test_contact_modes_from_the_ankles_heights(cc):
     e from the toe to the ankle; the leading ankle 20 mm above the
     trailing one: the leading foot pivots about its heel (a dorsiflexed
     foot lifts its ankle) and the trailing one is pinned; within 3 mm: both
-    pinned, the more loaded plate's foot p. Single stance: the stance foot
-    p, the other free. The contact weight is the free foot's plate share
+    pinned, the more loaded plate's foot p. One plate unloaded: the loaded
+    foot p, the other free (the plates decide, not the gait state). The contact weight is the free foot's plate share
     over 0.25, at most 1."""
     grf = np.array([0.0, 600.0, 0.0, 100.0])
     lead, trail = [0.25, -0.80], [-0.20, -0.76]
@@ -169,8 +169,13 @@ def test_contact_modes_from_the_ankles_heights(cc):
     left, mode, _, _, _ = contact(cc, DS, np.array([[0.25, -0.800],
                                                    [-0.20, -0.801]]), grf)
     assert left and mode == PINNED
-    left, mode, _, _, c = contact(cc, LS, np.array([lead, trail]), grf)
+    # single stance is where the other plate carries nothing, whatever the
+    # gait state machine holds
+    left, mode, _, _, c = contact(cc, DS, np.array([lead, trail]),
+                                  np.array([0.0, 700.0, 0.0, 0.0]))
     assert left and mode == FREE and c == 0.0
+    left, mode, _, _, c = contact(cc, LS, np.array([lead, trail]), grf)
+    assert left and mode == TOE
 
 
 def _solve(cfg, state, q, v, wbd, tau, grf, load=np.zeros(4), tau_f=None):

@@ -20,7 +20,7 @@ hinged to the ground (eq. 1), over x = [q̈ (5), y (2), τ_motor (4)]:
 with the other foot f's contact from the exo's own kinematics (flat
 treadmill, rigid footplates; :func:`contact_core`):
 
-* free (single stance): no constraint, y = 0;
+* free (its plate unloaded: single stance): no constraint, y = 0;
 * pinned (both feet flat): C = J_f, d = −J̇_f q̇ (eq. 16's ankle fixed), y
   its ground force;
 * pivoting about its toe (the trailing foot, its ankle higher than the
@@ -42,7 +42,9 @@ which makes q̈ independent of which ankle the model pins (τ_int,ls − τ_int,
 lies in the range of J_fᵀ) -- and the paper's unweighted norm without one
 (the backpack row unactuated in single stance, eqs. 22-23), blended by c
 between the two so that the objective changes continuously as a foot lands
-or lifts: W = c diag(M_virt) + (1 − c) I. ε |τ|² (motor
+or lifts: W = c diag(M_virt) + (1 − c) I; likewise M_virt itself, Table
+IV's single-stance masses without a contact and the double-stance ones
+(scaled) with a full one. ε |τ|² (motor
 effort) resolves what the constraints leave free: the co-contraction
 direction of a pinned pair, and the near-null direction of a pivoting foot
 whose contact line runs along the ankle-to-ankle line. τ_int,p is the
@@ -163,15 +165,18 @@ CLOSED_CHAIN_T = record(ClosedChainConfig, m_virt_single=1, m_virt_double=1)
 @core
 def contact_core(cfg, state, ankles, grf):
     """(p is the left foot, the other foot's mode, e (2), r [m], c) for the
-    gait state, the ankles' [x, z] relative to the hip axis (2, 2: left,
-    right) and the plates' forces (module docstring). e and r only for a
-    pivot (zeros otherwise)."""
+    ankles' [x, z] relative to the hip axis (2, 2: left, right) and the
+    plates' forces (module docstring). e and r only for a pivot (zeros
+    otherwise). The contact follows the plates, not the gait state
+    (``state``, unused): the state machine's F_lim and 150 ms debounce call
+    a trailing foot still carrying 20 % of the load single stance, and a
+    QP that took it for a swing leg pushed it into the ground (80 Nm)."""
     e = np.zeros(2)
     r = 0.0
     fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
     tot = fl + fr
-    if state == 1 or state == 2:
-        return state == 1, FREE, e, r, 0.0
+    if fl <= 0.0 or fr <= 0.0 or tot <= 1.0:    # one foot (or none) loaded
+        return fl >= fr, FREE, e, r, 0.0
     lead_left = ankles[0, 0] > ankles[1, 0]
     il = 0 if lead_left else 1
     dz = ankles[1 - il, 1] - ankles[il, 1]     # trailing above leading
@@ -218,8 +223,11 @@ def problem_core(cfg, state, v, S, J, ankles, accel, tau_hat, tau_ls,
     for i in range(2):
         af[i] = accel[f, i] - accel[k, i]
     tau_p = tau_ls if left else tau_rs
-    single = state == 1 or state == 2
-    mv = cfg.m_virt_single if single else cfg.m_virt_double
+    # Table IV's single-stance masses without a contact, the double-stance
+    # ones (scaled) with a full one, blended by c between them.
+    mv = np.empty(5)
+    for i in range(5):
+        mv[i] = c * cfg.m_virt_double[i] + (1.0 - c) * cfg.m_virt_single[i]
     qs = desired_acceleration_core(tau_hat, tau_des, mv)
     wf = 1.0 - plate_airborne_core(grf[2 * f + 1])
     Lf = np.empty(2)
