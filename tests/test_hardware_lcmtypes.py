@@ -25,7 +25,8 @@ def test_regenerating_reproduces_committed_files(tmp_path):
     names = sorted(str(p.relative_to(tmp_path)) for p in written)
     # lcm-gen writes one Python module per struct plus the package
     # __init__.py, one C++ header and one Java source per struct.
-    types = ["exo_command", "exo_diagnostics", "exo_status", "x2_robot_status"]
+    types = ["exo_command", "exo_diagnostics", "exo_ready", "exo_status",
+             "x2_robot_status"]
     assert names == sorted(
         ["exo_lcm/__init__.py"] + [f"exo_lcm/{t}.py" for t in types]
         + [f"cpp/exo_lcm/{t}.hpp" for t in types]
