@@ -1,6 +1,10 @@
 """Published values of Küçüktabak et al., T-RO 2024, for side-by-side tables.
 
-Conditions: c1 = no-drive, c2 = simplified, c3 = WECC (Section IV).
+Conditions: c1 = no-drive, c2 = simplified, c3 = WECC (Section IV); c4 =
+this project's fourth condition, WECC with the closed-chain double stance
+(``wecc-closed-chain``: the load cells, β M q̈ and the closed-chain QP,
+``models/scenarios/wecc_closed_chain.yaml``), which the paper did not run:
+it has a label and a name here and no published value below.
 Interaction torques in Nm/kg, mean (SD) after removing inter-subject
 variability (Section IV-C); p of the condition effect in the two-way ANOVA
 (the paper prints "<0.001" -- stored as the string it prints).
@@ -8,9 +12,11 @@ variability (Section IV-C); p of the condition effect in the two-way ANOVA
 
 from __future__ import annotations
 
-CONDITION_LABELS = {"no-drive": "c1", "simplified": "c2", "wecc": "c3"}
+CLOSED_CHAIN = "wecc-closed-chain"
+CONDITION_LABELS = {"no-drive": "c1", "simplified": "c2", "wecc": "c3",
+                    CLOSED_CHAIN: "c4"}
 CONDITION_NAMES = {"no-drive": "No-drive", "simplified": "Simplified",
-                   "wecc": "WECC"}
+                   "wecc": "WECC", CLOSED_CHAIN: "WECC closed chain"}
 
 # Table III: friction parameters and R² of the fit (joint order as printed
 # in the paper: LH, RH, LK, RK; keys are our joint names).

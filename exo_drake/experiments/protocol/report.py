@@ -19,7 +19,8 @@ The experiment runner (protocols, parallel trials) only calls two things:
    which writes ``report.md``, ``results.json`` and ``fig*.png`` into
    ``out_dir`` and returns the results dict.
 
-Conditions: ``"no-drive"`` (c1), ``"simplified"`` (c2), ``"wecc"`` (c3);
+Conditions: ``"no-drive"`` (c1), ``"simplified"`` (c2), ``"wecc"`` (c3),
+``"wecc-closed-chain"`` (c4, not in the paper; logs/paper_values.py);
 experiments: ``"transparency"`` (Table VI, Figs. 5, 6, 9, 10, 12) and
 ``"haptic"`` (Table VIII, Figs. 7, 8, 12). Data points are per-cycle mean
 absolute values of each leg (both legs and all subjects pooled, Section
@@ -472,7 +473,7 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
                 ("tracking_error_wb", "paper_basis_tracking_error_nm_per_kg"),
                 ("tracking_error", "tracking_error_nm_per_kg"))
                 if tested and k in r}))
-    if any(a.meta.condition in ("simplified", "wecc") for a in analyses):
+    if any(a.meta.condition != "no-drive" for a in analyses):
         figs.draw("fig12", lambda: plots.joint_position_figure(
             analyses, out / "fig12_joint_positions.png",
             representative=_representative(analyses, "transparency")

@@ -10,9 +10,8 @@ line style alone, and an axis always says which of them it plots and in
 which unit.
 
 Conditions (Section IV): no-drive (c1), simplified (c2), WECC (c3), and the
-WECC closed-chain condition (its double stance through both ankle forces,
-``wecc-closed-chain``), which has its colour here before any protocol runs
-it. The palette is Okabe and Ito's colour-blind-safe set (Wong, "Points of
+WECC closed-chain condition (c4, its double stance through both ankle
+forces, ``wecc-closed-chain``; logs/paper_values.py). The palette is Okabe and Ito's colour-blind-safe set (Wong, "Points of
 view: Color blindness", Nature Methods 8:441, 2011).
 
 Quantities (what an interaction-torque axis plots, docs/architecture.md):
@@ -39,9 +38,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from exo_drake.logs.paper_values import CONDITION_LABELS, CONDITION_NAMES
+from exo_drake.logs.paper_values import (CLOSED_CHAIN, CONDITION_LABELS,
+                                         CONDITION_NAMES)
 
-CLOSED_CHAIN = "wecc-closed-chain"
 CONDITION_ORDER = ("no-drive", "simplified", "wecc", CLOSED_CHAIN)
 PALETTE = {
     "no-drive": "#6e6e6e",      # grey: the passive exo
@@ -50,7 +49,7 @@ PALETTE = {
     CLOSED_CHAIN: "#cc79a7",    # reddish purple
 }
 OTHER_COLORS = ("#009e73", "#e69f00", "#56b4e9", "#000000")  # non-conditions
-_NAMES = {**CONDITION_NAMES, CLOSED_CHAIN: "WECC closed chain"}
+_NAMES = CONDITION_NAMES
 
 
 @dc.dataclass(frozen=True)
@@ -131,7 +130,7 @@ def color(condition: str) -> str:
 
 
 def condition_name(condition: str) -> str:
-    """"WECC (c3)", "No-drive (c1)", "WECC closed chain", ..."""
+    """"WECC (c3)", "No-drive (c1)", "WECC closed chain (c4)", ..."""
     name = _NAMES.get(condition, condition)
     label = CONDITION_LABELS.get(condition)
     return f"{name} ({label})" if label else name

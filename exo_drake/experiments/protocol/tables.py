@@ -9,7 +9,7 @@ from typing import Mapping, Sequence
 
 from exo_drake.logs import paper_values as pv
 
-CONDITIONS = tuple(pv.CONDITION_LABELS)   # no-drive, simplified, wecc
+CONDITIONS = tuple(pv.CONDITION_LABELS)   # no-drive, simplified, wecc, closed chain
 
 
 def _f(x, nd: int = 3) -> str:

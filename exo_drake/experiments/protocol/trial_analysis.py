@@ -20,15 +20,17 @@ from exo_drake.control.reestimate import (add_gamma0_estimate,
                                            add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.logs.log_schema import JOINTS, load_log, validate_log
+from exo_drake.logs.paper_values import CLOSED_CHAIN
 from exo_drake.logs.metrics import (SIGNALS, auto_discard, cycle_curves,
                                     cycle_table, human_effort_table,
                                     window_table)
 from exo_drake.logs.segmentation import SegmentationConfig, segment
 
 EXPERIMENTS = ("transparency", "haptic")
-CONDITIONS = ("no-drive", "simplified", "wecc")
-EXPERIMENT_CONDITIONS = {"transparency": ("no-drive", "simplified", "wecc"),
-                         "haptic": ("simplified", "wecc")}
+CONDITIONS = ("no-drive", "simplified", "wecc", CLOSED_CHAIN)
+EXPERIMENT_CONDITIONS = {"transparency": ("no-drive", "simplified", "wecc",
+                                          CLOSED_CHAIN),
+                         "haptic": ("simplified", "wecc", CLOSED_CHAIN)}
 CURVE_SIGNALS = ("tau_true", "tau_est", "tau_desired", "tracking_error",
                  "est_error", "power", "q")
 
