@@ -31,7 +31,8 @@ import numpy as np
 from exo_drake.logs.log_schema import load_log
 from exo_drake.logs.metrics import summarize
 from exo_drake.ports import Fault
-from exo_drake.runs.simulation import load_scenario_checked, run_simulation
+from exo_drake.config.scenario import load_scenario
+from exo_drake.runs.simulation import run_simulation
 
 TOLERANCE = 0.05
 DISCARD_S = 5.0
@@ -65,7 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--log", default=None,
                     help="analyse this log.npz instead of simulating")
     args = ap.parse_args(argv)
-    sc = load_scenario_checked(None, [*args.overrides,
+    sc = load_scenario(None, [*args.overrides,
                                       f"duration={args.duration!r}"])
     if args.log:
         log = load_log(args.log)

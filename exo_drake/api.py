@@ -43,7 +43,8 @@ from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.runs.lockstep import LCM_LOG_NAME, run_lockstep
 from exo_drake.hardware.serializer import decode_message
-from exo_drake.runs.simulation import load_scenario_checked, run_simulation
+from exo_drake.runs.simulation import run_simulation
+from exo_drake.config import scenario as scenario_config
 from exo_drake.config.scenario import DEFAULT_SCENARIO_FILE, Scenario
 
 __all__ = ["Run", "figures", "load_scenario", "log_dataframe", "open_run",
@@ -93,7 +94,7 @@ def load_scenario(path: str | Path | None = None, *,
     the field)."""
     items = list(overrides) + [f"{k}={v!r}" if not isinstance(v, str)
                                else f"{k}={v}" for k, v in fields.items()]
-    return load_scenario_checked(path or DEFAULT_SCENARIO_FILE, items)
+    return scenario_config.load_scenario(path or DEFAULT_SCENARIO_FILE, items)
 
 
 class Run:
@@ -119,7 +120,7 @@ class Run:
 
     @property
     def scenario(self) -> Scenario:
-        return load_scenario_checked(self.folder / "scenario.yaml")
+        return scenario_config.load_scenario(self.folder / "scenario.yaml")
 
     @property
     def log(self) -> dict[str, np.ndarray]:

@@ -1,13 +1,15 @@
 """The port contract between the plant side and the controller side.
 
 The simulated station, the LCM hardware interface and both controller
-Diagrams use exactly these names and sizes, so either side can be swapped.
-Joint order: left hip, left knee, right hip, right knee.
+Diagrams use exactly these names and sizes, so either side can be swapped;
+on an LCM bus the two sides meet on the channels named here. Joint order:
+left hip, left knee, right hip, right knee.
 """
 
 from __future__ import annotations
 
 import enum
+import re
 
 import numpy as np
 
@@ -35,6 +37,13 @@ SENSOR_PORTS = {
 
 # Controller -> plant side.
 COMMAND_PORT = ("motor_torque", 4)  # Nm, commanded motor torque
+
+# The same contract on an LCM bus (exo_status / exo_command messages).
+STATUS_CHANNEL = "EXO_STATUS"
+COMMAND_CHANNEL = "EXO_COMMAND"
+DEFAULT_LCM_URL = "memq://null"   # in-process, no network, no robot
+# LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file.
+LCM_URL = re.compile(r"^(udpm|memq|tcpq|file)://[^\s]*$")
 
 # Controller diagnostics (both controller Diagrams export all of them).
 DIAGNOSTIC_PORTS = {

@@ -12,10 +12,10 @@ from exo_drake.experiments.friction.checks import FrictionCheckError
 from exo_drake.experiments.friction.identification import (FrictionData,
                                                            chirp_torque,
                                                            identify_friction,
-                                                           load_friction_csv,
                                                            lowpass_zero_phase,
-                                                           nine_point_derivative,
-                                                           save_friction_csv)
+                                                           nine_point_derivative)
+from exo_drake.experiments.friction.csv_log import (load_friction_csv,
+                                                    save_friction_csv)
 from exo_drake.config.params import JOINT_NAMES
 
 pytestmark = pytest.mark.slow  # closed-loop simulations: -m 'not slow' skips

@@ -15,9 +15,9 @@ import pytest
 
 from exo_drake.experiments.friction.checks import FrictionCheckError
 from exo_drake.experiments.friction.identification import (FrictionData,
-                                                           identify_friction,
-                                                           load_friction_csv,
-                                                           save_friction_csv)
+                                                           identify_friction)
+from exo_drake.experiments.friction.csv_log import (load_friction_csv,
+                                                    save_friction_csv)
 from exo_drake.experiments.friction.log import (FrictionLogError,
                                                 friction_data_from_events,
                                                 load_friction_log)

@@ -18,9 +18,9 @@ import pytest
 
 import exo_drake.cli.main as cli
 from exo_drake.cli import flags as cli_flags
-from exo_drake.experiments.friction.identification import CSV_COLUMNS_DOC
+from exo_drake.experiments.friction.csv_log import CSV_COLUMNS_DOC
 from exo_drake.runs.warning_log import captured_warnings
-from exo_drake.cli import experiment as experiment_cmd
+from exo_drake.cli import arguments, experiment as experiment_cmd
 from exo_drake.logs.summary import format_table
 from exo_drake.ports import Fault, bit_counts, format_fault_counts
 
@@ -123,7 +123,7 @@ def test_short_simulate_through_the_entry_point_prints_no_warning(tmp_path):
 
 def _experiment_args(*argv: str) -> argparse.Namespace:
     p = argparse.ArgumentParser()
-    experiment_cmd.add_arguments(p)
+    arguments.experiment(p)
     return p.parse_args(list(argv))
 
 

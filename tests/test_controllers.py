@@ -10,7 +10,7 @@ import pytest
 from pydrake.systems.framework import Diagram
 
 from exo_drake.cli.main import build_parser
-from exo_drake.cli.flags import resolve_scenario
+from exo_drake.cli.resolve import resolve_scenario
 from exo_drake.cli import hardware as hardware_cmd
 from exo_drake.control.blocks import (acceleration, estimate_conditioning,
                                       estimator, friction, gait_state_machine,
@@ -165,7 +165,7 @@ def test_scenario_controller_config(overrides, want):
 
 def test_hardware_command_honours_the_controller_form(params):
     def built(*flags):
-        args = build_parser("hardware").parse_args(["hardware", *flags])
+        args = build_parser().parse_args(["hardware", *flags])
         return names(hardware_cmd.build(args, resolve_scenario(args), params))
     fused = built()
     assert "wecc_tick" in fused and "stance_dynamics" not in fused
@@ -182,7 +182,7 @@ def test_one_flag_name_for_the_controller_form(command):
     the ``controller.form`` override."""
     argv = [command, *(["x.lcmlog"] if command == "replay" else []),
             "--controller-form", "diagram"]
-    args = build_parser(command).parse_args(argv)
+    args = build_parser().parse_args(argv)
     assert resolve_scenario(args).controller.form == "diagram"
 
 

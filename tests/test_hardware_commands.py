@@ -23,14 +23,20 @@ def test_hardware_without_robot_waits_and_sends_nothing(capsys):
 
 
 def test_the_bus_is_the_scenarios_and_lcm_url_overrides_it(capsys):
-    # The scenario's lcm_buses.default is the bus; --lcm-url replaces it.
+    # The scenario's lcm_buses.default is the bus; --lcm-url (its lcm_url
+    # shorthand) replaces the file's; --lcm-url and a --set of the same
+    # field are one field given twice.
     for argv, url in (([], "memq://null"),
                       (["--set", "lcm_buses.default.lcm_url=memq://mine"],
                        "memq://mine"),
-                      (["--set", "lcm_buses.default.lcm_url=memq://mine",
-                        "--lcm-url", "memq://flag"], "memq://flag")):
+                      (["--lcm-url", "memq://flag"], "memq://flag")):
         assert main(["hardware", "--duration", "0.01", *argv]) == 0
         assert f" on {url} (status" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main(["hardware", "--duration", "0.01", "--set",
+              "lcm_buses.default.lcm_url=memq://mine", "--lcm-url",
+              "memq://flag"])
+    assert "both give lcm_buses.default.lcm_url; give it once" in str(e.value)
     with pytest.raises(SystemExit) as e:
         main(["sim-hardware", "--lockstep", "--set",
               "lcm_url=udpm://239.255.76.67:7667?ttl=0"])

@@ -28,7 +28,8 @@ FLOORS = {
     "runs": (5, 0),
     "experiments": (6, 0), "experiments.friction": (6, 1),
     "experiments.protocol": (6, 2), "experiments.batch": (6, 3),
-    "cli": (7, 2), "cli.flags": (7, 1), "cli.main": (7, 3),
+    "cli.flags": (7, 1), "cli.arguments": (7, 2), "cli.resolve": (7, 2),
+    "cli": (7, 3), "cli.main": (7, 4),
     "api": (7, 0), "__init__": (7, 0),
 }
 ROOT_MODULES = {"__init__", "api", "ports"}
@@ -177,8 +178,9 @@ def test_the_command_table_is_seen():
 
 
 def test_commands_never_import_each_other():
-    """A subcommand parses arguments and calls the library; only the shared
-    flag groups (``cli.flags``) are common to them."""
+    """A subcommand's code calls the library; only the shared flag groups
+    and the scenario resolution (``cli.flags``, ``cli.resolve``) are common
+    to them."""
     for m in MODULES:
         if m.startswith("exo_drake.cli.") and _floor(m) == FLOORS["cli"]:
             other = sorted(t for t in GRAPH[m] if t.startswith("exo_drake.cli.")

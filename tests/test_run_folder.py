@@ -105,8 +105,9 @@ def test_simulate_config_and_folder_errors_are_one_line(
     monkeypatch.chdir(tmp_path)
     for name, text in files.items():
         (tmp_path / name).write_text(text)
+    short = [] if any("duration" in a for a in argv) else ["--duration", "0.01"]
     with pytest.raises(SystemExit) as e:
-        main(["simulate", "--duration", "0.01", *argv])
+        main(["simulate", *short, *argv])
     msg = _one_line_error(e.value)
     assert msg.startswith("exo-drake simulate: error: ") and needle in msg, msg
 

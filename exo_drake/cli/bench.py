@@ -21,35 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 from exo_drake.runs.bench import run_bench
 from exo_drake.config.params import load_params
-
-HELP = ("benchmark the controller ticks, the closed-loop real-time factor "
-        "and a trial's peak memory; write bench.json")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("bench"),
-                   help="folder for bench.json (default: ./bench)")
-    p.add_argument("--ticks", type=int, default=None,
-                   help="ticks of the recorded stream per controller "
-                        "(default 6000; --quick 400)")
-    p.add_argument("--sim-duration", type=float, default=None,
-                   help="simulated seconds per real-time-factor run "
-                        "(default 10; --quick 0.5)")
-    p.add_argument("--rounds", type=int, default=None,
-                   help="interleaved rounds of the real-time factors (bare "
-                        "plant, WECC, no controller); the round with the "
-                        "median ratio is reported (default 3; --quick 1)")
-    p.add_argument("--rss-duration", type=float, default=None,
-                   help="simulated seconds of the peak-memory trial "
-                        "(default 65; --quick 1)")
-    p.add_argument("--quick", action="store_true",
-                   help="short durations (a smoke test, not a measurement)")
-    p.add_argument("--params", help="parameter YAML (default: "
-                   "models/x2_params.yaml)")
 
 
 CLOSED_LOOP_GOAL = 0.6   # closed loop / bare plant real-time factor

@@ -6,18 +6,8 @@ import argparse
 
 import numpy as np
 
-from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import load_params
-
-HELP = "print M, b, g of the whole-body model (eqs. 1, 9) at a posture"
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", help="parameter YAML (default: models/x2_params.yaml)")
-    p.add_argument("--side", choices=("left", "right"), default="left",
-                   help="stance side (default: left)")
-    p.add_argument("--q", type=float, nargs=5, metavar=("TH0", "LH", "LK", "RH", "RK"),
-                   default=[0.0] * 5, help="posture [rad] (default: standing)")
+from exo_drake.dynamics.whole_body import WholeBodyDynamics
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,9 +9,15 @@ import json
 import sys
 from pathlib import Path
 
-from exo_drake.runs.warning_log import LOG_NAME, captured_warnings
-from exo_drake.cli.flags import add_progress_flags, progress_wanted
-from exo_drake.experiments.protocol.experiment import (DEFAULT_NOISE_NM,
+from exo_drake.cli.flags import progress_wanted
+from exo_drake.cli.resolve import given_once, take_from_set
+from exo_drake.config.params import ParamError, load_params
+from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
+                                                           identify_friction)
+from exo_drake.experiments.friction.log import (FrictionLogError,
+                                                load_friction_log)
+from exo_drake.experiments.protocol.experiment import (DEFAULT_DURATION_S,
+                                                       DEFAULT_NOISE_NM,
                                                        REPORT_FILES,
                                                        ExperimentConfig,
                                                        ExperimentError,
@@ -20,103 +26,9 @@ from exo_drake.experiments.protocol.experiment import (DEFAULT_NOISE_NM,
                                                        plan_trials,
                                                        run_planned,
                                                        taken_trial_folders)
-from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
-                                                           CSV_COLUMNS_DOC,
-                                                           identify_friction)
-from exo_drake.experiments.friction.log import (FrictionLogError,
-                                                load_friction_log)
 from exo_drake.experiments.protocol.report import write_report
-from exo_drake.config.params import ParamError, load_params
 from exo_drake.runs.run_folder import RunFolder, RunFolderError
-
-HELP = ("run the paper's experiments (transparency, haptic rendering, friction "
-        "identification) and write report.md, results.json and figures")
-
-CHOICES = ("transparency", "haptic", "friction", "all")
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated numbers, e.g. 7.5,10,12.5,15; got {text!r}")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.epilog = ("friction --from-log FILE.csv, the columns:\n"
-                + CSV_COLUMNS_DOC)
-    p.add_argument("experiment", nargs="+", choices=CHOICES,
-                   help="which protocol(s): transparency (Table VI), haptic "
-                        "(Table VIII), friction (Table III) or all")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder: report.md, results.json, fig*.png and "
-                        "trials/<experiment>/<condition>/<subject>/trial<k>/")
-    p.add_argument("--subjects", type=int, default=3, metavar="N",
-                   help="1..3 simulated subjects, in the order mean, light, "
-                        "heavy (models/subjects.yaml; default 3)")
-    p.add_argument("--trials", type=int, default=3, metavar="N",
-                   help="trials per condition and subject, >= 1 (default 3)")
-    p.add_argument("--duration", type=float, default=65.0, metavar="S",
-                   help="seconds per trial (default 65 as Section IV-A; the "
-                        "first 5 s are discarded; trials shorter than 10 s "
-                        "discard only the first 1 s)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="parallel worker processes, >= 1 (default: all cores; "
-                        "capped by the cores and the available memory): the "
-                        "size of the local Dask cluster")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the trials on an existing Dask cluster, e.g. "
-                        "tcp://10.0.0.5:8786 (docs/sweeps.md; --jobs is then "
-                        "the cluster's business); default: a local cluster")
-    p.add_argument("--noise", type=float, default=None, metavar="NM",
-                   help="strain-gauge noise std of every trial, seeded per "
-                        "trial so that trials differ (default 0.1 Nm; 0: "
-                        "noiseless, identical trials, no test)")
-    p.add_argument("--statistics", choices=("trial", "cycle"), default="trial",
-                   help="sample unit of the ANOVA and Tukey tests: per-trial "
-                        "means (default) or every cycle pooled as in the "
-                        "paper (pseudo-replication)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="base seed; each trial's seed is derived from it "
-                        "(default 0)")
-    p.add_argument("--scenario", metavar="FILE",
-                   help="base scenario YAML (default models/scenarios/default.yaml)")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE",
-                   help="scenario override for every trial, e.g. --set "
-                        "sensors.torque_noise_std=0.2 (repeatable)")
-    p.add_argument("--discard", type=float, default=None, metavar="S",
-                   help="seconds discarded at the start of each trial "
-                        "(default 5, or 1 for trials shorter than 10 s)")
-    p.add_argument("--friction-amplitudes", type=_floats, default=None,
-                   metavar="A,B,..", help="chirp amplitudes [Nm] (default "
-                                          "7.5,10,12.5,15 as Section II-C)")
-    p.add_argument("--friction-period", type=float, default=None, metavar="T",
-                   help="chirp length T of eq. 12 [s] (default 60)")
-    p.add_argument("--report-only", action="store_true",
-                   help="simulate nothing: re-analyse the run folders already "
-                        "under --out (same flags as the run) and rewrite the "
-                        "report, e.g. after a change to the analysis")
-    add_progress_flags(p)
-    p.add_argument("--no-progress", action="store_true",
-                   help="the same as --quiet")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the report and the trials already in --out "
-                        "(refused otherwise)")
-    p.add_argument("--from-log", metavar="FILE",
-                   help="friction only: identify c0, c1 (eq. 14) from your own "
-                        "recording of the hung exo instead of simulating the "
-                        "rig -- a CSV with the documented columns or an LCM "
-                        "log of EXO_STATUS and EXO_COMMAND (lcm-logger)")
-    p.add_argument("--params", metavar="FILE",
-                   help="with --from-log: the exo's parameter YAML (link "
-                        "lengths, inertias; default models/x2_params.yaml)")
-    p.add_argument("--force", action="store_true",
-                   help="with --from-log: identify even a recording that is "
-                        "not a hung-exo chirp or gives implausible "
-                        "coefficients, with a loud warning")
+from exo_drake.runs.warning_log import LOG_NAME, captured_warnings
 
 
 def trials_planned(args: argparse.Namespace) -> bool:
@@ -128,9 +40,10 @@ def command_line(args: argparse.Namespace) -> list[str]:
     """The flags of ``args`` as an ``exo-drake experiment`` argv (recorded
     in the report, so a report says how to reproduce it)."""
     argv = ["experiment", *args.experiment, "--out", str(args.out)]
+    duration = DEFAULT_DURATION_S if args.duration is None else args.duration
     if trials_planned(args):  # friction alone: no walking trial to describe
         argv += ["--subjects", str(args.subjects), "--trials",
-                 str(args.trials), "--duration", f"{args.duration:g}",
+                 str(args.trials), "--duration", f"{duration:g}",
                  "--seed", str(args.seed)]
     if args.jobs is not None:
         argv += ["--jobs", str(args.jobs)]
@@ -171,7 +84,7 @@ def build_config(args: argparse.Namespace):
                              if args.friction_amplitudes is not None else AMPLITUDES),
         friction_period=(args.friction_period
                          if args.friction_period is not None else CHIRP_T),
-        progress=progress_wanted(args) and not args.no_progress,
+        progress=progress_wanted(args),
         noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
         statistics=args.statistics, scheduler=args.scheduler,
         command=format_command(command_line(args)))
@@ -258,6 +171,11 @@ def run_from_log(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.from_log:
         return run_from_log(args)
+    given_once("experiment", args)
+    for flag in ("--duration", "--noise"):
+        take_from_set("experiment", args, flag)
+    if args.duration is None:
+        args.duration = DEFAULT_DURATION_S
     for flag, used in (("--params", args.params), ("--force", args.force)):
         if used:
             print(f"exo-drake experiment: error: {flag}: only with --from-log "

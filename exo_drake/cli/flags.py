@@ -1,5 +1,16 @@
-"""Flags and checks the subcommands share (not a subcommand: cli/main.py
-lists its subcommands explicitly)."""
+"""The flag groups the subcommands share, and the checks on their values.
+
+Every ``--help`` builds the whole parser, so this module (and
+:mod:`exo_drake.cli.arguments`) import the standard library and the port
+contract only -- no Drake, no numba (tests/test_cli.py holds it).
+
+One rule for a scenario field given twice: each field is given once on a
+command line, by its flag or by ``--set``. A flag and a ``--set`` of the
+same field (``--duration 6 --set duration=4``), or two ``--set`` of one
+field, are a one-line error naming both (:func:`exo_drake.cli.resolve.
+given_once`); a command's own default (``sweep``'s 10 s trials) applies
+only when the command line leaves the field out.
+"""
 
 from __future__ import annotations
 
@@ -10,16 +21,130 @@ import shlex
 import sys
 from typing import Sequence
 
-from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
-from exo_drake.runs.lockstep import subject_params
-from exo_drake.config.params import ParamError
-from exo_drake.runs.simulation import load_scenario_checked
-from exo_drake.config.scenario import (DEFAULT_LCM_URL, DEFAULT_SCENARIO_FILE,
-                                       LCM_URL, ScenarioError)
+from exo_drake.ports import COMMAND_CHANNEL, DEFAULT_LCM_URL, LCM_URL, STATUS_CHANNEL
 
+SCENARIO_FILE = "models/scenarios/default.yaml"   # shown in help texts
+PARAMS_FILE = "models/x2_params.yaml"
 _CHANNEL = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
 
+# flag -> (its attribute on the parsed arguments, the scenario field it sets)
+FLAG_FIELDS = {
+    "--controller": ("controller", "controller"),
+    "--mode": ("mode", "mode"),
+    "--controller-form": ("controller_form", "controller.form"),
+    "--no-drive": ("no_drive", "drive"),
+    "--duration": ("duration", "duration"),
+    "--lcm-url": ("lcm_url", "lcm_url"),
+    "--noise": ("noise", "sensors.torque_noise_std"),
+}
 
+
+# -- flag groups --------------------------------------------------------------------
+def add_controller_flags(p: argparse.ArgumentParser, *, form: bool = True,
+                         whose: str = "") -> None:
+    """``--controller``, ``--mode`` (and ``--controller-form``): the
+    scenario's ``controller=``, ``mode=``, ``controller.form=``."""
+    p.add_argument("--controller", choices=("wecc", "simplified", "none"),
+                   help="wecc: whole-exoskeleton closed-loop compensation "
+                        "(the paper's); simplified: the double-pendulum "
+                        "baseline; none: zero motor torque "
+                        f"{whose}(scenario default: wecc)")
+    p.add_argument("--mode", choices=("transparent", "haptic"),
+                   help="transparent: interaction torque target zero; "
+                        "haptic: render the springs and dampers of Table V "
+                        f"{whose}(scenario default: transparent)")
+    if form:
+        p.add_argument("--controller-form", choices=("fused", "diagram"),
+                       help="the controller (WECC or simplified) as one fused "
+                            "LeafSystem (default, what runs) or as the "
+                            "multi-system Diagram, one LeafSystem per block "
+                            "(same outputs, slower) (controller.form)")
+
+
+def add_scenario_flags(p: argparse.ArgumentParser, *,
+                       duration_help: str | None,
+                       set_help: str = "override a scenario field, e.g. "
+                                       "--set subject=light --set "
+                                       "sensors.torque_noise_std=0.2 "
+                                       "(repeatable)",
+                       controller: bool = True, drive: bool = True) -> None:
+    """``--scenario``, ``--set`` and, as asked, the controller flags,
+    ``--no-drive`` and ``--duration`` (``duration_help=None``: none; the
+    attribute is then ``None``)."""
+    p.add_argument("--scenario", metavar="FILE",
+                   help=f"scenario YAML (default: {SCENARIO_FILE})")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help=set_help)
+    if controller:
+        add_controller_flags(p)
+    if drive:
+        p.add_argument("--no-drive", action="store_true",
+                       help="passive exo: no rotor inertia, friction or torque")
+    if duration_help is None:
+        p.set_defaults(duration=None)
+    else:
+        p.add_argument("--duration", type=float, metavar="S", help=duration_help)
+
+
+def add_run_folder_flags(p: argparse.ArgumentParser, *, out_help: str,
+                         overwrite_help: str, required: bool = False) -> None:
+    """``--out DIR`` and ``--overwrite``."""
+    p.add_argument("--out", metavar="DIR", required=required, help=out_help)
+    p.add_argument("--overwrite", action="store_true", help=overwrite_help)
+
+
+def add_cluster_flags(p: argparse.ArgumentParser) -> None:
+    """``--jobs`` (the local Dask cluster) and ``--scheduler``."""
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="local Dask workers, >= 1 (default: all cores; capped "
+                        "by the cores and the available memory)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask cluster, e.g. "
+                        "tcp://10.0.0.5:8786 (docs/sweeps.md); default: a "
+                        "local cluster")
+
+
+def add_noise_flag(p: argparse.ArgumentParser) -> None:
+    """``--noise``: the strain-gauge noise of every trial."""
+    p.add_argument("--noise", type=float, default=None, metavar="NM",
+                   help="strain-gauge noise std of every trial, in [0, 10] "
+                        "Nm, seeded per trial so that trials differ (default "
+                        "0.1 Nm; 0: noiseless)")
+
+
+def add_progress_flags(p: argparse.ArgumentParser, *,
+                       no_progress: bool = False) -> None:
+    """``--progress`` / ``--quiet`` (:func:`progress_wanted`; and the
+    ``--no-progress`` spelling of ``--quiet``)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true",
+                   help="show the progress bar even when the output is not "
+                        "a terminal")
+    g.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar (default: a bar on stderr when "
+                        "stdout and stderr are terminals)")
+    if no_progress:
+        g.add_argument("--no-progress", dest="quiet", action="store_true",
+                       help="the same as --quiet")
+
+
+def add_lcm_flags(p: argparse.ArgumentParser, *, url: bool = True) -> None:
+    """``--lcm-url`` (the scenario's ``lcm_url=``), ``--status-channel``,
+    ``--command-channel``."""
+    if url:
+        p.add_argument("--lcm-url", metavar="URL",
+                       help="LCM bus, overrides the scenario's "
+                            "lcm_buses.default.lcm_url (default "
+                            f"{DEFAULT_LCM_URL}: in-process, no network; a "
+                            "real bus e.g. 'udpm://239.255.76.67:7667?ttl=0')")
+    p.add_argument("--status-channel", default=STATUS_CHANNEL, metavar="NAME",
+                   help=f"exo_status channel (default {STATUS_CHANNEL})")
+    p.add_argument("--command-channel", default=COMMAND_CHANNEL,
+                   metavar="NAME",
+                   help=f"exo_command channel (default {COMMAND_CHANNEL})")
+
+
+# -- values -------------------------------------------------------------------------
 def progress_wanted(args) -> bool:
     """Whether a command shows its progress bar: ``--progress`` forces it,
     ``--quiet`` turns it off, else on only when both stdout and stderr are
@@ -44,37 +169,6 @@ def command_text(command: str, flags: Sequence[tuple[str, object]]) -> str:
     return "exo-drake " + " ".join(shlex.quote(a) for a in argv)
 
 
-def add_progress_flags(p: argparse.ArgumentParser) -> None:
-    """``--progress`` / ``--quiet`` (:func:`progress_wanted`)."""
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--progress", action="store_true",
-                   help="show the progress bar even when the output is not "
-                        "a terminal")
-    g.add_argument("-q", "--quiet", action="store_true",
-                   help="no progress bar (default: a bar on stderr when "
-                        "stdout and stderr are terminals)")
-
-
-def add_controller_flags(p: argparse.ArgumentParser) -> None:
-    """``--controller``, ``--mode`` and ``--controller-form``: scenario
-    overrides (``controller=``, ``mode=`` and ``controller.form=``, the
-    shorthands of exo_drake.config.scenario), the same on every command."""
-    p.add_argument("--controller", choices=("wecc", "simplified", "none"),
-                   help="wecc: whole-exoskeleton closed-loop compensation "
-                        "(the paper's); simplified: the double-pendulum "
-                        "baseline; none: zero motor torque (scenario "
-                        "default: wecc)")
-    p.add_argument("--mode", choices=("transparent", "haptic"),
-                   help="transparent: interaction torque target zero; "
-                        "haptic: render the springs and dampers of Table V "
-                        "(scenario default: transparent)")
-    p.add_argument("--controller-form", choices=("fused", "diagram"),
-                   help="the controller (WECC or simplified) as one fused "
-                        "LeafSystem (default, what runs) or as the "
-                        "multi-system Diagram, one LeafSystem per block "
-                        "(same outputs, slower) (controller.form)")
-
-
 def one_line(message: str) -> str:
     """An error message as one line (its first line: multi-line messages
     from YAML parsers repeat the source text below it)."""
@@ -82,66 +176,9 @@ def one_line(message: str) -> str:
     return lines[0] if lines else ""
 
 
-def resolve_scenario(args: argparse.Namespace):
-    """The scenario of the flags (each flag an override after the
-    ``--set`` ones: ``--controller``, ``--mode``, ``--controller-form``,
-    ``--no-drive``, ``--duration``, ``--lcm-url``); ``ScenarioError`` (one
-    line, naming the file or override and the field) if it cannot be
-    loaded."""
-    overrides = list(args.overrides)
-    if args.controller:
-        overrides.append(f"controller={args.controller}")
-    if args.mode:
-        overrides.append(f"mode={args.mode}")
-    if getattr(args, "controller_form", None):
-        overrides.append(f"controller.form={args.controller_form}")
-    if getattr(args, "lcm_url", None):
-        overrides.append(f"lcm_url={args.lcm_url}")
-    if args.no_drive:
-        overrides.append("drive=no-drive")
-    if args.duration is not None:
-        overrides.append(f"duration={args.duration!r}")
-    return load_scenario_checked(args.scenario or DEFAULT_SCENARIO_FILE,
-                                 overrides)
-
-
-def add_lcm_arguments(p: argparse.ArgumentParser, *, url: bool = True) -> None:
-    if url:
-        p.add_argument("--lcm-url", metavar="URL",
-                       help="LCM bus, overrides the scenario's "
-                            "lcm_buses.default.lcm_url (default "
-                            f"{DEFAULT_LCM_URL}: in-process, no network; a "
-                            "real bus e.g. 'udpm://239.255.76.67:7667?ttl=0')")
-    p.add_argument("--status-channel", default=STATUS_CHANNEL, metavar="NAME",
-                   help=f"exo_status channel (default {STATUS_CHANNEL})")
-    p.add_argument("--command-channel", default=COMMAND_CHANNEL,
-                   metavar="NAME",
-                   help=f"exo_command channel (default {COMMAND_CHANNEL})")
-
-
-def add_scenario_arguments(p: argparse.ArgumentParser, *,
-                           duration_help: str | None) -> None:
-    """The scenario flags of `exo-drake simulate` (same dest names, so
-    :func:`exo_drake.cli.flags.resolve_scenario` reads them);
-    ``duration_help=None``: no --duration flag."""
-    p.add_argument("--scenario", metavar="FILE",
-                   help="scenario YAML (default: models/scenarios/default.yaml)")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. --set subject=light "
-                        "(repeatable)")
-    add_controller_flags(p)
-    p.add_argument("--no-drive", action="store_true",
-                   help="passive exo: no rotor inertia, friction or torque")
-    if duration_help is None:
-        p.set_defaults(duration=None)
-    else:
-        p.add_argument("--duration", type=float, metavar="S",
-                       help=duration_help)
-
-
 def fail(command: str, message: str) -> SystemExit:
-    return SystemExit(f"exo-drake {command}: error: {message}")
+    """``exo-drake COMMAND: error: MESSAGE`` (one line), to raise."""
+    return SystemExit(f"exo-drake {command}: error: {one_line(message)}")
 
 
 def check_url(command: str, url: str | None) -> str | None:
@@ -176,12 +213,3 @@ def check_positive(command: str, flag: str, value, *, allow_none=True,
             and 0 < value <= upper):
         raise fail(command, f"{flag}: must be in (0, {upper:g}], got {value!r}")
 
-
-def resolve(command: str, args):
-    """(scenario, subject-fitted params) from the scenario flags."""
-    try:
-        scenario = resolve_scenario(args)
-        params = subject_params(scenario)
-    except (ScenarioError, ParamError) as e:
-        raise fail(command, one_line(e))
-    return scenario, params

@@ -18,9 +18,9 @@ import argparse
 
 import numpy as np
 
-from exo_drake.cli.flags import (add_lcm_arguments, add_scenario_arguments,
-                                 check_channels, check_positive, check_url,
-                                 fail, resolve)
+from exo_drake.cli.flags import (check_channels, check_positive, check_url,
+                                 fail)
+from exo_drake.cli.resolve import resolve
 from exo_drake.control.factory import ControllerConfigError
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.driven_loop import ControllerLoop
@@ -31,29 +31,6 @@ from exo_drake.runs.lockstep import (controller_mode_of, make_controller_side,
 from exo_drake.config.params import ParamError
 from exo_drake.ports import Fault, format_fault_counts
 from exo_drake.runs.simulation import SigtermAsInterrupt
-
-HELP = "run the controller Diagram against the exo over LCM, in real time"
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_lcm_arguments(p)
-    add_scenario_arguments(p, duration_help="stop after S seconds (default: "
-                                            "run until Ctrl-C)")
-    p.add_argument("--timeout", type=float, metavar="S",
-                   help="status timeout of the decoder (controller clock; "
-                        "default 3 control periods)")
-    p.add_argument("--watchdog", type=float, metavar="S",
-                   help="wall-clock silence after which the zero command is "
-                        "sent (default: --timeout)")
-    p.add_argument("--log", metavar="FILE.npz",
-                   help="write the controller's signals of every tick "
-                        "(estimate, commands, gait state, decoder state; "
-                        "the signals `replay` recomputes offline) to "
-                        "FILE.npz when the loop stops")
-    p.add_argument("--timing", action="store_true",
-                   help="print the loop timing: status-to-command latency "
-                        "(from the receive and publish times), statuses "
-                        "answered once / twice / never, compute per tick")
 
 
 def _controller(args, scenario, params):

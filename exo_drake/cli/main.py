@@ -1,10 +1,11 @@
-"""`exo-drake` command line: one subcommand per module in exo_drake.cli.
+"""`exo-drake` command line: the command table and the dispatch.
 
-Each module ``exo_drake.cli.<name>`` defines ``HELP`` (one line),
-``add_arguments(parser)`` and ``run(args) -> int``. Only the module of the
-subcommand given is imported (the others are listed by name). Every import
-is at the top of its file, so a command, its ``--help`` included, starts in
-about 2-3 s: the time to import pydrake, numba and the simulation.
+Each command has its flags in :mod:`exo_drake.cli.arguments` (a function
+named after its module, and ``HELP``) and its code in
+``exo_drake.cli.<module>`` (``run(args) -> int``), imported by
+``importlib`` only when that command runs: ``exo-drake --help`` and every
+``exo-drake COMMAND --help`` build the parser from the standard library
+alone (no Drake, no numba; tests/test_cli.py).
 """
 
 from __future__ import annotations
@@ -13,6 +14,9 @@ import argparse
 import importlib
 import sys
 
+from exo_drake.cli import arguments
+
+# command -> its module in cli/ (the flags: arguments.<module>)
 SUBCOMMANDS = {
     "simulate": "simulate",
     "experiment": "experiment",
@@ -27,42 +31,30 @@ SUBCOMMANDS = {
 }
 
 
-def _load(module: str):
-    return importlib.import_module(f"exo_drake.cli.{module}")
-
-
-def build_parser(wanted: str | None = None) -> argparse.ArgumentParser:
-    """The ``exo-drake`` parser: every subcommand listed, the flags of
-    ``wanted`` only (all of them if ``None``)."""
+def build_parser() -> argparse.ArgumentParser:
+    """The ``exo-drake`` parser, every subcommand with its flags."""
     parser = argparse.ArgumentParser(
         prog="exo-drake",
         description="WECC and simplified exoskeleton controllers on Drake.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in SUBCOMMANDS.items():
-        try:
-            mod = _load(module) if (wanted is None or wanted == name) else None
-        except ModuleNotFoundError as e:
-            if e.name != f"exo_drake.cli.{module}":
-                raise
-            continue
-        help_text = getattr(mod, "HELP", None) if mod else None
+        help_text = arguments.HELP[module]
         p = sub.add_parser(name, help=help_text, description=help_text)
-        if mod is not None:
-            mod.add_arguments(p)
-            p.set_defaults(_run=mod.run)
+        getattr(arguments, module)(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    wanted = argv[0] if argv and not argv[0].startswith("-") else None
-    parser = build_parser(wanted)
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if not getattr(args, "_run", None):
+    if args.command is None:
         parser.print_help()
         return 2
     try:
-        return int(args._run(args) or 0)
+        module = importlib.import_module(
+            f"exo_drake.cli.{SUBCOMMANDS[args.command]}")
+        return int(module.run(args) or 0)
     except KeyboardInterrupt:
         # Ctrl-C before a run started writing (a running simulation
         # handles it itself and keeps its log)

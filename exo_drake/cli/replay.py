@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.cli.flags import (add_lcm_arguments, add_scenario_arguments,
-                                 check_channels, check_positive, fail, resolve)
+from exo_drake.cli.flags import check_channels, check_positive, fail
+from exo_drake.cli.resolve import resolve
 from exo_drake.experiments.protocol import figures as plots
 from exo_drake.experiments.protocol.trial_analysis import (analyze_trial,
                                                            scenario_meta)
@@ -33,21 +33,6 @@ from exo_drake.logs.summary import format_table
 from exo_drake.runs.replay import (ReplayError, estimate_only_metrics,
                                    replay_log)
 from exo_drake.runs.simulation import compute_metrics
-
-HELP = ("replay an LCM log (exo_status/exo_command) through the controller "
-        "offline: estimated interaction torques, metrics and plots")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", metavar="LOG", help="LCM event log (lcm-logger format)")
-    p.add_argument("--out", metavar="DIR",
-                   help="output folder (default: <LOG folder>/replay)")
-    add_lcm_arguments(p, url=False)
-    add_scenario_arguments(p, duration_help=None)
-    p.add_argument("--timeout", type=float, metavar="S",
-                   help="status watchdog of the replayed controller "
-                        "(default 3 control periods)")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def write_plots(log: dict, out: Path, scenario) -> list[Path]:

@@ -24,10 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.cli.flags import one_line
-from exo_drake.cli.flags import (add_lcm_arguments, add_scenario_arguments,
-                                 check_channels, check_positive, check_url,
-                                 fail, resolve)
+from exo_drake.cli.flags import (check_channels, check_positive, check_url,
+                                 fail, one_line)
+from exo_drake.cli.resolve import resolve
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.robot_loop import RobotLoop, StatusFaults, run_realtime
 from exo_drake.hardware.robot_safety import RobotFault
@@ -37,59 +36,6 @@ from exo_drake.logs.summary import format_table
 from exo_drake.config.params import ParamError
 from exo_drake.ports import format_fault_counts
 from exo_drake.runs.run_folder import RunFolderError, default_out
-
-HELP = ("simulate the exo over LCM (real time, for `exo-drake hardware`), or "
-        "with --lockstep run both sides in one process")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_lcm_arguments(p)
-    add_scenario_arguments(p, duration_help="simulated seconds (scenario "
-                                            "default 10)")
-    p.add_argument("--lockstep", action="store_true",
-                   help="run the simulated exo and the hardware controller "
-                        "in one process over memq://, tick by tick")
-    p.add_argument("--realtime", action="store_true",
-                   help="--lockstep: pace the loop to the wall clock")
-    p.add_argument("--out", metavar="DIR",
-                   help="--lockstep run folder (default: runs/<date>-lcm-"
-                        "<controller>-<mode>)")
-    p.add_argument("--no-lcm-log", action="store_true",
-                   help="--lockstep: do not write exo.lcmlog")
-    p.add_argument("--overwrite", action="store_true",
-                   help="--lockstep: replace the run already in --out")
-    p.add_argument("--timeout", type=float, metavar="S",
-                   help="robot-side command watchdog (default 3 control "
-                        "periods)")
-    p.add_argument("--no-robot-limits", action="store_true",
-                   help="turn off the robot side's shutdowns (4.5 rad/s, "
-                        "100 Nm drive torque, e-stop) and joint position "
-                        "limits (on by default, as on the X2)")
-    p.add_argument("--timing", action="store_true",
-                   help="print the loop timing (wall time per tick, "
-                        "lateness, overruns)")
-    p.add_argument("--progress", action="store_true",
-                   help="--lockstep: show a progress bar")
-    p.add_argument("--command-wait", type=float, metavar="S",
-                   help="how long the robot waits for the answer to a "
-                        "status before its latch (default 0.8 control "
-                        "periods)")
-    g = p.add_argument_group("status timing faults (two processes only)")
-    g.add_argument("--status-jitter", type=float, default=0.0, metavar="S",
-                   help="delay each status by a uniform [0, S] s")
-    g.add_argument("--status-late", type=float, default=0.0, metavar="P",
-                   help="probability that a status is late by --status-late-by")
-    g.add_argument("--status-late-by", type=float, default=0.01, metavar="S",
-                   help="extra delay of a late status (default 0.01 s: "
-                        "overtaken by the next ones)")
-    g.add_argument("--status-drop", type=float, default=0.0, metavar="P",
-                   help="probability that a status is dropped")
-    g.add_argument("--status-duplicate", type=float, default=0.0,
-                   metavar="P", help="probability that a status is sent twice")
-    g.add_argument("--clock-drift", type=float, default=0.0, metavar="X",
-                   help="the robot clock runs at 1+X of the wall clock")
-    g.add_argument("--fault-seed", type=int, default=0, metavar="N",
-                   help="seed of the fault draws")
 
 
 def run(args: argparse.Namespace) -> int:

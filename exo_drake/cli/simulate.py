@@ -7,58 +7,30 @@ from pathlib import Path
 
 from pydrake.geometry import StartMeshcat
 
-from exo_drake.cli.flags import (add_controller_flags, add_progress_flags,
-                                 one_line, progress_wanted, resolve_scenario)
-from exo_drake.logs.summary import format_table
+from exo_drake.cli.flags import fail, progress_wanted
+from exo_drake.cli.resolve import resolve_scenario
 from exo_drake.config.params import ParamError
+from exo_drake.config.scenario import ScenarioError
+from exo_drake.logs.summary import format_table
 from exo_drake.runs.run_folder import RunFolderError, default_out
 from exo_drake.runs.simulation import run_simulation
-from exo_drake.config.scenario import ScenarioError
-
-HELP = "simulate a person walking on a treadmill in the exo (default: WECC transparency)"
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", metavar="FILE",
-                   help="scenario YAML (default: models/scenarios/default.yaml)")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. --set subject=light "
-                        "--set sensors.torque_noise_std=0.2 (repeatable)")
-    add_controller_flags(p)
-    p.add_argument("--no-drive", action="store_true",
-                   help="passive exo: no rotor inertia, friction or torque")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated seconds (scenario default 10)")
-    p.add_argument("--out", metavar="DIR",
-                   help="run folder (default: runs/<date>-<controller>-<mode>);"
-                        " refused if it already holds a run")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the run already in --out")
-    p.add_argument("--meshcat", action="store_true",
-                   help="show the run live in Meshcat (prints the URL)")
-    p.add_argument("--record", metavar="FILE.html",
-                   help="save a self-contained Meshcat replay")
-    add_progress_flags(p)
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        scenario = resolve_scenario(args)
+        scenario = resolve_scenario(args, command="simulate")
     except ScenarioError as e:
-        raise SystemExit(f"exo-drake simulate: error: {one_line(e)}")
+        raise fail("simulate", str(e))
 
     out = Path(args.out) if args.out else default_out(
         f"{scenario.controller_name}-{scenario.controller.mode}")
-    meshcat = None
-    if args.meshcat:
-        meshcat = StartMeshcat()
+    meshcat = StartMeshcat() if args.meshcat else None
     try:
         result = run_simulation(scenario, out_dir=out, progress=progress_wanted(args),
                                 meshcat=meshcat, record_html=args.record,
                                 overwrite=args.overwrite)
     except (RunFolderError, ParamError) as e:
-        raise SystemExit(f"exo-drake simulate: error: {one_line(e)}")
+        raise fail("simulate", str(e))
     print(format_table(result.metrics))
     if result.interrupted:
         print("interrupted: the log so far was written")

@@ -7,82 +7,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from exo_drake.cli.flags import (add_progress_flags, command_text,
-                                 progress_wanted)
-from exo_drake.experiments.protocol.experiment import DEFAULT_NOISE_NM
+from exo_drake.cli.flags import command_text, progress_wanted
+from exo_drake.cli.resolve import given_once, take_from_set
 from exo_drake.experiments.batch.protocol_sweep import (plan_protocol_sweep,
                                                         run_protocol_sweep)
 from exo_drake.experiments.batch.sweep import (SweepConfig, SweepError,
                                                plan_sweep, run_sweep)
-from exo_drake.runs.workers import cap_jobs
+from exo_drake.experiments.protocol.experiment import DEFAULT_NOISE_NM
 from exo_drake.runs.run_folder import RunFolder, RunFolderError
 from exo_drake.runs.warning_log import LOG_NAME, captured_warnings
-
-HELP = ("sweep scenario or parameter fields over a grid or a random sample "
-        "(each point a trial, on a local Dask cluster or --scheduler) into "
-        "results.csv, a figure per field and report.md; a rerun resumes")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="sweep folder: results.csv, report.md, fig_<field>.png,"
-                        " sweep.json and points/<field=value,...>/seed<k>/; "
-                        "the same command again resumes into it")
-    p.add_argument("--grid", action="append", default=[], metavar="SPEC",
-                   help="a swept field: FIELD=LO:HI:N (N evenly spaced "
-                        "values) or FIELD=V1,V2,..; FIELD a --set key (e.g. "
-                        "cuffs.thigh.stiffness, person.joint_stiffness) or "
-                        "params.<exo parameter> (e.g. "
-                        "params.virtual_mass_single.thigh); repeatable: the "
-                        "points are the product")
-    p.add_argument("--random", action="append", default=[], metavar="SPEC",
-                   help="a randomly sampled field: FIELD=LO:HI (uniform; "
-                        "repeatable, drawn together --samples times)")
-    p.add_argument("--samples", type=int, default=None, metavar="N",
-                   help="with --random: number of random points")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="seed of the random sample and base of the trials' "
-                        "seeds (default 0)")
-    p.add_argument("--seeds", type=int, default=1, metavar="N",
-                   help="trials per point, each with its own sensor-noise "
-                        "seed, the same seeds at every point (default 1)")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE",
-                   help="fixed override for every trial, as `simulate --set`"
-                        " (params.<field>=VALUE for an exo parameter); "
-                        "repeatable")
-    p.add_argument("--controller", choices=("wecc", "simplified", "none"),
-                   help="controller of every trial (default: the scenario's)")
-    p.add_argument("--mode", choices=("transparent", "haptic"),
-                   help="mode of every trial (default: the scenario's)")
-    p.add_argument("--duration", type=float, default=10.0, metavar="S",
-                   help="seconds per trial (default 10)")
-    p.add_argument("--noise", type=float, default=None, metavar="NM",
-                   help="strain-gauge noise std of every trial (default "
-                        "0.1 Nm, as experiment)")
-    p.add_argument("--scenario", metavar="FILE",
-                   help="base scenario YAML (default models/scenarios/default.yaml)")
-    p.add_argument("--protocol", choices=("transparency", "haptic"),
-                   help="at every point run the paper's protocol (all its "
-                        "conditions on --subjects subjects x --seeds trials, "
-                        "as `experiment`) instead of one trial; results.csv "
-                        "then has Table VI/VIII's cells per point and "
-                        "condition on the paper's basis and in ground truth")
-    p.add_argument("--subjects", type=int, default=1, metavar="N",
-                   help="with --protocol: 1..3 subjects (mean, light, heavy; "
-                        "default 1)")
-    p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="local Dask workers, >= 1 (default: all cores; capped "
-                        "by the cores and the available memory)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on an existing Dask cluster, e.g. "
-                        "tcp://10.0.0.5:8786 (docs/sweeps.md)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="discard a sweep already in --out and run every "
-                        "point again")
-    add_progress_flags(p)
-    p.add_argument("--no-progress", action="store_true",
-                   help="the same as --quiet")
+from exo_drake.runs.workers import cap_jobs
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -106,13 +40,17 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         return fail(f"--jobs: must be an integer >= 1, got {args.jobs}")
+    given_once("sweep", args)
+    for flag in ("--duration", "--noise"):
+        take_from_set("sweep", args, flag)
+    own = {} if args.duration is None else {"duration": args.duration}
     cfg = SweepConfig(
         grid=tuple(args.grid), random=tuple(args.random), samples=args.samples,
         seed=args.seed, seeds=args.seeds, overrides=tuple(args.overrides),
-        controller=args.controller, mode=args.mode, duration=args.duration,
+        controller=args.controller, mode=args.mode, **own,
         noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
         scenario_file=args.scenario, jobs=args.jobs, scheduler=args.scheduler,
-        progress=progress_wanted(args) and not args.no_progress,
+        progress=progress_wanted(args),
         command=command_line(args), protocol=args.protocol,
         subjects=args.subjects)
     if args.protocol:

@@ -50,7 +50,6 @@ the dataclass field types, which must be real types, not strings.)
 
 import dataclasses as dc
 import math
-import re
 from pathlib import Path
 from typing import Any, Callable, Dict, Sequence
 
@@ -63,6 +62,7 @@ from pydrake.visualization import VisualizationConfig
 
 from exo_drake.config.controller import ControllerConfig, ControllerConfigError
 from exo_drake.config.params import MODELS_DIR, yaml_error_message
+from exo_drake.ports import DEFAULT_LCM_URL, LCM_URL
 
 SCENARIO_DIR = MODELS_DIR / "scenarios"
 DEFAULT_SCENARIO_FILE = SCENARIO_DIR / "default.yaml"
@@ -76,14 +76,11 @@ IMPEDANCES = ("uniform", "literature")
 MAX_DURATION = 3600.0   # s, the longest trial (person_reference.py builds for it)
 TIME_STEP = 0.0015      # s, the discrete plant's step (the convergence test
                         # picks it: tests/test_time_step.py)
-DEFAULT_LCM_URL = "memq://null"   # in-process, no network, no robot
 # Drake's discrete contact approximations (MultibodyPlantConfig); the
 # station's geometry has point contact only (station.point_contact_only).
 CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged", "tamsi")
 CONTACT_MODELS = ("point",)
 SURFACE_REPRESENTATIONS = ("triangle", "polygon")
-# LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file.
-LCM_URL = re.compile(r"^(udpm|memq|tcpq|file)://[^\s]*$")
 
 
 class ScenarioError(ValueError):
@@ -560,6 +557,15 @@ def override_fields(key: str) -> tuple[str, ...]:
     """The dotted scenario fields an override ``key`` sets (a shorthand's
     fields, else ``key``)."""
     return SHORTHAND_FIELDS.get(key.strip(), (key.strip(),))
+
+
+def fields_clash(a: str, b: str) -> bool:
+    """Whether overrides of keys ``a`` and ``b`` set a field in common
+    (the shorthands by the fields they stand for: ``controller`` and
+    ``controller.kind``, ``mode`` and ``controller.mode``, ``subject`` and
+    ``subject.body_mass`` clash)."""
+    return any(x == y or x.startswith(y + ".") or y.startswith(x + ".")
+               for x in override_fields(a) for y in override_fields(b))
 
 
 def _merge(into: dict, new: dict) -> dict:

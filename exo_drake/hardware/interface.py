@@ -27,9 +27,9 @@ from exo_drake.hardware.decoder import StatusDecoder
 from exo_drake.hardware.encoder import CommandEncoder, ControllerMode
 from exo_drake.config.params import ExoParams, ParamError
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+# the channel names of the bus, defined with the port contract
+from exo_drake.ports import COMMAND_CHANNEL, STATUS_CHANNEL  # noqa: F401
 
-STATUS_CHANNEL = "EXO_STATUS"
-COMMAND_CHANNEL = "EXO_COMMAND"
 
 # Decoder outputs besides SENSOR_PORTS, as exposed by the interface.
 STATUS_PORTS = {

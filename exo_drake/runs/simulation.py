@@ -338,14 +338,6 @@ def progress_bar(duration: float):
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
 
 
-def load_scenario_checked(path: str | Path | None = None,
-                          overrides: Sequence[str] = ()) -> Scenario:
-    """:func:`~exo_drake.config.scenario.load_scenario` (every failure a
-    one-line ``ScenarioError`` naming the file or override and the
-    field)."""
-    return load_scenario(path, overrides)
-
-
 def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
                    params: ExoParams | None = None, progress: bool = False,
                    meshcat=None, record_html: str | Path | None = None,

@@ -42,11 +42,12 @@ from exo_drake.experiments.protocol.experiment import (ExperimentConfig,
                                                        run_experiment)
 from exo_drake.experiments.batch.sweep import (LINK, PARAMS_PREFIX,
                                                SweepConfig, SweepError,
-                                               _check_definition, _clash,
+                                               _check_definition,
                                                _points, _value, axes_of,
                                                point_name,
                                                point_trial_overrides)
 from exo_drake.experiments.batch.sweep_report import JOINTS, PHASES
+from exo_drake.config.scenario import fields_clash
 from exo_drake.experiments.protocol.trial_analysis import EXPERIMENT_CONDITIONS
 from exo_drake.logs import paper_values as pv
 
@@ -99,7 +100,7 @@ def plan_protocol_sweep(config: SweepConfig, out_dir: str | Path, *,
     axes = axes_of(config)
     for f in (f for a in axes for f in a.field.split(LINK)):
         # the conditions' fields, whichever spelling (controller.mode too)
-        if any(_clash(f, k) for k in ("controller", "mode", "drive",
+        if any(fields_clash(f, k) for k in ("controller", "mode", "drive",
                                       "subject")):
             raise SweepError(f"--grid {f}: the protocol sets it")
     out = Path(out_dir)

@@ -55,10 +55,10 @@ from exo_drake.experiments.batch.sweep_report import write_sweep_report
 from exo_drake.config.params import (ExoParams, ParamError, load_params,
                                      load_typed_yaml, validate)
 from exo_drake.runs.run_folder import RUN_FILES
-from exo_drake.runs.simulation import load_scenario_checked, run_simulation
+from exo_drake.runs.simulation import run_simulation
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
                                        _override_to_yaml, load_scenario,
-                                       override_fields, scenario_to_yaml)
+                                       fields_clash, scenario_to_yaml)
 
 PARAMS_PREFIX = "params."
 MAX_POINTS = 10000
@@ -233,15 +233,15 @@ def axes_of(config: SweepConfig) -> list[Axis]:
                          f"cuffs.thigh.stiffness=1000:20000:6 ({RANGE_FORM})")
     fields = [f for a in axes for f in a.field.split(LINK)]
     dup = {f for i, f in enumerate(fields) for g in fields[:i]
-           if _clash(f, g)}
+           if fields_clash(f, g)}
     if dup:
         raise SweepError(f"--grid/--random: {sorted(dup)} swept twice")
     fixed = {o.partition("=")[0].strip() for o in config.overrides}
-    both = {f for f in fields for k in fixed if _clash(f, k)}
+    both = {f for f in fields for k in fixed if fields_clash(f, k)}
     if both:
         raise SweepError(f"--set: {sorted(both)} is also swept")
     for flag, name in (("--controller", "controller"), ("--mode", "mode")):
-        if getattr(config, name) and any(_clash(name, f) for f in fields):
+        if getattr(config, name) and any(fields_clash(name, f) for f in fields):
             raise SweepError(f"{flag}: {name} is also swept")
     n = math.prod(len(a.values) for a in axes if a.kind == "grid") * (
         config.samples or 1)
@@ -250,15 +250,6 @@ def axes_of(config: SweepConfig) -> list[Axis]:
                          f"{config.seeds} seeds is more than {MAX_POINTS} "
                          "trials")
     return axes
-
-
-def _clash(a: str, b: str) -> bool:
-    """Whether overrides of keys ``a`` and ``b`` set a field in common
-    (the shorthands by the fields they stand for: ``controller`` and
-    ``controller.kind``, ``mode`` and ``controller.mode``, ``subject`` and
-    ``subject.body_mass`` clash)."""
-    return any(x == y or x.startswith(y + ".") or y.startswith(x + ".")
-               for x in override_fields(a) for y in override_fields(b))
 
 
 def _points(axes: Sequence[Axis]) -> list[list[tuple[str, str]]]:
@@ -309,6 +300,11 @@ def plan_sweep(config: SweepConfig, out_dir: str | Path, *,
         raise SweepError(f"--noise: in [0, 10] Nm, got {config.noise!r}")
     if not (isinstance(config.seed, int) and 0 <= config.seed < 2 ** 32):
         raise SweepError(f"--seed: an integer in [0, 2^32), got {config.seed!r}")
+    for o in config.overrides:
+        for field, by in (("duration", "--duration"),
+                          ("seed", "--seed/--seeds (each trial's own)")):
+            if fields_clash(o.partition("=")[0].strip(), field):
+                raise SweepError(f"--set {o}: {field} is set by {by}")
     axes = axes_of(config)
     out = Path(out_dir)
     _check_definition(out, config, overwrite)
@@ -324,7 +320,7 @@ def plan_sweep(config: SweepConfig, out_dir: str | Path, *,
         over = point_trial_overrides(config, point, pdir, fixed)
         for k in range(config.seeds):
             seed = trial_seed(config.seed, "sweep", "", "", k)
-            sc = load_scenario_checked(base, [
+            sc = load_scenario(base, [
                 *fixed, *over,
                 f"duration={float(config.duration)!r}", f"seed={seed}"])
             d = pdir / f"seed{k}"
@@ -347,7 +343,7 @@ def point_trial_overrides(config: SweepConfig, point, pdir: Path,
     scen = [o for o in over if not o.startswith(PARAMS_PREFIX)]
     par = [o for o in (*config.overrides, *over) if o.startswith(PARAMS_PREFIX)]
     try:
-        sc0 = load_scenario_checked(config.scenario_file or
+        sc0 = load_scenario(config.scenario_file or
                                     DEFAULT_SCENARIO_FILE, [*fixed, *scen])
     except ScenarioError as e:
         raise SweepError(f"{name}: {str(e).splitlines()[0]}") from e

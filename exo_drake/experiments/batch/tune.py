@@ -46,9 +46,9 @@ from exo_drake.experiments.batch.tune_report import (JOINT, TABLE_IV, TUNED,
                                                      write_tune_report)
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.config.params import load_params
-from exo_drake.runs.simulation import load_scenario_checked
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
-                                       load_subjects, scenario_to_yaml)
+                                       load_scenario, load_subjects,
+                                       scenario_to_yaml)
 
 MASSES = tuple(f"{g}.{link}" for g in ("single", "double")
                for link in ("backpack", "thigh", "shank"))
@@ -178,7 +178,7 @@ class Tuner:
         self.fixed_params = [o for o in config.overrides
                              if o.startswith(PARAMS_PREFIX)]
         try:
-            sc = load_scenario_checked(self.base, self.fixed)
+            sc = load_scenario(self.base, self.fixed)
         except ScenarioError as e:
             raise TuneError(f"--set: {str(e).splitlines()[0]}") from e
         self.params_file = sc.params_file
@@ -230,7 +230,7 @@ class Tuner:
         elif self.params_file:
             extra = [f"params_file={self.params_file}"]
         seed = trial_seed(self.config.seed, "tune", "", subject, 0)
-        sc = load_scenario_checked(self.base, [
+        sc = load_scenario(self.base, [
             *self.fixed, *extra, f"subject={subject}", f"seed={seed}"])
         t = PointTrial(name, dict(scales), 0, sc, str(pdir / subject))
         t = _resume_state(t, scenario_to_yaml(sc), self.overwrite)

@@ -1,6 +1,6 @@
 """A user's own friction-identification recording (Section II-C) as
 :class:`~exo_drake.experiments.friction.identification.FrictionData`: a CSV with the
-documented columns (:func:`~exo_drake.experiments.friction.identification.load_friction_csv`)
+documented columns (:func:`~exo_drake.experiments.friction.csv_log.load_friction_csv`)
 or an LCM event log of the exo channels -- what ``lcm-logger`` records on
 the bus of ``exo-drake hardware`` (``EXO_STATUS``, ``EXO_COMMAND``) while the
 exo hangs by its backpack and the chirp torques of eq. 12 are commanded.
@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.experiments.friction.identification import (FrictionData,
-                                                           load_friction_csv)
+from exo_drake.experiments.friction.identification import FrictionData
+from exo_drake.experiments.friction.csv_log import load_friction_csv
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
 from exo_drake.hardware.lcm_log import LogEvent, read_log
 from exo_drake.hardware.lcmtypes import exo_command, exo_status

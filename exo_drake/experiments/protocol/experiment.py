@@ -78,8 +78,8 @@ import numpy as np
 from exo_drake.runs.cluster import TaskResult, dask_client, run_tasks
 from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
                                                            FrictionResult,
-                                                           identify_friction,
-                                                           save_friction_csv)
+                                                           identify_friction)
+from exo_drake.experiments.friction.csv_log import save_friction_csv
 from exo_drake.experiments.protocol.report import _jsonable, write_report
 from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
                                                   TrialSpec, cancelled_outcome,
@@ -88,10 +88,22 @@ from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.runs.run_folder import RUN_FILES
-from exo_drake.runs.simulation import load_scenario_checked
-from exo_drake.config.scenario import DEFAULT_SCENARIO_FILE, ScenarioError
+from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
+                                       fields_clash, load_scenario)
 
 EXPERIMENTS = ("transparency", "haptic", "friction")
+# the scenario fields every trial gets from the experiment, never by --set
+# (a --set that refines a condition, controller.form=diagram, is applied
+# after it in every condition)
+SET_BY_EXPERIMENT = {
+    "controller.kind": "the experiment's conditions",
+    "controller.observer": "the experiment's conditions",
+    "mode": "the experiment's conditions",
+    "drive": "the experiment's conditions",
+    "subject": "--subjects",
+    "duration": "--duration",
+    "seed": "--seed (each trial's own, derived from it)",
+}
 # Condition -> scenario overrides, as Section IV.
 PROTOCOLS: dict[str, dict[str, tuple[str, ...]]] = {
     "transparency": {
@@ -185,6 +197,11 @@ class ExperimentConfig:
                 <= MAX_DURATION_S):
             bad("--friction-period", f"must be in [1, {MAX_DURATION_S:g}] s "
                 f"(T of eq. 12, paper 60 s), got {self.friction_period!r}")
+        for o in self.overrides:
+            key = o.partition("=")[0].strip()
+            for field, by in SET_BY_EXPERIMENT.items():
+                if fields_clash(key, field):
+                    bad(f"--set {o}", f"{field} is set by {by}")
         if not self.friction_legs or any(l not in LEGS for l in self.friction_legs):
             bad("friction_legs", f"each one of {list(LEGS)}, got "
                 f"{list(self.friction_legs)}")
@@ -259,12 +276,14 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
             for exp in config.experiments:
                 for cond, cond_over in PROTOCOLS.get(exp, {}).items():
                     seed = trial_seed(config.seed, exp, cond, subject, k)
+                    # the --set items after the condition: they refine
+                    # it (controller.form=diagram) in every condition
                     over = [f"subject={subject}",
                             f"sensors.torque_noise_std={float(config.noise)!r}",
-                            *config.overrides, *cond_over,
+                            *cond_over, *config.overrides,
                             f"duration={float(config.duration)!r}", f"seed={seed}"]
                     try:
-                        sc = load_scenario_checked(config.scenario_file or
+                        sc = load_scenario(config.scenario_file or
                                                    DEFAULT_SCENARIO_FILE, over)
                     except ScenarioError as e:
                         raise ExperimentError(f"--scenario/--set: {e}") from e
@@ -298,7 +317,7 @@ def plan_friction(config: ExperimentConfig, out_dir: str | Path | None = None, *
 
 def _params_file(config: ExperimentConfig) -> str:
     try:
-        sc = load_scenario_checked(config.scenario_file or DEFAULT_SCENARIO_FILE,
+        sc = load_scenario(config.scenario_file or DEFAULT_SCENARIO_FILE,
                                    list(config.overrides))
     except ScenarioError as e:
         raise ExperimentError(f"--scenario/--set: {e}") from e

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from exo_drake.experiments.friction.identification import (FrictionData,
-                                                           load_friction_csv)
+from exo_drake.experiments.friction.identification import FrictionData
+from exo_drake.experiments.friction.csv_log import load_friction_csv
 from exo_drake.experiments.friction.rig import (RigConfig,
                                                 simulate_hanging_chirp)
 from exo_drake.experiments.protocol.trial_analysis import (TrialMeta,
