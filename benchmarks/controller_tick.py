@@ -13,7 +13,8 @@ import argparse
 from exo_drake.runs.bench import (DiagramTicker, stream_statistics, summary,
                                   time_ticks, walking_stream)
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
-from exo_drake.control.factory import (make_simplified_controller,
+from exo_drake.control.factory import (ControllerConfig,
+                                       make_simplified_controller,
                                        make_wecc_controller)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import load_params
@@ -28,16 +29,17 @@ def main() -> None:
     wbd = WholeBodyDynamics(params)
     makers = {
         "WECC fused (fast path)":
-            lambda: make_wecc_controller(params, form="fused", dynamics=wbd),
+            lambda: make_wecc_controller(params, dynamics=wbd),
         "WECC multi-system Diagram":
-            lambda: make_wecc_controller(params, form="diagram", dynamics=wbd),
+            lambda: make_wecc_controller(
+                params, ControllerConfig(form="diagram"), dynamics=wbd),
         "WECC fused, QP rebuilt":
-            lambda: make_wecc_controller(params, form="fused",
-                                         qp_solver=RebuiltSolver(),
+            lambda: make_wecc_controller(params, solver=RebuiltSolver(),
                                          dynamics=wbd),
         "simplified fused": lambda: make_simplified_controller(params),
         "simplified Diagram":
-            lambda: make_simplified_controller(params, form="diagram"),
+            lambda: make_simplified_controller(params, ControllerConfig(
+                kind="simplified", form="diagram")),
     }
     print(stream_statistics(params, stream))
     print(f"{'tick [µs]':<28s} {'median':>8s} {'p99':>8s} {'max':>8s}")

@@ -10,7 +10,8 @@ from pydrake.systems.analysis import Simulator
 
 from exo_drake.cli import diagrams as diagrams_cmd
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
-from exo_drake.control.factory import (make_simplified_controller,
+from exo_drake.control.factory import (ControllerConfig,
+                                       make_simplified_controller,
                                        make_wecc_controller)
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS,
                              Fault, GaitState)
@@ -31,11 +32,11 @@ STANDING = {
 @pytest.fixture(scope="module")
 def diagrams(params, wbd):
     return {"wecc": make_wecc_controller(params, dynamics=wbd),
-            "wecc_diagram": make_wecc_controller(params, form="diagram",
-                                                 dynamics=wbd),
+            "wecc_diagram": make_wecc_controller(
+                params, ControllerConfig(form="diagram"), dynamics=wbd),
             "simplified": make_simplified_controller(params),
-            "simplified_diagram": make_simplified_controller(params,
-                                                             form="diagram")}
+            "simplified_diagram": make_simplified_controller(
+                params, ControllerConfig(kind="simplified", form="diagram"))}
 
 
 def ports(system, kind):
@@ -93,7 +94,7 @@ def test_standing_gives_finite_torques_within_limits(diagrams, params, name):
 def test_fast_and_rebuilt_qp_diagrams_agree(params, wbd):
     fast = make_wecc_controller(params, dynamics=wbd)
     rebuilt = make_wecc_controller(params, dynamics=wbd,
-                                   qp_solver=RebuiltSolver())
+                                   solver=RebuiltSolver())
     _, a = run_ticks(fast, params, STANDING, 4)
     _, b = run_ticks(rebuilt, params, STANDING, 4)
     np.testing.assert_allclose(a["motor_torque"], b["motor_torque"],
@@ -112,8 +113,8 @@ def test_nan_sensor_gives_zero_torque_and_fault(diagrams, params, name):
 
 
 def test_haptic_mode_simulates(params, wbd):
-    d = make_wecc_controller(params, mode="haptic", dynamics=wbd,
-                             use_horizontal_grf=False)
+    d = make_wecc_controller(params, ControllerConfig(
+        mode="haptic", use_horizontal_grf=False), dynamics=wbd)
     ctx = d.CreateDefaultContext()
     for name, val in STANDING.items():
         d.GetInputPort(name).FixValue(ctx, np.asarray(val, dtype=float))

@@ -19,7 +19,6 @@ from exo_drake.control.fused import wecc as wecc_tick
 from exo_drake.control.factory import (ControllerConfig, ControllerConfigError,
                                        EstimatorOptions,
                                        load_controller_config, make_controller)
-from exo_drake.config.params import _validate
 from exo_drake.runs.simulation import build_simulation, controller_config
 from exo_drake.config import scenario as scenario_module
 from exo_drake.config.scenario import load_scenario
@@ -190,7 +189,8 @@ def test_block_configs_are_the_struct_types_the_kernels_take(params, wbd):
     # The per-tick kernels are called without numba's type dispatch, so the
     # configs made from the parameters must be exactly the declared types.
     cfg = wecc_tick.WeccConfig.from_params(
-        params, mode="haptic", estimator_inertia="measured", dynamics=wbd)
+        params, ControllerConfig(mode="haptic", estimator=EstimatorOptions(
+            inertia="measured")), dynamics=wbd)
     assert numba.typeof(cfg) == wecc_tick.WECC_T
     for value, declared in (
             (cfg.gait, gait_state_machine.GAIT_T),
@@ -219,18 +219,6 @@ def _calls_of(code, fn) -> int:
     finally:
         sys.setprofile(None)
     return n
-
-
-@pytest.mark.parametrize("config", [
-    ControllerConfig(), ControllerConfig(form="diagram"),
-    ControllerConfig(kind="simplified", form="diagram"),
-    ControllerConfig(kind="simplified")])
-def test_make_controller_validates_the_params_once(params, wbd, config):
-    # Each block of control/ checks its params (3 of them in the fused
-    # WECC, 11 in the multi-system Diagram); the factory checks them once.
-    n = _calls_of(_validate.__code__,
-                  lambda: make_controller(config, params, dynamics=wbd))
-    assert n == 1
 
 
 def test_a_simulation_validates_the_scenario_once(monkeypatch):

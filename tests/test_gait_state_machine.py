@@ -12,7 +12,7 @@ from exo_drake.control.blocks.gait_state_machine import (GaitConfig,
                                                          GaitStateMachine,
                                                          classify_contact,
                                                          gait_update)
-from exo_drake.config.params import load_params
+from exo_drake.config.params import ParamError, load_params, validate
 from exo_drake.ports import Fault, GaitState
 
 FL, LS, RS, DS = (GaitState.FLIGHT, GaitState.LEFT_STANCE,
@@ -254,5 +254,7 @@ def test_bad_arguments(params):
         GaitStateMachine(params, gamma_max=0.0)
     with pytest.raises(ValueError, match="negative_force_tolerance"):
         GaitStateMachine(params, negative_force_tolerance=-1.0)
-    with pytest.raises(ValueError, match="f_lim_mode"):
-        GaitStateMachine(with_gait(params, f_lim_mode="percent"))
+    # the params are checked where they are made, not by the block
+    with pytest.raises(ParamError, match="gait.f_lim_mode: must be one of "
+                       r"\['ratio', 'absolute'\], got 'percent'"):
+        validate(with_gait(params, f_lim_mode="percent"))

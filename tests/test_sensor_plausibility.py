@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from exo_drake.runs.bench import DiagramTicker, walking_stream
+from exo_drake.config.controller import ControllerConfig
 from exo_drake.control.diagrams import (make_simplified_controller,
                                         make_wecc_controller)
 from exo_drake.control.blocks.sensor_plausibility import (PlausibilityConfig,
@@ -113,7 +114,7 @@ def test_one_implausible_reading_never_drives_the_command_to_a_limit(
     measured 0.06 WECC, 0.73 simplified); 30 ticks later the commands are
     the clean run's within 0.01 Nm (measured 0.003)."""
     ctrl = (make_simplified_controller(params) if make == "simplified" else
-            make_wecc_controller(params, form=make))
+            make_wecc_controller(params, ControllerConfig(form=make)))
     runs = []
     for bad in (False, True):
         ticker = DiagramTicker(ctrl, period=params.control_period)

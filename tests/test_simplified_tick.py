@@ -41,12 +41,12 @@ def stream(params):
 def run_side_by_side(params, stream, n=None, **kw):
     """Both Diagrams over the stream; returns what was seen (gait states,
     fault bits)."""
-    multi = DiagramTicker(make_simplified_controller(params, form="diagram",
-                                                     **kw),
-                          period=params.control_period)
-    fused = DiagramTicker(make_simplified_controller(params, form="fused",
-                                                     **kw),
-                          period=params.control_period)
+    multi = DiagramTicker(make_simplified_controller(
+        params, ControllerConfig(kind="simplified", form="diagram", **kw)),
+        period=params.control_period)
+    fused = DiagramTicker(make_simplified_controller(
+        params, ControllerConfig(kind="simplified", form="fused", **kw)),
+        period=params.control_period)
     seen = {"states": set(), "faults": 0}
     for k in range(n or stream.n):
         r = stream.tick(k)
@@ -119,8 +119,8 @@ def test_leg_kernel_equals_drake_pendulums(params):
 def test_configs_are_the_struct_types_the_kernels_take(params):
     # The tick's kernels are called without numba's type dispatch: the
     # configs made from the parameters must be exactly the declared types.
-    cfg = SimplifiedTickConfig.from_params(params, mode="haptic",
-                                           haptic_filter_order=2)
+    cfg = SimplifiedTickConfig.from_params(params, ControllerConfig(
+        kind="simplified", mode="haptic", haptic_filter_order=2))
     assert numba.typeof(cfg) == SIMPLIFIED_TICK_T
     assert numba.typeof(cfg.control) == SIMPLIFIED_T
     assert numba.typeof(cfg.control.legs) == LEG_MODELS_T
@@ -129,7 +129,7 @@ def test_configs_are_the_struct_types_the_kernels_take(params):
 @pytest.mark.parametrize("make", [make_simplified_controller,
                                   make_wecc_controller])
 def test_an_unknown_form_is_a_one_line_error(params, make):
-    with pytest.raises(ValueError) as e:
-        make(params, form="multi")
+    with pytest.raises(ValueError) as e:   # a config built in code
+        make(params, ControllerConfig(form="multi"))
     assert str(e.value) == ("form: must be one of fused, diagram; "
                             "got 'multi'")

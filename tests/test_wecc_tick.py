@@ -8,7 +8,8 @@ import pytest
 
 from exo_drake.runs.bench import DiagramTicker, SensorStream, walking_stream
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
-from exo_drake.control.factory import make_wecc_controller
+from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
+                                       make_wecc_controller)
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS,
                              Fault, GaitState)
 
@@ -32,14 +33,17 @@ def stream(params):
 def run_side_by_side(params, wbd, stream, n=None, **kw):
     """Both Diagrams over the stream; returns the fused system and what
     was seen (states, QP paths, fault bits)."""
-    kw_multi = dict(kw)
-    if kw.get("qp_solver") == "rebuilt":  # one solver object per controller
-        kw_multi["qp_solver"] = RebuiltSolver()
-        kw["qp_solver"] = RebuiltSolver()
-    multi = DiagramTicker(make_wecc_controller(params, dynamics=wbd,
-                                               form="diagram", **kw_multi),
-                          period=params.control_period)
-    fused_d = make_wecc_controller(params, dynamics=wbd, form="fused", **kw)
+    rebuilt = kw.pop("solver", None) == "rebuilt"
+    est = {k.removeprefix("estimator_"): kw.pop(k) for k in list(kw)
+           if k.startswith("estimator_")}
+
+    def make(form):   # one solver object per controller
+        return make_wecc_controller(
+            params, ControllerConfig(form=form,
+                                     estimator=EstimatorOptions(**est), **kw),
+            dynamics=wbd, solver=RebuiltSolver() if rebuilt else None)
+    multi = DiagramTicker(make("diagram"), period=params.control_period)
+    fused_d = make("fused")
     fused = DiagramTicker(fused_d, period=params.control_period)
     tick = fused_d.GetSubsystemByName("wecc_tick")
     seen = {"states": set(), "paths": set(), "faults": 0}
@@ -78,8 +82,8 @@ def test_fused_equals_multi_system_haptic_fsr(params, wbd, stream):
 
 
 @pytest.mark.parametrize("kw", [
-    {"estimator_method": "eq19"}, {"qp_solver": "rebuilt"},
-    {"qp_solver": "drake"}, {"mode": "haptic", "haptic_filter_order": 2}])
+    {"estimator_method": "eq19"}, {"solver": "rebuilt"},
+    {"solver": "drake"}, {"mode": "haptic", "haptic_filter_order": 2}])
 def test_fused_other_configurations(params, wbd, stream, kw):
     # The literal eq. 19, the QP rebuilt or solved by Drake every tick, the
     # second-order haptic filter: still equal to the multi-system Diagram.
@@ -97,7 +101,7 @@ def test_fused_with_the_inertial_term(params, wbd, stream, inertia):
 
 
 def test_fused_port_contract_and_period(params, wbd):
-    d = make_wecc_controller(params, dynamics=wbd, form="fused")
+    d = make_wecc_controller(params, dynamics=wbd)
     ins = {d.get_input_port(i).get_name(): d.get_input_port(i).size()
            for i in range(d.num_input_ports())}
     outs = {d.get_output_port(i).get_name(): d.get_output_port(i).size()

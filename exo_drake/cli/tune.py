@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
               f"walk(s) per subject -> {args.out}", file=sys.stderr)
         with captured_warnings(Path(args.out) / LOG_NAME) as caught:
             try:
-                result = run_tune(cfg, args.out, overwrite=args.overwrite)
+                result = run_tune(cfg, args.out, overwrite=args.overwrite,
+                                  checked=True)
             except TuneError as e:
                 return fail(str(e))
     finally:

@@ -29,9 +29,11 @@ the field types.)
 """
 
 import dataclasses as dc
-import math
 
 from pydrake.common.yaml import yaml_load_typed
+
+from exo_drake.config import checker
+from exo_drake.config.checker import BOOL, Table, number, one_of, rule
 
 KINDS = ("wecc", "simplified")
 MODES = ("transparent", "haptic")
@@ -77,44 +79,37 @@ class ControllerConfig:
 
     def validate(self, *, control_period: float = 0.003,
                  prefix: str = "") -> "ControllerConfig":
-        """Raise :class:`ControllerConfigError` naming the first bad field
-        (``prefix`` + its name, e.g. ``controller.kind``) and its allowed
-        values; returns ``self``."""
-        p = prefix
-        _one_of(self.kind, KINDS, p + "kind")
-        _one_of(self.mode, MODES, p + "mode")
-        _one_of(self.form, FORMS, p + "form")
-        for name in ("observer", "use_horizontal_grf",
-                     "include_rotor_inertia"):
-            if not isinstance(getattr(self, name), bool):
-                raise ControllerConfigError(
-                    f"{p}{name}: must be true or false, got "
-                    f"{getattr(self, name)!r}")
-        _one_of(self.solver, SOLVERS, p + "solver")
-        _one_of(self.haptic_filter_order, FILTER_ORDERS,
-                p + "haptic_filter_order")
-        e = self.estimator
-        _one_of(e.method, METHODS, p + "estimator.method")
-        _one_of(e.inertia, INERTIAS, p + "estimator.inertia")
-        nyquist = 0.5 / control_period
-        c = e.acceleration_cutoff_hz
-        if not (isinstance(c, (int, float)) and not isinstance(c, bool)
-                and math.isfinite(c) and 0 < c < nyquist):
-            raise ControllerConfigError(
-                f"{p}estimator.acceleration_cutoff_hz: must be in (0, "
-                f"{nyquist:g}) Hz, got {c!r}")
-        if self.kind == "simplified" and (
-                e != EstimatorOptions() or self.solver != "osqp"):
-            raise ControllerConfigError(
-                f"{p}estimator, {p}solver: options of the WECC controller; "
-                "the simplified controller has neither (leave the defaults)")
-        return self
+        """``self``, or :class:`ControllerConfigError` naming the first bad
+        field (``prefix`` + its name, e.g. ``controller.kind``) and its
+        allowed values (:func:`controller_table`); the estimator's cutoff
+        must be below the Nyquist frequency of ``control_period``."""
+        return checker.check(self, controller_table(control_period),
+                             ControllerConfigError, prefix=prefix)
 
 
-def _one_of(x, allowed, field: str) -> None:
-    if isinstance(x, bool) or x not in allowed:
-        raise ControllerConfigError(
-            f"{field}: must be one of {list(allowed)}, got {x!r}")
+def controller_table(control_period: float) -> Table:
+    """The rows :meth:`ControllerConfig.validate` checks."""
+    return (
+        ("kind", one_of(*KINDS)),
+        ("mode", one_of(*MODES)),
+        ("form", one_of(*FORMS)),
+        ("observer", BOOL),
+        ("use_horizontal_grf", BOOL),
+        ("include_rotor_inertia", BOOL),
+        ("solver", one_of(*SOLVERS)),
+        ("haptic_filter_order", one_of(*FILTER_ORDERS)),
+        ("estimator.method", one_of(*METHODS)),
+        ("estimator.inertia", one_of(*INERTIAS)),
+        ("estimator.acceleration_cutoff_hz",
+         number(0, 0.5 / control_period, lo_open=True, hi_open=True,
+                unit=" Hz")),
+        # the simplified controller has no estimator options and no QP
+        ("estimator", rule(
+            lambda e, c: c.kind != "simplified" or (
+                e == EstimatorOptions() and c.solver == "osqp"),
+            "options of the WECC controller; the simplified controller has "
+            "neither (leave the defaults)", names=("estimator", "solver"))),
+    )
 
 
 def load_controller_config(text: str) -> ControllerConfig:

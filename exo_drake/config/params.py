@@ -2,22 +2,23 @@
 
 Every default cites its source; ``models/x2_params.yaml`` repeats them with
 the same citations. Load with :func:`load_params`, which uses Drake's
-``yaml_load_typed`` (unknown keys are an error) and then validates ranges,
-raising :class:`ParamError` that names the offending field.
+``yaml_load_typed`` (unknown keys are an error) and then checks the ranges
+of :data:`PARAMS_TABLE` once, raising :class:`ParamError` that names the
+offending field.
 
 Joint order everywhere: left hip, left knee, right hip, right knee.
 """
 
 
-import contextlib
-import contextvars
 import dataclasses as dc
 import math
 from pathlib import Path
 from typing import List
 
-import yaml
-from pydrake.common.yaml import yaml_load_typed
+from exo_drake.config import checker
+from exo_drake.config.checker import (BOOL, Table, derived, number, one_of,
+                                      ref, rule, vector)
+from exo_drake.config.yaml_io import load_typed_yaml
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 DEFAULT_PARAMS_FILE = MODELS_DIR / "x2_params.yaml"
@@ -340,263 +341,97 @@ class ExoParams:
         return new
 
 
-def _check(cond: bool, field: str, msg: str) -> None:
-    if not cond:
-        raise ParamError(f"{field}: {msg}")
-
-
-def _finite(x: float) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)
-
-
-# The parameters :func:`validated_once` has checked, while its block runs.
-_CHECKED: contextvars.ContextVar = contextvars.ContextVar(
-    "exo_drake_checked_params", default=None)
-
-
-@contextlib.contextmanager
-def validated_once(p: ExoParams):
-    """Validate ``p`` once; inside the block :func:`validate` of this very
-    object returns at once. Every block of ``control/`` checks the params
-    it is built with; a factory that builds many of them
-    (:func:`exo_drake.control.factory.make_controller`) checks them once."""
-    validate(p)
-    token = _CHECKED.set(p)
-    try:
-        yield p
-    finally:
-        _CHECKED.reset(token)
+# -- the ranges of every field (the one checker, exo_drake.config.checker) ------
+_LINKS = ("upper_thigh", "lower_thigh", "upper_shank", "lower_shank", "foot")
+_NYQUIST = derived(lambda p: 0.5 / p.control_period, "Nyquist")
+PARAMS_TABLE: Table = (
+    *((f"inertials.{name}.{f}", spec) for name in _LINKS for f, spec in (
+        ("mass", number(0, lo_open=True, unit=" kg")),
+        ("inertia", number(0, lo_open=True, unit=" kg m^2")),
+        ("com_offset", number(0, 0.5, unit=" m")))),
+    ("inertials.backpack.mass", number(0, lo_open=True, unit=" kg")),
+    ("inertials.backpack.inertia", number(0, lo_open=True, unit=" kg m^2")),
+    ("inertials.backpack.com_up", number(-1, 1, unit=" m")),
+    ("inertials.backpack.com_forward", number(-1, 1, unit=" m")),
+    ("geometry.thigh_length", number(0.3, 0.5, unit=" m")),
+    ("geometry.shank_length", number(0.3, 0.5, unit=" m")),
+    ("inertials.lower_thigh.com_offset", rule(
+        lambda x, p: p.inertials.upper_thigh.com_offset + x
+        <= p.geometry.thigh_length, "thigh CoM offsets exceed the thigh length")),
+    ("inertials.lower_shank.com_offset", rule(
+        lambda x, p: p.inertials.upper_shank.com_offset + x
+        <= p.geometry.shank_length, "shank CoM offsets exceed the shank length")),
+    *((f"geometry.{f}", number(0, 0.6, lo_open=True, unit=" m"))
+      for f in ("hip_width", "ankle_height", "heel_back", "toe_forward")),
+    ("geometry.footplate_thickness", number(
+        0.002, derived(lambda p: 0.5 * p.geometry.ankle_height, "ankle_height/2"),
+        hi_open=True, unit=" m")),
+    ("drive.gear_ratio", number(1)),
+    ("drive.rotor_inertia", number(0, unit=" kg m^2")),
+    ("drive.coulomb", vector(4, number(0, 50), names="[LH, LK, RH, RK]")),
+    ("drive.viscous", vector(4, number(0, 50), names="[LH, LK, RH, RK]")),
+    ("drive.sign_band", number(0, 1, lo_open=True, unit=" rad/s")),
+    ("drive.transmission_stiffness",
+     number((1e3, "1e3"), (1e7, "1e7"), unit=" Nm/rad")),
+    ("drive.transmission_damping", number(0, (1e4, "1e4"), unit=" Nm s/rad")),
+    *((f"limits.{f}", number(0, lo_open=True))
+      for f in ("torque_max", "power_max", "velocity_max", "velocity_peak")),
+    ("limits.velocity_max", number(hi=ref("limits.velocity_peak"))),
+    ("limits.hip_min_deg", rule(lambda x, p: x < p.limits.hip_max_deg,
+                                "must be below limits.hip_max_deg")),
+    ("limits.knee_max_deg", rule(
+        lambda x, p: p.limits.knee_min_deg < x <= 0.0,
+        "knee range must satisfy knee_min_deg < knee_max_deg <= 0")),
+    ("sensors.torque_resolution_hip", number(0, 5, unit=" Nm")),
+    ("sensors.torque_resolution_knee", number(0, 5, unit=" Nm")),
+    ("plausibility.enabled", BOOL),
+    ("plausibility.angle_margin_deg", number(0, 30, unit=" deg")),
+    ("plausibility.joint_speed_shutdown",
+     number(ref("limits.velocity_peak"), 20, unit=" rad/s")),
+    ("plausibility.drive_torque_shutdown",
+     number(ref("limits.torque_max"), 1000, lo_open=True, unit=" Nm")),
+    ("plausibility.joint_torque_max",
+     number(ref("limits.torque_max"), 10000, unit=" Nm")),
+    ("plausibility.joint_torque_rate_max",
+     number((1e2, "1e2"), (1e7, "1e7"), unit=" Nm/s")),
+    ("plausibility.pitch_max", number(0.1, (math.pi / 2, "pi/2"), unit=" rad")),
+    ("plausibility.pitch_rate_max", number(0.1, 50, unit=" rad/s")),
+    ("plausibility.grf_vertical_max", number(100, (1e5, "1e5"), unit=" N")),
+    ("plausibility.grf_vertical_min", number(-1000, 0, unit=" N")),
+    ("plausibility.grf_friction_max", number(0.1, 10)),
+    ("plausibility.grf_margin", number(0, 1000, unit=" N")),
+    ("control_period", number((1e-4, "1e-4"), 0.05, unit=" s")),
+    *((f"{group}.{f}", number(0, 100, lo_open=True, unit=" kg m^2"))
+      for group in ("virtual_mass_single", "virtual_mass_double")
+      for f in ("backpack", "thigh", "shank")),
+    *((f"haptic.{row}.{f}", spec)
+      for row in ("hip_stance", "hip_swing", "knee_stance", "knee_swing")
+      for f, spec in (("k", number(0, unit=" Nm/rad")),
+                      ("c", number(0, unit=" Nm s/rad")),
+                      ("q_star_deg", number(-180, 180, unit=" deg")))),
+    ("haptic.filter_cutoff_hz",
+     number(0, _NYQUIST, lo_open=True, hi_open=True, unit=" Hz")),
+    ("gait.f_lim_mode", one_of("ratio", "absolute")),
+    ("gait.f_lim_ratio", number(0, 0.5, hi_open=True)),
+    ("gait.f_lim_absolute", number(0, unit=" N")),
+    ("gait.flight_force", number(0, unit=" N")),
+    ("gait.debounce", number(0, 2, unit=" s")),
+    ("gait.use_horizontal_grf", BOOL),
+    ("conditioning.cutoff_hz",
+     number(0, _NYQUIST, hi_open=True, unit=" Hz (0 = off)")),
+    ("conditioning.cocontraction_cutoff_hz",
+     number(0, _NYQUIST, hi_open=True, unit=" Hz (0 = removed)")),
+    ("conditioning.joint_stop_margin_deg",
+     number(0, 10, unit=" deg (0 = off)")),
+)
 
 
 def validate(p: ExoParams) -> ExoParams:
-    """Raise :class:`ParamError` naming the first field out of range
-    (at once for the params of a running :func:`validated_once`)."""
-    if p is _CHECKED.get():
-        return p
-    return _validate(p)
-
-
-def _validate(p: ExoParams) -> ExoParams:
-    for name in ("upper_thigh", "lower_thigh", "upper_shank", "lower_shank",
-                 "foot"):
-        link: LinkMass = getattr(p.inertials, name)
-        f = f"inertials.{name}"
-        _check(_finite(link.mass) and link.mass > 0, f + ".mass",
-               f"must be a finite mass > 0 kg, got {link.mass}")
-        _check(_finite(link.inertia) and link.inertia > 0, f + ".inertia",
-               f"must be a finite inertia > 0 kg m^2, got {link.inertia}")
-        _check(_finite(link.com_offset) and 0 <= link.com_offset <= 0.5,
-               f + ".com_offset", f"must be in [0, 0.5] m, got {link.com_offset}")
-    bp = p.inertials.backpack
-    _check(_finite(bp.mass) and bp.mass > 0, "inertials.backpack.mass",
-           f"must be a finite mass > 0 kg, got {bp.mass}")
-    _check(_finite(bp.inertia) and bp.inertia > 0, "inertials.backpack.inertia",
-           f"must be a finite inertia > 0 kg m^2, got {bp.inertia}")
-    for fld in ("com_up", "com_forward"):
-        v = getattr(bp, fld)
-        _check(_finite(v) and abs(v) <= 1.0, f"inertials.backpack.{fld}",
-               f"must be in [-1, 1] m, got {v}")
-    g = p.geometry
-    for fld in ("thigh_length", "shank_length"):
-        v = getattr(g, fld)
-        _check(_finite(v) and 0.3 <= v <= 0.5, f"geometry.{fld}",
-               f"must be in [0.3, 0.5] m, got {v}")
-    i = p.inertials
-    _check(i.upper_thigh.com_offset + i.lower_thigh.com_offset
-           <= g.thigh_length, "inertials.lower_thigh.com_offset",
-           "thigh CoM offsets exceed the thigh length")
-    _check(i.upper_shank.com_offset + i.lower_shank.com_offset
-           <= g.shank_length, "inertials.lower_shank.com_offset",
-           "shank CoM offsets exceed the shank length")
-    for fld in ("hip_width", "ankle_height", "heel_back", "toe_forward"):
-        v = getattr(g, fld)
-        _check(_finite(v) and 0 < v <= 0.6, f"geometry.{fld}",
-               f"must be in (0, 0.6] m, got {v}")
-    _check(_finite(g.footplate_thickness)
-           and 0.002 <= g.footplate_thickness < 0.5 * g.ankle_height,
-           "geometry.footplate_thickness",
-           f"must be in [0.002, ankle_height/2) m, got {g.footplate_thickness}")
-    d = p.drive
-    _check(_finite(d.gear_ratio) and d.gear_ratio >= 1, "drive.gear_ratio",
-           f"must be >= 1, got {d.gear_ratio}")
-    _check(_finite(d.rotor_inertia) and d.rotor_inertia >= 0,
-           "drive.rotor_inertia", f"must be >= 0 kg m^2, got {d.rotor_inertia}")
-    for fld in ("coulomb", "viscous"):
-        v = getattr(d, fld)
-        _check(len(v) == 4, f"drive.{fld}",
-               f"must have 4 entries [LH, LK, RH, RK], got {len(v)}")
-        _check(all(_finite(x) and 0 <= x <= 50 for x in v), f"drive.{fld}",
-               f"entries must be in [0, 50], got {v}")
-    _check(_finite(d.sign_band) and 0 < d.sign_band <= 1, "drive.sign_band",
-           f"must be in (0, 1] rad/s, got {d.sign_band}")
-    _check(_finite(d.transmission_stiffness)
-           and 1e3 <= d.transmission_stiffness <= 1e7,
-           "drive.transmission_stiffness",
-           f"must be in [1e3, 1e7] Nm/rad, got {d.transmission_stiffness}")
-    _check(_finite(d.transmission_damping)
-           and 0 <= d.transmission_damping <= 1e4,
-           "drive.transmission_damping",
-           f"must be in [0, 1e4] Nm s/rad, got {d.transmission_damping}")
-    lim = p.limits
-    for fld in ("torque_max", "power_max", "velocity_max", "velocity_peak"):
-        v = getattr(lim, fld)
-        _check(_finite(v) and v > 0, f"limits.{fld}", f"must be > 0, got {v}")
-    _check(lim.velocity_max <= lim.velocity_peak, "limits.velocity_max",
-           f"must not exceed limits.velocity_peak ({lim.velocity_peak})")
-    _check(lim.hip_min_deg < lim.hip_max_deg, "limits.hip_min_deg",
-           "must be below limits.hip_max_deg")
-    _check(lim.knee_min_deg < lim.knee_max_deg <= 0.0, "limits.knee_max_deg",
-           "knee range must satisfy knee_min_deg < knee_max_deg <= 0")
-    s = p.sensors
-    for fld in ("torque_resolution_hip", "torque_resolution_knee"):
-        v = getattr(s, fld)
-        _check(_finite(v) and 0 <= v <= 5, f"sensors.{fld}",
-               f"must be in [0, 5] Nm, got {v}")
-    _validate_plausibility(p)
-    _check(_finite(p.control_period) and 1e-4 <= p.control_period <= 0.05,
-           "control_period", f"must be in [1e-4, 0.05] s, got {p.control_period}")
-    for grp in ("virtual_mass_single", "virtual_mass_double"):
-        vm = getattr(p, grp)
-        for fld in ("backpack", "thigh", "shank"):
-            v = getattr(vm, fld)
-            _check(_finite(v) and 0 < v <= 100, f"{grp}.{fld}",
-                   f"must be in (0, 100] kg m^2, got {v}")
-    h = p.haptic
-    for row in ("hip_stance", "hip_swing", "knee_stance", "knee_swing"):
-        gains = getattr(h, row)
-        _check(_finite(gains.k) and gains.k >= 0, f"haptic.{row}.k",
-               f"must be >= 0 Nm/rad, got {gains.k}")
-        _check(_finite(gains.c) and gains.c >= 0, f"haptic.{row}.c",
-               f"must be >= 0 Nm s/rad, got {gains.c}")
-        _check(_finite(gains.q_star_deg) and abs(gains.q_star_deg) <= 180,
-               f"haptic.{row}.q_star_deg", "must be in [-180, 180] deg")
-    _check(_finite(h.filter_cutoff_hz) and 0 < h.filter_cutoff_hz
-           < 0.5 / p.control_period, "haptic.filter_cutoff_hz",
-           f"must be in (0, Nyquist={0.5 / p.control_period:g}) Hz")
-    gt = p.gait
-    _check(gt.f_lim_mode in ("ratio", "absolute"), "gait.f_lim_mode",
-           f"must be 'ratio' or 'absolute', got {gt.f_lim_mode!r}")
-    _check(_finite(gt.f_lim_ratio) and 0 <= gt.f_lim_ratio < 0.5,
-           "gait.f_lim_ratio", f"must be in [0, 0.5), got {gt.f_lim_ratio}")
-    _check(_finite(gt.f_lim_absolute) and gt.f_lim_absolute >= 0,
-           "gait.f_lim_absolute", f"must be >= 0 N, got {gt.f_lim_absolute}")
-    _check(_finite(gt.flight_force) and gt.flight_force >= 0,
-           "gait.flight_force", f"must be >= 0 N, got {gt.flight_force}")
-    _check(_finite(gt.debounce) and 0 <= gt.debounce <= 2.0, "gait.debounce",
-           f"must be in [0, 2] s, got {gt.debounce}")
-    cd = p.conditioning
-    _check(_finite(cd.cutoff_hz) and 0 <= cd.cutoff_hz
-           < 0.5 / p.control_period, "conditioning.cutoff_hz",
-           f"must be in [0, Nyquist={0.5 / p.control_period:g}) Hz (0 = off),"
-           f" got {cd.cutoff_hz}")
-    _check(_finite(cd.cocontraction_cutoff_hz) and 0 <= cd.cocontraction_cutoff_hz
-           < 0.5 / p.control_period, "conditioning.cocontraction_cutoff_hz",
-           f"must be in [0, Nyquist={0.5 / p.control_period:g}) Hz (0 = removed),"
-           f" got {cd.cocontraction_cutoff_hz}")
-    _check(_finite(cd.joint_stop_margin_deg)
-           and 0 <= cd.joint_stop_margin_deg <= 10,
-           "conditioning.joint_stop_margin_deg",
-           f"must be in [0, 10] deg (0 = off), got {cd.joint_stop_margin_deg}")
-    return p
-
-
-def _validate_plausibility(p: ExoParams) -> None:
-    pl = p.plausibility
-    f = "plausibility."
-    _check(isinstance(pl.enabled, bool), f + "enabled",
-           f"must be true or false, got {pl.enabled!r}")
-    _check(_finite(pl.angle_margin_deg) and 0 <= pl.angle_margin_deg <= 30,
-           f + "angle_margin_deg",
-           f"must be in [0, 30] deg, got {pl.angle_margin_deg}")
-    _check(_finite(pl.joint_speed_shutdown)
-           and p.limits.velocity_peak <= pl.joint_speed_shutdown <= 20,
-           f + "joint_speed_shutdown",
-           f"must be in [limits.velocity_peak={p.limits.velocity_peak:g}, 20] "
-           f"rad/s, got {pl.joint_speed_shutdown}")
-    _check(_finite(pl.drive_torque_shutdown)
-           and p.limits.torque_max < pl.drive_torque_shutdown <= 1000,
-           f + "drive_torque_shutdown",
-           f"must be in (limits.torque_max={p.limits.torque_max:g}, 1000] Nm, "
-           f"got {pl.drive_torque_shutdown}")
-    _check(_finite(pl.joint_torque_max)
-           and p.limits.torque_max <= pl.joint_torque_max <= 10000,
-           f + "joint_torque_max",
-           f"must be in [limits.torque_max={p.limits.torque_max:g}, 10000] Nm, "
-           f"got {pl.joint_torque_max}")
-    _check(_finite(pl.joint_torque_rate_max)
-           and 1e2 <= pl.joint_torque_rate_max <= 1e7,
-           f + "joint_torque_rate_max",
-           f"must be in [1e2, 1e7] Nm/s, got {pl.joint_torque_rate_max}")
-    _check(_finite(pl.pitch_max) and 0.1 <= pl.pitch_max <= math.pi / 2,
-           f + "pitch_max", f"must be in [0.1, pi/2] rad, got {pl.pitch_max}")
-    _check(_finite(pl.pitch_rate_max) and 0.1 <= pl.pitch_rate_max <= 50,
-           f + "pitch_rate_max",
-           f"must be in [0.1, 50] rad/s, got {pl.pitch_rate_max}")
-    _check(_finite(pl.grf_vertical_max) and 100 <= pl.grf_vertical_max <= 1e5,
-           f + "grf_vertical_max",
-           f"must be in [100, 1e5] N, got {pl.grf_vertical_max}")
-    _check(_finite(pl.grf_vertical_min) and -1000 <= pl.grf_vertical_min <= 0,
-           f + "grf_vertical_min",
-           f"must be in [-1000, 0] N, got {pl.grf_vertical_min}")
-    _check(_finite(pl.grf_friction_max) and 0.1 <= pl.grf_friction_max <= 10,
-           f + "grf_friction_max",
-           f"must be in [0.1, 10], got {pl.grf_friction_max}")
-    _check(_finite(pl.grf_margin) and 0 <= pl.grf_margin <= 1000,
-           f + "grf_margin", f"must be in [0, 1000] N, got {pl.grf_margin}")
-
-
-def _leaves(node, path=()):
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _leaves(v, (*path, str(k)))
-    else:
-        yield path, node
-
-
-def yaml_error_message(schema, text: str, defaults, exc: Exception) -> str:
-    """One line saying why ``yaml_load_typed(schema, text)`` failed with
-    ``exc``: the line and column of a YAML syntax error, or the field whose
-    value cannot be read as its type (each field of ``text`` is loaded on
-    its own, with Drake's own loader, to find it)."""
-    if isinstance(exc, yaml.YAMLError):
-        mark = getattr(exc, "problem_mark", None)
-        where = (f" at line {mark.line + 1}, column {mark.column + 1}"
-                 if mark is not None else "")
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        return f"YAML syntax error{where}: {problem}"
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError:
-        data = None
-    for path, value in _leaves(data if isinstance(data, dict) else {}):
-        node = value
-        for k in reversed(path):
-            node = {k: node}
-        try:
-            yaml_load_typed(schema=schema, data=yaml.safe_dump(node),
-                            defaults=defaults)
-        except Exception as e:
-            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-            if "unknown to the schema" in msg:
-                return f"{'.'.join(path)}: unknown field"
-            return f"{'.'.join(path)}: cannot read {value!r} ({msg})"
-    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-
-
-def load_typed_yaml(schema, *, path: Path | None = None, text: str | None = None,
-                    defaults):
-    """``yaml_load_typed`` of a file or a YAML string; any failure (unknown
-    key, wrong type, YAML syntax, unreadable file) raises ``ValueError``
-    with one line naming the field (:func:`yaml_error_message`)."""
-    try:
-        if path is not None:
-            text = Path(path).read_text()
-        return yaml_load_typed(schema=schema, data=text, defaults=defaults)
-    except OSError as e:
-        raise ValueError(f"cannot read ({e.strerror or e})") from e
-    except (RuntimeError, ValueError, TypeError, yaml.YAMLError) as e:
-        raise ValueError(yaml_error_message(schema, text or "", defaults, e)) \
-            from e
+    """``p``, or :class:`ParamError` naming the first field out of range
+    (:data:`PARAMS_TABLE`). Called where parameters are made: loaded
+    (:func:`load_params`) or derived (a subject's fit); the blocks built
+    from them do not check them again."""
+    return checker.check(p, PARAMS_TABLE, ParamError)
 
 
 def load_params(path: str | Path | None = None) -> ExoParams:

@@ -49,7 +49,6 @@ the dataclass field types, which must be real types, not strings.)
 """
 
 import dataclasses as dc
-import math
 from pathlib import Path
 from typing import Any, Callable, Dict, Sequence
 
@@ -60,8 +59,13 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from pydrake.visualization import VisualizationConfig
 
-from exo_drake.config.controller import ControllerConfig, ControllerConfigError
-from exo_drake.config.params import MODELS_DIR, yaml_error_message
+from exo_drake.config import checker
+from exo_drake.config.checker import (BOOL, Table, number, one_of, rule,
+                                      within)
+from exo_drake.config.controller import (ControllerConfig,
+                                         controller_table)
+from exo_drake.config.params import MODELS_DIR
+from exo_drake.config.yaml_io import yaml_error_message
 from exo_drake.ports import DEFAULT_LCM_URL, LCM_URL
 
 SCENARIO_DIR = MODELS_DIR / "scenarios"
@@ -305,180 +309,152 @@ def _check(ok: bool, field: str, msg: str) -> None:
         raise ScenarioError(f"{field}: {msg}")
 
 
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) \
-        and math.isfinite(x)
+# -- the ranges of every field (the one checker, exo_drake.config.checker) ------
+def _exists(x, root) -> bool:
+    return x == "" or Path(x).is_file()
 
 
-def _in(x, lo, hi, field, unit="", open_lo=False):
-    ok = _finite(x) and (x > lo if open_lo else x >= lo) and x <= hi
-    br = "(" if open_lo else "["
-    _check(ok, field, f"must be in {br}{lo:g}, {hi:g}]{unit}, got {x!r}")
+_FILE = rule(_exists, lambda x, root: f"{x} does not exist")
 
 
-def _one_of(x, allowed, field):
-    _check(not isinstance(x, bool) and x in allowed, field,
-           f"must be one of {list(allowed)}, got {x!r}")
-
-
-def _bool(x, field):
-    _check(isinstance(x, bool), field, f"must be true or false, got {x!r}")
+def _time_step_rows(control_period: float) -> Table:
+    """The plant step in [0.1, 5] ms and dividing the controller period
+    (sensors are sampled every ``control_period``; 1 ms, 0.75 ms, 1.5 ms,
+    3 ms all do for 3 ms)."""
+    return (("time_step", number(1e-4, 5e-3, unit=" s")),
+            ("time_step", rule(
+                lambda h, c: abs(control_period / h
+                                 - round(control_period / h)) < 1e-6,
+                lambda h, c: f"must divide the control period "
+                             f"{control_period:g} s (e.g. 0.001, 0.0015), "
+                             f"got {h:g}")))
 
 
 def check_time_step(h: float, control_period: float) -> None:
-    """The plant step ``h`` (``plant_config.time_step``) in [0.1, 5] ms and
-    dividing the controller period (sensors are sampled every
-    ``control_period``; 1 ms, 0.75 ms, 1.5 ms, 3 ms all do for 3 ms)."""
-    _in(h, 1e-4, 5e-3, "plant_config.time_step", " s")
-    ratio = control_period / h
-    _check(abs(ratio - round(ratio)) < 1e-6, "plant_config.time_step",
-           f"must divide the control period {control_period:g} s "
-           f"(e.g. 0.001, 0.0015), got {h:g}")
+    """:class:`ScenarioError` unless the plant step ``h``
+    (``plant_config.time_step``) suits ``control_period`` (the station's
+    one check, against the parameters it is built with)."""
+    checker.check(dc.make_dataclass("PlantStep", ["time_step"])(h),
+                  _time_step_rows(control_period), ScenarioError,
+                  prefix="plant_config.")
+
+
+_CUFF_POSITIONS = {"trunk_brace": (0.0, 0.5), "thigh": (0.05, 0.95),
+                   "shank": (0.05, 0.95), "foot_strap": (-0.05, 0.15)}
+
+
+def scenario_table(s: Scenario, *, control_period: float = 0.003) -> Table:
+    """The rows :func:`validate_scenario` checks (the LCM buses' by name)."""
+    return (
+        ("subject.name", rule(lambda x, _: isinstance(x, str) and x != "",
+                              "must be a non-empty string")),
+        ("subject.body_mass", number(30.0, 150.0, unit=" kg")),
+        ("subject.height", number(1.40, 2.10, unit=" m")),
+        ("subject.thigh_length",
+         number(0.30, 0.50, unit=" m (exo adjustment range)")),
+        ("subject.shank_length",
+         number(0.30, 0.50, unit=" m (exo adjustment range)")),
+        *within("controller", controller_table(control_period)),
+        ("drive", one_of(*DRIVES)),
+        ("drive_model", one_of(*DRIVE_MODELS)),
+        ("speed_kmh", number(0.0, 4.0, lo_open=True, unit=" km/h")),
+        ("step_time", number(0.5, 3.0, unit=" s")),
+        ("duration", number(0.0, MAX_DURATION, lo_open=True, unit=" s")),
+        ("seed", number(0, (2 ** 32, "2^32"), hi_open=True, integer=True)),
+        ("sensors.torque_noise_std", number(0.0, 10.0, unit=" Nm")),
+        ("sensors.imu_pitch_noise_std", number(0.0, 0.5, unit=" rad")),
+        ("sensors.imu_rate_noise_std", number(0.0, 5.0, unit=" rad/s")),
+        ("sensors.imu_pitch_bias", number(-0.5, 0.5, unit=" rad")),
+        ("sensors.imu_rate_bias", number(-1.0, 1.0, unit=" rad/s")),
+        ("sensors.grf_mode", one_of(*GRF_MODES)),
+        ("sensors.grf_noise_std", number(0.0, 200.0, unit=" N")),
+        *((f"cuffs.{name}.{f}", spec)
+          for name, (lo, hi) in _CUFF_POSITIONS.items()
+          for f, spec in (
+              ("stiffness", number(0.0, 1e6, lo_open=True, unit=" N/m")),
+              ("damping", number(0.0, 1e5, unit=" N s/m")),
+              ("torsional_stiffness", number(0.0, 1e5, unit=" N m/rad")),
+              ("torsional_damping", number(0.0, 1e4, unit=" N m s/rad")),
+              ("position", number(lo, hi)))),
+        ("person.motion", one_of(*MOTIONS)),
+        ("person.joint_stiffness",
+         number(0.0, 100.0, lo_open=True, unit=" N m/(rad kg)")),
+        ("person.joint_damping", number(0.0, 10.0, unit=" N m s/(rad kg)")),
+        ("person.rail_stiffness", number(0.0, 1e7, lo_open=True, unit=" N/m")),
+        ("person.rail_damping", number(0.0, 1e6, unit=" N s/m")),
+        ("person.trunk_stiffness",
+         number(0.0, 1e6, lo_open=True, unit=" N m/rad")),
+        ("person.trunk_damping", number(0.0, 1e5, unit=" N m s/rad")),
+        ("person.rail_weight_support", number(0.0, 1.0)),
+        ("person.gait_file", _FILE),
+        ("person.impedance", one_of(*IMPEDANCES)),
+        ("person.impedance_file", _FILE),
+        ("person.relax_strides", number(0.0, 100.0, unit=" strides")),
+        ("person.learn_feedforward", BOOL),
+        ("person.learning_gain", number(0.0, 1.0, lo_open=True)),
+        ("contact.friction", number(0.05, 2.0)),
+        ("contact.stiffness", number(1e3, 1e8, unit=" N/m")),
+        ("contact.relaxation_time", number(0.0, 1.0, unit=" s")),
+        ("contact.sole_friction", number(0.05, 2.0)),
+        ("contact.sole_stiffness", number(1e3, 1e8, unit=" N/m")),
+        ("contact.sole_relaxation_time", number(0.0, 1.0, unit=" s")),
+        ("params_file", _FILE),
+        # Drake's own config structs
+        *within("plant_config", (
+            *_time_step_rows(control_period),
+            ("use_sampled_output_ports", BOOL),
+            ("penetration_allowance", number(0.0, 1.0, lo_open=True, unit=" m")),
+            ("stiction_tolerance", number(0.0, 1.0, lo_open=True, unit=" m/s")),
+            ("contact_model", one_of(*CONTACT_MODELS)),
+            ("discrete_contact_approximation", one_of(*CONTACT_APPROXIMATIONS)),
+            ("sap_near_rigid_threshold", number(0.0, 1e3)),
+            ("contact_surface_representation",
+             one_of(*SURFACE_REPRESENTATIONS)),
+            ("adjacent_bodies_collision_filters", BOOL))),
+        *within("simulator_config", (
+            ("integration_scheme",
+             one_of(allowed=lambda c: GetIntegrationSchemes())),
+            ("max_step_size", number(0.0, 1.0, lo_open=True, unit=" s")),
+            ("accuracy", number(0.0, 1.0, lo_open=True)),
+            ("use_error_control", BOOL),
+            ("start_time", rule(lambda x, _: x == 0.0,
+                                "must be 0 (the trial starts at t = 0)",
+                                got=True)),
+            ("target_realtime_rate",
+             number(0.0, 1e3, unit=" (0: as fast as possible)")),
+            ("publish_every_time_step", BOOL))),
+        ("lcm_buses", rule(lambda b, _: "default" in b,
+                           lambda b, _: f"must name a 'default' bus, got "
+                                        f"{sorted(b)}")),
+        *(row for name in s.lcm_buses for row in within(f"lcm_buses.{name}", (
+            ("lcm_url", rule(
+                lambda u, _: isinstance(u, str) and bool(LCM_URL.match(u)),
+                "must look like memq://..., udpm://HOST:PORT?ttl=0, "
+                "tcpq://... or file://...", got=True)),
+            ("channel_suffix", rule(
+                lambda x, _: x == "", "must be '' (the channels are "
+                "--status-channel and --command-channel)", got=True)),
+            ("defer_initialization", rule(lambda x, _: x is False,
+                                          "must be false", got=True))))),
+        *within("visualization", (
+            ("lcm_bus", one_of(allowed=lambda v: sorted(s.lcm_buses))),
+            ("publish_period", number(0.0, 1.0, lo_open=True, unit=" s")),
+            *((f, BOOL) for f in (
+                "publish_illustration", "publish_proximity",
+                "publish_contacts", "enable_meshcat_creation",
+                "delete_on_initialization_event", "enable_alpha_sliders")),
+            ("publish_inertia", rule(
+                lambda x, _: x is False, "must be false (the station's plant "
+                "is inside its Diagram; no inertia visualizer)", got=True)),
+            ("initial_proximity_alpha", number(0.0, 1.0)))),
+    )
 
 
 def validate_scenario(s: Scenario, *, control_period: float = 0.003) -> Scenario:
-    """Raise :class:`ScenarioError` naming the first field out of range
-    (:func:`load_scenario` calls it once per load)."""
-    sub = s.subject
-    _check(isinstance(sub.name, str) and sub.name != "", "subject.name",
-           "must be a non-empty string")
-    _in(sub.body_mass, 30.0, 150.0, "subject.body_mass", " kg")
-    _in(sub.height, 1.40, 2.10, "subject.height", " m")
-    _in(sub.thigh_length, 0.30, 0.50, "subject.thigh_length",
-        " m (exo adjustment range)")
-    _in(sub.shank_length, 0.30, 0.50, "subject.shank_length",
-        " m (exo adjustment range)")
-    try:
-        s.controller.validate(control_period=control_period,
-                              prefix="controller.")
-    except ControllerConfigError as e:
-        raise ScenarioError(str(e)) from None
-    _one_of(s.drive, DRIVES, "drive")
-    _one_of(s.drive_model, DRIVE_MODELS, "drive_model")
-    _in(s.speed_kmh, 0.0, 4.0, "speed_kmh", " km/h", open_lo=True)
-    _in(s.step_time, 0.5, 3.0, "step_time", " s")
-    _in(s.duration, 0.0, MAX_DURATION, "duration", " s", open_lo=True)
-    _check(isinstance(s.seed, int) and not isinstance(s.seed, bool)
-           and 0 <= s.seed < 2 ** 32, "seed", "must be an integer in [0, 2^32)")
-    se = s.sensors
-    _in(se.torque_noise_std, 0.0, 10.0, "sensors.torque_noise_std", " Nm")
-    _in(se.imu_pitch_noise_std, 0.0, 0.5, "sensors.imu_pitch_noise_std", " rad")
-    _in(se.imu_rate_noise_std, 0.0, 5.0, "sensors.imu_rate_noise_std", " rad/s")
-    _in(se.imu_pitch_bias, -0.5, 0.5, "sensors.imu_pitch_bias", " rad")
-    _in(se.imu_rate_bias, -1.0, 1.0, "sensors.imu_rate_bias", " rad/s")
-    _one_of(se.grf_mode, GRF_MODES, "sensors.grf_mode")
-    _in(se.grf_noise_std, 0.0, 200.0, "sensors.grf_noise_std", " N")
-    positions = {"trunk_brace": (0.0, 0.5), "thigh": (0.05, 0.95),
-                 "shank": (0.05, 0.95), "foot_strap": (-0.05, 0.15)}
-    for name, (lo, hi) in positions.items():
-        c: Cuff = getattr(s.cuffs, name)
-        f = f"cuffs.{name}"
-        _in(c.stiffness, 0.0, 1e6, f + ".stiffness", " N/m", open_lo=True)
-        _in(c.damping, 0.0, 1e5, f + ".damping", " N s/m")
-        _in(c.torsional_stiffness, 0.0, 1e5, f + ".torsional_stiffness",
-            " N m/rad")
-        _in(c.torsional_damping, 0.0, 1e4, f + ".torsional_damping",
-            " N m s/rad")
-        _in(c.position, lo, hi, f + ".position")
-    p = s.person
-    _one_of(p.motion, MOTIONS, "person.motion")
-    _in(p.joint_stiffness, 0.0, 100.0, "person.joint_stiffness",
-        " N m/(rad kg)", open_lo=True)
-    _in(p.joint_damping, 0.0, 10.0, "person.joint_damping", " N m s/(rad kg)")
-    _in(p.rail_stiffness, 0.0, 1e7, "person.rail_stiffness", " N/m", open_lo=True)
-    _in(p.rail_damping, 0.0, 1e6, "person.rail_damping", " N s/m")
-    _in(p.trunk_stiffness, 0.0, 1e6, "person.trunk_stiffness", " N m/rad",
-        open_lo=True)
-    _in(p.trunk_damping, 0.0, 1e5, "person.trunk_damping", " N m s/rad")
-    _in(p.rail_weight_support, 0.0, 1.0, "person.rail_weight_support")
-    _check(p.gait_file == "" or Path(p.gait_file).is_file(), "person.gait_file",
-           f"{p.gait_file} does not exist")
-    _one_of(p.impedance, IMPEDANCES, "person.impedance")
-    _check(p.impedance_file == "" or Path(p.impedance_file).is_file(),
-           "person.impedance_file", f"{p.impedance_file} does not exist")
-    _in(p.relax_strides, 0.0, 100.0, "person.relax_strides", " strides")
-    _check(isinstance(p.learn_feedforward, bool), "person.learn_feedforward",
-           "must be true or false")
-    _in(p.learning_gain, 0.0, 1.0, "person.learning_gain", open_lo=True)
-    co = s.contact
-    _in(co.friction, 0.05, 2.0, "contact.friction")
-    _in(co.stiffness, 1e3, 1e8, "contact.stiffness", " N/m")
-    _in(co.relaxation_time, 0.0, 1.0, "contact.relaxation_time", " s")
-    _in(co.sole_friction, 0.05, 2.0, "contact.sole_friction")
-    _in(co.sole_stiffness, 1e3, 1e8, "contact.sole_stiffness", " N/m")
-    _in(co.sole_relaxation_time, 0.0, 1.0, "contact.sole_relaxation_time", " s")
-    _check(s.params_file == "" or Path(s.params_file).is_file(), "params_file",
-           f"{s.params_file} does not exist")
-    _validate_plant(s.plant_config, control_period)
-    _validate_simulator(s.simulator_config)
-    _validate_lcm(s.lcm_buses)
-    _validate_visualization(s.visualization, s.lcm_buses)
-    return s
-
-
-def _validate_plant(c: MultibodyPlantConfig, control_period: float) -> None:
-    f = "plant_config."
-    check_time_step(c.time_step, control_period)
-    _bool(c.use_sampled_output_ports, f + "use_sampled_output_ports")
-    _in(c.penetration_allowance, 0.0, 1.0, f + "penetration_allowance", " m",
-        open_lo=True)
-    _in(c.stiction_tolerance, 0.0, 1.0, f + "stiction_tolerance", " m/s",
-        open_lo=True)
-    _one_of(c.contact_model, CONTACT_MODELS, f + "contact_model")
-    _one_of(c.discrete_contact_approximation, CONTACT_APPROXIMATIONS,
-            f + "discrete_contact_approximation")
-    _in(c.sap_near_rigid_threshold, 0.0, 1e3, f + "sap_near_rigid_threshold")
-    _one_of(c.contact_surface_representation, SURFACE_REPRESENTATIONS,
-            f + "contact_surface_representation")
-    _bool(c.adjacent_bodies_collision_filters,
-          f + "adjacent_bodies_collision_filters")
-
-
-def _validate_simulator(c: SimulatorConfig) -> None:
-    f = "simulator_config."
-    _one_of(c.integration_scheme, GetIntegrationSchemes(),
-            f + "integration_scheme")
-    _in(c.max_step_size, 0.0, 1.0, f + "max_step_size", " s", open_lo=True)
-    _in(c.accuracy, 0.0, 1.0, f + "accuracy", open_lo=True)
-    _bool(c.use_error_control, f + "use_error_control")
-    _check(c.start_time == 0.0, f + "start_time",
-           f"must be 0 (the trial starts at t = 0), got {c.start_time!r}")
-    _in(c.target_realtime_rate, 0.0, 1e3, f + "target_realtime_rate",
-        " (0: as fast as possible)")
-    _bool(c.publish_every_time_step, f + "publish_every_time_step")
-
-
-def _validate_lcm(buses: Dict[str, DrakeLcmParams]) -> None:
-    _check("default" in buses, "lcm_buses",
-           f"must name a 'default' bus, got {sorted(buses)}")
-    for name, bus in buses.items():
-        f = f"lcm_buses.{name}."
-        _check(isinstance(bus.lcm_url, str) and bool(LCM_URL.match(bus.lcm_url)),
-               f + "lcm_url", "must look like memq://..., "
-               f"udpm://HOST:PORT?ttl=0, tcpq://... or file://..., "
-               f"got {bus.lcm_url!r}")
-        _check(bus.channel_suffix == "", f + "channel_suffix",
-               "must be '' (the channels are --status-channel and "
-               f"--command-channel), got {bus.channel_suffix!r}")
-        _check(bus.defer_initialization is False,
-               f + "defer_initialization",
-               f"must be false, got {bus.defer_initialization!r}")
-
-
-def _validate_visualization(c: VisualizationConfig,
-                            buses: Dict[str, DrakeLcmParams]) -> None:
-    f = "visualization."
-    _check(c.lcm_bus in buses, f + "lcm_bus",
-           f"must be one of {sorted(buses)}, got {c.lcm_bus!r}")
-    _in(c.publish_period, 0.0, 1.0, f + "publish_period", " s", open_lo=True)
-    for name in ("publish_illustration", "publish_proximity",
-                 "publish_contacts", "enable_meshcat_creation",
-                 "delete_on_initialization_event", "enable_alpha_sliders"):
-        _bool(getattr(c, name), f + name)
-    _check(c.publish_inertia is False, f + "publish_inertia",
-           "must be false (the station's plant is inside its Diagram; no "
-           f"inertia visualizer), got {c.publish_inertia!r}")
-    _in(c.initial_proximity_alpha, 0.0, 1.0, f + "initial_proximity_alpha")
+    """``s``, or :class:`ScenarioError` naming the first field out of range
+    (:func:`scenario_table`; :func:`load_scenario` calls it once per load)."""
+    return checker.check(s, scenario_table(s, control_period=control_period),
+                         ScenarioError)
 
 
 def load_subjects(path: str | Path | None = None) -> dict[str, Subject]:

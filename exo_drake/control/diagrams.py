@@ -63,8 +63,7 @@ from __future__ import annotations
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
-from exo_drake.control.blocks.acceleration import (DEFAULT_CUTOFF_HZ,
-                                                   AccelerationEstimate)
+from exo_drake.control.blocks.acceleration import AccelerationEstimate
 from exo_drake.control.blocks.estimate_conditioning import EstimateConditioning
 from exo_drake.control.blocks.estimator import InteractionTorqueEstimator
 from exo_drake.control.blocks.fault_or import FaultOr
@@ -81,17 +80,18 @@ from exo_drake.control.blocks.stance_dynamics import StanceDynamics
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassQP
 from exo_drake.control.fused.wecc import (OUTPUT_BLOCKS, SENSOR_ORDER,
                                           SENSOR_SIZES, WeccConfig, WeccTick)
-from exo_drake.config.controller import FORMS
+from exo_drake.config.controller import (FORMS, ControllerConfig,
+                                         ControllerConfigError)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
 
 WECC_NAME = "wecc_controller"
 SIMPLIFIED_NAME = "simplified_controller"
 
 
-def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
-            use_horizontal_grf: bool | None, haptic_filter_order: int = 1):
+def _common(builder: DiagramBuilder, params: ExoParams,
+            config: ControllerConfig):
     """Sensor plausibility, sensor assembly, gait state machine, haptic
     reference, friction."""
     plaus = builder.AddNamedSystem("sensor_plausibility",
@@ -101,10 +101,12 @@ def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
     sensors = builder.AddNamedSystem("sensor_assembly", SensorAssembly())
     gait = builder.AddNamedSystem(
         "gait_state_machine",
-        GaitStateMachine(params, use_horizontal_grf=use_horizontal_grf))
+        GaitStateMachine(params,
+                         use_horizontal_grf=config.use_horizontal_grf))
     haptic = builder.AddNamedSystem(
         "haptic_reference",
-        HapticReference(params, mode=mode, filter_order=haptic_filter_order))
+        HapticReference(params, mode=config.mode,
+                        filter_order=config.haptic_filter_order))
     friction = builder.AddNamedSystem("friction_compensation",
                                       FrictionCompensation(params))
     for name in ("joint_position", "joint_velocity", "backpack_pitch",
@@ -139,10 +141,13 @@ def _check_contract(diagram: Diagram) -> Diagram:
     return diagram
 
 
-def _check_form(form: str) -> None:
-    if form not in FORMS:
-        raise ValueError(f"form: must be one of {', '.join(FORMS)}; "
-                         f"got {form!r}")
+def _form(config: ControllerConfig) -> str:
+    """``config.form``; a one-line error naming it when it is neither
+    form (a config built in code, not loaded and checked)."""
+    if config.form not in FORMS:
+        raise ControllerConfigError(f"form: must be one of {', '.join(FORMS)}; "
+                                    f"got {config.form!r}")
+    return config.form
 
 
 def _export_fused(builder: DiagramBuilder, tick, blocks) -> None:
@@ -168,88 +173,59 @@ def _export_fused(builder: DiagramBuilder, tick, blocks) -> None:
             builder.ExportOutput(tick.GetOutputPort(name), name)
 
 
-def make_wecc_controller(params: ExoParams, *, form: str = "fused",
-                         mode: str = "transparent",
-                         use_horizontal_grf: bool | None = None,
-                         qp_solver="osqp",
-                         include_rotor_inertia: bool = True,
-                         estimator_method: str = "bounded",
-                         estimator_inertia: str = "none",
-                         acceleration_cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                         haptic_filter_order: int = 1,
-                         dynamics: WholeBodyDynamics | None = None
-                         ) -> Diagram:
-    """The WECC controller Diagram (Fig. 4; module docstring).
+def make_wecc_controller(params: ExoParams,
+                         config: ControllerConfig | None = None, *,
+                         dynamics: WholeBodyDynamics | None = None,
+                         solver=None) -> Diagram:
+    """The WECC controller Diagram (Fig. 4; module docstring) that
+    ``config`` describes (its ``kind`` aside), for ``params``.
 
     Args:
-        params: exo parameters.
-        form: "fused" (one LeafSystem, what runs) or "diagram" (one
-            LeafSystem per block, the reference structure); same outputs.
-        mode: "transparent" (τ_int* = 0) or "haptic" (eq. 28).
-        use_horizontal_grf: None -> ``params.gait.use_horizontal_grf``;
-            False = insole/FSR mode (γ = 0).
-        qp_solver: "osqp" (persistent workspace), "drake", or a solver
-            object (:mod:`exo_drake.control.blocks.qp_formulation`).
-        include_rotor_inertia: I_r in the QP's eq. 24.
-        estimator_method: "bounded" (continuous) or "eq19" (literal).
-        estimator_inertia: "none" (the paper's estimator, eq. 15),
-            "commanded" (M_i q̈ with the QP's previous acceleration command)
-            or "measured" (M_i q̈ with the low-passed derivative of the
-            measured q̇, :mod:`exo_drake.control.blocks.acceleration`). See
-            docs/architecture.md, "Closed-loop stability".
-        acceleration_cutoff_hz: the low-pass of "measured" (10 Hz).
-        haptic_filter_order: 1 or 2 (Butterworth, Section IV-B).
-        dynamics: a :class:`WholeBodyDynamics` to share (built if None).
+        params: exo parameters (checked where they were loaded).
+        config: the controller's options, whole (default
+            ``ControllerConfig()``): ``form`` "fused" (one LeafSystem, what
+            runs) or "diagram" (one LeafSystem per block, the reference
+            structure), same outputs; ``mode`` (eq. 28), GRF use, rotor
+            inertia (eq. 24), estimator options (eqs. 15-19), QP solver,
+            haptic filter order.
+        dynamics: a :class:`WholeBodyDynamics` of ``params`` to share.
+        solver: a QP solver object to use instead of ``config.solver``
+            (:mod:`exo_drake.control.blocks.qp_formulation`; the bench's
+            rebuilt-every-tick reference).
     """
-    validate(params)
-    _check_form(form)
+    config = ControllerConfig() if config is None else config
+    form = _form(config)
+    solver = config.solver if solver is None else solver
     dynamics = dynamics if dynamics is not None else WholeBodyDynamics(params)
-    config = WeccConfig.from_params(
-        params, mode=mode, use_horizontal_grf=use_horizontal_grf,
-        include_rotor_inertia=include_rotor_inertia,
-        estimator_method=estimator_method,
-        estimator_inertia=estimator_inertia,
-        acceleration_cutoff_hz=acceleration_cutoff_hz,
-        haptic_filter_order=haptic_filter_order, dynamics=dynamics)
     builder = DiagramBuilder()
     if form == "fused":
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
-            config, period=params.control_period, solver=qp_solver))
+            WeccConfig.from_params(params, config, dynamics=dynamics),
+            period=params.control_period, solver=solver))
         _export_fused(builder, tick, OUTPUT_BLOCKS)
     else:
-        _wecc_systems(builder, params, mode=mode,
-                      use_horizontal_grf=use_horizontal_grf,
-                      qp_solver=qp_solver,
-                      include_rotor_inertia=include_rotor_inertia,
-                      estimator_method=estimator_method,
-                      estimator_inertia=estimator_inertia,
-                      acceleration_cutoff_hz=acceleration_cutoff_hz,
-                      haptic_filter_order=haptic_filter_order,
+        _wecc_systems(builder, params, config, solver=solver,
                       dynamics=dynamics)
     diagram = builder.Build()
     diagram.set_name(WECC_NAME)
     return _check_contract(diagram)
 
 
-def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
-                  use_horizontal_grf, qp_solver, include_rotor_inertia,
-                  estimator_method, estimator_inertia,
-                  acceleration_cutoff_hz, haptic_filter_order,
-                  dynamics) -> None:
+def _wecc_systems(builder: DiagramBuilder, params: ExoParams,
+                  config: ControllerConfig, *, solver, dynamics) -> None:
     """The multi-system WECC Diagram's systems and wiring (module
     docstring), into ``builder``."""
-    plaus, sensors, gait, haptic, friction = _common(
-        builder, params, mode, use_horizontal_grf, haptic_filter_order)
+    e = config.estimator
+    plaus, sensors, gait, haptic, friction = _common(builder, params, config)
     dyn = builder.AddNamedSystem("stance_dynamics",
                                  StanceDynamics(params, dynamics=dynamics))
     est = builder.AddNamedSystem(
         "estimator", InteractionTorqueEstimator(
-            params, use_acceleration=estimator_inertia != "none",
-            method=estimator_method))
+            params, use_acceleration=e.inertia != "none", method=e.method))
     qp = builder.AddNamedSystem(
         "virtual_mass_qp",
-        VirtualMassQP(params, solver=qp_solver,
-                      include_rotor_inertia=include_rotor_inertia))
+        VirtualMassQP(params, solver=solver,
+                      include_rotor_inertia=config.include_rotor_inertia))
     faults = builder.AddNamedSystem("fault_or", FaultOr(5))
     builder.Connect(sensors.GetOutputPort("q"), dyn.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), dyn.GetInputPort("v"))
@@ -262,13 +238,13 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                     est.GetInputPort("joint_torque_measured"))
     builder.Connect(gait.GetOutputPort("gamma"), est.GetInputPort("gamma"))
     builder.Connect(dyn.GetOutputPort("dynamics"), qp.GetInputPort("dynamics"))
-    if estimator_inertia == "commanded":  # discrete state: last tick's q̈
+    if e.inertia == "commanded":  # discrete state: last tick's q̈
         builder.Connect(qp.GetOutputPort("qdd_command"), est.GetInputPort("qdd"))
-    elif estimator_inertia == "measured":
+    elif e.inertia == "measured":
         acc = builder.AddNamedSystem(
             "acceleration_estimate",
             AccelerationEstimate(params.control_period,
-                                 cutoff_hz=acceleration_cutoff_hz))
+                                 cutoff_hz=float(e.acceleration_cutoff_hz)))
         builder.Connect(sensors.GetOutputPort("v"), acc.GetInputPort("v"))
         builder.Connect(acc.GetOutputPort("qdd"), est.GetInputPort("qdd"))
     # Low-pass of the measured part of the estimate, slower along the
@@ -298,47 +274,39 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
     builder.ExportOutput(faults.GetOutputPort("fault"), "fault")
 
 
-def make_simplified_controller(params: ExoParams, *, form: str = "fused",
-                               mode: str = "transparent",
-                               use_horizontal_grf: bool | None = None,
-                               include_rotor_inertia: bool = True,
-                               haptic_filter_order: int = 1) -> Diagram:
-    """The simplified controller Diagram (Appendix A, Fig. 13), with the same
-    ports as :func:`make_wecc_controller`. ``form``: "fused" (one
-    LeafSystem, what runs) or "diagram" (one LeafSystem per block, the
-    reference structure); same outputs."""
-    validate(params)
-    _check_form(form)
+def make_simplified_controller(params: ExoParams,
+                               config: ControllerConfig | None = None
+                               ) -> Diagram:
+    """The simplified controller Diagram (Appendix A, Fig. 13) that
+    ``config`` describes (its ``kind`` aside; default
+    ``ControllerConfig()``), with the same ports as
+    :func:`make_wecc_controller`: ``form`` "fused" (one LeafSystem, what
+    runs) or "diagram" (one LeafSystem per block, the reference
+    structure), same outputs; ``mode``, GRF use, rotor inertia, haptic
+    filter order."""
+    config = ControllerConfig() if config is None else config
     builder = DiagramBuilder()
-    if form == "fused":
-        config = SimplifiedTickConfig.from_params(
-            params, mode=mode, use_horizontal_grf=use_horizontal_grf,
-            include_rotor_inertia=include_rotor_inertia,
-            haptic_filter_order=haptic_filter_order)
+    if _form(config) == "fused":
         tick = builder.AddNamedSystem("simplified_tick", SimplifiedTick(
-            config, period=params.control_period))
+            SimplifiedTickConfig.from_params(params, config),
+            period=params.control_period))
         _export_fused(builder, tick, SIMPLIFIED_BLOCKS)
     else:
-        _simplified_systems(builder, params, mode=mode,
-                            use_horizontal_grf=use_horizontal_grf,
-                            include_rotor_inertia=include_rotor_inertia,
-                            haptic_filter_order=haptic_filter_order)
+        _simplified_systems(builder, params, config)
     diagram = builder.Build()
     diagram.set_name(SIMPLIFIED_NAME)
     return _check_contract(diagram)
 
 
-def _simplified_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
-                        use_horizontal_grf, include_rotor_inertia,
-                        haptic_filter_order) -> None:
+def _simplified_systems(builder: DiagramBuilder, params: ExoParams,
+                        config: ControllerConfig) -> None:
     """The multi-system simplified Diagram's systems and wiring (module
     docstring), into ``builder``."""
-    plaus, sensors, gait, haptic, friction = _common(
-        builder, params, mode, use_horizontal_grf, haptic_filter_order)
+    plaus, sensors, gait, haptic, friction = _common(builder, params, config)
     ctrl = builder.AddNamedSystem(
         "simplified_controller",
-        SimplifiedController(params,
-                             include_rotor_inertia=include_rotor_inertia))
+        SimplifiedController(
+            params, include_rotor_inertia=config.include_rotor_inertia))
     faults = builder.AddNamedSystem("fault_or", FaultOr(4))
     builder.Connect(sensors.GetOutputPort("q"), ctrl.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), ctrl.GetInputPort("v"))

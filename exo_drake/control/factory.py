@@ -17,12 +17,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 from exo_drake.control.diagrams import (SIMPLIFIED_NAME, WECC_NAME,
                                         make_simplified_controller,
                                         make_wecc_controller)
-from exo_drake.config.controller import (FORMS, ControllerConfig,
+from exo_drake.config.controller import (FORMS, KINDS, ControllerConfig,
                                          ControllerConfigError,
                                          EstimatorOptions,
                                          load_controller_config)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.config.params import ExoParams, validated_once
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import COMMAND_PORT
 
 __all__ = ["ControllerConfig", "ControllerConfigError", "EstimatorOptions",
@@ -57,26 +57,15 @@ def make_controller(config: ControllerConfig, params: ExoParams, *,
     ``params``, with the port contract of :mod:`exo_drake.ports`.
     ``dynamics``: a :class:`WholeBodyDynamics` of ``params`` to share.
 
-    ``config`` is checked against the params' control period and
-    ``params`` validated once (:func:`~exo_drake.config.params.validated_once`:
-    the blocks built here do not check them again)."""
-    config.validate(control_period=params.control_period)
-    with validated_once(params):
-        if config.kind == "simplified":
-            ctrl = make_simplified_controller(
-                params, form=config.form, mode=config.mode,
-                use_horizontal_grf=config.use_horizontal_grf,
-                include_rotor_inertia=config.include_rotor_inertia,
-                haptic_filter_order=config.haptic_filter_order)
-        else:
-            e = config.estimator
-            ctrl = make_wecc_controller(
-                params, form=config.form, mode=config.mode,
-                use_horizontal_grf=config.use_horizontal_grf,
-                qp_solver=config.solver,
-                include_rotor_inertia=config.include_rotor_inertia,
-                estimator_method=e.method, estimator_inertia=e.inertia,
-                acceleration_cutoff_hz=float(e.acceleration_cutoff_hz),
-                haptic_filter_order=config.haptic_filter_order,
-                dynamics=dynamics)
+    Preconditions: ``config`` and ``params`` were checked where they were
+    loaded (the scenario, :func:`load_controller_config`,
+    :func:`~exo_drake.config.params.load_params`); nothing here checks them
+    again, the config is passed on whole."""
+    if config.kind == "wecc":
+        ctrl = make_wecc_controller(params, config, dynamics=dynamics)
+    elif config.kind == "simplified":
+        ctrl = make_simplified_controller(params, config)
+    else:   # a config built in code, never loaded
+        raise ControllerConfigError(f"kind: must be one of {list(KINDS)}, "
+                                    f"got {config.kind!r}")
     return make_observer(ctrl) if config.observer else ctrl

@@ -36,6 +36,8 @@ from typing import Mapping
 
 import numpy as np
 
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, number, rule
 from exo_drake.logs.log_schema import LEGS
 
 
@@ -63,26 +65,25 @@ class SegmentationConfig:
     discard_s: float = 5.0
 
     def validate(self) -> "SegmentationConfig":
-        for f in ("on_fraction", "off_fraction"):
-            v = getattr(self, f)
-            if not 0 < v < 1:
-                raise ValueError(f"SegmentationConfig.{f}: must be in (0, 1), got {v}")
-        if self.off_fraction >= self.on_fraction:
-            raise ValueError("SegmentationConfig.off_fraction: must be below "
-                             "on_fraction (hysteresis)")
-        for f in ("min_on_n", "min_off_n", "min_stance_s", "min_swing_s",
-                  "min_cycle_s", "max_cycle_s", "discard_s"):
-            v = getattr(self, f)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"SegmentationConfig.{f}: must be >= 0, got {v}")
-        if self.min_cycle_s >= self.max_cycle_s:
-            raise ValueError("SegmentationConfig.min_cycle_s: must be below "
-                             "max_cycle_s")
-        if (self.on_threshold is not None and self.off_threshold is not None
-                and not self.off_threshold < self.on_threshold):
-            raise ValueError("SegmentationConfig.off_threshold: must be below "
-                             "on_threshold (hysteresis)")
-        return self
+        """``self``, or ValueError naming the first field out of range."""
+        return checker.check(self, SEGMENTATION_TABLE, ValueError,
+                             prefix="SegmentationConfig.")
+
+
+SEGMENTATION_TABLE: Table = (
+    ("on_fraction", number(0, 1, lo_open=True, hi_open=True)),
+    ("off_fraction", number(0, 1, lo_open=True, hi_open=True)),
+    ("off_fraction", rule(lambda x, c: x < c.on_fraction,
+                          "must be below on_fraction (hysteresis)")),
+    *((f, number(0)) for f in ("min_on_n", "min_off_n", "min_stance_s",
+                               "min_swing_s", "min_cycle_s", "max_cycle_s",
+                               "discard_s")),
+    ("min_cycle_s", rule(lambda x, c: x < c.max_cycle_s,
+                         "must be below max_cycle_s")),
+    ("off_threshold", rule(
+        lambda x, c: x is None or c.on_threshold is None or x < c.on_threshold,
+        "must be below on_threshold (hysteresis)")),
+)
 
 
 @dc.dataclass(frozen=True)

@@ -43,7 +43,8 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
-from exo_drake.control.factory import (make_simplified_controller,
+from exo_drake.control.factory import (ControllerConfig,
+                                       make_simplified_controller,
                                        make_wecc_controller)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
@@ -306,7 +307,7 @@ def stream_statistics(params: ExoParams, stream: SensorStream) -> dict:
     """How the WECC tick sees the stream: ticks per gait state, share of
     ticks whose QP needs the solver (a limit active), share with the
     torque limit or the velocity bound active in the command."""
-    d = make_wecc_controller(params, form="fused")
+    d = make_wecc_controller(params)
     tick = d.GetSubsystemByName("wecc_tick")
     ticker = DiagramTicker(d, period=params.control_period)
     states, paths, tau_act, qdd_act = {}, {}, 0, 0
@@ -377,13 +378,12 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
     stream = walking_stream(params, ticks)
     wbd = WholeBodyDynamics(params)
     controllers = {
-        "wecc": lambda: make_wecc_controller(params, form="fused",
-                                             dynamics=wbd),
+        "wecc": lambda: make_wecc_controller(params, dynamics=wbd),
         "simplified": lambda: make_simplified_controller(params),
         "rebuilt": lambda: make_wecc_controller(
-            params, form="fused", qp_solver=RebuiltSolver(), dynamics=wbd),
-        "wecc_diagram": lambda: make_wecc_controller(params, form="diagram",
-                                                     dynamics=wbd),
+            params, solver=RebuiltSolver(), dynamics=wbd),
+        "wecc_diagram": lambda: make_wecc_controller(
+            params, ControllerConfig(form="diagram"), dynamics=wbd),
     }
     ticks_us = {}
     for name, make in controllers.items():

@@ -75,6 +75,8 @@ from pydrake.common.yaml import yaml_load_typed
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, number, rule
 from exo_drake.config.params import GRAVITY, MODELS_DIR
 from exo_drake.station.anthropometry import Anthropometry
 
@@ -153,33 +155,40 @@ def load_gait_design(path: str | Path | None = None) -> GaitDesign:
     return d
 
 
+def _fourier_ok(c) -> bool:
+    return len(c) % 2 == 1 and len(c) >= 3 and all(math.isfinite(x) for x in c)
+
+
+def design_table(d: GaitDesign) -> Table:
+    """The rows :func:`validate_design` checks (each shape's by its Froude
+    speed)."""
+    return (
+        ("shapes", rule(
+            lambda shapes, _: (lambda fr: all(0 < a < b for a, b in
+                                              zip(fr, fr[1:]))
+                               and (not fr or fr[0] > 0))(
+                [s.froude for s in shapes]),
+            lambda shapes, _: "Froude speeds must be positive and increasing, "
+                              f"got {[s.froude for s in shapes]}")),
+        *((f"shapes.{i}.{j}", rule(
+            lambda c, _: _fourier_ok(c),
+            "must be 2K+1 finite Fourier coefficients [a0, a1, b1, ...]",
+            names=(f"shapes[{s.froude}].{j}",)))
+          for i, s in enumerate(d.shapes) for j in ("hip", "knee", "ankle")),
+        ("min_knee_flexion_deg", number(0, 30, lo_open=True, hi_open=True,
+                                        unit=" deg")),
+        ("swing_clearance", number(0, 0.05, unit=" m")),
+        ("foot_flat_band_deg", number(0, 8, lo_open=True, unit=" deg")),
+        ("trunk_pitch_deg", number(-30, 30)),
+        ("smoothing_time", number(0, 0.05, unit=" s")),
+        ("stand_ankle_behind_hip", number(-0.3, 0.3, unit=" m")),
+        ("samples_per_stride", number(100, 5000)),
+    )
+
+
 def validate_design(d: GaitDesign) -> GaitDesign:
-    def chk(ok, field, msg):
-        if not ok:
-            raise GaitError(f"gait.{field}: {msg}")
-    fr = [s.froude for s in d.shapes]
-    chk(all(0 < a < b for a, b in zip(fr, fr[1:])) and (not fr or fr[0] > 0),
-        "shapes", f"Froude speeds must be positive and increasing, got {fr}")
-    for s in d.shapes:
-        for j in ("hip", "knee", "ankle"):
-            c = getattr(s, j)
-            chk(len(c) % 2 == 1 and len(c) >= 3
-                and all(math.isfinite(x) for x in c),
-                f"shapes[{s.froude}].{j}",
-                "must be 2K+1 finite Fourier coefficients [a0, a1, b1, ...]")
-    chk(0 < d.min_knee_flexion_deg < 30, "min_knee_flexion_deg",
-        f"must be in (0, 30) deg, got {d.min_knee_flexion_deg}")
-    chk(0 <= d.swing_clearance <= 0.05, "swing_clearance",
-        f"must be in [0, 0.05] m, got {d.swing_clearance}")
-    chk(0 < d.foot_flat_band_deg <= 8, "foot_flat_band_deg",
-        f"must be in (0, 8] deg, got {d.foot_flat_band_deg}")
-    chk(abs(d.trunk_pitch_deg) <= 30, "trunk_pitch_deg", "must be in [-30, 30]")
-    chk(0 <= d.smoothing_time <= 0.05, "smoothing_time", "must be in [0, 0.05] s")
-    chk(abs(d.stand_ankle_behind_hip) <= 0.3, "stand_ankle_behind_hip",
-        "must be in [-0.3, 0.3] m")
-    chk(100 <= d.samples_per_stride <= 5000, "samples_per_stride",
-        "must be in [100, 5000]")
-    return d
+    """``d``, or :class:`GaitError` naming the first field out of range."""
+    return checker.check(d, design_table(d), GaitError, prefix="gait.")
 
 
 def _s5(s):

@@ -49,7 +49,6 @@ dataclass field types.)
 """
 
 import dataclasses as dc
-import math
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +58,10 @@ from pydrake.systems.primitives import (Adder, MatrixGain, Multiplexer,
                                         TrajectoryAffineSystem)
 from pydrake.trajectories import PathParameterizedTrajectory, PiecewisePolynomial
 
-from exo_drake.config.params import MODELS_DIR, load_typed_yaml
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, number
+from exo_drake.config.params import MODELS_DIR
+from exo_drake.config.yaml_io import load_typed_yaml
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference, _s5
 from exo_drake.config.scenario import MAX_DURATION, ScenarioError
 
@@ -107,22 +109,22 @@ def load_impedance(path: str | Path | None = None) -> PhaseImpedance:
     return validate_impedance(imp)
 
 
+IMPEDANCE_TABLE: Table = (
+    ("blend_time", number(0.0, 0.3, unit=" s")),
+    ("reference_mass", number(30.0, 150.0, unit=" kg")),
+    *((f"{j}.{ph}.{f}", spec) for j in ("hip", "knee", "ankle")
+      for ph in ("stance", "swing")
+      for f, spec in (("stiffness", number((1e-3, "0.001"), 100.0,
+                                           unit=" N m/(rad kg)")),
+                      ("damping", number((1e-4, "0.0001"), 10.0,
+                                         unit=" N m s/(rad kg)")))),
+)
+
+
 def validate_impedance(imp: PhaseImpedance) -> PhaseImpedance:
-    """Raise ScenarioError naming the first field out of range."""
-    def chk(x, lo, hi, field, unit):
-        if not (isinstance(x, (int, float)) and math.isfinite(x)
-                and lo <= x <= hi):
-            raise ScenarioError(f"person impedance {field}: must be in "
-                                f"[{lo:g}, {hi:g}]{unit}, got {x!r}")
-    chk(imp.blend_time, 0.0, 0.3, "blend_time", " s")
-    chk(imp.reference_mass, 30.0, 150.0, "reference_mass", " kg")
-    for j in ("hip", "knee", "ankle"):
-        for ph in ("stance", "swing"):
-            g = getattr(getattr(imp, j), ph)
-            chk(g.stiffness, 1e-3, 100.0, f"{j}.{ph}.stiffness",
-                " N m/(rad kg)")
-            chk(g.damping, 1e-4, 10.0, f"{j}.{ph}.damping", " N m s/(rad kg)")
-    return imp
+    """``imp``, or ScenarioError naming the first field out of range."""
+    return checker.check(imp, IMPEDANCE_TABLE, ScenarioError,
+                         prefix="person impedance ")
 
 
 def stance_weight(ref: GaitReference, phase: np.ndarray,

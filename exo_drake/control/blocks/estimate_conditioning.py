@@ -91,7 +91,7 @@ from exo_drake.dynamics.jit import (B1, C1, F8, R1, R2, Tuple, config_array,
                                     core, kernel, record, types)
 from exo_drake.control.blocks.filters import lowpass_coefficient
 from exo_drake.control.blocks.stance_dynamics import TickDynamics
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 
 NQ = 5
 HELD_SIZE = NQ + 2   # [y (5), started, p_f]
@@ -321,7 +321,6 @@ class EstimateConditioning(LeafSystem):
     def __init__(self, params: ExoParams, *,
                  cocontraction: bool | None = None) -> None:
         super().__init__()
-        validate(params)
         self._period = float(params.control_period)
         self._cfg = ConditioningConfig.from_params(
             params, cocontraction=cocontraction)

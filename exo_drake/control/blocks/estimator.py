@@ -82,7 +82,7 @@ from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
 from exo_drake.dynamics.jit import (B1, C1, C2, F8, I8, R1, R2, Tuple,
                                     all_finite, core, kernel, record)
 from exo_drake.control.blocks.stance_dynamics import TickDynamics
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import Fault
 
 NQ = 5
@@ -370,7 +370,6 @@ class InteractionTorqueEstimator(LeafSystem):
                  method: str = "bounded",
                  friction_coefficient: float = 1.0) -> None:
         super().__init__()
-        validate(params)
         self._cfg = EstimatorConfig.make(
             method=method, use_acceleration=use_acceleration,
             friction_coefficient=friction_coefficient)

@@ -32,7 +32,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from exo_drake.dynamics.jit import C1, R1, config_array, core, kernel, record
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 
 NUM_JOINTS = 4
 
@@ -109,7 +109,6 @@ class FrictionCompensation(LeafSystem):
 
     def __init__(self, params: ExoParams) -> None:
         super().__init__()
-        validate(params)
         self._cfg = FrictionConfig.from_params(params)
         self._step = friction_step.entry()  # compile / load the kernel now
         self._v_port = self.DeclareVectorInputPort("joint_velocity",

@@ -59,7 +59,7 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from exo_drake.dynamics.jit import C1, F8, I8, R1, core, kernel, record
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import GaitState
 
 GAMMA_MAX_DEFAULT = 1.0
@@ -260,7 +260,6 @@ class GaitStateMachine(LeafSystem):
                  negative_force_tolerance: float = 0.0,
                  initial_state: GaitState = GaitState.DOUBLE_STANCE) -> None:
         super().__init__()
-        validate(params)
         self._cfg = GaitConfig.from_params(
             params, use_horizontal_grf=use_horizontal_grf,
             gamma_max=gamma_max,

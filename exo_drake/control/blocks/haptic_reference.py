@@ -54,7 +54,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 from exo_drake.dynamics.jit import (B1, C1, F8, R1, Tuple, config_array, core,
                                     kernel, record)
 from exo_drake.control.blocks.filters import design_lowpass, df2t_core
-from exo_drake.config.params import ExoParams, Haptic, validate
+from exo_drake.config.params import ExoParams, Haptic
 from exo_drake.ports import GaitState
 
 MODES = ("transparent", "haptic")
@@ -203,7 +203,6 @@ class HapticReference(LeafSystem):
     def __init__(self, params: ExoParams, *, mode: str,
                  filter_order: int = 1) -> None:
         super().__init__()
-        validate(params)
         self._cfg = HapticConfig.from_params(params, mode=mode,
                                              filter_order=filter_order)
         self._mode = mode

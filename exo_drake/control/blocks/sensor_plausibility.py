@@ -51,7 +51,7 @@ from exo_drake.dynamics.jit import (C1, I8, R1, Tuple, config_array, core,
                                     kernel, record)
 from exo_drake.control.blocks.estimate_conditioning import (at_stop_core,
                                                             joint_stop_bounds)
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS
 
 __all__ = ["PLAUSIBILITY_T", "PlausibilityConfig", "SensorPlausibility",
@@ -86,7 +86,6 @@ class PlausibilityConfig(NamedTuple):
 
     @classmethod
     def from_params(cls, params: ExoParams) -> "PlausibilityConfig":
-        validate(params)
         pl, lim = params.plausibility, params.limits
         m = pl.angle_margin_deg
         lo = [lim.hip_min_deg - m, lim.knee_min_deg - m] * 2

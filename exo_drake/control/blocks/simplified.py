@@ -78,7 +78,7 @@ from exo_drake.dynamics.plant import as_vector
 from exo_drake.dynamics.simplified import (LEG_MODELS_T, STANCE, SWING,
                                            LegModels, SimplifiedDynamics,
                                            leg_dynamics_core)
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import Fault, GaitState
 
 NQ, NJ = 5, 4
@@ -113,7 +113,6 @@ class SimplifiedConfig(NamedTuple):
                     include_rotor_inertia: bool = True,
                     dynamics: SimplifiedDynamics | None = None
                     ) -> "SimplifiedConfig":
-        validate(params)
         simp = dynamics if dynamics is not None else SimplifiedDynamics(params)
         lo, hi = joint_stop_bounds(params)
         vs, vd = params.virtual_mass_single, params.virtual_mass_double
@@ -227,7 +226,6 @@ class SimplifiedController(LeafSystem):
     def __init__(self, params: ExoParams, *,
                  include_rotor_inertia: bool = True) -> None:
         super().__init__()
-        validate(params)
         self._simp = SimplifiedDynamics(params)
         self._cfg = SimplifiedConfig.from_params(
             params, include_rotor_inertia=include_rotor_inertia,

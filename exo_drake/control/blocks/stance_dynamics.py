@@ -50,7 +50,7 @@ from exo_drake.dynamics.jit import (B1, C1, C2, C3, F8, I8, R1, Tuple,
                                     all_finite, core, kernel)
 from exo_drake.dynamics.whole_body import Dynamics, WholeBodyDynamics
 from exo_drake.dynamics.kernels import PLANAR_T, blend_core, stance_set_core
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import GaitState
 
 NQ = 5  # [θ0, LH, LK, RH, RK]
@@ -181,7 +181,6 @@ class StanceDynamics(LeafSystem):
     def __init__(self, params: ExoParams, *,
                  dynamics: WholeBodyDynamics | None = None) -> None:
         super().__init__()
-        validate(params)
         self._wbd = dynamics if dynamics is not None else WholeBodyDynamics(
             params)
         self._step = tick_dynamics.entry()

@@ -38,7 +38,7 @@ from exo_drake.control.blocks.qp_problem import (INVALID, NEED_QP, NJ, NQ,
                                                  QpStatus, qp_finish, qp_tick,
                                                  relax_speed_box, step_problem)
 from exo_drake.control.blocks.stance_dynamics import TickDynamics
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import Fault
 
 _EYE, _Z5, _Z4 = np.eye(NQ), np.zeros(NQ), np.zeros(NJ)
@@ -177,7 +177,6 @@ class VirtualMassQP(LeafSystem):
     def __init__(self, params: ExoParams, *, solver="osqp",
                  include_rotor_inertia: bool = True) -> None:
         super().__init__()
-        validate(params)
         self._cfg = QpConfig.from_params(
             params, include_rotor_inertia=include_rotor_inertia)
         self._period = float(params.control_period)

@@ -59,7 +59,8 @@ from exo_drake.control.blocks.sensor_plausibility import (PLAUSIBILITY_T,
 from exo_drake.control.blocks.simplified import (SIMPLIFIED_T,
                                                  SimplifiedConfig,
                                                  simplified_step)
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.controller import ControllerConfig
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import block_slices
 
 NQ, NJ = 5, 4
@@ -92,19 +93,18 @@ class SimplifiedTickConfig(NamedTuple):
     plausibility: PlausibilityConfig
 
     @classmethod
-    def from_params(cls, params: ExoParams, *, mode: str = "transparent",
-                    use_horizontal_grf: bool | None = None,
-                    include_rotor_inertia: bool = True,
-                    haptic_filter_order: int = 1) -> "SimplifiedTickConfig":
-        validate(params)
+    def from_params(cls, params: ExoParams, config: ControllerConfig
+                    ) -> "SimplifiedTickConfig":
+        """The blocks' configurations for ``config`` (mode, GRF use, rotor
+        inertia, haptic filter order) and the (checked) ``params``."""
         return cls(
             SimplifiedConfig.from_params(
-                params, include_rotor_inertia=include_rotor_inertia),
-            GaitConfig.from_params(params,
-                                   use_horizontal_grf=use_horizontal_grf),
+                params, include_rotor_inertia=config.include_rotor_inertia),
+            GaitConfig.from_params(
+                params, use_horizontal_grf=config.use_horizontal_grf),
             FrictionConfig.from_params(params),
-            HapticConfig.from_params(params, mode=mode,
-                                     filter_order=haptic_filter_order),
+            HapticConfig.from_params(params, mode=config.mode,
+                                     filter_order=config.haptic_filter_order),
             PlausibilityConfig.from_params(params))
 
 

@@ -56,7 +56,7 @@ from typing import NamedTuple
 import numpy as np
 
 from exo_drake.dynamics.jit import B1, C1, F8, R1, Tuple, core, kernel, record
-from exo_drake.control.blocks.acceleration import (ACCEL_T, DEFAULT_CUTOFF_HZ,
+from exo_drake.control.blocks.acceleration import (ACCEL_T,
                                                    AccelerationConfig,
                                                    acceleration_step)
 from exo_drake.control.blocks.sensor_plausibility import (PLAUSIBILITY_T,
@@ -84,11 +84,11 @@ from exo_drake.control.blocks.stance_dynamics import tick_dynamics_core
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassController
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.dynamics.kernels import PLANAR_T, PlanarModel
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.controller import INERTIAS, ControllerConfig
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
 
 NQ, NJ = 5, 4
-INERTIA = ("none", "commanded", "measured")  # estimator's inertial term
 
 # The sensor vector of the single input port: SENSOR_PORTS concatenated.
 SENSOR_ORDER = tuple(SENSOR_PORTS)
@@ -127,7 +127,7 @@ class WeccConfig(NamedTuple):
 
     model: PlanarModel
     gait: GaitConfig
-    inertia: int                   # index in INERTIA
+    inertia: int                   # index in INERTIAS (0 none, 2 measured)
     acceleration: AccelerationConfig
     estimator: EstimatorConfig
     conditioning: ConditioningConfig
@@ -137,36 +137,32 @@ class WeccConfig(NamedTuple):
     plausibility: PlausibilityConfig
 
     @classmethod
-    def from_params(cls, params: ExoParams, *, mode: str = "transparent",
-                    use_horizontal_grf: bool | None = None,
-                    include_rotor_inertia: bool = True,
-                    estimator_method: str = "bounded",
-                    estimator_inertia: str = "none",
-                    acceleration_cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                    haptic_filter_order: int = 1,
+    def from_params(cls, params: ExoParams, config: ControllerConfig, *,
                     dynamics: WholeBodyDynamics | None = None
                     ) -> "WeccConfig":
-        validate(params)
-        if estimator_inertia not in INERTIA:
-            raise ValueError(
-                "estimator_inertia: must be one of "
-                f"{', '.join(INERTIA)}; got {estimator_inertia!r}")
+        """The blocks' configurations for ``config`` (a checked
+        :class:`~exo_drake.config.controller.ControllerConfig`: mode, GRF
+        use, rotor inertia, estimator options, haptic filter order) and the
+        (checked) ``params``; ``dynamics``: a WholeBodyDynamics of
+        ``params`` to share."""
+        e = config.estimator
         wbd = dynamics if dynamics is not None else WholeBodyDynamics(params)
         period = float(params.control_period)
         return cls(
             wbd.planar,
-            GaitConfig.from_params(params,
-                                   use_horizontal_grf=use_horizontal_grf),
-            INERTIA.index(estimator_inertia),
-            AccelerationConfig.make(period, cutoff_hz=acceleration_cutoff_hz),
-            EstimatorConfig.make(method=estimator_method,
-                                 use_acceleration=estimator_inertia != "none"),
+            GaitConfig.from_params(
+                params, use_horizontal_grf=config.use_horizontal_grf),
+            INERTIAS.index(e.inertia),
+            AccelerationConfig.make(
+                period, cutoff_hz=float(e.acceleration_cutoff_hz)),
+            EstimatorConfig.make(method=e.method,
+                                 use_acceleration=e.inertia != "none"),
             ConditioningConfig.from_params(params),
             FrictionConfig.from_params(params),
-            QpConfig.from_params(params,
-                                 include_rotor_inertia=include_rotor_inertia),
-            HapticConfig.from_params(params, mode=mode,
-                                     filter_order=haptic_filter_order),
+            QpConfig.from_params(
+                params, include_rotor_inertia=config.include_rotor_inertia),
+            HapticConfig.from_params(params, mode=config.mode,
+                                     filter_order=config.haptic_filter_order),
             PlausibilityConfig.from_params(params))
 
 
@@ -179,7 +175,7 @@ WECC_T = record(WeccConfig, model=PLANAR_T, gait=GAIT_T,
 def state_layout(cfg: WeccConfig) -> dict:
     """name -> slice of the discrete state vector for ``cfg`` (the union of
     the multi-system Diagram's discrete states)."""
-    acc = (cfg.acceleration.held_size(NQ) if INERTIA[cfg.inertia] ==
+    acc = (cfg.acceleration.held_size(NQ) if INERTIAS[cfg.inertia] ==
            "measured" else 0)
     return block_slices(OUTPUT_BLOCKS + _MEMORY + (
         ("filter_z", cfg.haptic.order * NQ), ("accel_held", acc)))

@@ -89,6 +89,7 @@ def plan_protocol_sweep(config: SweepConfig, out_dir: str | Path, *,
                         overwrite: bool = False) -> list[ProtocolPoint]:
     """Every point's experiment (validated), marked ``finished`` when its
     folder already holds it. ``SweepError`` names the bad flag or field."""
+    config.validate()
     if config.protocol not in PROTOCOLS:
         raise SweepError(f"--protocol: one of {list(PROTOCOLS)}, got "
                          f"{config.protocol!r}")

@@ -53,9 +53,12 @@ from exo_drake.experiments.protocol.experiment import (DEFAULT_NOISE_NM,
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.experiments.batch.sweep_report import write_sweep_report
 from exo_drake.config.params import (ExoParams, ParamError, load_params,
-                                     load_typed_yaml, validate)
+                                     validate)
+from exo_drake.config.yaml_io import load_typed_yaml
 from exo_drake.runs.run_folder import RUN_FILES
 from exo_drake.runs.simulation import run_simulation
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, rule
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
                                        _override_to_yaml, load_scenario,
                                        fields_clash, scenario_to_yaml)
@@ -108,6 +111,12 @@ class SweepConfig:
     subjects: int = 1             # protocol at every point, on N subjects
                                   # (exo_drake.experiments.batch.protocol_sweep)
 
+    def validate(self) -> "SweepConfig":
+        """``self``, or :class:`SweepError` naming the flag of the first bad
+        option (:data:`SWEEP_TABLE`; the grid and the random fields are
+        checked as they are parsed, :func:`axes_of`)."""
+        return checker.check(self, SWEEP_TABLE, SweepError)
+
     def definition(self) -> dict:
         """What makes two sweeps the same (``sweep.json``)."""
         d = dc.asdict(self)
@@ -117,6 +126,48 @@ class SweepConfig:
             d.pop("protocol")
             d.pop("subjects")
         return d
+
+
+def _flag(flag: str, spec):
+    return dc.replace(spec, names=(flag,))
+
+
+def _set_by_sweep(overrides, config=None) -> str:
+    """The one-line error of the first --set item of a field the sweep
+    sets itself, or ''."""
+    for o in overrides:
+        for field, by in (("duration", "--duration"),
+                          ("seed", "--seed/--seeds (each trial's own)")):
+            if fields_clash(o.partition("=")[0].strip(), field):
+                return f"--set {o}: {field} is set by {by}"
+    return ""
+
+
+def _count(lo: int, hi: int):
+    return rule(lambda n, c: isinstance(n, int) and not isinstance(n, bool)
+                and lo <= n <= hi,
+                lambda n, c: f"an integer in {lo}..{hi}, got {n!r}")
+
+
+SWEEP_TABLE: Table = (
+    ("seeds", _flag("--seeds", _count(1, 1000))),
+    ("duration", _flag("--duration", rule(
+        lambda d, c: _is_number(d) and 0 < d <= 3600,
+        lambda d, c: f"in (0, 3600] s, got {d!r}"))),
+    ("noise", _flag("--noise", rule(
+        lambda x, c: _is_number(x) and 0 <= x <= 10,
+        lambda x, c: f"in [0, 10] Nm, got {x!r}"))),
+    ("seed", _flag("--seed", rule(
+        lambda n, c: isinstance(n, int) and not isinstance(n, bool)
+        and 0 <= n < 2 ** 32, lambda n, c: f"an integer in [0, 2^32), got {n!r}"))),
+    ("overrides", rule(lambda o, c: not _set_by_sweep(o), _set_by_sweep,
+                       whole=True)),
+)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) \
+        and math.isfinite(x)
 
 
 @dc.dataclass
@@ -291,20 +342,7 @@ def plan_sweep(config: SweepConfig, out_dir: str | Path, *,
     """Every trial of the sweep, marked ``finished`` when its run folder
     already holds it (module doc). ``SweepError`` for a bad spec or value,
     or a folder holding another sweep."""
-    if not (isinstance(config.seeds, int) and 1 <= config.seeds <= 1000):
-        raise SweepError(f"--seeds: an integer in 1..1000, got {config.seeds!r}")
-    if not (isinstance(config.duration, (int, float)) and
-            0 < config.duration <= 3600):
-        raise SweepError(f"--duration: in (0, 3600] s, got {config.duration!r}")
-    if not (isinstance(config.noise, (int, float)) and 0 <= config.noise <= 10):
-        raise SweepError(f"--noise: in [0, 10] Nm, got {config.noise!r}")
-    if not (isinstance(config.seed, int) and 0 <= config.seed < 2 ** 32):
-        raise SweepError(f"--seed: an integer in [0, 2^32), got {config.seed!r}")
-    for o in config.overrides:
-        for field, by in (("duration", "--duration"),
-                          ("seed", "--seed/--seeds (each trial's own)")):
-            if fields_clash(o.partition("=")[0].strip(), field):
-                raise SweepError(f"--set {o}: {field} is set by {by}")
+    config.validate()
     axes = axes_of(config)
     out = Path(out_dir)
     _check_definition(out, config, overwrite)

@@ -46,6 +46,8 @@ from exo_drake.experiments.batch.tune_report import (JOINT, TABLE_IV, TUNED,
                                                      write_tune_report)
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.config.params import load_params
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, number, rule
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
                                        load_scenario, load_subjects,
                                        scenario_to_yaml)
@@ -103,36 +105,51 @@ class TuneConfig:
         return d
 
     def validate(self) -> "TuneConfig":
-        """Raise :class:`TuneError` naming the first bad option."""
-        bad = [m for m in self.masses if m not in MASSES]
-        if not self.masses or bad or len(set(self.masses)) != len(self.masses):
-            raise TuneError(f"--mass: each one of {', '.join(MASSES)} at most "
-                            f"once, got {', '.join(self.masses) or 'none'}")
-        known = load_subjects()
-        bad = [s for s in self.subjects if s not in known]
-        if not self.subjects or bad:
-            raise TuneError(f"--subjects: names from models/subjects.yaml "
-                            f"({', '.join(known)}), got "
-                            f"{', '.join(self.subjects) or 'none'}")
-        checks = (("--lowest", self.lowest, 0.01, 0.9),
-                  ("--margin", self.margin, 1.0, 3.0),
-                  ("--duration", self.duration, 3.0, 600.0),
-                  ("--noise", self.noise, 0.0, 10.0))
-        for flag, v, lo, hi in checks:
-            if not (isinstance(v, (int, float)) and math.isfinite(v)
-                    and lo <= v <= hi):
-                raise TuneError(f"{flag}: must be in [{lo:g}, {hi:g}], "
-                                f"got {v!r}")
-        if not (isinstance(self.steps, int) and 1 <= self.steps <= 12):
-            raise TuneError(f"--steps: an integer in 1..12, got {self.steps!r}")
-        for o in self.overrides:
-            if o.split("=", 1)[0].strip() in [PARAMS_PREFIX + mass_field(m)
-                                              for m in MASSES]:
-                raise TuneError(f"--set {o}: the virtual masses are what "
-                                "tune varies")
-            if o.split("=", 1)[0].strip() in ("subject", "duration", "seed"):
-                raise TuneError(f"--set {o}: use --subjects / --duration")
-        return self
+        """``self``, or :class:`TuneError` naming the flag of the first bad
+        option (:func:`tune_table`); checked once, where it is made (the
+        command line, or :func:`run_tune` for one built in code)."""
+        return checker.check(self, tune_table(), TuneError)
+
+
+def _flag(flag: str, spec):
+    return dc.replace(spec, names=(flag,))
+
+
+def _bad_override(overrides) -> str:
+    """The one-line error of the first --set item tune cannot take, or ''."""
+    masses = [PARAMS_PREFIX + mass_field(m) for m in MASSES]
+    for o in overrides:
+        key = o.split("=", 1)[0].strip()
+        if key in masses:
+            return f"--set {o}: the virtual masses are what tune varies"
+        if key in ("subject", "duration", "seed"):
+            return f"--set {o}: use --subjects / --duration"
+    return ""
+
+
+def tune_table() -> Table:
+    """The rows :meth:`TuneConfig.validate` checks."""
+    known = load_subjects()
+    return (
+        ("masses", _flag("--mass", rule(
+            lambda ms, c: bool(ms) and all(m in MASSES for m in ms)
+            and len(set(ms)) == len(ms),
+            lambda ms, c: f"each one of {', '.join(MASSES)} at most once, "
+                          f"got {', '.join(ms) or 'none'}"))),
+        ("subjects", _flag("--subjects", rule(
+            lambda ss, c: bool(ss) and all(x in known for x in ss),
+            lambda ss, c: f"names from models/subjects.yaml "
+                          f"({', '.join(known)}), got {', '.join(ss) or 'none'}"))),
+        ("lowest", _flag("--lowest", number(0.01, 0.9))),
+        ("margin", _flag("--margin", number(1.0, 3.0))),
+        ("duration", _flag("--duration", number(3.0, 600.0))),
+        ("noise", _flag("--noise", number(0.0, 10.0))),
+        ("steps", _flag("--steps", rule(
+            lambda n, c: isinstance(n, int) and not isinstance(n, bool)
+            and 1 <= n <= 12, lambda n, c: f"an integer in 1..12, got {n!r}"))),
+        ("overrides", rule(lambda o, c: not _bad_override(o),
+                           lambda o, c: _bad_override(o), whole=True)),
+    )
 
 
 @dc.dataclass
@@ -166,7 +183,7 @@ class Tuner:
 
     def __init__(self, config: TuneConfig, out_dir: str | Path, *,
                  overwrite: bool = False) -> None:
-        self.config = config.validate()
+        self.config = config      # checked (TuneConfig.validate)
         self.out = Path(out_dir)
         self.overwrite = overwrite
         self.base = config.scenario_file or str(DEFAULT_SCENARIO_FILE)
@@ -316,10 +333,13 @@ class TuneResult:
 
 
 def run_tune(config: TuneConfig, out_dir: str | Path, *,
-             overwrite: bool = False) -> TuneResult:
+             overwrite: bool = False, checked: bool = False) -> TuneResult:
     """The whole tuning (module docstring); writes ``tune.json`` first and
     the report (:func:`~exo_drake.experiments.batch.tune_report.
-    write_tune_report`) last."""
+    write_tune_report`) last. ``checked``: ``config`` was checked where it
+    was made (the command line); else it is checked here."""
+    if not checked:
+        config.validate()
     tuner = Tuner(config, out_dir, overwrite=overwrite)
     out = tuner.out
     out.mkdir(parents=True, exist_ok=True)

@@ -37,6 +37,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, number, rule
 from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
                                                            FrictionData,
                                                            FrictionResult,
@@ -58,18 +60,17 @@ class RigConfig:
     hang_height: float = 1.5  # m, hip axis above the world origin
 
     def validate(self) -> "RigConfig":
-        if not self.amplitudes or any(not (0 < a <= 80) for a in self.amplitudes):
-            raise ValueError(f"RigConfig.amplitudes: each in (0, 80] Nm, got "
-                             f"{list(self.amplitudes)}")
-        if not self.period > 0:
-            raise ValueError(f"RigConfig.period: must be > 0 s, got {self.period}")
-        if not 1e-5 <= self.time_step <= 5e-3:
-            raise ValueError("RigConfig.time_step: must be in [1e-5, 5e-3] s, "
-                             f"got {self.time_step}")
-        if not 0 < self.coulomb_band <= 1:
-            raise ValueError("RigConfig.coulomb_band: must be in (0, 1] rad/s, "
-                             f"got {self.coulomb_band}")
-        return self
+        """``self``, or ValueError naming the first field out of range."""
+        return checker.check(self, RIG_TABLE, ValueError, prefix="RigConfig.")
+
+
+RIG_TABLE: Table = (
+    ("amplitudes", rule(lambda a, c: bool(a) and all(0 < x <= 80 for x in a),
+                        lambda a, c: f"each in (0, 80] Nm, got {list(a)}")),
+    ("period", number(0, lo_open=True, unit=" s")),
+    ("time_step", number((1e-5, "1e-5"), (5e-3, "5e-3"), unit=" s")),
+    ("coulomb_band", number(0, 1, lo_open=True, unit=" rad/s")),
+)
 
 
 class _ChirpSource(LeafSystem):

@@ -88,6 +88,8 @@ from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.runs.run_folder import RUN_FILES
+from exo_drake.config import checker
+from exo_drake.config.checker import Table, number, one_of, rule
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
                                        fields_clash, load_scenario)
 
@@ -156,55 +158,14 @@ class ExperimentConfig:
     scheduler: str | None = None      # Dask scheduler address; None: local
 
     def validate(self) -> "ExperimentConfig":
-        def bad(flag: str, msg: str):
-            raise ExperimentError(f"{flag}: {msg}")
-
-        exps = tuple(self.experiments)
-        if not exps or any(e not in EXPERIMENTS for e in exps):
-            bad("experiment", f"each one of {list(EXPERIMENTS)} (or 'all'), "
-                f"got {list(exps)}")
-        self.experiments = tuple(dict.fromkeys(exps))
-        if not _is_int(self.subjects) or not 1 <= self.subjects <= len(SUBJECT_ORDER):
-            bad("--subjects", f"must be an integer in 1..{len(SUBJECT_ORDER)} "
-                f"(subjects {', '.join(SUBJECT_ORDER)} in that order), got "
-                f"{self.subjects!r}")
-        if not _is_int(self.trials) or self.trials < 1:
-            bad("--trials", f"must be an integer >= 1, got {self.trials!r}")
-        d = self.duration
-        if not (_is_num(d) and 0 < d <= MAX_DURATION_S):
-            bad("--duration", f"must be in (0, {MAX_DURATION_S:g}] s "
-                f"(> {2 * DISCARD_S:g} s recommended: the first {DISCARD_S:g} s "
-                f"are discarded), got {d!r}")
-        if self.jobs is not None and (not _is_int(self.jobs) or self.jobs < 1):
-            bad("--jobs", f"must be an integer >= 1, got {self.jobs!r}")
-        if not (_is_num(self.noise) and 0 <= self.noise <= 10):
-            bad("--noise", f"must be in [0, 10] Nm, got {self.noise!r}")
-        if self.statistics not in ("trial", "cycle"):
-            bad("--statistics", f"must be 'trial' or 'cycle', got "
-                f"{self.statistics!r}")
-        if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
-            bad("--seed", f"must be an integer in [0, 2^32), got {self.seed!r}")
-        if self.discard_s is not None and not (
-                _is_num(self.discard_s) and 0 <= self.discard_s < d):
-            bad("--discard", f"must be in [0, duration={d:g}) s, got "
-                f"{self.discard_s!r}")
-        amps = tuple(self.friction_amplitudes)
-        if not amps or any(not (_is_num(a) and 0 < a <= 80) for a in amps):
-            bad("--friction-amplitudes", "each in (0, 80] Nm (the torque "
-                f"limit), got {list(amps)}")
-        self.friction_amplitudes = tuple(float(a) for a in amps)
-        if not (_is_num(self.friction_period) and 1.0 <= self.friction_period
-                <= MAX_DURATION_S):
-            bad("--friction-period", f"must be in [1, {MAX_DURATION_S:g}] s "
-                f"(T of eq. 12, paper 60 s), got {self.friction_period!r}")
-        for o in self.overrides:
-            key = o.partition("=")[0].strip()
-            for field, by in SET_BY_EXPERIMENT.items():
-                if fields_clash(key, field):
-                    bad(f"--set {o}", f"{field} is set by {by}")
-        if not self.friction_legs or any(l not in LEGS for l in self.friction_legs):
-            bad("friction_legs", f"each one of {list(LEGS)}, got "
-                f"{list(self.friction_legs)}")
+        """``self`` (its experiments and amplitudes normalised), or
+        :class:`ExperimentError` naming the flag of the first bad option
+        (:data:`EXPERIMENT_TABLE`); checked once, where the options are
+        made (the command line, :func:`run_experiment`)."""
+        checker.check(self, EXPERIMENT_TABLE, ExperimentError)
+        self.experiments = tuple(dict.fromkeys(self.experiments))
+        self.friction_amplitudes = tuple(float(a) for a in
+                                         self.friction_amplitudes)
         return self
 
     @property
@@ -244,6 +205,64 @@ class ExperimentConfig:
         return out
 
 
+def _flag(flag: str, spec):
+    return dc.replace(spec, names=(flag,))
+
+
+def _set_by_experiment(overrides, config=None) -> str:
+    """The one-line error of the first --set item of a field the
+    experiment sets itself, or ''."""
+    for o in overrides:
+        key = o.partition("=")[0].strip()
+        for field, by in SET_BY_EXPERIMENT.items():
+            if fields_clash(key, field):
+                return f"--set {o}: {field} is set by {by}"
+    return ""
+
+
+EXPERIMENT_TABLE: Table = (
+    ("experiments", _flag("experiment", rule(
+        lambda e, c: bool(e) and all(x in EXPERIMENTS for x in e),
+        lambda e, c: f"each one of {list(EXPERIMENTS)} (or 'all'), got "
+                     f"{list(e)}"))),
+    ("subjects", _flag("--subjects", rule(
+        lambda n, c: _is_int(n) and 1 <= n <= len(SUBJECT_ORDER),
+        lambda n, c: f"must be an integer in 1..{len(SUBJECT_ORDER)} "
+                     f"(subjects {', '.join(SUBJECT_ORDER)} in that order), "
+                     f"got {n!r}"))),
+    ("trials", _flag("--trials", number(1, integer=True))),
+    ("duration", _flag("--duration", rule(
+        lambda d, c: _is_num(d) and 0 < d <= MAX_DURATION_S,
+        lambda d, c: f"must be in (0, {MAX_DURATION_S:g}] s (> "
+                     f"{2 * DISCARD_S:g} s recommended: the first "
+                     f"{DISCARD_S:g} s are discarded), got {d!r}"))),
+    ("jobs", _flag("--jobs", rule(
+        lambda j, c: j is None or (_is_int(j) and j >= 1),
+        lambda j, c: f"must be an integer >= 1, got {j!r}"))),
+    ("noise", _flag("--noise", number(0, 10, unit=" Nm"))),
+    ("statistics", _flag("--statistics", one_of("trial", "cycle"))),
+    ("seed", _flag("--seed", number(0, (2 ** 32, "2^32"), hi_open=True,
+                                    integer=True))),
+    ("discard_s", _flag("--discard", rule(
+        lambda x, c: x is None or (_is_num(x) and 0 <= x < c.duration),
+        lambda x, c: f"must be in [0, duration={c.duration:g}) s, got "
+                     f"{x!r}"))),
+    ("friction_amplitudes", _flag("--friction-amplitudes", rule(
+        lambda a, c: bool(a) and all(_is_num(x) and 0 < x <= 80 for x in a),
+        lambda a, c: f"each in (0, 80] Nm (the torque limit), got "
+                     f"{list(a)}"))),
+    ("friction_period", _flag("--friction-period", rule(
+        lambda t, c: _is_num(t) and 1.0 <= t <= MAX_DURATION_S,
+        lambda t, c: f"must be in [1, {MAX_DURATION_S:g}] s (T of eq. 12, "
+                     f"paper 60 s), got {t!r}"))),
+    ("overrides", rule(lambda o, c: not _set_by_experiment(o),
+                       _set_by_experiment, whole=True)),
+    ("friction_legs", rule(
+        lambda legs, c: bool(legs) and all(x in LEGS for x in legs),
+        lambda legs, c: f"each one of {list(LEGS)}, got {list(legs)}")),
+)
+
+
 def _is_int(x) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
 
@@ -265,8 +284,8 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
     """Every walking trial of ``config`` (validated scenarios), in the order
     they are submitted: trial-major, so a run cut short has every
     condition and subject of its first trials. ``reuse``: analyse the run
-    folders already under ``out_dir`` instead of simulating."""
-    config.validate()
+    folders already under ``out_dir`` instead of simulating. Precondition:
+    ``config`` checked (:meth:`ExperimentConfig.validate`)."""
     out = Path(out_dir)
     subjects = SUBJECT_ORDER[:config.subjects]
     specs: list[TrialSpec] = []
@@ -303,8 +322,8 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
 def plan_friction(config: ExperimentConfig, out_dir: str | Path | None = None, *,
                   reuse: bool = False) -> list[FrictionSpec]:
     """One chirp task per leg and amplitude (empty unless "friction");
-    ``reuse``: read them back from ``out_dir/trials/friction/chirp_<leg>.csv``."""
-    config.validate()
+    ``reuse``: read them back from ``out_dir/trials/friction/chirp_<leg>.csv``.
+    Precondition: ``config`` checked."""
     if "friction" not in config.experiments:
         return []
     pf = _params_file(config)
