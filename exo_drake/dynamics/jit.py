@@ -102,15 +102,37 @@ def _cache_dir() -> str:
 numba.config.CACHE_DIR = _cache_dir()
 
 
+def _converter(t):
+    """How a Python caller's argument becomes numba type ``t``: arrays of
+    the dtype (lists, ints, writable or read-only arrays), floats, ints,
+    booleans; anything else (a configuration struct) as it is."""
+    if isinstance(t, types.Array):
+        dtype = np.dtype(str(t.dtype))
+        return lambda x: x if (isinstance(x, np.ndarray) and x.dtype == dtype) \
+            else np.asarray(x, dtype=dtype)
+    if isinstance(t, types.Boolean):
+        return bool
+    if isinstance(t, types.Integer):
+        return int
+    if isinstance(t, types.Float):
+        return float
+    return None
+
+
 def kernel(signature):
     """A kernel called from Python: ``numba.njit`` (on-disk cache, no GIL)
     compiled for exactly ``signature`` at its first call -- not at import,
     so a process compiles (or loads from numba's cache) only the kernels it
-    uses -- and never for other argument types (arguments are converted to
-    the signature's, e.g. writable to read-only arrays)."""
+    uses -- and never for other argument types: a Python caller's arguments
+    are converted to the signature's (:func:`_converter`). Decorates a
+    function, or registers a :func:`core` function in one line
+    (``torque_limit = kernel(C1(R1, F8, F8))(torque_limit_core)``: the
+    kernel is the core function itself, compiled for ``signature``)."""
     def decorate(func):
-        disp = njit(cache=True, nogil=True)(func)
+        py = getattr(func, "py_func", func)      # a core function's Python
+        disp = njit(cache=True, nogil=True)(py)
         state = {"ready": False}
+        convert = [_converter(t) for t in signature.args]
 
         def ready():
             if not state["ready"]:
@@ -118,10 +140,11 @@ def kernel(signature):
                 disp.disable_compile()
                 state["ready"] = True
 
-        @functools.wraps(func)
+        @functools.wraps(py)
         def call(*args):
             ready()
-            return disp(*args)
+            return disp(*(c(a) if c is not None else a
+                          for c, a in zip(convert, args)))
 
         def entry():
             """The compiled function without numba's type dispatch (about

@@ -52,6 +52,11 @@ PLANAR_T = record(PlanarModel,
                   inertia=1, ankle=2)
 
 
+# The packed stance set of :func:`stance_set_core`, per side (row S[0]: left
+# stance, S[1]: right stance): M row-major, b, g.
+S_M, S_B, S_G = slice(0, 25), slice(25, 30), slice(30, 35)
+STANCE_SET_SIZE = 35
+
 @core(inline=False)
 def point_terms_core(b, px, pz, parent, o, om, J, acc):
     """Jacobian (into J: 2 x (2 + bodies), the base's x and z, then one
@@ -156,7 +161,7 @@ def project_core(M, b, tau_g, J_L, J_R, a_L, a_R):
     b_s (5), g_s (5)], M_s symmetrised; and J (2, 2, 5): [J_R − J_L,
     J_L − J_R] (the free-ankle Jacobians J_r,ls and J_l,rs).
     """
-    S = np.empty((2, 35))
+    S = np.empty((2, STANCE_SET_SIZE))
     Jfree = np.empty((2, 2, 5))
     MT = np.empty((7, 5))
     rhs = np.empty(7)
@@ -173,8 +178,9 @@ def project_core(M, b, tau_g, J_L, J_R, a_L, a_R):
             jx, jz = J[0, 2 + i], J[2, 2 + i]
             for j in range(5):
                 Ms[i, j] = MT[2 + i, j] - jx * MT[0, j] - jz * MT[1, j]
-            S[s, 25 + i] = rhs[2 + i] - jx * rhs[0] - jz * rhs[1]
-            S[s, 30 + i] = -(tau_g[2 + i] - jx * tau_g[0] - jz * tau_g[1])
+            S[s, S_B.start + i] = rhs[2 + i] - jx * rhs[0] - jz * rhs[1]
+            S[s, S_G.start + i] = -(tau_g[2 + i] - jx * tau_g[0]
+                                    - jz * tau_g[1])
         for i in range(5):
             for j in range(5):
                 S[s, 5 * i + j] = 0.5 * (Ms[i, j] + Ms[j, i])
@@ -186,17 +192,11 @@ def project_core(M, b, tau_g, J_L, J_R, a_L, a_R):
     return S, Jfree
 
 
-@kernel(Tuple((C2, C3))(R2, R1, R1, R2, R2, R2, R2))
-def project_stances(M, b, tau_g, J_L, J_R, a_L, a_R):
-    """Kernel of :func:`project_core` (the Drake flight-plant path)."""
-    return project_core(M, b, tau_g, J_L, J_R, a_L, a_R)
+project_stances = kernel(
+    Tuple((C2, C3))(R2, R1, R1, R2, R2, R2, R2))(project_core)
 
-@kernel(Tuple((C2, C1, C1, C2, C2, C2, C2))(PLANAR_T, R1, R1))
-def planar_flight(model, q, v):
-    """Kernel of :func:`planar_flight_core`: (M_f, b_f, τ_g, J_L, J_R, a_L,
-    a_R) at q_fly = [0, 0, q], v_fly = [0, 0, v], in the Drake flight
-    plant's formats (3x7 Jacobians, 3x1 bias accelerations)."""
-    return planar_flight_core(model, q, v)
+planar_flight = kernel(
+    Tuple((C2, C1, C1, C2, C2, C2, C2))(PLANAR_T, R1, R1))(planar_flight_core)
 
 
 @core(inline=False)
@@ -207,10 +207,7 @@ def stance_set_core(model, q, v):
     return project_core(M, b, tau_g, J_L, J_R, a_L, a_R)
 
 
-@kernel(Tuple((C2, C3))(PLANAR_T, R1, R1))
-def planar_stances(model, q, v):
-    """Kernel of :func:`stance_set_core`."""
-    return stance_set_core(model, q, v)
+planar_stances = kernel(Tuple((C2, C3))(PLANAR_T, R1, R1))(stance_set_core)
 
 
 @core
@@ -230,7 +227,5 @@ def blend_core(a, M1, b1, g1, M2, b2, g2):
     return M, b, g
 
 
-@kernel(Tuple((C2, C1, C1))(F8, R2, R1, R1, R2, R1, R1))
-def blend_arrays(a, M1, b1, g1, M2, b2, g2):
-    """Kernel of :func:`blend_core`."""
-    return blend_core(a, M1, b1, g1, M2, b2, g2)
+blend_arrays = kernel(
+    Tuple((C2, C1, C1))(F8, R2, R1, R1, R2, R1, R1))(blend_core)

@@ -33,7 +33,7 @@ from exo_drake.dynamics.jit import config_array
 from exo_drake.dynamics.plant import (AXIS, Dynamics, JointModel, as_vector,
                                       coordinate_map, offset_frame,
                                       spatial_inertia, vertical_gravity)
-from exo_drake.dynamics.kernels import (PlanarModel, blend_arrays,
+from exo_drake.dynamics.kernels import (S_B, S_G, S_M, PlanarModel, blend_arrays,
                                         planar_stances)
 from exo_drake.dynamics.model import link_inertials
 from exo_drake.config.params import ExoParams
@@ -255,10 +255,9 @@ def planar_model(params: ExoParams, flight_plant: MultibodyPlant
 def stance_set(S: np.ndarray, J: np.ndarray) -> StanceSet:
     """A :class:`StanceSet` from the packed kernel outputs (S (2, 35): per
     side [M row-major, b, g]; J (2, 2, 5): [J_r,ls, J_l,rs])."""
-    return StanceSet(Dynamics(S[0, :25].reshape(5, 5), S[0, 25:30],
-                              S[0, 30:]),
-                     Dynamics(S[1, :25].reshape(5, 5), S[1, 25:30],
-                              S[1, 30:]), J[0], J[1])
+    return StanceSet(Dynamics(S[0, S_M].reshape(5, 5), S[0, S_B], S[0, S_G]),
+                     Dynamics(S[1, S_M].reshape(5, 5), S[1, S_B], S[1, S_G]),
+                     J[0], J[1])
 
 
 def blend(alpha: float, ls: Dynamics, rs: Dynamics) -> Dynamics:

@@ -516,12 +516,8 @@ def _truth_core(g, shoe, airborne, side, level, point, joint_off,
     return fly, out[0].copy(), out[1].copy(), wrench
 
 
-@kernel(Tuple((C1, C1, C1, C1))(R1, R1, R1, I1, I1, R2, R2, R2, R2))
-def _truth_kernel(g, shoe, airborne, side, level, point, joint_off,
-                  person_off, gains):
-    """:func:`_truth_core` (:meth:`CuffGroundTruth.evaluate`)."""
-    return _truth_core(g, shoe, airborne, side, level, point, joint_off,
-                       person_off, gains)
+_truth_kernel = kernel(
+    Tuple((C1, C1, C1, C1))(R1, R1, R1, I1, I1, R2, R2, R2, R2))(_truth_core)
 
 
 @kernel(C1(R1, R1, R1, I1, I1, I1, R2, R2, R2, R2))

@@ -113,10 +113,7 @@ def acceleration_step(cfg, v, held):
     return y, new
 
 
-@kernel(Tuple((C1, C1))(ACCEL_T, R1, R1))
-def acceleration_tick(cfg, v, held):
-    """Kernel of :func:`acceleration_step`."""
-    return acceleration_step(cfg, v, held)
+acceleration_tick = kernel(Tuple((C1, C1))(ACCEL_T, R1, R1))(acceleration_step)
 
 
 @kernel(C2(ACCEL_T, R2))

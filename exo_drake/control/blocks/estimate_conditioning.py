@@ -169,10 +169,7 @@ def at_stop_core(lo, hi, q):
     return out
 
 
-@kernel(types.Array(B1, 1, "C")(R1, R1, R1))
-def joints_at_stop(lo, hi, q):
-    """Kernel of :func:`at_stop_core`."""
-    return at_stop_core(lo, hi, q)
+joints_at_stop = kernel(types.Array(B1, 1, "C")(R1, R1, R1))(at_stop_core)
 
 
 @core
@@ -257,20 +254,14 @@ def condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held, q):
     return used, new
 
 
-@kernel(Tuple((C1, C1))(CONDITIONING_T, B1, R1, R1, R1, R2, F8, R1, R1))
-def condition_tick(cfg, valid, tau_int, b, g, Jr, alpha, held, q):
-    """Kernel of :func:`condition_step`."""
-    return condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held, q)
+condition_tick = kernel(
+    Tuple((C1, C1))(CONDITIONING_T, B1, R1, R1, R1, R2, F8, R1, R1))(condition_step)
 
 
-@kernel(C1(R2))
-def _direction(Jr):
-    return _direction_core(Jr)
+_direction = kernel(C1(R2))(_direction_core)
 
 
-@kernel(F8(F8))
-def _weight(alpha):
-    return _weight_core(alpha)
+_weight = kernel(F8(F8))(_weight_core)
 
 
 def cocontraction_direction(J_r_ls) -> np.ndarray:

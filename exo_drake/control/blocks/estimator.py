@@ -248,18 +248,11 @@ def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
     return tau, fault
 
 
-@kernel(Tuple((C1, I8))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1, R1, R2,
-                        R2, R1, F8, R1, R1))
-def estimate_tick(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
-                  Jl, tau_joint, gamma, qdd, last):
-    """Kernel of :func:`estimate_core`."""
-    return estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
-                         grs, Jr, Jl, tau_joint, gamma, qdd, last)
+estimate_tick = kernel(
+    Tuple((C1, I8))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1, R1, R2, R2, R1, F8, R1, R1))(estimate_core)
 
 
-@kernel(C1(R2, R1, R1, R1, R1, B1))
-def _residual(M, b, g, tau_joint, qdd, use_qdd):
-    return residual_core(M, b, g, tau_joint, qdd, use_qdd)
+_residual = kernel(C1(R2, R1, R1, R1, R1, B1))(residual_core)
 
 
 @kernel(C1(R1, R1, R2, R2, F8, F8, F8, B1))
@@ -269,9 +262,7 @@ def _double_stance(m_ls, m_rs, Jr, Jl, a, gamma, mu, bounded):
     return eq19_core(m_ls, m_rs, Jr, Jl, a, gamma)
 
 
-@kernel(C2(R2, R2, F8, F8))
-def _eq19_matrix(Jr, Jl, alpha, gamma):
-    return eq19_matrix_core(Jr, Jl, alpha, gamma)
+eq19_matrix = kernel(C2(R2, R2, F8, F8))(eq19_matrix_core)
 
 
 _NO_QDD = np.zeros(NQ)
@@ -285,11 +276,6 @@ def stance_residual(dyn_M, dyn_b, dyn_g, tau_joint, qdd=None) -> np.ndarray:
     """m_i = −Sᵀ τ_joint + b_i + g_i (+ M_i q̈): eq. 15's right-hand side."""
     return _residual(_f(dyn_M), _f(dyn_b), _f(dyn_g), _f(tau_joint),
                      _NO_QDD if qdd is None else _f(qdd), qdd is not None)
-
-
-def eq19_matrix(J_r_ls, J_l_rs, alpha: float, gamma: float) -> np.ndarray:
-    """K of eq. 19 (12x9), see :func:`eq19_matrix_core`."""
-    return _eq19_matrix(_f(J_r_ls), _f(J_l_rs), float(alpha), float(gamma))
 
 
 def _solution(out: np.ndarray) -> DoubleStanceSolution:

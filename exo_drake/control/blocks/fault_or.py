@@ -28,9 +28,7 @@ def fault_bits_core(x):
     return int(round(x))
 
 
-@kernel(I8(F8))
-def _bits(x):
-    return fault_bits_core(x)
+_bits = kernel(I8(F8))(fault_bits_core)
 
 
 @kernel(F8(R1))

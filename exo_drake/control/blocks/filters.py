@@ -64,7 +64,4 @@ def df2t_core(b, a, x, z):
     return y, z_new
 
 
-@kernel(Tuple((C1, C1))(R1, R1, R1, R1))
-def lowpass_step(b, a, x, z):
-    """Kernel of :func:`df2t_core` (tests, offline use)."""
-    return df2t_core(b, a, x, z)
+lowpass_step = kernel(Tuple((C1, C1))(R1, R1, R1, R1))(df2t_core)

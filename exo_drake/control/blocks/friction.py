@@ -67,10 +67,7 @@ def friction_core(cfg, v):
     return out
 
 
-@kernel(C1(FRICTION_T, R1))
-def friction_step(cfg, v):
-    """Kernel of :func:`friction_core`."""
-    return friction_core(cfg, v)
+friction_step = kernel(C1(FRICTION_T, R1))(friction_core)
 
 
 def friction_torque(c0: Sequence[float] | np.ndarray,

@@ -70,6 +70,8 @@ _TIME_EPS = 1e-9  # s, tolerance of the debounce comparison (k * dt rounding)
 MEMORY = ("state", "t_change", "alpha", "gamma", "fault",
           "grf_lx", "grf_lz", "grf_rx", "grf_rz")
 MEMORY_SIZE = len(MEMORY)
+M_STATE, M_TCHANGE, M_ALPHA, M_GAMMA, M_FAULT = range(5)   # its entries
+M_GRF = slice(5, 9)                                     # [F_lx, F_lz, F_rx, F_rz]
 _MEM_INDEX = np.array([1, 5, 6, 7, 8])  # the LeafSystem's "memory" state
 
 
@@ -171,7 +173,7 @@ def gait_step(cfg, mem, grf_l, grf_r, t):
     invalid = False
     for i in range(4):
         if (use_h or i % 2 == 1) and not math.isfinite(raw[i]):
-            raw[i] = mem[5 + i]
+            raw[i] = mem[M_GRF.start + i]
             invalid = True
     for i in (1, 3):
         if raw[i] < 0.0:
@@ -183,11 +185,11 @@ def gait_step(cfg, mem, grf_l, grf_r, t):
         raw[2] = 0.0
     f_lx, f_l, f_r = raw[0], raw[1], raw[3]
     target = classify_core(cfg, f_l, f_r)
-    state = int(round(mem[0]))
-    t_change = mem[1]
+    state = int(round(mem[M_STATE]))
+    t_change = mem[M_TCHANGE]
     if target != state and t - t_change >= cfg.debounce - _TIME_EPS:
         state, t_change = target, t
-    alpha = mem[2]                                 # flight: held
+    alpha = mem[M_ALPHA]                           # flight: held
     if state == 1:
         alpha = 1.0
     elif state == 2:
@@ -200,23 +202,19 @@ def gait_step(cfg, mem, grf_l, grf_r, t):
         gamma = 0.0
     else:
         gamma = min(cfg.gamma_max, max(-cfg.gamma_max, f_lx / f_l))
-    out = np.empty(9)
-    out[0], out[1], out[2], out[3] = float(state), t_change, alpha, gamma
-    out[4] = 1.0 if invalid else 0.0               # Fault.GRF_INVALID
+    out = np.empty(MEMORY_SIZE)
+    out[M_STATE], out[M_TCHANGE] = float(state), t_change
+    out[M_ALPHA], out[M_GAMMA] = alpha, gamma
+    out[M_FAULT] = 1.0 if invalid else 0.0         # Fault.GRF_INVALID
     for i in range(4):
-        out[5 + i] = raw[i]
+        out[M_GRF.start + i] = raw[i]
     return out
 
 
-@kernel(C1(GAIT_T, R1, R1, R1, F8))
-def gait_tick(cfg, mem, grf_l, grf_r, t):
-    """Kernel of :func:`gait_step`."""
-    return gait_step(cfg, mem, grf_l, grf_r, t)
+gait_tick = kernel(C1(GAIT_T, R1, R1, R1, F8))(gait_step)
 
 
-@kernel(I8(GAIT_T, F8, F8))
-def _classify(cfg, f_l, f_r):
-    return classify_core(cfg, f_l, f_r)
+_classify = kernel(I8(GAIT_T, F8, F8))(classify_core)
 
 
 def classify_contact(f_left: float, f_right: float,

@@ -119,9 +119,7 @@ def leg_phases_core(code):
     return left, right
 
 
-@kernel(Tuple((B1, B1))(F8))
-def _leg_phases(code):
-    return leg_phases_core(code)
+_leg_phases = kernel(Tuple((B1, B1))(F8))(leg_phases_core)
 
 
 def leg_phases(gait_state: float) -> tuple[bool, bool]:
@@ -157,15 +155,11 @@ def haptic_step(cfg, q, v, code, y_held, z):
     return df2t_core(cfg.b, cfg.a, spring_damper_core(cfg, q, v, code), z)
 
 
-@kernel(C1(HAPTIC_T, R1, R1, F8))
-def _spring_damper(cfg, q, v, code):
-    return spring_damper_core(cfg, q, v, code)
+_spring_damper = kernel(C1(HAPTIC_T, R1, R1, F8))(spring_damper_core)
 
 
-@kernel(Tuple((C1, C1))(HAPTIC_T, R1, R1, F8, R1, R1))
-def haptic_tick(cfg, q, v, code, y_held, z):
-    """Kernel of :func:`haptic_step`."""
-    return haptic_step(cfg, q, v, code, y_held, z)
+haptic_tick = kernel(
+    Tuple((C1, C1))(HAPTIC_T, R1, R1, F8, R1, R1))(haptic_step)
 
 
 def spring_damper_torque(q, v, gait_state: float,

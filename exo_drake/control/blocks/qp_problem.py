@@ -273,9 +273,9 @@ def finish_core(res, success, status, x, lim, g, tau_f):
     q̈; after a failure gravity + friction compensation, clipped, q̈ = 0,
     ``QP_FAILED``."""
     if success:
-        tau, moved = clip_core(x[5:9], lim)
+        tau, moved = clip_core(x[5:9], lim)              # x = [q̈ (5), τ (4)]
         for i in range(5):
-            res[4 + i] = x[i]
+            res[R_QDD.start + i] = x[i]
         res[R_FAULT] = 64.0 if moved > CLIP_TOLERANCE else 0.0
     else:
         raw = np.empty(4)
@@ -285,10 +285,10 @@ def finish_core(res, success, status, x, lim, g, tau_f):
             raw[j] = gj + fj
         tau, _ = clip_core(raw, lim)
         for i in range(5):
-            res[4 + i] = 0.0
+            res[R_QDD.start + i] = 0.0
         res[R_FAULT] = 4.0                              # QP_FAILED
     for j in range(4):
-        res[j] = tau[j]
+        res[R_TAU.start + j] = tau[j]
     res[R_STATUS] = float(status)
 
 
@@ -315,34 +315,20 @@ def qp_step(cfg, valid, state, prev_state, M, b, g, tau_int, tau_des, v,
     if state != prev_state:
         flags |= SWITCH
     for i in range(5):
-        res[9 + i] = qs[i]
+        res[R_QDS.start + i] = qs[i]
     cf = closed_form_core(A.reshape((5, 5)), b_eq, qs, lo, hi, lim)
     if closed_form and cf[9] > 0.0:
         finish_core(res, True, 0, cf, lim, g, tau_f)    # SOLVED
     else:
         flags |= NEED_QP
-        p = _P
-        for i in range(25):
-            out[p + i] = A[i]
-        for i in range(5):
-            out[p + 25 + i] = b_eq[i]
-            out[p + 30 + i] = qs[i]
-            out[p + 47 + i] = g[i]
-        for j in range(4):
-            out[p + 35 + j] = lo[j]
-            out[p + 39 + j] = hi[j]
-            out[p + 43 + j] = lim[j]
-            out[p + 52 + j] = tau_f[j]
+        out[P_A] = A
+        out[P_BEQ], out[P_QS], out[P_G] = b_eq, qs, g
+        out[P_LO], out[P_HI], out[P_LIM], out[P_TF] = lo, hi, lim, tau_f
     res[R_FLAGS] = flags
     return out
 
 
-@kernel(C1(QP_T, B1, I8, I8, R2, R1, R1, R1, R1, R1, R1, B1))
-def qp_tick(cfg, valid, state, prev_state, M, b, g, tau_int, tau_des, v,
-            tau_f, closed_form):
-    """Kernel of :func:`qp_step`."""
-    return qp_step(cfg, valid, state, prev_state, M, b, g, tau_int, tau_des,
-                   v, tau_f, closed_form)
+qp_tick = kernel(C1(QP_T, B1, I8, I8, R2, R1, R1, R1, R1, R1, R1, B1))(qp_step)
 
 
 @kernel(C1(R1, B1, I8, R1))
@@ -351,9 +337,7 @@ def qp_finish(step, success, status, x):
     the solver: :func:`finish_core` with the solution ``x`` [q̈, τ] and
     the step's τ_lim, g, τ_fc."""
     res = step[:RESULT_SIZE].copy()
-    p = RESULT_SIZE
-    finish_core(res, success, status, x, step[p + 43:p + 47],
-                step[p + 47:p + 52], step[p + 52:p + 56])
+    finish_core(res, success, status, x, step[P_LIM], step[P_G], step[P_TF])
     return res
 
 
@@ -368,45 +352,15 @@ def _f(x) -> np.ndarray:
     return np.atleast_1d(np.asarray(x, dtype=float))
 
 
-@kernel(C1(R1, R1, R1))
-def _desired(tau_int, tau_des, m_virt):
-    return desired_acceleration_core(tau_int, tau_des, m_virt)
+_clip = kernel(Tuple((C1, F8))(R1, R1))(clip_core)
 
 
-@kernel(C1(R1, F8, F8))
-def _torque_limit(v_joint, t_max, p_max):
-    return torque_limit_core(v_joint, t_max, p_max)
-
-
-@kernel(Tuple((C1, C1))(R1, F8, F8))
-def _bounds(v_joint, v_max, dt):
-    return acceleration_bounds_core(v_joint, v_max, dt)
-
-
-@kernel(Tuple((C1, F8))(R1, R1))
-def _clip(tau, lim):
-    return clip_core(tau, lim)
-
-
-@kernel(C1(R2, R1, R1, R1, R1, R1))
-def _closed_form(A, b_eq, qs, lo, hi, lim):
-    return closed_form_core(A, b_eq, qs, lo, hi, lim)
-
-
-def desired_acceleration(tau_int, tau_int_desired, m_virt) -> np.ndarray:
-    """Eq. 21 with a diagonal M_virt."""
-    return _desired(_f(tau_int), _f(tau_int_desired), _f(m_virt))
-
-
-def torque_limit(v_joint, torque_max: float, power_max: float) -> np.ndarray:
-    """Eqs. 25-26: min(τ_max, P_max/|q̇|) per joint (τ_max at q̇ = 0)."""
-    return _torque_limit(_f(v_joint), float(torque_max), float(power_max))
-
-
-def acceleration_bounds(v_joint, velocity_max: float,
-                        dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 27: q̈ bounds so that |q̇ + q̈ Δt| <= q̇_max at the next tick."""
-    return _bounds(_f(v_joint), float(velocity_max), float(dt))
+_closed_form = kernel(C1(R2, R1, R1, R1, R1, R1))(closed_form_core)
+# eqs. 21, 25-26, 27 for Python callers (arguments converted)
+desired_acceleration = kernel(C1(R1, R1, R1))(desired_acceleration_core)
+torque_limit = kernel(C1(R1, F8, F8))(torque_limit_core)
+acceleration_bounds = kernel(Tuple((C1, C1))(R1, F8, F8))(
+    acceleration_bounds_core)
 
 
 def clip_command(tau, tau_lim) -> tuple[np.ndarray, float]:

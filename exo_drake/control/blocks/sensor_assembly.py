@@ -46,10 +46,7 @@ def assemble_core(pos, vel, pitch, rate):
     return q, v, fault
 
 
-@kernel(Tuple((C1, C1, I8))(R1, R1, R1, R1))
-def assemble(pos, vel, pitch, rate):
-    """Kernel of :func:`assemble_core`."""
-    return assemble_core(pos, vel, pitch, rate)
+assemble = kernel(Tuple((C1, C1, I8))(R1, R1, R1, R1))(assemble_core)
 
 
 class SensorAssembly(LeafSystem):

@@ -146,10 +146,7 @@ def check_core(cfg, u):
     return out, bits
 
 
-@kernel(Tuple((C1, I8))(PLAUSIBILITY_T, R1))
-def check_sensors(cfg, u):
-    """Kernel of :func:`check_core`."""
-    return check_core(cfg, u)
+check_sensors = kernel(Tuple((C1, I8))(PLAUSIBILITY_T, R1))(check_core)
 
 
 class SensorPlausibility(LeafSystem):

@@ -197,12 +197,8 @@ def simplified_step(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
     return tau_int, clipped, qdd, fault, new_held
 
 
-@kernel(Tuple((C1, C1, C1, I8, C1))(SIMPLIFIED_T, R1, R1, R1, F8, R1, R1,
-                                    R1, R1))
-def simplified_tick(cfg, q, v, tau_joint, code, tau_des, tau_f, last, held):
-    """Kernel of :func:`simplified_step`."""
-    return simplified_step(cfg, q, v, tau_joint, code, tau_des, tau_f, last,
-                           held)
+simplified_tick = kernel(
+    Tuple((C1, C1, C1, I8, C1))(SIMPLIFIED_T, R1, R1, R1, F8, R1, R1, R1, R1))(simplified_step)
 
 
 class SimplifiedController(LeafSystem):

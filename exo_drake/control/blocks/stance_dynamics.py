@@ -49,7 +49,8 @@ from pydrake.systems.framework import Context, LeafSystem
 from exo_drake.dynamics.jit import (B1, C1, C2, C3, F8, I8, R1, Tuple,
                                     all_finite, core, kernel)
 from exo_drake.dynamics.whole_body import Dynamics, WholeBodyDynamics
-from exo_drake.dynamics.kernels import PLANAR_T, blend_core, stance_set_core
+from exo_drake.dynamics.kernels import (PLANAR_T, S_B, S_G, S_M, STANCE_SET_SIZE,
+                                        blend_core, stance_set_core)
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import GaitState
 
@@ -84,9 +85,7 @@ def state_from_code_core(code):
     return c if 0 <= c <= 3 else 0
 
 
-@kernel(I8(F8))
-def _state_from_code(code):
-    return state_from_code_core(code)
+_state_from_code = kernel(I8(F8))(state_from_code_core)
 
 
 def gait_state_from_code(code: float) -> GaitState:
@@ -117,11 +116,11 @@ def tick_dynamics_core(model, q, v, code, alpha_in):
     if not valid:
         M = np.full((5, 5), np.nan)
         b = np.full(5, np.nan)
-        return (state, alpha, False, M, b, b.copy(), np.full((2, 35), np.nan),
-                np.full((2, 2, 5), np.nan))
+        return (state, alpha, False, M, b, b.copy(),
+                np.full((2, STANCE_SET_SIZE), np.nan), np.full((2, 2, 5), np.nan))
     S, J = stance_set_core(model, q, v)
-    Mls, bls, gls = S[0, :25].reshape((5, 5)), S[0, 25:30], S[0, 30:35]
-    Mrs, brs, grs = S[1, :25].reshape((5, 5)), S[1, 25:30], S[1, 30:35]
+    Mls, bls, gls = S[0, S_M].reshape((5, 5)), S[0, S_B], S[0, S_G]
+    Mrs, brs, grs = S[1, S_M].reshape((5, 5)), S[1, S_B], S[1, S_G]
     if state == 1:
         M, b, g = Mls.copy(), bls.copy(), gls.copy()
     elif state == 2:
@@ -131,17 +130,15 @@ def tick_dynamics_core(model, q, v, code, alpha_in):
     return state, alpha, True, M, b, g, S, J
 
 
-@kernel(Tuple((I8, F8, B1, C2, C1, C1, C2, C3))(PLANAR_T, R1, R1, F8, F8))
-def tick_dynamics(model, q, v, code, alpha):
-    """Kernel of :func:`tick_dynamics_core`."""
-    return tick_dynamics_core(model, q, v, code, alpha)
+tick_dynamics = kernel(Tuple((I8, F8, B1, C2, C1, C1, C2, C3))(
+    PLANAR_T, R1, R1, F8, F8))(tick_dynamics_core)
 
 
 def as_tick_dynamics(out) -> TickDynamics:
     """A :class:`TickDynamics` from the outputs of :func:`tick_dynamics`."""
     state, alpha, valid, M, b, g, S, J = out
-    ls = Dynamics(S[0, :25].reshape(5, 5), S[0, 25:30], S[0, 30:])
-    rs = Dynamics(S[1, :25].reshape(5, 5), S[1, 25:30], S[1, 30:])
+    ls = Dynamics(S[0, S_M].reshape(5, 5), S[0, S_B], S[0, S_G])
+    rs = Dynamics(S[1, S_M].reshape(5, 5), S[1, S_B], S[1, S_G])
     return TickDynamics(GaitState(int(state)), float(alpha), Dynamics(M, b, g),
                         ls, rs, J[0], J[1], bool(valid))
 

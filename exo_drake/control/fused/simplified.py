@@ -47,7 +47,9 @@ from exo_drake.dynamics.jit import C1, F8, R1, core, kernel, record
 from exo_drake.control.blocks.fault_or import fault_bits_core
 from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
                                                friction_core)
-from exo_drake.control.fused.tick import FusedTick
+from exo_drake.control.fused.tick import (U_GRF_L, U_GRF_R, U_PITCH, U_Q,
+                                          U_RATE, U_TAU, U_V, FusedTick,
+                                          held_gait_core, hold_gait_core)
 from exo_drake.control.blocks.gait_state_machine import (GAIT_T, GaitConfig,
                                                          GaitMemory, gait_step)
 from exo_drake.control.blocks.haptic_reference import (HAPTIC_T, HapticConfig,
@@ -129,17 +131,32 @@ def initial_state(cfg: SimplifiedTickConfig) -> np.ndarray:
     return x0
 
 
+_GAIT_AT = (_STATE, _TCHANGE, _ALPHA, _GAMMA, _GFAULT, _GRF)   # held gait memory
+
+
+class Control(NamedTuple):
+    """Steps 1-3 of one tick (:func:`_control_core`)."""
+
+    q: np.ndarray          # (5) [θ0, LH, LK, RH, RK], rad
+    v: np.ndarray          # (5) rad/s
+    sensor_fault: int      # Fault bits of the assembly
+    tau_int: np.ndarray    # (5) τ_int estimate (eq. 10), Nm
+    tau: np.ndarray        # (4) the clipped command, Nm
+    qdd: np.ndarray        # (5) q̈ command
+    fault: int             # Fault bits of the controller
+    filt: np.ndarray       # (5) the residual low-pass's new state
+
+
 @core(inline=False)
 def _control_core(cfg, u, x):
     """Steps 1-3 (module docstring) from the checked sensor vector ``u``
-    and the state ``x``: (q, q̇, sensor fault, :func:`simplified_step`'s
-    result)."""
-    q, v, f_sensor = assemble_core(u[0:4], u[4:8], u[12:13], u[13:14])
-    tau_f = friction_core(cfg.friction, u[4:8])
-    r = simplified_step(cfg.control, q, v, u[8:12], x[_STATE],
-                        x[_YD:_YD + 5], tau_f, x[_HELD:_HELD + 5],
-                        x[_FILT:_FILT + NJ + 1])
-    return q, v, f_sensor, r
+    and the state ``x``: a :class:`Control`."""
+    q, v, f_sensor = assemble_core(u[U_Q], u[U_V], u[U_PITCH], u[U_RATE])
+    tau_f = friction_core(cfg.friction, u[U_V])
+    tau_int, tau, qdd, fault, filt = simplified_step(
+        cfg.control, q, v, u[U_TAU], x[_STATE], x[_YD:_YD + NQ], tau_f,
+        x[_HELD:_HELD + NQ], x[_FILT:_FILT + NJ + 1])
+    return Control(q, v, f_sensor, tau_int, tau, qdd, fault, filt)
 
 
 @kernel(C1(SIMPLIFIED_TICK_T, R1, R1))
@@ -148,10 +165,10 @@ def simplified_feedthrough(cfg, u, x):
     of the plausibility, sensor, held gait and held controller faults."""
     u, f_plaus = check_core(cfg.plausibility, u)
     r = _control_core(cfg, u, x)
-    out = np.empty(6)
-    out[:5] = r[3][0]
-    out[5] = float(f_plaus | r[2] | fault_bits_core(x[_GFAULT])
-                   | fault_bits_core(x[_CFAULT]))
+    out = np.empty(NQ + 1)
+    out[:NQ] = r.tau_int
+    out[NQ] = float(f_plaus | r.sensor_fault | fault_bits_core(x[_GFAULT])
+                    | fault_bits_core(x[_CFAULT]))
     return out
 
 
@@ -160,35 +177,26 @@ def simplified_update_core(cfg, u, x, t):
     """One simplified tick at time ``t`` (module docstring): the new
     state."""
     u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
-    q, v, _, r = _control_core(cfg, u, x)           # 1-3.
-    tau_int, tau, qdd, fault, filt = r
-    mem = np.empty(9)                               # 4. gait state machine
-    mem[0], mem[1], mem[2], mem[3] = (x[_STATE], x[_TCHANGE], x[_ALPHA],
-                                      x[_GAMMA])
-    mem[4] = x[_GFAULT]
-    mem[5:9] = x[_GRF:_GRF + 4]
-    gm = gait_step(cfg.gait, mem, u[14:16], u[16:18], t)
-    nz = 5 * (cfg.haptic.b.shape[0] - 1)            # 5. haptic reference
-    y, z = haptic_step(cfg.haptic, q, v, x[_STATE], x[_YD:_YD + 5],
+    r = _control_core(cfg, u, x)                    # 1-3.
+    gm = gait_step(cfg.gait, held_gait_core(x, _GAIT_AT),   # 4. gait
+                   u[U_GRF_L], u[U_GRF_R], t)
+    nz = NQ * (cfg.haptic.b.shape[0] - 1)           # 5. haptic reference
+    y, z = haptic_step(cfg.haptic, r.q, r.v, x[_STATE], x[_YD:_YD + NQ],
                        x[_Z:_Z + nz])
     new = x.copy()
-    new[_TAU:_TAU + NJ] = tau
-    new[_STATE], new[_ALPHA], new[_GAMMA] = gm[0], gm[2], gm[3]
-    new[_YD:_YD + 5] = y
-    new[_QDD:_QDD + 5] = qdd
-    new[_GFAULT], new[_TCHANGE] = gm[4], gm[1]
-    new[_GRF:_GRF + 4] = gm[5:9]
-    new[_HELD:_HELD + 5] = tau_int
-    new[_CFAULT] = float(fault)
-    new[_FILT:_FILT + NJ + 1] = filt
+    new[_TAU:_TAU + NJ] = r.tau
+    hold_gait_core(new, gm, _GAIT_AT)
+    new[_YD:_YD + NQ] = y
+    new[_QDD:_QDD + NQ] = r.qdd
+    new[_HELD:_HELD + NQ] = r.tau_int
+    new[_CFAULT] = float(r.fault)
+    new[_FILT:_FILT + NJ + 1] = r.filt
     new[_Z:_Z + nz] = z
     return new
 
 
-@kernel(C1(SIMPLIFIED_TICK_T, R1, R1, F8))
-def simplified_update(cfg, u, x, t):
-    """Kernel of :func:`simplified_update_core`."""
-    return simplified_update_core(cfg, u, x, t)
+simplified_update = kernel(
+    C1(SIMPLIFIED_TICK_T, R1, R1, F8))(simplified_update_core)
 
 
 class SimplifiedTick(FusedTick):

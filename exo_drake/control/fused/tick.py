@@ -19,9 +19,41 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
                                        ValueProducer)
 
-from exo_drake.ports import SENSOR_PORTS
+from exo_drake.control.blocks.gait_state_machine import (M_ALPHA, M_FAULT,
+                                                          M_GAMMA, M_GRF,
+                                                          M_STATE, M_TCHANGE,
+                                                          MEMORY_SIZE)
+from exo_drake.dynamics.jit import core
+from exo_drake.ports import SENSOR_PORTS, block_slices
 
 NQ = 5
+# The sensor vector ``u``: the SENSOR_PORTS in order.
+_U = block_slices(SENSOR_PORTS.items())
+U_Q, U_V, U_TAU = (_U["joint_position"], _U["joint_velocity"],
+                   _U["joint_torque_measured"])
+U_PITCH, U_RATE = _U["backpack_pitch"], _U["backpack_rate"]
+U_GRF_L, U_GRF_R = _U["grf_left"], _U["grf_right"]
+
+
+@core
+def held_gait_core(x, at):
+    """The gait state machine's memory (``MEMORY``) as a fused tick's state
+    ``x`` holds it at the offsets ``at`` = (state, t_change, alpha, gamma,
+    fault, the first of the four GRF entries)."""
+    mem = np.empty(MEMORY_SIZE)
+    mem[M_STATE], mem[M_TCHANGE] = x[at[0]], x[at[1]]
+    mem[M_ALPHA], mem[M_GAMMA], mem[M_FAULT] = x[at[2]], x[at[3]], x[at[4]]
+    mem[M_GRF] = x[at[5]:at[5] + 4]
+    return mem
+
+
+@core
+def hold_gait_core(new, mem, at):
+    """The gait memory ``mem`` into the new state ``new`` at the offsets
+    ``at`` (:func:`held_gait_core`'s inverse)."""
+    new[at[0]], new[at[1]] = mem[M_STATE], mem[M_TCHANGE]
+    new[at[2]], new[at[3]], new[at[4]] = mem[M_ALPHA], mem[M_GAMMA], mem[M_FAULT]
+    new[at[5]:at[5] + 4] = mem[M_GRF]
 
 
 class FusedTick(LeafSystem):

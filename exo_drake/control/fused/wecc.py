@@ -71,19 +71,21 @@ from exo_drake.control.blocks.estimator import (ESTIMATOR_T, EstimatorConfig,
 from exo_drake.control.blocks.fault_or import fault_bits_core
 from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
                                                friction_core)
-from exo_drake.control.fused.tick import FusedTick
+from exo_drake.control.fused.tick import (U_GRF_L, U_GRF_R, U_PITCH, U_Q,
+                                          U_RATE, U_TAU, U_V, FusedTick,
+                                          held_gait_core, hold_gait_core)
 from exo_drake.control.blocks.gait_state_machine import (GAIT_T, GaitConfig,
                                                          GaitMemory, gait_step)
 from exo_drake.control.blocks.haptic_reference import (HAPTIC_T, HapticConfig,
                                                        haptic_step)
-from exo_drake.control.blocks.qp_problem import (QP_T, R_FAULT, R_QDD,
-                                                 R_STATUS, R_TAU, QpConfig,
-                                                 QpStatus, qp_step)
+from exo_drake.control.blocks.qp_problem import (QP_T, R_FAULT, R_QDD, R_QDS,
+                                                 R_STATUS, R_TAU, RESULT_SIZE,
+                                                 QpConfig, QpStatus, qp_step)
 from exo_drake.control.blocks.sensor_assembly import assemble_core
 from exo_drake.control.blocks.stance_dynamics import tick_dynamics_core
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassController
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.dynamics.kernels import PLANAR_T, PlanarModel
+from exo_drake.dynamics.kernels import PLANAR_T, S_B, S_G, S_M, PlanarModel
 from exo_drake.config.controller import INERTIAS, ControllerConfig
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
@@ -194,27 +196,50 @@ def initial_state(cfg: WeccConfig) -> np.ndarray:
 
 
 # -- the compiled tick -------------------------------------------------------
+_MEASURED = INERTIAS.index("measured")   # cfg.inertia: M_i q̈ from measured q̇
+_GAIT_AT = (_STATE, _TCHANGE, _ALPHA, _GAMMA, _GFAULT, _GRF)   # held gait memory
+
+
+class Feedthrough(NamedTuple):
+    """Steps 1-4 of one tick (:func:`wecc_feedthrough_core`)."""
+
+    q: np.ndarray          # (5) [θ0, LH, LK, RH, RK], rad
+    v: np.ndarray          # (5) rad/s
+    state: int             # gait state used (GaitState)
+    alpha: float           # α used (eq. 8)
+    valid: bool            # the sensors and the model are finite
+    M: np.ndarray          # (5, 5) the tick's model (eqs. 1, 4-7)
+    b: np.ndarray          # (5)
+    g: np.ndarray          # (5)
+    J: np.ndarray          # (2, 2, 5) [J_r,ls, J_l,rs]
+    tau: np.ndarray        # (5) τ_int estimate (eqs. 15-19), Nm
+    estimator_fault: int   # Fault bits
+    sensor_fault: int      # Fault bits
+    acceleration: np.ndarray   # the measured-q̈ filter's new state (or empty)
+
+
 @core(inline=False)
 def wecc_feedthrough_core(cfg, u, x):
     """Steps 1-4 (module docstring) from the sensor vector ``u`` after step
-    0 (its callers run :func:`check_core` once) and the state ``x``: (q, q̇,
-    gait state, α, valid, M, b, g, J (2, 2, 5), τ_int, estimator fault,
-    sensor fault, new measured-acceleration state)."""
-    q, v, f_sensor = assemble_core(u[0:4], u[4:8], u[12:13], u[13:14])
+    0 (its callers run :func:`check_core` once) and the state ``x``: a
+    :class:`Feedthrough`."""
+    q, v, f_sensor = assemble_core(u[U_Q], u[U_V], u[U_PITCH], u[U_RATE])
     state, alpha, valid, M, b, g, S, J = tick_dynamics_core(
         cfg.model, q, v, x[_STATE], x[_ALPHA])
-    if cfg.inertia == 2:                               # measured
-        a0 = _Z + 5 * (cfg.haptic.b.shape[0] - 1)      # after filter_z
-        n_acc = 2 * 5 + 1 + 5 * (cfg.acceleration.b.shape[0] - 1)
+    if cfg.inertia == _MEASURED:
+        a0 = _Z + NQ * (cfg.haptic.b.shape[0] - 1)     # after filter_z
+        n_acc = 2 * NQ + 1 + NQ * (cfg.acceleration.b.shape[0] - 1)
         qdd, acc = acceleration_step(cfg.acceleration, v, x[a0:a0 + n_acc])
     else:                                              # the held command
-        qdd = x[_QDD:_QDD + 5].copy()
+        qdd = x[_QDD:_QDD + NQ].copy()
         acc = np.empty(0)
     tau, f_est = estimate_core(
-        cfg.estimator, state, alpha, valid, S[0, :25].reshape((5, 5)),
-        S[0, 25:30], S[0, 30:35], S[1, :25].reshape((5, 5)), S[1, 25:30],
-        S[1, 30:35], J[0], J[1], u[8:12], x[_GAMMA], qdd, x[_HELD:_HELD + 5])
-    return q, v, state, alpha, valid, M, b, g, J, tau, f_est, f_sensor, acc
+        cfg.estimator, state, alpha, valid, S[0, S_M].reshape((NQ, NQ)),
+        S[0, S_B], S[0, S_G], S[1, S_M].reshape((NQ, NQ)), S[1, S_B],
+        S[1, S_G], J[0], J[1], u[U_TAU], x[_GAMMA], qdd,
+        x[_HELD:_HELD + NQ])
+    return Feedthrough(q, v, state, alpha, valid, M, b, g, J, tau, f_est,
+                       f_sensor, acc)
 
 
 @kernel(C1(WECC_T, R1, R1))
@@ -223,10 +248,10 @@ def wecc_feedthrough(cfg, u, x):
     of the sensor, estimator, held gait and held QP faults (FaultOr)."""
     u, f_plaus = check_core(cfg.plausibility, u)
     r = wecc_feedthrough_core(cfg, u, x)
-    out = np.empty(6)
-    out[:5] = r[9]
-    out[5] = float(f_plaus | r[11] | fault_bits_core(x[_GFAULT]) | r[10]
-                   | fault_bits_core(x[_QPFAULT]))
+    out = np.empty(NQ + 1)
+    out[:NQ] = r.tau
+    out[NQ] = float(f_plaus | r.sensor_fault | fault_bits_core(x[_GFAULT])
+                    | r.estimator_fault | fault_bits_core(x[_QPFAULT]))
     return out
 
 
@@ -236,51 +261,42 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     step vector). Unless the QP step's flags say NEED_QP the QP entries of
     the new state are complete; else the caller solves."""
     u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
-    q, v, state, alpha, valid, M, b, g, J, tau, _, _, acc = \
-        wecc_feedthrough_core(cfg, u, x)
+    r = wecc_feedthrough_core(cfg, u, x)            # 1-4.
     new = np.empty(x.shape[0])
     # 5. conditioning of the estimate for the QP
-    tau_used, cond = condition_step(cfg.conditioning, valid, tau, b, g, J[0],
-                                    alpha, x[_COND:_COND + HELD_SIZE], q)
+    tau_used, cond = condition_step(cfg.conditioning, r.valid, r.tau, r.b,
+                                    r.g, r.J[0], r.alpha,
+                                    x[_COND:_COND + HELD_SIZE], r.q)
     # 6. friction compensation (eq. 11)
-    tau_f = friction_core(cfg.friction, u[4:8])
+    tau_f = friction_core(cfg.friction, u[U_V])
     # 7. the virtual-mass QP (eqs. 21-27), τ_int* held from the last tick
-    step = qp_step(cfg.qp, valid, state, int(x[_PREV]), M, b, g, tau_used,
-                   x[_YD:_YD + 5], v, tau_f, closed_form)
-    res = step[:17]
+    step = qp_step(cfg.qp, r.valid, r.state, int(x[_PREV]), r.M, r.b, r.g,
+                   tau_used, x[_YD:_YD + NQ], r.v, tau_f, closed_form)
+    res = step[:RESULT_SIZE]
     # 8. gait state machine on this tick's GRFs
-    mem = np.empty(9)
-    mem[0], mem[1], mem[2], mem[3] = (x[_STATE], x[_TCHANGE], x[_ALPHA],
-                                      x[_GAMMA])
-    mem[4] = x[_GFAULT]
-    mem[5:9] = x[_GRF:_GRF + 4]
-    gm = gait_step(cfg.gait, mem, u[14:16], u[16:18], t)
+    gm = gait_step(cfg.gait, held_gait_core(x, _GAIT_AT), u[U_GRF_L],
+                   u[U_GRF_R], t)
     # 9. haptic reference on this tick's q, q̇, the held gait state
-    nz = 5 * (cfg.haptic.b.shape[0] - 1)
-    y, z = haptic_step(cfg.haptic, q, v, x[_STATE], x[_YD:_YD + 5],
+    nz = NQ * (cfg.haptic.b.shape[0] - 1)
+    y, z = haptic_step(cfg.haptic, r.q, r.v, x[_STATE], x[_YD:_YD + NQ],
                        x[_Z:_Z + nz])
     new[:] = x
-    new[_TAU:_TAU + 4] = res[0:4]
-    new[_STATE], new[_ALPHA], new[_GAMMA] = gm[0], gm[2], gm[3]
-    new[_YD:_YD + 5] = y
-    new[_QDD:_QDD + 5] = res[4:9]
-    new[_QDS:_QDS + 5] = res[9:14]
-    new[_STATUS] = res[14]
-    new[_GFAULT], new[_TCHANGE] = gm[4], gm[1]
-    new[_GRF:_GRF + 4] = gm[5:9]
+    new[_TAU:_TAU + NJ] = res[R_TAU]
+    hold_gait_core(new, gm, _GAIT_AT)
+    new[_YD:_YD + NQ] = y
+    new[_QDD:_QDD + NQ] = res[R_QDD]
+    new[_QDS:_QDS + NQ] = res[R_QDS]
+    new[_STATUS] = res[R_STATUS]
     new[_Z:_Z + nz] = z
-    new[_HELD:_HELD + 5] = tau
-    new[_QPFAULT] = res[15]
-    new[_PREV] = float(state)
+    new[_HELD:_HELD + NQ] = r.tau
+    new[_QPFAULT] = res[R_FAULT]
+    new[_PREV] = float(r.state)
     new[_COND:_COND + HELD_SIZE] = cond
-    new[_Z + nz:_Z + nz + acc.shape[0]] = acc
+    new[_Z + nz:_Z + nz + r.acceleration.shape[0]] = r.acceleration
     return new, step
 
 
-@kernel(Tuple((C1, C1))(WECC_T, R1, R1, F8, B1))
-def wecc_update(cfg, u, x, t, closed_form):
-    """Kernel of :func:`wecc_update_core`."""
-    return wecc_update_core(cfg, u, x, t, closed_form)
+wecc_update = kernel(Tuple((C1, C1))(WECC_T, R1, R1, F8, B1))(wecc_update_core)
 
 
 class WeccTick(FusedTick):
