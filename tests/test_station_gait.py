@@ -15,11 +15,16 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from exo_drake.logs.gait_features import gait_features
+import exo_drake.station.gait_reference as gr
 from exo_drake.config.params import load_params
+from exo_drake.config.scenario import load_scenario
+from exo_drake.logs.gait_features import gait_features
+from exo_drake.station import gait_fit
 from exo_drake.station.anthropometry import make_anthropometry
-from exo_drake.station.gait_reference import (GaitError, GaitReference,
-                                              fourier, load_gait_design, _rot)
+from exo_drake.station.gait_design import GaitError, fourier, load_gait_design
+from exo_drake.station.gait_fit import rot as _rot
+from exo_drake.station.gait_reference import GaitReference
+from exo_drake.station.station import fit_params
 from exo_drake.station.person import design_feedforward, load_shares
 
 V = 1.1 / 3.6
@@ -195,3 +200,67 @@ def test_bad_designs_are_rejected():
     with pytest.raises(GaitError, match="shapes"):
         GaitReference(a, dc.replace(load_gait_design(), shapes=[]),
                       speed=V, step_time=1.5)
+
+
+# -- the walk fit (exo_drake.station.gait_fit) ------------------------------------
+def _subject_reference(subject, monkeypatch):
+    """The reference make_station builds for ``subject`` at the default
+    speed and step time, and the fit problem it solved."""
+    seen = {}
+    real = gr.solve
+
+    def spy(problem, key):
+        seen["problem"], seen["key"] = problem, key
+        return real(problem, key)
+    monkeypatch.setattr(gr, "solve", spy)
+    sc = load_scenario(None, [f"subject={subject}"])
+    sub = sc.subject
+    anthro = make_anthropometry(sub.body_mass, sub.height,
+                                thigh_length=sub.thigh_length,
+                                shank_length=sub.shank_length)
+    params = fit_params(load_params(), anthro)
+    ref = GaitReference(anthro, load_gait_design(), speed=sc.speed,
+                        step_time=sc.step_time,
+                        sole_offset=params.geometry.footplate_thickness,
+                        toe_forward=params.geometry.toe_forward)
+    return ref, seen["problem"], seen["key"]
+
+
+@pytest.mark.parametrize("subject", ["mean", "light", "heavy"])
+def test_the_cached_walk_fits_are_the_optimum_within_the_fits_tolerance(
+        subject, monkeypatch):
+    """The shipped subjects' references come from models/gait_fits.yaml
+    (the Levenberg-Marquardt solutions the scipy fit replaced, so their
+    simulations reproduce exactly); each is the fit's optimum within its
+    tolerance: a fresh scipy fit's cost is lower by less than 1e-12
+    relative (measured 2.4e-13 to 4.6e-13), its parameters within 1e-7
+    (measured 1.7e-8 to 3.7e-8) and the reference's samples within 1e-6
+    rad or m (measured 9e-8 to 1.8e-7), the stance slip within 1 um."""
+    ref, problem, key = _subject_reference(subject, monkeypatch)
+    cached = gait_fit.cached_fits()[key]
+    x, ok = gait_fit.fit(problem)
+    assert ok
+    c_fit, c_cached = problem.cost(x), problem.cost(cached)
+    assert 0.0 <= (c_cached - c_fit) / c_fit < 1e-12
+    assert np.max(np.abs(x - cached)) < 1e-7
+    monkeypatch.setattr(gait_fit, "cached_fits", lambda: {})
+    fresh, _, _ = _subject_reference(subject, monkeypatch)
+    assert np.max(np.abs(fresh.q_samples - ref.q_samples)) < 1e-6
+    assert abs(fresh.stance_slip - ref.stance_slip) < 1e-6
+    assert (fresh.stance_fraction, fresh.foot_flat_fraction,
+            fresh.heel_off_fraction, fresh.pelvis_tilt) == (
+        ref.stance_fraction, ref.foot_flat_fraction, ref.heel_off_fraction,
+        ref.pelvis_tilt)
+
+
+def test_the_fit_key_holds_every_input():
+    d = load_gait_design()
+    a = make_anthropometry(71.6, 1.74)
+    base = gait_fit.fit_key(d, a, 0.3, 1.5, 0.1, 0.2)
+    assert base == gait_fit.fit_key(d, a, 0.3, 1.5, 0.1, 0.2)
+    for other in (gait_fit.fit_key(d, a, 0.3, 1.5000000000000002, 0.1, 0.2),
+                  gait_fit.fit_key(d, make_anthropometry(71.7, 1.74), 0.3,
+                                   1.5, 0.1, 0.2),
+                  gait_fit.fit_key(dc.replace(d, swing_clearance=0.006), a,
+                                   0.3, 1.5, 0.1, 0.2)):
+        assert other != base

@@ -52,7 +52,8 @@ from exo_drake.ports import GaitState
 from exo_drake.runs.simulation import run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.bare_plant import make_bare_plant
-from exo_drake.station.gait_reference import GaitReference, load_gait_design
+from exo_drake.station.gait_design import load_gait_design
+from exo_drake.station.gait_reference import GaitReference
 from exo_drake.station.person import load_shares
 from exo_drake.config.scenario import load_scenario
 

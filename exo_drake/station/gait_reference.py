@@ -52,9 +52,11 @@ up, foot pitch toes-up positive):
    scenario's; the hip height follows from
    the data's stance knee, not from a chosen height. The right leg is the
    left one half a stride later (symmetry), so the left leg's constraints
-   are all. Solved by Levenberg-Marquardt with the analytic Jacobian; the
-   largest stance-pivot slip left is kept as ``stance_slip`` (a
-   GaitError above 5 mm).
+   are all. Solved by ``scipy.optimize.least_squares`` with the analytic
+   Jacobian (:mod:`exo_drake.station.gait_fit`; the shipped subjects'
+   solutions cached in ``models/gait_fits.yaml``); the largest
+   stance-pivot slip left is kept as ``stance_slip`` (a GaitError above
+   5 mm).
 4. A zero-phase Gaussian smoothing (sigma ``smoothing_time``) of the
    samples; q, v, v̇ come from a periodic cubic spline through them.
 
@@ -67,201 +69,25 @@ pitch positive = reclining (the exo's θ0 sign).
 
 import dataclasses as dc
 import math
-from pathlib import Path
-from typing import List
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
-from exo_drake.config import checker
-from exo_drake.config.checker import Table, number, rule
-from exo_drake.config.params import GRAVITY, MODELS_DIR
+from exo_drake.config.params import GRAVITY
 from exo_drake.station.anthropometry import Anthropometry
+from exo_drake.station.gait_design import (GaitDesign, GaitError, fourier,
+                                           validate_design)
+from exo_drake.station.gait_fit import (CORRECTION_HARMONICS, HIP_HARMONICS,
+                                        OPT_SAMPLES, WalkFit, fit_key,
+                                        fourier_basis, rot, s5, solve)
 
-DEFAULT_GAIT_FILE = MODELS_DIR / "gait_reference.yaml"
 PERSON_COORDS = ("pelvis_x", "pelvis_z", "trunk_pitch",
                  "left_hip", "left_knee", "left_ankle",
                  "right_hip", "right_knee", "right_ankle")
 MOTIONS = ("walk", "stand", "stand_left")
 # The mid-stance window over which the foot is taken to be flat (step 2).
 FLAT_WINDOW = (0.15, 0.40)
-# The least-squares fit of steps 3-5: samples per stride, harmonics of the
-# angle corrections (per stride) and of the hip path (per step), weights of
-# the angle deviation [1/rad], of the corrections' smoothness and of the
-# stance-foot, clearance and knee-stop constraints [1/m, 1/rad].
-OPT_SAMPLES = 300
-CORRECTION_HARMONICS = 10
-HIP_HARMONICS = 10
-W_DEV, W_RIDGE, W_FOOT = 1.0, 0.02, 300.0
-W_HIP_V, W_HIP_A = 1.0, 0.1   # per m/s of the hip's horizontal rate, per m/s^2 vertical
-# Weight of the corrections' rates [s/rad = 1/(rad/s)]: a correction of 1
-# rad/s costs as much as one of 0.3 rad. The person adapts the data's
-# pattern to the footplate slowly (more flexion held over the swing for
-# the plate's clearance), not with faster joints: without it the
-# clearance makes the terminal-swing knee extend at 2.39 rad/s (ankle 2.66)
-# against the data's own 2.06 rad/s peak; with it 1.97 (ankle 1.93), the
-# other features within 1.5 deg and 1.5 % of the cycle.
-W_RATE = 0.3
-
-
-class GaitError(ValueError):
-    """The gait design is infeasible or a design parameter is out of range."""
-
-
-@dc.dataclass
-class JointShapes:
-    """The data's three curves at one Froude speed: Fourier coefficients
-    [a0, a1, b1, ..., aK, bK] in degrees of y(φ) = a0 + Σ a_k cos(2πkφ) +
-    b_k sin(2πkφ), φ in [0, 1) from foot strike."""
-
-    froude: float = 0.0
-    hip: List[float] = dc.field(default_factory=list)     # flexion
-    knee: List[float] = dc.field(default_factory=list)    # flexion
-    ankle: List[float] = dc.field(default_factory=list)   # dorsiflexion
-
-
-@dc.dataclass
-class GaitDesign:
-    """Data and construction parameters (``models/gait_reference.yaml``)."""
-
-    source: str = ""            # citation of the data (documentation)
-    licence: str = ""
-    shapes: List[JointShapes] = dc.field(default_factory=list)
-    min_knee_flexion_deg: float = 3.0
-    swing_clearance: float = 0.005      # m, footplate over the ground in swing
-    foot_flat_band_deg: float = 3.0
-    trunk_pitch_deg: float = 0.0        # upright (hands on the rails)
-    samples_per_stride: int = 1200
-    smoothing_time: float = 0.01        # s, Gaussian sigma on the samples
-    # Standing postures ("stand", "stand_left").
-    stand_knee_flexion_deg: float = 5.0
-    stand_ankle_behind_hip: float = 0.0   # m, stance ankle behind the hip
-    stand_lifted_hip_deg: float = 25.0
-    stand_lifted_knee_deg: float = -45.0
-
-
-def load_gait_design(path: str | Path | None = None) -> GaitDesign:
-    path = Path(path) if path else DEFAULT_GAIT_FILE
-    if not path.is_file():
-        raise GaitError(f"gait reference file: {path} does not exist")
-    try:
-        d = yaml_load_typed(schema=GaitDesign, filename=str(path),
-                            defaults=GaitDesign())
-    except RuntimeError as e:
-        raise GaitError(f"gait reference file {path}: {e}") from e
-    validate_design(d)
-    return d
-
-
-def _fourier_ok(c) -> bool:
-    return len(c) % 2 == 1 and len(c) >= 3 and all(math.isfinite(x) for x in c)
-
-
-def design_table(d: GaitDesign) -> Table:
-    """The rows :func:`validate_design` checks (each shape's by its Froude
-    speed)."""
-    return (
-        ("shapes", rule(
-            lambda shapes, _: (lambda fr: all(0 < a < b for a, b in
-                                              zip(fr, fr[1:]))
-                               and (not fr or fr[0] > 0))(
-                [s.froude for s in shapes]),
-            lambda shapes, _: "Froude speeds must be positive and increasing, "
-                              f"got {[s.froude for s in shapes]}")),
-        *((f"shapes.{i}.{j}", rule(
-            lambda c, _: _fourier_ok(c),
-            "must be 2K+1 finite Fourier coefficients [a0, a1, b1, ...]",
-            names=(f"shapes[{s.froude}].{j}",)))
-          for i, s in enumerate(d.shapes) for j in ("hip", "knee", "ankle")),
-        ("min_knee_flexion_deg", number(0, 30, lo_open=True, hi_open=True,
-                                        unit=" deg")),
-        ("swing_clearance", number(0, 0.05, unit=" m")),
-        ("foot_flat_band_deg", number(0, 8, lo_open=True, unit=" deg")),
-        ("trunk_pitch_deg", number(-30, 30)),
-        ("smoothing_time", number(0, 0.05, unit=" s")),
-        ("stand_ankle_behind_hip", number(-0.3, 0.3, unit=" m")),
-        ("samples_per_stride", number(100, 5000)),
-    )
-
-
-def validate_design(d: GaitDesign) -> GaitDesign:
-    """``d``, or :class:`GaitError` naming the first field out of range."""
-    return checker.check(d, design_table(d), GaitError, prefix="gait.")
-
-
-def _s5(s):
-    """Minimum-jerk blend 0 -> 1 with zero 1st and 2nd derivatives at 0, 1."""
-    s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
-
-
-def _fourier_basis(phi, k: int, cycles: int, derivative: int = 0) -> np.ndarray:
-    """[1, cos, sin, ...] of ``k`` harmonics of ``cycles`` per unit phase
-    (or their ``derivative``-th derivative in phase)."""
-    cols = [np.full_like(phi, 1.0 if derivative == 0 else 0.0)]
-    for j in range(1, k + 1):
-        om = 2 * np.pi * j * cycles
-        w = om * phi
-        c, s = np.cos(w), np.sin(w)
-        if derivative == 0:
-            cols += [c, s]
-        elif derivative == 1:
-            cols += [-om * s, om * c]
-        else:
-            cols += [-om * om * c, -om * om * s]
-    return np.stack(cols, axis=-1)
-
-
-def _levenberg_marquardt(fun, jac, x0, *, iterations: int = 100,
-                         tol: float = 1e-10):
-    """Minimise |fun(x)|² (Levenberg-Marquardt on the normal equations;
-    the problem here is a few hundred residuals in about a hundred
-    unknowns). Returns (x, converged)."""
-    x = np.asarray(x0, float).copy()
-    r = fun(x)
-    cost = float(r @ r)
-    lam = 1e-3
-    for _ in range(iterations):
-        J = jac(x)
-        A, g = J.T @ J, J.T @ r
-        D = np.diag(np.maximum(np.diag(A), 1e-12))
-        while True:
-            step = np.linalg.solve(A + lam * D, -g)
-            r_new = fun(x + step)
-            cost_new = float(r_new @ r_new)
-            if cost_new < cost:
-                break
-            lam *= 10.0
-            if lam > 1e12:
-                return x, False
-        x, r = x + step, r_new
-        done = cost - cost_new < tol * max(cost, 1.0)
-        cost = cost_new
-        lam = max(lam / 3.0, 1e-9)
-        if done:
-            return x, True
-    return x, True
-
-
-def _rot(psi, r):
-    """Rotate the foot-frame point r = (x, z) by foot pitch psi (toes up)."""
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack([r[0] * c - r[1] * s, r[0] * s + r[1] * c], axis=-1)
-
-
-def fourier(coeffs, phi):
-    """y(φ) of the coefficients [a0, a1, b1, ...] (JointShapes)."""
-    c = np.asarray(coeffs, float)
-    phi = np.asarray(phi, float)
-    y = np.full(phi.shape, c[0])
-    for k in range(1, (len(c) - 1) // 2 + 1):
-        w = 2 * np.pi * k * phi
-        y = y + c[2 * k - 1] * np.cos(w) + c[2 * k] * np.sin(w)
-    return y
-
-
 def leg_ik(hip_xz: np.ndarray, ankle_xz: np.ndarray, l1: float, l2: float):
     """Planar 2-link IK, knee forward. Returns absolute thigh angle (from
     straight down, positive forward) and knee angle (<= 0). Raises GaitError
@@ -426,16 +252,16 @@ class GaitReference:
         shank = thigh + knee
         knee_p = l1 * np.stack([np.sin(thigh), -np.cos(thigh)], axis=-1)
         ankle = knee_p + l2 * np.stack([np.sin(shank), -np.cos(shank)], axis=-1)
-        heel = ankle + _rot(pitch, np.array([-a.heel_back, -self.ankle_height]))
-        toe = ankle + _rot(pitch, np.array([self.toe_forward,
+        heel = ankle + rot(pitch, np.array([-a.heel_back, -self.ankle_height]))
+        toe = ankle + rot(pitch, np.array([self.toe_forward,
                                             -self.ankle_height]))
         return ankle, heel, toe
 
     # ------------------------------------------------------------------ walk
     def _design_walk(self):
-        """Steps 3-5: the smooth gait nearest the data's whose stance feet
-        stay put (module docstring), by least squares over band-limited
-        corrections of the leg's three angles and a step-periodic hip path."""
+        """Steps 3-5 (module docstring): the fit of :mod:`exo_drake.station.
+        gait_fit` on the data's leg shape, then the stride on the fine
+        grid."""
         d, a = self.design, self.anthro
         L = self.speed * self.step_time
         if L > 0.8 * (a.thigh.length + a.shank.length):
@@ -461,125 +287,20 @@ class GaitReference:
         # ``swing_clearance`` above the ground, ramped in over the first and
         # out over the last tenth of swing (toe-off, heel strike).
         sig_sw = np.clip((phi - ph_to) / (1.0 - ph_to), 0.0, 1.0)
-        clear = d.swing_clearance * (_s5(sig_sw / 0.1) - _s5((sig_sw - 0.9) / 0.1))
-        clear = clear[swing]
-        kc, kh = CORRECTION_HARMONICS, HIP_HARMONICS
-        Bc = _fourier_basis(phi, kc, 1)          # stride period
-        Dc = _fourier_basis(phi, kc, 1, derivative=1) / self.period
-        Bh = _fourier_basis(phi, kh, 2)          # step period (2 per stride)
-        nc, nh = Bc.shape[1], Bh.shape[1]
-        t = phi * self.period
-        kmin = math.radians(d.min_knee_flexion_deg)
-        # Harmonic-number ridge: corrections stay smooth.
-        ridge = np.concatenate([[0.0], np.repeat(np.arange(1, kc + 1), 2)])
-        sl = {"th": slice(0, nc), "kn": slice(nc, 2 * nc),
-              "ps": slice(2 * nc, 3 * nc), "x": slice(3 * nc, 3 * nc + nh - 1),
-              "z": slice(3 * nc + nh - 1, 3 * nc + 2 * nh - 1)}
-        n_par = 3 * nc + 2 * nh - 1 + 1          # + the footprint x
-
-        def unpack(par):
-            th = shape.thigh + Bc @ par[sl["th"]]
-            kn = shape.knee + Bc @ par[sl["kn"]]
-            ps = shape.pitch_stance + Bc @ par[sl["ps"]]
-            hx = self.speed * t + Bh[:, 1:] @ par[sl["x"]]
-            hz = Bh @ par[sl["z"]]
-            return th, kn, ps, hx, hz, par[-1]
-
-        # The hip path's rate (x) and acceleration (z), per unit time: the
-        # pelvis moves smoothly (weights W_HIP_V, W_HIP_A).
-        Dh = _fourier_basis(phi, kh, 2, derivative=1) / self.period
-        Ah = _fourier_basis(phi, kh, 2, derivative=2) / self.period ** 2
-        l1, l2 = a.thigh.length, a.shank.length
-        h_loc = np.array([-a.heel_back, -self.ankle_height])
-        t_loc = np.array([self.toe_forward, -self.ankle_height])
-        x_toe_off = a.heel_back + self.toe_forward
-
-        def blocks(par):
-            th, kn, ps, hx, hz, x_fp = unpack(par)
-            _, heel, toe = self._fk(th, kn, ps)
-            return th, kn, ps, hx + heel[:, 0], hz + heel[:, 1], \
-                hx + toe[:, 0], hz + toe[:, 1], x_fp
-
-        def residuals(par):
-            th, kn, ps, hxw, hzw, txw, tzw, x_fp = blocks(par)
-            r = [W_DEV * (Bc @ par[sl["th"]]), W_DEV * (Bc @ par[sl["kn"]]),
-                 W_DEV * (Bc @ par[sl["ps"]]),
-                 W_RIDGE * ridge * par[sl["th"]], W_RIDGE * ridge * par[sl["kn"]],
-                 W_RIDGE * ridge * par[sl["ps"]],
-                 W_RATE * (Dc @ par[sl["th"]]), W_RATE * (Dc @ par[sl["kn"]]),
-                 W_RATE * (Dc @ par[sl["ps"]]),
-                 W_HIP_V * (Dh[:, 1:] @ par[sl["x"]]),
-                 W_HIP_A * (Ah @ par[sl["z"]]),
-                 W_FOOT * (hxw[heel_pts] - x_fp), W_FOOT * hzw[heel_pts],
-                 W_FOOT * (txw[toe_pts] - x_fp - x_toe_off), W_FOOT * tzw[toe_pts],
-                 W_FOOT * np.minimum(hzw[swing] - clear, 0.0),
-                 W_FOOT * np.minimum(tzw[swing] - clear, 0.0),
-                 W_FOOT * np.maximum(kn + kmin, 0.0)]
-            return np.concatenate(r)
-
-        def jacobian(par):
-            th, kn, ps, hxw, hzw, txw, tzw, x_fp = blocks(par)
-            sh_ = th + kn
-            # d ankle / d thigh, d knee; d (R(ps) r) / d ps.
-            dA_th = np.stack([l1 * np.cos(th) + l2 * np.cos(sh_),
-                              l1 * np.sin(th) + l2 * np.sin(sh_)], -1)
-            dA_kn = np.stack([l2 * np.cos(sh_), l2 * np.sin(sh_)], -1)
-            c, s_ = np.cos(ps), np.sin(ps)
-
-            def d_ps(r):
-                return np.stack([-r[0] * s_ - r[1] * c, r[0] * c - r[1] * s_], -1)
-            dH_ps, dT_ps = d_ps(h_loc), d_ps(t_loc)
-            rows = []
-            for blk in ("th", "kn", "ps"):
-                row = np.zeros((m, n_par))
-                row[:, sl[blk]] = W_DEV * Bc
-                rows.append(row)
-            for blk in ("th", "kn", "ps"):
-                row = np.zeros((nc, n_par))
-                row[:, sl[blk]] = W_RIDGE * np.diag(ridge)
-                rows.append(row)
-            for blk in ("th", "kn", "ps"):
-                row = np.zeros((m, n_par))
-                row[:, sl[blk]] = W_RATE * Dc
-                rows.append(row)
-            row = np.zeros((m, n_par))
-            row[:, sl["x"]] = W_HIP_V * Dh[:, 1:]
-            rows.append(row)
-            row = np.zeros((m, n_par))
-            row[:, sl["z"]] = W_HIP_A * Ah
-            rows.append(row)
-
-            def point_rows(mask, dps, coord, shift_fp):
-                J = np.zeros((int(mask.sum()), n_par))
-                J[:, sl["th"]] = (dA_th[mask, coord])[:, None] * Bc[mask]
-                J[:, sl["kn"]] = (dA_kn[mask, coord])[:, None] * Bc[mask]
-                J[:, sl["ps"]] = (dps[mask, coord])[:, None] * Bc[mask]
-                if coord == 0:
-                    J[:, sl["x"]] = Bh[mask, 1:]
-                    J[:, -1] = -1.0 if shift_fp else 0.0
-                else:
-                    J[:, sl["z"]] = Bh[mask]
-                return W_FOOT * J
-            rows += [point_rows(heel_pts, dH_ps, 0, True),
-                     point_rows(heel_pts, dH_ps, 1, False),
-                     point_rows(toe_pts, dT_ps, 0, True),
-                     point_rows(toe_pts, dT_ps, 1, False)]
-            act = hzw[swing] < clear
-            rows.append(point_rows(swing, dH_ps, 1, False) * act[:, None])
-            act = tzw[swing] < clear
-            rows.append(point_rows(swing, dT_ps, 1, False) * act[:, None])
-            row = np.zeros((m, n_par))
-            row[:, sl["kn"]] = W_FOOT * Bc * (kn + kmin > 0.0)[:, None]
-            rows.append(row)
-            return np.vstack(rows)
-
-        # Start: the data, the hip at the height the stance leg gives it.
+        clear = d.swing_clearance * (s5(sig_sw / 0.1) - s5((sig_sw - 0.9) / 0.1))
         ank, _, _ = self._fk(shape.thigh, shape.knee, shape.pitch_stance)
-        z0 = float(np.median(-ank[stance & on_flat, 1])) + self.ankle_height
-        par0 = np.zeros(n_par)
-        par0[sl["z"].start] = z0
-        sol_x, ok = _levenberg_marquardt(residuals, jacobian, par0)
-        th, kn, ps, hx, hz, x_fp = unpack(sol_x)
+        problem = WalkFit(
+            phi=phi, thigh=shape.thigh, knee=shape.knee, pitch=ps0,
+            speed=self.speed, period=self.period, fk=self._fk,
+            lengths=(a.thigh.length, a.shank.length),
+            heel=np.array([-a.heel_back, -self.ankle_height]),
+            toe=np.array([self.toe_forward, -self.ankle_height]),
+            heel_pts=heel_pts, toe_pts=toe_pts, swing=swing,
+            clear=clear[swing], knee_min=math.radians(d.min_knee_flexion_deg),
+            z0=float(np.median(-ank[stance & on_flat, 1])) + self.ankle_height)
+        sol_x, ok = solve(problem, fit_key(d, a, self.speed, self.step_time,
+                                           self.ankle_height, self.toe_forward))
+        th, kn, ps, hx, hz, x_fp = problem.unpack(sol_x)
         _, heel, toe = self._fk(th, kn, ps)
         hip = np.stack([hx, hz], axis=-1)
         slip = max(np.max(np.abs(hip[heel_pts] + heel[heel_pts]
@@ -596,10 +317,16 @@ class GaitReference:
         self.pelvis_tilt = shape.tilt
         self.foot_flat_fraction = float(phi[on_flat][0]) if on_flat.any() else 0.1
         self.heel_off_fraction = float(phi[on_flat][-1]) if on_flat.any() else 0.4
-        # The stride on the fine grid.
+        self._stride(problem, sol_x, x_fp, ph_to, flat_tol, L)
+
+    def _stride(self, problem: WalkFit, sol_x, x_fp, ph_to, flat_tol, L):
+        """The fitted stride on the fine grid: ``q_samples`` and the feet's
+        plans (both legs, the right half a stride later)."""
+        d, a, sl = self.design, self.anthro, problem.sl
         n = len(self.t)
         grid = np.arange(n) / n
-        Bcf, Bhf = _fourier_basis(grid, kc, 1), _fourier_basis(grid, kh, 2)
+        Bcf = fourier_basis(grid, CORRECTION_HARMONICS, 1)
+        Bhf = fourier_basis(grid, HIP_HARMONICS, 2)
         shape_f = self._leg_shape(grid)
         thigh = shape_f.thigh + Bcf @ sol_x[sl["th"]]
         knee = shape_f.knee + Bcf @ sol_x[sl["kn"]]

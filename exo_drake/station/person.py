@@ -49,8 +49,8 @@ from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable,
 
 from exo_drake.dynamics.model import CONTACT_RADIUS
 from exo_drake.station.anthropometry import Anthropometry
-from exo_drake.station.gait_reference import (PERSON_COORDS, GaitReference,
-                                              _rot, _s5)
+from exo_drake.station.gait_fit import rot, s5
+from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 
 AXIS = np.array([0.0, -1.0, 0.0])
 LEG_JOINTS = PERSON_COORDS[3:]      # left hip, knee, ankle, right hip, knee, ankle
@@ -207,10 +207,10 @@ def load_shares(ref: GaitReference) -> np.ndarray:
     out = np.zeros((len(ref.t), 2))
     for i, p in enumerate(ref.legs):
         phi = p.phase
-        w = np.where(phi < ds, _s5(phi / ds), 0.0)
+        w = np.where(phi < ds, s5(phi / ds), 0.0)
         w = np.where((phi >= ds) & (phi < 0.5), 1.0, w)
         w = np.where((phi >= 0.5) & (phi < ref.stance_fraction),
-                     1.0 - _s5((phi - 0.5) / ds), w)
+                     1.0 - s5((phi - 0.5) / ds), w)
         out[:, i] = w
     return out
 
@@ -273,9 +273,9 @@ def design_feedforward(ref: GaitReference, anthro: Anthropometry, *,
             if ref.motion == "walk":
                 sf = (p.phase[k] - ref.foot_flat_fraction) / (
                     ref.heel_off_fraction - ref.foot_flat_fraction)
-                heel = p.ankle[k] + _rot(p.pitch[k], heel_loc)
-                ball = p.ankle[k] + _rot(p.pitch[k], ball_loc)
-                cop = heel + _s5(sf) * (ball - heel)
+                heel = p.ankle[k] + rot(p.pitch[k], heel_loc)
+                ball = p.ankle[k] + rot(p.pitch[k], ball_loc)
+                cop = heel + s5(sf) * (ball - heel)
                 fx = fz * (pc[0] - cop[0]) / max(pc[2] - cop[1], 0.3)
             else:
                 lo, hi = p.support[k]

@@ -62,7 +62,8 @@ from exo_drake.config import checker
 from exo_drake.config.checker import Table, number
 from exo_drake.config.params import MODELS_DIR
 from exo_drake.config.yaml_io import load_typed_yaml
-from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference, _s5
+from exo_drake.station.gait_fit import s5
+from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 from exo_drake.config.scenario import MAX_DURATION, ScenarioError
 
 IMPEDANCE_FILE = MODELS_DIR / "person_impedance.yaml"
@@ -144,9 +145,9 @@ def stance_weight(ref: GaitReference, phase: np.ndarray,
     d_hs = np.mod(phi + 0.5, 1.0) - 0.5
     w = (phi < sf).astype(float)
     near_to = np.abs(d_to) < h
-    w = np.where(near_to, 1.0 - _s5((d_to + h) / (2 * h)), w)
+    w = np.where(near_to, 1.0 - s5((d_to + h) / (2 * h)), w)
     near_hs = np.abs(d_hs) < h
-    return np.where(near_hs, _s5((d_hs + h) / (2 * h)), w)
+    return np.where(near_hs, s5((d_hs + h) / (2 * h)), w)
 
 
 def impedance_schedule(ref: GaitReference, imp: PhaseImpedance,
@@ -203,7 +204,7 @@ def relax_weight(t: np.ndarray, ref: GaitReference,
     """r(t) of the relaxation (module doc): 1 in the first stride, then a
     minimum-jerk fall to 0 over ``strides`` strides."""
     s = (np.asarray(t, float) - ref.period) / (strides * ref.period)
-    return 1.0 - _s5(np.clip(s, 0.0, 1.0))
+    return 1.0 - s5(np.clip(s, 0.0, 1.0))
 
 
 def relaxation_trajectory(ref: GaitReference, imp: PhaseImpedance,

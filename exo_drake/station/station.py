@@ -61,8 +61,8 @@ from exo_drake.station.exo_plant import (PLATE_STIFFNESS_FACTOR, ExoModel,
                                          contact_properties, drive_index_map,
                                          exo_index_map,
                                          transmission_torque_matrix)
-from exo_drake.station.gait_reference import (PERSON_COORDS, GaitReference,
-                                              load_gait_design)
+from exo_drake.station.gait_design import load_gait_design
+from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 from exo_drake.station.person import (LEG_JOINTS, FeedForward, PersonModel,
                                       add_person, design_feedforward,
                                       load_shares, person_coordinate_map,
