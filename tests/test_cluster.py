@@ -18,8 +18,8 @@ import psutil
 import pytest
 
 from exo_drake.runs.cluster import TaskResult, dask_client, run_tasks
-from exo_drake.experiments.protocol.experiment import (ExperimentConfig,
-                                                       plan_trials,
+from exo_drake.experiments.protocol.options import ExperimentConfig
+from exo_drake.experiments.protocol.experiment import (plan_trials,
                                                        run_planned, run_task)
 from exo_drake.runs.workers import worker_memory_limit
 

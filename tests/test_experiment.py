@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_drake.experiments.protocol.experiment import (PROTOCOLS,
-                                                       ExperimentConfig,
-                                                       ExperimentError,
-                                                       FrictionSpec,
+from exo_drake.experiments.protocol.options import (PROTOCOLS,
+                                                    ExperimentConfig,
+                                                    ExperimentError)
+from exo_drake.experiments.protocol.experiment import (FrictionSpec,
                                                        plan_friction,
                                                        plan_trials,
                                                        run_planned, trial_seed)

@@ -207,3 +207,11 @@ def test_no_import_cycles():
     for m in sorted(MODULES):
         if m not in state:
             visit(m)
+
+
+def test_no_module_is_over_500_lines():
+    """One concern a file: no module of the package (the generated LCM
+    types aside) over 500 lines."""
+    long = {m: n for m, p in MODULES.items()
+            if (n := len(p.read_text().splitlines())) > 500}
+    assert long == {}

@@ -10,8 +10,8 @@ from pydrake.systems.framework import DiagramBuilder
 from exo_drake.config.scenario import load_scenario
 from exo_drake.station.person_reference import (make_person_reference,
                                                 stride_spline)
-from exo_drake.config.scenario import MAX_DURATION
-from exo_drake.station.station import add_station_plant
+from exo_drake.config.scenario_table import MAX_DURATION
+from exo_drake.station.assembly import add_station_plant
 
 
 @pytest.fixture(scope="module")

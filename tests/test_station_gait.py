@@ -24,7 +24,7 @@ from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.gait_design import GaitError, fourier, load_gait_design
 from exo_drake.station.gait_fit import rot as _rot
 from exo_drake.station.gait_reference import GaitReference
-from exo_drake.station.station import fit_params
+from exo_drake.station.assembly import fit_params
 from exo_drake.station.person import design_feedforward, load_shares
 
 V = 1.1 / 3.6

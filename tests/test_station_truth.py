@@ -18,7 +18,8 @@ import pytest
 from _station_sim import run_station
 from exo_drake.config.params import JOINT_NAMES
 from exo_drake.ports import block_slices
-from exo_drake.station.cuffs import CUFF_NAMES, TRUTH_PORTS, TRUTH_SIZE
+from exo_drake.station.cuffs import CUFF_NAMES
+from exo_drake.station.truth_kernels import TRUTH_PORTS, TRUTH_SIZE
 from exo_drake.config.scenario import load_scenario
 from exo_drake.station.station import make_station
 

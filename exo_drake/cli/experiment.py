@@ -10,17 +10,17 @@ import sys
 from pathlib import Path
 
 from exo_drake.cli.flags import progress_wanted
-from exo_drake.cli.resolve import given_once, take_from_set
+from exo_drake.cli.resolve import trial_fields
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
                                                            identify_friction)
 from exo_drake.experiments.friction.log import (FrictionLogError,
                                                 load_friction_log)
-from exo_drake.experiments.protocol.experiment import (DEFAULT_DURATION_S,
-                                                       DEFAULT_NOISE_NM,
-                                                       REPORT_FILES,
-                                                       ExperimentConfig,
-                                                       ExperimentError,
+from exo_drake.experiments.protocol.options import (DEFAULT_DURATION_S,
+                                                    DEFAULT_NOISE_NM,
+                                                    ExperimentConfig,
+                                                    ExperimentError)
+from exo_drake.experiments.protocol.experiment import (REPORT_FILES,
                                                        format_command,
                                                        plan_friction,
                                                        plan_trials,
@@ -171,10 +171,7 @@ def run_from_log(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.from_log:
         return run_from_log(args)
-    given_once("experiment", args)
-    for flag in ("--duration", "--noise"):
-        take_from_set("experiment", args, flag)
-    if args.duration is None:
+    if not trial_fields("experiment", args):
         args.duration = DEFAULT_DURATION_S
     for flag, used in (("--params", args.params), ("--force", args.force)):
         if used:

@@ -107,6 +107,18 @@ def take_from_set(command: str, args: argparse.Namespace, flag: str) -> None:
             args.overrides.remove(o)
 
 
+def trial_fields(command: str, args: argparse.Namespace) -> dict:
+    """For a command that runs many trials (experiment, sweep, tune): the
+    one rule applied (:func:`given_once`), a ``--set`` of ``--duration``'s
+    or ``--noise``'s field moved into the flag (:func:`take_from_set`), and
+    ``{"duration": ...}`` when the command line gave one (else the
+    command's own default stands)."""
+    given_once(command, args)
+    for flag in ("--duration", "--noise"):
+        take_from_set(command, args, flag)
+    return {} if args.duration is None else {"duration": args.duration}
+
+
 def resolve_scenario(args: argparse.Namespace, *, command: str = "") -> Scenario:
     """The scenario of the flags (``--scenario``, then the ``--set`` items
     and the flags, :func:`ordered_overrides`), a field given twice refused

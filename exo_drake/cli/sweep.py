@@ -8,12 +8,12 @@ import sys
 from pathlib import Path
 
 from exo_drake.cli.flags import command_text, progress_wanted
-from exo_drake.cli.resolve import given_once, take_from_set
+from exo_drake.cli.resolve import trial_fields
 from exo_drake.experiments.batch.protocol_sweep import (plan_protocol_sweep,
                                                         run_protocol_sweep)
 from exo_drake.experiments.batch.sweep import (SweepConfig, SweepError,
                                                plan_sweep, run_sweep)
-from exo_drake.experiments.protocol.experiment import DEFAULT_NOISE_NM
+from exo_drake.experiments.protocol.options import DEFAULT_NOISE_NM
 from exo_drake.runs.run_folder import RunFolder, RunFolderError
 from exo_drake.runs.warning_log import LOG_NAME, captured_warnings
 from exo_drake.runs.workers import cap_jobs
@@ -40,10 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         return fail(f"--jobs: must be an integer >= 1, got {args.jobs}")
-    given_once("sweep", args)
-    for flag in ("--duration", "--noise"):
-        take_from_set("sweep", args, flag)
-    own = {} if args.duration is None else {"duration": args.duration}
+    own = trial_fields("sweep", args)
     cfg = SweepConfig(
         grid=tuple(args.grid), random=tuple(args.random), samples=args.samples,
         seed=args.seed, seeds=args.seeds, overrides=tuple(args.overrides),

@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 from exo_drake.cli.flags import command_text, progress_wanted
-from exo_drake.cli.resolve import given_once, take_from_set
-from exo_drake.experiments.protocol.experiment import DEFAULT_NOISE_NM
+from exo_drake.cli.resolve import trial_fields
+from exo_drake.experiments.protocol.options import DEFAULT_NOISE_NM
 from exo_drake.experiments.batch.tune import (MASSES, TuneConfig, TuneError,
                                               run_tune)
 from exo_drake.runs.warning_log import LOG_NAME, captured_warnings
@@ -36,10 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         return fail(f"--jobs: must be an integer >= 1, got {args.jobs}")
-    given_once("tune", args)
-    for flag in ("--duration", "--noise"):
-        take_from_set("tune", args, flag)
-    own = {} if args.duration is None else {"duration": args.duration}
+    own = trial_fields("tune", args)
     cfg = TuneConfig(
         masses=tuple(args.masses or MASSES),
         subjects=tuple(s.strip() for s in args.subjects.split(",") if s.strip()),

@@ -79,7 +79,7 @@ from exo_drake.runs.simulation import (CONTROLLER_LOGS, STATION_LOGS,
                                        controller_config, progress_bar)
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station.anthropometry import make_anthropometry
-from exo_drake.station.station import fit_params
+from exo_drake.station.assembly import fit_params
 
 # What the controller side logs each tick: controller outputs and the
 # decoder's outputs (the readings the controller used, its status faults).

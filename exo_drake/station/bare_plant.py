@@ -19,8 +19,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 from exo_drake.config.params import ExoParams
 from exo_drake.station.person_reference import make_person_reference
 from exo_drake.config.scenario import Scenario
-from exo_drake.station.station import (StationPlant, add_station_plant,
-                                       connect_person, make_station)
+from exo_drake.station.assembly import (StationPlant, add_station_plant,
+                                        connect_person)
+from exo_drake.station.station import make_station
 
 
 @dc.dataclass

@@ -64,7 +64,8 @@ from exo_drake.config.params import MODELS_DIR
 from exo_drake.config.yaml_io import load_typed_yaml
 from exo_drake.station.gait_fit import s5
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
-from exo_drake.config.scenario import MAX_DURATION, ScenarioError
+from exo_drake.config.scenario_table import MAX_DURATION
+from exo_drake.config.scenario import ScenarioError
 
 IMPEDANCE_FILE = MODELS_DIR / "person_impedance.yaml"
 LEG_JOINTS = PERSON_COORDS[3:]   # left hip, knee, ankle, right hip, knee, ankle

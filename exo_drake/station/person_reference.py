@@ -17,7 +17,7 @@ so they are evaluated in C++ (no Python at the plant step):
   ``TrajectorySource`` of one linear piece, added by an ``Adder``.
 
 The sources are built for t in [0, ``end_time``] (default
-:data:`~exo_drake.config.scenario.MAX_DURATION`, the longest trial a
+:data:`~exo_drake.config.scenario_table.MAX_DURATION`, the longest trial a
 scenario allows, plus one stride); a Drake trajectory holds its end value
 beyond that.
 
@@ -37,7 +37,7 @@ from scipy.interpolate import CubicSpline
 
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 from exo_drake.station.person import FeedForward
-from exo_drake.config.scenario import MAX_DURATION
+from exo_drake.config.scenario_table import MAX_DURATION
 
 
 def stride_spline(ref: GaitReference, ff: FeedForward,

@@ -49,9 +49,10 @@ from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
                                                friction_core)
 from exo_drake.control.fused.tick import (U_GRF_L, U_GRF_R, U_PITCH, U_Q,
                                           U_RATE, U_TAU, U_V, FusedTick,
-                                          held_gait_core, hold_gait_core)
+                                          held_gait_core, hold_gait_core,
+                                          initial_gait)
 from exo_drake.control.blocks.gait_state_machine import (GAIT_T, GaitConfig,
-                                                         GaitMemory, gait_step)
+                                                         gait_step)
 from exo_drake.control.blocks.haptic_reference import (HAPTIC_T, HapticConfig,
                                                        haptic_step)
 from exo_drake.control.blocks.sensor_assembly import assemble_core
@@ -124,10 +125,7 @@ def state_layout(cfg: SimplifiedTickConfig) -> dict:
 def initial_state(cfg: SimplifiedTickConfig) -> np.ndarray:
     """The default discrete state: the multi-system Diagram's defaults."""
     x0 = np.zeros(state_layout(cfg)["filter_z"].stop)
-    init = GaitMemory()  # GaitStateMachine's default: double stance
-    x0[_STATE], x0[_ALPHA], x0[_GAMMA] = float(init.state), init.alpha, \
-        init.gamma
-    x0[_TCHANGE] = init.t_change
+    initial_gait(x0, _GAIT_AT)
     return x0
 
 

@@ -22,7 +22,8 @@ from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
 from exo_drake.control.blocks.gait_state_machine import (M_ALPHA, M_FAULT,
                                                           M_GAMMA, M_GRF,
                                                           M_STATE, M_TCHANGE,
-                                                          MEMORY_SIZE)
+                                                          MEMORY_SIZE,
+                                                          GaitMemory)
 from exo_drake.dynamics.jit import core
 from exo_drake.ports import SENSOR_PORTS, block_slices
 
@@ -33,6 +34,15 @@ U_Q, U_V, U_TAU = (_U["joint_position"], _U["joint_velocity"],
                    _U["joint_torque_measured"])
 U_PITCH, U_RATE = _U["backpack_pitch"], _U["backpack_rate"]
 U_GRF_L, U_GRF_R = _U["grf_left"], _U["grf_right"]
+
+
+def initial_gait(x0: np.ndarray, at) -> None:
+    """The gait state machine's default memory (GaitStateMachine's: double
+    stance, never changed) into a fused tick's initial state ``x0`` at the
+    offsets ``at`` (:func:`held_gait_core`); the rest stays zero."""
+    init = GaitMemory()
+    x0[at[0]], x0[at[1]] = float(init.state), init.t_change
+    x0[at[2]], x0[at[3]] = init.alpha, init.gamma
 
 
 @core

@@ -36,9 +36,9 @@ import matplotlib
 import numpy as np
 import pandas as pd
 
-from exo_drake.experiments.protocol.experiment import (ExperimentConfig,
-                                                       ExperimentError,
-                                                       plan_trials,
+from exo_drake.experiments.protocol.options import (ExperimentConfig,
+                                                    ExperimentError)
+from exo_drake.experiments.protocol.experiment import (plan_trials,
                                                        run_experiment)
 from exo_drake.experiments.batch.sweep import (LINK, PARAMS_PREFIX,
                                                SweepConfig, SweepError,

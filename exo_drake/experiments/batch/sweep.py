@@ -48,8 +48,8 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed
 
 from exo_drake.runs.cluster import dask_client, run_tasks
-from exo_drake.experiments.protocol.experiment import (DEFAULT_NOISE_NM,
-                                                       trial_seed)
+from exo_drake.experiments.protocol.options import DEFAULT_NOISE_NM
+from exo_drake.experiments.protocol.experiment import trial_seed
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.experiments.batch.sweep_report import write_sweep_report
 from exo_drake.config.params import (ExoParams, ParamError, load_params,

@@ -37,8 +37,8 @@ from pathlib import Path
 from typing import Sequence
 
 from exo_drake.runs.cluster import dask_client, run_tasks
-from exo_drake.experiments.protocol.experiment import (DEFAULT_NOISE_NM,
-                                                       trial_seed)
+from exo_drake.experiments.protocol.options import DEFAULT_NOISE_NM
+from exo_drake.experiments.protocol.experiment import trial_seed
 from exo_drake.experiments.batch.sweep import (PARAMS_PREFIX, PointTrial,
                                                SweepError, _params_file,
                                                _resume_state, run_point)

@@ -34,7 +34,7 @@ from exo_drake.config.params import load_params
 from exo_drake.runs.simulation import is_interrupt, run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.config.scenario import load_scenario
-from exo_drake.station.station import fit_params
+from exo_drake.station.assembly import fit_params
 
 NOISE_FIELDS = ("torque_noise_std", "imu_pitch_noise_std",
                 "imu_rate_noise_std", "grf_noise_std")
