@@ -41,7 +41,11 @@ COMMAND_PORT = ("motor_torque", 4)  # Nm, commanded motor torque
 # The same contract on an LCM bus (exo_status / exo_command messages).
 STATUS_CHANNEL = "EXO_STATUS"
 COMMAND_CHANNEL = "EXO_COMMAND"
+DIAGNOSTICS_CHANNEL = "EXO_DIAGNOSTICS"  # exo_diagnostics, after each command
+READY_CHANNEL = "EXO_READY"              # exo_ready, each side's handshake
+X2_ROBOT_CHANNEL = "X2_ROBOT_STATUS"     # x2-bridge's robot-side state
 DEFAULT_LCM_URL = "memq://null"   # in-process, no network, no robot
+MESHCAT_HOST = "localhost"        # Meshcat serves this machine only
 # LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file.
 LCM_URL = re.compile(r"^(udpm|memq|tcpq|file)://[^\s]*$")
 

@@ -12,12 +12,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from exo_drake.cli.flags import (PARAMS_FILE, SCENARIO_FILE,
+from exo_drake.cli.flags import (PARAMS_FILE, SCENARIO_FILE, X2_FILE,
                                  add_cluster_flags, add_controller_flags,
                                  add_lcm_flags, add_noise_flag,
                                  add_progress_flags, add_run_folder_flags,
-                                 add_scenario_flags)
+                                 add_scenario_flags, add_x2_flags)
 from exo_drake.experiments.friction.csv_log import CSV_COLUMNS_DOC
+from exo_drake.ports import (DIAGNOSTICS_CHANNEL, MESHCAT_HOST,
+                             X2_ROBOT_CHANNEL)
 
 HELP = {
     "simulate": "simulate a person walking on a treadmill in the exo "
@@ -46,7 +48,15 @@ HELP = {
               "and plots",
     "bench": "benchmark the controller ticks, the closed-loop real-time "
              "factor and a trial's peak memory; write bench.json",
-    "dynamics": "print M, b, g of the whole-body model (eqs. 1, 9) at a posture",
+    "export": "write a run's or an experiment's trials as OpenSim .mot/.sto "
+              "and a tidy per-cycle table (CSV and Parquet)",
+    "x2_bridge": "CANopen bridge of a real X2 (or of sim-x2-can) to the "
+                 "controller's LCM",
+    "sim_x2_can": "simulate the X2 on a simulated CAN network (for "
+                  "x2-bridge)",
+    "dynamics": "print M, b, g of the single-stance whole-body model (eq. 1) "
+                "and the free-ankle Jacobian (eq. 16) at a posture and "
+                "velocity",
 }
 EXPERIMENT_CHOICES = ("transparency", "haptic", "friction", "all")
 DIAGRAMS_OUT = Path("diagrams")   # relative to the working directory
@@ -68,15 +78,31 @@ def simulate(p: argparse.ArgumentParser) -> None:
                                      "already holds a run",
                          overwrite_help="replace the run already in --out")
     p.add_argument("--meshcat", action="store_true",
-                   help="show the run live in Meshcat (prints the URL)")
+                   help="show the run live in Meshcat (prints the URL) and "
+                        "keep serving it, the recording playable, until "
+                        "Ctrl-C")
+    p.add_argument("--meshcat-host", default=MESHCAT_HOST, metavar="HOST",
+                   help="address Meshcat listens on (default localhost: "
+                        "this machine only; 0.0.0.0 opens it to the network)")
+    p.add_argument("--meshcat-port", type=int, metavar="PORT",
+                   help="Meshcat's port (default: the first free one from "
+                        "7000)")
     p.add_argument("--record", metavar="FILE.html",
-                   help="save a self-contained Meshcat replay")
+                   help="save a self-contained Meshcat replay (the exo, the "
+                        "person, the treadmill, cuff and ground force "
+                        "arrows, the interaction torque's colour)")
     add_progress_flags(p)
 
 
 def experiment(p: argparse.ArgumentParser) -> None:
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.epilog = "friction --from-log FILE.csv, the columns:\n" + CSV_COLUMNS_DOC
+    p.epilog = ("friction --from-log FILE.csv, the columns:\n"
+                + CSV_COLUMNS_DOC
+                + "A CSV whose header has CORC's columns (time, "
+                  "JointPositions_1..4, JointVelocities_1..4, "
+                  "DesiredJointTorques_1..4; BackPackAngle, "
+                  "GroundReactionForces_1..2 if present) is read as CORC's "
+                  "own X2 log (docs/x2.md).\n")
     p.add_argument("experiment", nargs="+", choices=EXPERIMENT_CHOICES,
                    help="which protocol(s): transparency (Table VI), haptic "
                         "(Table VIII), friction (Table III) or all")
@@ -121,12 +147,21 @@ def experiment(p: argparse.ArgumentParser) -> None:
                    help="simulate nothing: re-analyse the run folders already "
                         "under --out (same flags as the run) and rewrite the "
                         "report, e.g. after a change to the analysis")
-    add_progress_flags(p, no_progress=True)
+    add_progress_flags(p)
+    p.add_argument("--record", action="store_true",
+                   help="save one trial's Meshcat replay (the first WECC "
+                        "trial of the first subject): trials/.../replay.html")
     p.add_argument("--from-log", metavar="FILE",
                    help="friction only: identify c0, c1 (eq. 14) from your own "
                         "recording of the hung exo instead of simulating the "
-                        "rig -- a CSV with the documented columns or an LCM "
-                        "log of EXO_STATUS and EXO_COMMAND (lcm-logger)")
+                        "rig -- a CSV with the documented columns, CORC's own "
+                        "X2 CSV log (spdlogs/<robot>/*.csv, read by its "
+                        "header) or an LCM log of EXO_STATUS and EXO_COMMAND "
+                        "(lcm-logger)")
+    p.add_argument("--x2-config", metavar="FILE",
+                   help="with --from-log of a CORC log: the X2 network config "
+                        "whose conventions give the signs and offsets "
+                        f"(default {X2_FILE})")
     p.add_argument("--params", metavar="FILE",
                    help=f"with --from-log: the exo's parameter YAML (link "
                         f"lengths, inertias; default {PARAMS_FILE})")
@@ -179,7 +214,7 @@ def sweep(p: argparse.ArgumentParser) -> None:
                    help="with --protocol: 1..3 subjects (mean, light, heavy; "
                         "default 1)")
     add_cluster_flags(p)
-    add_progress_flags(p, no_progress=True)
+    add_progress_flags(p)
 
 
 def tune(p: argparse.ArgumentParser) -> None:
@@ -246,6 +281,14 @@ def hardware(p: argparse.ArgumentParser) -> None:
     p.add_argument("--watchdog", type=float, metavar="S",
                    help="wall-clock silence after which the zero command is "
                         "sent (default: --timeout)")
+    p.add_argument("--diagnostics-channel", default=DIAGNOSTICS_CHANNEL,
+                   metavar="NAME",
+                   help="publish each tick's exo_diagnostics (interaction "
+                        "torque estimate and target, accelerations, gait "
+                        "state, alpha, gamma, QP failed, fault bits) on NAME "
+                        f"(default {DIAGNOSTICS_CHANNEL}; on by default)")
+    p.add_argument("--no-diagnostics", action="store_true",
+                   help="do not publish exo_diagnostics")
     p.add_argument("--log", metavar="FILE.npz",
                    help="write the controller's signals of every tick "
                         "(estimate, commands, gait state, decoder state; "
@@ -287,6 +330,12 @@ def sim_hardware(p: argparse.ArgumentParser) -> None:
                    help="how long the robot waits for the answer to a "
                         "status before its latch (default 0.8 control "
                         "periods)")
+    p.add_argument("--wait-controller", type=float, metavar="S",
+                   help="two processes: wait at most S s for the "
+                        "controller's ready (exo_ready on EXO_READY) before "
+                        "streaming statuses, then warn once and stream "
+                        "anyway (default: wait until it is ready; 0: do not "
+                        "wait)")
     g = p.add_argument_group("status timing faults (two processes only)")
     g.add_argument("--status-jitter", type=float, default=0.0, metavar="S",
                    help="delay each status by a uniform [0, S] s")
@@ -349,3 +398,61 @@ def dynamics(p: argparse.ArgumentParser) -> None:
     p.add_argument("--q", type=float, nargs=5,
                    metavar=("TH0", "LH", "LK", "RH", "RK"), default=[0.0] * 5,
                    help="posture [rad] (default: standing)")
+    p.add_argument("--v", type=float, nargs=5,
+                   metavar=("W0", "LH", "LK", "RH", "RK"), default=[0.0] * 5,
+                   help="velocity [rad/s] (default: at rest, so b = 0)")
+
+
+def export(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", metavar="FOLDER",
+                   help="a run folder (simulate, sim-hardware --lockstep) or "
+                        "an experiment's --out folder (its trials/)")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default: FOLDER/export)")
+
+
+def x2_bridge(p: argparse.ArgumentParser) -> None:
+    add_lcm_flags(p)
+    add_x2_flags(p)
+    p.add_argument("--robot-channel", default=X2_ROBOT_CHANNEL, metavar="NAME",
+                   help="robot-side state and faults (default "
+                        f"{X2_ROBOT_CHANNEL})")
+    p.add_argument("--params", metavar="FILE",
+                   help=f"exo parameters (limits, control period; default "
+                        f"{PARAMS_FILE})")
+    p.add_argument("--duration", type=float, default=3600.0, metavar="S",
+                   help="seconds of status time after the drives are enabled "
+                        "(default 3600; Ctrl-C stops too)")
+    p.add_argument("--paced", action="store_true",
+                   help="for sim-x2-can: the next SYNC when the simulated robot "
+                        "has answered and the period has passed (not for a "
+                        "robot)")
+    p.add_argument("--paced-timeout", type=float, default=5.0, metavar="S",
+                   help="--paced: longest wait for the robot's answer")
+    p.add_argument("--command-wait", type=float, metavar="S",
+                   help="wait for the controller's answer (default 0.8 "
+                        "period; --paced 1 s)")
+    p.add_argument("--zero-gauges", action="store_true",
+                   help="zero the strain gauges and ground sensors at start "
+                        "(the exo hanging, as CORC's calibrateForceSensors)")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="the gate's command watchdog (default 3 periods)")
+    p.add_argument("--no-robot-limits", action="store_true",
+                   help="turn off the gate's shutdowns and joint limits")
+    p.add_argument("--timing", action="store_true",
+                   help="print SYNC-to-torque latency and CPU per SYNC")
+
+
+def sim_x2_can(p: argparse.ArgumentParser) -> None:
+    add_x2_flags(p)
+    add_scenario_flags(p, duration_help="station seconds after the drives "
+                                        "are enabled (scenario default 10)")
+    p.add_argument("--fault", action="append", default=[],
+                   metavar="KIND[:NODE]@START[+DURATION]",
+                   help="switch a fault on at START s of station time (for "
+                        "DURATION s): heartbeat, emcy, drop, late (a node), "
+                        "bus-off, dead-man, e-stop (repeatable)")
+    p.add_argument("--log", metavar="FILE.npz",
+                   help="write the torques the drives applied, per tick")
+    p.add_argument("--idle-timeout", type=float, default=60.0, metavar="S",
+                   help="stop after S s of wall time without a SYNC")

@@ -9,11 +9,12 @@ import json
 import sys
 from pathlib import Path
 
-from exo_drake.cli.flags import progress_wanted
+from exo_drake.cli.flags import one_line, progress_wanted
 from exo_drake.cli.resolve import trial_fields
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
                                                            identify_friction)
+from exo_drake.experiments.friction.corc_log import CorcSummary
 from exo_drake.experiments.friction.log import (FrictionLogError,
                                                 load_friction_log)
 from exo_drake.experiments.protocol.options import (DEFAULT_DURATION_S,
@@ -27,6 +28,8 @@ from exo_drake.experiments.protocol.experiment import (REPORT_FILES,
                                                        run_planned,
                                                        taken_trial_folders)
 from exo_drake.experiments.protocol.report import write_report
+from exo_drake.experiments.protocol.tasks import REPLAY_FILE
+from exo_drake.hardware.x2.config import load_x2_config
 from exo_drake.runs.run_folder import RunFolder, RunFolderError
 from exo_drake.runs.warning_log import LOG_NAME, captured_warnings
 
@@ -68,6 +71,8 @@ def command_line(args: argparse.Namespace) -> list[str]:
         argv += ["--friction-period", f"{args.friction_period:g}"]
     if args.report_only:
         argv += ["--report-only"]
+    if args.record:
+        argv += ["--record"]
     return argv
 
 
@@ -87,6 +92,7 @@ def build_config(args: argparse.Namespace):
         progress=progress_wanted(args),
         noise=DEFAULT_NOISE_NM if args.noise is None else args.noise,
         statistics=args.statistics, scheduler=args.scheduler,
+        record=args.record and not args.report_only,
         command=format_command(command_line(args)))
     return cfg.validate()
 
@@ -135,10 +141,17 @@ def run_from_log(args: argparse.Namespace) -> int:
     except (ParamError, OSError) as e:
         return fail(f"--params: {e}")
     try:
-        data, summary = load_friction_log(args.from_log)
+        x2 = load_x2_config(args.x2_config) if args.x2_config else None
+    except ParamError as e:
+        return fail(one_line(str(e)))
+    try:
+        data, summary = load_friction_log(args.from_log, x2_config=x2)
     except (FrictionLogError, FileNotFoundError) as e:
         return fail(f"--from-log: {e}")
-    if summary is not None:
+    if isinstance(summary, CorcSummary):
+        print(f"{args.from_log}: {summary.describe(len(data.t))}",
+              file=sys.stderr)
+    elif summary is not None:
         print(f"{args.from_log}: {summary.statuses} status and "
               f"{summary.commands} command messages, {len(data.t)} paired "
               f"samples in {summary.segments} segment(s); "
@@ -173,7 +186,8 @@ def run(args: argparse.Namespace) -> int:
         return run_from_log(args)
     if not trial_fields("experiment", args):
         args.duration = DEFAULT_DURATION_S
-    for flag, used in (("--params", args.params), ("--force", args.force)):
+    for flag, used in (("--params", args.params), ("--force", args.force),
+                       ("--x2-config", args.x2_config)):
         if used:
             print(f"exo-drake experiment: error: {flag}: only with --from-log "
                   "(simulated trials take the scenario's params_file; the "
@@ -222,6 +236,10 @@ def run(args: argparse.Namespace) -> int:
     if caught.total:
         print(f"exo-drake experiment: {caught.summary()}", file=sys.stderr)
     print(printable_report(result.report_path.read_text()))
+    for t in trials:
+        replay = Path(t.out_dir) / REPLAY_FILE
+        if t.record and replay.is_file():
+            print(f"Meshcat replay of {t.key}: {replay}")
     print(f"report: {result.report_path}")
     if result.interrupted:
         return 130

@@ -25,6 +25,7 @@ from exo_drake.ports import COMMAND_CHANNEL, DEFAULT_LCM_URL, LCM_URL, STATUS_CH
 
 SCENARIO_FILE = "models/scenarios/default.yaml"   # shown in help texts
 PARAMS_FILE = "models/x2_params.yaml"
+X2_FILE = "models/x2_can.yaml"
 _CHANNEL = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")
 
 # flag -> (its attribute on the parsed arguments, the scenario field it sets)
@@ -112,20 +113,17 @@ def add_noise_flag(p: argparse.ArgumentParser) -> None:
                         "0.1 Nm; 0: noiseless)")
 
 
-def add_progress_flags(p: argparse.ArgumentParser, *,
-                       no_progress: bool = False) -> None:
-    """``--progress`` / ``--quiet`` (:func:`progress_wanted`; and the
-    ``--no-progress`` spelling of ``--quiet``)."""
+def add_progress_flags(p: argparse.ArgumentParser) -> None:
+    """``--progress`` / ``--quiet`` (:func:`progress_wanted`; ``--no-progress``
+    is the same as ``--quiet``)."""
     g = p.add_mutually_exclusive_group()
     g.add_argument("--progress", action="store_true",
                    help="show the progress bar even when the output is not "
                         "a terminal")
-    g.add_argument("-q", "--quiet", action="store_true",
+    g.add_argument("-q", "--quiet", "--no-progress", dest="quiet",
+                   action="store_true",
                    help="no progress bar (default: a bar on stderr when "
                         "stdout and stderr are terminals)")
-    if no_progress:
-        g.add_argument("--no-progress", dest="quiet", action="store_true",
-                       help="the same as --quiet")
 
 
 def add_lcm_flags(p: argparse.ArgumentParser, *, url: bool = True) -> None:
@@ -142,6 +140,18 @@ def add_lcm_flags(p: argparse.ArgumentParser, *, url: bool = True) -> None:
     p.add_argument("--command-channel", default=COMMAND_CHANNEL,
                    metavar="NAME",
                    help=f"exo_command channel (default {COMMAND_CHANNEL})")
+
+
+def add_x2_flags(p: argparse.ArgumentParser) -> None:
+    """``--x2-config`` and ``--can``: the X2 network of x2-bridge and
+    sim-x2-can (:func:`exo_drake.cli.resolve.x2_config` reads them)."""
+    p.add_argument("--x2-config", metavar="FILE",
+                   help=f"the X2 network config (default {X2_FILE}: node "
+                        "IDs, scales, signs, offsets)")
+    p.add_argument("--can", metavar="INTERFACE:CHANNEL[:PORT]",
+                   help="override the config's bus, e.g. socketcan:can0 or "
+                        "udp_multicast:239.74.163.2:43113 (hop limit 0; "
+                        "udp_multicast or virtual: the IMU on the same bus)")
 
 
 # -- values -------------------------------------------------------------------------
@@ -194,12 +204,18 @@ def check_url(command: str, url: str | None) -> str | None:
     return url
 
 
+def check_channel(command: str, flag: str, channel) -> None:
+    """SystemExit naming ``flag`` unless ``channel`` is 1-100 characters of
+    [A-Za-z0-9_.-]."""
+    if not isinstance(channel, str) or not _CHANNEL.match(channel):
+        raise fail(command, f"{flag}: 1-100 characters of [A-Za-z0-9_.-], "
+                            f"got {channel!r}")
+
+
 def check_channels(command: str, args) -> None:
     for flag, ch in (("--status-channel", args.status_channel),
                      ("--command-channel", args.command_channel)):
-        if not _CHANNEL.match(ch or ""):
-            raise fail(command, f"{flag}: 1-100 characters of [A-Za-z0-9_.-], "
-                                f"got {ch!r}")
+        check_channel(command, flag, ch)
     if args.status_channel == args.command_channel:
         raise fail(command, "--status-channel and --command-channel must "
                             f"differ, both are {args.status_channel!r}")

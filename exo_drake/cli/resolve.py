@@ -9,6 +9,8 @@ with it Drake's config structs); the flags themselves are
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
+
 import yaml
 
 from exo_drake.cli.flags import FLAG_FIELDS, fail
@@ -16,6 +18,8 @@ from exo_drake.config.params import ExoParams, ParamError
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, Scenario,
                                        ScenarioError, load_scenario,
                                        override_fields)
+from exo_drake.hardware.x2.config import (INTERFACES, X2Config,
+                                          check_x2_config, load_x2_config)
 from exo_drake.runs.lockstep import subject_params
 
 
@@ -138,3 +142,32 @@ def resolve(command: str, args: argparse.Namespace
     except (ScenarioError, ParamError) as e:
         raise fail(command, str(e))
     return scenario, params
+
+
+def x2_config(args: argparse.Namespace) -> X2Config:
+    """The X2 network config of ``--x2-config`` with ``--can``'s bus
+    (ParamError naming the field or flag)."""
+    c = load_x2_config(args.x2_config)
+    if args.can:
+        parts = args.can.split(":")
+        if parts[0] not in INTERFACES or len(parts) not in (2, 3):
+            raise ParamError(f"--can: must be INTERFACE:CHANNEL[:PORT] with "
+                             f"INTERFACE one of {', '.join(INTERFACES)}, got "
+                             f"{args.can!r}")
+        bus = dc.replace(c.bus, interface=parts[0], channel=parts[1])
+        if len(parts) == 3:
+            try:
+                bus = dc.replace(bus, port=int(parts[2]))
+            except ValueError:
+                raise ParamError(f"--can: port must be an integer, got "
+                                 f"{parts[2]!r}") from None
+        c = dc.replace(c, bus=bus)
+        if bus.interface != "socketcan":
+            # a separate IMU bus (imu.channel, e.g. can1) exists only on a
+            # robot: a simulated network carries the IMU's frames itself
+            c = dc.replace(c, imu=dc.replace(c.imu, channel=""))
+        try:
+            check_x2_config(c)
+        except ParamError as e:
+            raise ParamError(f"--can: {e}") from e
+    return c

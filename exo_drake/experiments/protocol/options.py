@@ -80,6 +80,7 @@ class ExperimentConfig:
     command: str = ""                 # recorded in the report
     noise: float = DEFAULT_NOISE_NM   # strain-gauge noise std [Nm] of trials
     statistics: str = "trial"         # test unit: "trial" means or "cycle"
+    record: bool = False              # one trial's Meshcat replay (replay.html)
     scheduler: str | None = None      # Dask scheduler address; None: local
 
     def validate(self) -> "ExperimentConfig":
