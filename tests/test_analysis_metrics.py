@@ -7,11 +7,11 @@ import pytest
 
 from exo_drake.logs.log_schema import (LogError, load_log, save_log,
                                            validate_log)
-from exo_drake.logs.metrics import (add_control_law_floor, cycle_curves,
-                                        cycle_table, human_effort_table,
-                                        joint_accelerations, normalized_cycle,
-                                        summarize, virtual_masses,
-                                        window_table)
+from exo_drake.logs.cycle_curves import cycle_curves, normalized_cycle
+from exo_drake.logs.metrics import (add_control_law_floor, cycle_table,
+                                        human_effort_table,
+                                        joint_accelerations, summarize,
+                                        virtual_masses, window_table)
 from exo_drake.logs.segmentation import WINDOWS, segment
 from exo_drake.logs.synthetic import Levels, synthetic_log
 from exo_drake.config.params import ExoParams

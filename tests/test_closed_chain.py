@@ -10,8 +10,11 @@ from scipy.linalg import null_space
 from scipy.optimize import minimize
 
 from exo_drake.control.blocks.closed_chain import (
-    FREE, HEEL, NX, PINNED, TOE, ClosedChainConfig, ClosedChainSolver,
-    closed_chain_finish, closed_chain_problem, contact_core)
+    FREE, HEEL, NX, PINNED, TOE, ClosedChainConfig, closed_chain_finish,
+    closed_chain_problem, contact_core)
+from exo_drake.control.blocks.closed_chain_qp import ClosedChainSolver
+from exo_drake.config.controller import (ClosedChainOptions,
+                                         ControllerConfig, EstimatorOptions)
 from exo_drake.control.blocks.estimator import (EstimatorConfig,
                                                 estimate_forces_core,
                                                 estimate_split_tick)
@@ -138,7 +141,8 @@ def test_without_load_cells_the_estimate_is_the_papers(wbd, params, rng):
 
 @pytest.fixture(scope="module")
 def cc(params):
-    return ClosedChainConfig.from_params(params, effort_weight=1e-9)
+    return ClosedChainConfig.from_params(
+        params, ClosedChainOptions(effort_weight=1e-9))
 
 
 def test_contact_modes_from_the_ankles_heights(cc):
@@ -193,7 +197,8 @@ def test_single_stance_is_the_papers_qp(wbd, params, rng):
     unweighted norm, the backpack row of eq. 24 an equality): with ε → 0
     the same q̈ and τ, whether the closed-form point or the OSQP solve
     gives the paper's."""
-    cfg = ClosedChainConfig.from_params(params, effort_weight=1e-9)
+    cfg = ClosedChainConfig.from_params(
+        params, ClosedChainOptions(effort_weight=1e-9))
     paper = VirtualMassController(QpConfig.from_params(params))
     grf = np.array([0.0, 700.0, 0.0, 0.0])
     for q in random_posture(rng, params, 4):
@@ -214,7 +219,7 @@ def test_pinned_double_stance_keeps_both_ankles_and_spends_no_effort_in_the_null
     the dynamics with its ground force inside the cone, and moving along
     the co-contraction direction (Δτ = s c, the ground force along the
     ankle line) only raises ε|τ|²: the QP's τ has no component there."""
-    cfg = ClosedChainConfig.from_params(params, effort_weight=0.05)
+    cfg = ClosedChainConfig.from_params(params, ClosedChainOptions())
     q = np.radians([0.0, 15.0, 0.0, -15.0, 0.0])   # symmetric: flat feet
     A, _ = ankle_terms(wbd.planar, q, np.zeros(5))
     assert abs(A[0, 1] - A[1, 1]) < cfg.rock_threshold
@@ -243,7 +248,7 @@ def test_a_toe_pivot_constrains_the_radial_acceleration_and_the_force_direction(
     """The trailing foot on its toe: the ankle's acceleration along e is
     the centripetal −|v_t|²/r (plus J̇ q̇), the tangential one is free, and
     the foot's ground force lies along e."""
-    cfg = ClosedChainConfig.from_params(params, effort_weight=0.05)
+    cfg = ClosedChainConfig.from_params(params, ClosedChainOptions())
     q = np.radians([0.0, 20.0, -5.0, -10.0, -20.0])   # trailing ankle 22 mm up
     A, _ = ankle_terms(wbd.planar, q, np.zeros(5))
     assert A[0, 0] > A[1, 0] and A[1, 1] - A[0, 1] > cfg.rock_threshold
@@ -266,7 +271,7 @@ def test_solver_matches_an_independent_solve(wbd, params, rng):
     """The persistent workspace against scipy's SLSQP on the same data
     (objective ½xᵀPx + qᵀx, the 18 rows), at a double-stance tick with
     limits inactive: the same minimiser within the solvers' tolerances."""
-    cfg = ClosedChainConfig.from_params(params, effort_weight=0.05)
+    cfg = ClosedChainConfig.from_params(params, ClosedChainOptions())
     q = np.radians([0.0, 20.0, -5.0, -10.0, -20.0])
     v = np.array([0.0, -0.2, 0.1, 0.8, -1.5])
     grf = np.array([0.0, 500.0, 0.0, 200.0])
@@ -344,10 +349,14 @@ def test_fused_closed_chain_without_load_cells_falls_back_and_says_so_once(
     load cells read NaN: eqs. 16-17 take α and γ (the command equals the
     same controller configured without load cells, tick for tick), one
     RuntimeWarning for the whole stream."""
-    kw = dict(double_stance="closed_chain", estimator_inertia="measured")
-    with_cells = WeccTick(WeccConfig.from_params(
-        params, foot_forces="load_cells", **kw), period=params.control_period)
-    without = WeccTick(WeccConfig.from_params(params, **kw),
+    def config(foot_forces):
+        return ControllerConfig(double_stance="closed_chain",
+                                estimator=EstimatorOptions(
+                                    inertia="measured",
+                                    foot_forces=foot_forces)).validate()
+    with_cells = WeccTick(WeccConfig.from_params(params, config("load_cells")),
+                          period=params.control_period)
+    without = WeccTick(WeccConfig.from_params(params, config("plates")),
                        period=params.control_period)
     stream = walking_stream(params, 60)
     x1 = initial_state(with_cells.config)

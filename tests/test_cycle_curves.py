@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_drake.logs.metrics import (binned_cycle, cycle_curves,
-                                        normalized_cycle)
+from exo_drake.logs.cycle_curves import (binned_cycle, cycle_curves,
+                                         normalized_cycle)
 from exo_drake.logs.segmentation import Cycle, segment
 from exo_drake.logs.synthetic import synthetic_log
 

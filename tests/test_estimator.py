@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-from exo_drake.control.blocks.estimator import (InteractionTorqueEstimator,
-                                                eq19_matrix, estimate,
+from exo_drake.control.blocks.estimator import (eq19_matrix, estimate,
                                                 solve_double_stance,
                                                 solve_eq19)
+from exo_drake.control.blocks.estimator_system import (
+    InteractionTorqueEstimator)
 from exo_drake.control.blocks.stance_dynamics import compute_tick_dynamics
 from exo_drake.config.params import GRAVITY
 from exo_drake.ports import Fault, GaitState

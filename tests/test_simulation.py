@@ -20,6 +20,7 @@ from exo_drake.ports import GaitState
 from exo_drake.config.params import load_params
 from exo_drake.config.scenario import load_scenario
 import exo_drake.runs.simulation as simulation
+import exo_drake.runs.saturation as saturation
 from exo_drake.cli.main import main
 
 METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
@@ -188,7 +189,7 @@ def test_saturation_counts_separate_needed_from_controller_made_limits():
     log["motor_torque"][3, 3] = -80.0
     log["tau_int_true"][3, 4] = -10.0
     log["tau_int_desired"][3, 4] = 5.0
-    assert simulation.saturation_counts(log, 80.0) == (3, 2, 0)
+    assert saturation.saturation_counts(log, 80.0) == (3, 2, 0)
 
 
 def test_double_stance_needed_is_the_best_command_of_the_closed_chain():
@@ -216,11 +217,11 @@ def test_double_stance_needed_is_the_best_command_of_the_closed_chain():
            "tau_int_fly_true": np.zeros((n, 7)),
            "gait_state": np.full(n, float(GaitState.DOUBLE_STANCE))}
     log["tau_int_fly_true"][1, 3] = 300.0
-    best0 = simulation.closed_chain_command(model, q, squeeze, np.zeros(7),
+    best0 = saturation.closed_chain_command(model, q, squeeze, np.zeros(7),
                                             np.zeros(5))
     np.testing.assert_allclose(best0, 0.0, atol=1e-6)
     fly1 = log["tau_int_fly_true"][1]
-    best1 = simulation.closed_chain_command(model, q, squeeze, fly1,
+    best1 = saturation.closed_chain_command(model, q, squeeze, fly1,
                                             np.zeros(5))
     # The dense search over the family: τ'(s) = τ_m + Δτ(δ0 + s n).
     d0 = np.linalg.lstsq(J[:, :3].T, fly1[:3], rcond=None)[0]
@@ -235,7 +236,7 @@ def test_double_stance_needed_is_the_best_command_of_the_closed_chain():
     np.testing.assert_allclose(J.T @ delta - fly1 + np.r_[0, 0, 0,
                                                           best1 - squeeze],
                                0.0, atol=1e-6)
-    assert simulation.saturation_counts(log, 80.0, load_params()) == (2, 1, 2)
+    assert saturation.saturation_counts(log, 80.0, load_params()) == (2, 1, 2)
 
 
 def test_a_stop_wrapped_by_a_compiled_kernel_is_an_interrupt():

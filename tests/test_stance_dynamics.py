@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Sine
 
-from exo_drake.control.blocks.estimator import InteractionTorqueEstimator
+from exo_drake.control.blocks.estimator_system import InteractionTorqueEstimator
 from exo_drake.control.blocks.stance_dynamics import (StanceDynamics,
                                                       TickDynamics,
                                                       compute_tick_dynamics,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from exo_drake.config.scenario import load_scenario
+from exo_drake.config.scenario import ScenarioError, load_scenario
 from exo_drake.station import make_station
 from exo_drake.station.load_cells import LoadCellModel, load_cell_reading
 
@@ -42,8 +42,9 @@ def test_errors_of_the_data_sheet_class():
     again = LoadCellModel.make(present=True, seed=3)
     np.testing.assert_array_equal(again.offset, m.offset)
     assert np.any(LoadCellModel.make(present=True, seed=4).offset != m.offset)
-    with pytest.raises(ValueError, match="load cell noise_std"):
-        LoadCellModel.make(present=True, noise_std=-1.0)
+    with pytest.raises(ScenarioError, match="sensors.load_cells.noise_std: "
+                       "must be in"):
+        load_scenario(None, ["sensors.load_cells.noise_std=-1"])
 
 
 def test_station_ports_read_the_persons_load_on_each_footplate():
@@ -52,9 +53,11 @@ def test_station_ports_read_the_persons_load_on_each_footplate():
     the same sample), from the static load of the initial posture at t = 0
     (the person's weight on the two plates, down); a station without load
     cells reads NaN."""
-    sc = load_scenario(None, ["duration=1"])
-    st = make_station(sc, load_cells=LoadCellModel.make(
-        present=True, noise_std=0.0, accuracy=0.0, crosstalk=0.0))
+    sc = load_scenario(None, ["duration=1", "sensors.load_cells.enabled=true",
+                              "sensors.load_cells.noise_std=0",
+                              "sensors.load_cells.accuracy=0",
+                              "sensors.load_cells.crosstalk=0"])
+    st = make_station(sc)
     d = st.diagram
     sim = Simulator(d)
     ctx = sim.get_mutable_context()
@@ -76,6 +79,6 @@ def test_station_ports_read_the_persons_load_on_each_footplate():
         np.testing.assert_allclose(cells(), shoe[[0, 1, 3, 4]]
                                    + cw[[9, 10, 18, 19]], atol=1e-9)
     assert np.abs(cells()).max() > 50.0
-    none = make_station(sc)
+    none = make_station(load_scenario(None, ["duration=1"]))
     ctx2 = none.diagram.CreateDefaultContext()
     assert np.isnan(none.diagram.GetOutputPort("load_cell_left").Eval(ctx2)).all()

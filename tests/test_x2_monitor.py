@@ -7,7 +7,7 @@ import argparse
 
 import pytest
 
-from exo_drake.cli.flags import x2_config
+from exo_drake.cli.resolve import x2_config
 from exo_drake.cli.main import main
 from exo_drake.hardware.x2.config import load_x2_config
 from exo_drake.hardware.x2.monitor import (CAN_ERR_BUSOFF, Cycle, EnableRamp,

@@ -6,22 +6,8 @@ import argparse
 
 import numpy as np
 
-from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import load_params
-
-HELP = ("print M, b, g of the single-stance whole-body model (eq. 1) and the "
-        "free-ankle Jacobian (eq. 16) at a posture and velocity")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", help="parameter YAML (default: models/x2_params.yaml)")
-    p.add_argument("--side", choices=("left", "right"), default="left",
-                   help="stance side (default: left)")
-    p.add_argument("--q", type=float, nargs=5, metavar=("TH0", "LH", "LK", "RH", "RK"),
-                   default=[0.0] * 5, help="posture [rad] (default: standing)")
-    p.add_argument("--v", type=float, nargs=5, metavar=("W0", "LH", "LK", "RH", "RK"),
-                   default=[0.0] * 5,
-                   help="velocity [rad/s] (default: at rest, so b = 0)")
+from exo_drake.dynamics.whole_body import WholeBodyDynamics
 
 
 def run(args: argparse.Namespace) -> int:

@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from exo_drake.cli.flags import (add_lcm_arguments, add_scenario_arguments,
-                                 check_channels, check_positive, fail, resolve)
+from exo_drake.cli.flags import check_channels, check_positive, fail
+from exo_drake.cli.resolve import resolve
 from exo_drake.experiments.protocol import figures as plots
+from exo_drake.experiments.protocol import replay_figures
 from exo_drake.experiments.protocol.trial_analysis import (analyze_trial,
                                                            scenario_meta)
 from exo_drake.runs.lockstep import controller_mode_of, scenario_controller
@@ -36,21 +37,6 @@ from exo_drake.runs.replay import (ReplayError, estimate_only_metrics,
                                    replay_log)
 from exo_drake.runs.simulation import compute_metrics
 from exo_drake.logs.segmentation import segment
-
-HELP = ("replay an LCM log (exo_status/exo_command) through the controller "
-        "offline: estimated interaction torques, metrics and plots")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", metavar="LOG", help="LCM event log (lcm-logger format)")
-    p.add_argument("--out", metavar="DIR",
-                   help="output folder (default: <LOG folder>/replay)")
-    add_lcm_arguments(p, url=False)
-    add_scenario_arguments(p, duration_help=None)
-    p.add_argument("--timeout", type=float, metavar="S",
-                   help="status watchdog of the replayed controller "
-                        "(default 3 control periods)")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def write_plots(log: dict, out: Path, scenario) -> tuple[list[Path], str]:
@@ -61,7 +47,7 @@ def write_plots(log: dict, out: Path, scenario) -> tuple[list[Path], str]:
     (``interaction_estimate.png``) and the joint angles (Fig. 12,
     ``joint_position.png``); without, the note says which cycles it lacked
     (the heel strikes each leg had)."""
-    written = [plots.replay_time_series_figure(log, out / "replay_time_series.png")]
+    written = [replay_figures.replay_time_series_figure(log, out / "replay_time_series.png")]
     try:
         meta = scenario_meta(scenario)
     except ValueError as e:  # a condition the paper has no figure of
@@ -85,7 +71,7 @@ def write_plots(log: dict, out: Path, scenario) -> tuple[list[Path], str]:
             "no gait-cycle plots: the log has no complete gait cycle (heel "
             "strike to the next heel strike of the same leg, with its toe-off "
             f"between, after the first {a.discard_s:g} s): {strikes}")
-    written.append(plots.replay_estimate_figure(
+    written.append(replay_figures.replay_estimate_figure(
         [a], out / "interaction_estimate.png", experiment=experiment,
         representative=meta.subject))
     if condition in ("simplified", "wecc"):

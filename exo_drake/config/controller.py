@@ -18,6 +18,23 @@ Loadable with ``pydrake.common.yaml.yaml_load_typed``:
       inertia: none            # none (the paper, eq. 15) | commanded |
                                # measured
       acceleration_cutoff_hz: 10.0   # the low-pass of "measured"
+      foot_forces: plates      # plates (α, γ of eqs. 8, 18 in eqs. 16-17) |
+                               # load_cells (the exo's own ankle forces)
+      inertia_gain: 1.0        # β of β M_i q̈ (inertia measured / commanded)
+    double_stance: blended     # blended (the paper's α-blend in the QP) |
+                               # closed_chain (control/blocks/closed_chain.py)
+    closed_chain:              # the closed-chain QP's numbers
+      double_stance_mass_scale: 0.3   # × Table IV's double-stance masses
+      effort_weight: 0.05      # ε of ε |τ|²
+      rock_threshold: 0.003    # m, ankle height difference of a rocking foot
+      contact_share: 0.25      # plate share at which a contact is fully on
+      contact_weight: 10000.0  # W_c of the soft contact
+      friction: 0.8            # μ of the ground force's cone
+      ground_max: 3000.0       # N, a full contact's largest ground force
+
+The defaults are the paper's WECC (the closed-chain numbers are used only
+with ``double_stance: closed_chain``; docs/architecture.md, "The
+closed-chain WECC", gives each one's physical reason).
 
 Both forms give the same outputs (tests/test_wecc_tick.py,
 tests/test_simplified_tick.py), for either kind. ``observer`` is the
@@ -29,9 +46,11 @@ the field types.)
 """
 
 import dataclasses as dc
-import math
 
 from pydrake.common.yaml import yaml_load_typed
+
+from exo_drake.config import checker
+from exo_drake.config.checker import BOOL, Table, number, one_of, rule
 
 KINDS = ("wecc", "simplified")
 MODES = ("transparent", "haptic")
@@ -39,6 +58,8 @@ FORMS = ("fused", "diagram")
 SOLVERS = ("osqp", "drake")
 METHODS = ("bounded", "eq19")
 INERTIAS = ("none", "commanded", "measured")
+FOOT_FORCES = ("plates", "load_cells")
+DOUBLE_STANCES = ("blended", "closed_chain")
 FILTER_ORDERS = (1, 2)
 
 
@@ -53,6 +74,22 @@ class EstimatorOptions:
     method: str = "bounded"      # "bounded" | "eq19"
     inertia: str = "none"        # "none" | "commanded" | "measured"
     acceleration_cutoff_hz: float = 10.0  # Hz, "measured" only
+    foot_forces: str = "plates"  # "plates" | "load_cells" (eqs. 16-17)
+    inertia_gain: float = 1.0    # β of β M_i q̈, in (0, 1]
+
+
+@dc.dataclass
+class ClosedChainOptions:
+    """The closed-chain QP's numbers (double_stance "closed_chain";
+    :class:`~exo_drake.control.blocks.closed_chain.ClosedChainConfig`)."""
+
+    double_stance_mass_scale: float = 0.3  # × Table IV's double stance
+    effort_weight: float = 0.05   # ε of ε |τ|², in the objective's units
+    rock_threshold: float = 0.003  # m
+    contact_share: float = 0.25   # plate share of a full contact
+    contact_weight: float = 1.0e4  # W_c of the soft contact
+    friction: float = 0.8         # μ of the ground force's cone
+    ground_max: float = 3000.0    # N
 
 
 @dc.dataclass
@@ -68,6 +105,9 @@ class ControllerConfig:
     include_rotor_inertia: bool = True
     haptic_filter_order: int = 1
     estimator: EstimatorOptions = dc.field(default_factory=EstimatorOptions)
+    double_stance: str = "blended"
+    closed_chain: ClosedChainOptions = dc.field(
+        default_factory=ClosedChainOptions)
 
     @property
     def name(self) -> str:
@@ -77,44 +117,56 @@ class ControllerConfig:
 
     def validate(self, *, control_period: float = 0.003,
                  prefix: str = "") -> "ControllerConfig":
-        """Raise :class:`ControllerConfigError` naming the first bad field
-        (``prefix`` + its name, e.g. ``controller.kind``) and its allowed
-        values; returns ``self``."""
-        p = prefix
-        _one_of(self.kind, KINDS, p + "kind")
-        _one_of(self.mode, MODES, p + "mode")
-        _one_of(self.form, FORMS, p + "form")
-        for name in ("observer", "use_horizontal_grf",
-                     "include_rotor_inertia"):
-            if not isinstance(getattr(self, name), bool):
-                raise ControllerConfigError(
-                    f"{p}{name}: must be true or false, got "
-                    f"{getattr(self, name)!r}")
-        _one_of(self.solver, SOLVERS, p + "solver")
-        _one_of(self.haptic_filter_order, FILTER_ORDERS,
-                p + "haptic_filter_order")
-        e = self.estimator
-        _one_of(e.method, METHODS, p + "estimator.method")
-        _one_of(e.inertia, INERTIAS, p + "estimator.inertia")
-        nyquist = 0.5 / control_period
-        c = e.acceleration_cutoff_hz
-        if not (isinstance(c, (int, float)) and not isinstance(c, bool)
-                and math.isfinite(c) and 0 < c < nyquist):
-            raise ControllerConfigError(
-                f"{p}estimator.acceleration_cutoff_hz: must be in (0, "
-                f"{nyquist:g}) Hz, got {c!r}")
-        if self.kind == "simplified" and (
-                e != EstimatorOptions() or self.solver != "osqp"):
-            raise ControllerConfigError(
-                f"{p}estimator, {p}solver: options of the WECC controller; "
-                "the simplified controller has neither (leave the defaults)")
-        return self
+        """``self``, or :class:`ControllerConfigError` naming the first bad
+        field (``prefix`` + its name, e.g. ``controller.kind``) and its
+        allowed values (:func:`controller_table`); the estimator's cutoff
+        must be below the Nyquist frequency of ``control_period``."""
+        return checker.check(self, controller_table(control_period),
+                             ControllerConfigError, prefix=prefix)
 
 
-def _one_of(x, allowed, field: str) -> None:
-    if isinstance(x, bool) or x not in allowed:
-        raise ControllerConfigError(
-            f"{field}: must be one of {list(allowed)}, got {x!r}")
+def controller_table(control_period: float) -> Table:
+    """The rows :meth:`ControllerConfig.validate` checks."""
+    return (
+        ("kind", one_of(*KINDS)),
+        ("mode", one_of(*MODES)),
+        ("form", one_of(*FORMS)),
+        ("observer", BOOL),
+        ("use_horizontal_grf", BOOL),
+        ("include_rotor_inertia", BOOL),
+        ("solver", one_of(*SOLVERS)),
+        ("haptic_filter_order", one_of(*FILTER_ORDERS)),
+        ("estimator.method", one_of(*METHODS)),
+        ("estimator.inertia", one_of(*INERTIAS)),
+        ("estimator.acceleration_cutoff_hz",
+         number(0, 0.5 / control_period, lo_open=True, hi_open=True,
+                unit=" Hz")),
+        ("estimator.foot_forces", one_of(*FOOT_FORCES)),
+        ("estimator.inertia_gain", number(0.0, 1.0, lo_open=True)),
+        ("double_stance", one_of(*DOUBLE_STANCES)),
+        ("closed_chain.double_stance_mass_scale",
+         number(0.0, 1.0, lo_open=True)),
+        ("closed_chain.effort_weight", number(0.0, 10.0, lo_open=True)),
+        ("closed_chain.rock_threshold",
+         number(0.0, 0.05, lo_open=True, unit=" m")),
+        ("closed_chain.contact_share", number(0.0, 1.0, lo_open=True)),
+        ("closed_chain.contact_weight", number(0.0, 1e8, lo_open=True)),
+        ("closed_chain.friction", number(0.0, 2.0, lo_open=True)),
+        ("closed_chain.ground_max",
+         number(0.0, 1e5, lo_open=True, unit=" N")),
+        # the simplified controller has no estimator options and no QP
+        ("estimator", rule(
+            lambda e, c: c.kind != "simplified" or (
+                e == EstimatorOptions() and c.solver == "osqp"),
+            "options of the WECC controller; the simplified controller has "
+            "neither (leave the defaults)", names=("estimator", "solver"))),
+        ("double_stance", rule(
+            lambda d, c: c.kind != "simplified" or (
+                d == "blended" and c.closed_chain == ClosedChainOptions()),
+            "options of the WECC's QP; the simplified controller has "
+            "neither (leave the defaults)",
+            names=("double_stance", "closed_chain"))),
+    )
 
 
 def load_controller_config(text: str) -> ControllerConfig:

@@ -63,11 +63,11 @@ from __future__ import annotations
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
-from exo_drake.control.blocks.closed_chain import ClosedChainQP
-from exo_drake.control.blocks.acceleration import (DEFAULT_CUTOFF_HZ,
-                                                   AccelerationEstimate)
+from exo_drake.control.blocks.closed_chain import ClosedChainConfig
+from exo_drake.control.blocks.closed_chain_qp import ClosedChainQP
+from exo_drake.control.blocks.acceleration import AccelerationEstimate
 from exo_drake.control.blocks.estimate_conditioning import EstimateConditioning
-from exo_drake.control.blocks.estimator import InteractionTorqueEstimator
+from exo_drake.control.blocks.estimator_system import InteractionTorqueEstimator
 from exo_drake.control.blocks.fault_or import FaultOr
 from exo_drake.control.blocks.friction import FrictionCompensation
 from exo_drake.control.blocks.gait_state_machine import GaitStateMachine
@@ -82,9 +82,10 @@ from exo_drake.control.blocks.stance_dynamics import StanceDynamics
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassQP
 from exo_drake.control.fused.wecc import (OUTPUT_BLOCKS, SENSOR_ORDER,
                                           SENSOR_SIZES, WeccConfig, WeccTick)
-from exo_drake.config.controller import FORMS
+from exo_drake.config.controller import (FORMS, ControllerConfig,
+                                         ControllerConfigError)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, LOAD_CELL_PORTS,
                              SENSOR_PORTS)
 
@@ -92,9 +93,8 @@ WECC_NAME = "wecc_controller"
 SIMPLIFIED_NAME = "simplified_controller"
 
 
-def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
-            use_horizontal_grf: bool | None, haptic_filter_order: int = 1,
-            load_cells: bool = False):
+def _common(builder: DiagramBuilder, params: ExoParams,
+            config: ControllerConfig, *, load_cells: bool = False):
     """Sensor plausibility (of the load cells too with ``load_cells``),
     sensor assembly, gait state machine, haptic reference, friction."""
     plaus = builder.AddNamedSystem("sensor_plausibility",
@@ -105,10 +105,12 @@ def _common(builder: DiagramBuilder, params: ExoParams, mode: str,
     sensors = builder.AddNamedSystem("sensor_assembly", SensorAssembly())
     gait = builder.AddNamedSystem(
         "gait_state_machine",
-        GaitStateMachine(params, use_horizontal_grf=use_horizontal_grf))
+        GaitStateMachine(params,
+                         use_horizontal_grf=config.use_horizontal_grf))
     haptic = builder.AddNamedSystem(
         "haptic_reference",
-        HapticReference(params, mode=mode, filter_order=haptic_filter_order))
+        HapticReference(params, mode=config.mode,
+                        filter_order=config.haptic_filter_order))
     friction = builder.AddNamedSystem("friction_compensation",
                                       FrictionCompensation(params))
     for name in ("joint_position", "joint_velocity", "backpack_pitch",
@@ -144,10 +146,13 @@ def _check_contract(diagram: Diagram, *, load_cells: bool = False) -> Diagram:
     return diagram
 
 
-def _check_form(form: str) -> None:
-    if form not in FORMS:
-        raise ValueError(f"form: must be one of {', '.join(FORMS)}; "
-                         f"got {form!r}")
+def _form(config: ControllerConfig) -> str:
+    """``config.form``; a one-line error naming it when it is neither
+    form (a config built in code, not loaded and checked)."""
+    if config.form not in FORMS:
+        raise ControllerConfigError(f"form: must be one of {', '.join(FORMS)}; "
+                                    f"got {config.form!r}")
+    return config.form
 
 
 def _export_fused(builder: DiagramBuilder, tick, blocks, *,
@@ -178,110 +183,66 @@ def _export_fused(builder: DiagramBuilder, tick, blocks, *,
             builder.ExportOutput(tick.GetOutputPort(name), name)
 
 
-def make_wecc_controller(params: ExoParams, *, form: str = "fused",
-                         mode: str = "transparent",
-                         use_horizontal_grf: bool | None = None,
-                         qp_solver="osqp",
-                         include_rotor_inertia: bool = True,
-                         estimator_method: str = "bounded",
-                         estimator_inertia: str = "none",
-                         acceleration_cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                         haptic_filter_order: int = 1,
-                         double_stance: str = "blended",
-                         foot_forces: str = "plates",
-                         inertia_gain: float = 1.0,
-                         closed_chain: dict | None = None,
-                         dynamics: WholeBodyDynamics | None = None
-                         ) -> Diagram:
-    """The WECC controller Diagram (Fig. 4; module docstring).
+def make_wecc_controller(params: ExoParams,
+                         config: ControllerConfig | None = None, *,
+                         dynamics: WholeBodyDynamics | None = None,
+                         solver=None) -> Diagram:
+    """The WECC controller Diagram (Fig. 4; module docstring) that
+    ``config`` describes (its ``kind`` aside), for ``params``.
 
     Args:
-        params: exo parameters.
-        form: "fused" (one LeafSystem, what runs) or "diagram" (one
-            LeafSystem per block, the reference structure); same outputs.
-        mode: "transparent" (τ_int* = 0) or "haptic" (eq. 28).
-        use_horizontal_grf: None -> ``params.gait.use_horizontal_grf``;
-            False = insole/FSR mode (γ = 0).
-        qp_solver: "osqp" (persistent workspace), "drake", or a solver
-            object (:mod:`exo_drake.control.blocks.qp_formulation`).
-        include_rotor_inertia: I_r in the QP's eq. 24.
-        estimator_method: "bounded" (continuous) or "eq19" (literal).
-        estimator_inertia: "none" (the paper's estimator, eq. 15),
-            "commanded" (M_i q̈ with the QP's previous acceleration command)
-            or "measured" (M_i q̈ with the low-passed derivative of the
-            measured q̇, :mod:`exo_drake.control.blocks.acceleration`). See
-            docs/architecture.md, "Closed-loop stability".
-        acceleration_cutoff_hz: the low-pass of "measured" (10 Hz).
-        haptic_filter_order: 1 or 2 (Butterworth, Section IV-B).
-        double_stance: "blended" (the paper's α-blend of eqs. 4-7 in the
-            QP) or "closed_chain" (control/blocks/closed_chain.py).
-        foot_forces: "plates" (α, γ of eqs. 8, 18 in eqs. 16-19) or
-            "load_cells" (the exo's own ankle forces; the Diagram then
-            takes the ``LOAD_CELL_PORTS`` of exo_drake.ports too).
-        inertia_gain: β of β M_i q̈ (estimator_inertia "measured").
-        closed_chain: keyword options of
-            :meth:`~exo_drake.control.blocks.closed_chain.ClosedChainConfig.
-            from_params`.
-        dynamics: a :class:`WholeBodyDynamics` to share (built if None).
+        params: exo parameters (checked where they were loaded).
+        config: the controller's options, whole (default
+            ``ControllerConfig()``): ``form`` "fused" (one LeafSystem, what
+            runs) or "diagram" (one LeafSystem per block, the reference
+            structure), same outputs; ``mode`` (eq. 28), GRF use, rotor
+            inertia (eq. 24), estimator options (eqs. 15-19; with
+            ``foot_forces: load_cells`` the Diagram takes the
+            ``LOAD_CELL_PORTS`` of exo_drake.ports too), QP solver, haptic
+            filter order, the double-stance model (``closed_chain``:
+            control/blocks/closed_chain.py) and its numbers.
+        dynamics: a :class:`WholeBodyDynamics` of ``params`` to share.
+        solver: a QP solver object to use instead of ``config.solver``
+            (:mod:`exo_drake.control.blocks.qp_formulation`; the bench's
+            rebuilt-every-tick reference).
     """
-    validate(params)
-    _check_form(form)
+    config = ControllerConfig() if config is None else config
+    form = _form(config)
+    solver = config.solver if solver is None else solver
     dynamics = dynamics if dynamics is not None else WholeBodyDynamics(params)
-    config = WeccConfig.from_params(
-        params, mode=mode, use_horizontal_grf=use_horizontal_grf,
-        include_rotor_inertia=include_rotor_inertia,
-        estimator_method=estimator_method,
-        estimator_inertia=estimator_inertia,
-        acceleration_cutoff_hz=acceleration_cutoff_hz,
-        haptic_filter_order=haptic_filter_order,
-        double_stance=double_stance, foot_forces=foot_forces,
-        inertia_gain=inertia_gain, closed_chain=closed_chain,
-        dynamics=dynamics)
-    load_cells = foot_forces == "load_cells"
+    load_cells = config.estimator.foot_forces == "load_cells"
     builder = DiagramBuilder()
     if form == "fused":
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
-            config, period=params.control_period, solver=qp_solver))
+            WeccConfig.from_params(params, config, dynamics=dynamics),
+            period=params.control_period, solver=solver))
         _export_fused(builder, tick, OUTPUT_BLOCKS, load_cells=load_cells)
     else:
-        _wecc_systems(builder, params, mode=mode,
-                      double_stance=double_stance, load_cells=load_cells,
-                      inertia_gain=inertia_gain,
-                      closed_chain=config.closed_chain,
-                      use_horizontal_grf=use_horizontal_grf,
-                      qp_solver=qp_solver,
-                      include_rotor_inertia=include_rotor_inertia,
-                      estimator_method=estimator_method,
-                      estimator_inertia=estimator_inertia,
-                      acceleration_cutoff_hz=acceleration_cutoff_hz,
-                      haptic_filter_order=haptic_filter_order,
+        _wecc_systems(builder, params, config, solver=solver,
                       dynamics=dynamics)
     diagram = builder.Build()
     diagram.set_name(WECC_NAME)
     return _check_contract(diagram, load_cells=load_cells)
 
 
-def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
-                  use_horizontal_grf, qp_solver, include_rotor_inertia,
-                  estimator_method, estimator_inertia,
-                  acceleration_cutoff_hz, haptic_filter_order,
-                  dynamics, double_stance="blended", load_cells=False,
-                  inertia_gain=1.0, closed_chain=None) -> None:
+def _wecc_systems(builder: DiagramBuilder, params: ExoParams,
+                  config: ControllerConfig, *, solver, dynamics) -> None:
     """The multi-system WECC Diagram's systems and wiring (module
     docstring), into ``builder``; with the closed chain its QP is
     :class:`ClosedChainQP` (fed the estimate in both stance models, the
     plates and the load cells the estimate used)."""
-    cc = double_stance == "closed_chain"
+    e = config.estimator
+    cc = config.double_stance == "closed_chain"
+    load_cells = e.foot_forces == "load_cells"
     plaus, sensors, gait, haptic, friction = _common(
-        builder, params, mode, use_horizontal_grf, haptic_filter_order,
-        load_cells=load_cells)
+        builder, params, config, load_cells=load_cells)
     dyn = builder.AddNamedSystem("stance_dynamics",
                                  StanceDynamics(params, dynamics=dynamics))
     est = builder.AddNamedSystem(
         "estimator", InteractionTorqueEstimator(
-            params, use_acceleration=estimator_inertia != "none",
-            method=estimator_method, load_cells=load_cells,
-            inertia_gain=inertia_gain, split=cc))
+            params, use_acceleration=e.inertia != "none", method=e.method,
+            load_cells=load_cells, inertia_gain=float(e.inertia_gain),
+            split=cc))
     if cc or load_cells:
         grf = builder.AddNamedSystem("grf_mux", Multiplexer([2, 2]))
         for i, name in enumerate(("grf_left", "grf_right")):
@@ -296,7 +257,10 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                         est.GetInputPort("load_cells"))
     if cc:
         qp = builder.AddNamedSystem("closed_chain_qp", ClosedChainQP(
-            closed_chain, dynamics=dynamics, period=params.control_period))
+            ClosedChainConfig.from_params(
+                params, config.closed_chain,
+                include_rotor_inertia=config.include_rotor_inertia),
+            dynamics=dynamics, period=params.control_period))
         builder.Connect(sensors.GetOutputPort("q"), qp.GetInputPort("q"))
         builder.Connect(est.GetOutputPort("tau_int_estimate"),
                         qp.GetInputPort("tau_int_estimate"))
@@ -308,8 +272,8 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
     else:
         qp = builder.AddNamedSystem(
             "virtual_mass_qp",
-            VirtualMassQP(params, solver=qp_solver,
-                          include_rotor_inertia=include_rotor_inertia))
+            VirtualMassQP(params, solver=solver,
+                          include_rotor_inertia=config.include_rotor_inertia))
     faults = builder.AddNamedSystem("fault_or", FaultOr(5))
     builder.Connect(sensors.GetOutputPort("q"), dyn.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), dyn.GetInputPort("v"))
@@ -322,13 +286,13 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
                     est.GetInputPort("joint_torque_measured"))
     builder.Connect(gait.GetOutputPort("gamma"), est.GetInputPort("gamma"))
     builder.Connect(dyn.GetOutputPort("dynamics"), qp.GetInputPort("dynamics"))
-    if estimator_inertia == "commanded":  # discrete state: last tick's q̈
+    if e.inertia == "commanded":  # discrete state: last tick's q̈
         builder.Connect(qp.GetOutputPort("qdd_command"), est.GetInputPort("qdd"))
-    elif estimator_inertia == "measured":
+    elif e.inertia == "measured":
         acc = builder.AddNamedSystem(
             "acceleration_estimate",
             AccelerationEstimate(params.control_period,
-                                 cutoff_hz=acceleration_cutoff_hz))
+                                 cutoff_hz=float(e.acceleration_cutoff_hz)))
         builder.Connect(sensors.GetOutputPort("v"), acc.GetInputPort("v"))
         builder.Connect(acc.GetOutputPort("qdd"), est.GetInputPort("qdd"))
     # Low-pass of the measured part of the estimate, slower along the
@@ -359,47 +323,39 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
     builder.ExportOutput(faults.GetOutputPort("fault"), "fault")
 
 
-def make_simplified_controller(params: ExoParams, *, form: str = "fused",
-                               mode: str = "transparent",
-                               use_horizontal_grf: bool | None = None,
-                               include_rotor_inertia: bool = True,
-                               haptic_filter_order: int = 1) -> Diagram:
-    """The simplified controller Diagram (Appendix A, Fig. 13), with the same
-    ports as :func:`make_wecc_controller`. ``form``: "fused" (one
-    LeafSystem, what runs) or "diagram" (one LeafSystem per block, the
-    reference structure); same outputs."""
-    validate(params)
-    _check_form(form)
+def make_simplified_controller(params: ExoParams,
+                               config: ControllerConfig | None = None
+                               ) -> Diagram:
+    """The simplified controller Diagram (Appendix A, Fig. 13) that
+    ``config`` describes (its ``kind`` aside; default
+    ``ControllerConfig()``), with the same ports as
+    :func:`make_wecc_controller`: ``form`` "fused" (one LeafSystem, what
+    runs) or "diagram" (one LeafSystem per block, the reference
+    structure), same outputs; ``mode``, GRF use, rotor inertia, haptic
+    filter order."""
+    config = ControllerConfig() if config is None else config
     builder = DiagramBuilder()
-    if form == "fused":
-        config = SimplifiedTickConfig.from_params(
-            params, mode=mode, use_horizontal_grf=use_horizontal_grf,
-            include_rotor_inertia=include_rotor_inertia,
-            haptic_filter_order=haptic_filter_order)
+    if _form(config) == "fused":
         tick = builder.AddNamedSystem("simplified_tick", SimplifiedTick(
-            config, period=params.control_period))
+            SimplifiedTickConfig.from_params(params, config),
+            period=params.control_period))
         _export_fused(builder, tick, SIMPLIFIED_BLOCKS)
     else:
-        _simplified_systems(builder, params, mode=mode,
-                            use_horizontal_grf=use_horizontal_grf,
-                            include_rotor_inertia=include_rotor_inertia,
-                            haptic_filter_order=haptic_filter_order)
+        _simplified_systems(builder, params, config)
     diagram = builder.Build()
     diagram.set_name(SIMPLIFIED_NAME)
     return _check_contract(diagram)
 
 
-def _simplified_systems(builder: DiagramBuilder, params: ExoParams, *, mode,
-                        use_horizontal_grf, include_rotor_inertia,
-                        haptic_filter_order) -> None:
+def _simplified_systems(builder: DiagramBuilder, params: ExoParams,
+                        config: ControllerConfig) -> None:
     """The multi-system simplified Diagram's systems and wiring (module
     docstring), into ``builder``."""
-    plaus, sensors, gait, haptic, friction = _common(
-        builder, params, mode, use_horizontal_grf, haptic_filter_order)
+    plaus, sensors, gait, haptic, friction = _common(builder, params, config)
     ctrl = builder.AddNamedSystem(
         "simplified_controller",
-        SimplifiedController(params,
-                             include_rotor_inertia=include_rotor_inertia))
+        SimplifiedController(
+            params, include_rotor_inertia=config.include_rotor_inertia))
     faults = builder.AddNamedSystem("fault_or", FaultOr(4))
     builder.Connect(sensors.GetOutputPort("q"), ctrl.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), ctrl.GetInputPort("v"))

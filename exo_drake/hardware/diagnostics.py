@@ -38,9 +38,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from exo_drake.hardware.lcmtypes import exo_command, exo_diagnostics
-from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, Fault
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS,
+                             Fault)
 
-DIAGNOSTICS_CHANNEL = "EXO_DIAGNOSTICS"
 # the controller outputs copied into the message
 DIAGNOSTIC_INPUTS = {name: DIAGNOSTIC_PORTS[name] for name in (
     "tau_int_estimate", "tau_int_desired", "qdd_command", "gait_state",

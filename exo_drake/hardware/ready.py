@@ -28,8 +28,8 @@ from pydrake.lcm import DrakeLcmInterface
 
 from exo_drake.hardware.lcmtypes import exo_ready
 from exo_drake.hardware.serializer import decode_message
+from exo_drake.ports import READY_CHANNEL
 
-READY_CHANNEL = "EXO_READY"
 ROLES = ("controller", "robot")
 HEARTBEAT_S = 0.5
 

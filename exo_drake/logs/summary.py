@@ -76,7 +76,7 @@ def _saturation_detail(metrics: dict) -> str:
     """`` (16 ticks at the limit, 14 in double stance; at 2 of them the
     true interaction needed more)``: at those no command within the limit
     would have removed the true interaction with the motion unchanged
-    (``runs.simulation.saturation_counts``; in double stance the best command
+    (``runs.saturation.saturation_counts``; in double stance the best command
     of the closed chain)."""
     sat = metrics.get("saturated_ticks")
     if sat is None:

@@ -24,10 +24,9 @@ import math
 import signal
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
-from scipy.optimize import linprog
 from pydrake.geometry import (Meshcat, MeshcatVisualizer,
                               MeshcatVisualizerParams, Role)
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
@@ -44,16 +43,14 @@ from exo_drake.control.reestimate import (add_inertia_estimate,
 from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
                                        make_controller)
 from exo_drake.config.params import ExoParams
-from exo_drake.dynamics.kernels import planar_flight
-from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
-                             GaitState, bit_counts, block_slices)
+                             bit_counts, block_slices)
+from exo_drake.runs.saturation import saturation_counts
 from exo_drake.runs.run_folder import RunFolder, save_npz, write_text
 from exo_drake.runs.scene import add_scene_overlay
 from exo_drake.runs.viewer import start_meshcat
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
-from exo_drake.config.scenario import load_scenario
 
 # log key -> (side, port name); side "station" or "controller".
 STATION_LOGS = {
@@ -270,7 +267,7 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
     ticks with a motor command at ``torque_max``, default
     ``limits.torque_max`` of the default parameters, 80 Nm, and
     ``saturated_ticks_needed``, ``saturated_ticks_double_stance``
-    (:func:`saturation_counts`; ``params``: the subject-fitted exo whose
+    (:func:`~exo_drake.runs.saturation.saturation_counts`; ``params``: the subject-fitted exo whose
     kinematics close the chain, default the default parameters);
     ``stability``: :func:`~exo_drake.logs.stability.stability_indicators`
     and their :func:`~exo_drake.logs.stability.verdict`)."""
@@ -299,86 +296,6 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
                                 "worst_ratio": worst if math.isfinite(worst)
                                 else None}
     return m
-
-
-def saturation_counts(log: dict, torque_max: float,
-                      params: ExoParams | None = None
-                      ) -> tuple[int, int, int]:
-    """(ticks with a motor command at ±``torque_max``, those of them at
-    which the motion itself needs more, those of them in double stance).
-
-    "Needed" asks whether a command within the limit would have removed the
-    true interaction error with the motion unchanged:
-
-    * single stance and flight (the open chain; eqs. 1 and 21): the
-      transparent command τ_motor + τ_int_true − τ_int* on a joint at the
-      limit is beyond it with the same sign (unique: rows 1-4 of eq. 1);
-    * double stance (the logged gait state; both ankles on the ground, a
-      closed chain with 3 degrees of freedom): the transparent command is
-      not unique. In flight coordinates (eq. 9) the same motion with the
-      person's wrench τ_fly replaced by τ_int* needs Sᵀ Δτ = τ_fly − τ_int*
-      − J_Lᵀ δ_L − J_Rᵀ δ_R for some change δ of the two ankle forces; the
-      three base rows leave a one-parameter family (the co-contraction
-      direction of the closed chain, Section II-B), and the tick counts as
-      needed when even its best member, min over it of max_j |τ_motor,j +
-      Δτ_j|, is at the limit. The ground forces are left free there (no
-      friction cone), so this count is what the motion certainly needs.
-      It takes the logged ``tau_int_fly_true`` and the exo's kinematics
-      (``params``, subject-fitted); a log without the key counts no double
-      stance tick as needed.
-    """
-    if not len(log["t"]):
-        return 0, 0, 0
-    u = np.asarray(log["motor_torque"])
-    at = np.abs(u) >= torque_max - 1e-6
-    ideal = u + np.asarray(log["tau_int_true"])[:, 1:] \
-        - np.asarray(log["tau_int_desired"])[:, 1:]
-    needed = at & (np.sign(ideal) == np.sign(u)) \
-        & (np.abs(ideal) >= torque_max - 1e-6)
-    sat = np.any(at, axis=1)
-    ds = (np.round(np.asarray(log.get("gait_state", np.zeros(len(u))),
-                              dtype=float)) == GaitState.DOUBLE_STANCE)
-    need = np.any(needed, axis=1) & ~ds
-    ds_sat = np.flatnonzero(sat & ds)
-    if ds_sat.size and "tau_int_fly_true" in log:
-        model = WholeBodyDynamics(params if params is not None
-                                  else ExoParams()).planar
-        for k in ds_sat:
-            best = closed_chain_command(
-                model, np.asarray(log["q"][k], float), u[k],
-                np.asarray(log["tau_int_fly_true"][k], float),
-                np.asarray(log["tau_int_desired"][k], float))
-            need[k] = np.max(np.abs(best)) >= torque_max - 1e-6
-    return (int(np.count_nonzero(sat)), int(np.count_nonzero(need)),
-            int(ds_sat.size))
-
-
-def closed_chain_command(model, q: np.ndarray, tau_motor: np.ndarray,
-                         tau_fly: np.ndarray, tau_desired: np.ndarray
-                         ) -> np.ndarray:
-    """The motor command (4) closest to zero in the max norm that keeps the
-    motion of a double-stance tick with the person's wrench ``tau_fly``
-    (7, flight coordinates) replaced by ``tau_desired`` (5, stance
-    coordinates: its joint rows, the backpack row's entry on θ0), the two
-    ankle forces free (:func:`saturation_counts`). ``model``: the planar
-    model (:attr:`WholeBodyDynamics.planar`), ``q`` = [θ0, joints]."""
-    _, _, _, JL, JR, _, _ = planar_flight(model, q, np.zeros(5))
-    J = np.vstack([JL[[0, 2]], JR[[0, 2]]])      # 4x7: [δ_L; δ_R] -> force
-    r = np.asarray(tau_fly, float).copy()
-    r[2:] -= tau_desired
-    # Base rows: J[:, :3]ᵀ δ = r[:3] (3 equations, 4 unknowns).
-    A = J[:, :3].T
-    d0 = np.linalg.lstsq(A, r[:3], rcond=None)[0]
-    n = np.linalg.svd(A)[2][-1]                  # its null direction
-    a = tau_motor + r[3:] - J[:, 3:].T @ d0      # τ'(s) = a + s c
-    c = -J[:, 3:].T @ n
-    # min_s max_j |a_j + s c_j|: a linear program in (s, t).
-    res = linprog([0.0, 1.0], A_ub=np.r_[np.c_[c, -np.ones(4)],
-                                         np.c_[-c, -np.ones(4)]],
-                  b_ub=np.r_[-a, a], bounds=[(None, None), (0, None)],
-                  method="highs")
-    s_best = float(res.x[0]) if res.success else 0.0
-    return a + s_best * c
 
 
 def is_interrupt(exc: BaseException) -> bool:
@@ -421,14 +338,6 @@ def progress_bar(duration: float):
     """A tqdm bar in simulated seconds (``bar.update(dt)``, ``close()``)."""
     return tqdm(total=duration, unit="sim s", leave=False,
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
-
-
-def load_scenario_checked(path: str | Path | None = None,
-                          overrides: Sequence[str] = ()) -> Scenario:
-    """:func:`~exo_drake.config.scenario.load_scenario` (every failure a
-    one-line ``ScenarioError`` naming the file or override and the
-    field)."""
-    return load_scenario(path, overrides)
 
 
 def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,

@@ -14,7 +14,7 @@ from typing import Callable
 
 from pydrake.geometry import Meshcat, MeshcatParams
 
-DEFAULT_HOST = "localhost"
+from exo_drake.ports import MESHCAT_HOST as DEFAULT_HOST
 
 
 def start_meshcat(*, host: str = DEFAULT_HOST, port: int | None = None

@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from exo_drake.config.scenario import LoadCellOptions
 from exo_drake.dynamics.jit import C1, R1, config_array, core, kernel, record
 
 # The seeded draws of the offsets and crosstalk signs (the noise is the
@@ -56,16 +57,23 @@ class LoadCellModel(NamedTuple):
     def make(cls, *, present: bool, seed: int = 0, range_n: float = 2000.0,
              accuracy: float = 0.005, crosstalk: float = 0.01,
              noise_std: float = 2.0) -> "LoadCellModel":
-        for name, x in (("range_n", range_n), ("accuracy", accuracy),
-                        ("crosstalk", crosstalk), ("noise_std", noise_std)):
-            if not (math.isfinite(x) and x >= 0):
-                raise ValueError(f"load cell {name}: must be a finite value "
-                                 f">= 0, got {x}")
+        """The errors drawn for ``seed`` (the numbers checked where the
+        scenario was loaded: ``sensors.load_cells``)."""
         rng = np.random.default_rng([int(seed), _DRAW_CHANNEL])
         offset = rng.uniform(-1.0, 1.0, 4) * accuracy * range_n
         sign = np.where(rng.uniform(-1.0, 1.0, 4) < 0.0, -1.0, 1.0)
         return cls(bool(present), float(noise_std), config_array(offset),
                    config_array(crosstalk * sign))
+
+    @classmethod
+    def from_options(cls, options: LoadCellOptions, *,
+                     seed: int = 0) -> "LoadCellModel":
+        """The load cells a scenario's ``sensors.load_cells`` describes
+        (absent unless ``enabled``)."""
+        return cls.make(present=options.enabled, seed=seed,
+                        range_n=options.range_n, accuracy=options.accuracy,
+                        crosstalk=options.crosstalk,
+                        noise_std=options.noise_std)
 
 
 LOAD_CELL_T = record(LoadCellModel, offset=1, crosstalk=1)

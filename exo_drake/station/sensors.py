@@ -72,7 +72,8 @@ from pydrake.systems.framework import LeafSystem
 from exo_drake.dynamics.jit import B1, C1, I1, R1, core, kernel
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
-from exo_drake.station.cuffs import TRUTH_PORTS, CuffGroundTruth
+from exo_drake.station.cuffs import CuffGroundTruth
+from exo_drake.station.truth_kernels import TRUTH_PORTS
 from exo_drake.station.load_cells import LoadCellModel, load_cell_reading
 from exo_drake.config.scenario import SensorOptions
 

@@ -91,7 +91,7 @@ from exo_drake.dynamics.jit import (B1, C1, F8, R1, R2, Tuple, config_array,
                                     core, kernel, record, types)
 from exo_drake.control.blocks.filters import lowpass_coefficient
 from exo_drake.control.blocks.stance_dynamics import TickDynamics
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 
 NQ = 5
 HELD_SIZE = NQ + 2   # [y (5), started, p_f]
@@ -169,10 +169,7 @@ def at_stop_core(lo, hi, q):
     return out
 
 
-@kernel(types.Array(B1, 1, "C")(R1, R1, R1))
-def joints_at_stop(lo, hi, q):
-    """Kernel of :func:`at_stop_core`."""
-    return at_stop_core(lo, hi, q)
+joints_at_stop = kernel(types.Array(B1, 1, "C")(R1, R1, R1))(at_stop_core)
 
 
 @core
@@ -257,20 +254,14 @@ def condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held, q):
     return used, new
 
 
-@kernel(Tuple((C1, C1))(CONDITIONING_T, B1, R1, R1, R1, R2, F8, R1, R1))
-def condition_tick(cfg, valid, tau_int, b, g, Jr, alpha, held, q):
-    """Kernel of :func:`condition_step`."""
-    return condition_step(cfg, valid, tau_int, b, g, Jr, alpha, held, q)
+condition_tick = kernel(
+    Tuple((C1, C1))(CONDITIONING_T, B1, R1, R1, R1, R2, F8, R1, R1))(condition_step)
 
 
-@kernel(C1(R2))
-def _direction(Jr):
-    return _direction_core(Jr)
+_direction = kernel(C1(R2))(_direction_core)
 
 
-@kernel(F8(F8))
-def _weight(alpha):
-    return _weight_core(alpha)
+_weight = kernel(F8(F8))(_weight_core)
 
 
 def cocontraction_direction(J_r_ls) -> np.ndarray:
@@ -321,7 +312,6 @@ class EstimateConditioning(LeafSystem):
     def __init__(self, params: ExoParams, *,
                  cocontraction: bool | None = None) -> None:
         super().__init__()
-        validate(params)
         self._period = float(params.control_period)
         self._cfg = ConditioningConfig.from_params(
             params, cocontraction=cocontraction)

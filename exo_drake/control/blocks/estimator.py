@@ -65,25 +65,21 @@ discrete state, refreshed by this system's periodic update at the control
 period from that same cache entry.
 
 One implementation: :func:`estimate_core` (compiled) with an
-:class:`EstimatorConfig`; the LeafSystem, the fused WECC tick and the
+:class:`EstimatorConfig`; the LeafSystem (:class:`~exo_drake.control.blocks.
+estimator_system.InteractionTorqueEstimator`), the fused WECC tick and the
 offline re-estimation (:func:`estimate`) call it.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
-                                       LeafSystem, ValueProducer)
 
 from exo_drake.dynamics.jit import (B1, C1, C2, F8, I8, R1, R2, Tuple,
                                     all_finite, core, kernel, record)
 from exo_drake.control.blocks.stance_dynamics import TickDynamics
-from exo_drake.config.params import ExoParams, validate
 from exo_drake.ports import Fault
 
 NQ = 5
@@ -117,9 +113,6 @@ class EstimatorConfig(NamedTuple):
                 and friction_coefficient >= 0):
             raise ValueError("friction_coefficient: must be a finite value "
                              f">= 0, got {friction_coefficient}")
-        if not (math.isfinite(inertia_gain) and 0.0 <= inertia_gain <= 1.0):
-            raise ValueError("inertia_gain: must be in [0, 1], got "
-                             f"{inertia_gain}")
         return cls(method == "bounded", bool(use_acceleration),
                    float(friction_coefficient), bool(load_cells),
                    float(inertia_gain))
@@ -359,28 +352,15 @@ def estimate_split_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
     return tau, t_ls, t_rs, fault, False
 
 
-@kernel(Tuple((C1, I8))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1, R1, R2,
-                        R2, R1, F8, R1, R1))
-def estimate_tick(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
-                  Jl, tau_joint, gamma, qdd, last):
-    """Kernel of :func:`estimate_core`."""
-    return estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
-                         grs, Jr, Jl, tau_joint, gamma, qdd, last)
+estimate_tick = kernel(
+    Tuple((C1, I8))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1, R1, R2, R2, R1, F8, R1, R1))(estimate_core)
 
 
-@kernel(Tuple((C1, C1, C1, I8, B1))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2,
-                                     R1, R1, R2, R2, R1, F8, R1, R1, R1, R1))
-def estimate_split_tick(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
-                        grs, Jr, Jl, tau_joint, gamma, qdd, last, grf, load):
-    """Kernel of :func:`estimate_split_core`."""
-    return estimate_split_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs,
-                               brs, grs, Jr, Jl, tau_joint, gamma, qdd, last,
-                               grf, load)
-
-
-@kernel(C1(R2, R1, R1, R1, R1, B1))
-def _residual(M, b, g, tau_joint, qdd, use_qdd):
-    return residual_core(M, b, g, tau_joint, qdd, use_qdd)
+estimate_split_tick = kernel(
+    Tuple((C1, C1, C1, I8, B1))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1,
+                                R1, R2, R2, R1, F8, R1, R1, R1, R1))(
+    estimate_split_core)
+_residual = kernel(C1(R2, R1, R1, R1, R1, B1))(residual_core)
 
 
 @kernel(C1(R1, R1, R2, R2, F8, F8, F8, B1))
@@ -390,12 +370,10 @@ def _double_stance(m_ls, m_rs, Jr, Jl, a, gamma, mu, bounded):
     return eq19_core(m_ls, m_rs, Jr, Jl, a, gamma)
 
 
-@kernel(C2(R2, R2, F8, F8))
-def _eq19_matrix(Jr, Jl, alpha, gamma):
-    return eq19_matrix_core(Jr, Jl, alpha, gamma)
+eq19_matrix = kernel(C2(R2, R2, F8, F8))(eq19_matrix_core)
 
 
-_NO_QDD = np.zeros(NQ)
+NO_QDD = np.zeros(NQ)
 
 
 def _f(x) -> np.ndarray:
@@ -405,12 +383,7 @@ def _f(x) -> np.ndarray:
 def stance_residual(dyn_M, dyn_b, dyn_g, tau_joint, qdd=None) -> np.ndarray:
     """m_i = −Sᵀ τ_joint + b_i + g_i (+ M_i q̈): eq. 15's right-hand side."""
     return _residual(_f(dyn_M), _f(dyn_b), _f(dyn_g), _f(tau_joint),
-                     _NO_QDD if qdd is None else _f(qdd), qdd is not None)
-
-
-def eq19_matrix(J_r_ls, J_l_rs, alpha: float, gamma: float) -> np.ndarray:
-    """K of eq. 19 (12x9), see :func:`eq19_matrix_core`."""
-    return _eq19_matrix(_f(J_r_ls), _f(J_l_rs), float(alpha), float(gamma))
+                     NO_QDD if qdd is None else _f(qdd), qdd is not None)
 
 
 def _solution(out: np.ndarray) -> DoubleStanceSolution:
@@ -493,134 +466,5 @@ def estimate(dyn: TickDynamics, tau_joint, gamma: float, qdd=None, *,
                                use_acceleration=qdd is not None,
                                friction_coefficient=friction_coefficient)
     return estimate_dynamics(
-        cfg, dyn, _f(tau_joint), gamma, _NO_QDD if qdd is None else _f(qdd),
+        cfg, dyn, _f(tau_joint), gamma, NO_QDD if qdd is None else _f(qdd),
         np.zeros(NQ) if last is None else _f(last))
-
-
-class InteractionTorqueEstimator(LeafSystem):
-    """τ_int ∈ R⁵ from the joint torques (eqs. 15-19), see module docstring.
-
-    Input ports:
-        dynamics (abstract): :class:`TickDynamics` from StanceDynamics.
-        joint_torque_measured (4): strain-gauge τ_joint [Nm].
-        gamma (1): eq. 18 (left foot F_x/F_y).
-        qdd (5): q̈ [rad/s²] for the inertial term; only with
-        ``use_acceleration=True``.
-    Output ports:
-        tau_int_estimate (5): [backpack, LH, LK, RH, RK] [Nm].
-        fault (1): Fault bits of this estimate, as a float.
-
-    With ``split`` (the closed-chain QP takes it) the estimate comes from
-    :func:`estimate_split_core`: input ports grf (4: [F_lx, F_lz, F_rx,
-    F_rz] the plates) and load_cells (4, ``LOAD_CELL_PORTS``; NaN: none)
-    with ``load_cells``, output ports tau_int_stances (10: τ_int in the
-    left, then the right stance model) and load_cells_used (4: the readings
-    eqs. 16-17 used, zeros when none).
-
-    Args:
-        params: ``params.control_period`` (the hold update period).
-        use_acceleration: add M_i q̈ (the paper neglects it, Section III-A).
-        method: "bounded" (default, continuous) or "eq19" (literal).
-        friction_coefficient: μ of the right-foot cone, method "bounded".
-        load_cells: the exo's own ankle forces from load cells in eqs.
-            16-17 (:func:`estimate_split_core`; implies ``split``).
-        inertia_gain: β of β M_i q̈ (``use_acceleration``).
-        split: the two stance models' estimates out (above).
-    """
-
-    def __init__(self, params: ExoParams, *, use_acceleration: bool = False,
-                 method: str = "bounded",
-                 friction_coefficient: float = 1.0,
-                 load_cells: bool = False, inertia_gain: float = 1.0,
-                 split: bool = False) -> None:
-        super().__init__()
-        validate(params)
-        self._cfg = EstimatorConfig.make(
-            method=method, use_acceleration=use_acceleration,
-            friction_coefficient=friction_coefficient, load_cells=load_cells,
-            inertia_gain=inertia_gain)
-        self._method = method
-        self._split = bool(split or load_cells)
-        self._step = estimate_tick.entry()
-        self._split_step = estimate_split_tick.entry() if self._split else None
-        self._said_no_cells = False
-        self._period = float(params.control_period)
-        self._dyn = self.DeclareAbstractInputPort(
-            "dynamics", Value[object](None))
-        self._tau_j = self.DeclareVectorInputPort("joint_torque_measured", 4)
-        self._gamma = self.DeclareVectorInputPort("gamma", 1)
-        self._qdd = (self.DeclareVectorInputPort("qdd", NQ)
-                     if self._cfg.use_qdd else None)
-        self._grf = (self.DeclareVectorInputPort("grf", 4)
-                     if self._split else None)
-        self._cells = (self.DeclareVectorInputPort("load_cells", 4)
-                       if load_cells else None)
-        self._i_last = self.DeclareDiscreteState(NQ)
-        self.num_calcs = 0
-        self._cache = self.DeclareCacheEntry(
-            "tau_int estimate and fault",
-            ValueProducer(allocate=lambda: Value[object](None),
-                          calc=self._calc),
-            prerequisites_of_calc={self.all_input_ports_ticket(),
-                                   self.xd_ticket()})
-        deps = {self._cache.ticket()}
-        self.DeclareVectorOutputPort("tau_int_estimate", NQ, self._out_tau,
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("fault", 1, self._out_fault,
-                                     prerequisites_of_calc=deps)
-        if self._split:
-            self.DeclareVectorOutputPort(
-                "tau_int_stances", 2 * NQ,
-                lambda c, o: o.SetFromVector(self._cache.Eval(c).stances),
-                prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort(
-                "load_cells_used", 4,
-                lambda c, o: o.SetFromVector(self._cache.Eval(c).load),
-                prerequisites_of_calc=deps)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update)
-
-    @property
-    def period(self) -> float:
-        return self._period
-
-    @property
-    def method(self) -> str:
-        return self._method
-
-    @property
-    def config(self) -> EstimatorConfig:
-        return self._cfg
-
-    def _calc(self, context: Context, value) -> None:
-        self.num_calcs += 1
-        qdd = self._qdd.Eval(context) if self._qdd is not None else _NO_QDD
-        last = context.get_discrete_state(self._i_last).get_value()
-        if not self._split:
-            value.set_value(estimate_dynamics(
-                self._cfg, self._dyn.Eval(context), self._tau_j.Eval(context),
-                float(self._gamma.Eval(context)[0]), qdd, last, self._step))
-            return
-        cells = (self._cells.Eval(context) if self._cells is not None
-                 else np.full(4, np.nan))
-        r = estimate_split_dynamics(
-            self._cfg, self._dyn.Eval(context), self._tau_j.Eval(context),
-            float(self._gamma.Eval(context)[0]), qdd, last,
-            self._grf.Eval(context), cells, self._split_step)
-        if self._cfg.load_cells and not r.used and not self._said_no_cells:
-            self._said_no_cells = True
-            warnings.warn(NO_LOAD_CELLS, RuntimeWarning, stacklevel=2)
-        value.set_value(r)
-
-    def _result(self, context: Context) -> EstimatorResult:
-        return self._cache.Eval(context)
-
-    def _out_tau(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self._result(context).tau_int)
-
-    def _out_fault(self, context: Context, out: BasicVector) -> None:
-        out.SetAtIndex(0, float(self._result(context).fault))
-
-    def _update(self, context: Context, xd: DiscreteValues) -> None:
-        xd.get_mutable_vector(self._i_last).SetFromVector(
-            self._result(context).tau_int)

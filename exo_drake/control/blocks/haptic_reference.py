@@ -54,7 +54,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 from exo_drake.dynamics.jit import (B1, C1, F8, R1, Tuple, config_array, core,
                                     kernel, record)
 from exo_drake.control.blocks.filters import design_lowpass, df2t_core
-from exo_drake.config.params import ExoParams, Haptic, validate
+from exo_drake.config.params import ExoParams, Haptic
 from exo_drake.ports import GaitState
 
 MODES = ("transparent", "haptic")
@@ -119,9 +119,7 @@ def leg_phases_core(code):
     return left, right
 
 
-@kernel(Tuple((B1, B1))(F8))
-def _leg_phases(code):
-    return leg_phases_core(code)
+_leg_phases = kernel(Tuple((B1, B1))(F8))(leg_phases_core)
 
 
 def leg_phases(gait_state: float) -> tuple[bool, bool]:
@@ -157,15 +155,11 @@ def haptic_step(cfg, q, v, code, y_held, z):
     return df2t_core(cfg.b, cfg.a, spring_damper_core(cfg, q, v, code), z)
 
 
-@kernel(C1(HAPTIC_T, R1, R1, F8))
-def _spring_damper(cfg, q, v, code):
-    return spring_damper_core(cfg, q, v, code)
+_spring_damper = kernel(C1(HAPTIC_T, R1, R1, F8))(spring_damper_core)
 
 
-@kernel(Tuple((C1, C1))(HAPTIC_T, R1, R1, F8, R1, R1))
-def haptic_tick(cfg, q, v, code, y_held, z):
-    """Kernel of :func:`haptic_step`."""
-    return haptic_step(cfg, q, v, code, y_held, z)
+haptic_tick = kernel(
+    Tuple((C1, C1))(HAPTIC_T, R1, R1, F8, R1, R1))(haptic_step)
 
 
 def spring_damper_torque(q, v, gait_state: float,
@@ -203,7 +197,6 @@ class HapticReference(LeafSystem):
     def __init__(self, params: ExoParams, *, mode: str,
                  filter_order: int = 1) -> None:
         super().__init__()
-        validate(params)
         self._cfg = HapticConfig.from_params(params, mode=mode,
                                              filter_order=filter_order)
         self._mode = mode

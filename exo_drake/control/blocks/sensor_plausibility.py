@@ -51,7 +51,7 @@ from exo_drake.dynamics.jit import (C1, I8, R1, Tuple, config_array, core,
                                     kernel, record)
 from exo_drake.control.blocks.estimate_conditioning import (at_stop_core,
                                                             joint_stop_bounds)
-from exo_drake.config.params import ExoParams, validate
+from exo_drake.config.params import ExoParams
 from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS
 
 __all__ = ["PLAUSIBILITY_T", "PlausibilityConfig", "SensorPlausibility",
@@ -86,7 +86,6 @@ class PlausibilityConfig(NamedTuple):
 
     @classmethod
     def from_params(cls, params: ExoParams) -> "PlausibilityConfig":
-        validate(params)
         pl, lim = params.plausibility, params.limits
         m = pl.angle_margin_deg
         lo = [lim.hip_min_deg - m, lim.knee_min_deg - m] * 2
@@ -170,10 +169,7 @@ def check_load_cells_core(cfg, u, k):
     return out, bits
 
 
-@kernel(Tuple((C1, I8))(PLAUSIBILITY_T, R1))
-def check_sensors(cfg, u):
-    """Kernel of :func:`check_core`."""
-    return check_core(cfg, u)
+check_sensors = kernel(Tuple((C1, I8))(PLAUSIBILITY_T, R1))(check_core)
 
 
 @kernel(Tuple((C1, I8))(PLAUSIBILITY_T, R1))

@@ -48,7 +48,6 @@ from exo_drake.logs import paper_values as pv
 from exo_drake.experiments.protocol import figures as plots
 from exo_drake.logs.log_schema import JOINTS
 from exo_drake.logs.metrics import PHASES
-from exo_drake.logs.segmentation import WINDOWS
 from exo_drake.config.params import JOINT_NAMES
 from exo_drake.experiments.protocol.tables import (floor_markdown,
                                                    inertia_markdown,
@@ -59,6 +58,9 @@ from exo_drake.experiments.protocol.tables import (floor_markdown,
                                                    table_vii_markdown,
                                                    table_viii_markdown,
                                                    window_markdown)
+from exo_drake.experiments.protocol.result_blocks import (floor_ratios,
+                                                           mean_or_none,
+                                                           window_results)
 from exo_drake.experiments.protocol.statistics import compare_conditions
 
 from exo_drake.experiments.protocol.trial_analysis import (CONDITIONS,
@@ -140,7 +142,7 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
         {**dc.asdict(a.meta), "n_cycles": a.n_cycles, "duration_s": a.duration_s,
          "discard_s": a.discard_s, "n_fault_samples": a.n_fault_samples,
          "max_abs_motor_torque_nm": a.max_abs_motor_torque,
-         "step_time_s": _mean_or_none(a.step_times)} for a in analyses]}
+         "step_time_s": mean_or_none(a.step_times)} for a in analyses]}
     for exp in EXPERIMENTS:
         d = cyc[cyc["experiment"] == exp] if len(cyc) else cyc
         if d.empty:
@@ -183,20 +185,20 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
                                                       len(active) > 2, u)
             r["control_law_floor_nm_per_kg"] = _compare(d, "floor", active,
                                                         False, u)
-            r["floor_ratio"] = _floor_ratios(d, active)
+            r["floor_ratio"] = floor_ratios(d, active)
         wd = pooled_windows(analyses)
         wd = wd[wd["experiment"] == exp] if len(wd) else wd
         if len(wd):
-            r["windows"] = _window_results(wd, conds)
+            r["windows"] = window_results(wd, conds)
         r["hip_power_w_per_kg"] = {
-            c: _mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
+            c: mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
                                & (d["phase"] == "whole")]["power"]) for c in conds}
         st = {}
         for c in conds:
             x = np.concatenate([a.step_times for a in analyses
                                 if a.meta.experiment == exp
                                 and a.meta.condition == c] or [np.zeros(0)])
-            st[c] = {"mean": _mean_or_none(x),
+            st[c] = {"mean": mean_or_none(x),
                      "sd": float(np.std(x, ddof=1)) if x.size > 1 else None}
         r["step_time_s"] = st
         res[exp] = r
@@ -209,55 +211,6 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
         "step_times": pv.STEP_TIMES,
     }
     return res
-
-
-def _floor_ratios(d: pd.DataFrame, conds: Sequence[str]) -> dict:
-    """Per condition, joint and phase: mean |τ_int − τ_int*| (true and the
-    controller's estimate) over the mean control-law floor m_virt |q̈|."""
-    out: dict = {}
-    for c in conds:
-        out[c] = {}
-        for j in JOINTS:
-            for ph in PHASES:
-                x = d[(d["condition"] == c) & (d["joint"] == j) & (d["phase"] == ph)]
-                fl = float(x["floor"].mean()) if len(x) else float("nan")
-                out[c][f"{j}/{ph}"] = {
-                    "true": _mean_or_none(x["tracking_error"]) / fl if fl > 0 else None,
-                    "estimated": (_mean_or_none(x["tracking_error_est"]) / fl
-                                  if fl > 0 else None)}
-    return out
-
-
-def _window_results(wd: pd.DataFrame, conds: Sequence[str]) -> dict:
-    """Per condition, joint and window (segmentation.WINDOWS): the mean over
-    all cycles (both legs, all subjects) of the per-cycle mean |true|,
-    |felt|, |estimate| and |whole-body estimate| [Nm/kg]; and per window
-    the person's mean |net force| on the exo, horizontal and vertical
-    [N/kg] (``person_net_force_n_per_kg``)."""
-    out: dict = {"interaction_torque_nm_per_kg": {},
-                 "person_net_force_n_per_kg": {}}
-    for c in conds:
-        dc_ = wd[wd["condition"] == c]
-        out["interaction_torque_nm_per_kg"][c] = {
-            j: {w: {"true": _mean_or_none(x["tau_true"]),
-                    "felt": _mean_or_none(x["felt"]),
-                    "estimated": _mean_or_none(x["tau_est"]),
-                    "paper_basis": _mean_or_none(x["tau_wb"])}
-                for w in WINDOWS
-                for x in [dc_[(dc_["joint"] == j) & (dc_["window"] == w)]]}
-            for j in JOINTS}
-        out["person_net_force_n_per_kg"][c] = {
-            w: {"horizontal": _mean_or_none(x["force_x"]),
-                "vertical": _mean_or_none(x["force_z"])}
-            for w in WINDOWS
-            for x in [dc_[(dc_["joint"] == "hip") & (dc_["window"] == w)]]}
-    return out
-
-
-def _mean_or_none(x) -> float | None:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    return float(x.mean()) if x.size else None
 
 
 def _effort_results(effort: pd.DataFrame, statistics: str) -> dict:

@@ -211,7 +211,7 @@ _WINDOW_LABELS = {"initial_double_stance": "initial double stance",
 
 def window_markdown(r: Mapping, conds: Sequence[str]) -> list[str]:
     """The by-window table of a results block (``r["windows"]``, report.
-    _window_results): per window and joint, true / felt / whole-body
+    result_blocks.window_results): per window and joint, true / felt / whole-body
     estimate of each condition, then the person's net force on the exo.
     Empty without the block."""
     w = r.get("windows")

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from exo_drake.experiments.friction.identification import (FrictionData,
-                                                           load_friction_csv)
+from exo_drake.experiments.friction.identification import FrictionData
+from exo_drake.experiments.friction.csv_log import load_friction_csv
 from exo_drake.experiments.friction.rig import (RigConfig,
                                                 simulate_hanging_chirp)
 from exo_drake.experiments.protocol.trial_analysis import (TrialMeta,
@@ -34,7 +34,7 @@ from exo_drake.config.params import load_params
 from exo_drake.runs.simulation import is_interrupt, run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.config.scenario import load_scenario
-from exo_drake.station.station import fit_params
+from exo_drake.station.assembly import fit_params
 
 REPLAY_FILE = "replay.html"   # a recorded trial's Meshcat replay
 NOISE_FIELDS = ("torque_noise_std", "imu_pitch_noise_std",
