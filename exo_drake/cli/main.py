@@ -15,12 +15,14 @@ import importlib
 import os
 import sys
 
-# One BLAS/LAPACK thread (before numpy, scipy and numba load): the closed
-# loop's numbers depend on the thread count of the LAPACK calls in the
-# compiled kernels (the default 10 s walk: 11 ticks at the torque limit and
-# hip stance estimate 0.119 Nm/kg with OpenBLAS's default threads, 10 and
-# 0.118 with one), so every command computes as Dask's workers do (they
-# run with one thread); a value set in the environment is kept.
+# One BLAS/LAPACK thread (before numpy, scipy and numba load), as Dask's
+# workers run: a command computes as an experiment's trial does and leaves
+# the other cores to the simulator's own work. The walking reference's fit
+# was where the thread count once showed (the hand-written solver's last
+# digits moved with it); with scipy's least_squares and the cached fits
+# (station/gait_fit.py) the default walk and an uncached one (speed_kmh=1.6)
+# are identical array for array with one thread and two. A value set in
+# the environment is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
