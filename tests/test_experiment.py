@@ -9,9 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_drake.experiments.protocol.options import (PROTOCOLS,
+from exo_drake.experiments.protocol.options import (CLOSED_CHAIN_OVERRIDES,
+                                                    PROTOCOLS,
                                                     ExperimentConfig,
                                                     ExperimentError)
+from exo_drake.experiments.protocol.trial_analysis import scenario_meta
+from exo_drake.logs.paper_values import CLOSED_CHAIN
 from exo_drake.experiments.protocol.experiment import (FrictionSpec,
                                                        plan_friction,
                                                        plan_trials,
@@ -41,10 +44,12 @@ def tiny(tmp_path_factory):
 def test_tiny_transparency_run_writes_report(tiny, capsys):
     out, code, res = tiny
     assert code == 0
-    # Three conditions x one subject x one trial, all finished.
-    assert res["run"]["n_tasks"] == 3 and res["run"]["n_ok"] == 3
+    # Four conditions (the paper's three and c4) x one subject x one
+    # trial, all finished.
+    assert res["run"]["n_tasks"] == 4 and res["run"]["n_ok"] == 4
     assert res["failed"] == []
-    assert [t["condition"] for t in res["tasks"]] == ["no-drive", "simplified", "wecc"]
+    assert [t["condition"] for t in res["tasks"]] == [
+        "no-drive", "simplified", "wecc", CLOSED_CHAIN]
     for t in res["tasks"]:
         assert t["status"] == "ok" and t["n_cycles"] >= 2, t
         d = Path(t["out_dir"])
@@ -65,7 +70,9 @@ def test_tiny_transparency_run_writes_report(tiny, capsys):
     assert (wc.controller_name, wc.controller.mode) == ("wecc", "transparent")
     # Per-trial seeds: derived, distinct, recorded.
     seeds = [t["seed"] for t in res["tasks"]]
-    assert len(set(seeds)) == 3
+    assert len(set(seeds)) == 4
+    cc = load_scenario(trials / CLOSED_CHAIN / "mean/trial1/scenario.yaml")
+    assert cc.controller.double_stance == "closed_chain"
     assert seeds[2] == trial_seed(0, "transparency", "wecc", "mean", 1)
     md = (out / "report.md").read_text()
     assert "## Transparency (Table VI)" in md and "## Runs" in md
@@ -76,7 +83,8 @@ def test_tiny_transparency_run_writes_report(tiny, capsys):
         p = out / fig
         assert p.is_file() and p.stat().st_size > 5000, fig
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert set(res["transparency"]["conditions"]) == {"no-drive", "simplified", "wecc"}
+    assert set(res["transparency"]["conditions"]) == {
+        "no-drive", "simplified", "wecc", CLOSED_CHAIN}
     # one subject, one trial a condition: no test is possible, the report
     # says so instead of dying in the ANOVA; the trials differ by their
     # seeded 0.1 Nm gauge noise, and the report says that too
@@ -95,7 +103,7 @@ def test_second_run_into_the_same_out_is_refused(tiny, capsys):
     mtime = log.stat().st_mtime_ns
     assert main([*TINY, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "3 trial folder(s) already hold a run" in err and "--overwrite" in err
+    assert "4 trial folder(s) already hold a run" in err and "--overwrite" in err
     assert log.stat().st_mtime_ns == mtime
 
 
@@ -184,9 +192,9 @@ def test_plan_protocols_and_short_trial_note(tmp_path):
     cfg = ExperimentConfig(experiments=("transparency", "haptic"), subjects=2,
                            trials=2, duration=20.0, jobs=1)
     specs = plan_trials(cfg, tmp_path)
-    # (3 + 2 conditions) x 2 subjects x 2 trials, trial-major order.
-    assert len(specs) == 20
-    assert [s.trial for s in specs[:10]] == [1] * 10
+    # (4 + 3 conditions) x 2 subjects x 2 trials, trial-major order.
+    assert len(specs) == 28
+    assert [s.trial for s in specs[:14]] == [1] * 14
     assert {s.subject for s in specs} == {"mean", "light"}
     hap = [s for s in specs if s.experiment == "haptic"]
     assert {s.scenario.controller.mode for s in hap} == {"haptic"}
@@ -196,7 +204,7 @@ def test_plan_protocols_and_short_trial_note(tmp_path):
     assert all(s.discard_s == 5.0 and s.scenario.duration == 20.0 for s in specs)
     light = next(s for s in specs if s.subject == "light")
     assert light.scenario.subject.body_mass == 58.7  # models/subjects.yaml
-    assert len({s.scenario.seed for s in specs}) == 20
+    assert len({s.scenario.seed for s in specs}) == 28
     assert set(PROTOCOLS) == {"transparency", "haptic"}
     short = ExperimentConfig(duration=6.0)
     assert short.validate().discard_for(6.0) == 1.0
@@ -219,6 +227,32 @@ def test_plan_protocols_and_short_trial_note(tmp_path):
     fr = ExperimentConfig(experiments=("friction",))
     assert plan_trials(fr, tmp_path) == []
     assert len(plan_friction(fr)) == 8
+
+
+def test_fourth_condition_is_the_closed_chain_scenario():
+    """c4 of both protocols is models/scenarios/wecc_closed_chain.yaml:
+    the file equals the defaults + CLOSED_CHAIN_OVERRIDES field for field
+    (the three options, β = 0.8, the load cells), c4's transparency trial
+    equals the file (the default WECC's overrides are no-ops), c4's haptic
+    one differs from it only in the mode; the analysis calls both
+    "wecc-closed-chain", the default WECC "wecc"."""
+    path = Path(__file__).resolve().parents[1] / "models" / "scenarios"
+    yaml_cc = load_scenario(path / "wecc_closed_chain.yaml")
+    assert yaml_cc == load_scenario(None, CLOSED_CHAIN_OVERRIDES)
+    assert yaml_cc != load_scenario(None)
+    assert yaml_cc.controller.double_stance == "closed_chain"
+    assert yaml_cc.controller.estimator.inertia_gain == 0.8
+    assert yaml_cc.sensors.load_cells.enabled
+    tr = load_scenario(None, PROTOCOLS["transparency"][CLOSED_CHAIN])
+    assert tr == yaml_cc
+    hap = load_scenario(None, PROTOCOLS["haptic"][CLOSED_CHAIN])
+    assert hap.controller.mode == "haptic"
+    assert dc.replace(hap, controller=dc.replace(
+        hap.controller, mode="transparent")) == yaml_cc
+    assert scenario_meta(tr).condition == CLOSED_CHAIN
+    assert scenario_meta(hap).experiment == "haptic"
+    assert scenario_meta(hap).condition == CLOSED_CHAIN
+    assert scenario_meta(load_scenario(None)).condition == "wecc"
 
 
 def test_crashed_trial_is_reported_and_friction_is_identified(tmp_path):

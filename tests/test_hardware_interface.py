@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gc
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,12 +20,15 @@ from exo_drake.hardware.interface import (STATUS_PORTS, make_hardware_diagram,
                                           make_hardware_station)
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.config.params import ParamError, load_params
+from exo_drake.config.scenario import load_scenario
+from exo_drake.control.factory import make_controller
 from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS, Fault
 
 PARAMS = load_params()
 H = PARAMS.control_period
 H_US = int(round(H * 1e6))
 STATUS, COMMAND = "EXO_STATUS", "EXO_COMMAND"
+SCENARIOS = Path(__file__).resolve().parents[1] / "models" / "scenarios"
 
 
 class FakeController(LeafSystem):
@@ -105,11 +109,12 @@ class Loop:
     the test plays the robot: it publishes statuses and collects the
     commands. ``now`` is the loop's clock (seconds), set by the test."""
 
-    def __init__(self, **ctrl_kwargs):
+    def __init__(self, controller=None, **ctrl_kwargs):
         self.lcm = DrakeLcm("memq://")
         self.now = 0.0
         self.diagram = make_hardware_diagram(
-            PARAMS, controller=controller_diagram(**ctrl_kwargs))
+            PARAMS, controller=controller if controller is not None
+            else controller_diagram(**ctrl_kwargs))
         self.loop = ControllerLoop(self.diagram, PARAMS, lcm=self.lcm,
                                    clock=lambda: self.now)
         self.commands: list[exo_command] = []
@@ -318,6 +323,33 @@ def test_command_never_beyond_80nm():
         assert cmd.controller_mode == 3          # SAFE
     assert np.max(np.abs(cmd.motor_torque)) == 80.0
     assert cmd.fault_bits & Fault.COMMAND_CLIPPED
+
+
+def test_closed_chain_wecc_without_load_cells_falls_back_and_says_so_once():
+    """The closed-chain WECC configured for load cells
+    (models/scenarios/wecc_closed_chain.yaml's controller) on a robot whose
+    status has none (has_load_cells false, the X2 as sold): it answers
+    every status within the limits and without a fault bit -- eqs. 16-17
+    take the plates' α and γ -- and says so in one RuntimeWarning for the
+    whole run; a status that has them ends the fallback (no new warning)."""
+    sc = load_scenario(SCENARIOS / "wecc_closed_chain.yaml")
+    ctrl = make_controller(sc.controller, PARAMS)
+    assert ctrl.HasInputPort("load_cell_left")
+    loop = Loop(controller=ctrl)
+    stand = dict(grf_left=[0.0, 500.0], grf_right=[0.0, 480.0])
+    with pytest.warns(RuntimeWarning, match="no load cell readings") as rec:
+        for _ in range(30):
+            cmd = loop.step(loop.next_status(**stand))
+            assert_within_limits(cmd)
+            assert cmd.fault_bits == 0
+        for _ in range(10):
+            cmd = loop.step(loop.next_status(
+                has_load_cells=True, load_cell_left=[0.0, -300.0],
+                load_cell_right=[0.0, -290.0], **stand))
+            assert_within_limits(cmd)
+            assert cmd.fault_bits == 0
+    assert len([w for w in rec if "load cell" in str(w.message)]) == 1
+    gc.collect()
 
 
 def test_run_without_robot_sends_nothing():

@@ -157,7 +157,7 @@ def test_protocol_sweep_options_give_one_line(tmp_path, capsys, argv, names):
 @pytest.mark.slow  # 6 closed-loop trials
 def test_protocol_sweep_runs_the_paper_protocol_at_each_point(tmp_path):
     """Two cuff stiffnesses, the transparency protocol (no-drive,
-    simplified, WECC) at each: a row per point and condition with Table
+    simplified, WECC, WECC closed chain) at each: a row per point and condition with Table
     VI's cells on the paper's basis and in truth. Physics: at both points
     WECC's basis hip stance is below no-drive's (measured on 5 s trials:
     0.12 vs 0.18 Nm/kg), as in the paper (0.08 vs 0.13)."""
@@ -169,8 +169,9 @@ def test_protocol_sweep_runs_the_paper_protocol_at_each_point(tmp_path):
     # trials have none and give empty cells)
     assert main(argv) == 0
     df = pd.read_csv(out / "results.csv")
-    assert len(df) == 6 and set(df.status) == {"ok"}
-    assert list(df.condition[:3]) == ["no-drive", "simplified", "wecc"]
+    assert len(df) == 8 and set(df.status) == {"ok"}
+    assert list(df.condition[:4]) == ["no-drive", "simplified", "wecc",
+                                      "wecc-closed-chain"]
     for _, g in df.groupby("cuffs.thigh.stiffness+cuffs.shank.stiffness"):
         c = g.set_index("condition")
         assert c.loc["wecc", "hip.stance.basis"] < c.loc["no-drive",

@@ -25,6 +25,17 @@ controller:
     method: bounded
     inertia: none
     acceleration_cutoff_hz: 10.0
+    foot_forces: plates
+    inertia_gain: 1.0
+  double_stance: blended
+  closed_chain:
+    double_stance_mass_scale: 0.3
+    effort_weight: 0.05
+    rock_threshold: 0.003
+    contact_share: 0.25
+    contact_weight: 10000.0
+    friction: 0.8
+    ground_max: 3000.0
 drive: 'on'
 drive_model: compliant
 speed_kmh: 1.1
@@ -40,6 +51,12 @@ sensors:
   imu_rate_bias: 0.0
   grf_mode: force_plate
   grf_noise_std: 0.0
+  load_cells:
+    enabled: false
+    range_n: 2000.0
+    accuracy: 0.005
+    crosstalk: 0.01
+    noise_std: 2.0
 cuffs:
   trunk_brace:
     stiffness: 20000.0

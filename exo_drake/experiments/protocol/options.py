@@ -16,6 +16,7 @@ from exo_drake.config import checker
 from exo_drake.config.checker import Table, number, one_of, rule
 from exo_drake.config.scenario import fields_clash
 from exo_drake.experiments.friction.identification import AMPLITUDES, CHIRP_T
+from exo_drake.logs.paper_values import CLOSED_CHAIN
 from exo_drake.runs.workers import cap_jobs
 
 EXPERIMENTS = ("transparency", "haptic", "friction")
@@ -31,16 +32,30 @@ SET_BY_EXPERIMENT = {
     "duration": "--duration",
     "seed": "--seed (each trial's own, derived from it)",
 }
-# Condition -> scenario overrides, as Section IV.
+# The fourth condition (c4, not in the paper): WECC with its double stance
+# on the closed chain, the load cells and β M q̈ -- exactly
+# models/scenarios/wecc_closed_chain.yaml over the defaults (tested).
+CLOSED_CHAIN_OVERRIDES = (
+    "controller.double_stance=closed_chain",
+    "controller.estimator.foot_forces=load_cells",
+    "controller.estimator.inertia=measured",
+    "controller.estimator.inertia_gain=0.8",
+    "sensors.load_cells.enabled=true",
+)
+# Condition -> scenario overrides, as Section IV (and c4).
 PROTOCOLS: dict[str, dict[str, tuple[str, ...]]] = {
     "transparency": {
         "no-drive": ("controller=none", "drive=no-drive", "mode=transparent"),
         "simplified": ("controller=simplified", "drive=on", "mode=transparent"),
         "wecc": ("controller=wecc", "drive=on", "mode=transparent"),
+        CLOSED_CHAIN: ("controller=wecc", "drive=on", "mode=transparent",
+                       *CLOSED_CHAIN_OVERRIDES),
     },
     "haptic": {
         "simplified": ("controller=simplified", "drive=on", "mode=haptic"),
         "wecc": ("controller=wecc", "drive=on", "mode=haptic"),
+        CLOSED_CHAIN: ("controller=wecc", "drive=on", "mode=haptic",
+                       *CLOSED_CHAIN_OVERRIDES),
     },
 }
 # --subjects N takes the first N (the cohort mean first, then mean -/+ 1 SD).

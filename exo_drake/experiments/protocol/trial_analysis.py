@@ -67,13 +67,17 @@ class TrialMeta:
 def scenario_meta(scenario, trial: int = 1) -> TrialMeta:
     """The :class:`TrialMeta` of a simulated scenario: experiment from its
     mode, condition from its controller and drive (no controller or no
-    drive: ``"no-drive"``). ``ValueError`` for a combination the paper did
-    not run (no-drive haptic rendering)."""
+    drive: ``"no-drive"``; WECC with its double stance on the closed chain:
+    ``"wecc-closed-chain"``, c4). ``ValueError`` for a combination the
+    paper did not run (no-drive haptic rendering)."""
     experiment = ("haptic" if scenario.controller.mode == "haptic"
                   else "transparency")
     condition = ("no-drive" if scenario.controller_name == "none"
                  or scenario.drive == "no-drive"
                  else scenario.controller_name)
+    if (condition == "wecc"
+            and scenario.controller.double_stance == "closed_chain"):
+        condition = CLOSED_CHAIN
     return TrialMeta(experiment, condition, scenario.subject.name, trial,
                      scenario.subject.body_mass, seed=scenario.seed)
 
