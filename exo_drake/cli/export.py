@@ -11,17 +11,6 @@ from pathlib import Path
 from exo_drake.cli.flags import fail
 from exo_drake.experiments.protocol.export import ExportError, export_folder
 
-HELP = ("write a run's or an experiment's trials as OpenSim .mot/.sto and a "
-        "tidy per-cycle table (CSV and Parquet)")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("folder", metavar="FOLDER",
-                   help="a run folder (simulate, sim-hardware --lockstep) or "
-                        "an experiment's --out folder (its trials/)")
-    p.add_argument("--out", metavar="DIR",
-                   help="output folder (default: FOLDER/export)")
-
 
 def run(args: argparse.Namespace) -> int:
     folder = Path(args.folder)

@@ -1,10 +1,11 @@
-"""`exo-drake` command line: one subcommand per module in exo_drake.cli.
+"""`exo-drake` command line: the command table and the dispatch.
 
-Each module ``exo_drake.cli.<name>`` defines ``HELP`` (one line),
-``add_arguments(parser)`` and ``run(args) -> int``. Only the module of the
-subcommand given is imported (the others are listed by name). Every import
-is at the top of its file, so a command, its ``--help`` included, starts in
-about 2-3 s: the time to import pydrake, numba and the simulation.
+Each command has its flags in :mod:`exo_drake.cli.arguments` (a function
+named after its module, and ``HELP``) and its code in
+``exo_drake.cli.<module>`` (``run(args) -> int``), imported by
+``importlib`` only when that command runs: ``exo-drake --help`` and every
+``exo-drake COMMAND --help`` build the parser from the standard library
+alone (no Drake, no numba; tests/test_cli.py).
 """
 
 from __future__ import annotations
@@ -14,15 +15,20 @@ import importlib
 import os
 import sys
 
-# One BLAS/LAPACK thread (before numpy, scipy and numba load): the closed
-# loop's numbers depend on the thread count of the LAPACK calls in the
-# compiled kernels (the default 10 s walk: 11 ticks at the torque limit and
-# hip stance estimate 0.119 Nm/kg with OpenBLAS's default threads, 10 and
-# 0.118 with one), so every command computes as Dask's workers do (they
-# run with one thread); a value set in the environment is kept.
+# One BLAS/LAPACK thread (before numpy, scipy and numba load), as Dask's
+# workers run: a command computes as an experiment's trial does and leaves
+# the other cores to the simulator's own work. The walking reference's fit
+# was where the thread count once showed (the hand-written solver's last
+# digits moved with it); with scipy's least_squares and the cached fits
+# (station/gait_fit.py) the default walk and an uncached one (speed_kmh=1.6)
+# are identical array for array with one thread and two. A value set in
+# the environment is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from exo_drake.cli import arguments  # noqa: E402  (after the thread count)
+
+# command -> its module in cli/ (the flags: arguments.<module>)
 SUBCOMMANDS = {
     "simulate": "simulate",
     "experiment": "experiment",
@@ -40,42 +46,30 @@ SUBCOMMANDS = {
 }
 
 
-def _load(module: str):
-    return importlib.import_module(f"exo_drake.cli.{module}")
-
-
-def build_parser(wanted: str | None = None) -> argparse.ArgumentParser:
-    """The ``exo-drake`` parser: every subcommand listed, the flags of
-    ``wanted`` only (all of them if ``None``)."""
+def build_parser() -> argparse.ArgumentParser:
+    """The ``exo-drake`` parser, every subcommand with its flags."""
     parser = argparse.ArgumentParser(
         prog="exo-drake",
         description="WECC and simplified exoskeleton controllers on Drake.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in SUBCOMMANDS.items():
-        try:
-            mod = _load(module) if (wanted is None or wanted == name) else None
-        except ModuleNotFoundError as e:
-            if e.name != f"exo_drake.cli.{module}":
-                raise
-            continue
-        help_text = getattr(mod, "HELP", None) if mod else None
+        help_text = arguments.HELP[module]
         p = sub.add_parser(name, help=help_text, description=help_text)
-        if mod is not None:
-            mod.add_arguments(p)
-            p.set_defaults(_run=mod.run)
+        getattr(arguments, module)(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    wanted = argv[0] if argv and not argv[0].startswith("-") else None
-    parser = build_parser(wanted)
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if not getattr(args, "_run", None):
+    if args.command is None:
         parser.print_help()
         return 2
     try:
-        return int(args._run(args) or 0)
+        module = importlib.import_module(
+            f"exo_drake.cli.{SUBCOMMANDS[args.command]}")
+        return int(module.run(args) or 0)
     except KeyboardInterrupt:
         # Ctrl-C before a run started writing (a running simulation
         # handles it itself and keeps its log)

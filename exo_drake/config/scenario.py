@@ -23,7 +23,7 @@ of the earlier, flat scenario working, in files (old run folders'
 shorthand              stands for
 =====================  ===================================================
 ``controller: wecc``        ``controller: {kind: wecc, form: fused, observer: false}``
-``controller: simplified``  ``controller: {kind: simplified, form: diagram, observer: false}``
+``controller: simplified``  ``controller: {kind: simplified, form: fused, observer: false}``
 ``controller: none``        ``controller: {kind: wecc, form: fused, observer: true}``
                             (zero command, WECC still estimates)
 ``mode: M``                 ``controller: {mode: M}``
@@ -49,8 +49,6 @@ the dataclass field types, which must be real types, not strings.)
 """
 
 import dataclasses as dc
-import math
-import re
 from pathlib import Path
 from typing import Any, Callable, Dict, Sequence
 
@@ -58,36 +56,21 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.lcm import DrakeLcmParams
 from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.visualization import VisualizationConfig
 
-from exo_drake.config.controller import ControllerConfig, ControllerConfigError
-from exo_drake.config.params import MODELS_DIR, yaml_error_message
+from exo_drake.config.controller import ControllerConfig
+from exo_drake.config.scenario_table import ScenarioError, validate_scenario
+from exo_drake.config.params import MODELS_DIR
+from exo_drake.config.yaml_io import yaml_error_message
+from exo_drake.ports import DEFAULT_LCM_URL
 
 SCENARIO_DIR = MODELS_DIR / "scenarios"
 DEFAULT_SCENARIO_FILE = SCENARIO_DIR / "default.yaml"
 SUBJECTS_FILE = MODELS_DIR / "subjects.yaml"
 
-DRIVE_MODELS = ("compliant", "rigid")
-DRIVES = ("on", "no-drive")
-GRF_MODES = ("force_plate", "insole")
-MOTIONS = ("walk", "stand", "stand_left")
-IMPEDANCES = ("uniform", "literature")
-MAX_DURATION = 3600.0   # s, the longest trial (person_reference.py builds for it)
 TIME_STEP = 0.0015      # s, the discrete plant's step (the convergence test
                         # picks it: tests/test_time_step.py)
-DEFAULT_LCM_URL = "memq://null"   # in-process, no network, no robot
-# Drake's discrete contact approximations (MultibodyPlantConfig); the
-# station's geometry has point contact only (station.point_contact_only).
-CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged", "tamsi")
-CONTACT_MODELS = ("point",)
-SURFACE_REPRESENTATIONS = ("triangle", "polygon")
-# LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file.
-LCM_URL = re.compile(r"^(udpm|memq|tcpq|file)://[^\s]*$")
-
-
-class ScenarioError(ValueError):
-    """A scenario field is unknown, of the wrong type or out of range."""
 
 
 @dc.dataclass
@@ -308,182 +291,6 @@ def _check(ok: bool, field: str, msg: str) -> None:
         raise ScenarioError(f"{field}: {msg}")
 
 
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) \
-        and math.isfinite(x)
-
-
-def _in(x, lo, hi, field, unit="", open_lo=False):
-    ok = _finite(x) and (x > lo if open_lo else x >= lo) and x <= hi
-    br = "(" if open_lo else "["
-    _check(ok, field, f"must be in {br}{lo:g}, {hi:g}]{unit}, got {x!r}")
-
-
-def _one_of(x, allowed, field):
-    _check(not isinstance(x, bool) and x in allowed, field,
-           f"must be one of {list(allowed)}, got {x!r}")
-
-
-def _bool(x, field):
-    _check(isinstance(x, bool), field, f"must be true or false, got {x!r}")
-
-
-def check_time_step(h: float, control_period: float) -> None:
-    """The plant step ``h`` (``plant_config.time_step``) in [0.1, 5] ms and
-    dividing the controller period (sensors are sampled every
-    ``control_period``; 1 ms, 0.75 ms, 1.5 ms, 3 ms all do for 3 ms)."""
-    _in(h, 1e-4, 5e-3, "plant_config.time_step", " s")
-    ratio = control_period / h
-    _check(abs(ratio - round(ratio)) < 1e-6, "plant_config.time_step",
-           f"must divide the control period {control_period:g} s "
-           f"(e.g. 0.001, 0.0015), got {h:g}")
-
-
-def validate_scenario(s: Scenario, *, control_period: float = 0.003) -> Scenario:
-    """Raise :class:`ScenarioError` naming the first field out of range
-    (:func:`load_scenario` calls it once per load)."""
-    sub = s.subject
-    _check(isinstance(sub.name, str) and sub.name != "", "subject.name",
-           "must be a non-empty string")
-    _in(sub.body_mass, 30.0, 150.0, "subject.body_mass", " kg")
-    _in(sub.height, 1.40, 2.10, "subject.height", " m")
-    _in(sub.thigh_length, 0.30, 0.50, "subject.thigh_length",
-        " m (exo adjustment range)")
-    _in(sub.shank_length, 0.30, 0.50, "subject.shank_length",
-        " m (exo adjustment range)")
-    try:
-        s.controller.validate(control_period=control_period,
-                              prefix="controller.")
-    except ControllerConfigError as e:
-        raise ScenarioError(str(e)) from None
-    _one_of(s.drive, DRIVES, "drive")
-    _one_of(s.drive_model, DRIVE_MODELS, "drive_model")
-    _in(s.speed_kmh, 0.0, 4.0, "speed_kmh", " km/h", open_lo=True)
-    _in(s.step_time, 0.5, 3.0, "step_time", " s")
-    _in(s.duration, 0.0, MAX_DURATION, "duration", " s", open_lo=True)
-    _check(isinstance(s.seed, int) and not isinstance(s.seed, bool)
-           and 0 <= s.seed < 2 ** 32, "seed", "must be an integer in [0, 2^32)")
-    se = s.sensors
-    _in(se.torque_noise_std, 0.0, 10.0, "sensors.torque_noise_std", " Nm")
-    _in(se.imu_pitch_noise_std, 0.0, 0.5, "sensors.imu_pitch_noise_std", " rad")
-    _in(se.imu_rate_noise_std, 0.0, 5.0, "sensors.imu_rate_noise_std", " rad/s")
-    _in(se.imu_pitch_bias, -0.5, 0.5, "sensors.imu_pitch_bias", " rad")
-    _in(se.imu_rate_bias, -1.0, 1.0, "sensors.imu_rate_bias", " rad/s")
-    _one_of(se.grf_mode, GRF_MODES, "sensors.grf_mode")
-    _in(se.grf_noise_std, 0.0, 200.0, "sensors.grf_noise_std", " N")
-    positions = {"trunk_brace": (0.0, 0.5), "thigh": (0.05, 0.95),
-                 "shank": (0.05, 0.95), "foot_strap": (-0.05, 0.15)}
-    for name, (lo, hi) in positions.items():
-        c: Cuff = getattr(s.cuffs, name)
-        f = f"cuffs.{name}"
-        _in(c.stiffness, 0.0, 1e6, f + ".stiffness", " N/m", open_lo=True)
-        _in(c.damping, 0.0, 1e5, f + ".damping", " N s/m")
-        _in(c.torsional_stiffness, 0.0, 1e5, f + ".torsional_stiffness",
-            " N m/rad")
-        _in(c.torsional_damping, 0.0, 1e4, f + ".torsional_damping",
-            " N m s/rad")
-        _in(c.position, lo, hi, f + ".position")
-    p = s.person
-    _one_of(p.motion, MOTIONS, "person.motion")
-    _in(p.joint_stiffness, 0.0, 100.0, "person.joint_stiffness",
-        " N m/(rad kg)", open_lo=True)
-    _in(p.joint_damping, 0.0, 10.0, "person.joint_damping", " N m s/(rad kg)")
-    _in(p.rail_stiffness, 0.0, 1e7, "person.rail_stiffness", " N/m", open_lo=True)
-    _in(p.rail_damping, 0.0, 1e6, "person.rail_damping", " N s/m")
-    _in(p.trunk_stiffness, 0.0, 1e6, "person.trunk_stiffness", " N m/rad",
-        open_lo=True)
-    _in(p.trunk_damping, 0.0, 1e5, "person.trunk_damping", " N m s/rad")
-    _in(p.rail_weight_support, 0.0, 1.0, "person.rail_weight_support")
-    _check(p.gait_file == "" or Path(p.gait_file).is_file(), "person.gait_file",
-           f"{p.gait_file} does not exist")
-    _one_of(p.impedance, IMPEDANCES, "person.impedance")
-    _check(p.impedance_file == "" or Path(p.impedance_file).is_file(),
-           "person.impedance_file", f"{p.impedance_file} does not exist")
-    _in(p.relax_strides, 0.0, 100.0, "person.relax_strides", " strides")
-    _check(isinstance(p.learn_feedforward, bool), "person.learn_feedforward",
-           "must be true or false")
-    _in(p.learning_gain, 0.0, 1.0, "person.learning_gain", open_lo=True)
-    co = s.contact
-    _in(co.friction, 0.05, 2.0, "contact.friction")
-    _in(co.stiffness, 1e3, 1e8, "contact.stiffness", " N/m")
-    _in(co.relaxation_time, 0.0, 1.0, "contact.relaxation_time", " s")
-    _in(co.sole_friction, 0.05, 2.0, "contact.sole_friction")
-    _in(co.sole_stiffness, 1e3, 1e8, "contact.sole_stiffness", " N/m")
-    _in(co.sole_relaxation_time, 0.0, 1.0, "contact.sole_relaxation_time", " s")
-    _check(s.params_file == "" or Path(s.params_file).is_file(), "params_file",
-           f"{s.params_file} does not exist")
-    _validate_plant(s.plant_config, control_period)
-    _validate_simulator(s.simulator_config)
-    _validate_lcm(s.lcm_buses)
-    _validate_visualization(s.visualization, s.lcm_buses)
-    return s
-
-
-def _validate_plant(c: MultibodyPlantConfig, control_period: float) -> None:
-    f = "plant_config."
-    check_time_step(c.time_step, control_period)
-    _bool(c.use_sampled_output_ports, f + "use_sampled_output_ports")
-    _in(c.penetration_allowance, 0.0, 1.0, f + "penetration_allowance", " m",
-        open_lo=True)
-    _in(c.stiction_tolerance, 0.0, 1.0, f + "stiction_tolerance", " m/s",
-        open_lo=True)
-    _one_of(c.contact_model, CONTACT_MODELS, f + "contact_model")
-    _one_of(c.discrete_contact_approximation, CONTACT_APPROXIMATIONS,
-            f + "discrete_contact_approximation")
-    _in(c.sap_near_rigid_threshold, 0.0, 1e3, f + "sap_near_rigid_threshold")
-    _one_of(c.contact_surface_representation, SURFACE_REPRESENTATIONS,
-            f + "contact_surface_representation")
-    _bool(c.adjacent_bodies_collision_filters,
-          f + "adjacent_bodies_collision_filters")
-
-
-def _validate_simulator(c: SimulatorConfig) -> None:
-    f = "simulator_config."
-    _one_of(c.integration_scheme, GetIntegrationSchemes(),
-            f + "integration_scheme")
-    _in(c.max_step_size, 0.0, 1.0, f + "max_step_size", " s", open_lo=True)
-    _in(c.accuracy, 0.0, 1.0, f + "accuracy", open_lo=True)
-    _bool(c.use_error_control, f + "use_error_control")
-    _check(c.start_time == 0.0, f + "start_time",
-           f"must be 0 (the trial starts at t = 0), got {c.start_time!r}")
-    _in(c.target_realtime_rate, 0.0, 1e3, f + "target_realtime_rate",
-        " (0: as fast as possible)")
-    _bool(c.publish_every_time_step, f + "publish_every_time_step")
-
-
-def _validate_lcm(buses: Dict[str, DrakeLcmParams]) -> None:
-    _check("default" in buses, "lcm_buses",
-           f"must name a 'default' bus, got {sorted(buses)}")
-    for name, bus in buses.items():
-        f = f"lcm_buses.{name}."
-        _check(isinstance(bus.lcm_url, str) and bool(LCM_URL.match(bus.lcm_url)),
-               f + "lcm_url", "must look like memq://..., "
-               f"udpm://HOST:PORT?ttl=0, tcpq://... or file://..., "
-               f"got {bus.lcm_url!r}")
-        _check(bus.channel_suffix == "", f + "channel_suffix",
-               "must be '' (the channels are --status-channel and "
-               f"--command-channel), got {bus.channel_suffix!r}")
-        _check(bus.defer_initialization is False,
-               f + "defer_initialization",
-               f"must be false, got {bus.defer_initialization!r}")
-
-
-def _validate_visualization(c: VisualizationConfig,
-                            buses: Dict[str, DrakeLcmParams]) -> None:
-    f = "visualization."
-    _check(c.lcm_bus in buses, f + "lcm_bus",
-           f"must be one of {sorted(buses)}, got {c.lcm_bus!r}")
-    _in(c.publish_period, 0.0, 1.0, f + "publish_period", " s", open_lo=True)
-    for name in ("publish_illustration", "publish_proximity",
-                 "publish_contacts", "enable_meshcat_creation",
-                 "delete_on_initialization_event", "enable_alpha_sliders"):
-        _bool(getattr(c, name), f + name)
-    _check(c.publish_inertia is False, f + "publish_inertia",
-           "must be false (the station's plant is inside its Diagram; no "
-           f"inertia visualizer), got {c.publish_inertia!r}")
-    _in(c.initial_proximity_alpha, 0.0, 1.0, f + "initial_proximity_alpha")
-
-
 def load_subjects(path: str | Path | None = None) -> dict[str, Subject]:
     """The named subjects of ``models/subjects.yaml``."""
     path = Path(path) if path else SUBJECTS_FILE
@@ -560,6 +367,15 @@ def override_fields(key: str) -> tuple[str, ...]:
     """The dotted scenario fields an override ``key`` sets (a shorthand's
     fields, else ``key``)."""
     return SHORTHAND_FIELDS.get(key.strip(), (key.strip(),))
+
+
+def fields_clash(a: str, b: str) -> bool:
+    """Whether overrides of keys ``a`` and ``b`` set a field in common
+    (the shorthands by the fields they stand for: ``controller`` and
+    ``controller.kind``, ``mode`` and ``controller.mode``, ``subject`` and
+    ``subject.body_mass`` clash)."""
+    return any(x == y or x.startswith(y + ".") or y.startswith(x + ".")
+               for x in override_fields(a) for y in override_fields(b))
 
 
 def _merge(into: dict, new: dict) -> dict:

@@ -55,9 +55,9 @@ from exo_drake.hardware.x2.master import StartupError, X2Master
 from exo_drake.hardware.x2.monitor import (BLOCKING, EnableRamp,
                                            NetworkMonitor, X2Fault)
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import SENSOR_PORTS
+from exo_drake.ports import SENSOR_PORTS, X2_ROBOT_CHANNEL
 
-ROBOT_CHANNEL = "X2_ROBOT_STATUS"
+ROBOT_CHANNEL = X2_ROBOT_CHANNEL
 ENABLE_TIMEOUT = 1.0      # s of cycles for the drives to reach each state
 LATCH_FRACTION = 0.02
 
