@@ -118,8 +118,10 @@ def save(fig: Figure, path: str | Path, *, rect=None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if rect is None:
-        fig.tight_layout()
-    else:
+        # constrained layout: room for a (multi-line) suptitle and the
+        # legends, which tight_layout lets overlap the first row's titles
+        fig.set_layout_engine("constrained")
+    else:  # the caller keeps ``rect``'s margin free for its own text
         fig.tight_layout(rect=rect)
     fig.savefig(path, format="png")
     return path
