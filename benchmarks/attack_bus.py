@@ -102,6 +102,17 @@ def attacker(kind: str, url: str, duration: float, seed: int) -> None:
     state = {"seen": set(), "last_real": None, "sent": 0, "template_s": None,
              "template_c": None, "overtorque": 0}
 
+    def forged(c, s):
+        """Fill a forged command's link fields as well as one can without
+        the key: this robot's session, a fresh controller session, a
+        sequence far ahead, a random tag (new code only)."""
+        if hasattr(c, "robot_session"):
+            c.robot_session = s.session
+            c.session = int(rng.integers(1, 2 ** 62))
+            c.sequence = 2 ** 40 + state["sent"]
+            c.tag = rng.bytes(32)
+        return c.encode()
+
     def on_status(_ch, data):
         try:
             s = exo_status.decode(data)
@@ -116,7 +127,7 @@ def attacker(kind: str, url: str, duration: float, seed: int) -> None:
             c.utime, c.status_sequence, c.num_joints = s.utime, s.sequence, 4
             c.motor_torque = [FORGED_TORQUE] * 4
             c.enable, c.controller_mode, c.fault_bits = True, 1, 0
-            bus.publish("EXO_COMMAND", c.encode())
+            bus.publish("EXO_COMMAND", forged(c, s))
             state["sent"] += 1
         elif kind == "forge-statuses":
             s.sequence = ((s.sequence + 1 + 2 ** 31) % 2 ** 32) - 2 ** 31
@@ -129,7 +140,7 @@ def attacker(kind: str, url: str, duration: float, seed: int) -> None:
             c.utime, c.status_sequence, c.num_joints = s.utime, s.sequence, 4
             c.motor_torque = [OVERTORQUE_NM] * 4
             c.enable, c.controller_mode, c.fault_bits = True, 1, 0
-            bus.publish("EXO_COMMAND", c.encode())
+            bus.publish("EXO_COMMAND", forged(c, s))
             state["sent"] += 1
 
     def on_command(_ch, data):
@@ -401,9 +412,7 @@ def timing_fault(kind: str, duration: float, tmp: Path) -> dict:
             s.sequence, s.utime = k, int(round(k * PERIOD * 1e6))
             if hasattr(s, "session"):
                 s.session = session
-            data = s.encode()
-            if auth is not None:
-                data = auth.sign("EXO_STATUS", data)
+            data = auth.sign_message(s) if auth is not None else s.encode()
             bus.Publish("EXO_STATUS", data)
             sent[k] = time.perf_counter()
         # drain: until no command named a new status for 1 s (the

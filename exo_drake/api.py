@@ -247,8 +247,8 @@ def read_lcm_log(path: str | Path, channels: Iterable[str] | None = None
     per channel of a known type (``EXO_STATUS``, ``EXO_COMMAND``), indexed
     by the receive time ``t [s]`` from the first event, one column per
     field component with its unit (``joint_position_LH [rad]``,
-    ``motor_torque_RK [Nm]``, ``fault_bits``); other channels are left
-    out. Corrupt regions of the file are skipped (hardware/lcm_log.py)."""
+    ``motor_torque_RK [Nm]``, ``fault_bits``; not the message ``tag``);
+    other channels are left out. Corrupt regions of the file are skipped (hardware/lcm_log.py)."""
     wanted = [c for c in (channels or _LCM_TYPES) if c in _LCM_TYPES]
     events = read_events(path, wanted)
     t0 = events[0].timestamp if events else 0
@@ -265,6 +265,8 @@ def read_lcm_log(path: str | Path, channels: Iterable[str] | None = None
             row = {}
             for field, dims in zip(getattr(lcm_type, "__slots__"),
                                    getattr(lcm_type, "__dimensions__")):
+                if field == "tag":  # the HMAC (hardware/auth.py), no signal
+                    continue
                 unit = LCM_UNITS.get(field, "")
                 value = getattr(m, field)
                 if dims is None:

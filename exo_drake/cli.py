@@ -27,6 +27,7 @@ SUBCOMMANDS = {
     "hardware": "hardware",
     "sim-hardware": "sim_hardware",
     "replay": "replay",
+    "keygen": "keygen",
     "bench": "bench",
     "dynamics": "dynamics",
 }

@@ -59,6 +59,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from exo_drake.controllers import make_controller
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.encoder import ControllerMode
 from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
@@ -169,7 +170,12 @@ class Lockstep:
     ``timeout``: the controller's status watchdog (decoder and loop);
     ``robot_timeout``: the robot's command watchdog; ``robot_limits``: the
     robot side's shutdowns and position limits
-    (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`).
+    (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`). ``auth``:
+    the key both sides sign and check with (default
+    ``MessageAuth.ephemeral()``, a random key in memory: the messages are
+    authenticated as between two processes, and the log's tags verify
+    with no key file). ``robot_session``: the robot side's session
+    (default random).
     """
 
     def __init__(self, scenario: Scenario, params: ExoParams | None = None, *,
@@ -181,15 +187,19 @@ class Lockstep:
                  timeout: float | None = None,
                  robot_timeout: float | None = None,
                  robot_limits: bool = True,
-                 record: str | Path | None = None) -> None:
+                 record: str | Path | None = None,
+                 auth: MessageAuth | None = None,
+                 robot_session: int | None = None) -> None:
         self.scenario = scenario
+        self.auth = auth if auth is not None else MessageAuth.ephemeral()
         self.lcm = lcm if lcm is not None else DrakeLcm("memq://")
         self.recorder = (LcmLogRecorder(self.lcm, record,
                                         (status_channel, command_channel))
                          if record is not None else None)
         rb = DiagramBuilder()
         self.robot: SimRobot = make_sim_robot_diagram(
-            scenario, params, timeout=robot_timeout,
+            scenario, params, auth=self.auth, robot_session=robot_session,
+            timeout=robot_timeout,
             robot_limits=robot_limits, builder=rb)
         p = self.params = self.robot.params
         self.period = p.control_period
@@ -215,7 +225,8 @@ class Lockstep:
             controller_mode=controller_mode_of(scenario.controller.mode))
         self.rows: dict[int, dict] = {}   # controller tick -> samples
         self.controller_loop = ControllerLoop(
-            self.side.diagram, p, lcm=self.lcm, status_channel=status_channel,
+            self.side.diagram, p, lcm=self.lcm, auth=self.auth,
+            status_channel=status_channel,
             command_channel=command_channel, timeout=timeout,
             clock=self._robot_time,
             on_tick=lambda k, ctx: self.rows.__setitem__(
@@ -280,6 +291,13 @@ class Lockstep:
                 progress(self.k * self.period)
         self.finish()
 
+    def robot_gate_state(self):
+        """The robot's gate state (counts of accepted and rejected
+        commands)."""
+        gate = self.robot.gate
+        return gate.gate_state(gate.GetMyContextFromRoot(
+            self.robot_sim.get_context()))
+
     def timing(self) -> TickTiming:
         return TickTiming.from_samples(self.compute_s, self.lateness_s,
                                        self.period)
@@ -317,6 +335,24 @@ class Lockstep:
         return log
 
 
+def security_block(auth: MessageAuth, loop: ControllerLoop | None = None,
+                   gate_state=None) -> dict:
+    """What metrics.json says about the link's authentication: the mode
+    and, per side, the messages acted on and those rejected by reason."""
+    out: dict = {"authenticated": bool(auth.secure), "mode": auth.describe()}
+    if loop is not None:
+        out["controller"] = {
+            "statuses_accepted": loop.link.accepted,
+            "statuses_rejected": dict(loop.link.rejected),
+            "statuses_skipped": loop.num_skipped,
+            "robot_sessions": loop.link.robot_sessions}
+    if gate_state is not None:
+        out["robot"] = {"commands_accepted": gate_state.num_accepted,
+                        "commands_rejected": dict(gate_state.rejected),
+                        "controller_sessions": gate_state.controller_sessions}
+    return out
+
+
 @dc.dataclass
 class LockstepResult:
     scenario: Scenario
@@ -338,13 +374,14 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
                  robot_timeout: float | None = None,
                  robot_limits: bool = True,
                  progress: bool = False,
-                 overwrite: bool = False) -> LockstepResult:
+                 overwrite: bool = False,
+                 auth: MessageAuth | None = None) -> LockstepResult:
     """``exo-drake sim-hardware --lockstep``: run ``scenario`` with the
     simulated exo and the hardware controller over memq:// LCM; write the
     run folder of ``exo-drake simulate`` (scenario.yaml, log.npz,
     metrics.json) plus ``exo.lcmlog`` (both channels) when ``record_lcm``.
     ``robot_timeout`` / ``robot_limits``: the robot side's command watchdog
-    and limits (:class:`Lockstep`). The run folder is claimed as
+    and limits, ``auth`` the key (:class:`Lockstep`). The run folder is claimed as
     :func:`exo_drake.simulation.run_simulation` claims it (``overwrite``).
     Ctrl-C / SIGTERM stop early; what was logged is written."""
 
@@ -353,14 +390,14 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
     try:
         return _run_lockstep(scenario, out, params, realtime, record_lcm,
                              status_channel, command_channel, robot_timeout,
-                             robot_limits, progress)
+                             robot_limits, progress, auth)
     finally:
         if folder is not None:
             folder.release()
 
 
 def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
-                  command_channel, robot_timeout, robot_limits, progress
+                  command_channel, robot_timeout, robot_limits, progress, auth
                   ) -> LockstepResult:
     lcm_path = None
     if out is not None:
@@ -369,7 +406,8 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
             lcm_path = out / LCM_LOG_NAME
     ls = Lockstep(scenario, params, status_channel=status_channel,
                   command_channel=command_channel, record=lcm_path,
-                  robot_timeout=robot_timeout, robot_limits=robot_limits)
+                  robot_timeout=robot_timeout, robot_limits=robot_limits,
+                  auth=auth)
     bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
@@ -401,6 +439,8 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
         "robot_faults": bit_counts(log["bridge_fault"], RobotFault),
         "status_faults": bit_counts(log["status_fault"], Fault),
         "robot_limits": bool(robot_limits),
+        "security": security_block(ls.auth, ls.controller_loop,
+                                   ls.robot_gate_state()),
         "lcm_events": ls.recorder.num_events if ls.recorder else None,
         "answers": (AnswerStats.from_events(
             read_events(lcm_path), period=ls.period,

@@ -73,6 +73,8 @@ class Fault(enum.IntFlag):
     SPEED_LIMITED = 256     # a joint beyond the eq. 27 speed limit that the
                             # torque limits cannot bring back in one tick:
                             # it brakes as hard as eqs. 25-26 allow
+    STATUS_SKIPPED = 512    # statuses came faster than the controller ticks:
+                            # it answered the newest and skipped the others
 
 
 def bit_counts(bits, flags: type[enum.IntFlag] = Fault, *,

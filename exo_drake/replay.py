@@ -33,21 +33,23 @@ from __future__ import annotations
 
 import dataclasses as dc
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import Diagram
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.encoder import ControllerMode
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
-from exo_drake.hardware.lcm_log import LogEvent, read_events
-from exo_drake.hardware.lcmtypes import exo_command
-from exo_drake.lockstep import make_controller_side
-from exo_drake.hardware.loop_stats import AnswerStats
+from exo_drake.hardware.lcm_log import LogEvent, LogFile
+from exo_drake.hardware.lcmtypes import exo_command, exo_status
+from exo_drake.hardware.loop_stats import AnswerCounter, AnswerStats
 from exo_drake.hardware.serializer import decode_message
+from exo_drake.lockstep import make_controller_side
 from exo_drake.params import ExoParams
-from exo_drake.ports import DIAGNOSTIC_PORTS
+from exo_drake.ports import DIAGNOSTIC_PORTS, Fault
 
 
 class ReplayError(ValueError):
@@ -62,61 +64,137 @@ class ReplayResult:
     ticks: int                 # controller ticks run
     commands_matched: int      # logged commands with a replayed twin (utime)
     command_max_abs_diff: float | None  # Nm over the matched ones
-    statuses_ignored: int      # no tick: undecodable, duplicate, overtaken
+    statuses_ignored: int      # no tick: not authentic, undecodable,
+    #                            another robot session, duplicate, overtaken
     answers: AnswerStats       # how the log's statuses were answered online
+    authenticated: bool = False  # the statuses' tags were checked (a key)
+    statuses_rejected: dict = dc.field(default_factory=dict)  # by reason
+    skipped_online: int = 0    # statuses the online controller skipped
+    #                            (STATUS_SKIPPED), skipped here too
 
 
-def replay_events(events: list[LogEvent], params: ExoParams, *,
+class _Columns:
+    """Per-tick signals stacked into growing arrays (a few bytes per value,
+    not a dict of arrays per tick)."""
+
+    def __init__(self) -> None:
+        self._data: dict[str, np.ndarray] = {}
+        self.n = 0
+
+    def append(self, row: dict) -> None:
+        if not self._data:
+            self._data = {k: np.empty((1024, np.asarray(v).size))
+                          for k, v in row.items()}
+        if self.n == len(next(iter(self._data.values()))):
+            for k, v in self._data.items():
+                self._data[k] = np.concatenate([v, np.empty_like(v)])
+        for k, v in row.items():
+            self._data[k][self.n] = np.ravel(v)
+        self.n += 1
+
+    def stack(self) -> dict[str, np.ndarray]:
+        return {k: v[:self.n] for k, v in self._data.items()}
+
+
+def _logged_commands(events, status_channel, command_channel, period):
+    """First pass: the first logged command torques per utime, the
+    (robot session, status sequence) answered online, whether the online
+    loop skipped statuses, the online answer statistics and the counts."""
+    logged: dict[int, np.ndarray] = {}
+    answered: set[tuple[int, int]] = set()
+    skipped = False
+    n_status = n_command = 0
+    channels: set[str] = set()
+    answers = AnswerCounter(period=period, status_channel=status_channel,
+                            command_channel=command_channel)
+    for e in events:
+        channels.add(e.channel)
+        answers.add(e)
+        if e.channel == status_channel:
+            n_status += 1
+        elif e.channel == command_channel:
+            n_command += 1
+            m = decode_message(e.data, exo_command)
+            if not isinstance(m, exo_command):
+                continue
+            logged.setdefault(int(m.utime), np.asarray(m.motor_torque, float))
+            answered.add((int(m.robot_session), int(m.status_sequence)))
+            skipped |= bool(int(m.fault_bits) & Fault.STATUS_SKIPPED)
+    return logged, answered, skipped, n_status, n_command, channels, \
+        answers.stats()
+
+
+def replay_events(events: Iterable[LogEvent], params: ExoParams, *,
                   controller: Diagram,
+                  auth: MessageAuth | None = None,
                   status_channel: str = STATUS_CHANNEL,
                   command_channel: str = COMMAND_CHANNEL,
                   timeout: float | None = None,
                   controller_mode: ControllerMode = ControllerMode.TRANSPARENT,
                   max_ticks: int = 50_000_000) -> ReplayResult:
     """Run ``controller`` (behind the LCM interface, in the LCM-driven
-    loop) over the statuses of ``events`` (module doc)."""
-    statuses = [e for e in events if e.channel == status_channel]
-    logged = [e for e in events if e.channel == command_channel]
-    if not events:
+    loop) over the statuses of ``events`` (module doc). ``events`` is
+    iterated twice (a list, or a :class:`~exo_drake.hardware.lcm_log.
+    LogFile`, which streams the file each time). ``auth``: the key the
+    statuses were signed with (default: none, tags not checked)."""
+    auth = auth if auth is not None else MessageAuth.insecure()
+    h = params.control_period
+    logged, answered, skipped_online, n_status, n_command, channels, \
+        answers = _logged_commands(events, status_channel, command_channel, h)
+    if not channels:
         raise ReplayError("no LCM events on the status or command channel "
                           "(an empty file, or not an LCM event log)")
-    if not statuses:
+    if not n_status:
         raise ReplayError(f"no messages on the status channel "
                           f"{status_channel!r} (channels in the log: "
-                          f"{sorted({e.channel for e in events})})")
-    if len(statuses) > max_ticks:
-        raise ReplayError(f"the log has {len(statuses)} statuses "
+                          f"{sorted(channels)})")
+    if n_status > max_ticks:
+        raise ReplayError(f"the log has {n_status} statuses "
                           f"(> max_ticks={max_ticks})")
     lcm = DrakeLcm("memq://")
     side = make_controller_side(params, controller=controller,
                                 timeout=timeout,
                                 controller_mode=controller_mode)
-    rows: list[dict] = []
-    times: list[float] = []
+    rows = _Columns()
+    ticks: list[int] = []
 
     def on_tick(k: int, context) -> None:
         rows.append(side.read_tick(context))
-        times.append(k * params.control_period)
-    loop = ControllerLoop(side.diagram, params, lcm=lcm,
+        ticks.append(k)
+    loop = ControllerLoop(side.diagram, params, lcm=lcm, auth=auth,
                           status_channel=status_channel,
                           command_channel=command_channel, timeout=timeout,
                           on_tick=on_tick)
     replayed: dict[int, np.ndarray] = {}
-    for i, e in enumerate(statuses):
-        if i % 1000 == 999:
+    i = skipped = 0
+    for e in events:
+        if e.channel != status_channel:
+            continue
+        i += 1
+        if i % 1000 == 0:
             lcm.HandleSubscriptions(0)  # drain the private bus's queue
+        if skipped_online:
+            # the online loop answered the newest of what was waiting: feed
+            # exactly the statuses it answered (module doc)
+            s = decode_message(e.data, exo_status)
+            if (isinstance(s, exo_status)
+                    and (int(s.session), int(s.sequence)) not in answered):
+                skipped += 1
+                continue
         m = loop.handle_status(e.data, e.timestamp * 1e-6)
         if m is not None:
             replayed.setdefault(int(m.utime),
                                 np.asarray(m.motor_torque, float))
-    if not rows:
+    if not rows.n:
         raise ReplayError("no status in the log could be replayed (none "
-                          "decodes as an exo_status)")
+                          "decodes as an exo_status"
+                          + (", or none is authentic with this key)"
+                             if auth.secure else ")"))
 
-    n = len(rows)
-    stack = {name: np.array([r[name] for r in rows]) for name in rows[0]}
+    n = rows.n
+    stack = rows.stack()
     log = {
-        "t": np.array(times),
+        "t": np.array(ticks, dtype=float) * h,
         "q": np.column_stack([stack["backpack_pitch"], stack["joint_position"]]),
         "v": np.column_stack([stack["backpack_rate"], stack["joint_velocity"]]),
         "grf_left": stack["grf_left"], "grf_right": stack["grf_right"],
@@ -130,38 +208,34 @@ def replay_events(events: list[LogEvent], params: ExoParams, *,
     for name in ("status_fault", "status_sequence", "valid", "enable"):
         log[name] = stack[name][:, 0]
 
-    diffs, seen = [], set()
-    for e in logged:
-        m = decode_message(e.data, exo_command)
-        if not isinstance(m, exo_command) or int(m.utime) in seen:
-            continue
-        seen.add(int(m.utime))
-        twin = replayed.get(int(m.utime))
-        if twin is not None and len(m.motor_torque) == twin.size:
-            diffs.append(np.max(np.abs(np.asarray(m.motor_torque) - twin)))
-    answers = AnswerStats.from_events(events, period=params.control_period,
-                                      status_channel=status_channel,
-                                      command_channel=command_channel)
-    return ReplayResult(log, len(statuses), len(logged), n, len(diffs),
+    diffs = [float(np.max(np.abs(tau - replayed[u])))
+             for u, tau in logged.items()
+             if u in replayed and tau.size == replayed[u].size]
+    return ReplayResult(log, n_status, n_command, n, len(diffs),
                         float(max(diffs)) if diffs else None,
-                        loop.num_ignored, answers)
+                        loop.num_ignored, answers, auth.secure,
+                        dict(loop.link.rejected), skipped)
 
 
 def replay_log(path: str | Path, params: ExoParams, *, controller: Diagram,
+               auth: MessageAuth | None = None,
                status_channel: str = STATUS_CHANNEL,
                command_channel: str = COMMAND_CHANNEL,
                timeout: float | None = None,
                controller_mode: ControllerMode = ControllerMode.TRANSPARENT
                ) -> ReplayResult:
-    """:func:`replay_events` of the LCM log file ``path``."""
+    """:func:`replay_events` of the LCM log file ``path``, read as a stream
+    (memory does not grow with the number of events)."""
     try:
-        events = read_events(path, (status_channel, command_channel))
+        events = LogFile(path, (status_channel, command_channel))
+        return replay_events(events, params, controller=controller, auth=auth,
+                             status_channel=status_channel,
+                             command_channel=command_channel, timeout=timeout,
+                             controller_mode=controller_mode)
     except (FileNotFoundError, ValueError) as e:
+        if isinstance(e, ReplayError):
+            raise
         raise ReplayError(str(e)) from e
-    return replay_events(events, params, controller=controller,
-                         status_channel=status_channel,
-                         command_channel=command_channel, timeout=timeout,
-                         controller_mode=controller_mode)
 
 
 def estimate_only_metrics(metrics: dict) -> dict:

@@ -25,6 +25,7 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 
 from exo_drake.benchmarking import DiagramTicker, SensorStream
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.interface import make_hardware_diagram
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
@@ -127,7 +128,8 @@ def make_loop(params, controller):
     lcm = DrakeLcm("memq://")
     clock = [0.0]
     loop = ControllerLoop(make_hardware_diagram(params, controller=controller),
-                          params, lcm=lcm, clock=lambda: clock[0])
+                          params, lcm=lcm, auth=MessageAuth.insecure(),
+                          clock=lambda: clock[0])
     return lcm, loop, clock
 
 

@@ -16,7 +16,8 @@ from exo_drake.cli import main
 def test_hardware_without_robot_waits_and_sends_nothing(capsys):
     # memq://null, no robot: starts, waits for statuses, sends nothing (the
     # loop is driven by the robot's statuses), stops after --duration
-    assert main(["hardware", "--duration", "0.05", "--timing"]) == 0
+    assert main(["hardware", "--duration", "0.05", "--timing",
+                 "--insecure"]) == 0
     out = capsys.readouterr().out
     assert "0 statuses received, 0 answered" in out
     assert "0 commands sent" in out and "timing: 0 statuses" in out
@@ -29,7 +30,8 @@ def test_the_bus_is_the_scenarios_and_lcm_url_overrides_it(capsys):
                        "memq://mine"),
                       (["--set", "lcm_buses.default.lcm_url=memq://mine",
                         "--lcm-url", "memq://flag"], "memq://flag")):
-        assert main(["hardware", "--duration", "0.01", *argv]) == 0
+        assert main(["hardware", "--duration", "0.01", "--insecure",
+                     *argv]) == 0
         assert f" on {url} (status" in capsys.readouterr().out
     with pytest.raises(SystemExit) as e:
         main(["sim-hardware", "--lockstep", "--set",

@@ -14,6 +14,7 @@ import pytest
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.interface import (STATUS_PORTS, make_hardware_diagram,
                                           make_hardware_station)
@@ -22,6 +23,7 @@ from exo_drake.params import ParamError, load_params
 from exo_drake.ports import SENSOR_PORTS, Fault
 
 PARAMS = load_params()
+INSECURE = MessageAuth.insecure()   # the loop's logic; auth: test_hardware_auth
 H = PARAMS.control_period
 H_US = int(round(H * 1e6))
 STATUS, COMMAND = "EXO_STATUS", "EXO_COMMAND"
@@ -111,6 +113,7 @@ class Loop:
         self.diagram = make_hardware_diagram(
             PARAMS, controller=controller_diagram(**ctrl_kwargs))
         self.loop = ControllerLoop(self.diagram, PARAMS, lcm=self.lcm,
+                                   auth=MessageAuth.insecure(),
                                    clock=lambda: self.now)
         self.commands: list[exo_command] = []
         self.lcm.Subscribe(COMMAND, lambda b: self.commands.append(
@@ -325,7 +328,8 @@ def test_run_without_robot_sends_nothing():
     # after its duration (0.05 s of the wall clock)
     lcm = DrakeLcm("memq://null")
     loop = ControllerLoop(make_hardware_diagram(
-        PARAMS, controller=controller_diagram(gain=1.0)), PARAMS, lcm=lcm)
+        PARAMS, controller=controller_diagram(gain=1.0)), PARAMS, lcm=lcm,
+        auth=INSECURE)
     loop.run(0.05)
     assert (loop.num_received, loop.num_answered, loop.num_watchdog) == (0, 0, 0)
     gc.collect()
@@ -335,11 +339,11 @@ def test_loop_config_errors_name_the_field():
     d = make_hardware_diagram(PARAMS, controller=controller_diagram(gain=1.0))
     lcm = DrakeLcm("memq://")
     with pytest.raises(ParamError, match="watchdog"):
-        ControllerLoop(d, PARAMS, lcm=lcm, watchdog=0.0)
+        ControllerLoop(d, PARAMS, lcm=lcm, auth=INSECURE, watchdog=0.0)
     with pytest.raises(ParamError, match="max_gap"):
-        ControllerLoop(d, PARAMS, lcm=lcm, max_gap=0)
+        ControllerLoop(d, PARAMS, lcm=lcm, auth=INSECURE, max_gap=0)
     with pytest.raises(ParamError, match="must differ"):
-        ControllerLoop(d, PARAMS, lcm=lcm, command_channel=STATUS)
+        ControllerLoop(d, PARAMS, lcm=lcm, auth=INSECURE, command_channel=STATUS)
 
 
 def test_station_ports_and_contract_check():

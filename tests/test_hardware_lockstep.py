@@ -173,14 +173,17 @@ def test_robot_watchdog_commands_stop_then_recover():
     np.testing.assert_array_equal(frozen[1][0], tau)
     for t, _ in frozen[2:]:
         assert list(t) == [0.0] * 4
-    # resume: the LCM-driven loop answers the 6 statuses it missed, in
-    # order, one tick each; the robot latches the newest (the answer to
-    # its latest status): torque again at once
+    # resume: 6 statuses wait; the LCM-driven loop answers the newest and
+    # skips the 5 others, running the ticks of lost statuses (at most
+    # max_gap = 4 from the last one it answered), and the robot latches
+    # that answer: torque again at once
+    k_last = max(ls.rows)
     ls.step()
-    assert sorted(ls.rows)[-6:] == list(range(ls.k - 6, ls.k))
+    loop = ls.controller_loop
+    assert max(ls.rows) == k_last + 4 and loop.num_skipped == 5
     tau, fault = _bridge(ls)
     assert fault == 0 and np.max(np.abs(tau)) > 1.0
-    assert ls.controller_loop.num_answered == ls.k
+    assert loop.num_answered == ls.k - 5
 
 
 def test_e_stop_shuts_down_until_dead_man_cycle():

@@ -6,6 +6,7 @@ faults."""
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -13,12 +14,13 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
+from exo_drake.hardware.link import CommandInbox
 from exo_drake.hardware.robot_loop import StatusFaults
 from exo_drake.hardware.robot_safety import RobotCommandGate, RobotFault
 from exo_drake.hardware.robot_status import (RobotStatusEncoder, status_tick,
                                              wrap_int32)
-from exo_drake.hardware.serializer import UndecodableMessage
 from exo_drake.params import ParamError, load_params
 from exo_drake.ports import SENSOR_PORTS
 
@@ -42,28 +44,56 @@ def command(seq: int, tau=(10.0, -20.0, 30.0, -40.0), enable=True,
 
 
 class Gate:
-    """The gate alone in a Simulator; the test plays bus and controller."""
+    """The gate alone in a Simulator; the test plays bus and controller.
+    Insecure by default (the gate's other checks; authentication:
+    tests/test_hardware_auth.py)."""
 
     def __init__(self, **kwargs):
+        kwargs.setdefault("auth", MessageAuth.insecure())
         self.gate = RobotCommandGate(PARAMS, **kwargs)
         self.sim = Simulator(self.gate)
         self.ctx = self.sim.get_mutable_context()
         self.port = self.gate.GetInputPort("lcm_command")
-        self.port.FixValue(self.ctx, AbstractValue.Make(exo_command()))
+        self.port.FixValue(self.ctx, AbstractValue.Make(CommandInbox()))
         self.sim.Initialize()
         self.k = 0
+        self.batch = 0
+        self.sequence = 0
+
+    def encode(self, msg) -> bytes:
+        """Bytes as the controller would send them: a command's unset link
+        fields filled (this robot's session, controller session 1, the
+        next sequence), signed with the gate's key; bytes as they are."""
+        if isinstance(msg, (bytes, bytearray)):
+            return bytes(msg)
+        msg = copy.copy(msg)
+        if isinstance(msg, exo_command):
+            if not msg.robot_session:
+                msg.robot_session = self.gate.robot_session
+            if not msg.session:
+                msg.session = 1
+            if not msg.sequence:
+                self.sequence += 1
+                msg.sequence = self.sequence
+        return self.gate.auth.sign_message(msg)
 
     def tick(self, msg=None, dead_man=None):
-        """Set the latest message (if any), run to just after the latch of
-        tick k; returns (torque, fault bits)."""
+        """Hand the gate the message(s) received (if any: one, or a list in
+        arrival order), run to just after the latch of tick k; returns
+        (torque, fault bits)."""
         if msg is not None:
-            self.port.FixValue(self.ctx, AbstractValue.Make(msg))
+            msgs = msg if isinstance(msg, list) else [msg]
+            self.batch += 1
+            self.port.FixValue(self.ctx, AbstractValue.Make(CommandInbox(
+                self.batch, tuple(self.encode(m) for m in msgs))))
         if dead_man is not None:
             self.gate.GetInputPort("dead_man").FixValue(self.ctx, [dead_man])
         self.sim.AdvanceTo(self.k * H + 0.5 * H)
         self.k += 1
         tau = self.gate.GetOutputPort("motor_torque").Eval(self.ctx).copy()
-        return tau, int(self.gate.GetOutputPort("fault").Eval(self.ctx)[0])
+        fault = int(self.gate.GetOutputPort("fault").Eval(self.ctx)[0])
+        # (INSECURE is set on every tick of an insecure gate: not shown)
+        return tau, fault & ~int(RobotFault.INSECURE)
 
 
 def test_status_encoder_fields_clock_and_sequence():
@@ -222,26 +252,46 @@ def test_status_enable_false_while_shut_down():
     assert enc.GetOutputPort("lcm_status").Eval(ctx).enable is False
 
 
-def test_malformed_commands_zero_torque_then_recover():
+BAD = [  # made at the tick k they are received
+    lambda k: command(k, tau=(math.nan, 0.0, 0.0, 0.0)),
+    lambda k: command(k, num_joints=3, tau=(1.0, 2.0, 3.0)),
+    lambda k: b"\x01\x02 not an lcm message",
+    lambda k: exo_status().encode() + bytes(32),  # wrong type (fingerprint)
+    lambda k: command(k + 1),          # answers a status not yet sent
+    lambda k: command(k - 4),          # answers one 4 periods old
+    lambda k: command(k, robot_session=12345),  # another robot's run
+]
+
+
+def test_malformed_commands_never_displace_the_valid_one():
     g = Gate()
     g.tick()
     g.tick(command(1))
-    bad = [  # made at the tick k they are received
-        lambda k: command(k, tau=(math.nan, 0.0, 0.0, 0.0)),
-        lambda k: command(k, num_joints=3, tau=(1.0, 2.0, 3.0)),
-        lambda k: UndecodableMessage("exo_command", 12, "ValueError: fp"),
-        lambda k: exo_status(),            # wrong type
-        lambda k: command(k + 1),          # answers a status not yet sent
-        lambda k: command(k - 4),          # answers one 4 periods old
-    ]
-    for make in bad:
-        msg = make(g.k)
-        tau, fault = g.tick(msg)
-        assert list(tau) == [0.0] * 4, msg
-        assert fault & RobotFault.COMMAND_INVALID
+    # each bad message arrives after the controller's answer of its tick:
+    # the answer is applied, the bad one counted (COMMAND_INVALID, which
+    # does not block)
+    for make in BAD:
+        good = command(g.k, tau=(11.0, -20.0, 30.0, -40.0))
+        tau, fault = g.tick([good, make(g.k)])
+        assert tau[0] == 11.0 and fault == RobotFault.COMMAND_INVALID
+    s = g.gate.gate_state(g.ctx)
+    assert s.num_rejected == len(BAD) and s.num_accepted == 1 + len(BAD)
+    assert s.rejected == {"malformed": 2, "undecodable": 2,
+                          "not a recent status": 2,
+                          "other robot session": 1}
     tau, fault = g.tick(command(g.k - 3))  # lag 3 = max_status_lag: accepted
     assert fault == 0 and tau[0] == 10.0
-    assert g.gate.gate_state(g.ctx).num_rejected == len(bad)
+
+
+def test_bad_messages_alone_hold_the_command_until_the_watchdog():
+    # with no valid command, the last accepted one is held for the timeout
+    # (3 periods) as when commands are lost, then the torque is zero
+    g = Gate()
+    g.tick()
+    g.tick(command(1))
+    faults = [g.tick(make(g.k))[1] for make in BAD[:3]]
+    assert faults == [RobotFault.COMMAND_INVALID, RobotFault.COMMAND_INVALID,
+                      RobotFault.COMMAND_INVALID | RobotFault.COMMAND_STALE]
 
 
 def test_command_disabled_and_dead_man():

@@ -40,6 +40,7 @@ import lcm
 import numpy as np
 import pytest
 
+from exo_drake.hardware.auth import MessageAuth, generate_key_file
 from exo_drake.hardware.bus import LcmBus
 from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
@@ -108,11 +109,15 @@ def _two_processes(tmp: Path, *sim_args: str) -> tuple[list, str, str]:
     if not LOGGER.is_file():
         pytest.skip(f"the lcm package's lcm-logger is not at {LOGGER}")
     log = tmp / "exo.lcmlog"
+    key = tmp / "exo.key"
+    if not key.exists():
+        generate_key_file(key)   # both sides authenticate (docs/security.md)
     logger = subprocess.Popen(
         [str(LOGGER), f"--lcm-url={url}", "--channel=EXO_STATUS|EXO_COMMAND",
          "--quiet", str(log)], stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, preexec_fn=_default_sigint)
-    hw = _exo_drake("hardware", "--lcm-url", url, "--watchdog", "0.2",
+    hw = _exo_drake("hardware", "--lcm-url", url, "--key", str(key),
+                    "--watchdog", "0.2",
                     "--timing", "--log", str(tmp / "online.npz"),
                     out=tmp / "hardware.out")
     try:
@@ -124,8 +129,8 @@ def _two_processes(tmp: Path, *sim_args: str) -> tuple[list, str, str]:
             assert hw.poll() is None, (tmp / "hardware.out").read_text()
             assert time.monotonic() < end, "controller did not start"
             time.sleep(0.1)
-        sim = _exo_drake("sim-hardware", "--lcm-url", url, "--timing",
-                         *sim_args, out=tmp / "sim.out")
+        sim = _exo_drake("sim-hardware", "--lcm-url", url, "--key", str(key),
+                         "--timing", *sim_args, out=tmp / "sim.out")
         assert sim.wait(timeout=400) == 0, (tmp / "sim.out").read_text()
         time.sleep(0.5)
     finally:
@@ -181,13 +186,14 @@ def _closed_loop(events):
     return statuses, peak, qp_failed
 
 
-def _replay_exact(events, scenario, params, online: Path):
+def _replay_exact(events, scenario, params, online: Path, auth):
     """``replay`` of the recording against the controller's own record of
     the run (``hardware --log``): the same commands and, tick by tick, the
     same interaction-torque estimate, gait state and fault bits, to 1e-9
     (the same loop on the same statuses)."""
     r = replay_events(events, params,
-                      controller=scenario_controller(scenario, params))
+                      controller=scenario_controller(scenario, params),
+                      auth=auth)
     assert r.commands_matched == r.ticks and r.command_max_abs_diff <= 1e-9
     with np.load(online) as f:
         live = {k: f[k] for k in f.files}
@@ -218,9 +224,13 @@ def test_two_processes_over_udpm_as_stable_as_lockstep(tmp_path, lockstep):
         n, n, 0, 0), a
     assert qp_failed == 0
     np.testing.assert_allclose(peak, peak_ls, atol=0.1)
-    r = _replay_exact(events, scenario, params, tmp_path / "online.npz")
+    r = _replay_exact(events, scenario, params, tmp_path / "online.npz",
+                      MessageAuth.from_key_file(tmp_path / "exo.key"))
     assert r.commands_matched == n
-    assert f"{n} statuses received, {n} answered, 0 ignored" in hw_out
+    assert (f"{n} statuses received, {n} answered, 0 skipped (older than "
+            "the newest waiting), 0 ignored") in hw_out
+    assert "statuses rejected by the link: none; authenticated" in hw_out
+    assert "0 rejected (none); authenticated" in sim_out
     assert "timing: " in hw_out and "latency median" in hw_out
 
 
@@ -240,5 +250,7 @@ def test_jitter_and_dropped_statuses_stay_stable(tmp_path, lockstep):
     assert a.answered_once == len(statuses) and a.answered_twice == 0, a
     assert qp_failed == 0
     np.testing.assert_allclose(peak, peak_ls, atol=0.1)
-    _replay_exact(events, scenario, params, tmp_path / "online.npz")
-    assert f"{len(statuses)} answered, 0 ignored" in hw_out
+    _replay_exact(events, scenario, params, tmp_path / "online.npz",
+                  MessageAuth.from_key_file(tmp_path / "exo.key"))
+    assert (f"{len(statuses)} answered, 0 skipped (older than the newest "
+            "waiting), 0 ignored") in hw_out

@@ -8,6 +8,7 @@ import math
 import re
 
 from exo_drake.cli import add_controller_flags, one_line, resolve_scenario
+from exo_drake.hardware.auth import AuthError, MessageAuth
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
 from exo_drake.lockstep import subject_params
 from exo_drake.params import ParamError
@@ -50,6 +51,44 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *,
     else:
         p.add_argument("--duration", type=float, metavar="S",
                        help=duration_help)
+
+
+def add_security_arguments(p: argparse.ArgumentParser, *,
+                           optional: bool = False) -> None:
+    """``--key FILE`` and ``--insecure`` (docs/security.md). ``optional``:
+    neither is needed (``replay``: no key means the log's tags are not
+    checked)."""
+    p.add_argument("--key", metavar="FILE",
+                   help="the deployment's message key (`exo-drake keygen "
+                        "FILE` makes one; mode 0600): every message is "
+                        "signed and only authenticated ones are acted on"
+                        + ("" if optional else "; this or --insecure is "
+                           "required"))
+    if not optional:
+        p.add_argument("--insecure", action="store_true",
+                       help="run without a key: messages are neither signed "
+                            "nor checked, so anyone on the bus can command "
+                            "the exo (every log says so)")
+
+
+def security_of(command: str, args, *, optional: bool = False
+                ) -> MessageAuth:
+    """The :class:`~exo_drake.hardware.auth.MessageAuth` of ``--key`` /
+    ``--insecure``, or SystemExit with one line."""
+    insecure = getattr(args, "insecure", False)
+    if args.key and insecure:
+        raise fail(command, "--key and --insecure: give one of them")
+    if args.key:
+        try:
+            return MessageAuth.from_key_file(args.key)
+        except AuthError as e:
+            raise fail(command, f"--key: {e}")
+    if insecure or optional:
+        return MessageAuth.insecure()
+    raise fail(command, "no --key: the exo's messages are authenticated "
+                        "with a key file (`exo-drake keygen FILE` makes "
+                        "one); --insecure runs without (anyone on the bus "
+                        "could command the exo)")
 
 
 def fail(command: str, message: str) -> SystemExit:

@@ -20,9 +20,10 @@ import numpy as np
 
 from exo_drake.commands._hardware_common import (add_lcm_arguments,
                                                  add_scenario_arguments,
+                                                 add_security_arguments,
                                                  check_channels,
                                                  check_positive, check_url,
-                                                 fail, resolve)
+                                                 fail, resolve, security_of)
 from exo_drake.controllers import ControllerConfigError
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.driven_loop import ControllerLoop
@@ -39,6 +40,7 @@ HELP = "run the controller Diagram against the exo over LCM, in real time"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_lcm_arguments(p)
+    add_security_arguments(p)
     add_scenario_arguments(p, duration_help="stop after S seconds (default: "
                                             "run until Ctrl-C)")
     p.add_argument("--timeout", type=float, metavar="S",
@@ -78,14 +80,17 @@ def build_side(args, scenario, params):
                                 controller_mode=mode)
 
 
-def write_tick_log(path: str, rows: list[dict], period: float) -> None:
+def write_tick_log(path: str, rows: list[dict], period: float, *,
+                   authenticated: bool) -> None:
     """The sampled signals of every answered tick, stacked, with ``t`` (s,
-    the tick number times the control period) and ``tick``."""
+    the tick number times the control period), ``tick`` and
+    ``authenticated`` (0: the controller ran --insecure)."""
     stack = {name: np.array([r[name] for r in rows]) for name in
              (rows[0] if rows else {})}
     ticks = np.array([r["_tick"] for r in rows], dtype=np.int64)
     stack.pop("_tick", None)
-    np.savez(path, t=ticks * period, tick=ticks, **stack)
+    np.savez(path, t=ticks * period, tick=ticks,
+             authenticated=np.array(bool(authenticated)), **stack)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
     check_positive("hardware", "--duration", args.duration, upper=1e6)
     check_positive("hardware", "--timeout", args.timeout, upper=10.0)
     check_positive("hardware", "--watchdog", args.watchdog, upper=10.0)
+    auth = security_of("hardware", args)
     scenario, params = resolve("hardware", args)
     url = scenario.lcm_buses["default"].lcm_url
 
@@ -118,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         def on_tick(k: int, context) -> None:
             rows.append({**side.read_tick(context), "_tick": k})
         loop = ControllerLoop(
-            diagram, params, lcm=lcm,
+            diagram, params, lcm=lcm, auth=auth,
             status_channel=args.status_channel,
             command_channel=args.command_channel, timeout=args.timeout,
             watchdog=args.watchdog, on_command=on_command,
@@ -131,17 +137,24 @@ def run(args: argparse.Namespace) -> int:
           f"{url} (status {args.status_channel}, command "
           f"{args.command_channel}), driven by the statuses ({1 / h:.0f} Hz "
           f"ticks), " + (f"{args.duration:g} s" if args.duration
-                         else "until Ctrl-C"), flush=True)
+                         else "until Ctrl-C")
+          + f"; statuses {auth.describe()}", flush=True)
     with SigtermAsInterrupt():  # SIGTERM ends the loop like Ctrl-C
         if loop.run(args.duration):
             print("interrupted")
     if side is not None:
-        write_tick_log(args.log, rows, params.control_period)
+        write_tick_log(args.log, rows, params.control_period,
+                       authenticated=auth.secure)
         print(f"{len(rows)} ticks of controller signals written to {args.log}")
     faults = format_fault_counts(counts)
     print(f"{loop.num_received} statuses received, {loop.num_answered} "
-          f"answered, {loop.num_ignored} ignored (undecodable, duplicate or "
-          f"overtaken); {loop.num_watchdog} watchdog zero commands")
+          f"answered, {loop.num_skipped} skipped (older than the newest "
+          f"waiting), {loop.num_ignored} ignored (not authentic, "
+          f"undecodable, another robot session, duplicate or overtaken); "
+          f"{loop.num_watchdog} watchdog zero commands")
+    rejected = ", ".join(f"{k} {v}" for k, v in loop.link.rejected.items())
+    print(f"statuses rejected by the link: {rejected or 'none'}; "
+          f"{auth.describe()}")
     print(f"{stats['commands']} commands sent, {stats['enabled']} with torque "
           f"enabled, max |torque| {stats['max_torque']:.1f} Nm")
     print(f"fault bits in commands: {faults}")

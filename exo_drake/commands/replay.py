@@ -25,8 +25,10 @@ import numpy as np
 
 from exo_drake.commands._hardware_common import (add_lcm_arguments,
                                                  add_scenario_arguments,
+                                                 add_security_arguments,
                                                  check_channels,
-                                                 check_positive, fail, resolve)
+                                                 check_positive, fail, resolve,
+                                                 security_of)
 from exo_drake.experiments import plots
 from exo_drake.experiments.trial_analysis import analyze_trial, scenario_meta
 from exo_drake.lockstep import controller_mode_of, scenario_controller
@@ -43,6 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default: <LOG folder>/replay)")
     add_lcm_arguments(p, url=False)
+    add_security_arguments(p, optional=True)
     add_scenario_arguments(p, duration_help=None)
     p.add_argument("--timeout", type=float, metavar="S",
                    help="status watchdog of the replayed controller "
@@ -88,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.scenario is None and (log_path.parent / "scenario.yaml").is_file():
         args.scenario = str(log_path.parent / "scenario.yaml")
         print(f"subject and controller from {args.scenario}")
+    auth = security_of("replay", args, optional=True)
     scenario, params = resolve("replay", args)
 
     out = Path(args.out) if args.out else log_path.parent / "replay"
@@ -95,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         r = replay_log(log_path, params,
                        controller=scenario_controller(scenario, params),
+                       auth=auth,
                        status_channel=args.status_channel,
                        command_channel=args.command_channel,
                        timeout=args.timeout,
@@ -112,6 +117,13 @@ def run(args: argparse.Namespace) -> int:
         "command_messages": r.num_command, "ticks": r.ticks,
         "status_fault_ticks": int(np.count_nonzero(log["status_fault"])),
         "statuses_ignored": r.statuses_ignored,
+        "statuses_rejected": r.statuses_rejected,
+        "statuses_skipped_online": r.skipped_online,
+        "authenticated": r.authenticated,
+        "authentication": (auth.describe() if r.authenticated else
+                           "not checked (no --key): a status forged on the "
+                           "bus and recorded in the log is replayed as if "
+                           "it were the robot's"),
         "commands_matched": r.commands_matched,
         "command_max_abs_diff_nm": r.command_max_abs_diff,
         "commands_note": ("replayed commands compared with the first logged "
@@ -138,7 +150,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"{rp['status_messages']} statuses, {rp['command_messages']} "
           f"commands in the log; {rp['ticks']} statuses answered, "
           f"{rp['statuses_ignored']} ignored, status faults in "
-          f"{rp['status_fault_ticks']}")
+          f"{rp['status_fault_ticks']}"
+          + (f"; {r.skipped_online} skipped as online" if r.skipped_online
+             else ""))
+    print(f"statuses: {rp['authentication']}")
     print("online (from the log's timestamps): " + r.answers.summary())
     if r.commands_matched:
         print(f"replayed vs logged commands: {r.commands_matched} matched, "

@@ -27,9 +27,11 @@ import numpy as np
 from exo_drake.cli import one_line
 from exo_drake.commands._hardware_common import (add_lcm_arguments,
                                                  add_scenario_arguments,
+                                                 add_security_arguments,
                                                  check_channels,
                                                  check_positive, check_url,
-                                                 fail, resolve)
+                                                 fail, resolve, security_of)
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.robot_loop import RobotLoop, StatusFaults, run_realtime
 from exo_drake.hardware.robot_safety import RobotFault
@@ -48,6 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_lcm_arguments(p)
     add_scenario_arguments(p, duration_help="simulated seconds (scenario "
                                             "default 10)")
+    add_security_arguments(p)
     p.add_argument("--lockstep", action="store_true",
                    help="run the simulated exo and the hardware controller "
                         "in one process over memq://, tick by tick")
@@ -120,9 +123,16 @@ def run(args: argparse.Namespace) -> int:
                                    f"over memq://; --lcm-url {url!r} is not "
                                    "memq://")
     if args.lockstep:
-        return _lockstep(args, scenario)
-    return _two_process(args, scenario, url,
-                        _check_faults(faults, params.control_period))
+        # both sides in this process: a key held in memory unless one is given
+        if args.insecure:
+            raise fail("sim-hardware", "--insecure: not with --lockstep (its "
+                                       "two sides share a key in memory)")
+        auth = (security_of("sim-hardware", args) if args.key
+                else MessageAuth.ephemeral())
+        return _lockstep(args, scenario, auth)
+    faults = _check_faults(faults, params.control_period)
+    return _two_process(args, scenario, url, faults,
+                        security_of("sim-hardware", args))
 
 
 def _faults(args):
@@ -150,7 +160,7 @@ def _check_faults(faults, period: float):
         raise fail("sim-hardware", f"{_FAULT_FLAGS.get(field, field)}:{rest}")
 
 
-def _lockstep(args, scenario) -> int:
+def _lockstep(args, scenario, auth) -> int:
     out = Path(args.out) if args.out else default_out(
         f"lcm-{scenario.controller_name}-{scenario.controller.mode}")
     try:
@@ -160,7 +170,8 @@ def _lockstep(args, scenario) -> int:
                          command_channel=args.command_channel,
                          robot_timeout=args.timeout,
                          robot_limits=not args.no_robot_limits,
-                         progress=args.progress, overwrite=args.overwrite)
+                         progress=args.progress, overwrite=args.overwrite,
+                         auth=auth)
     except (RunFolderError, ParamError) as e:
         raise fail("sim-hardware", one_line(e))
     print(format_table(r.metrics))
@@ -182,10 +193,11 @@ def _lockstep(args, scenario) -> int:
     return 130 if r.interrupted else 0
 
 
-def _two_process(args, scenario, url: str, faults) -> int:
+def _two_process(args, scenario, url: str, faults, auth) -> int:
     lcm = open_bus(url)
     try:
-        robot = make_sim_robot_diagram(scenario, timeout=args.timeout,
+        robot = make_sim_robot_diagram(scenario, auth=auth,
+                                       timeout=args.timeout,
                                        robot_limits=not args.no_robot_limits)
         loop = RobotLoop(robot, lcm=lcm, status_channel=args.status_channel,
                          command_channel=args.command_channel, faults=faults)
@@ -211,7 +223,8 @@ def _two_process(args, scenario, url: str, faults) -> int:
     print(f"exo-drake sim-hardware: simulated exo on {url} (status "
           f"{args.status_channel}, command {args.command_channel}), "
           f"{scenario.duration:g} s on the wall clock"
-          + (f", faults {faults}" if faults.any else ""), flush=True)
+          + (f", faults {faults}" if faults.any else "")
+          + f"; commands {auth.describe()}", flush=True)
     r = run_realtime(loop, duration=scenario.duration,
                      command_wait=args.command_wait, on_tick=on_tick)
     faults_seen = ", ".join(f"{f.name} {c}" for f, c in counts.items()
@@ -222,6 +235,11 @@ def _two_process(args, scenario, url: str, faults) -> int:
           f"{stats['enabled']} ticks, max |applied torque| "
           f"{stats['max_torque']:.1f} Nm")
     print(f"robot-side fault ticks: {faults_seen}")
+    gs = robot.gate.gate_state(robot.gate.GetMyContextFromRoot(
+        loop.simulator.get_context()))
+    rejected = ", ".join(f"{k} {v}" for k, v in gs.rejected.items()) or "none"
+    print(f"commands: {gs.num_accepted} accepted, {gs.num_rejected} "
+          f"rejected ({rejected}); {auth.describe()}")
     if args.timing:
         print("timing (lateness = status sent - schedule): "
               + r.timing.summary())

@@ -50,16 +50,35 @@ holds it (``STATUS_RESYNC``) or, once the new stream has been consistent
 for a few messages, takes it, and the answer is the command computed from
 what the decoder holds.
 
-No tick and no command for a message that does not decode as an
-``exo_status`` (garbage on the channel), nor for a duplicate or a late
-status overtaken by newer ones (up to ``max_gap`` sequence numbers back,
-clock agreeing): the decoder would reject it, and answering it would name
-an old status. Counted in :attr:`ControllerLoop.num_ignored`. Every other
-status ticks, also one the decoder rejects (NaN, wrong sizes): it is
-answered by a zero command with ``STATUS_INVALID``.
-Statuses received while a tick runs wait in the inbox and are answered in
-order (each late; the robot's gate refuses answers older than its
-``max_status_lag``).
+**Only the robot's statuses** (:class:`~exo_drake.hardware.link.
+ControllerLink`, ``docs/security.md``): no tick and no command for a
+message whose HMAC tag does not verify with the deployment's key (``auth``;
+``MessageAuth.insecure()`` checks nothing), that does not decode as an
+``exo_status`` (garbage on the channel), or that comes from another robot
+session than the one followed (another is followed only after that one has
+been silent for ``watchdog``: a restarted robot side); nor for a duplicate
+or a late status overtaken by newer ones (up to ``max_gap`` sequence
+numbers back, clock agreeing), nor, within one robot session (non-zero),
+for a status whose sequence went back (a replayed status: a restarted
+robot side has a new session): the decoder would reject it, and answering
+it would name an old status. Counted in :attr:`ControllerLoop.num_ignored`
+(by reason in ``link.rejected``). Every other status ticks, also one the
+decoder rejects (NaN, wrong sizes): it is answered by a zero command with
+``STATUS_INVALID``. Every command is signed
+(:meth:`~exo_drake.hardware.link.ControllerLink.sign_command`).
+
+**The newest status is answered** (:meth:`ControllerLoop.poll`): when
+several statuses that would tick are waiting -- they came faster than the
+controller ticks (a robot sending too fast, a burst after a stall of
+either side) -- only the newest is answered and the others are skipped as
+lost statuses would be (the tick rule above runs their ticks with no news,
+at most ``max_gap``), counted in :attr:`ControllerLoop.num_skipped` and
+flagged on that command (``Fault.STATUS_SKIPPED``). So an answer is never
+older than one tick's compute (plus up to ``max_gap - 1`` ticks with no
+news after a gap), whatever the status rate; answering every status of a
+backlog in order made each answer later than the last.
+:meth:`ControllerLoop.handle_status` (the replay) answers every status it
+is given.
 
 **Watchdog** (a timer, only for this): when no status has ticked for
 ``watchdog`` seconds of the loop's clock (default the decoder's timeout,
@@ -75,6 +94,7 @@ no timer, still computes every tick's command exactly.
 from __future__ import annotations
 
 import collections
+import copy
 import math
 import time
 from typing import Callable
@@ -84,12 +104,13 @@ from pydrake.lcm import DrakeLcmInterface
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.encoder import off_command
 from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
                                           check_channels)
 from exo_drake.hardware.lcm_log import LogEvent
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
-from exo_drake.hardware.serializer import decode_message
+from exo_drake.hardware.link import ControllerLink
 from exo_drake.hardware.stream import Continuity, classify
 from exo_drake.params import ExoParams, ParamError
 from exo_drake.ports import Fault
@@ -105,6 +126,8 @@ class ControllerLoop:
     ``status_sequence``, ``status_utime``) driven by the statuses on
     ``lcm`` (module doc).
 
+    ``auth``: the deployment's key (:class:`~exo_drake.hardware.auth.
+    MessageAuth`; ``MessageAuth.insecure()``: no key, nothing checked).
     ``timeout``: the decoder's status timeout the Diagram was built with
     (default 3 control periods); ``max_gap`` defaults to its periods + 1.
     ``watchdog``: silence [s of the loop's clock] after which the zero
@@ -121,7 +144,7 @@ class ControllerLoop:
     """
 
     def __init__(self, diagram: Diagram, params: ExoParams, *,
-                 lcm: DrakeLcmInterface,
+                 lcm: DrakeLcmInterface, auth: MessageAuth,
                  status_channel: str = STATUS_CHANNEL,
                  command_channel: str = COMMAND_CHANNEL,
                  timeout: float | None = None,
@@ -147,8 +170,12 @@ class ControllerLoop:
         if not (isinstance(max_gap, int) and 1 <= max_gap <= 10_000):
             raise ParamError(f"max_gap: must be an integer in [1, 10000] "
                              f"periods, got {max_gap!r}")
+        if not isinstance(auth, MessageAuth):
+            raise ParamError("auth: must be a MessageAuth (a key file, or "
+                             "MessageAuth.insecure() for none)")
         self._h, self._h_us = h, h * 1e6
         self._watchdog, self._max_gap = float(watchdog), max_gap
+        self.link = ControllerLink(auth, silence=float(watchdog))
         self._stream = dict(period_us=h * 1e6, tolerance_us=timeout * 1e6,
                             window=max_gap)
         self._lcm, self._clock, self._on_tick = lcm, clock, on_tick
@@ -170,13 +197,15 @@ class ControllerLoop:
         self._inbox: collections.deque = collections.deque()
         lcm.Subscribe(status_channel, self._receive)
         self.tick: int | None = None      # last tick run
-        self._ref: tuple[int, int, int] | None = None  # (seq, utime, tick)
+        # (seq, utime, tick, session) of the status the decoder accepted last
+        self._ref: tuple[int, int, int, int] | None = None
         self._t_tick: float | None = None  # loop clock of the last tick
         self._t_watchdog: float | None = None
         self._last_utime = 0
         self.num_received = 0
         self.num_ignored = 0
         self.num_answered = 0
+        self.num_skipped = 0
         self.num_watchdog = 0
         self.compute_s: list[float] = []
         self.events: list[LogEvent] | None = [] if record else None
@@ -188,14 +217,31 @@ class ControllerLoop:
 
     def poll(self, timeout_ms: int = 0) -> int:
         """``HandleSubscriptions(timeout_ms)`` (waits up to that long for a
-        message), then answer every status received; returns how many
-        commands were sent."""
+        message), then answer the newest received status that ticks,
+        skipping older ones (module doc); returns how many commands were
+        sent (0 or 1)."""
         self._lcm.HandleSubscriptions(int(timeout_ms))
-        n = 0
+        ticking = []
         while self._inbox:
             data, t = self._inbox.popleft()
-            n += self.handle_status(data, t) is not None
-        return n
+            msg = self._accept(data, t)
+            if msg is None:
+                self.num_ignored += 1
+            else:
+                ticking.append((msg, t))
+        for i in range(len(ticking) - 1, -1, -1):
+            msg, t = ticking[i]
+            k = self.tick_of(msg)
+            if k is None:
+                continue
+            skipped = sum(self.tick_of(m) is not None for m, _ in ticking[:i])
+            ignored = len(ticking) - 1 - skipped
+            self.num_skipped += skipped
+            self.num_ignored += ignored
+            self._answer(msg, k, t, skipped)
+            return 1
+        self.num_ignored += len(ticking)
+        return 0
 
     def tick_of(self, msg) -> int | None:
         """The tick of a received message by the rule of the module doc,
@@ -207,27 +253,39 @@ class ControllerLoop:
             return 0
         if self._ref is None:
             return self.tick + 1
-        s_ref, u_ref, k_ref = self._ref
+        s_ref, u_ref, k_ref, session_ref = self._ref
         kind, d = classify(msg.sequence, msg.utime, s_ref, u_ref,
                            **self._stream)
         if kind is Continuity.OLD:
             return None
         if kind is Continuity.JUMP:
+            if d < 0 and msg.session != 0 and msg.session == session_ref:
+                return None   # went back within its session: a replay
             return self.tick + 1
         return max(self.tick + 1, k_ref + min(d, self._max_gap))
 
-    def handle_status(self, data: bytes, received: float) -> exo_command | None:
-        """Answer one received status (module doc); the command sent, or
-        ``None`` when the message gets no tick."""
+    def _accept(self, data: bytes, received: float):
+        """The received status if the link lets it through (module doc),
+        else ``None`` (counted as ignored by the caller)."""
         self.num_received += 1
         if self.events is not None:
             self.events.append(LogEvent(int(round(received * 1e6)),
                                         self._status_channel, data))
-        msg = decode_message(data, exo_status)
-        k = self.tick_of(msg)
+        return self.link.accept_status(data, received)
+
+    def handle_status(self, data: bytes, received: float) -> exo_command | None:
+        """Answer one received status (module doc); the command sent, or
+        ``None`` when the message gets no tick."""
+        msg = self._accept(data, received)
+        k = self.tick_of(msg) if msg is not None else None
         if k is None:
             self.num_ignored += 1
             return None
+        return self._answer(msg, k, received, 0)
+
+    def _answer(self, msg: exo_status, k: int, received: float,
+                skipped: int) -> exo_command:
+        """Run the ticks up to ``k`` on ``msg`` and publish the command."""
         t0 = time.perf_counter()
         if self.tick is not None and k > self.tick + 1:
             # the ticks of the lost statuses, with no news
@@ -235,6 +293,10 @@ class ControllerLoop:
         self._fixed_status.GetMutableData().set_value(msg)
         self.simulator.AdvanceTo(k * self._h + TICK_EPSILON)
         command = self._command_out.Eval(self.context)
+        if skipped:
+            command = copy.copy(command)
+            command.fault_bits = int(command.fault_bits) | int(
+                Fault.STATUS_SKIPPED)
         self._publish(command)
         self.compute_s.append(time.perf_counter() - t0)
         self.tick, self._t_tick, self._t_watchdog = k, received, None
@@ -242,7 +304,8 @@ class ControllerLoop:
         if (self._utime_out.Eval(self.context)[0] == float(msg.utime)
                 and self._sequence_out.Eval(self.context)[0]
                 == float(msg.sequence)):
-            self._ref = (msg.sequence, msg.utime, k)   # the decoder accepted it
+            # the decoder accepted it
+            self._ref = (msg.sequence, msg.utime, k, msg.session)
         self.num_answered += 1
         if self._on_tick is not None:
             self._on_tick(k, self.context)
@@ -279,7 +342,7 @@ class ControllerLoop:
         return self._t_watchdog + self._h
 
     def _publish(self, command: exo_command) -> None:
-        data = command.encode()
+        data = self.link.sign_command(command)
         self._lcm.Publish(self._command_channel, data)
         if self.events is not None:
             self.events.append(LogEvent(int(round(self._clock() * 1e6)),

@@ -1,7 +1,7 @@
 """CommandEncoder: the controller's motor torque -> ``exo_command`` message.
 
-Last line of defence on the controller side (the robot side must check
-again, LCM is unauthenticated):
+Last line of defence on the controller side (the robot side checks again,
+:mod:`~exo_drake.hardware.robot_safety`):
 
 - torque is sent only while ``valid`` is 1 -- the
   :class:`~exo_drake.hardware.decoder.StatusDecoder`'s "fresh, valid status
@@ -23,6 +23,9 @@ the last accepted status (-1 before the first), ``controller_mode`` =
 (also what the loop's watchdog sends when statuses stop).
 
 The ``controller_fault`` input is optional: unconnected means no fault.
+The link fields (``session``, ``sequence``, ``robot_session``, ``tag``)
+are left zero: the loop that publishes the command fills and signs them
+(:meth:`~exo_drake.hardware.link.ControllerLink.sign_command`).
 """
 
 from __future__ import annotations
@@ -70,6 +73,7 @@ def off_command(*, utime: int, status_sequence: int, fault_bits: int,
     msg.enable = False
     msg.controller_mode = int(ControllerMode.OFF)
     msg.fault_bits = int(fault_bits)
+    msg.tag = bytes(32)
     return msg
 
 
@@ -157,6 +161,7 @@ class CommandEncoder(LeafSystem):
         msg.controller_mode = int(ControllerMode.SAFE if ctrl_bits
                                   else self._mode)
         msg.fault_bits = int(bits)
+        msg.tag = bytes(32)
         return msg
 
     def _calc(self, context, output) -> None:

@@ -32,9 +32,10 @@ the regions and their bytes are counted.
 
 from __future__ import annotations
 
+import os
 import struct
 from pathlib import Path
-from typing import Iterable, NamedTuple
+from typing import Iterable, Iterator, NamedTuple
 
 import lcm as lcm_py
 
@@ -105,57 +106,107 @@ class LcmLogRecorder:
             self._log = None
 
 
-def _event_at(buf: bytes, pos: int):
-    """(LogEvent, end) of a plausible event starting at ``pos``, or None."""
-    if pos + _HEADER.size > len(buf):
-        return None
-    sync, _, ts, clen, dlen = _HEADER.unpack_from(buf, pos)
-    if sync != _SYNC or not 1 <= clen <= MAX_CHANNEL:
-        return None
-    start = pos + _HEADER.size
-    end = start + clen + dlen
-    if end > len(buf):
-        return None
-    raw = buf[start:start + clen]
-    if not all(0x21 <= b < 0x7F for b in raw):
-        return None
-    return LogEvent(ts, raw.decode("ascii"), buf[start + clen:end]), end
+class LogFile:
+    """The events of an LCM log file, read as a stream (module doc): an
+    iterable that reads the file again each time it is iterated, holding
+    one event at a time, so memory does not grow with the number of
+    events. ``channels``: only those (the data of other events is never
+    read). After an iteration, :attr:`skipped_regions`,
+    :attr:`skipped_bytes` and :attr:`found` (plausible events, every
+    channel) describe the file. Raises ``FileNotFoundError`` for a missing
+    file and ``ValueError`` for one that cannot be read or holds no event
+    at all."""
+
+    def __init__(self, path: str | Path, channels: Iterable[str] | None = None,
+                 *, chunk: int = 1 << 16) -> None:
+        self.path = Path(path)
+        self.channels = None if channels is None else frozenset(channels)
+        self._chunk = int(chunk)
+        self.skipped_regions = 0
+        self.skipped_bytes = 0
+        self.found = 0
+        if not self.path.is_file():
+            raise FileNotFoundError(f"LCM log {self.path} does not exist")
+
+    def _event_at(self, f, pos: int, size: int):
+        """(LogEvent or None if not wanted, end) of a plausible event at
+        ``pos``, or None (the file position is then undefined)."""
+        if pos + _HEADER.size > size:
+            return None
+        f.seek(pos)
+        head = f.read(_HEADER.size)
+        if len(head) < _HEADER.size:
+            return None
+        sync, _, ts, clen, dlen = _HEADER.unpack(head)
+        if sync != _SYNC or not 1 <= clen <= MAX_CHANNEL:
+            return None
+        end = pos + _HEADER.size + clen + dlen
+        if end > size:
+            return None
+        raw = f.read(clen)
+        if len(raw) < clen or not all(0x21 <= b < 0x7F for b in raw):
+            return None
+        channel = raw.decode("ascii")
+        if self.channels is not None and channel not in self.channels:
+            return None, end
+        data = f.read(dlen)
+        if len(data) < dlen:
+            return None
+        return LogEvent(ts, channel, data), end
+
+    def _next_plausible(self, f, pos: int, size: int) -> int:
+        """The offset of the next plausible event after ``pos`` (``size``
+        if none), scanning for the sync word a chunk at a time."""
+        start = pos + 1
+        while start < size:
+            f.seek(start)
+            block = f.read(self._chunk + len(_SYNC_BYTES) - 1)
+            i = block.find(_SYNC_BYTES)
+            while i != -1:
+                cand = start + i
+                if self._event_at(f, cand, size) is not None:
+                    return cand
+                i = block.find(_SYNC_BYTES, i + 1)
+            start += self._chunk
+        return size
+
+    def __iter__(self) -> Iterator[LogEvent]:
+        self.skipped_regions = self.skipped_bytes = self.found = 0
+        try:
+            f = open(self.path, "rb", buffering=self._chunk)
+        except OSError as e:
+            raise ValueError(f"{self.path}: cannot read "
+                             f"({e.strerror or e})") from e
+        with f:
+            size = os.fstat(f.fileno()).st_size
+            pos = 0
+            while pos < size:
+                got = self._event_at(f, pos, size)
+                if got is not None:
+                    ev, pos = got
+                    self.found += 1
+                    if ev is not None:
+                        yield ev
+                    continue
+                nxt = self._next_plausible(f, pos, size)
+                self.skipped_regions += 1
+                self.skipped_bytes += nxt - pos
+                pos = nxt
+        if self.found == 0 and size:
+            raise ValueError(f"{self.path}: not an LCM log (no event in "
+                             f"{size} bytes)")
 
 
 def read_log(path: str | Path, channels: Iterable[str] | None = None
              ) -> LogRead:
     """Events of an LCM log (all channels, or only ``channels``), in file
-    order, skipping corrupt regions (module doc). Raises
+    order, skipping corrupt regions (module doc), as a list (for a big
+    file, iterate a :class:`LogFile` instead). Raises
     ``FileNotFoundError`` for a missing file and ``ValueError`` for one
     with no event at all."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"LCM log {path} does not exist")
-    try:
-        buf = path.read_bytes()
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read ({e.strerror or e})") from e
-    wanted = None if channels is None else set(channels)
-    events, regions, skipped, pos, found = [], 0, 0, 0, 0
-    while pos < len(buf):
-        got = _event_at(buf, pos)
-        if got is not None:
-            ev, pos = got
-            found += 1
-            if wanted is None or ev.channel in wanted:
-                events.append(ev)
-            continue
-        nxt = buf.find(_SYNC_BYTES, pos + 1)
-        while nxt != -1 and _event_at(buf, nxt) is None:
-            nxt = buf.find(_SYNC_BYTES, nxt + 1)
-        end = len(buf) if nxt == -1 else nxt
-        regions += 1
-        skipped += end - pos
-        pos = end
-    if found == 0 and len(buf):
-        raise ValueError(f"{path}: not an LCM log (no event in "
-                         f"{len(buf)} bytes)")
-    return LogRead(events, regions, skipped)
+    log = LogFile(path, channels)
+    events = list(log)
+    return LogRead(events, log.skipped_regions, log.skipped_bytes)
 
 
 def read_events(path: str | Path,

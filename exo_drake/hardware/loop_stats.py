@@ -56,42 +56,11 @@ class AnswerStats:
     def from_events(events: Iterable[LogEvent], *, period: float,
                     status_channel: str = STATUS_CHANNEL,
                     command_channel: str = COMMAND_CHANNEL) -> "AnswerStats":
-        received: dict[int, int] = {}   # sequence -> first timestamp
-        answered: dict[int, int] = {}   # sequence -> first command timestamp
-        enabled = collections.Counter()
-        commands = enabled_commands = undecodable = 0
+        counter = AnswerCounter(period=period, status_channel=status_channel,
+                                command_channel=command_channel)
         for e in events:
-            if e.channel == status_channel:
-                m = decode_message(e.data, exo_status)
-                if not isinstance(m, exo_status):
-                    undecodable += 1
-                    continue
-                received.setdefault(int(m.sequence), e.timestamp)
-            elif e.channel == command_channel:
-                m = decode_message(e.data, exo_command)
-                if not isinstance(m, exo_command):
-                    undecodable += 1
-                    continue
-                commands += 1
-                seq = int(m.status_sequence)
-                answered.setdefault(seq, e.timestamp)
-                if m.enable:
-                    enabled_commands += 1
-                    enabled[seq] += 1
-        lat = np.array([answered[s] - t for s, t in received.items()
-                        if s in answered], dtype=float)
-        counts = [enabled.get(s, 0) for s in received]
-        return AnswerStats(
-            statuses=len(received), commands=commands,
-            enabled_commands=enabled_commands,
-            answered_once=sum(c == 1 for c in counts),
-            answered_twice=sum(c >= 2 for c in counts),
-            unanswered=sum(c == 0 for c in counts),
-            latency_median_us=_quantile(lat, 50),
-            latency_p99_us=_quantile(lat, 99),
-            latency_max_us=float(lat.max()) if lat.size else math.nan,
-            late=int(np.count_nonzero(lat > period * 1e6)),
-            undecodable=undecodable)
+            counter.add(e)
+        return counter.stats()
 
     def as_dict(self) -> dict:
         return _jsonable(dc.asdict(self))
@@ -104,6 +73,56 @@ class AnswerStats:
                 f"{self.latency_p99_us:.0f} us, max "
                 f"{self.latency_max_us:.0f} us, {self.late} later than one "
                 f"period")
+
+
+class AnswerCounter:
+    """:class:`AnswerStats` one event at a time (for a log read as a
+    stream: it keeps one entry per status sequence, none per event)."""
+
+    def __init__(self, *, period: float, status_channel: str = STATUS_CHANNEL,
+                 command_channel: str = COMMAND_CHANNEL) -> None:
+        self._period = period
+        self._status, self._command = status_channel, command_channel
+        self._received: dict[int, int] = {}   # sequence -> first timestamp
+        self._answered: dict[int, int] = {}   # sequence -> first command ts
+        self._enabled: collections.Counter = collections.Counter()
+        self._commands = self._enabled_commands = self._undecodable = 0
+
+    def add(self, e: LogEvent) -> None:
+        if e.channel == self._status:
+            m = decode_message(e.data, exo_status)
+            if not isinstance(m, exo_status):
+                self._undecodable += 1
+                return
+            self._received.setdefault(int(m.sequence), e.timestamp)
+        elif e.channel == self._command:
+            m = decode_message(e.data, exo_command)
+            if not isinstance(m, exo_command):
+                self._undecodable += 1
+                return
+            self._commands += 1
+            seq = int(m.status_sequence)
+            self._answered.setdefault(seq, e.timestamp)
+            if m.enable:
+                self._enabled_commands += 1
+                self._enabled[seq] += 1
+
+    def stats(self) -> AnswerStats:
+        received, answered = self._received, self._answered
+        lat = np.array([answered[s] - t for s, t in received.items()
+                        if s in answered], dtype=float)
+        counts = [self._enabled.get(s, 0) for s in received]
+        return AnswerStats(
+            statuses=len(received), commands=self._commands,
+            enabled_commands=self._enabled_commands,
+            answered_once=sum(c == 1 for c in counts),
+            answered_twice=sum(c >= 2 for c in counts),
+            unanswered=sum(c == 0 for c in counts),
+            latency_median_us=_quantile(lat, 50),
+            latency_p99_us=_quantile(lat, 99),
+            latency_max_us=float(lat.max()) if lat.size else math.nan,
+            late=int(np.count_nonzero(lat > self._period * 1e6)),
+            undecodable=self._undecodable)
 
 
 @dc.dataclass(frozen=True)

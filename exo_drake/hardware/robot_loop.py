@@ -5,15 +5,23 @@ command latched.
 sim_robot.make_sim_robot_diagram`) one control tick ``t_k = k h`` at a
 time, as the drives' bridge of the real X2 runs its cycle::
 
-    publish_status(base)  status k (the sensor holds at t_k) leaves at
-                          `base` (+ the injected bus faults below)
+    publish_status(base)  status k (the sensor holds at t_k), signed with
+                          the gate's key, leaves at `base` (+ the injected
+                          bus faults below)
     advance_to_latch()    the first half of the tick: the updates of t_k,
                           the plant step at t_k (needs no new command)
     ... wait for the controller's answer (real time: up to `command_wait`
         after `base`; lockstep: the controller loop runs here) ...
-    latch_newest()        the newest received command -> the gate's input
-    advance_to_next()     the gate latches it at t_k + latch_offset, the
-                          plant applies it from t_k + time_step; -> t_{k+1}
+    latch_newest()        every command message received since the last
+                          latch -> the gate's input (a CommandInbox)
+    advance_to_next()     the gate takes the newest valid one at
+                          t_k + latch_offset, the plant applies it from
+                          t_k + time_step; -> t_{k+1}
+
+The wait ends only on a valid answer (:func:`~exo_drake.hardware.link.
+answers_status`: authentic, this robot's session, naming status k), so a
+forged or garbage message cannot cut it short; which command is applied
+is the gate's decision (:mod:`~exo_drake.hardware.robot_safety`).
 
 In lockstep (:mod:`~exo_drake.lockstep`) the controller answers
 in zero time, so status k's answer is always the command latched at tick
@@ -50,12 +58,11 @@ from pydrake.lcm import DrakeLcmInterface
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
                                           check_channels)
-from exo_drake.hardware.lcmtypes import exo_command
+from exo_drake.hardware.link import CommandInbox, answers_status
 from exo_drake.hardware.loop_stats import TickTiming
-from exo_drake.hardware.robot_status import wrap_int32
-from exo_drake.hardware.serializer import decode_message
 from exo_drake.hardware.sim_robot import SimRobot
 from exo_drake.params import ParamError
 
@@ -141,13 +148,20 @@ class RobotLoop:
         self._command_in = d.GetInputPort("lcm_command")
         self._status_out = d.GetOutputPort("lcm_status")
         self._fixed_command = self._command_in.FixValue(
-            self._ctx, AbstractValue.Make(exo_command()))
+            self._ctx, AbstractValue.Make(CommandInbox()))
         self.simulator.Initialize()
+        self._auth = robot.auth
+        # statuses are signed with the gate's key (none: untagged, and the
+        # gate never enables anyway)
+        self._signer = self._auth or MessageAuth.insecure()
         self._inbox: collections.deque = collections.deque()
         lcm.Subscribe(command_channel, self._inbox.append)
         self._outbox: list = []     # heap of (due, n, bytes)
         self._n_out = 0
-        self._newest: exo_command | None = None
+        self._received: list[bytes] = []   # since the last latch
+        self._answered = False             # a valid answer to status k came
+        self._batch = 0
+        self.last_status: bytes | None = None   # as published
         self.k = 0
         self.statuses_sent = 0      # messages, duplicates included
         self.statuses_dropped = 0
@@ -157,7 +171,8 @@ class RobotLoop:
     # -- the tick, in order --------------------------------------------------
     def publish_status(self, base: float) -> None:
         """Queue status k to leave at ``base`` (+ the faults' delays)."""
-        data = self._status_out.Eval(self._ctx).encode()
+        data = self._signer.sign_message(self._status_out.Eval(self._ctx))
+        self.last_status = data
         delays = self.faults.delays(self.k)
         if not delays:
             self.statuses_dropped += 1
@@ -186,25 +201,30 @@ class RobotLoop:
         ``timeout_ms`` for one)."""
         self._lcm.HandleSubscriptions(int(timeout_ms))
         while self._inbox:
-            self._newest = decode_message(bytes(self._inbox.popleft()),
-                                          exo_command)
+            data = bytes(self._inbox.popleft())
+            self._received.append(data)
+            if not self._answered and answers_status(
+                    data, self.k, auth=self._auth,
+                    robot_session=self.robot.robot_session):
+                self._answered = True
 
     def answered(self) -> bool:
-        """Whether the newest received command answers status k."""
-        m = self._newest
-        return (isinstance(m, exo_command)
-                and isinstance(m.status_sequence, int)
-                and m.status_sequence == wrap_int32(self.k))
+        """Whether a valid command answering status k was received."""
+        return self._answered
 
     def latch_newest(self) -> None:
-        """Give the gate the newest received command (the gate decides)."""
+        """Give the gate every command message received since the last
+        latch (the gate takes the newest valid one)."""
         self.pump(0)
-        if self.answered():
+        if self._answered:
             self.commands_on_time += 1
         else:
             self.commands_late += 1
-        if self._newest is not None:
-            self._fixed_command.GetMutableData().set_value(self._newest)
+        self._batch += 1
+        self._fixed_command.GetMutableData().set_value(
+            CommandInbox(self._batch, tuple(self._received)))
+        self._received = []
+        self._answered = False
 
     def advance_to_next(self) -> None:
         """The rest of tick k: latch, plant steps, sensor samples; k += 1."""

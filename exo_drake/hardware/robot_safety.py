@@ -6,23 +6,32 @@ exo of :mod:`exo_drake.hardware.sim_robot` here) does not trust the
 controller's enable flag and limits (:mod:`exo_drake.hardware.encoder`) and
 applies its own, before any torque reaches a drive:
 
+- **only the controller's commands** (:mod:`~exo_drake.hardware.link`,
+  ``docs/security.md``): input ``lcm_command`` is a
+  :class:`~exo_drake.hardware.link.CommandInbox`, every message received on
+  the command channel since the last latch; each is accepted only if its
+  HMAC tag verifies with the deployment's key (``auth``), it decodes as an
+  ``exo_command`` with ``num_joints == 4`` and 4 finite torques, it names
+  this robot's session (``robot_session``, random per start, in every
+  status), it comes from the controller session the gate follows (the
+  first accepted; another only once no command was accepted for
+  ``timeout``: a restarted controller), its ``sequence`` is newer than the
+  last accepted command's, and -- when it is enabled -- it answers a status
+  this robot sent recently: ``0 <= last_sent_sequence - status_sequence <=
+  max_status_lag`` (int32 wraparound aware; default 3 periods, the
+  watchdog timeout). **The newest accepted command wins**: a rejected
+  message (forged, replayed, another robot's or controller's, malformed,
+  garbage) is counted by reason (``GateState.rejected``) and sets
+  ``COMMAND_INVALID`` for that tick, and it never displaces the accepted
+  command nor reaches the shutdown checks. Without a key (``auth=None``)
+  nothing is accepted (``NO_KEY``); ``MessageAuth.insecure()`` (the
+  explicit ``--insecure``) skips the tag and says so on every tick
+  (``INSECURE``);
 - **dead-man**: input ``dead_man`` (optional, unconnected = pressed) below
   0.5 -> zero torque at once (``RobotFault.DEAD_MAN``), whatever the
   commands say;
 - **command enable**: the latest accepted command has ``enable == False``
   -> zero torque (``COMMAND_DISABLED``);
-- **well-formed**: a new message (byte-different from the previous one) is
-  accepted only if it decoded (:mod:`~exo_drake.hardware.serializer`), is
-  an ``exo_command``, has ``num_joints == 4`` and 4 finite torques, and --
-  when it is enabled -- answers a status this robot sent recently:
-  ``0 <= last_sent_sequence - status_sequence <= max_status_lag`` (int32
-  wraparound aware; default 3 periods, the watchdog timeout). A command
-  answering a status never sent (another robot's controller, a replayed
-  old command) or one older than that is rejected. A rejected message gives
-  zero torque at that tick (``COMMAND_INVALID``); the next accepted one
-  restores it. The controller clock (``utime``) is not checked, so a
-  restarted controller is accepted at once (its status_sequence still has
-  to answer this robot's recent statuses);
 - **watchdog**: no command accepted for ``timeout`` (default 3 control
   periods: two lost commands are tolerated, the third zeroes the torque),
   and before the first -> zero torque (``COMMAND_STALE``); recovery at the
@@ -81,9 +90,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from exo_drake.hardware.lcmtypes import exo_command
+from exo_drake.hardware.auth import MessageAuth, new_session
+from exo_drake.hardware.link import CommandInbox, Reject, read_command
 from exo_drake.hardware.robot_status import dead_man_pressed, status_tick
-from exo_drake.hardware.serializer import UndecodableMessage, message_key
 from exo_drake.params import ExoParams, ParamError
 
 NUM_JOINTS = 4
@@ -97,7 +106,8 @@ class RobotFault(enum.IntFlag):
 
     NONE = 0
     COMMAND_STALE = 1      # no command accepted within the timeout (or yet)
-    COMMAND_INVALID = 2    # the latest new command message was rejected
+    COMMAND_INVALID = 2    # a received message was rejected at this tick
+    #                        (counted; the accepted command stays)
     DEAD_MAN = 4           # the robot's own dead-man switch is released
     COMMAND_DISABLED = 8   # the latest accepted command has enable = false
     CLIPPED = 16           # a torque was clipped to +-torque_max
@@ -105,10 +115,12 @@ class RobotFault(enum.IntFlag):
     OVERSPEED = 64         # latched: a joint reached the speed shutdown
     OVERTORQUE = 128       # latched: a command reached the drive torque shutdown
     POSITION_LIMIT = 256   # torque pushing a joint beyond its range removed
+    NO_KEY = 512           # no key and not --insecure: no command accepted
+    INSECURE = 1024        # --insecure: commands are not authenticated
 
 
 _SHUTDOWN = RobotFault.E_STOP | RobotFault.OVERSPEED | RobotFault.OVERTORQUE
-_BLOCKING = (RobotFault.COMMAND_STALE | RobotFault.COMMAND_INVALID
+_BLOCKING = (RobotFault.COMMAND_STALE | RobotFault.NO_KEY
              | RobotFault.DEAD_MAN | RobotFault.COMMAND_DISABLED | _SHUTDOWN)
 
 
@@ -121,11 +133,15 @@ class GateState:
     command_enable: bool = False
     status_sequence: int = -1          # answered by the last accepted command
     t_last: float = -math.inf          # context time of the last acceptance
-    last_key: object = None
-    last_invalid: bool = False
+    controller_session: int | None = None  # of the last accepted command
+    command_sequence: int = 0          # sequence of the last accepted command
+    last_batch: int = 0                # CommandInbox.batch read last
+    last_invalid: bool = False         # a message was rejected this tick
     fault: int = int(RobotFault.COMMAND_STALE)
     num_accepted: int = 0
     num_rejected: int = 0
+    rejected: dict = dc.field(default_factory=dict)  # Reject value -> count
+    controller_sessions: int = 0       # controller sessions followed
     last_error: str = ""
     shutdown: int = 0                  # latched RobotFault shutdown bits
     rearm: bool = False                # dead-man released since the trip
@@ -139,20 +155,40 @@ class GateState:
 
 
 class RobotCommandGate(LeafSystem):
-    """Input ``lcm_command`` (abstract, the message the robot loop fixes:
-    the newest received ``exo_command``, or an ``UndecodableMessage``),
-    ``dead_man`` (1, optional), ``e_stop`` (1, optional),
-    ``joint_position`` and ``joint_velocity`` (4 each, optional: the
-    measured joint state). Outputs ``motor_torque`` (4, to the drives),
-    ``fault`` (1, :class:`RobotFault` bits), ``enabled`` (1: torque is
-    being applied), ``shut_down`` (1: a shutdown is latched).
-    ``limits=False`` turns the robot-side limits off (module doc)."""
+    """Input ``lcm_command`` (abstract, a
+    :class:`~exo_drake.hardware.link.CommandInbox` the robot loop fixes:
+    the raw messages received since the last latch), ``dead_man`` (1,
+    optional), ``e_stop`` (1, optional), ``joint_position`` and
+    ``joint_velocity`` (4 each, optional: the measured joint state).
+    Outputs ``motor_torque`` (4, to the drives), ``fault`` (1,
+    :class:`RobotFault` bits), ``enabled`` (1: torque is being applied),
+    ``shut_down`` (1: a shutdown is latched).
 
-    def __init__(self, params: ExoParams, *, timeout: float | None = None,
+    ``auth``: the deployment's key (:class:`~exo_drake.hardware.auth.
+    MessageAuth`), ``MessageAuth.insecure()`` for none, ``None`` = no key
+    given: the gate never enables. ``robot_session``: this robot's session
+    (random if not given; the status publisher must put it in every
+    status). ``limits=False`` turns the robot-side limits off (module
+    doc)."""
+
+    def __init__(self, params: ExoParams, *, auth: MessageAuth | None = None,
+                 robot_session: int | None = None,
+                 timeout: float | None = None,
                  max_status_lag: int | None = None,
                  latch_offset: float | None = None,
                  limits: bool = True) -> None:
         super().__init__()
+        if auth is not None and not isinstance(auth, MessageAuth):
+            raise ParamError("auth: must be a MessageAuth (a key file, or "
+                             "MessageAuth.insecure()) or None")
+        if robot_session is None:
+            robot_session = new_session()
+        if not (isinstance(robot_session, int)
+                and 0 < robot_session < 2 ** 63):
+            raise ParamError(f"robot_session: must be an integer in "
+                             f"(0, 2^63), got {robot_session!r}")
+        self._auth = auth
+        self._robot_session = int(robot_session)
         period = float(params.control_period)
         if timeout is None:
             timeout = 3.0 * period
@@ -190,7 +226,7 @@ class RobotCommandGate(LeafSystem):
         self._q_max = np.array([hip[1], knee[1], hip[1], knee[1]])
 
         self.DeclareAbstractInputPort("lcm_command",
-                                      AbstractValue.Make(exo_command()))
+                                      AbstractValue.Make(CommandInbox()))
         self._dead_man = self.DeclareVectorInputPort("dead_man", BasicVector(1))
         self._e_stop = self.DeclareVectorInputPort("e_stop", BasicVector(1))
         self._q_in = self.DeclareVectorInputPort("joint_position",
@@ -200,8 +236,7 @@ class RobotCommandGate(LeafSystem):
         zeros = np.zeros(NUM_JOINTS)
         zeros.setflags(write=False)
         self._i_state = self.DeclareAbstractState(AbstractValue.Make(GateState(
-            torque=zeros, command=zeros,
-            last_key=message_key(exo_command(), exo_command))))
+            torque=zeros, command=zeros)))
         ticket = {self.all_state_ticket()}
         self.DeclareVectorOutputPort(
             "motor_torque", BasicVector(NUM_JOINTS),
@@ -238,63 +273,88 @@ class RobotCommandGate(LeafSystem):
     def limits(self) -> bool:
         return self._limits
 
+    @property
+    def auth(self) -> MessageAuth | None:
+        return self._auth
+
+    @property
+    def robot_session(self) -> int:
+        return self._robot_session
+
     def gate_state(self, context) -> GateState:
         """The gate's state (counts, last error) for logs and tests."""
         return context.get_abstract_state(self._i_state).get_value()
 
-    # -- validation --------------------------------------------------------
-    def validate(self, msg, last_sent: int):
-        """(torques, enable, status_sequence, error); error None = accept."""
-        if isinstance(msg, UndecodableMessage):
-            return None, None, None, f"undecodable ({msg.error})"
-        if not isinstance(msg, exo_command):
-            return None, None, None, f"not an exo_command: {type(msg).__name__}"
-        try:
-            n = int(msg.num_joints)
-            tau = np.asarray(msg.motor_torque, dtype=float)
-            enable = bool(msg.enable)
-            seq = msg.status_sequence
-        except (TypeError, ValueError, AttributeError) as e:
-            return None, None, None, f"unreadable field ({e})"
-        if n != NUM_JOINTS or tau.shape != (NUM_JOINTS,):
-            return None, None, None, (f"num_joints={n}, motor_torque shape "
-                                      f"{tau.shape}, expected 4")
-        if not np.all(np.isfinite(tau)):
-            return None, None, None, "NaN or inf torque"
-        if not isinstance(seq, (int, np.integer)):
-            return None, None, None, "status_sequence is not an integer"
-        if enable:
-            lag = (last_sent - int(seq)) % _INT32
+    # -- the messages of one inbox ------------------------------------------
+    def _check(self, data: bytes, t: float, last_sent: int, s: GateState):
+        """(changes accepting ``data``, None) or (None, (Reject, detail)):
+        :func:`~exo_drake.hardware.link.read_command`, then the checks
+        against what the gate follows (module doc)."""
+        msg, tau, reject = read_command(data, auth=self._auth,
+                                        robot_session=self._robot_session)
+        if reject is not None:
+            return None, reject
+        session, seq = int(msg.session), int(msg.sequence)
+        fresh = (t - s.t_last) < self._timeout - 1e-9 * self._period
+        if s.controller_session is not None and session != s.controller_session:
+            if fresh:
+                return None, (Reject.OTHER_CONTROLLER,
+                              f"session {session}, following "
+                              f"{s.controller_session}")
+        elif s.controller_session is not None and seq <= s.command_sequence:
+            return None, (Reject.NOT_NEWER, f"sequence {seq}, last accepted "
+                                            f"{s.command_sequence}")
+        if msg.enable:
+            lag = (last_sent - int(msg.status_sequence)) % _INT32
             if lag > self._max_lag:
-                return None, None, None, (
-                    f"status_sequence {seq} does not answer a recent status "
-                    f"(last sent {last_sent}, allowed lag {self._max_lag})")
-        tau = tau.copy()
-        tau.setflags(write=False)
-        return tau, enable, int(seq), None
+                return None, (Reject.NOT_RECENT,
+                              f"status_sequence {msg.status_sequence} does "
+                              f"not answer a recent status (last sent "
+                              f"{last_sent}, allowed lag {self._max_lag})")
+        return dict(command=tau, command_enable=bool(msg.enable),
+                    status_sequence=int(msg.status_sequence), t_last=t,
+                    controller_session=session, command_sequence=seq,
+                    num_accepted=s.num_accepted + 1,
+                    controller_sessions=s.controller_sessions + int(
+                        session != s.controller_session)), None
+
+    def _read_inbox(self, inbox, t: float, s: GateState) -> GateState:
+        """The state after the messages of a new inbox (in order)."""
+        if not isinstance(inbox, CommandInbox):
+            return dc.replace(s, last_invalid=True,
+                              num_rejected=s.num_rejected + 1,
+                              last_error=f"input is a {type(inbox).__name__}, "
+                                         "not a CommandInbox")
+        if inbox.batch == s.last_batch:
+            return dc.replace(s, last_invalid=False)
+        last_sent = status_tick(t, self._period)
+        rejected = dict(s.rejected)
+        n_rejected, error = 0, s.last_error
+        for data in inbox.messages:
+            changes, reject = self._check(bytes(data), t, last_sent, s)
+            if reject is None:
+                s = dc.replace(s, **changes)
+                continue
+            kind, detail = reject
+            rejected[kind.value] = rejected.get(kind.value, 0) + 1
+            n_rejected += 1
+            error = f"{kind.value}: {detail}"
+        return dc.replace(s, last_batch=inbox.batch,
+                          last_invalid=n_rejected > 0, rejected=rejected,
+                          num_rejected=s.num_rejected + n_rejected,
+                          last_error=error)
 
     # -- update ------------------------------------------------------------
     def _update(self, context, state) -> None:
         s: GateState = self.gate_state(context)
         t = context.get_time()
-        msg = self.get_input_port(0).Eval(context)
-        key = message_key(msg, exo_command)
-        changes = {}
-        if key != s.last_key:
-            changes["last_key"] = key
-            last_sent = status_tick(t, self._period)
-            tau, enable, seq, error = self.validate(msg, last_sent)
-            if error is None:
-                changes.update(command=tau, command_enable=enable,
-                               status_sequence=seq, t_last=t,
-                               last_invalid=False,
-                               num_accepted=s.num_accepted + 1)
-            else:
-                changes.update(last_invalid=True, last_error=error,
-                               num_rejected=s.num_rejected + 1)
-        s = dc.replace(s, **changes)
+        s = self._read_inbox(self.get_input_port(0).Eval(context), t, s)
         pressed = dead_man_pressed(self._dead_man, context)
         fault = RobotFault.NONE
+        if self._auth is None:
+            fault |= RobotFault.NO_KEY
+        elif not self._auth.secure:
+            fault |= RobotFault.INSECURE
         if (t - s.t_last) >= self._timeout - 1e-9 * self._period:
             fault |= RobotFault.COMMAND_STALE
         if s.last_invalid:

@@ -30,7 +30,10 @@ pressed (the simulated person keeps the switch pressed). Input
 shutdown (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`).
 ``enable`` of the message is "dead-man pressed and not shut down".
 ``has_horizontal_grf`` is fixed at construction (force plates: true; FSR
-insoles: false).
+insoles: false), and so is ``session``: the robot side's session (the
+command gate's ``robot_session``, :mod:`~exo_drake.hardware.link`). The
+message's ``tag`` is zeros: the loop that publishes it signs it
+(:meth:`~exo_drake.hardware.auth.MessageAuth.sign`).
 """
 
 from __future__ import annotations
@@ -74,11 +77,12 @@ class RobotStatusEncoder(LeafSystem):
     Abstract output ``lcm_status`` (``exo_status``), computed when the
     publisher evaluates it (module doc)."""
 
-    def __init__(self, params: ExoParams, *, has_horizontal_grf: bool = True
-                 ) -> None:
+    def __init__(self, params: ExoParams, *, has_horizontal_grf: bool = True,
+                 session: int = 0) -> None:
         super().__init__()
         self._period = float(params.control_period)
         self._horizontal = bool(has_horizontal_grf)
+        self._session = int(session)
         for name, n in SENSOR_PORTS.items():
             self.DeclareVectorInputPort(name, BasicVector(n))
         self._dead_man = self.DeclareVectorInputPort("dead_man", BasicVector(1))
@@ -111,6 +115,8 @@ class RobotStatusEncoder(LeafSystem):
         shut_down = (self._shut_down.HasValue(context)
                      and not float(self._shut_down.Eval(context)[0]) < 0.5)
         msg.enable = dead_man_pressed(self._dead_man, context) and not shut_down
+        msg.session = self._session
+        msg.tag = bytes(32)
         return msg
 
     def _calc(self, context, output) -> None:

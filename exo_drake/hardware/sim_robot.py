@@ -9,16 +9,19 @@ cannot tell the difference::
     station (make_station: exo + person + cuffs + drives + sensors)
       SENSOR_PORTS -> RobotStatusEncoder -> lcm_status (output)
                       (+ dead_man)
-    lcm_command (input: the newest received exo_command)
-      -> RobotCommandGate (dead-man, e-stop, enable, watchdog,
-                           status_sequence, +-80 Nm, speed / drive-torque
-                           shutdown and joint position limits on the
-                           station's encoders; latched at 2 % of a period)
+    lcm_command (input: the command messages received, a CommandInbox)
+      -> RobotCommandGate (authenticated, newest valid command; dead-man,
+                           e-stop, enable, watchdog, status_sequence,
+                           +-80 Nm, speed / drive-torque shutdown and joint
+                           position limits on the station's encoders;
+                           latched at 2 % of a period)
       -> station motor_torque                (shut_down -> status enable)
 
 The Diagram does no LCM I/O: the robot loop (:class:`~exo_drake.hardware.
-robot_loop.RobotLoop`) publishes ``lcm_status`` once per control period
-and fixes the newest received command on ``lcm_command`` before the latch.
+robot_loop.RobotLoop`) publishes ``lcm_status`` once per control period,
+signed with the gate's key (``SimRobot.auth``), and fixes the command
+messages received on ``lcm_command`` before the latch. The status carries
+the gate's ``robot_session``.
 
 Exported ports: inputs ``lcm_command``, ``dead_man`` (1, optional:
 unconnected = pressed; it feeds both the status's ``enable`` and the gate),
@@ -47,6 +50,7 @@ from typing import Any
 
 from pydrake.systems.framework import DiagramBuilder
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.robot_safety import RobotCommandGate
 from exo_drake.hardware.robot_status import RobotStatusEncoder
 from exo_drake.params import ExoParams, ParamError
@@ -68,6 +72,15 @@ class SimRobot:
     params: ExoParams          # the subject-fitted parameters (station.params)
     latch_offset: float        # s after each tick at which the gate latches
 
+    @property
+    def auth(self) -> MessageAuth | None:
+        """The gate's key (``None``: no key, the gate never enables)."""
+        return self.gate.auth
+
+    @property
+    def robot_session(self) -> int:
+        return self.gate.robot_session
+
     def set_initial_state(self, root_context, t: float = 0.0) -> None:
         """The station's consistent start (before ``Initialize()``)."""
         self.station.set_initial_state(root_context, t)
@@ -75,6 +88,8 @@ class SimRobot:
 
 def make_sim_robot_diagram(
         scenario: Scenario, params: ExoParams | None = None, *,
+        auth: MessageAuth | None = None,
+        robot_session: int | None = None,
         timeout: float | None = None,
         max_status_lag: int | None = None,
         latch_offset: float | None = None,
@@ -83,7 +98,10 @@ def make_sim_robot_diagram(
     """Build the simulated exo over LCM (module doc).
 
     ``params``: exo parameters before the subject fit (as
-    :func:`~exo_drake.station.make_station`). ``timeout`` / ``max_status_lag``:
+    :func:`~exo_drake.station.make_station`). ``auth`` / ``robot_session``:
+    the gate's key and session (:class:`~exo_drake.hardware.robot_safety.
+    RobotCommandGate`; ``auth=None``: no key, never enabled).
+    ``timeout`` / ``max_status_lag``:
     robot-side command watchdog (default 3 control periods / 3 statuses).
     ``robot_limits``: the gate's shutdowns and position limits (on by
     default, as on the X2). With ``builder`` the Diagram is also added to it. Raises
@@ -101,11 +119,14 @@ def make_sim_robot_diagram(
             f"latch_offset: must be shorter than the plant time_step "
             f"{scenario.time_step:g} s, got {latch_offset:g} s")
     sd = station.diagram
+    gate = RobotCommandGate(
+        p, auth=auth, robot_session=robot_session, timeout=timeout,
+        max_status_lag=max_status_lag, latch_offset=latch_offset,
+        limits=robot_limits)
     encoder = b.AddNamedSystem("status_encoder", RobotStatusEncoder(
-        p, has_horizontal_grf=scenario.sensors.grf_mode == "force_plate"))
-    gate = b.AddNamedSystem("command_gate", RobotCommandGate(
-        p, timeout=timeout, max_status_lag=max_status_lag,
-        latch_offset=latch_offset, limits=robot_limits))
+        p, has_horizontal_grf=scenario.sensors.grf_mode == "force_plate",
+        session=gate.robot_session))
+    b.AddNamedSystem("command_gate", gate)
     for name in SENSOR_PORTS:
         b.Connect(sd.GetOutputPort(name), encoder.GetInputPort(name))
     for name in ("joint_position", "joint_velocity"):

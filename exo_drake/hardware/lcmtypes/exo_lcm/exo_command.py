@@ -15,11 +15,11 @@ class exo_command(object):
     Units SI; joint order: left hip, left knee, right hip, right knee.
     """
 
-    __slots__ = ["utime", "status_sequence", "num_joints", "motor_torque", "enable", "controller_mode", "fault_bits"]
+    __slots__ = ["utime", "status_sequence", "num_joints", "motor_torque", "enable", "controller_mode", "fault_bits", "session", "sequence", "robot_session", "tag"]
 
-    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "boolean", "int8_t", "int32_t"]
+    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "boolean", "int8_t", "int32_t", "int64_t", "int64_t", "int64_t", "byte"]
 
-    __dimensions__ = [None, None, None, ["num_joints"], None, None, None]
+    __dimensions__ = [None, None, None, ["num_joints"], None, None, None, None, None, None, [32]]
 
     def __init__(self):
         self.utime = 0
@@ -73,6 +73,35 @@ class exo_command(object):
         LCM Type: int32_t
         """
 
+        self.session = 0
+        """
+        Random, drawn at each start of the controller: the robot side follows
+        one controller (another is taken only after this one fell silent).
+        LCM Type: int64_t
+        """
+
+        self.sequence = 0
+        """
+        +1 per command the controller publishes (from 1): the robot side
+        accepts only commands newer than the last one it accepted.
+        LCM Type: int64_t
+        """
+
+        self.robot_session = 0
+        """
+        `session` of the exo_status this command answers: commands answering
+        another run of the robot side are refused.
+        LCM Type: int64_t
+        """
+
+        self.tag = b""
+        """
+        HMAC-SHA256 with the deployment's key over the encoded message without
+        these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+        untagged (an --insecure controller). Must stay the last field.
+        LCM Type: byte[32]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -83,7 +112,8 @@ class exo_command(object):
     def _encode_one(self, buf):
         buf.write(struct.pack(">qib", self.utime, self.status_sequence, self.num_joints))
         buf.write(struct.pack('>%dd' % self.num_joints, *self.motor_torque[:self.num_joints]))
-        buf.write(struct.pack(">bbi", self.enable, self.controller_mode, self.fault_bits))
+        buf.write(struct.pack(">bbiqqq", self.enable, self.controller_mode, self.fault_bits, self.session, self.sequence, self.robot_session))
+        buf.write(bytearray(self.tag[:32]))
 
     @staticmethod
     def decode(data: bytes):
@@ -101,13 +131,14 @@ class exo_command(object):
         self.utime, self.status_sequence, self.num_joints = struct.unpack(">qib", buf.read(13))
         self.motor_torque = struct.unpack('>%dd' % self.num_joints, buf.read(self.num_joints * 8))
         self.enable = bool(struct.unpack('b', buf.read(1))[0])
-        self.controller_mode, self.fault_bits = struct.unpack(">bi", buf.read(5))
+        self.controller_mode, self.fault_bits, self.session, self.sequence, self.robot_session = struct.unpack(">biqqq", buf.read(29))
+        self.tag = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if exo_command in parents: return 0
-        tmphash = (0x8ccd9d99881b6b) & 0xffffffffffffffff
+        tmphash = (0x7f5f8a0765ec3f48) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -19,11 +19,11 @@ class exo_status(object):
     backward (reclining).
     """
 
-    __slots__ = ["utime", "sequence", "num_joints", "joint_position", "joint_velocity", "joint_torque", "backpack_pitch", "backpack_rate", "grf_left", "grf_right", "has_horizontal_grf", "enable"]
+    __slots__ = ["utime", "sequence", "num_joints", "joint_position", "joint_velocity", "joint_torque", "backpack_pitch", "backpack_rate", "grf_left", "grf_right", "has_horizontal_grf", "enable", "session", "tag"]
 
-    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double", "double", "double", "boolean", "boolean"]
+    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double", "double", "double", "boolean", "boolean", "int64_t", "byte"]
 
-    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], None, None, [2], [2], None, None]
+    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], None, None, [2], [2], None, None, None, [32]]
 
     def __init__(self):
         self.utime = 0
@@ -94,6 +94,22 @@ class exo_status(object):
         LCM Type: boolean
         """
 
+        self.session = 0
+        """
+        Random, non-zero, drawn at each start of the robot side: a command must
+        name it (exo_command.robot_session), so commands recorded in another run
+        are refused, and the controller follows one robot's stream.
+        LCM Type: int64_t
+        """
+
+        self.tag = b""
+        """
+        HMAC-SHA256 with the deployment's key over the encoded message without
+        these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+        untagged (an --insecure robot side). Must stay the last field.
+        LCM Type: byte[32]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -109,7 +125,8 @@ class exo_status(object):
         buf.write(struct.pack(">dd", self.backpack_pitch, self.backpack_rate))
         buf.write(struct.pack('>2d', *self.grf_left[:2]))
         buf.write(struct.pack('>2d', *self.grf_right[:2]))
-        buf.write(struct.pack(">bb", self.has_horizontal_grf, self.enable))
+        buf.write(struct.pack(">bbq", self.has_horizontal_grf, self.enable, self.session))
+        buf.write(bytearray(self.tag[:32]))
 
     @staticmethod
     def decode(data: bytes):
@@ -133,12 +150,14 @@ class exo_status(object):
         self.grf_right = struct.unpack('>2d', buf.read(16))
         self.has_horizontal_grf = bool(struct.unpack('b', buf.read(1))[0])
         self.enable = bool(struct.unpack('b', buf.read(1))[0])
+        self.session = struct.unpack(">q", buf.read(8))[0]
+        self.tag = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if exo_status in parents: return 0
-        tmphash = (0xba0b4d4e73ab3d6d) & 0xffffffffffffffff
+        tmphash = (0x483018d215defd48) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
