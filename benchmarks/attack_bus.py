@@ -239,7 +239,7 @@ def robot_run(url: str, duration: float, auth) -> dict:
     from exo_drake.hardware.robot_loop import (RobotLoop,  # noqa: PLC0415
                                                run_realtime)
     from exo_drake.hardware.sim_robot import make_sim_robot_diagram  # noqa: PLC0415
-    from exo_drake.station.scenario import load_scenario  # noqa: PLC0415
+    from exo_drake.config.scenario import load_scenario  # noqa: PLC0415
 
     scenario = load_scenario(None, [f"duration={duration}"])
     robot = make_sim_robot_diagram(scenario, **_kwargs(make_sim_robot_diagram,
@@ -283,7 +283,7 @@ def _stop(p) -> None:
 
 def _controller(url: str, tmp: Path, key: Path | None):
     out = tmp / "hardware.out"
-    cmd = [sys.executable, "-m", "exo_drake.cli", "hardware", "--lcm-url", url,
+    cmd = [sys.executable, "-m", "exo_drake.cli.main", "hardware", "--lcm-url", url,
            "--watchdog", "0.2", "--timing", "--log", str(tmp / "online.npz")]
     if key is not None:
         cmd += ["--key", str(key)]

@@ -55,7 +55,7 @@ def _limit() -> None:
 
 def _run(args, cwd: Path, timeout=900, env=None):
     """(returncode, stdout, stderr, peak RSS in MB) of ``exo-drake ARGS``."""
-    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli", *args],
+    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main", *args],
                          cwd=cwd, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, preexec_fn=_limit,
                          env={**os.environ, **(env or {})})
@@ -71,7 +71,7 @@ def _run(args, cwd: Path, timeout=900, env=None):
 
 def _peak_run(args, cwd: Path):
     """Like :func:`_run`, peak RSS of that child alone (``wait4``)."""
-    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli", *args],
+    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main", *args],
                          cwd=cwd, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, preexec_fn=_limit)
     err = p.stderr.read()
@@ -162,7 +162,7 @@ def path_escape(tmp: Path) -> dict:
 
 
 def meshcat(tmp: Path) -> dict:
-    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli", "simulate",
+    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main", "simulate",
                           "--meshcat", "--duration", "3", "--out",
                           str(tmp / "run")], cwd=tmp, stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, preexec_fn=_limit)

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_drake.hardware.lcm_log import read_log
-from exo_drake.station.scenario import load_scenario
+from exo_drake.config.scenario import load_scenario
 
 RUN_FILES = {"simulate": ("scenario.yaml", "log.npz", "metrics.json"),
              "lockstep": ("scenario.yaml", "log.npz", "metrics.json",
@@ -53,7 +53,7 @@ SIZES_KB = {"simulate": (16, 128, 256, 288, 292, 296, 300, 304, 308, 312,
 
 
 def _exo(args, **kw):
-    return subprocess.run([sys.executable, "-m", "exo_drake.cli", *args],
+    return subprocess.run([sys.executable, "-m", "exo_drake.cli.main", *args],
                           capture_output=True, text=True, **kw)
 
 
@@ -160,7 +160,7 @@ def kill_experiment(tmp: Path) -> dict:
     p = _exo([*EXPERIMENT, "--out", str(ref)], timeout=1800)
     ref_wall = time.perf_counter() - t0
     assert p.returncode == 0, p.stderr[-2000:]
-    proc = subprocess.Popen([sys.executable, "-m", "exo_drake.cli",
+    proc = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main",
                              *EXPERIMENT, "--out", str(out)],
                             stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)

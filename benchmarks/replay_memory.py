@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="replay-memory-") as tmp:
         tmp = Path(tmp)
         base_dir = tmp / "base"
-        p = subprocess.run([sys.executable, "-m", "exo_drake.cli",
+        p = subprocess.run([sys.executable, "-m", "exo_drake.cli.main",
                             "sim-hardware", "--lockstep", "--duration",
                             str(args.duration), "--out", str(base_dir)],
                            capture_output=True, text=True)
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
             size = log.stat().st_size
             t0 = time.perf_counter()
             proc = subprocess.Popen(
-                [sys.executable, "-m", "exo_drake.cli", "replay", str(log),
+                [sys.executable, "-m", "exo_drake.cli.main", "replay", str(log),
                  "--scenario", str(base_dir / "scenario.yaml"), "--no-plots",
                  "--out", str(tmp / f"replay{n}")],
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT)

@@ -24,7 +24,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
-from exo_drake.cli import main
+from exo_drake.cli.main import main
 from exo_drake.hardware.auth import (AuthError, MessageAuth,
                                      generate_key_file, load_key_file,
                                      new_session)
@@ -33,10 +33,10 @@ from exo_drake.hardware.interface import make_hardware_diagram
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.hardware.link import CommandInbox, answers_status
 from exo_drake.hardware.robot_safety import RobotCommandGate, RobotFault
-from exo_drake.lockstep import Lockstep
-from exo_drake.params import load_params
+from exo_drake.runs.lockstep import Lockstep
+from exo_drake.config.params import load_params
 from exo_drake.ports import Fault
-from exo_drake.station.scenario import load_scenario
+from exo_drake.config.scenario import load_scenario
 from test_hardware_interface import controller_diagram
 
 PARAMS = load_params()

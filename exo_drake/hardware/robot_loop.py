@@ -23,7 +23,7 @@ answers_status`: authentic, this robot's session, naming status k), so a
 forged or garbage message cannot cut it short; which command is applied
 is the gate's decision (:mod:`~exo_drake.hardware.robot_safety`).
 
-In lockstep (:mod:`~exo_drake.lockstep`) the controller answers
+In lockstep (:mod:`~exo_drake.runs.lockstep`) the controller answers
 in zero time, so status k's answer is always the command latched at tick
 k. In real time (:func:`run_realtime`) the robot waits for it at most
 ``command_wait`` (default 0.8 h: a CANopen master must have the command
@@ -64,7 +64,7 @@ from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
 from exo_drake.hardware.link import CommandInbox, answers_status
 from exo_drake.hardware.loop_stats import TickTiming
 from exo_drake.hardware.sim_robot import SimRobot
-from exo_drake.params import ParamError
+from exo_drake.config.params import ParamError
 
 COMMAND_WAIT_FRACTION = 0.8  # of the control period
 MAX_COMMAND_WAIT = 1.0       # s
