@@ -4,6 +4,7 @@ issue's ordering test (Table VI stance ordering, swing parity)."""
 
 import dataclasses as dc
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -84,13 +85,60 @@ def test_tiny_transparency_run_writes_report(tiny, capsys):
     assert wc.sensors.torque_noise_std == 0.1
 
 
-def test_second_run_into_the_same_out_is_refused(tiny, capsys):
+def _numbers(res: dict) -> dict:
+    """results.json without what changes from run to run (wall times,
+    real-time factors, the command line)."""
+    rows = [{k: v for k, v in t.items()
+             if k not in ("wall_time_s", "realtime_factor", "out_dir")}
+            for t in res["tasks"]]
+    return {"transparency": res["transparency"], "tasks": rows,
+            "failed": res["failed"]}
+
+
+def test_a_killed_experiment_resumes_to_the_same_report(tiny, tmp_path,
+                                                        capsys):
+    # The run folder of an experiment killed while its WECC trial ran (as
+    # run_folder.py leaves one: scenario.yaml, the last checkpoint of the
+    # log, a temporary file, no metrics, no complete.json; no report yet).
+    # The same command again runs only that trial and reports the numbers
+    # of the uninterrupted run.
+    out, _, res = tiny
+    shutil.copytree(out, tmp_path / "killed")
+    killed = tmp_path / "killed"
+    wecc = killed / "trials/transparency/wecc/mean/trial1"
+    for f in ("complete.json", "metrics.json", "report.md", "results.json"):
+        for d in (wecc, killed):
+            (d / f).unlink(missing_ok=True)
+    (wecc / ".metrics.json.partial").write_text("{")
+    nodrive = killed / "trials/transparency/no-drive/mean/trial1/log.npz"
+    mtime = nodrive.stat().st_mtime_ns
+    capsys.readouterr()
+    assert main([*TINY, "--out", str(killed)]) == 0
+    err = capsys.readouterr().err
+    assert ("2 trial(s) complete there are analysed from their run folders, "
+            "1 unfinished one(s) run again") in err
+    assert nodrive.stat().st_mtime_ns == mtime          # not run again
+    assert (wecc / "complete.json").is_file()            # run again, whole
+    assert not (wecc / ".metrics.json.partial").exists()
+    again = json.loads((killed / "results.json").read_text())
+    assert _numbers(again) == _numbers(res)
+    # and a third time: everything complete, nothing runs, same numbers
+    assert main([*TINY, "--out", str(killed)]) == 0
+    assert "3 trial(s) complete" in capsys.readouterr().err
+    assert _numbers(json.loads((killed / "results.json").read_text())) == \
+        _numbers(res)
+
+
+def test_other_flags_into_the_same_out_are_refused(tiny, capsys):
     out, _, res = tiny
     log = out / "trials/transparency/wecc/mean/trial1/log.npz"
     mtime = log.stat().st_mtime_ns
-    assert main([*TINY, "--out", str(out)]) == 2
+    argv = [*TINY, "--out", str(out)]
+    argv[argv.index("--duration") + 1] = "7"
+    assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "3 trial folder(s) already hold a run" in err and "--overwrite" in err
+    assert "3 trial folder(s) hold a run of another scenario" in err
+    assert "--overwrite" in err
     assert log.stat().st_mtime_ns == mtime
 
 

@@ -5,6 +5,8 @@ run folders, config files and overrides, a full disk and Ctrl-C at start-up
 import errno
 import json
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -13,7 +15,9 @@ import exo_drake.runs.simulation as simulation
 from exo_drake.cli.main import main
 from exo_drake.cli import sim_hardware
 from exo_drake.runs.run_folder import (LOCK_NAME, RunFolder, RunFolderError,
-                                       fresh_default_folder, save_npz)
+                                       atomic_output, fresh_default_folder,
+                                       is_complete, mark_complete, save_npz,
+                                       write_text)
 
 
 def test_claim_creates_locks_and_releases(tmp_path):
@@ -71,6 +75,68 @@ def test_full_disk_names_the_file_and_leaves_no_partial(tmp_path, monkeypatch):
                        r"\(No space left on device\)"):
         save_npz(tmp_path / "log.npz", {"t": np.zeros(3)})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_writes_are_whole_or_absent_and_runs_marked_complete(tmp_path):
+    write_text(tmp_path / "metrics.json", '{"a": 1}')
+    save_npz(tmp_path / "log.npz", {"t": np.arange(3.0)})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log.npz",
+                                                          "metrics.json"]
+    assert not is_complete(tmp_path)                  # not marked yet
+    mark_complete(tmp_path, ["metrics.json", "log.npz"])
+    assert is_complete(tmp_path)
+    # a file changed behind the marker's back: no longer complete
+    (tmp_path / "metrics.json").write_text('{"a": 12}')
+    assert not is_complete(tmp_path)
+    (tmp_path / "complete.json").write_text("{")      # unreadable marker
+    assert not is_complete(tmp_path)
+    with pytest.raises(RunFolderError, match="missing, the run is not"):
+        mark_complete(tmp_path, ["exo.lcmlog"])
+    # an error inside the write leaves the old file and no temporary one
+    with pytest.raises(ValueError):
+        with atomic_output(tmp_path / "metrics.json") as tmp:
+            tmp.write_text("half")
+            raise ValueError("stop")
+    assert (tmp_path / "metrics.json").read_text() == '{"a": 12}'
+    assert not list(tmp_path.glob(".*partial"))
+
+
+# A real write error: a file-size limit (RLIMIT_FSIZE) makes write() fail
+# with EFBIG past N bytes, as a full disk fails with ENOSPC, in a child
+# process (the limit is per process).
+_LIMITED = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, ({n}, {n}))
+sys.argv = ["exo-drake", *{argv!r}]
+from exo_drake.cli.main import main
+sys.exit(main())
+"""
+
+
+def _limited(tmp_path, n: int, argv) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c",
+                           _LIMITED.format(n=n, argv=list(argv))],
+                          capture_output=True, text=True, cwd=tmp_path)
+
+
+@pytest.mark.parametrize("command, limit, failing", [
+    (["simulate"], 20_000, "log.npz"),                 # the log (~30 kB)
+    (["sim-hardware", "--lockstep"], 4_000, "exo.lcmlog"),
+])
+def test_a_run_that_cannot_write_is_never_marked_complete(
+        tmp_path, command, limit, failing):
+    out = tmp_path / "run"
+    p = _limited(tmp_path, limit, [*command, "--duration", "0.2", "--out",
+                                   str(out)])
+    assert p.returncode != 0
+    msg = _one_line_error(p.stderr.strip())
+    assert f"{out / failing}: cannot write (File too large)" in msg, msg
+    # nothing truncated, nothing temporary, not complete
+    assert not is_complete(out)
+    assert not list(out.glob(".*partial")) and not list(out.glob("*partial*"))
+    assert sorted(f.name for f in out.iterdir()
+                  if not f.name.startswith(".")) == ["scenario.yaml"]
 
 
 def test_default_folder_names_never_collide(tmp_path):

@@ -8,7 +8,8 @@ import pytest
 
 from exo_drake.station.anthropometry import fitted_link_lengths
 from exo_drake.experiments.batch.sweep import (SweepConfig, SweepError,
-                                               _scenario_text, axes_of)
+                                               axes_of)
+from exo_drake.runs.run_folder import scenario_text
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, SHORTHANDS,
                                        SHORTHAND_FIELDS, Scenario,
                                        ScenarioError, load_scenario,
@@ -228,7 +229,7 @@ def test_an_old_flat_run_folder_loads_through_the_shorthands(tmp_path):
     f.write_text(FLAT_DEFAULT)
     assert load_scenario(f) == Scenario()
     # a sweep resuming such a folder compares it as the loader reads it
-    assert _scenario_text(f) == scenario_to_yaml(Scenario())
+    assert scenario_text(f) == scenario_to_yaml(Scenario())
     f.write_text(FLAT_DEFAULT.replace("controller: wecc", "controller: simplified")
                  .replace("mode: transparent", "mode: haptic")
                  .replace("time_step: 0.0015", "time_step: 0.001"))

@@ -19,7 +19,7 @@ from exo_drake.experiments.protocol.experiment import (DEFAULT_NOISE_NM,
                                                        plan_friction,
                                                        plan_trials,
                                                        run_planned,
-                                                       taken_trial_folders)
+                                                       resume_trials)
 from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
                                                            CSV_COLUMNS_DOC,
                                                            identify_friction)
@@ -275,18 +275,27 @@ def run(args: argparse.Namespace) -> int:
     if args.report_only:
         cfg.command = _original_command(args.out) + " (report rebuilt by: " \
             + cfg.command + ")"
-    elif not args.overwrite:
-        taken = taken_trial_folders(trials)
-        if taken:
+    resumed = None
+    if not args.overwrite and not args.report_only:
+        # a rerun into the same --out runs only what is not complete
+        resumed = resume_trials(trials)
+        if resumed.other:
             print(f"exo-drake experiment: error: --out {args.out}: "
-                  f"{len(taken)} trial folder(s) already hold a run (e.g. "
-                  f"{taken[0]}); --overwrite replaces them, --report-only "
-                  "re-analyses them, or choose another --out", file=sys.stderr)
+                  f"{len(resumed.other)} trial folder(s) hold a run of "
+                  f"another scenario (e.g. {resumed.other[0]}: other flags "
+                  "than this command's); the same flags resume the "
+                  "experiment, --overwrite replaces them, or choose another "
+                  "--out", file=sys.stderr)
             return 2
+        trials = resumed.trials
     if args.overwrite and not args.report_only:
         trials = [dc.replace(t, overwrite=True) for t in trials]
-    # --report-only rewrites the report of the run it re-analyses
-    folder = _claim(args.out, overwrite=args.overwrite or args.report_only,
+    # --report-only rewrites the report of the run it re-analyses, and so
+    # does a resumed run (the report of a folder with no trial of this
+    # command is not replaced)
+    resuming = resumed is not None and (resumed.complete or resumed.partial)
+    folder = _claim(args.out, overwrite=(args.overwrite or args.report_only
+                                         or bool(resuming)),
                     files=REPORT_FILES)
     if folder is None:
         return 2
@@ -295,6 +304,11 @@ def run(args: argparse.Namespace) -> int:
     where = (f"the Dask cluster at {cfg.scheduler}" if cfg.scheduler else
              f"{min(cfg.n_jobs, max(1, len(trials) + len(chirps)))} local "
              "worker(s)")
+    if resuming:
+        print(f"resuming {args.out}: {resumed.complete} trial(s) complete "
+              f"there are analysed from their run folders, "
+              f"{resumed.partial} unfinished one(s) run again",
+              file=sys.stderr)
     print(f"{len(trials)} trial(s) and {len(chirps)} friction chirp(s) on "
           f"{where} -> {args.out}", file=sys.stderr)
     try:

@@ -31,6 +31,7 @@ from exo_drake.runs.lockstep import (controller_mode_of, make_controller_side,
                                      scenario_controller)
 from exo_drake.config.params import ParamError
 from exo_drake.ports import Fault, format_fault_counts
+from exo_drake.runs.run_folder import RunFolderError, save_npz
 from exo_drake.runs.simulation import SigtermAsInterrupt
 
 HELP = "run the controller Diagram against the exo over LCM, in real time"
@@ -87,8 +88,8 @@ def write_tick_log(path: str, rows: list[dict], period: float, *,
              (rows[0] if rows else {})}
     ticks = np.array([r["_tick"] for r in rows], dtype=np.int64)
     stack.pop("_tick", None)
-    np.savez(path, t=ticks * period, tick=ticks,
-             authenticated=np.array(bool(authenticated)), **stack)
+    save_npz(path, dict(t=ticks * period, tick=ticks,
+                        authenticated=np.array(bool(authenticated)), **stack))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -141,8 +142,11 @@ def run(args: argparse.Namespace) -> int:
         if loop.run(args.duration):
             print("interrupted")
     if side is not None:
-        write_tick_log(args.log, rows, params.control_period,
-                       authenticated=auth.secure)
+        try:
+            write_tick_log(args.log, rows, params.control_period,
+                           authenticated=auth.secure)
+        except RunFolderError as e:
+            raise fail("hardware", f"--log: {e}")
         print(f"{len(rows)} ticks of controller signals written to {args.log}")
     faults = format_fault_counts(counts)
     print(f"{loop.num_received} statuses received, {loop.num_answered} "

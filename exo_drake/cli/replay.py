@@ -33,6 +33,8 @@ from exo_drake.runs.lockstep import controller_mode_of, scenario_controller
 from exo_drake.logs.summary import format_table
 from exo_drake.runs.replay import (ReplayError, estimate_only_metrics,
                                    replay_log)
+from exo_drake.runs.run_folder import (COMPLETE_NAME, RunFolderError,
+                                      mark_complete, save_npz, write_text)
 from exo_drake.runs.simulation import compute_metrics
 
 HELP = ("replay an LCM log (exo_status/exo_command) through the controller "
@@ -130,10 +132,16 @@ def run(args: argparse.Namespace) -> int:
                           "watchdog's zero commands are not replayed"),
         "online_answers": r.answers.as_dict(),
     }
-    out.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out / "log.npz", **log)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    plots = [] if args.no_plots else write_plots(log, out, scenario)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / COMPLETE_NAME).unlink(missing_ok=True)
+        save_npz(out / "log.npz", log)
+        write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        plots = [] if args.no_plots else write_plots(log, out, scenario)
+        mark_complete(out, ["log.npz", "metrics.json",
+                            *(p.name for p in plots)])
+    except (OSError, RunFolderError) as e:
+        raise fail("replay", f"--out: {getattr(e, 'strerror', None) or e}")
 
     shown = json.loads(json.dumps(metrics), parse_constant=float)
     for joint in (shown.get("interaction_torque_nm_per_kg") or {}).values():

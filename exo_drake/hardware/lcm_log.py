@@ -37,8 +37,6 @@ import struct
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
 
-import lcm as lcm_py
-
 from exo_drake.hardware.interface import COMMAND_CHANNEL, STATUS_CHANNEL
 
 # An lcm-gen message starts with its 8-byte fingerprint; both exo messages
@@ -73,37 +71,64 @@ def message_utime(data: bytes) -> int | None:
 
 class LcmLogRecorder:
     """Writes every message on ``channels`` of a ``DrakeLcm`` to an LCM
-    event log (messages are dispatched when anyone calls
+    event log at ``path`` (messages are dispatched when anyone calls
     ``HandleSubscriptions`` on that ``DrakeLcm``, e.g. the loops of the
-    lockstep run). Event timestamp = the
-    message's ``utime`` (the last timestamp for an undecodable one)."""
+    lockstep run). Event timestamp = the message's ``utime`` (the last
+    timestamp for an undecodable one).
+
+    The events are written here in ``lcm.EventLog``'s format (the module
+    doc's header, event numbers from 0) through Python's buffered file, so
+    a failed write (a full disk) is an ``OSError`` and not a short file
+    without a word: the first one stops the recording, :attr:`error` keeps
+    it and :meth:`close` raises it. (``lcm.EventLog.write_event`` left a
+    truncated log and an error naming no file on a full disk.) The caller
+    decides where ``path`` is: the lockstep run records to a temporary
+    name and renames it when the run is on disk (``runs/run_folder.py``)."""
 
     def __init__(self, drake_lcm, path: str | Path,
                  channels: Iterable[str] = (STATUS_CHANNEL, COMMAND_CHANNEL)
                  ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._log = lcm_py.EventLog(str(self.path), "w", overwrite=True)
+        self._file = open(self.path, "wb")
         self._last = 0
         self.num_events = 0
+        self.error: OSError | None = None
         for ch in channels:
             drake_lcm.Subscribe(ch, self._handler(ch))
 
     def _handler(self, channel: str):
+        raw = channel.encode("ascii")
+
         def handle(data: bytes) -> None:
-            if self._log is None:
+            if self._file is None or self.error is not None:
                 return
             ts = message_utime(data)
             ts = self._last if ts is None else ts
             self._last = ts
-            self._log.write_event(int(ts), channel, bytes(data))
+            data = bytes(data)
+            try:
+                self._file.write(_HEADER.pack(_SYNC, self.num_events, int(ts),
+                                              len(raw), len(data)))
+                self._file.write(raw)
+                self._file.write(data)
+            except OSError as e:
+                self.error = e
+                return
             self.num_events += 1
         return handle
 
     def close(self) -> None:
-        if self._log is not None:
-            self._log.close()
-            self._log = None
+        """Flush and close the file; raises the first write error (once)."""
+        if self._file is None:
+            return
+        f, self._file = self._file, None
+        try:
+            f.close()
+        except OSError as e:
+            self.error = self.error or e
+        if self.error is not None:
+            raise self.error
 
 
 class LogFile:

@@ -64,14 +64,16 @@ from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.encoder import ControllerMode
 from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
                                           make_hardware_diagram)
-from exo_drake.hardware.lcm_log import LcmLogRecorder, read_events
+from exo_drake.hardware.lcm_log import LcmLogRecorder, LogFile
 from exo_drake.hardware.loop_stats import AnswerStats, TickTiming
 from exo_drake.hardware.robot_loop import RobotLoop
 from exo_drake.hardware.robot_safety import RobotFault
 from exo_drake.hardware.sim_robot import SimRobot, make_sim_robot_diagram
 from exo_drake.hardware.tick_sampler import TickSampler
 from exo_drake.config.params import ExoParams, load_params
-from exo_drake.runs.run_folder import RunFolder, save_npz, write_text
+from exo_drake.runs.run_folder import (RunFolder, RunFolderError, commit,
+                                      mark_complete, partial_name, save_npz,
+                                      write_text)
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS, Fault,
                              bit_counts)
 from exo_drake.runs.simulation import (CONTROLLER_LOGS, STATION_LOGS,
@@ -399,13 +401,16 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
 def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
                   command_channel, robot_timeout, robot_limits, progress, auth
                   ) -> LockstepResult:
-    lcm_path = None
+    lcm_path = recording = None
     if out is not None:
         write_text(out / "scenario.yaml", scenario_to_yaml(scenario))
         if record_lcm:
+            # recorded under a temporary name, renamed once the run's other
+            # files are on disk (runs/run_folder.py)
             lcm_path = out / LCM_LOG_NAME
+            recording = partial_name(lcm_path)
     ls = Lockstep(scenario, params, status_channel=status_channel,
-                  command_channel=command_channel, record=lcm_path,
+                  command_channel=command_channel, record=recording,
                   robot_timeout=robot_timeout, robot_limits=robot_limits,
                   auth=auth)
     bar = progress_bar(scenario.duration) if progress else None
@@ -421,7 +426,12 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
         wall = time.perf_counter() - wall0
         if bar is not None:
             bar.close()
-        ls.close()
+        try:
+            ls.close()
+        except OSError as e:
+            recording.unlink(missing_ok=True)
+            raise RunFolderError(f"{lcm_path}: cannot write "
+                                 f"({e.strerror or e})") from e
     log = add_paper_basis(ls.collect_log(), controller_config(scenario),
                           ls.params)
     sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
@@ -443,13 +453,24 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
                                    ls.robot_gate_state()),
         "lcm_events": ls.recorder.num_events if ls.recorder else None,
         "answers": (AnswerStats.from_events(
-            read_events(lcm_path), period=ls.period,
+            LogFile(recording), period=ls.period,
             status_channel=status_channel,
             command_channel=command_channel).as_dict() if lcm_path else None),
         "timing": timing.as_dict(),
     }
     if out is not None:
-        save_npz(out / "log.npz", log)
-        write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        try:
+            save_npz(out / "log.npz", log)
+            write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        except RunFolderError:
+            if recording is not None:
+                recording.unlink(missing_ok=True)
+            raise
+        files = ["scenario.yaml", "log.npz", "metrics.json"]
+        if lcm_path is not None:
+            commit(recording, lcm_path)
+            files.append(LCM_LOG_NAME)
+        if not interrupted:
+            mark_complete(out, files)
     return LockstepResult(scenario, metrics, log, timing, rtf, wall,
                           interrupted, out, lcm_path)

@@ -15,24 +15,43 @@ with the scenario of the other, so :class:`RunFolder`
   ``overwrite``, which first removes exactly those files -- never
   anything else -- so an overwritten folder holds one run.
 
-Writes go through :func:`write_text` and :func:`save_npz` (a temporary
-file and a rename), which turn a full disk or any other ``OSError`` into a
-:class:`RunFolderError` naming the file.
+Writes go through :func:`write_text`, :func:`save_npz` and
+:func:`atomic_output`: each file is written under a temporary name in its
+folder (``.NAME.partial``; ``log.partial.npz`` for the log, which
+``numpy`` names itself), flushed to disk (``fsync``) and only then renamed
+to its name, so a file of a run folder is either whole or absent -- never
+truncated, never empty -- whatever stops the write (a full disk, a kill).
+A full disk or any other ``OSError`` is a :class:`RunFolderError` naming
+the file that could not be written (its temporary file removed).
+
+A run is **complete** only when everything it writes is on disk: the run
+writes its files, then :func:`mark_complete` writes ``complete.json``
+(each file's size) the same way and syncs the folder. :func:`is_complete`
+is the one test the readers use (``experiment`` resuming or re-analysing
+its trials, ``sweep`` and ``tune`` resuming): the marker is there and every
+file it lists has its size. A run stopped early (Ctrl-C, a kill, an error,
+a full disk) is not marked.
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
+import json
 import os
 import time
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Iterator
 
 import numpy as np
 
+from exo_drake.config.scenario import (ScenarioError, load_scenario,
+                                       scenario_to_yaml)
+
+COMPLETE_NAME = "complete.json"
 RUN_FILES = ("scenario.yaml", "log.npz", "log.partial.npz", "metrics.json",
-             "exo.lcmlog")
+             "exo.lcmlog", COMPLETE_NAME)
 LOCK_NAME = ".run.lock"
 
 
@@ -89,6 +108,8 @@ class RunFolder:
                     "--overwrite replaces it, or choose another --out")
             for f in existing:
                 (p / f).unlink()
+            for f in self.files:   # left by a run that was killed
+                partial_name(p / f).unlink(missing_ok=True)
         except OSError as e:
             self.release()
             raise RunFolderError(f"{p}: not writable ({_why(e)})") from e
@@ -126,29 +147,145 @@ def fresh_default_folder(base: Path) -> Path:
     return base.with_name(f"{base.name}-{int(time.time() * 1e6)}")
 
 
-def write_text(path: Path, text: str) -> None:
-    """``path.write_text`` raising :class:`RunFolderError` naming the file."""
+def _sync_folder(folder: Path) -> None:
+    """``fsync`` a folder, so the renames in it are on disk."""
+    fd = os.open(folder, os.O_RDONLY)
     try:
-        Path(path).write_text(text)
-    except OSError as e:
-        raise RunFolderError(f"{path}: cannot write ({_why(e)})") from e
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
-def save_npz(path: Path, arrays: dict) -> None:
-    """Write ``arrays`` as a compressed ``.npz`` via a temporary file and a
-    rename, so an interrupted or failed write never leaves a truncated log;
-    :class:`RunFolderError` naming the file on failure (full disk, ...)."""
+def partial_name(path: str | Path) -> Path:
+    """The temporary name ``path`` is written under (module doc)."""
     path = Path(path)
-    tmp = path.with_name(path.stem + ".partial.npz")
+    return path.with_name(f".{path.name}.partial")
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path, *, partial: Path | None = None
+                  ) -> Iterator[Path]:
+    """The temporary path to write ``path``'s content to (module doc): on a
+    clean exit it is synced and renamed to ``path``; on an ``OSError``
+    (inside or while syncing) it is removed and a :class:`RunFolderError`
+    names ``path``; on any other exception it is removed and the exception
+    goes on."""
+    path = Path(path)
+    tmp = partial if partial is not None else partial_name(path)
     try:
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
+        yield tmp
     except OSError as e:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
+        tmp.unlink(missing_ok=True)
         raise RunFolderError(f"{path}: cannot write ({_why(e)})") from e
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    commit(tmp, path)
+
+
+def commit(tmp: str | Path, path: str | Path) -> None:
+    """Sync the finished temporary file ``tmp`` and rename it to ``path``
+    (then sync the folder); on failure remove it and raise
+    :class:`RunFolderError` naming ``path``."""
+    tmp, path = Path(tmp), Path(path)
+    try:
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+        _sync_folder(path.parent)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise RunFolderError(f"{path}: cannot write ({_why(e)})") from e
+
+
+def write_bytes(path: str | Path, data: bytes) -> None:
+    """``data`` to ``path`` whole or not at all (:func:`atomic_output`)."""
+    with atomic_output(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """``text`` to ``path`` whole or not at all (:func:`atomic_output`);
+    :class:`RunFolderError` naming the file on failure (full disk, ...)."""
+    write_bytes(path, text.encode())
+
+
+def save_npz(path: str | Path, arrays: dict) -> None:
+    """Write ``arrays`` as a compressed ``.npz`` whole or not at all
+    (:func:`atomic_output`; the temporary file is ``<stem>.partial.npz``,
+    since ``numpy`` adds ``.npz`` to a name without it), so an interrupted
+    or failed write never leaves a truncated log; :class:`RunFolderError`
+    naming the file on failure (full disk, ...)."""
+    path = Path(path)
+    with atomic_output(path, partial=path.with_name(
+            path.stem + ".partial.npz")) as tmp:
+        np.savez_compressed(tmp, **arrays)
+
+
+def mark_complete(folder: str | Path, files: Iterable[str]) -> None:
+    """Mark the run in ``folder`` complete (module doc): ``files`` (its
+    names in the folder) must all be there; their sizes go into
+    ``complete.json``, written whole, and the folder is synced."""
+    folder = Path(folder)
+    sizes = {}
+    for name in files:
+        try:
+            sizes[name] = (folder / name).stat().st_size
+        except OSError as e:
+            raise RunFolderError(f"{folder / name}: missing, the run is not "
+                                 f"complete ({_why(e)})") from e
+    write_text(folder / COMPLETE_NAME,
+               json.dumps({"complete": True, "files": sizes}, indent=1) + "\n")
+
+
+def is_complete(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a complete run (module doc): its
+    ``complete.json`` is readable and every file it lists is there with
+    that size."""
+    folder = Path(folder)
+    try:
+        marker = json.loads((folder / COMPLETE_NAME).read_text())
+        files = marker["files"]
+        return bool(marker.get("complete")) and isinstance(files, dict) and all(
+            (folder / name).stat().st_size == size
+            for name, size in files.items())
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return False
+
+
+def scenario_text(path: str | Path) -> str:
+    """A run folder's scenario.yaml as the current loader writes it (a
+    folder of an earlier, flat scenario reads through its shorthands); its
+    text as it is if it does not load."""
+    text = Path(path).read_text()
+    try:
+        return scenario_to_yaml(load_scenario(path, validate=False))
+    except ScenarioError:
+        return text
+
+
+def resume_state(folder: str | Path, planned_yaml: str) -> str:
+    """What a rerun finds in a trial's run folder, for the scenario it plans
+    (``scenario_to_yaml``): ``"empty"`` (no run there), ``"complete"`` (a
+    complete run of that scenario: reuse it), ``"partial"`` (a run of that
+    scenario that did not finish -- killed, interrupted, a full disk --:
+    run it again) or ``"other"`` (a run of another scenario: refuse)."""
+    d = Path(folder)
+    if not any((d / f).exists() for f in RUN_FILES):
+        return "empty"
+    try:
+        same = scenario_text(d / "scenario.yaml") == planned_yaml
+    except OSError:
+        same = False
+    if not same:
+        # a run killed before its scenario.yaml was written is partial
+        other = (d / "scenario.yaml").exists() or is_complete(d)
+        return "other" if other else "partial"
+    return "complete" if is_complete(d) else "partial"
 
 
 def default_out(kind: str) -> Path:

@@ -44,12 +44,15 @@ from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
                                        make_controller)
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts, block_slices
-from exo_drake.runs.run_folder import RunFolder, save_npz, write_text
+from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
+                                      write_text)
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
 from exo_drake.config.scenario import load_scenario
 
 # log key -> (side, port name); side "station" or "controller".
+# What a finished run writes into its folder (marked complete after them).
+RUN_FOLDER_FILES = ("scenario.yaml", "log.npz", "metrics.json")
 STATION_LOGS = {
     "joint_position": "joint_position",
     "joint_velocity": "joint_velocity",
@@ -431,6 +434,8 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
             if out is not None:
                 save_npz(out / "log.npz", log)
                 write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+                if not interrupted:
+                    mark_complete(out, RUN_FOLDER_FILES)
             return log, metrics
 
         # A second stop while the log is written (Ctrl-C again, a cluster's

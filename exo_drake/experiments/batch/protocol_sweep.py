@@ -49,6 +49,7 @@ from exo_drake.experiments.batch.sweep import (LINK, PARAMS_PREFIX,
 from exo_drake.experiments.batch.sweep_report import JOINTS, PHASES
 from exo_drake.experiments.protocol.trial_analysis import EXPERIMENT_CONDITIONS
 from exo_drake.logs import paper_values as pv
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 PROTOCOLS = ("transparency", "haptic")
 # results.json keys of the protocol's table: (paper basis, ground truth)
@@ -147,7 +148,7 @@ def run_protocol_sweep(config: SweepConfig, points: Sequence[ProtocolPoint],
     Dask cluster of ``--jobs`` workers), then the table and report."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(config.definition(), indent=1))
+    write_text(out / "sweep.json", json.dumps(config.definition(), indent=1))
     interrupted, n_run = False, 0
     for p in points:
         if p.finished:
@@ -169,7 +170,8 @@ def run_protocol_sweep(config: SweepConfig, points: Sequence[ProtocolPoint],
             p.error = f"{len(bad)} trial(s) not ok: {', '.join(bad)}"
     protocol = str(config.protocol)   # checked by plan_protocol_sweep
     table = protocol_table(protocol, points)
-    table.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        table.to_csv(tmp, index=False)
     fields = [a.field for a in axes_of(config)]
     figs = [f for f in fields if _figure(protocol, table, f,
                                          out / f"fig_{f}.png")]
@@ -243,7 +245,8 @@ def _figure(protocol: str, df: pd.DataFrame, field: str, path: Path) -> bool:
     fig.suptitle(f"{title}; solid: paper basis, dashed: ground truth, "
                  "dotted: the paper", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:   # whole or absent (run_folder.py)
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return True
 
@@ -277,4 +280,4 @@ def _report(config: SweepConfig, points, df: pd.DataFrame, fields, figs,
                                      r.condition, *(cell(c) for c in cells)])
                   + " |")
     md += [""] + [f"![{f}](fig_{f}.png)" for f in figs] + [""]
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")

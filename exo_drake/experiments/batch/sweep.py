@@ -54,11 +54,11 @@ from exo_drake.runs.workers import cap_jobs
 from exo_drake.experiments.batch.sweep_report import write_sweep_report
 from exo_drake.config.params import (ExoParams, ParamError, load_params,
                                      load_typed_yaml, validate)
-from exo_drake.runs.run_folder import RUN_FILES
+from exo_drake.runs.run_folder import resume_state, write_text
 from exo_drake.runs.simulation import load_scenario_checked, run_simulation
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
-                                       _override_to_yaml, load_scenario,
-                                       override_fields, scenario_to_yaml)
+                                       _override_to_yaml, override_fields,
+                                       scenario_to_yaml)
 
 PARAMS_PREFIX = "params."
 MAX_POINTS = 10000
@@ -291,7 +291,7 @@ def _params_file(base: str, overrides: Sequence[str], out: Path) -> str:
         except (ScenarioError, ValueError, ParamError) as e:
             raise SweepError(f"{o}: {str(e).splitlines()[0]}") from e
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(yaml_dump_typed(p))
+    write_text(out, yaml_dump_typed(p))
     return str(out)
 
 
@@ -371,34 +371,17 @@ def _check_definition(out: Path, config: SweepConfig, overwrite: bool) -> None:
 
 
 def _resume_state(t: PointTrial, planned_yaml: str, overwrite: bool) -> PointTrial:
-    d = Path(t.out_dir)
-    has_run = any((d / f).exists() for f in RUN_FILES)
-    if not has_run:
+    state = resume_state(t.out_dir, planned_yaml)
+    if state == "empty":
         return t
     if overwrite:
         return dc.replace(t, overwrite=True)
-    m = d / "metrics.json"
-    same = (d / "scenario.yaml").is_file() and \
-        _scenario_text(d / "scenario.yaml") == planned_yaml
-    if not same:
-        raise SweepError(f"--out: {d} holds a run of another scenario; "
-                         "--overwrite replaces it, or choose another --out")
-    try:
-        done = m.is_file() and not json.loads(m.read_text()).get("interrupted")
-    except ValueError:
-        done = False
+    if state == "other":
+        raise SweepError(f"--out: {t.out_dir} holds a run of another "
+                         "scenario; --overwrite replaces it, or choose "
+                         "another --out")
+    done = state == "complete"   # every file on disk (run_folder.py)
     return dc.replace(t, finished=done, overwrite=not done)
-
-
-def _scenario_text(path: Path) -> str | None:
-    """A run folder's scenario.yaml as the current loader writes it (a
-    folder of an earlier, flat scenario reads through its shorthands); its
-    text as it is if it does not load."""
-    text = path.read_text()
-    try:
-        return scenario_to_yaml(load_scenario(path, validate=False))
-    except ScenarioError:
-        return text
 
 
 def run_point(t: PointTrial) -> dict:
@@ -428,7 +411,7 @@ def run_sweep(config: SweepConfig, trials: Sequence[PointTrial],
     (:func:`~exo_drake.experiments.batch.sweep_report.write_sweep_report`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / DEFINITION).write_text(json.dumps(config.definition(), indent=1))
+    write_text(out / DEFINITION, json.dumps(config.definition(), indent=1))
     todo = [t for t in trials if not t.finished]
     status = {t.key: {"status": "ok", "error": None, "resumed": True}
               for t in trials if t.finished}

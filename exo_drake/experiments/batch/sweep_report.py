@@ -22,6 +22,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import pandas as pd
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 JOINTS = ("hip", "knee")
 PHASES = ("stance", "swing")
@@ -98,7 +99,8 @@ def _figure(df: pd.DataFrame, field: str, path: Path) -> bool:
     if handles:
         fig.legend(handles, labels, loc="upper center", ncol=2, fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:   # whole or absent (run_folder.py)
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return True
 
@@ -108,7 +110,8 @@ def write_sweep_report(config, result, axes) -> dict:
     the swept ``axes`` (``sweep.axes_of(config)``)."""
     out = Path(result.out_dir)
     df = results_table(result)
-    df.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        df.to_csv(tmp, index=False)
     try:
         import pyarrow  # noqa: F401, PLC0415  (optional: parquet if installed)
         df.to_parquet(out / "results.parquet", index=False)
@@ -157,7 +160,7 @@ def write_sweep_report(config, result, axes) -> dict:
         where = (os.path.relpath(r.out_dir, out) if r.status == "ok"
                  else (r.error or "–"))
         md.append(f"| {r.point}/seed{r.seed_index} | {r.status} | {where} |")
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")
     return {"figures": figs, "n_ok": n_ok, "n": len(df)}
 
 

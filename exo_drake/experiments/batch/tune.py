@@ -45,6 +45,7 @@ from exo_drake.experiments.batch.sweep import (PARAMS_PREFIX, PointTrial,
 from exo_drake.experiments.batch.tune_report import (JOINT, TABLE_IV, TUNED,
                                                      write_tune_report)
 from exo_drake.runs.workers import cap_jobs
+from exo_drake.runs.run_folder import write_text
 from exo_drake.config.params import load_params
 from exo_drake.runs.simulation import load_scenario_checked
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
@@ -323,7 +324,7 @@ def run_tune(config: TuneConfig, out_dir: str | Path, *,
     tuner = Tuner(config, out_dir, overwrite=overwrite)
     out = tuner.out
     out.mkdir(parents=True, exist_ok=True)
-    (out / DEFINITION).write_text(json.dumps(config.definition(), indent=1))
+    write_text(out / DEFINITION, json.dumps(config.definition(), indent=1))
     cfg = tuner.config
     brackets = {m: Bracket(m, None, None) for m in cfg.masses}
     baseline: bool | None = None

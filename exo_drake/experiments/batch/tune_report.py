@@ -27,6 +27,7 @@ from matplotlib.ticker import NullFormatter
 
 from exo_drake.experiments.batch.sweep_report import JOINTS, PHASES, flatten
 from exo_drake.logs.stability import StabilityCriterion
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 TABLE_IV = "table_iv"   # the point of the parameter file's masses
 TUNED = "tuned"         # the point of the tuned set
@@ -92,7 +93,8 @@ def _figure(result, df: pd.DataFrame, path: Path) -> bool:
     fig.suptitle("stability boundary: > 1 unstable (dashed); grey Table IV, "
                  "green the final set", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:   # whole or absent (run_folder.py)
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return True
 
@@ -131,7 +133,8 @@ def write_tune_report(result) -> dict:
     out = Path(result.out_dir)
     cfg = result.config
     df = results_table(result)
-    df.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        df.to_csv(tmp, index=False)
     summary = {
         "table_iv_kg": result.table_iv,
         "baseline_stable": result.baseline_stable,
@@ -154,7 +157,7 @@ def write_tune_report(result) -> dict:
         "criterion": StabilityCriterion().__dict__,
         "interrupted": result.interrupted,
     }
-    (out / "tune_result.json").write_text(json.dumps(summary, indent=1))
+    write_text(out / "tune_result.json", json.dumps(summary, indent=1))
     fig = _figure(result, df, out / "fig_boundary.png")
     md = ["# exo_drake tune: the virtual masses of Table IV", ""]
     if cfg.command:
@@ -238,5 +241,5 @@ def write_tune_report(result) -> dict:
                   f"{s.get('stable', '–')} | {', '.join(s.get('tripped', []))}"
                   f" | {f('hf_share')} | {f('jump_share')} | "
                   f"{f('saturated_share')} | {where} |")
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")
     return summary

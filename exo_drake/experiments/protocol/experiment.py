@@ -87,9 +87,10 @@ from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
                                                   run_trial)
 from exo_drake.runs.workers import cap_jobs
 from exo_drake.config.params import ParamError, load_params
-from exo_drake.runs.run_folder import RUN_FILES
+from exo_drake.runs.run_folder import resume_state, write_text
 from exo_drake.runs.simulation import load_scenario_checked
-from exo_drake.config.scenario import DEFAULT_SCENARIO_FILE, ScenarioError
+from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
+                                       scenario_to_yaml)
 
 EXPERIMENTS = ("transparency", "haptic", "friction")
 # Condition -> scenario overrides, as Section IV.
@@ -308,10 +309,38 @@ def _params_file(config: ExperimentConfig) -> str:
 REPORT_FILES = ("report.md", "results.json")
 
 
-def taken_trial_folders(trials: Sequence[TrialSpec]) -> list[str]:
-    """The planned trials whose run folder already holds a run."""
-    return [t.out_dir for t in trials
-            if any((Path(t.out_dir) / f).exists() for f in RUN_FILES)]
+@dc.dataclass
+class Resume:
+    """What a rerun into an ``--out`` found (:func:`resume_trials`)."""
+
+    trials: list            # the TrialSpecs, each set to reuse or rerun
+    complete: int = 0       # complete runs of the planned scenario: reused
+    partial: int = 0        # runs of it that did not finish: run again
+    other: list = dc.field(default_factory=list)  # folders of other runs
+
+
+def resume_trials(trials: Sequence[TrialSpec]) -> Resume:
+    """Each planned trial against what its run folder holds
+    (:func:`~exo_drake.runs.run_folder.resume_state`): a complete run of
+    the same scenario is analysed from the folder instead of being run
+    (``reuse``), one that did not finish is run again (``overwrite``), an
+    empty folder is run; a run of another scenario is listed in ``other``
+    (the caller refuses: different flags into the same ``--out``). So a
+    rerun of a killed experiment runs only the trials that are not complete
+    and reports what an uninterrupted run reports."""
+    out = Resume([])
+    for t in trials:
+        state = resume_state(t.out_dir, scenario_to_yaml(t.scenario))
+        if state == "complete":
+            out.complete += 1
+            t = dc.replace(t, reuse=True)
+        elif state == "partial":
+            out.partial += 1
+            t = dc.replace(t, overwrite=True)
+        elif state == "other":
+            out.other.append(t.out_dir)
+        out.trials.append(t)
+    return out
 
 
 # -- main side -----------------------------------------------------------------
@@ -450,7 +479,7 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
     except Exception as e:  # the trials ran: keep their status, say why
         res = {"report_error": f"{type(e).__name__}: {e}",
                "report_traceback": traceback.format_exc()}
-        (out / "report.md").write_text(
+        write_text(out / "report.md",
             f"# {title}\n\n**The report could not be built ({type(e).__name__}: "
             f"{e}); the trials' run folders are listed below and "
             "`--report-only` rebuilds it (traceback in results.json).**\n")
@@ -480,7 +509,7 @@ def _add_run_status(out: Path, res: dict, trials, chirps, outcomes, interrupted,
     res["tasks"] = rows
     res["failed"] = [{"task": o.key, "error": o.error, "traceback": o.traceback}
                      for o in failed]
-    (out / "results.json").write_text(json.dumps(_jsonable(res), indent=1,
+    write_text(out / "results.json", json.dumps(_jsonable(res), indent=1,
                                                  allow_nan=False))
     md = (out / "report.md").read_text().split("\n")
     head = []
@@ -510,7 +539,7 @@ def _add_run_status(out: Path, res: dict, trials, chirps, outcomes, interrupted,
                   f"{'–' if r['seed'] is None else r['seed']} | {r['wall_time_s']:.1f} | "
                   f"{'–' if rtf is None else f'{rtf:.2f}'} | {where} |")
     md.append("")
-    (out / "report.md").write_text("\n".join(md))
+    write_text(out / "report.md", "\n".join(md))
     return res
 
 

@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 
 from exo_drake.logs.paper_values import CONDITION_LABELS, CONDITION_NAMES
 from exo_drake.experiments.protocol.statistics import remove_intersubject_variability
+from exo_drake.runs.run_folder import atomic_output
 
 if TYPE_CHECKING:  # pragma: no cover
     from exo_drake.experiments.protocol.trial_analysis import TrialAnalysis
@@ -43,7 +44,8 @@ def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, format="png")
+    with atomic_output(path) as tmp:   # whole or absent (run_folder.py)
+        fig.savefig(tmp, format="png")
     return path
 
 

@@ -48,6 +48,7 @@ from exo_drake.experiments.protocol import figures as plots
 from exo_drake.logs.log_schema import JOINTS
 from exo_drake.logs.metrics import (PHASES)
 from exo_drake.config.params import JOINT_NAMES
+from exo_drake.runs.run_folder import write_text
 from exo_drake.experiments.protocol.tables import (floor_markdown,
                                                    inertia_markdown,
                                                    notes_markdown, pairwise_p,
@@ -433,8 +434,8 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
     if files:
         md += ["## Figures", ""] + [f"![{k}]({v})" for k, v in files.items()] + [""]
     res["files"] = {"report": "report.md", "results": "results.json", **files}
-    (out / "report.md").write_text("\n".join(md))
-    (out / "results.json").write_text(json.dumps(_jsonable(res), indent=1,
+    write_text(out / "report.md", "\n".join(md))
+    write_text(out / "results.json", json.dumps(_jsonable(res), indent=1,
                                                  allow_nan=False))
     return res
 

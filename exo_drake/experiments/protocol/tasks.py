@@ -31,6 +31,7 @@ from exo_drake.experiments.protocol.trial_analysis import (TrialMeta,
                                                            analyze_trial)
 from exo_drake.logs.log_schema import load_log
 from exo_drake.config.params import load_params
+from exo_drake.runs.run_folder import is_complete
 from exo_drake.runs.simulation import is_interrupt, run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.config.scenario import load_scenario
@@ -160,11 +161,23 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
 
 
 def _load_run_folder(d: Path):
-    """(scenario, log, realtime factor, interrupted) of a finished run folder
-    (``--report-only``)."""
+    """(scenario, log, realtime factor, interrupted) of a run folder
+    (``--report-only``, a resumed experiment): a complete run
+    (:func:`~exo_drake.runs.run_folder.is_complete`), or one that says it
+    was interrupted; anything else is not a run to analyse."""
     for f in ("scenario.yaml", "metrics.json", "log.npz"):
         if not (d / f).is_file():
             raise FileNotFoundError(f"no {f} in {d} (trial never simulated?)")
+    if not is_complete(d):
+        try:
+            m = json.loads((d / "metrics.json").read_text())
+        except ValueError:
+            m = {}
+        if not (isinstance(m, dict) and m.get("interrupted")):
+            raise FileNotFoundError(
+                f"{d}: the run is not complete (no complete.json: it was "
+                "stopped, ran out of disk, or was written before run folders "
+                "were marked complete); rerun the experiment to run it again")
     sc = load_scenario(d / "scenario.yaml")
     m = json.loads((d / "metrics.json").read_text())
     return (sc, load_log(d / "log.npz"), m.get("realtime_factor"),
