@@ -52,6 +52,7 @@ status it names) and how many statuses were answered or skipped.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import inspect
 import json
 import os
@@ -76,6 +77,19 @@ GARBAGE = 25_000
 PERIOD = 0.003
 HERE = Path(__file__).resolve()
 
+
+
+def _cli_module() -> str:
+    """``python -m`` name of the command line (``exo_drake.cli`` before the
+    layout step, so that the same script measures that code too)."""
+    try:
+        importlib.util.find_spec("exo_drake.cli.main")
+        return "exo_drake.cli.main"
+    except (ImportError, AttributeError):
+        return "exo_drake.cli"
+
+
+CLI = _cli_module()
 
 def _url() -> str:
     return f"udpm://239.255.76.{random.randint(1, 250)}:" \
@@ -239,7 +253,10 @@ def robot_run(url: str, duration: float, auth) -> dict:
     from exo_drake.hardware.robot_loop import (RobotLoop,  # noqa: PLC0415
                                                run_realtime)
     from exo_drake.hardware.sim_robot import make_sim_robot_diagram  # noqa: PLC0415
-    from exo_drake.config.scenario import load_scenario  # noqa: PLC0415
+    try:
+        from exo_drake.config.scenario import load_scenario  # noqa: PLC0415
+    except ImportError:  # the code before the layout step
+        from exo_drake.station.scenario import load_scenario  # noqa: PLC0415
 
     scenario = load_scenario(None, [f"duration={duration}"])
     robot = make_sim_robot_diagram(scenario, **_kwargs(make_sim_robot_diagram,
@@ -283,7 +300,7 @@ def _stop(p) -> None:
 
 def _controller(url: str, tmp: Path, key: Path | None):
     out = tmp / "hardware.out"
-    cmd = [sys.executable, "-m", "exo_drake.cli.main", "hardware", "--lcm-url", url,
+    cmd = [sys.executable, "-m", CLI, "hardware", "--lcm-url", url,
            "--watchdog", "0.2", "--timing", "--log", str(tmp / "online.npz")]
     if key is not None:
         cmd += ["--key", str(key)]
@@ -329,8 +346,10 @@ def bus_attack(kind: str, duration: float, tmp: Path) -> dict:
     torque = np.array([x["torque"] for x in rows])
     enabled = np.array([x["enabled"] for x in rows])
     fault = np.array([x["fault"] for x in rows])
+    idle = [x for x in rows if not x["enabled"]]
     res = {"attack": kind, "ticks": len(rows),
            "ticks_torque_applied": int(enabled.sum()),
+           "ticks_without_torque": [(x["k"], x["fault"]) for x in idle][:10],
            "ticks_command_invalid": int(np.count_nonzero(fault & 2)),
            "ticks_shut_down": int(sum(x["shut_down"] for x in rows)),
            "forged_torque_applied": int(np.count_nonzero(
@@ -452,7 +471,8 @@ def timing_fault(kind: str, duration: float, tmp: Path) -> dict:
                                      <= 2 * PERIOD * 1e3),
             "controller_summary": [ln for ln in text.splitlines()
                                    if "statuses received" in ln
-                                   or "fault bits" in ln]}
+                                   or "fault bits" in ln
+                                   or ln.startswith("timing")]}
 
 
 def main(argv=None) -> int:

@@ -32,6 +32,7 @@ Errors count as one line when the command's stderr is one line.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import resource
@@ -49,13 +50,26 @@ ATTACKS = ("url-victim", "billion-laughs", "gait-file", "path-escape",
 AS_LIMIT = 8 * 2 ** 30
 
 
+
+def _cli_module() -> str:
+    """``python -m`` name of the command line (``exo_drake.cli`` before the
+    layout step, so that the same script measures that code too)."""
+    try:
+        importlib.util.find_spec("exo_drake.cli.main")
+        return "exo_drake.cli.main"
+    except (ImportError, AttributeError):
+        return "exo_drake.cli"
+
+
+CLI = _cli_module()
+
 def _limit() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (AS_LIMIT, AS_LIMIT))
 
 
 def _run(args, cwd: Path, timeout=900, env=None):
     """(returncode, stdout, stderr, peak RSS in MB) of ``exo-drake ARGS``."""
-    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main", *args],
+    p = subprocess.Popen([sys.executable, "-m", CLI, *args],
                          cwd=cwd, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, preexec_fn=_limit,
                          env={**os.environ, **(env or {})})
@@ -71,7 +85,7 @@ def _run(args, cwd: Path, timeout=900, env=None):
 
 def _peak_run(args, cwd: Path):
     """Like :func:`_run`, peak RSS of that child alone (``wait4``)."""
-    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main", *args],
+    p = subprocess.Popen([sys.executable, "-m", CLI, *args],
                          cwd=cwd, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, preexec_fn=_limit)
     err = p.stderr.read()
@@ -162,7 +176,7 @@ def path_escape(tmp: Path) -> dict:
 
 
 def meshcat(tmp: Path) -> dict:
-    p = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main", "simulate",
+    p = subprocess.Popen([sys.executable, "-m", CLI, "simulate",
                           "--meshcat", "--duration", "3", "--out",
                           str(tmp / "run")], cwd=tmp, stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, preexec_fn=_limit)

@@ -12,7 +12,8 @@
   folder *looks complete* (every file a finished run has, and the
   ``complete`` marker of the run folder where the code writes one) while
   a file is not readable, and whether the error names the file that could
-  not be written;
+  not be written (``complete.json``, :func:`~exo_drake.runs.run_folder.
+  is_complete`, where the code writes one);
 - ``kill-experiment``: ``exo-drake experiment transparency --subjects 1
   --trials 2 --duration 6 --jobs 2`` killed with SIGKILL (its whole process
   group: the main process and its Dask workers, as the OOM killer or a lost
@@ -26,6 +27,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import re
@@ -39,7 +41,16 @@ from pathlib import Path
 import numpy as np
 
 from exo_drake.hardware.lcm_log import read_log
-from exo_drake.config.scenario import load_scenario
+
+try:
+    from exo_drake.config.scenario import load_scenario
+except ImportError:  # the code before the layout step
+    from exo_drake.station.scenario import load_scenario  # noqa: F401
+try:
+    from exo_drake.runs.run_folder import is_complete
+except ImportError:  # before run folders were marked complete
+    def is_complete(folder) -> bool:
+        return False
 
 RUN_FILES = {"simulate": ("scenario.yaml", "log.npz", "metrics.json"),
              "lockstep": ("scenario.yaml", "log.npz", "metrics.json",
@@ -52,8 +63,21 @@ SIZES_KB = {"simulate": (16, 128, 256, 288, 292, 296, 300, 304, 308, 312,
                          536, 600)}
 
 
+
+def _cli_module() -> str:
+    """``python -m`` name of the command line (``exo_drake.cli`` before the
+    layout step, so that the same script measures that code too)."""
+    try:
+        importlib.util.find_spec("exo_drake.cli.main")
+        return "exo_drake.cli.main"
+    except (ImportError, AttributeError):
+        return "exo_drake.cli"
+
+
+CLI = _cli_module()
+
 def _exo(args, **kw):
-    return subprocess.run([sys.executable, "-m", "exo_drake.cli.main", *args],
+    return subprocess.run([sys.executable, "-m", CLI, *args],
                           capture_output=True, text=True, **kw)
 
 
@@ -101,8 +125,7 @@ def tiny_fs(tmp: Path) -> dict:
                 bad = [f for f in RUN_FILES[cmd] if (run / f).exists()
                        and not readable(run / f)]
                 looks = all((run / f).exists() for f in RUN_FILES[cmd])
-                marker = (run / "complete").exists() or \
-                    (run / "run.json").exists()
+                marker = is_complete(run)
                 err = p.stderr.strip().splitlines()
                 last = err[-1] if err else ""
                 names = re.findall(r"([\w.]+\.(?:npz|json|yaml|lcmlog))", last)
@@ -160,7 +183,7 @@ def kill_experiment(tmp: Path) -> dict:
     p = _exo([*EXPERIMENT, "--out", str(ref)], timeout=1800)
     ref_wall = time.perf_counter() - t0
     assert p.returncode == 0, p.stderr[-2000:]
-    proc = subprocess.Popen([sys.executable, "-m", "exo_drake.cli.main",
+    proc = subprocess.Popen([sys.executable, "-m", CLI,
                              *EXPERIMENT, "--out", str(out)],
                             stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)

@@ -17,6 +17,7 @@ process alone), its wall time, and what it printed about the commands
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import re
@@ -32,6 +33,19 @@ from exo_drake.hardware.lcm_log import read_events
 _HEADER = struct.Struct(">IqqII")
 _SYNC = 0xEDA1DA01
 
+
+
+def _cli_module() -> str:
+    """``python -m`` name of the command line (``exo_drake.cli`` before the
+    layout step, so that the same script measures that code too)."""
+    try:
+        importlib.util.find_spec("exo_drake.cli.main")
+        return "exo_drake.cli.main"
+    except (ImportError, AttributeError):
+        return "exo_drake.cli"
+
+
+CLI = _cli_module()
 
 def write_log(path: Path, base, n_tiny: int) -> None:
     """``base`` events with ``n_tiny`` one-byte status events between them."""
@@ -64,7 +78,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="replay-memory-") as tmp:
         tmp = Path(tmp)
         base_dir = tmp / "base"
-        p = subprocess.run([sys.executable, "-m", "exo_drake.cli.main",
+        p = subprocess.run([sys.executable, "-m", CLI,
                             "sim-hardware", "--lockstep", "--duration",
                             str(args.duration), "--out", str(base_dir)],
                            capture_output=True, text=True)
@@ -76,7 +90,7 @@ def main(argv=None) -> int:
             size = log.stat().st_size
             t0 = time.perf_counter()
             proc = subprocess.Popen(
-                [sys.executable, "-m", "exo_drake.cli.main", "replay", str(log),
+                [sys.executable, "-m", CLI, "replay", str(log),
                  "--scenario", str(base_dir / "scenario.yaml"), "--no-plots",
                  "--out", str(tmp / f"replay{n}")],
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT)

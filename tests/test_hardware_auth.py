@@ -33,7 +33,8 @@ from exo_drake.hardware.interface import make_hardware_diagram
 from exo_drake.hardware.lcmtypes import exo_command, exo_status
 from exo_drake.hardware.link import CommandInbox, answers_status
 from exo_drake.hardware.robot_safety import RobotCommandGate, RobotFault
-from exo_drake.runs.lockstep import Lockstep
+from exo_drake.runs.lockstep import Lockstep, scenario_controller
+from exo_drake.runs.replay import replay_log
 from exo_drake.config.params import load_params
 from exo_drake.ports import Fault
 from exo_drake.config.scenario import load_scenario
@@ -334,9 +335,28 @@ def test_the_newest_waiting_status_is_answered_the_rest_skipped():
     assert [m.status_sequence for m in out] == [7]
     assert out[0].fault_bits & Fault.STATUS_SKIPPED
     assert c.loop.num_skipped == 4
+    assert c.loop.tick == 3 and out[0].utime == round(3 * H * 1e6)  # one tick
     # back to one at a time: no flag
     out = c.send(KEY.sign_message(_status(8, R)))
     assert not out[0].fault_bits & Fault.STATUS_SKIPPED
+
+
+def test_replay_reproduces_the_online_skipping(tmp_path):
+    # A lockstep run whose controller stalls for 6 ticks and then answers
+    # the newest status in one tick: replaying its log (which has the
+    # skipped statuses in it) gives every logged command exactly.
+    path = tmp_path / "exo.lcmlog"
+    ls = Lockstep(load_scenario(None, ["person.motion=stand"]), record=path,
+                  auth=KEY)
+    for k in range(60):
+        ls.step(controller=not 20 <= k < 26)
+    ls.finish()
+    ls.close()
+    assert ls.controller_loop.num_skipped == 6   # 20..25, 26 answered
+    r = replay_log(path, ls.params, auth=KEY,
+                   controller=scenario_controller(ls.scenario, ls.params))
+    assert r.skipped_online == 6 and r.ticks == 61 - 6
+    assert r.commands_matched == r.ticks and r.command_max_abs_diff == 0.0
 
 
 # -- both sides in one process, with an attacker on the bus -------------------

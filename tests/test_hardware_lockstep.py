@@ -173,14 +173,13 @@ def test_robot_watchdog_commands_stop_then_recover():
     np.testing.assert_array_equal(frozen[1][0], tau)
     for t, _ in frozen[2:]:
         assert list(t) == [0.0] * 4
-    # resume: 6 statuses wait; the LCM-driven loop answers the newest and
-    # skips the 5 others, running the ticks of lost statuses (at most
-    # max_gap = 4 from the last one it answered), and the robot latches
-    # that answer: torque again at once
+    # resume: 6 statuses wait; the LCM-driven loop answers the newest, in
+    # one tick, and skips the 5 others; the robot latches that answer:
+    # torque again at once
     k_last = max(ls.rows)
     ls.step()
     loop = ls.controller_loop
-    assert max(ls.rows) == k_last + 4 and loop.num_skipped == 5
+    assert max(ls.rows) == k_last + 1 and loop.num_skipped == 5
     tau, fault = _bridge(ls)
     assert fault == 0 and np.max(np.abs(tau)) > 1.0
     assert loop.num_answered == ls.k - 5

@@ -70,15 +70,16 @@ decoder rejects (NaN, wrong sizes): it is answered by a zero command with
 **The newest status is answered** (:meth:`ControllerLoop.poll`): when
 several statuses that would tick are waiting -- they came faster than the
 controller ticks (a robot sending too fast, a burst after a stall of
-either side) -- only the newest is answered and the others are skipped as
-lost statuses would be (the tick rule above runs their ticks with no news,
-at most ``max_gap``), counted in :attr:`ControllerLoop.num_skipped` and
-flagged on that command (``Fault.STATUS_SKIPPED``). So an answer is never
-older than one tick's compute (plus up to ``max_gap - 1`` ticks with no
-news after a gap), whatever the status rate; answering every status of a
-backlog in order made each answer later than the last.
-:meth:`ControllerLoop.handle_status` (the replay) answers every status it
-is given.
+either side) -- only the newest is answered, in ONE tick (``k_now + 1``:
+the skipped statuses' ticks are not run, so the controller's clock falls
+behind the robot's by them, as after a silence longer than ``max_gap``);
+the others are counted in :attr:`ControllerLoop.num_skipped` and the
+command is flagged (``Fault.STATUS_SKIPPED``). So an answer is never later
+than one tick's compute after the newest status came, whatever the status
+rate; answering every status of a backlog in order made each answer later
+than the last. :meth:`ControllerLoop.handle_status` (the replay) answers
+every status it is given, ``skipped=True`` as one answered after skipping
+(the replay knows them by the flag of the logged command).
 
 **Watchdog** (a timer, only for this): when no status has ticked for
 ``watchdog`` seconds of the loop's clock (default the decoder's timeout,
@@ -238,6 +239,8 @@ class ControllerLoop:
             ignored = len(ticking) - 1 - skipped
             self.num_skipped += skipped
             self.num_ignored += ignored
+            if skipped:
+                k = self.tick + 1 if self.tick is not None else k
             self._answer(msg, k, t, skipped)
             return 1
         self.num_ignored += len(ticking)
@@ -273,15 +276,20 @@ class ControllerLoop:
                                         self._status_channel, data))
         return self.link.accept_status(data, received)
 
-    def handle_status(self, data: bytes, received: float) -> exo_command | None:
+    def handle_status(self, data: bytes, received: float, *,
+                      skipped: bool = False) -> exo_command | None:
         """Answer one received status (module doc); the command sent, or
-        ``None`` when the message gets no tick."""
+        ``None`` when the message gets no tick. ``skipped``: answer it as
+        :meth:`poll` answers the newest after skipping older ones (one
+        tick)."""
         msg = self._accept(data, received)
         k = self.tick_of(msg) if msg is not None else None
         if k is None:
             self.num_ignored += 1
             return None
-        return self._answer(msg, k, received, 0)
+        if skipped and self.tick is not None:
+            k = self.tick + 1
+        return self._answer(msg, k, received, int(skipped))
 
     def _answer(self, msg: exo_status, k: int, received: float,
                 skipped: int) -> exo_command:

@@ -102,7 +102,7 @@ def _logged_commands(events, status_channel, command_channel, period):
     loop skipped statuses, the online answer statistics and the counts."""
     logged: dict[int, np.ndarray] = {}
     answered: set[tuple[int, int]] = set()
-    skipped = False
+    skipped: set[tuple[int, int]] = set()   # answered after skipping
     n_status = n_command = 0
     channels: set[str] = set()
     answers = AnswerCounter(period=period, status_channel=status_channel,
@@ -118,8 +118,10 @@ def _logged_commands(events, status_channel, command_channel, period):
             if not isinstance(m, exo_command):
                 continue
             logged.setdefault(int(m.utime), np.asarray(m.motor_torque, float))
-            answered.add((int(m.robot_session), int(m.status_sequence)))
-            skipped |= bool(int(m.fault_bits) & Fault.STATUS_SKIPPED)
+            named = (int(m.robot_session), int(m.status_sequence))
+            answered.add(named)
+            if int(m.fault_bits) & Fault.STATUS_SKIPPED:
+                skipped.add(named)
     return logged, answered, skipped, n_status, n_command, channels, \
         answers.stats()
 
@@ -173,15 +175,20 @@ def replay_events(events: Iterable[LogEvent], params: ExoParams, *,
         i += 1
         if i % 1000 == 0:
             lcm.HandleSubscriptions(0)  # drain the private bus's queue
+        after_skip = False
         if skipped_online:
-            # the online loop answered the newest of what was waiting: feed
-            # exactly the statuses it answered (module doc)
+            # the online loop answered the newest of what was waiting, in
+            # one tick: feed exactly the statuses it answered, as it did
+            # (module doc)
             s = decode_message(e.data, exo_status)
-            if (isinstance(s, exo_status)
-                    and (int(s.session), int(s.sequence)) not in answered):
-                skipped += 1
-                continue
-        m = loop.handle_status(e.data, e.timestamp * 1e-6)
+            if isinstance(s, exo_status):
+                named = (int(s.session), int(s.sequence))
+                if named not in answered:
+                    skipped += 1
+                    continue
+                after_skip = named in skipped_online
+        m = loop.handle_status(e.data, e.timestamp * 1e-6,
+                               skipped=after_skip)
         if m is not None:
             replayed.setdefault(int(m.utime),
                                 np.asarray(m.motor_torque, float))
