@@ -161,19 +161,26 @@ _TIMING = re.compile(r"wall|realtime_factor|real-time|finished in|"
 
 
 def _comparable(out: Path) -> tuple[dict, list[str]]:
+    """results.json and report.md without what differs between any two runs:
+    wall times, real-time factors, the command line, the output folder."""
     res = json.loads((out / "results.json").read_text())
 
     def strip(x):
         if isinstance(x, dict):
             return {k: strip(v) for k, v in x.items()
-                    if not _TIMING.search(k)}
+                    if not _TIMING.search(k) and k not in ("out_dir",)}
         if isinstance(x, list):
             return [strip(v) for v in x]
         return x
-    md = [ln for ln in (out / "report.md").read_text().splitlines()
-          if not _TIMING.search(ln)]
-    # the Runs table's wall and real-time columns
-    md = [re.sub(r"\| [\d.]+ \| (?:[\d.]+|–) \| ", "| | | ", ln) for ln in md]
+    md = []
+    for ln in (out / "report.md").read_text().splitlines():
+        if _TIMING.search(ln) or ln.startswith("resuming"):
+            continue
+        cells = ln.split("|")
+        if len(cells) == 9 and cells[1].strip().startswith(
+                ("transparency/", "haptic/", "friction/")):
+            cells[5:7] = [" ", " "]      # the Runs table's wall, rtf
+        md.append("|".join(cells))
     return strip(res), md
 
 

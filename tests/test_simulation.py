@@ -118,6 +118,33 @@ def test_meshcat_shows_what_the_scenarios_visualization_asks(overrides, want):
     assert kinds == want
 
 
+def _listening_addresses(port: int) -> set[str]:
+    """The IPv4/IPv6 addresses a TCP socket listens on at ``port``
+    (/proc/net/tcp*, state 0A = LISTEN), as hex."""
+    out = set()
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(name) as f:
+            for line in f.readlines()[1:]:
+                local, state = line.split()[1], line.split()[3]
+                addr, p = local.rsplit(":", 1)
+                if state == "0A" and int(p, 16) == port:
+                    out.add(addr)
+    return out
+
+
+def test_meshcat_listens_on_localhost_only_unless_asked():
+    # Drake's default host "*" serves the scene to the whole network;
+    # the project's Meshcat binds the loopback address: 127.0.0.1 is
+    # 0100007F in /proc/net/tcp (little-endian hex), ::1 in tcp6
+    m = simulation.start_meshcat()
+    addrs = _listening_addresses(m.port())
+    assert addrs and addrs <= {"0100007F",
+                               "00000000000000000000000001000000"}, addrs
+    everywhere = simulation.start_meshcat("*")
+    assert _listening_addresses(everywhere.port()) & {
+        "00000000", "00000000000000000000000000000000"}
+
+
 def test_record_writes_a_self_contained_meshcat_replay(tmp_path):
     s = load_scenario(None, ["duration=0.3", "controller=none"])
     html = tmp_path / "replay.html"

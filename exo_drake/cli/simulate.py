@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pydrake.geometry import StartMeshcat
-
 from exo_drake.cli.flags import (add_controller_flags, add_progress_flags,
                                  one_line, progress_wanted, resolve_scenario)
 from exo_drake.logs.summary import format_table
 from exo_drake.config.params import ParamError
 from exo_drake.runs.run_folder import RunFolderError, default_out
-from exo_drake.runs.simulation import run_simulation
+from exo_drake.runs.simulation import (MESHCAT_HOST, run_simulation,
+                                      start_meshcat)
 from exo_drake.config.scenario import ScenarioError
 
 HELP = "simulate a person walking on a treadmill in the exo (default: WECC transparency)"
@@ -36,7 +35,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the run already in --out")
     p.add_argument("--meshcat", action="store_true",
-                   help="show the run live in Meshcat (prints the URL)")
+                   help="show the run live in Meshcat (prints the URL; "
+                        "on localhost only unless --meshcat-host)")
+    p.add_argument("--meshcat-host", default=MESHCAT_HOST, metavar="HOST",
+                   help="where Meshcat listens (default localhost; '*' for "
+                        "every interface: anyone on the network can then "
+                        "see the scene)")
     p.add_argument("--record", metavar="FILE.html",
                    help="save a self-contained Meshcat replay")
     add_progress_flags(p)
@@ -52,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         f"{scenario.controller_name}-{scenario.controller.mode}")
     meshcat = None
     if args.meshcat:
-        meshcat = StartMeshcat()
+        meshcat = start_meshcat(args.meshcat_host)   # it logs its URL
     try:
         result = run_simulation(scenario, out_dir=out, progress=progress_wanted(args),
                                 meshcat=meshcat, record_html=args.record,

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from pydrake.geometry import (Meshcat, MeshcatVisualizer,
+from pydrake.geometry import (Meshcat, MeshcatParams, MeshcatVisualizer,
                               MeshcatVisualizerParams, Role)
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -112,6 +112,16 @@ def controller_config(scenario: Scenario) -> ControllerConfig:
         c, observer=c.observer or scenario.drive == "no-drive",
         use_horizontal_grf=(c.use_horizontal_grf
                             and scenario.sensors.grf_mode == "force_plate"))
+
+
+MESHCAT_HOST = "localhost"   # Drake's default "*" listens on every interface
+
+
+def start_meshcat(host: str = MESHCAT_HOST) -> Meshcat:
+    """A Meshcat server listening on ``host`` only (``localhost`` unless a
+    user asks for another, ``"*"`` for every interface): it serves the
+    scene to anyone who can reach its port, with no authentication."""
+    return Meshcat(MeshcatParams(host=host))
 
 
 def add_visualization(builder: DiagramBuilder, station, meshcat: Meshcat,
@@ -385,7 +395,7 @@ def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,
 def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
          chunk_s, controller) -> SimulationResult:
     if record_html is not None and meshcat is None:
-        meshcat = Meshcat()
+        meshcat = start_meshcat()
     sim = build_simulation(scenario, params, meshcat=meshcat,
                            controller=controller)
     simulator = Simulator(sim.diagram)
