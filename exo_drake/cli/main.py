@@ -25,6 +25,8 @@ SUBCOMMANDS = {
     "keygen": "keygen",
     "bench": "bench",
     "dynamics": "dynamics",
+    "x2-bridge": "x2_bridge",
+    "sim-x2-can": "sim_x2_can",
 }
 
 

@@ -177,7 +177,8 @@ class Lockstep:
     ``MessageAuth.ephemeral()``, a random key in memory: the messages are
     authenticated as between two processes, and the log's tags verify
     with no key file). ``robot_session``: the robot side's session
-    (default random).
+    (default random). ``diagnostics_channel``: the controller loop
+    publishes each tick's ``exo_diagnostics`` there (default none).
     """
 
     def __init__(self, scenario: Scenario, params: ExoParams | None = None, *,
@@ -191,7 +192,8 @@ class Lockstep:
                  robot_limits: bool = True,
                  record: str | Path | None = None,
                  auth: MessageAuth | None = None,
-                 robot_session: int | None = None) -> None:
+                 robot_session: int | None = None,
+                 diagnostics_channel: str | None = None) -> None:
         self.scenario = scenario
         self.auth = auth if auth is not None else MessageAuth.ephemeral()
         self.lcm = lcm if lcm is not None else DrakeLcm("memq://")
@@ -230,7 +232,7 @@ class Lockstep:
             self.side.diagram, p, lcm=self.lcm, auth=self.auth,
             status_channel=status_channel,
             command_channel=command_channel, timeout=timeout,
-            clock=self._robot_time,
+            clock=self._robot_time, diagnostics_channel=diagnostics_channel,
             on_tick=lambda k, ctx: self.rows.__setitem__(
                 k, self.side.read_tick(ctx)))
         self.compute_s: list[float] = []
