@@ -426,8 +426,17 @@ def timing_fault(kind: str, duration: float, tmp: Path) -> dict:
                 due = t0 + k * PERIOD / 10
             else:
                 due = t0 + (k // 10) * 10 * PERIOD
-            while time.perf_counter() < due:
-                bus.HandleSubscriptions(0)
+            # wait for the send time without spinning (the controller needs
+            # the CPU): commands are taken as they come, stamped when handled
+            while True:
+                left = due - time.perf_counter()
+                if left <= 0:
+                    break
+                if left > 0.002:
+                    bus.HandleSubscriptions(int(left * 1e3) - 1)
+                else:
+                    bus.HandleSubscriptions(0)
+                    time.sleep(min(left, 0.0002))
             s.sequence, s.utime = k, int(round(k * PERIOD * 1e6))
             if hasattr(s, "session"):
                 s.session = session
