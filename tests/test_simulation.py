@@ -17,6 +17,7 @@ from exo_drake.logs.log_schema import validate_log
 from exo_drake.config.params import load_params
 from exo_drake.config.scenario import load_scenario
 import exo_drake.runs.simulation as simulation
+from exo_drake.runs.viewer import start_meshcat
 from exo_drake.cli.main import main
 
 METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
@@ -132,15 +133,16 @@ def _listening_addresses(port: int) -> set[str]:
     return out
 
 
-def test_meshcat_listens_on_localhost_only_unless_asked():
-    # Drake's default host "*" serves the scene to the whole network;
-    # the project's Meshcat binds the loopback address: 127.0.0.1 is
-    # 0100007F in /proc/net/tcp (little-endian hex), ::1 in tcp6
-    m = simulation.start_meshcat()
+def test_meshcat_binds_the_loopback_address_only_unless_asked():
+    # Drake's default host "*" serves the scene to the whole network; the
+    # project's Meshcat (runs/viewer.py) binds the loopback address, read
+    # back from the kernel's socket table: 127.0.0.1 is 0100007F in
+    # /proc/net/tcp (little-endian hex), ::1 in tcp6
+    m = start_meshcat()
     addrs = _listening_addresses(m.port())
     assert addrs and addrs <= {"0100007F",
                                "00000000000000000000000001000000"}, addrs
-    everywhere = simulation.start_meshcat("*")
+    everywhere = start_meshcat(host="*")
     assert _listening_addresses(everywhere.port()) & {
         "00000000", "00000000000000000000000000000000"}
 

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from pydrake.geometry import (Meshcat, MeshcatParams, MeshcatVisualizer,
+from pydrake.geometry import (Meshcat, MeshcatVisualizer,
                               MeshcatVisualizerParams, Role)
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -46,6 +46,8 @@ from exo_drake.config.params import ExoParams
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts, block_slices
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
+from exo_drake.runs.scene import add_scene_overlay
+from exo_drake.runs.viewer import start_meshcat
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
 from exo_drake.config.scenario import load_scenario
@@ -114,16 +116,6 @@ def controller_config(scenario: Scenario) -> ControllerConfig:
                             and scenario.sensors.grf_mode == "force_plate"))
 
 
-MESHCAT_HOST = "localhost"   # Drake's default "*" listens on every interface
-
-
-def start_meshcat(host: str = MESHCAT_HOST) -> Meshcat:
-    """A Meshcat server listening on ``host`` only (``localhost`` unless a
-    user asks for another, ``"*"`` for every interface): it serves the
-    scene to anyone who can reach its port, with no authentication."""
-    return Meshcat(MeshcatParams(host=host))
-
-
 def add_visualization(builder: DiagramBuilder, station, meshcat: Meshcat,
                       config: VisualizationConfig) -> list:
     """The Meshcat visualizers ``config`` (the scenario's
@@ -167,7 +159,9 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
     """Station + controller Diagram + loggers at the control period; the
     controller ``controller`` describes (None: the scenario's,
     :func:`controller_config`); with ``meshcat``, the visualizers of the
-    scenario's ``visualization`` (:func:`add_visualization`)."""
+    scenario's ``visualization`` (:func:`add_visualization`) and the scene
+    overlay (:mod:`exo_drake.runs.scene`: treadmill, cuff and ground force
+    arrows, the interaction torque's colour)."""
     builder = DiagramBuilder()
     station = make_station(scenario, params, builder=builder)
     sd = station.diagram
@@ -197,6 +191,9 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
     visualizers = (add_visualization(builder, sd, meshcat,
                                      scenario.visualization)
                    if meshcat is not None else [])
+    if meshcat is not None:  # treadmill, force arrows, torque colours
+        add_scene_overlay(builder, station, meshcat,
+                          publish_period=scenario.visualization.publish_period)
     visualizer = next((v for v in visualizers
                        if isinstance(v, MeshcatVisualizer)), None)
     diagram = builder.Build()
@@ -402,7 +399,7 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     root = simulator.get_mutable_context()
     sim.station.set_initial_state(root, 0.0)
-    if sim.visualizer is not None and record_html is not None:
+    if sim.visualizer is not None:   # a replay for --record and the browser
         sim.visualizer.StartRecording()
     simulator.Initialize()
     bar = progress_bar(scenario.duration) if progress else None
@@ -457,8 +454,9 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
                 raise
             interrupted = True
             log, metrics = finish()
-        if record_html is not None and sim.visualizer is not None:
+        if sim.visualizer is not None:
             sim.visualizer.StopRecording()
             sim.visualizer.PublishRecording()
-            Path(record_html).write_text(meshcat.StaticHtml())
+            if record_html is not None:
+                Path(record_html).write_text(meshcat.StaticHtml())
     return SimulationResult(scenario, metrics, log, rtf, wall, interrupted, out)
