@@ -40,6 +40,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from exo_drake.logs.paper_values import CONDITION_LABELS, CONDITION_NAMES
+from exo_drake.runs.run_folder import atomic_output
+
 
 CLOSED_CHAIN = "wecc-closed-chain"
 CONDITION_ORDER = ("no-drive", "simplified", "wecc", CLOSED_CHAIN)
@@ -114,14 +116,17 @@ def new_figure(nrows: int, ncols: int, size: tuple[float, float], **kw):
 
 
 def save(fig: Figure, path: str | Path, *, rect=None) -> Path:
-    """Lay out and write ``fig`` as PNG to ``path`` (folders made)."""
+    """Lay out and write ``fig`` as PNG to ``path`` (folders made), whole or
+    not at all (runs/run_folder.atomic_output: a full disk leaves no
+    truncated figure and names the file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if rect is None:
         fig.tight_layout()
     else:
         fig.tight_layout(rect=rect)
-    fig.savefig(path, format="png")
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
     return path
 
 
