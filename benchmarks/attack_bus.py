@@ -33,6 +33,10 @@ statuses of a standing posture signed as a robot would sign them):
 - ``bursts``: statuses at the control rate, released in bursts of 10
   every 10 periods (a buffering bridge or switch), 5 s.
 
+``--controller-nice N`` runs the controller at niceness N (a real-time
+loop run at a lower priority than the machine's other work measures the
+scheduler; the robot's computer runs nothing else).
+
 With the project's authentication (``exo_drake.hardware.auth``) the
 controller and the robot side share a key made for the run; the attacker
 has none. The same script measures the code before authentication
@@ -282,10 +286,16 @@ def robot_run(url: str, duration: float, auth) -> dict:
     return {"rows": rows, "commands": bus.commands, "run": run}
 
 
-def _start(cmd, out: Path, env=None):
+CONTROLLER_NICE: int | None = None   # --controller-nice
+
+
+def _start(cmd, out: Path, env=None, nice: int | None = None):
+    def pre():
+        if nice is not None:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
     return subprocess.Popen(cmd, stdout=out.open("w"), stderr=subprocess.STDOUT,
                             env={**os.environ, "PYTHONUNBUFFERED": "1",
-                                 **(env or {})})
+                                 **(env or {})}, preexec_fn=pre)
 
 
 def _stop(p) -> None:
@@ -304,7 +314,7 @@ def _controller(url: str, tmp: Path, key: Path | None):
            "--watchdog", "0.2", "--timing", "--log", str(tmp / "online.npz")]
     if key is not None:
         cmd += ["--key", str(key)]
-    hw = _start(cmd, out)
+    hw = _start(cmd, out, nice=CONTROLLER_NICE)
     end = time.monotonic() + 600
     while not out.read_text().strip():
         if hw.poll() is not None:
@@ -494,7 +504,14 @@ def main(argv=None) -> int:
     ap.add_argument("--attacker", help=argparse.SUPPRESS)
     ap.add_argument("--url", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--controller-nice", type=int, metavar="N",
+                    help="run the controller process at niceness N (the "
+                         "latency of a loop that sleeps between statuses is "
+                         "the scheduler's on a loaded machine; default: this "
+                         "script's)")
     args = ap.parse_args(argv)
+    global CONTROLLER_NICE
+    CONTROLLER_NICE = args.controller_nice
     if args.attacker:
         attacker(args.attacker, args.url, args.duration, args.seed)
         return 0
