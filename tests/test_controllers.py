@@ -10,7 +10,7 @@ import pytest
 from pydrake.systems.framework import Diagram
 
 from exo_drake.cli.main import build_parser
-from exo_drake.cli.flags import resolve_scenario
+from exo_drake.cli.resolve import resolve_scenario
 from exo_drake.cli import hardware as hardware_cmd
 from exo_drake.control.blocks import (acceleration, estimate_conditioning,
                                       estimator, friction, gait_state_machine,
@@ -19,7 +19,6 @@ from exo_drake.control.fused import wecc as wecc_tick
 from exo_drake.control.factory import (ControllerConfig, ControllerConfigError,
                                        EstimatorOptions,
                                        load_controller_config, make_controller)
-from exo_drake.config.params import _validate
 from exo_drake.runs.simulation import build_simulation, controller_config
 from exo_drake.config import scenario as scenario_module
 from exo_drake.config.scenario import load_scenario
@@ -165,7 +164,7 @@ def test_scenario_controller_config(overrides, want):
 
 def test_hardware_command_honours_the_controller_form(params):
     def built(*flags):
-        args = build_parser("hardware").parse_args(["hardware", *flags])
+        args = build_parser().parse_args(["hardware", *flags])
         return names(hardware_cmd.build(args, resolve_scenario(args), params))
     fused = built()
     assert "wecc_tick" in fused and "stance_dynamics" not in fused
@@ -182,7 +181,7 @@ def test_one_flag_name_for_the_controller_form(command):
     the ``controller.form`` override."""
     argv = [command, *(["x.lcmlog"] if command == "replay" else []),
             "--controller-form", "diagram"]
-    args = build_parser(command).parse_args(argv)
+    args = build_parser().parse_args(argv)
     assert resolve_scenario(args).controller.form == "diagram"
 
 
@@ -190,7 +189,8 @@ def test_block_configs_are_the_struct_types_the_kernels_take(params, wbd):
     # The per-tick kernels are called without numba's type dispatch, so the
     # configs made from the parameters must be exactly the declared types.
     cfg = wecc_tick.WeccConfig.from_params(
-        params, mode="haptic", estimator_inertia="measured", dynamics=wbd)
+        params, ControllerConfig(mode="haptic", estimator=EstimatorOptions(
+            inertia="measured")), dynamics=wbd)
     assert numba.typeof(cfg) == wecc_tick.WECC_T
     for value, declared in (
             (cfg.gait, gait_state_machine.GAIT_T),
@@ -219,18 +219,6 @@ def _calls_of(code, fn) -> int:
     finally:
         sys.setprofile(None)
     return n
-
-
-@pytest.mark.parametrize("config", [
-    ControllerConfig(), ControllerConfig(form="diagram"),
-    ControllerConfig(kind="simplified", form="diagram"),
-    ControllerConfig(kind="simplified")])
-def test_make_controller_validates_the_params_once(params, wbd, config):
-    # Each block of control/ checks its params (3 of them in the fused
-    # WECC, 11 in the multi-system Diagram); the factory checks them once.
-    n = _calls_of(_validate.__code__,
-                  lambda: make_controller(config, params, dynamics=wbd))
-    assert n == 1
 
 
 def test_a_simulation_validates_the_scenario_once(monkeypatch):

@@ -14,15 +14,6 @@ import argparse
 
 from exo_drake.hardware.auth import AuthError, generate_key_file
 
-HELP = ("write a new key file for authenticating the LCM messages between "
-        "the controller and the robot side (mode 0600)")
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file", metavar="FILE", help="the key file to create "
-                                                "(must not exist)")
-
-
 def run(args: argparse.Namespace) -> int:
     try:
         path = generate_key_file(args.file)

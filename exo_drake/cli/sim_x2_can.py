@@ -7,29 +7,11 @@ import argparse
 
 import numpy as np
 
-from exo_drake.cli.flags import (add_scenario_arguments, add_x2_arguments,
-                                 check_positive, fail, one_line, resolve,
-                                 x2_config)
+from exo_drake.cli.flags import check_positive, fail, one_line
+from exo_drake.cli.resolve import resolve, x2_config
 from exo_drake.hardware.x2.canbus import open_can_bus
 from exo_drake.hardware.x2.sim_x2 import FaultSpec, SimX2Robot
 from exo_drake.config.params import ParamError
-
-HELP = "simulate the X2 on a simulated CAN network (for x2-bridge)"
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_x2_arguments(p)
-    add_scenario_arguments(p, duration_help="station seconds after the drives "
-                                            "are enabled (scenario default 10)")
-    p.add_argument("--fault", action="append", default=[],
-                   metavar="KIND[:NODE]@START[+DURATION]",
-                   help="switch a fault on at START s of station time (for "
-                        "DURATION s): heartbeat, emcy, drop, late (a node), "
-                        "bus-off, dead-man, e-stop (repeatable)")
-    p.add_argument("--log", metavar="FILE.npz",
-                   help="write the torques the drives applied, per tick")
-    p.add_argument("--idle-timeout", type=float, default=60.0, metavar="S",
-                   help="stop after S s of wall time without a SYNC")
 
 
 def run(args: argparse.Namespace) -> int:

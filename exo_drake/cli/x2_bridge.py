@@ -8,49 +8,14 @@ import argparse
 
 import numpy as np
 
-from exo_drake.cli.flags import (add_lcm_arguments, add_security_arguments,
-                                 add_x2_arguments, check_channel,
-                                 check_channels, check_positive, check_url,
-                                 fail, one_line, security_of, x2_config)
+from exo_drake.cli.flags import (check_channel, check_channels,
+                                 check_positive, check_url, fail, one_line)
+from exo_drake.cli.resolve import security_of, x2_config
 from exo_drake.hardware.bus import open_bus
-from exo_drake.hardware.x2.bridge import ROBOT_CHANNEL, X2Bridge
+from exo_drake.hardware.x2.bridge import X2Bridge
 from exo_drake.hardware.x2.master import StartupError
 from exo_drake.config.params import ParamError, load_params
-from exo_drake.config.scenario import DEFAULT_LCM_URL
-
-HELP = "CANopen bridge of a real X2 (or of sim-x2-can) to the controller's LCM"
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_lcm_arguments(p)
-    add_security_arguments(p)
-    add_x2_arguments(p)
-    p.add_argument("--robot-channel", default=ROBOT_CHANNEL, metavar="NAME",
-                   help=f"robot-side state and faults (default {ROBOT_CHANNEL})")
-    p.add_argument("--params", metavar="FILE",
-                   help="exo parameters (limits, control period; default "
-                        "models/x2_params.yaml)")
-    p.add_argument("--duration", type=float, default=3600.0, metavar="S",
-                   help="seconds of status time after the drives are enabled "
-                        "(default 3600; Ctrl-C stops too)")
-    p.add_argument("--paced", action="store_true",
-                   help="for sim-x2-can: the next SYNC when the simulated robot "
-                        "has answered and the period has passed (not for a "
-                        "robot)")
-    p.add_argument("--paced-timeout", type=float, default=5.0, metavar="S",
-                   help="--paced: longest wait for the robot's answer")
-    p.add_argument("--command-wait", type=float, metavar="S",
-                   help="wait for the controller's answer (default 0.8 "
-                        "period; --paced 1 s)")
-    p.add_argument("--zero-gauges", action="store_true",
-                   help="zero the strain gauges and ground sensors at start "
-                        "(the exo hanging, as CORC's calibrateForceSensors)")
-    p.add_argument("--timeout", type=float, metavar="S",
-                   help="the gate's command watchdog (default 3 periods)")
-    p.add_argument("--no-robot-limits", action="store_true",
-                   help="turn off the gate's shutdowns and joint limits")
-    p.add_argument("--timing", action="store_true",
-                   help="print SYNC-to-torque latency and CPU per SYNC")
+from exo_drake.ports import DEFAULT_LCM_URL
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ import math
 import signal
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from pydrake.geometry import (Meshcat, MeshcatVisualizer,
@@ -50,7 +50,6 @@ from exo_drake.runs.scene import add_scene_overlay
 from exo_drake.runs.viewer import start_meshcat
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
-from exo_drake.config.scenario import load_scenario
 
 # log key -> (side, port name); side "station" or "controller".
 # What a finished run writes into its folder (marked complete after them).
@@ -346,14 +345,6 @@ def progress_bar(duration: float):
     """A tqdm bar in simulated seconds (``bar.update(dt)``, ``close()``)."""
     return tqdm(total=duration, unit="sim s", leave=False,
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s")
-
-
-def load_scenario_checked(path: str | Path | None = None,
-                          overrides: Sequence[str] = ()) -> Scenario:
-    """:func:`~exo_drake.config.scenario.load_scenario` (every failure a
-    one-line ``ScenarioError`` naming the file or override and the
-    field)."""
-    return load_scenario(path, overrides)
 
 
 def run_simulation(scenario: Scenario, *, out_dir: str | Path | None = None,

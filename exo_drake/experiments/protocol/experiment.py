@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import math
 import os
 import shlex
 import time
@@ -76,167 +75,22 @@ from typing import Any, Sequence
 import numpy as np
 
 from exo_drake.runs.cluster import TaskResult, dask_client, run_tasks
-from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
-                                                           FrictionResult,
-                                                           identify_friction,
-                                                           save_friction_csv)
+from exo_drake.experiments.friction.identification import (FrictionResult,
+                                                           identify_friction)
+from exo_drake.experiments.friction.csv_log import save_friction_csv
 from exo_drake.experiments.protocol.report import _jsonable, write_report
 from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
                                                   TrialSpec, cancelled_outcome,
                                                   run_friction_chirp,
                                                   run_trial)
-from exo_drake.runs.workers import cap_jobs
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.runs.run_folder import resume_state, write_text
-from exo_drake.runs.simulation import load_scenario_checked
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
-                                       scenario_to_yaml)
-
-EXPERIMENTS = ("transparency", "haptic", "friction")
-# Condition -> scenario overrides, as Section IV.
-PROTOCOLS: dict[str, dict[str, tuple[str, ...]]] = {
-    "transparency": {
-        "no-drive": ("controller=none", "drive=no-drive", "mode=transparent"),
-        "simplified": ("controller=simplified", "drive=on", "mode=transparent"),
-        "wecc": ("controller=wecc", "drive=on", "mode=transparent"),
-    },
-    "haptic": {
-        "simplified": ("controller=simplified", "drive=on", "mode=haptic"),
-        "wecc": ("controller=wecc", "drive=on", "mode=haptic"),
-    },
-}
-# --subjects N takes the first N (the cohort mean first, then mean -/+ 1 SD).
-SUBJECT_ORDER = ("mean", "light", "heavy")
-DEFAULT_DURATION_S = 65.0   # Section IV-A: "three trials of around 65 s"
-DEFAULT_TRIALS = 3
-DISCARD_S = 5.0             # Section IV-A
-SHORT_DISCARD_S = 1.0       # trials < 2 * DISCARD_S (see module doc)
-MAX_DURATION_S = 3600.0
-LEGS = ("left", "right")
-DEFAULT_NOISE_NM = 0.1      # strain-gauge noise of every trial (module doc)
-
-
-
-class ExperimentError(ValueError):
-    """A bad experiment option; the message names the flag and its range."""
-
-
-@dc.dataclass
-class ExperimentConfig:
-    """Options of :func:`run_experiment`; field = ``exo-drake experiment``
-    flag (``--subjects``, ``--trials``, ...)."""
-
-    experiments: tuple[str, ...] = ("transparency",)
-    subjects: int = 3
-    trials: int = DEFAULT_TRIALS
-    duration: float = DEFAULT_DURATION_S
-    jobs: int | None = None           # None -> os.cpu_count()
-    seed: int = 0
-    overrides: tuple[str, ...] = ()   # extra "key=value" for every trial
-    scenario_file: str | None = None  # None -> models/scenarios/default.yaml
-    discard_s: float | None = None    # None -> 5 s (>= 10 s trials) else 1 s
-    friction_amplitudes: tuple[float, ...] = AMPLITUDES
-    friction_period: float = CHIRP_T
-    friction_legs: tuple[str, ...] = LEGS
-    progress: bool = True
-    command: str = ""                 # recorded in the report
-    noise: float = DEFAULT_NOISE_NM   # strain-gauge noise std [Nm] of trials
-    statistics: str = "trial"         # test unit: "trial" means or "cycle"
-    record: bool = False              # one trial's Meshcat replay (replay.html)
-    scheduler: str | None = None      # Dask scheduler address; None: local
-
-    def validate(self) -> "ExperimentConfig":
-        def bad(flag: str, msg: str):
-            raise ExperimentError(f"{flag}: {msg}")
-
-        exps = tuple(self.experiments)
-        if not exps or any(e not in EXPERIMENTS for e in exps):
-            bad("experiment", f"each one of {list(EXPERIMENTS)} (or 'all'), "
-                f"got {list(exps)}")
-        self.experiments = tuple(dict.fromkeys(exps))
-        if not _is_int(self.subjects) or not 1 <= self.subjects <= len(SUBJECT_ORDER):
-            bad("--subjects", f"must be an integer in 1..{len(SUBJECT_ORDER)} "
-                f"(subjects {', '.join(SUBJECT_ORDER)} in that order), got "
-                f"{self.subjects!r}")
-        if not _is_int(self.trials) or self.trials < 1:
-            bad("--trials", f"must be an integer >= 1, got {self.trials!r}")
-        d = self.duration
-        if not (_is_num(d) and 0 < d <= MAX_DURATION_S):
-            bad("--duration", f"must be in (0, {MAX_DURATION_S:g}] s "
-                f"(> {2 * DISCARD_S:g} s recommended: the first {DISCARD_S:g} s "
-                f"are discarded), got {d!r}")
-        if self.jobs is not None and (not _is_int(self.jobs) or self.jobs < 1):
-            bad("--jobs", f"must be an integer >= 1, got {self.jobs!r}")
-        if not (_is_num(self.noise) and 0 <= self.noise <= 10):
-            bad("--noise", f"must be in [0, 10] Nm, got {self.noise!r}")
-        if self.statistics not in ("trial", "cycle"):
-            bad("--statistics", f"must be 'trial' or 'cycle', got "
-                f"{self.statistics!r}")
-        if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
-            bad("--seed", f"must be an integer in [0, 2^32), got {self.seed!r}")
-        if self.discard_s is not None and not (
-                _is_num(self.discard_s) and 0 <= self.discard_s < d):
-            bad("--discard", f"must be in [0, duration={d:g}) s, got "
-                f"{self.discard_s!r}")
-        amps = tuple(self.friction_amplitudes)
-        if not amps or any(not (_is_num(a) and 0 < a <= 80) for a in amps):
-            bad("--friction-amplitudes", "each in (0, 80] Nm (the torque "
-                f"limit), got {list(amps)}")
-        self.friction_amplitudes = tuple(float(a) for a in amps)
-        if not (_is_num(self.friction_period) and 1.0 <= self.friction_period
-                <= MAX_DURATION_S):
-            bad("--friction-period", f"must be in [1, {MAX_DURATION_S:g}] s "
-                f"(T of eq. 12, paper 60 s), got {self.friction_period!r}")
-        if not self.friction_legs or any(l not in LEGS for l in self.friction_legs):
-            bad("friction_legs", f"each one of {list(LEGS)}, got "
-                f"{list(self.friction_legs)}")
-        return self
-
-    @property
-    def n_jobs(self) -> int:
-        """Workers to start: ``--jobs`` (default: the cores), capped by
-        :func:`cap_jobs`."""
-        return cap_jobs(self.jobs)[0]
-
-    def discard_for(self, duration: float) -> float:
-        if self.discard_s is not None:
-            return float(self.discard_s)
-        return DISCARD_S if duration >= 2 * DISCARD_S else SHORT_DISCARD_S
-
-    def notes(self) -> list[str]:
-        """Warnings worth printing before a run (e.g. short trials)."""
-        out = []
-        walking = any(e in PROTOCOLS for e in self.experiments)
-        if walking and self.discard_s is None and self.duration < 2 * DISCARD_S:
-            out.append(
-                f"--duration {self.duration:g} s is shorter than "
-                f"{2 * DISCARD_S:g} s: only the first {SHORT_DISCARD_S:g} s are "
-                f"discarded instead of the paper's {DISCARD_S:g} s, so the "
-                "cycles include the start-up transient (fine for a smoke test, "
-                "not for numbers to compare with the paper)")
-        if walking and self.duration < 4.0:
-            out.append(f"--duration {self.duration:g} s: a gait cycle is two "
-                       "1.5 s steps; trials this short will likely have no "
-                       "complete cycle and add no data to the tables")
-        n, why = cap_jobs(self.jobs)
-        if why:
-            out.append(why)
-        if walking and self.noise == 0 and not any(
-                o.startswith("sensors.") for o in self.overrides):
-            out.append("--noise 0: noiseless sensors make the trials of a "
-                       "condition and subject identical; the report will "
-                       "show no test")
-        return out
-
-
-def _is_int(x) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
-
-
-def _is_num(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) \
-        and not isinstance(x, bool) and math.isfinite(float(x))
-
+                                       load_scenario, scenario_to_yaml)
+from exo_drake.experiments.protocol.options import (EXPERIMENTS, PROTOCOLS,
+                                                    SUBJECT_ORDER,
+                                                    ExperimentConfig,
+                                                    ExperimentError)
 
 def trial_seed(base: int, experiment: str, condition: str, subject: str,
                trial: int) -> int:
@@ -250,8 +104,8 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
     """Every walking trial of ``config`` (validated scenarios), in the order
     they are submitted: trial-major, so a run cut short has every
     condition and subject of its first trials. ``reuse``: analyse the run
-    folders already under ``out_dir`` instead of simulating."""
-    config.validate()
+    folders already under ``out_dir`` instead of simulating. Precondition:
+    ``config`` checked (:meth:`ExperimentConfig.validate`)."""
     out = Path(out_dir)
     subjects = SUBJECT_ORDER[:config.subjects]
     specs: list[TrialSpec] = []
@@ -261,12 +115,14 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
             for exp in config.experiments:
                 for cond, cond_over in PROTOCOLS.get(exp, {}).items():
                     seed = trial_seed(config.seed, exp, cond, subject, k)
+                    # the --set items after the condition: they refine
+                    # it (controller.form=diagram) in every condition
                     over = [f"subject={subject}",
                             f"sensors.torque_noise_std={float(config.noise)!r}",
-                            *config.overrides, *cond_over,
+                            *cond_over, *config.overrides,
                             f"duration={float(config.duration)!r}", f"seed={seed}"]
                     try:
-                        sc = load_scenario_checked(config.scenario_file or
+                        sc = load_scenario(config.scenario_file or
                                                    DEFAULT_SCENARIO_FILE, over)
                     except ScenarioError as e:
                         raise ExperimentError(f"--scenario/--set: {e}") from e
@@ -292,8 +148,8 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
 def plan_friction(config: ExperimentConfig, out_dir: str | Path | None = None, *,
                   reuse: bool = False) -> list[FrictionSpec]:
     """One chirp task per leg and amplitude (empty unless "friction");
-    ``reuse``: read them back from ``out_dir/trials/friction/chirp_<leg>.csv``."""
-    config.validate()
+    ``reuse``: read them back from ``out_dir/trials/friction/chirp_<leg>.csv``.
+    Precondition: ``config`` checked."""
     if "friction" not in config.experiments:
         return []
     pf = _params_file(config)
@@ -306,7 +162,7 @@ def plan_friction(config: ExperimentConfig, out_dir: str | Path | None = None, *
 
 def _params_file(config: ExperimentConfig) -> str:
     try:
-        sc = load_scenario_checked(config.scenario_file or DEFAULT_SCENARIO_FILE,
+        sc = load_scenario(config.scenario_file or DEFAULT_SCENARIO_FILE,
                                    list(config.overrides))
     except ScenarioError as e:
         raise ExperimentError(f"--scenario/--set: {e}") from e

@@ -36,8 +36,7 @@ from exo_drake.experiments.protocol.style import (CONDITION_ORDER,
                                                   GAIT_CYCLE_LABEL, QUANTITIES,
                                                   color, condition_handles,
                                                   condition_name, figure_style,
-                                                  new_figure, save,
-                                                  torque_label)
+                                                  new_figure, save)
 
 if TYPE_CHECKING:  # pragma: no cover
     from exo_drake.experiments.protocol.trial_analysis import TrialAnalysis
@@ -75,7 +74,7 @@ def _band(ax, curves: np.ndarray, colour: str, label: str, ls: str = "-",
         ax.fill_between(X, m - s, m + s, color=colour, alpha=0.18, lw=0)
 
 
-def _curve_panel(ax, by_cond: Mapping[str, Sequence["TrialAnalysis"]],
+def curve_panel(ax, by_cond: Mapping[str, Sequence["TrialAnalysis"]],
                  signals: Sequence[str], joint: str, ylabel: str, *,
                  scale_by_mass: bool = False, legend_quantity: bool = False):
     """Mean ± SD over cycles of each condition, one line style per signal
@@ -207,7 +206,7 @@ def _box_or_points(ax, vals: np.ndarray, x: float, width: float,
             ha="center", va="bottom", fontsize=5.5, color="0.3")
 
 
-def _by_condition(analyses, experiment: str, subject: str | None = None):
+def by_condition(analyses, experiment: str, subject: str | None = None):
     out: dict[str, list] = {}
     for a in analyses:
         if a.meta.experiment != experiment:
@@ -264,7 +263,7 @@ def interaction_figure(analyses: Sequence["TrialAnalysis"], cycles: pd.DataFrame
     if not blocks:
         raise ValueError("no per-cycle values of the paper's basis or the "
                          "ground truth to draw")
-    by = _by_condition(analyses, experiment, representative)
+    by = by_condition(analyses, experiment, representative)
     exp_cycles = cycles[cycles["experiment"] == experiment]
     with figure_style():
         fig, ax = new_figure(2 * len(blocks), 2, (11, 3.6 * 2 * len(blocks)))
@@ -272,7 +271,7 @@ def interaction_figure(analyses: Sequence["TrialAnalysis"], cycles: pd.DataFrame
             sigs = [s for s in sigs if _has(analyses, _curve_name(s))]
             what = " and ".join(QUANTITIES[_BASE[v]].short for v in sigs)
             for j, joint in enumerate(("hip", "knee")):
-                _curve_panel(ax[2 * b, j], by, [_curve_name(s) for s in sigs],
+                curve_panel(ax[2 * b, j], by, [_curve_name(s) for s in sigs],
                              joint, _axis(value, error, None),
                              legend_quantity=len(sigs) > 1)
                 ax[2 * b, j].set_title(f"{JOINT_TITLES[joint]}: {what}")
@@ -314,11 +313,11 @@ def desired_torque_figure(analyses: Sequence["TrialAnalysis"],
                           path: str | Path) -> Path:
     """Fig. 7: desired interaction torque τ_int* (Nm) over the gait cycle,
     haptic trials, both legs and all subjects, per condition."""
-    by = _by_condition(analyses, "haptic")
+    by = by_condition(analyses, "haptic")
     with figure_style():
         fig, ax = new_figure(1, 2, (11, 4))
         for j, joint in enumerate(("hip", "knee")):
-            _curve_panel(ax[0, j], by, ["tau_desired"], joint,
+            curve_panel(ax[0, j], by, ["tau_desired"], joint,
                          "desired τ_int* (Table V spring-damper, 5 Hz "
                          "filter) [Nm]", scale_by_mass=True)
         ax[0, 0].legend()
@@ -330,10 +329,10 @@ def desired_torque_figure(analyses: Sequence["TrialAnalysis"],
 def hip_power_figure(analyses: Sequence["TrialAnalysis"], path: str | Path) -> Path:
     """Fig. 9: hip interaction power τ_int · q̇ [W/kg] during transparency
     (positive: the user works on the exo = resistance; negative: assist)."""
-    by = _by_condition(analyses, "transparency")
+    by = by_condition(analyses, "transparency")
     with figure_style():
         fig, ax = new_figure(1, 1, (7, 4))
-        _curve_panel(ax[0, 0], by, ["power"], "hip",
+        curve_panel(ax[0, 0], by, ["power"], "hip",
                      "hip interaction power, ground-truth τ_int · q̇ [W/kg]")
         ax[0, 0].legend()
         ax[0, 0].set_title("Hip interaction power during transparency (Fig. 9;"
@@ -378,7 +377,7 @@ def joint_position_figure(analyses: Sequence["TrialAnalysis"], path: str | Path,
         fig, ax = new_figure(1, 2, (11, 4))
         for j, joint in enumerate(("hip", "knee")):
             for exp, ls in (("transparency", "-"), ("haptic", "--")):
-                by = _by_condition(analyses, exp, representative)
+                by = by_condition(analyses, exp, representative)
                 for c in CONDITION_ORDER:
                     if c == "no-drive":
                         continue
@@ -443,67 +442,7 @@ def human_effort_figure(table: pd.DataFrame, path: str | Path, *, unit: str,
         return save(fig, path)
 
 
-def replay_estimate_figure(analyses: Sequence["TrialAnalysis"], path: str | Path,
-                           *, experiment: str, representative: str | None
-                           ) -> Path:
-    """A replayed log's estimate over the gait cycle (no ground truth):
-    the controller's own estimate, mean ± SD over cycles, hip and knee."""
-    by = _by_condition(analyses, experiment, representative)
-    with figure_style():
-        fig, ax = new_figure(1, 2, (11, 4))
-        for j, joint in enumerate(("hip", "knee")):
-            _curve_panel(ax[0, j], by, ["tau_est"], joint,
-                         torque_label("tau_est"))
-        ax[0, 0].legend()
-        fig.suptitle("Replayed interaction-torque estimate (a hardware log: "
-                     "no ground truth), mean ± SD over cycles")
-        return save(fig, path)
-
-
-JOINT_LABELS = ("left hip", "left knee", "right hip", "right knee")
-
-
-def replay_time_series_figure(log: Mapping[str, np.ndarray], path: str | Path
-                              ) -> Path:
-    """A replayed (or any) log over time: the controller's estimate of
-    τ_int at the four joints [Nm], the motor command [Nm] and the vertical
-    GRFs [N] with the gait state; drawn for any length of log."""
-    t = np.asarray(log["t"], dtype=float)
-    est = np.asarray(log["tau_int_estimate"], dtype=float)[:, 1:]
-    cmd = np.asarray(log["motor_torque"], dtype=float)
-    with figure_style():
-        fig, ax = new_figure(3, 1, (10, 8), sharex=True)
-        for k, name in enumerate(JOINT_LABELS):
-            ls = "-" if name.startswith("left") else "--"
-            c = style.OTHER_COLORS[k % 2]
-            ax[0, 0].plot(t, est[:, k], ls=ls, color=c, lw=1.0, label=name)
-            ax[1, 0].plot(t, cmd[:, k], ls=ls, color=c, lw=1.0, label=name)
-        ax[0, 0].set_ylabel(torque_label("tau_est", per_kg=False))
-        ax[1, 0].set_ylabel("motor torque command [Nm]")
-        for side, ls in (("grf_left", "-"), ("grf_right", "--")):
-            if side in log:
-                ax[2, 0].plot(t, np.asarray(log[side])[:, 1], ls=ls,
-                              color="k", lw=1.0,
-                              label=f"vertical GRF, {side[4:]} foot")
-        ax[2, 0].set_ylabel("vertical ground reaction force [N]")
-        ax[2, 0].set_xlabel("time [s] (controller clock)")
-        if "gait_state" in log:
-            g = ax[2, 0].twinx()
-            g.step(t, np.asarray(log["gait_state"], dtype=float), where="post",
-                   color=style.OTHER_COLORS[2], lw=0.8)
-            g.set_yticks([0, 1, 2, 3], ["flight", "left stance",
-                                        "right stance", "double stance"])
-            g.set_ylim(-0.2, 3.2)
-            g.set_ylabel("controller's gait state (Fig. 2)")
-            g.grid(False)
-        for a in ax[:, 0]:
-            a.legend(loc="upper right", ncol=4)
-        fig.suptitle("Replayed log over time (no ground truth)")
-        return save(fig, path)
-
-
 __all__ = ["pooled_curves", "interaction_figure", "desired_torque_figure",
            "hip_power_figure", "gamma_figure", "joint_position_figure",
-           "human_effort_figure", "replay_estimate_figure",
-           "replay_time_series_figure", "trial_means",
+           "human_effort_figure", "trial_means",
            "style"]
