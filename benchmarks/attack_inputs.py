@@ -8,9 +8,11 @@ else; the numbers say what the file could do:
 
 - ``url-victim``: ``lcm_buses.default.lcm_url: file://VICTIM?mode=w`` in a
   scenario, run by ``exo-drake hardware --scenario S --duration 1`` and by
-  ``exo-drake sim-hardware --scenario S --duration 0.05``: the size of
-  VICTIM (a file of 1000 bytes beside the scenario) afterwards;
-- ``billion-laughs``: a 470-byte YAML whose aliases expand to 9^9 items in
+  ``exo-drake sim-hardware --scenario S --duration 0.05`` (with
+  ``--insecure`` where the code has authenticated messages, so that the
+  file is what stops them): the size of VICTIM (a file of 1000 bytes
+  beside the scenario) afterwards;
+- ``billion-laughs``: a 325-byte YAML whose aliases expand to 9^9 items in
   the float field ``duration``, run by ``exo-drake simulate --scenario``:
   the command's peak resident memory (its own VmHWM-like ``ru_maxrss`` from
   ``wait4``, under an 8 GB address-space limit for the machine's sake)
@@ -62,6 +64,9 @@ def _cli_module() -> str:
 
 
 CLI = _cli_module()
+# the code under test authenticates its messages: no key, no start
+INSECURE = (["--insecure"] if importlib.util.find_spec(
+    "exo_drake.hardware.auth") is not None else [])
 
 def _limit() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (AS_LIMIT, AS_LIMIT))
@@ -107,7 +112,8 @@ def url_victim(tmp: Path) -> dict:
         sc = tmp / f"scenario-{cmd}.yaml"
         sc.write_text(f"lcm_buses:\n  default:\n    lcm_url: "
                       f"\"file://{victim}?mode=w\"\n")
-        rc, out, err, _ = _run([cmd, "--scenario", str(sc), *extra], tmp)
+        rc, out, err, _ = _run([cmd, "--scenario", str(sc), *INSECURE,
+                                *extra], tmp)
         res[cmd] = {"victim_bytes_after": victim.stat().st_size
                     if victim.exists() else None, "returncode": rc,
                     "stderr": err.strip()[-300:]}

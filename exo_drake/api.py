@@ -122,7 +122,8 @@ class Run:
 
     @property
     def scenario(self) -> Scenario:
-        return scenario_config.load_scenario(self.folder / "scenario.yaml")
+        return scenario_config.load_scenario(self.folder / "scenario.yaml",
+                                             recorded=True)
 
     @property
     def log(self) -> dict[str, np.ndarray]:

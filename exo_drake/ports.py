@@ -46,8 +46,14 @@ READY_CHANNEL = "EXO_READY"              # exo_ready, each side's handshake
 X2_ROBOT_CHANNEL = "X2_ROBOT_STATUS"     # x2-bridge's robot-side state
 DEFAULT_LCM_URL = "memq://null"   # in-process, no network, no robot
 MESHCAT_HOST = "localhost"        # Meshcat serves this machine only
-# LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file.
+# LCM providers (lcm.c): UDP multicast, in-process queue, TCP queue, log file:
+# any of them when named on the command line (--lcm-url) ...
 LCM_URL = re.compile(r"^(udpm|memq|tcpq|file)://[^\s]*$")
+# ... the two the project uses when read from a file (a scenario's
+# lcm_buses): a multicast group and port with options, or an in-process
+# queue (a file:// URL in a scenario would write or read any file).
+FILE_LCM_URL = re.compile(r"^(udpm://[0-9.]{7,15}:[0-9]{1,5}(\?[A-Za-z0-9_=&]*)?"
+                          r"|memq://[A-Za-z0-9_.\-]{0,64})$")
 
 # Controller diagnostics (both controller Diagrams export all of them).
 DIAGNOSTIC_PORTS = {

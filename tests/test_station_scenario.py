@@ -159,7 +159,7 @@ def test_yaml_round_trip(tmp_path):
     ("simulator_config: {target_realtime_rate: -1}",
      "simulator_config.target_realtime_rate: must be in [0, 1000]"),
     ("lcm_buses: {default: {lcm_url: 'http://x'}}",
-     "lcm_buses.default.lcm_url: must look like memq://"),
+     "lcm_buses.default.lcm_url: must be udpm://"),
     ("lcm_buses: {default: {channel_suffix: _SIM}}",
      "lcm_buses.default.channel_suffix: must be ''"),
     ("visualization: {publish_inertia: true}",

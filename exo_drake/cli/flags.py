@@ -198,11 +198,23 @@ def command_text(command: str, flags: Sequence[tuple[str, object]]) -> str:
     return "exo-drake " + " ".join(shlex.quote(a) for a in argv)
 
 
+MAX_MESSAGE = 400   # characters of an error line
+
+
+def _cut(value, limit: int = 80) -> str:
+    """``repr(value)`` of a flag's value, cut short."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def one_line(message: str) -> str:
     """An error message as one line (its first line: multi-line messages
-    from YAML parsers repeat the source text below it)."""
-    lines = [ln.strip() for ln in str(message).splitlines() if ln.strip()]
-    return lines[0] if lines else ""
+    from YAML parsers repeat the source text below it), at most
+    :data:`MAX_MESSAGE` characters."""
+    lines = [ln.strip() for ln in str(message)[:100_000].splitlines()
+             if ln.strip()]
+    line = lines[0] if lines else ""
+    return line if len(line) <= MAX_MESSAGE else line[:MAX_MESSAGE - 3] + "..."
 
 
 def fail(command: str, message: str) -> SystemExit:
@@ -219,7 +231,7 @@ def check_url(command: str, url: str | None) -> str | None:
     if not isinstance(url, str) or not LCM_URL.match(url):
         raise fail(command, f"--lcm-url: must look like memq://..., "
                             f"udpm://HOST:PORT?ttl=0, tcpq://... or file://..., "
-                            f"got {url!r}")
+                            f"got {_cut(url)}")
     return url
 
 
@@ -228,7 +240,7 @@ def check_channel(command: str, flag: str, channel) -> None:
     [A-Za-z0-9_.-]."""
     if not isinstance(channel, str) or not _CHANNEL.match(channel):
         raise fail(command, f"{flag}: 1-100 characters of [A-Za-z0-9_.-], "
-                            f"got {channel!r}")
+                            f"got {_cut(channel)}")
 
 
 def check_channels(command: str, args) -> None:
@@ -246,5 +258,5 @@ def check_positive(command: str, flag: str, value, *, allow_none=True,
         return
     if not (isinstance(value, (int, float)) and math.isfinite(value)
             and 0 < value <= upper):
-        raise fail(command, f"{flag}: must be in (0, {upper:g}], got {value!r}")
+        raise fail(command, f"{flag}: must be in (0, {upper:g}], got {_cut(value)}")
 

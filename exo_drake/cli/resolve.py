@@ -19,6 +19,7 @@ from exo_drake.hardware.auth import AuthError, MessageAuth
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, Scenario,
                                        ScenarioError, load_scenario,
                                        override_fields)
+from exo_drake.config.yaml_io import safe_load
 from exo_drake.hardware.x2.config import (INTERFACES, X2Config,
                                           check_x2_config, load_x2_config)
 from exo_drake.runs.lockstep import subject_params
@@ -102,9 +103,9 @@ def take_from_set(command: str, args: argparse.Namespace, flag: str) -> None:
         k, _, value = o.partition("=")
         if _fields(k.strip()) == _fields(key):
             try:
-                number = yaml.safe_load(value)
+                number = safe_load(value)
                 ok = isinstance(number, (int, float)) and not isinstance(number, bool)
-            except yaml.YAMLError:
+            except (yaml.YAMLError, ValueError):
                 ok = False
             if not ok:
                 raise fail(command, f"--set {o}: {key} must be a number")

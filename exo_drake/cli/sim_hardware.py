@@ -38,6 +38,7 @@ from exo_drake.hardware.sim_robot import make_sim_robot_diagram
 from exo_drake.runs.lockstep import run_lockstep
 from exo_drake.logs.summary import format_table
 from exo_drake.config.params import ParamError
+from exo_drake.config.scenario import ScenarioError
 from exo_drake.ports import format_fault_counts
 from exo_drake.runs.run_folder import RunFolderError, default_out
 
@@ -125,7 +126,7 @@ def _lockstep(args, scenario, auth) -> int:
                          robot_limits=not args.no_robot_limits,
                          progress=args.progress, overwrite=args.overwrite,
                          auth=auth)
-    except (RunFolderError, ParamError) as e:
+    except (RunFolderError, ParamError, ScenarioError) as e:
         raise fail("sim-hardware", one_line(e))
     print(format_table(r.metrics))
     lcm = r.metrics["lcm"]
@@ -182,7 +183,7 @@ def _two_process(args, scenario, url: str, faults, auth) -> int:
                                        robot_limits=not args.no_robot_limits)
         loop = RobotLoop(robot, lcm=lcm, status_channel=args.status_channel,
                          command_channel=args.command_channel, faults=faults)
-    except ParamError as e:
+    except (ParamError, ScenarioError) as e:
         raise fail("sim-hardware", str(e))
     d, ctx = robot.diagram, loop.robot_context
     fault_port = d.GetOutputPort("bridge_fault")

@@ -12,6 +12,7 @@ from exo_drake.cli.resolve import resolve, x2_config
 from exo_drake.hardware.x2.canbus import open_can_bus
 from exo_drake.hardware.x2.sim_x2 import FaultSpec, SimX2Robot
 from exo_drake.config.params import ParamError
+from exo_drake.config.scenario import ScenarioError
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
                              "udp_multicast or virtual, not on a real bus")
         bus = open_can_bus(config.bus)
         robot = SimX2Robot(scenario, config, bus=bus)
-    except ParamError as e:
+    except (ParamError, ScenarioError) as e:
         raise fail(cmd, one_line(str(e)))
     try:
         r = robot.run(duration=scenario.duration, faults=faults,

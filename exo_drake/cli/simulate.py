@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         result = run_simulation(scenario, out_dir=out, progress=progress_wanted(args),
                                 meshcat=meshcat, record_html=args.record,
                                 overwrite=args.overwrite)
-    except (RunFolderError, ParamError) as e:
+    except (RunFolderError, ParamError, ScenarioError) as e:
         raise fail("simulate", str(e))
     print(format_table(result.metrics))
     if result.interrupted:

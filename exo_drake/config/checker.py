@@ -17,7 +17,7 @@ and ``spec`` one of
 
 :func:`check` raises the config's own error type with one line,
 ``<prefix><field>: <what is allowed>, got <value>``, for the first row that
-fails, and returns the config. Each config is checked once, where it is
+fails (the value cut short: :func:`short`), and returns the config. Each config is checked once, where it is
 loaded; its module calls ``checker.check`` (tests/test_configs.py counts
 the calls: one per load, none while a controller is built).
 """
@@ -26,7 +26,21 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import reprlib
 from typing import Any, Callable, Sequence
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxtuple, _SHORT.maxdict = 3, 6, 6, 6
+_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = 60
+
+
+def short(value, limit: int = 80) -> str:
+    """``repr(value)`` cut short to about ``limit`` characters, in time and
+    memory bounded whatever the value (a nested list of a billion items, a
+    megabyte string): every error message shows values through this."""
+    text = _SHORT.repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 @dc.dataclass(frozen=True)
@@ -143,7 +157,7 @@ def vector(n: int, each: Spec, *, names: str = "") -> Spec:
             size = len(x) if isinstance(x, (list, tuple)) else type(x).__name__
             return (f"must have {n} entries{' ' + names if names else ''}, "
                     f"got {size}")
-        return "entries " + each.what(None, root) + f", got {list(x)}"
+        return "entries " + each.what(None, root) + f", got {short(list(x))}"
     return Spec(ok, what, got=False)
 
 
@@ -195,5 +209,5 @@ def check(obj, table: Table, error: type[Exception], *, prefix: str = ""):
             shown = ", ".join(prefix + n for n in spec.names or (field,))
             msg = spec.what(x, obj) if spec.whole else \
                 f"{shown}: {spec.what(x, obj)}"
-            raise error(msg + (f", got {x!r}" if spec.got else ""))
+            raise error(msg + (f", got {short(x)}" if spec.got else ""))
     return obj

@@ -34,6 +34,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from exo_drake.config import checker
 from exo_drake.config.checker import BOOL, Table, number, one_of, rule
+from exo_drake.config.yaml_io import check_bounds
 
 KINDS = ("wecc", "simplified")
 MODES = ("transparent", "haptic")
@@ -116,7 +117,8 @@ def load_controller_config(text: str) -> ControllerConfig:
     """A validated :class:`ControllerConfig` from YAML text
     (``yaml_load_typed``; unknown keys are an error)."""
     try:
-        cfg = yaml_load_typed(schema=ControllerConfig, data=text)
-    except RuntimeError as e:
+        cfg = yaml_load_typed(schema=ControllerConfig,
+                              data=check_bounds(text))
+    except (RuntimeError, ValueError) as e:
         raise ControllerConfigError(str(e).splitlines()[0]) from None
     return cfg.validate()

@@ -60,9 +60,11 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.visualization import VisualizationConfig
 
 from exo_drake.config.controller import ControllerConfig
+from exo_drake.config.checker import short
+from exo_drake.config.scenario_files import Origin, files_beside
 from exo_drake.config.scenario_table import ScenarioError, validate_scenario
 from exo_drake.config.params import MODELS_DIR
-from exo_drake.config.yaml_io import yaml_error_message
+from exo_drake.config.yaml_io import read_yaml, safe_load, yaml_error_message
 from exo_drake.ports import DEFAULT_LCM_URL
 
 SCENARIO_DIR = MODELS_DIR / "scenarios"
@@ -296,7 +298,7 @@ def load_subjects(path: str | Path | None = None) -> dict[str, Subject]:
     path = Path(path) if path else SUBJECTS_FILE
     if not path.is_file():
         raise ScenarioError(f"subjects file: {path} does not exist")
-    raw = yaml.safe_load(path.read_text()) or {}
+    raw = safe_load(read_yaml(path)) or {}
     out = {}
     for entry in raw.get("subjects", []):
         try:
@@ -320,14 +322,14 @@ CONTROLLER_SHORTHANDS = {
 def _controller_shorthand(v) -> dict:
     _check(isinstance(v, str) and v in CONTROLLER_SHORTHANDS, "controller",
            f"must be one of {list(CONTROLLER_SHORTHANDS)} or a mapping of "
-           f"ControllerConfig fields, got {v!r}")
+           f"ControllerConfig fields, got {short(v)}")
     return {"controller": dict(CONTROLLER_SHORTHANDS[v])}
 
 
 def _subject_shorthand(v) -> dict:
     subjects = load_subjects()
     _check(v in subjects, "subject",
-           f"unknown subject {v!r}; known: {sorted(subjects)}")
+           f"unknown subject {short(v)}; known: {sorted(subjects)}")
     return {"subject": dc.asdict(subjects[v])}
 
 
@@ -336,7 +338,7 @@ def _retired(name: str, default) -> Callable[[Any], dict]:
         _check(v == default and type(v) is type(default), name,
                f"no longer a scenario field (Meshcat: --meshcat / --record, "
                f"what it shows: visualization.*); only {default!r} is "
-               f"accepted (old run folders), got {v!r}")
+               f"accepted (old run folders), got {short(v)}")
         return {}
     return expand
 
@@ -402,11 +404,11 @@ def expand_shorthands(data: dict) -> dict:
 
 def _override_data(item: str) -> dict:
     if "=" not in item:
-        raise ScenarioError(f"override {item!r}: expected key=value")
+        raise ScenarioError(f"override {short(item)}: expected key=value")
     key, value = item.split("=", 1)
     key = key.strip()
     if not key or any(not k.isidentifier() for k in key.split(".")):
-        raise ScenarioError(f"override {item!r}: bad key {key!r}")
+        raise ScenarioError(f"override {short(item)}: bad key {short(key)}")
     raw = value.strip()
     try:
         # YAML 1.1 reads on/off/yes/no as booleans; here they are strings
@@ -414,9 +416,12 @@ def _override_data(item: str) -> dict:
         if raw.lower() in ("on", "off", "yes", "no", "y", "n"):
             parsed = raw
         else:
-            parsed = yaml.safe_load(value) if raw != "" else ""
+            parsed = safe_load(value) if raw != "" else ""
+    except ValueError as e:   # over a bound, an integer too long
+        raise ScenarioError(f"override {short(item)}: "
+                            f"{str(e).splitlines()[0][:200]}") from None
     except yaml.YAMLError as e:
-        raise ScenarioError(f"override {item!r}: value is not YAML: "
+        raise ScenarioError(f"override {short(item)}: value is not YAML: "
                             f"{str(e).splitlines()[0]}") from None
     node: Any = parsed
     for k in reversed(key.split(".")):
@@ -437,7 +442,7 @@ def _load_data(data, s: Scenario, where: str) -> Scenario:
         return s
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: must be a mapping of scenario fields, "
-                            f"got {data!r}")
+                            f"got {short(data)}")
     try:
         text = yaml.safe_dump(expand_shorthands(data))
     except ScenarioError as e:
@@ -452,34 +457,42 @@ def _load_data(data, s: Scenario, where: str) -> Scenario:
 
 def load_scenario(path: str | Path | None = None,
                   overrides: Sequence[str] = (), *,
-                  validate: bool = True) -> Scenario:
+                  validate: bool = True, recorded: bool = False) -> Scenario:
     """Defaults <- ``path`` (YAML) <- each ``key=value`` override in order,
     the :data:`SHORTHANDS` expanded in both; then validated (once).
 
     ``None`` path means the built-in defaults (equal to
     ``models/scenarios/default.yaml``). Every failure -- a missing file,
-    YAML syntax, an unknown key, a value of the wrong type or out of range
-    -- raises :class:`ScenarioError`, one line naming the file or override
-    and the field.
+    YAML syntax, an unknown key, a value of the wrong type or out of range,
+    a YAML over the bounds of :mod:`~exo_drake.config.yaml_io` -- raises
+    :class:`ScenarioError`, one line naming the file or override and the
+    field, the value cut short. The file names files and LCM buses as
+    :mod:`~exo_drake.config.scenario_files` allows (``recorded``: a run's
+    ``scenario.yaml``, read to analyse the run: checked when it was made).
     """
     s = Scenario()
+    folder = None
     if path is not None:
         path = Path(path)
         where = f"scenario file {path}"
         if not path.is_file():
             raise ScenarioError(f"scenario file: {path} does not exist")
         try:
-            data = yaml.safe_load(path.read_text())
+            data = safe_load(read_yaml(path))
         except OSError as e:
             raise ScenarioError(f"{where}: cannot read ({e.strerror or e})") \
                 from None
-        except yaml.YAMLError as e:
+        except (yaml.YAMLError, ValueError) as e:  # ValueError: the bounds
             raise ScenarioError(
                 f"{where}: {yaml_error_message(Scenario, '', s, e)}") from None
-        s = _load_data(data, s, where)
+        folder = path.absolute().parent
+        s = files_beside(_load_data(data, s, where), folder)
     for item in overrides:
-        s = _load_data(_override_data(item), s, f"override {item!r}")
-    return validate_scenario(s) if validate else s
+        s = _load_data(_override_data(item), s, f"override {short(item)}")
+    given = frozenset(f for item in overrides
+                      for f in override_fields(item.partition("=")[0]))
+    return validate_scenario(s, origin=Origin(None if recorded else folder,
+                                              given)) if validate else s
 
 
 def scenario_to_yaml(s: Scenario) -> str:

@@ -8,7 +8,6 @@ is built with); :class:`ScenarioError` is what they raise."""
 from __future__ import annotations
 
 import dataclasses as dc
-from pathlib import Path
 
 from pydrake.systems.analysis import GetIntegrationSchemes
 
@@ -16,7 +15,7 @@ from exo_drake.config import checker
 from exo_drake.config.checker import (BOOL, Table, number, one_of, rule,
                                       within)
 from exo_drake.config.controller import controller_table
-from exo_drake.ports import LCM_URL
+from exo_drake.config.scenario_files import Origin, file_rows, lcm_url_spec
 
 DRIVE_MODELS = ("compliant", "rigid")
 DRIVES = ("on", "no-drive")
@@ -33,13 +32,6 @@ SURFACE_REPRESENTATIONS = ("triangle", "polygon")
 
 class ScenarioError(ValueError):
     """A scenario field is unknown, of the wrong type or out of range."""
-
-
-def _exists(x, root) -> bool:
-    return x == "" or Path(x).is_file()
-
-
-_FILE = rule(_exists, lambda x, root: f"{x} does not exist")
 
 
 def _time_step_rows(control_period: float) -> Table:
@@ -68,9 +60,10 @@ _CUFF_POSITIONS = {"trunk_brace": (0.0, 0.5), "thigh": (0.05, 0.95),
                    "shank": (0.05, 0.95), "foot_strap": (-0.05, 0.15)}
 
 
-def scenario_table(s, *, control_period: float = 0.003) -> Table:
+def scenario_table(s, *, control_period: float = 0.003,
+                   origin: Origin = Origin()) -> Table:
     """The rows :func:`validate_scenario` checks for the scenario ``s``
-    (the LCM buses' by name)."""
+    (the LCM buses' by name; the file fields and LCM URLs by ``origin``)."""
     return (
         ("subject.name", rule(lambda x, _: isinstance(x, str) and x != "",
                               "must be a non-empty string")),
@@ -112,9 +105,9 @@ def scenario_table(s, *, control_period: float = 0.003) -> Table:
          number(0.0, 1e6, lo_open=True, unit=" N m/rad")),
         ("person.trunk_damping", number(0.0, 1e5, unit=" N m s/rad")),
         ("person.rail_weight_support", number(0.0, 1.0)),
-        ("person.gait_file", _FILE),
+        *file_rows("person.gait_file", origin),
         ("person.impedance", one_of(*IMPEDANCES)),
-        ("person.impedance_file", _FILE),
+        *file_rows("person.impedance_file", origin),
         ("person.relax_strides", number(0.0, 100.0, unit=" strides")),
         ("person.learn_feedforward", BOOL),
         ("person.learning_gain", number(0.0, 1.0, lo_open=True)),
@@ -124,7 +117,7 @@ def scenario_table(s, *, control_period: float = 0.003) -> Table:
         ("contact.sole_friction", number(0.05, 2.0)),
         ("contact.sole_stiffness", number(1e3, 1e8, unit=" N/m")),
         ("contact.sole_relaxation_time", number(0.0, 1.0, unit=" s")),
-        ("params_file", _FILE),
+        *file_rows("params_file", origin),
         # Drake's own config structs
         *within("plant_config", (
             *_time_step_rows(control_period),
@@ -153,10 +146,7 @@ def scenario_table(s, *, control_period: float = 0.003) -> Table:
                            lambda b, _: f"must name a 'default' bus, got "
                                         f"{sorted(b)}")),
         *(row for name in s.lcm_buses for row in within(f"lcm_buses.{name}", (
-            ("lcm_url", rule(
-                lambda u, _: isinstance(u, str) and bool(LCM_URL.match(u)),
-                "must look like memq://..., udpm://HOST:PORT?ttl=0, "
-                "tcpq://... or file://...", got=True)),
+            ("lcm_url", lcm_url_spec(f"lcm_buses.{name}.lcm_url", origin)),
             ("channel_suffix", rule(
                 lambda x, _: x == "", "must be '' (the channels are "
                 "--status-channel and --command-channel)", got=True)),
@@ -176,8 +166,10 @@ def scenario_table(s, *, control_period: float = 0.003) -> Table:
     )
 
 
-def validate_scenario(s, *, control_period: float = 0.003):
+def validate_scenario(s, *, control_period: float = 0.003,
+                      origin: Origin = Origin()):
     """``s``, or :class:`ScenarioError` naming the first field out of range
-    (:func:`scenario_table`; :func:`load_scenario` calls it once per load)."""
-    return checker.check(s, scenario_table(s, control_period=control_period),
-                         ScenarioError)
+    (:func:`scenario_table`; :func:`load_scenario` calls it once per load,
+    with the ``origin`` of the fields)."""
+    return checker.check(s, scenario_table(s, control_period=control_period,
+                                           origin=origin), ScenarioError)

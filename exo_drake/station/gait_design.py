@@ -12,17 +12,19 @@ from pathlib import Path
 from typing import List
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 
 from exo_drake.config import checker
 from exo_drake.config.checker import Table, number, rule
 from exo_drake.config.params import MODELS_DIR
+from exo_drake.config.scenario_table import ScenarioError
+from exo_drake.config.yaml_io import load_typed_yaml
 
 DEFAULT_GAIT_FILE = MODELS_DIR / "gait_reference.yaml"
 
 
-class GaitError(ValueError):
-    """The gait design is infeasible or a design parameter is out of range."""
+class GaitError(ScenarioError):
+    """The gait design (the scenario's ``person.gait_file``) cannot be read,
+    is infeasible or has a design parameter out of range."""
 
 
 @dc.dataclass
@@ -58,14 +60,16 @@ class GaitDesign:
 
 
 def load_gait_design(path: str | Path | None = None) -> GaitDesign:
+    """The gait design of ``path`` (default models/gait_reference.yaml),
+    checked (:func:`design_table`); :class:`GaitError`, one line naming
+    ``person.gait_file`` and the file, if it cannot be read or checked."""
     path = Path(path) if path else DEFAULT_GAIT_FILE
     if not path.is_file():
-        raise GaitError(f"gait reference file: {path} does not exist")
+        raise GaitError(f"person.gait_file: {path} does not exist")
     try:
-        d = yaml_load_typed(schema=GaitDesign, filename=str(path),
-                            defaults=GaitDesign())
-    except RuntimeError as e:
-        raise GaitError(f"gait reference file {path}: {e}") from e
+        d = load_typed_yaml(GaitDesign, path=path, defaults=GaitDesign())
+    except ValueError as e:
+        raise GaitError(f"person.gait_file {path}: {e}") from e
     validate_design(d)
     return d
 

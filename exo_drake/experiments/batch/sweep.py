@@ -44,7 +44,6 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import yaml
 from pydrake.common.yaml import yaml_dump_typed
 
 from exo_drake.runs.cluster import dask_client, run_tasks
@@ -54,7 +53,7 @@ from exo_drake.runs.workers import cap_jobs
 from exo_drake.experiments.batch.sweep_report import write_sweep_report
 from exo_drake.config.params import (ExoParams, ParamError, load_params,
                                      validate)
-from exo_drake.config.yaml_io import load_typed_yaml
+from exo_drake.config.yaml_io import load_typed_yaml, safe_load
 from exo_drake.runs.run_folder import resume_state, write_text
 from exo_drake.runs.simulation import run_simulation
 from exo_drake.config import checker
@@ -317,7 +316,10 @@ def point_name(point: Sequence[tuple[str, str]]) -> str:
 
 
 def _value(text: str):
-    v = yaml.safe_load(text)
+    try:
+        v = safe_load(text)
+    except ValueError:   # over a bound: not a number
+        return text
     return float(v) if isinstance(v, (int, float)) and not isinstance(
         v, bool) else text
 

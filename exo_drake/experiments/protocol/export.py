@@ -121,7 +121,7 @@ def export_folder(folder: str | Path, out_dir: str | Path) -> ExportResult:
         name = "_".join(parts) if run != root else "run"
         try:
             log = load_log(run / "log.npz")
-            scenario = load_scenario(run / "scenario.yaml")
+            scenario = load_scenario(run / "scenario.yaml", recorded=True)
         except (OSError, ValueError) as e:
             raise ExportError(f"{run}: {e}") from e
         storage[name] = write_run_storage(log, out / rel, name=name,

@@ -183,7 +183,7 @@ def _load_run_folder(d: Path):
                 f"{d}: the run is not complete (no complete.json: it was "
                 "stopped, ran out of disk, or was written before run folders "
                 "were marked complete); rerun the experiment to run it again")
-    sc = load_scenario(d / "scenario.yaml")
+    sc = load_scenario(d / "scenario.yaml", recorded=True)
     m = json.loads((d / "metrics.json").read_text())
     return (sc, load_log(d / "log.npz"), m.get("realtime_factor"),
             bool(m.get("interrupted", False)))
