@@ -13,6 +13,7 @@ import pytest
 from pydrake.lcm import DrakeLcm
 
 from exo_drake.cli.main import main
+from exo_drake.hardware.auth import generate_key_file
 from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lcmtypes import exo_ready
 from exo_drake.hardware.loop_stats import AnswerStats
@@ -88,9 +89,9 @@ def test_wait_for_says_once_and_gives_up_at_its_bound():
 @pytest.mark.slow
 def test_robot_without_controller_warns_once_and_streams(capsys):
     # memq://null: no controller can answer; a 1 s bound, then 0.3 s of
-    # statuses (101 ticks) into the bus
-    assert main(["sim-hardware", "--duration", "0.3", "--wait-controller",
-                 "1", "--command-wait", "0.001"]) == 0
+    # statuses (101 ticks) into the bus (no key: nothing to authenticate)
+    assert main(["sim-hardware", "--insecure", "--duration", "0.3",
+                 "--wait-controller", "1", "--command-wait", "0.001"]) == 0
     out = capsys.readouterr().out
     assert out.count("WARNING: no controller ready after 1 s") == 1
     assert "ready (a first tick took" in out and "101 ticks" in out
@@ -130,9 +131,12 @@ def test_six_second_gap_either_order_leaves_no_status_unanswered(tmp_path,
          "--channel=EXO_STATUS|EXO_COMMAND|EXO_READY", "--quiet", str(log)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         preexec_fn=_default_sigint)
-    hw_args = ("hardware", "--lcm-url", url, "--watchdog", "0.2", "--timing")
-    sim_args = ("sim-hardware", "--lcm-url", url, "--duration", str(DURATION),
-                "--command-wait", "0.05", "--timing")
+    key = generate_key_file(tmp_path / "exo.key")  # both sides authenticate
+    hw_args = ("hardware", "--lcm-url", url, "--key", str(key), "--watchdog",
+               "0.2", "--timing")
+    sim_args = ("sim-hardware", "--lcm-url", url, "--key", str(key),
+                "--duration", str(DURATION), "--command-wait", "0.05",
+                "--timing")
     procs = []
     try:
         if first == "controller":
