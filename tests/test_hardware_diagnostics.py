@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.cli.main import main
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.config.scenario import load_scenario
@@ -101,9 +102,11 @@ def test_loop_refuses_a_diagnostics_channel_it_cannot_serve():
                               controller=scenario_controller(scenario, params))
     lcm = DrakeLcm("memq://")
     with pytest.raises(ParamError, match="diagnostics_channel"):
-        ControllerLoop(d, params, lcm=lcm, diagnostics_channel="EXO_COMMAND")
+        ControllerLoop(d, params, lcm=lcm, auth=MessageAuth.insecure(),
+                       diagnostics_channel="EXO_COMMAND")
     with pytest.raises(ParamError, match="diagnostics_channel"):
-        ControllerLoop(d, params, lcm=lcm, diagnostics_channel="")
+        ControllerLoop(d, params, lcm=lcm, auth=MessageAuth.insecure(),
+                       diagnostics_channel="")
 
 
 @pytest.mark.parametrize("argv,flag", [
@@ -117,9 +120,10 @@ def test_hardware_flags(argv, flag):
 
 
 def test_hardware_says_where_it_publishes(capsys):
-    assert main(["hardware", "--duration", "0.01"]) == 0
+    assert main(["hardware", "--duration", "0.01", "--insecure"]) == 0
     assert "diagnostics EXO_DIAGNOSTICS" in capsys.readouterr().out
-    assert main(["hardware", "--duration", "0.01", "--no-diagnostics"]) == 0
+    assert main(["hardware", "--duration", "0.01", "--insecure",
+                 "--no-diagnostics"]) == 0
     assert "diagnostics" not in capsys.readouterr().out.split("\n")[0]
 
 

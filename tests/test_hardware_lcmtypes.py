@@ -47,6 +47,7 @@ def _status() -> exo_status:
     m.backpack_pitch, m.backpack_rate = 0.05, -0.01
     m.grf_left, m.grf_right = [10.0, 300.0], [-5.0, 200.0]
     m.has_horizontal_grf, m.enable = False, True
+    m.session, m.tag = 2 ** 62 + 3, bytes(range(32))
     return m
 
 
@@ -54,9 +55,12 @@ def test_status_round_trip_and_size():
     m = _status()
     data = m.encode()
     # 8 fingerprint + 8 utime + 4 sequence + 1 num_joints + 3*4*8 joint
-    # arrays + 2*8 IMU + 2*2*8 GRF + 2 booleans = 165 bytes.
-    assert len(data) == 8 + 8 + 4 + 1 + 96 + 16 + 32 + 2
+    # arrays + 2*8 IMU + 2*2*8 GRF + 2 booleans + 8 session + 32 tag = 205
+    # bytes, the tag last (hardware/auth.py signs all bytes before it).
+    assert len(data) == 8 + 8 + 4 + 1 + 96 + 16 + 32 + 2 + 8 + 32
+    assert data[-32:] == bytes(range(32))
     d = exo_status.decode(data)
+    assert d.session == 2 ** 62 + 3 and d.tag == bytes(range(32))
     assert (d.utime, d.sequence, d.num_joints) == (1_234_567, 42, 4)
     assert list(d.joint_position) == [0.1, -0.2, 0.3, -0.4]
     assert list(d.joint_torque) == [5.0, 6.0, 7.0, 8.0]
@@ -69,9 +73,17 @@ def test_command_round_trip_and_type_mismatch():
     c.utime, c.status_sequence, c.num_joints = 9, 41, 4
     c.motor_torque = [80.0, -80.0, 0.5, 0.0]
     c.enable, c.controller_mode, c.fault_bits = True, 1, 64
-    d = exo_command.decode(c.encode())
+    c.session, c.sequence, c.robot_session = 7, 2 ** 40, 2 ** 62 + 3
+    c.tag = b"\xff" * 32
+    data = c.encode()
+    # 8 + 8 utime + 4 + 1 + 4*8 torques + 2 int8 + 4 fault_bits + 3*8
+    # session fields + 32 tag = 115 bytes, the tag last
+    assert len(data) == 115 and data[-32:] == b"\xff" * 32
+    d = exo_command.decode(data)
     assert list(d.motor_torque) == [80.0, -80.0, 0.5, 0.0]
     assert (d.status_sequence, d.controller_mode, d.fault_bits) == (41, 1, 64)
+    assert (d.session, d.sequence, d.robot_session) == (7, 2 ** 40,
+                                                        2 ** 62 + 3)
     # The fingerprints differ, so a command on the status channel is
     # refused by decode (serializer.decode_message turns this into an
     # UndecodableMessage, which the loops ignore).
@@ -116,6 +128,8 @@ int main() {
   m.grf_left[0] = 10.0; m.grf_left[1] = 300.0;
   m.grf_right[0] = -5.0; m.grf_right[1] = 200.0;
   m.has_horizontal_grf = 0; m.enable = 1;
+  m.session = (1LL << 62) + 3;
+  for (int i = 0; i < 32; i++) m.tag[i] = i;
   std::vector<unsigned char> buf(m.getEncodedSize());
   m.encode(buf.data(), 0, buf.size());
   for (auto b : buf) std::printf("%02x", b);
@@ -183,6 +197,8 @@ def _value(typ: str, name: str, i: int, rng):
         return i % 2 == 0
     if typ == "string":
         return "NODE_LOST: node 3 (right hip drive)"
+    if typ == "byte":         # the tag: 0..255 (Java reads it signed)
+        return int(rng.integers(0, 256))
     if name.startswith("num_"):
         return 4 if "joint" in name else 5
     return int(rng.integers(-100, 100))
@@ -210,6 +226,8 @@ def _java_value(typ: str, text: str):
         return {"true": True, "false": False}[text]
     if typ == "string":
         return text
+    if typ == "byte":         # Java's byte is signed
+        return int(text) & 0xFF
     return int(text)
 
 
@@ -254,4 +272,5 @@ def test_lcm_spy_reads_every_type_from_the_jar(tmp_path):
             else:
                 got = _java_value(typ, got)
             want = getattr(m, name)
-            assert (list(want) if dims else want) == got, (cls.__name__, name)
+            want = list(want) if dims else want   # (the tag decodes as bytes)
+            assert want == got, (cls.__name__, name)

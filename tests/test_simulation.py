@@ -17,6 +17,7 @@ from exo_drake.logs.log_schema import validate_log
 from exo_drake.config.params import load_params
 from exo_drake.config.scenario import load_scenario
 import exo_drake.runs.simulation as simulation
+from exo_drake.runs.viewer import start_meshcat
 from exo_drake.cli.main import main
 
 METRIC_KEYS = {"subject", "controller", "mode", "duration_s", "realtime_factor",
@@ -116,6 +117,34 @@ def test_meshcat_shows_what_the_scenarios_visualization_asks(overrides, want):
     kinds = [type(v).__name__.split("_")[0] for v in sim.diagram.GetSystems()
              if "Visualizer" in type(v).__name__]
     assert kinds == want
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """The IPv4/IPv6 addresses a TCP socket listens on at ``port``
+    (/proc/net/tcp*, state 0A = LISTEN), as hex."""
+    out = set()
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(name) as f:
+            for line in f.readlines()[1:]:
+                local, state = line.split()[1], line.split()[3]
+                addr, p = local.rsplit(":", 1)
+                if state == "0A" and int(p, 16) == port:
+                    out.add(addr)
+    return out
+
+
+def test_meshcat_binds_the_loopback_address_only_unless_asked():
+    # Drake's default host "*" serves the scene to the whole network; the
+    # project's Meshcat (runs/viewer.py) binds the loopback address, read
+    # back from the kernel's socket table: 127.0.0.1 is 0100007F in
+    # /proc/net/tcp (little-endian hex), ::1 in tcp6
+    m = start_meshcat()
+    addrs = _listening_addresses(m.port())
+    assert addrs and addrs <= {"0100007F",
+                               "00000000000000000000000001000000"}, addrs
+    everywhere = start_meshcat(host="*")
+    assert _listening_addresses(everywhere.port()) & {
+        "00000000", "00000000000000000000000000000000"}
 
 
 def test_record_writes_a_self_contained_meshcat_replay(tmp_path):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -31,6 +32,7 @@ import lcm
 import numpy as np
 import pytest
 
+from exo_drake.hardware.auth import MessageAuth, generate_key_file
 from exo_drake.hardware.lcm_log import read_events
 from exo_drake.hardware.lcmtypes import (exo_command, exo_status,
                                          x2_robot_status)
@@ -91,8 +93,10 @@ def run_three(tmp: Path, duration: float, *sim_args: str):
          str(log)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         preexec_fn=_default_sigint)
     sets = [a for s in SETS for a in ("--set", s)]
-    hw = _proc("hardware", "--lcm-url", url, "--watchdog", "1.0", *sets,
-               out=tmp / "hardware.out")
+    key = tmp / "exo.key"   # the bridge applies only authenticated commands
+    generate_key_file(key)
+    hw = _proc("hardware", "--lcm-url", url, "--key", str(key), "--watchdog",
+               "1.0", *sets, out=tmp / "hardware.out")
     procs = [hw, logger]
     try:
         end = time.monotonic() + 300
@@ -106,7 +110,7 @@ def run_three(tmp: Path, duration: float, *sim_args: str):
         procs.append(sim)
         _wait_for(tmp / "sim.out", "nodes up", sim, 300)
         bridge = _proc("x2-bridge", "--x2-config", str(cfg), "--lcm-url", url,
-                       "--paced", "--duration", str(duration), "--timing",
+                       "--key", str(key), "--paced", "--duration", str(duration), "--timing",
                        out=tmp / "bridge.out")
         procs.append(bridge)
         assert bridge.wait(timeout=900) == 0, (tmp / "bridge.out").read_text()
@@ -197,10 +201,13 @@ def test_three_processes_walk_like_lockstep(tmp_path, lockstep):
     scenario = load_scenario(None, [f"duration={DURATION}", *SETS])
     params = subject_params(scenario)
     r = replay_events(events, params,
-                      controller=scenario_controller(scenario, params))
+                      controller=scenario_controller(scenario, params),
+                      auth=MessageAuth.from_key_file(tmp_path / "exo.key"))
     assert r.commands_matched == r.ticks == n
     assert r.command_max_abs_diff <= 1e-9
     assert "timing: SYNC -> torque written median" in out
+    assert re.search(r"commands: \d+ accepted, 0 rejected \(none\); "
+                     "authenticated", out), out
     print(out)
 
 

@@ -16,7 +16,8 @@ from exo_drake.cli.flags import (PARAMS_FILE, SCENARIO_FILE, X2_FILE,
                                  add_cluster_flags, add_controller_flags,
                                  add_lcm_flags, add_noise_flag,
                                  add_progress_flags, add_run_folder_flags,
-                                 add_scenario_flags, add_x2_flags)
+                                 add_scenario_flags, add_security_flags,
+                                 add_x2_flags)
 from exo_drake.experiments.friction.csv_log import CSV_COLUMNS_DOC
 from exo_drake.ports import (DIAGNOSTICS_CHANNEL, MESHCAT_HOST,
                              X2_ROBOT_CHANNEL)
@@ -46,6 +47,8 @@ HELP = {
     "replay": "replay an LCM log (exo_status/exo_command) through the "
               "controller offline: estimated interaction torques, metrics "
               "and plots",
+    "keygen": "write a new key file for authenticating the LCM messages "
+              "between the controller and the robot side (mode 0600)",
     "bench": "benchmark the controller ticks, the closed-loop real-time "
              "factor and a trial's peak memory; write bench.json",
     "export": "write a run's or an experiment's trials as OpenSim .mot/.sto "
@@ -273,6 +276,7 @@ def diagrams(p: argparse.ArgumentParser) -> None:
 
 def hardware(p: argparse.ArgumentParser) -> None:
     add_lcm_flags(p)
+    add_security_flags(p)
     add_scenario_flags(p, duration_help="stop after S seconds (default: run "
                                         "until Ctrl-C)")
     p.add_argument("--timeout", type=float, metavar="S",
@@ -303,6 +307,7 @@ def hardware(p: argparse.ArgumentParser) -> None:
 def sim_hardware(p: argparse.ArgumentParser) -> None:
     add_lcm_flags(p)
     add_scenario_flags(p, duration_help="simulated seconds (scenario default 10)")
+    add_security_flags(p)
     p.add_argument("--lockstep", action="store_true",
                    help="run the simulated exo and the hardware controller "
                         "in one process over memq://, tick by tick")
@@ -359,6 +364,7 @@ def replay(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default: <LOG folder>/replay)")
     add_lcm_flags(p, url=False)
+    add_security_flags(p, optional=True)
     add_scenario_flags(p, duration_help=None,
                        set_help="override a scenario field, e.g. --set "
                                 "subject=light (repeatable; default "
@@ -368,6 +374,11 @@ def replay(p: argparse.ArgumentParser) -> None:
                    help="status watchdog of the replayed controller "
                         "(default 3 control periods)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+def keygen(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", metavar="FILE",
+                   help="the key file to create (must not exist)")
 
 
 def bench(p: argparse.ArgumentParser) -> None:
@@ -413,6 +424,7 @@ def export(p: argparse.ArgumentParser) -> None:
 
 def x2_bridge(p: argparse.ArgumentParser) -> None:
     add_lcm_flags(p)
+    add_security_flags(p)
     add_x2_flags(p)
     p.add_argument("--robot-channel", default=X2_ROBOT_CHANNEL, metavar="NAME",
                    help="robot-side state and faults (default "

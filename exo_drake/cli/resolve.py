@@ -15,9 +15,11 @@ import yaml
 
 from exo_drake.cli.flags import FLAG_FIELDS, fail
 from exo_drake.config.params import ExoParams, ParamError
+from exo_drake.hardware.auth import AuthError, MessageAuth
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, Scenario,
                                        ScenarioError, load_scenario,
                                        override_fields)
+from exo_drake.config.yaml_io import safe_load
 from exo_drake.hardware.x2.config import (INTERFACES, X2Config,
                                           check_x2_config, load_x2_config)
 from exo_drake.runs.lockstep import subject_params
@@ -101,9 +103,9 @@ def take_from_set(command: str, args: argparse.Namespace, flag: str) -> None:
         k, _, value = o.partition("=")
         if _fields(k.strip()) == _fields(key):
             try:
-                number = yaml.safe_load(value)
+                number = safe_load(value)
                 ok = isinstance(number, (int, float)) and not isinstance(number, bool)
-            except yaml.YAMLError:
+            except (yaml.YAMLError, ValueError):
                 ok = False
             if not ok:
                 raise fail(command, f"--set {o}: {key} must be a number")
@@ -171,3 +173,24 @@ def x2_config(args: argparse.Namespace) -> X2Config:
         except ParamError as e:
             raise ParamError(f"--can: {e}") from e
     return c
+
+
+def security_of(command: str, args: argparse.Namespace, *,
+                optional: bool = False) -> MessageAuth:
+    """The :class:`~exo_drake.hardware.auth.MessageAuth` of ``--key`` /
+    ``--insecure`` (:func:`exo_drake.cli.flags.add_security_flags`), or
+    SystemExit with one line."""
+    insecure = getattr(args, "insecure", False)
+    if args.key and insecure:
+        raise fail(command, "--key and --insecure: give one of them")
+    if args.key:
+        try:
+            return MessageAuth.from_key_file(args.key)
+        except AuthError as e:
+            raise fail(command, f"--key: {e}")
+    if insecure or optional:
+        return MessageAuth.insecure()
+    raise fail(command, "no --key: the exo's messages are authenticated "
+                        "with a key file (`exo-drake keygen FILE` makes "
+                        "one); --insecure runs without (anyone on the bus "
+                        "could command the exo)")

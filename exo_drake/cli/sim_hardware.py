@@ -27,7 +27,8 @@ from pydrake.lcm import DrakeLcm
 
 from exo_drake.cli.flags import (check_channels, check_positive, check_url,
                                  fail, one_line)
-from exo_drake.cli.resolve import resolve
+from exo_drake.cli.resolve import resolve, security_of
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.ready import (READY_CHANNEL, Heartbeat, ReadyBoard,
                                       ready_message, wait_for, warm_up)
@@ -37,6 +38,7 @@ from exo_drake.hardware.sim_robot import make_sim_robot_diagram
 from exo_drake.runs.lockstep import run_lockstep
 from exo_drake.logs.summary import format_table
 from exo_drake.config.params import ParamError
+from exo_drake.config.scenario import ScenarioError
 from exo_drake.ports import format_fault_counts
 from exo_drake.runs.run_folder import RunFolderError, default_out
 
@@ -75,9 +77,16 @@ def run(args: argparse.Namespace) -> int:
                                    f"over memq://; --lcm-url {url!r} is not "
                                    "memq://")
     if args.lockstep:
-        return _lockstep(args, scenario)
-    return _two_process(args, scenario, url,
-                        _check_faults(faults, params.control_period))
+        # both sides in this process: a key held in memory unless one is given
+        if args.insecure:
+            raise fail("sim-hardware", "--insecure: not with --lockstep (its "
+                                       "two sides share a key in memory)")
+        auth = (security_of("sim-hardware", args) if args.key
+                else MessageAuth.ephemeral())
+        return _lockstep(args, scenario, auth)
+    faults = _check_faults(faults, params.control_period)
+    return _two_process(args, scenario, url, faults,
+                        security_of("sim-hardware", args))
 
 
 def _faults(args):
@@ -105,7 +114,7 @@ def _check_faults(faults, period: float):
         raise fail("sim-hardware", f"{_FAULT_FLAGS.get(field, field)}:{rest}")
 
 
-def _lockstep(args, scenario) -> int:
+def _lockstep(args, scenario, auth) -> int:
     out = Path(args.out) if args.out else default_out(
         f"lcm-{scenario.controller_name}-{scenario.controller.mode}")
     try:
@@ -115,8 +124,9 @@ def _lockstep(args, scenario) -> int:
                          command_channel=args.command_channel,
                          robot_timeout=args.timeout,
                          robot_limits=not args.no_robot_limits,
-                         progress=args.progress, overwrite=args.overwrite)
-    except (RunFolderError, ParamError) as e:
+                         progress=args.progress, overwrite=args.overwrite,
+                         auth=auth)
+    except (RunFolderError, ParamError, ScenarioError) as e:
         raise fail("sim-hardware", one_line(e))
     print(format_table(r.metrics))
     lcm = r.metrics["lcm"]
@@ -141,7 +151,8 @@ def _robot_tick_once(scenario, args) -> None:
     """One tick of a throwaway copy of the simulated exo over a private
     ``memq://`` bus: its compiled kernels loaded and the first tick's
     one-off costs paid before the first status (hardware/ready.py)."""
-    copy = make_sim_robot_diagram(scenario, timeout=args.timeout,
+    copy = make_sim_robot_diagram(scenario, auth=MessageAuth.insecure(),
+                                  timeout=args.timeout,
                                   robot_limits=not args.no_robot_limits)
     loop = RobotLoop(copy, lcm=DrakeLcm("memq://"),
                      status_channel=args.status_channel,
@@ -164,14 +175,15 @@ def _check_peer(heard, args, period: float) -> None:
                                        f"{theirs!r}, this robot's {mine!r}")
 
 
-def _two_process(args, scenario, url: str, faults) -> int:
+def _two_process(args, scenario, url: str, faults, auth) -> int:
     lcm = open_bus(url)
     try:
-        robot = make_sim_robot_diagram(scenario, timeout=args.timeout,
+        robot = make_sim_robot_diagram(scenario, auth=auth,
+                                       timeout=args.timeout,
                                        robot_limits=not args.no_robot_limits)
         loop = RobotLoop(robot, lcm=lcm, status_channel=args.status_channel,
                          command_channel=args.command_channel, faults=faults)
-    except ParamError as e:
+    except (ParamError, ScenarioError) as e:
         raise fail("sim-hardware", str(e))
     d, ctx = robot.diagram, loop.robot_context
     fault_port = d.GetOutputPort("bridge_fault")
@@ -218,7 +230,8 @@ def _two_process(args, scenario, url: str, faults) -> int:
     print(f"exo-drake sim-hardware: simulated exo on {url} (status "
           f"{args.status_channel}, command {args.command_channel}), "
           f"{scenario.duration:g} s on the wall clock"
-          + (f", faults {faults}" if faults.any else ""), flush=True)
+          + (f", faults {faults}" if faults.any else "")
+          + f"; commands {auth.describe()}", flush=True)
     r = run_realtime(loop, duration=scenario.duration,
                      command_wait=args.command_wait, on_tick=on_tick)
     faults_seen = ", ".join(f"{f.name} {c}" for f, c in counts.items()
@@ -229,6 +242,11 @@ def _two_process(args, scenario, url: str, faults) -> int:
           f"{stats['enabled']} ticks, max |applied torque| "
           f"{stats['max_torque']:.1f} Nm")
     print(f"robot-side fault ticks: {faults_seen}")
+    gs = robot.gate.gate_state(robot.gate.GetMyContextFromRoot(
+        loop.simulator.get_context()))
+    rejected = ", ".join(f"{k} {v}" for k, v in gs.rejected.items()) or "none"
+    print(f"commands: {gs.num_accepted} accepted, {gs.num_rejected} "
+          f"rejected ({rejected}); {auth.describe()}")
     if args.timing:
         print("timing (lateness = status sent - schedule): "
               + r.timing.summary())

@@ -59,18 +59,21 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from exo_drake.control.factory import make_controller
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.encoder import ControllerMode
 from exo_drake.hardware.interface import (COMMAND_CHANNEL, STATUS_CHANNEL,
                                           make_hardware_diagram)
-from exo_drake.hardware.lcm_log import LcmLogRecorder, read_events
+from exo_drake.hardware.lcm_log import LcmLogRecorder, LogFile
 from exo_drake.hardware.loop_stats import AnswerStats, TickTiming
 from exo_drake.hardware.robot_loop import RobotLoop
 from exo_drake.hardware.robot_safety import RobotFault
 from exo_drake.hardware.sim_robot import SimRobot, make_sim_robot_diagram
 from exo_drake.hardware.tick_sampler import TickSampler
 from exo_drake.config.params import ExoParams, load_params
-from exo_drake.runs.run_folder import RunFolder, save_npz, write_text
+from exo_drake.runs.run_folder import (RunFolder, RunFolderError, commit,
+                                      mark_complete, partial_name, save_npz,
+                                      write_text)
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS, Fault,
                              bit_counts)
 from exo_drake.runs.simulation import (CONTROLLER_LOGS, STATION_LOGS,
@@ -169,9 +172,13 @@ class Lockstep:
     ``timeout``: the controller's status watchdog (decoder and loop);
     ``robot_timeout``: the robot's command watchdog; ``robot_limits``: the
     robot side's shutdowns and position limits
-    (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`).
-    ``diagnostics_channel``: the controller loop publishes each tick's
-    ``exo_diagnostics`` there (default none).
+    (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`). ``auth``:
+    the key both sides sign and check with (default
+    ``MessageAuth.ephemeral()``, a random key in memory: the messages are
+    authenticated as between two processes, and the log's tags verify
+    with no key file). ``robot_session``: the robot side's session
+    (default random). ``diagnostics_channel``: the controller loop
+    publishes each tick's ``exo_diagnostics`` there (default none).
     """
 
     def __init__(self, scenario: Scenario, params: ExoParams | None = None, *,
@@ -184,15 +191,19 @@ class Lockstep:
                  robot_timeout: float | None = None,
                  robot_limits: bool = True,
                  record: str | Path | None = None,
+                 auth: MessageAuth | None = None,
+                 robot_session: int | None = None,
                  diagnostics_channel: str | None = None) -> None:
         self.scenario = scenario
+        self.auth = auth if auth is not None else MessageAuth.ephemeral()
         self.lcm = lcm if lcm is not None else DrakeLcm("memq://")
         self.recorder = (LcmLogRecorder(self.lcm, record,
                                         (status_channel, command_channel))
                          if record is not None else None)
         rb = DiagramBuilder()
         self.robot: SimRobot = make_sim_robot_diagram(
-            scenario, params, timeout=robot_timeout,
+            scenario, params, auth=self.auth, robot_session=robot_session,
+            timeout=robot_timeout,
             robot_limits=robot_limits, builder=rb)
         p = self.params = self.robot.params
         self.period = p.control_period
@@ -218,7 +229,8 @@ class Lockstep:
             controller_mode=controller_mode_of(scenario.controller.mode))
         self.rows: dict[int, dict] = {}   # controller tick -> samples
         self.controller_loop = ControllerLoop(
-            self.side.diagram, p, lcm=self.lcm, status_channel=status_channel,
+            self.side.diagram, p, lcm=self.lcm, auth=self.auth,
+            status_channel=status_channel,
             command_channel=command_channel, timeout=timeout,
             clock=self._robot_time, diagnostics_channel=diagnostics_channel,
             on_tick=lambda k, ctx: self.rows.__setitem__(
@@ -283,6 +295,13 @@ class Lockstep:
                 progress(self.k * self.period)
         self.finish()
 
+    def robot_gate_state(self):
+        """The robot's gate state (counts of accepted and rejected
+        commands)."""
+        gate = self.robot.gate
+        return gate.gate_state(gate.GetMyContextFromRoot(
+            self.robot_sim.get_context()))
+
     def timing(self) -> TickTiming:
         return TickTiming.from_samples(self.compute_s, self.lateness_s,
                                        self.period)
@@ -320,6 +339,24 @@ class Lockstep:
         return log
 
 
+def security_block(auth: MessageAuth, loop: ControllerLoop | None = None,
+                   gate_state=None) -> dict:
+    """What metrics.json says about the link's authentication: the mode
+    and, per side, the messages acted on and those rejected by reason."""
+    out: dict = {"authenticated": bool(auth.secure), "mode": auth.describe()}
+    if loop is not None:
+        out["controller"] = {
+            "statuses_accepted": loop.link.accepted,
+            "statuses_rejected": dict(loop.link.rejected),
+            "statuses_skipped": loop.num_skipped,
+            "robot_sessions": loop.link.robot_sessions}
+    if gate_state is not None:
+        out["robot"] = {"commands_accepted": gate_state.num_accepted,
+                        "commands_rejected": dict(gate_state.rejected),
+                        "controller_sessions": gate_state.controller_sessions}
+    return out
+
+
 @dc.dataclass
 class LockstepResult:
     scenario: Scenario
@@ -341,13 +378,14 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
                  robot_timeout: float | None = None,
                  robot_limits: bool = True,
                  progress: bool = False,
-                 overwrite: bool = False) -> LockstepResult:
+                 overwrite: bool = False,
+                 auth: MessageAuth | None = None) -> LockstepResult:
     """``exo-drake sim-hardware --lockstep``: run ``scenario`` with the
     simulated exo and the hardware controller over memq:// LCM; write the
     run folder of ``exo-drake simulate`` (scenario.yaml, log.npz,
     metrics.json) plus ``exo.lcmlog`` (both channels) when ``record_lcm``.
     ``robot_timeout`` / ``robot_limits``: the robot side's command watchdog
-    and limits (:class:`Lockstep`). The run folder is claimed as
+    and limits, ``auth`` the key (:class:`Lockstep`). The run folder is claimed as
     :func:`exo_drake.runs.simulation.run_simulation` claims it (``overwrite``).
     Ctrl-C / SIGTERM stop early; what was logged is written."""
 
@@ -356,23 +394,27 @@ def run_lockstep(scenario: Scenario, *, out_dir: str | Path | None = None,
     try:
         return _run_lockstep(scenario, out, params, realtime, record_lcm,
                              status_channel, command_channel, robot_timeout,
-                             robot_limits, progress)
+                             robot_limits, progress, auth)
     finally:
         if folder is not None:
             folder.release()
 
 
 def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
-                  command_channel, robot_timeout, robot_limits, progress
+                  command_channel, robot_timeout, robot_limits, progress, auth
                   ) -> LockstepResult:
-    lcm_path = None
+    lcm_path = recording = None
     if out is not None:
         write_text(out / "scenario.yaml", scenario_to_yaml(scenario))
         if record_lcm:
+            # recorded under a temporary name, renamed once the run's other
+            # files are on disk (runs/run_folder.py)
             lcm_path = out / LCM_LOG_NAME
+            recording = partial_name(lcm_path)
     ls = Lockstep(scenario, params, status_channel=status_channel,
-                  command_channel=command_channel, record=lcm_path,
-                  robot_timeout=robot_timeout, robot_limits=robot_limits)
+                  command_channel=command_channel, record=recording,
+                  robot_timeout=robot_timeout, robot_limits=robot_limits,
+                  auth=auth)
     bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
@@ -386,7 +428,12 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
         wall = time.perf_counter() - wall0
         if bar is not None:
             bar.close()
-        ls.close()
+        try:
+            ls.close()
+        except OSError as e:
+            recording.unlink(missing_ok=True)
+            raise RunFolderError(f"{lcm_path}: cannot write "
+                                 f"({e.strerror or e})") from e
     log = add_paper_basis(ls.collect_log(), controller_config(scenario),
                           ls.params)
     sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
@@ -404,15 +451,28 @@ def _run_lockstep(scenario, out, params, realtime, record_lcm, status_channel,
         "robot_faults": bit_counts(log["bridge_fault"], RobotFault),
         "status_faults": bit_counts(log["status_fault"], Fault),
         "robot_limits": bool(robot_limits),
+        "security": security_block(ls.auth, ls.controller_loop,
+                                   ls.robot_gate_state()),
         "lcm_events": ls.recorder.num_events if ls.recorder else None,
         "answers": (AnswerStats.from_events(
-            read_events(lcm_path), period=ls.period,
+            LogFile(recording), period=ls.period,
             status_channel=status_channel,
             command_channel=command_channel).as_dict() if lcm_path else None),
         "timing": timing.as_dict(),
     }
     if out is not None:
-        save_npz(out / "log.npz", log)
-        write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        try:
+            save_npz(out / "log.npz", log)
+            write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        except RunFolderError:
+            if recording is not None:
+                recording.unlink(missing_ok=True)
+            raise
+        files = ["scenario.yaml", "log.npz", "metrics.json"]
+        if lcm_path is not None:
+            commit(recording, lcm_path)
+            files.append(LCM_LOG_NAME)
+        if not interrupted:
+            mark_complete(out, files)
     return LockstepResult(scenario, metrics, log, timing, rtf, wall,
                           interrupted, out, lcm_path)

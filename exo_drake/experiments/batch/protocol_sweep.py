@@ -50,6 +50,7 @@ from exo_drake.config.scenario import fields_clash
 from exo_drake.experiments.protocol import style
 from exo_drake.experiments.protocol.trial_analysis import EXPERIMENT_CONDITIONS
 from exo_drake.logs import paper_values as pv
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 PROTOCOLS = ("transparency", "haptic")
 # results.json keys of the protocol's table: (paper basis, ground truth)
@@ -149,7 +150,7 @@ def run_protocol_sweep(config: SweepConfig, points: Sequence[ProtocolPoint],
     Dask cluster of ``--jobs`` workers), then the table and report."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(config.definition(), indent=1))
+    write_text(out / "sweep.json", json.dumps(config.definition(), indent=1))
     interrupted, n_run = False, 0
     for p in points:
         if p.finished:
@@ -171,7 +172,8 @@ def run_protocol_sweep(config: SweepConfig, points: Sequence[ProtocolPoint],
             p.error = f"{len(bad)} trial(s) not ok: {', '.join(bad)}"
     protocol = str(config.protocol)   # checked by plan_protocol_sweep
     table = protocol_table(protocol, points)
-    table.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        table.to_csv(tmp, index=False)
     fields = [a.field for a in axes_of(config)]
     figs = [f for f in fields if _figure(protocol, table, f,
                                          out / f"fig_{f}.png")]
@@ -278,4 +280,4 @@ def _report(config: SweepConfig, points, df: pd.DataFrame, fields, figs,
                                      r.condition, *(cell(c) for c in cells)])
                   + " |")
     md += [""] + [f"![{f}](fig_{f}.png)" for f in figs] + [""]
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 from exo_drake.experiments.protocol import style
 
@@ -122,7 +123,8 @@ def write_sweep_report(config, result, axes) -> dict:
     the swept ``axes`` (``sweep.axes_of(config)``)."""
     out = Path(result.out_dir)
     df = results_table(result)
-    df.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        df.to_csv(tmp, index=False)
     try:
         import pyarrow  # noqa: F401, PLC0415  (optional: parquet if installed)
         df.to_parquet(out / "results.parquet", index=False)
@@ -171,7 +173,7 @@ def write_sweep_report(config, result, axes) -> dict:
         where = (os.path.relpath(r.out_dir, out) if r.status == "ok"
                  else (r.error or "–"))
         md.append(f"| {r.point}/seed{r.seed_index} | {r.status} | {where} |")
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")
     return {"figures": figs, "n_ok": n_ok, "n": len(df)}
 
 

@@ -6,9 +6,11 @@ One SYNC cycle k (status sequence s once the drives are enabled)::
     SYNC (+ IMU poll)                       X2Master.begin
     process data of the cycle               X2Master.collect / values
     NetworkMonitor.update -> X2Fault bits, the named fault
-    exo_status s (RobotStatusEncoder)       published on EXO_STATUS
-    wait for the exo_command answering s    (command wait)
-    RobotCommandGate latches it             (the project's one gate: dead-
+    exo_status s (RobotStatusEncoder)       signed, published on EXO_STATUS
+    wait for a valid exo_command            (command wait; a forged answer
+      answering s                            does not end it)
+    RobotCommandGate takes the newest       (the project's one gate: the
+      valid command received                 key, sessions, sequence, dead-
                                              man, e-stop, enable, watchdog,
                                              status_sequence, +-80 Nm,
                                              CORC's shutdowns, joint limits)
@@ -45,10 +47,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from exo_drake.hardware.lcmtypes import exo_command, x2_robot_status
+from exo_drake.hardware.auth import MessageAuth
+from exo_drake.hardware.lcmtypes import x2_robot_status
+from exo_drake.hardware.link import CommandInbox, answers_status
 from exo_drake.hardware.robot_safety import RobotCommandGate
-from exo_drake.hardware.robot_status import RobotStatusEncoder, wrap_int32
-from exo_drake.hardware.serializer import decode_message
+from exo_drake.hardware.robot_status import RobotStatusEncoder
 from exo_drake.hardware.x2 import cia402
 from exo_drake.hardware.x2.config import X2Config
 from exo_drake.hardware.x2.master import StartupError, X2Master
@@ -68,20 +71,24 @@ class Phase(enum.IntEnum):
     STOPPING = 2
 
 
-def make_bridge_diagram(params: ExoParams, *, timeout: float | None = None,
+def make_bridge_diagram(params: ExoParams, *, auth: MessageAuth | None,
+                        timeout: float | None = None,
                         robot_limits: bool = True):
-    """RobotStatusEncoder (vertical-only GRF) + RobotCommandGate, the gate's
-    joint inputs fed by the same measured joint state. Exported inputs: the
-    SENSOR_PORTS, ``status_dead_man``, ``dead_man`` (the gate's),
-    ``e_stop``, ``lcm_command``; outputs ``lcm_status``, ``motor_torque``,
-    ``fault``, ``enabled``, ``shut_down``."""
+    """RobotStatusEncoder (vertical-only GRF, the gate's session) +
+    RobotCommandGate (``auth``: the deployment's key, ``None`` never
+    enables; docs/security.md), the gate's joint inputs fed by the same
+    measured joint state. Exported inputs: the SENSOR_PORTS,
+    ``status_dead_man``, ``dead_man`` (the gate's), ``e_stop``,
+    ``lcm_command`` (a CommandInbox); outputs ``lcm_status``,
+    ``motor_torque``, ``fault``, ``enabled``, ``shut_down``."""
     b = DiagramBuilder()
     period = params.control_period
+    gate = RobotCommandGate(
+        params, auth=auth, timeout=timeout,
+        latch_offset=LATCH_FRACTION * period, limits=robot_limits)
     enc = b.AddNamedSystem("status_encoder", RobotStatusEncoder(
-        params, has_horizontal_grf=False))
-    gate = b.AddNamedSystem("command_gate", RobotCommandGate(
-        params, timeout=timeout, latch_offset=LATCH_FRACTION * period,
-        limits=robot_limits))
+        params, has_horizontal_grf=False, session=gate.robot_session))
+    b.AddNamedSystem("command_gate", gate)
     for name in SENSOR_PORTS:
         b.ExportInput(enc.GetInputPort(name), name)
     for name in ("joint_position", "joint_velocity"):
@@ -112,9 +119,11 @@ class BridgeStats:
 
 class X2Bridge:
     """The bridge (module doc). ``lcm``: the project's LCM bus
-    (:func:`~exo_drake.hardware.bus.open_bus`)."""
+    (:func:`~exo_drake.hardware.bus.open_bus`); ``auth``: the deployment's
+    key (``MessageAuth.insecure()`` for none; ``None``: never enabled)."""
 
     def __init__(self, config: X2Config, params: ExoParams, *, lcm,
+                 auth: MessageAuth | None,
                  master: X2Master | None = None,
                  status_channel: str, command_channel: str,
                  robot_channel: str = ROBOT_CHANNEL, paced: bool = False,
@@ -134,9 +143,13 @@ class X2Bridge:
         self.status_channel, self.robot_channel = status_channel, robot_channel
         self._inbox: collections.deque = collections.deque()
         lcm.Subscribe(command_channel, self._inbox.append)
-        self._newest = None
+        self._received: list[bytes] = []   # since the last latch
+        self._answer_of: int | None = None  # the status a valid answer named
+        self._batch = 0
+        self._auth = auth
+        self._signer = auth or MessageAuth.insecure()
         self.diagram, self.gate = make_bridge_diagram(
-            params, timeout=timeout, robot_limits=robot_limits)
+            params, auth=auth, timeout=timeout, robot_limits=robot_limits)
         self.sim = Simulator(self.diagram)
         ctx = self.sim.get_mutable_context()
         self.ctx = ctx
@@ -146,7 +159,7 @@ class X2Bridge:
         for n in ("status_dead_man", "dead_man", "e_stop"):
             self._fixed[n] = d.GetInputPort(n).FixValue(ctx, [0.0])
         self._command = d.GetInputPort("lcm_command").FixValue(
-            ctx, AbstractValue.Make(exo_command()))
+            ctx, AbstractValue.Make(CommandInbox()))
         self._out = {n: d.GetOutputPort(n) for n in
                      ("lcm_status", "motor_torque", "fault", "enabled")}
         self.sim.Initialize()
@@ -166,25 +179,26 @@ class X2Bridge:
         self._fixed[name].GetMutableData().set_value(
             np.asarray(value, float).reshape(-1))
 
-    def _pump(self, timeout_ms: int) -> None:
+    def _pump(self, timeout_ms: int, seq: int) -> None:
         self.lcm.HandleSubscriptions(int(timeout_ms))
         while self._inbox:
-            self._newest = decode_message(bytes(self._inbox.popleft()),
-                                          exo_command)
+            data = bytes(self._inbox.popleft())
+            self._received.append(data)
+            if answers_status(data, seq, auth=self._auth,
+                              robot_session=self.gate.robot_session):
+                self._answer_of = seq
 
     def _answered(self, seq: int) -> bool:
-        m = self._newest
-        return (isinstance(m, exo_command) and isinstance(m.status_sequence, int)
-                and m.status_sequence == wrap_int32(seq))
+        return self._answer_of == seq
 
     def _wait_command(self, seq: int) -> bool:
         deadline = time.perf_counter() + self.command_wait
-        self._pump(0)
+        self._pump(0, seq)
         while not self._answered(seq):
             left = deadline - time.perf_counter()
             if left <= 0:
                 return False
-            self._pump(max(1, int(math.ceil(left * 1e3))))
+            self._pump(max(1, int(math.ceil(left * 1e3))), seq)
         return True
 
     def _publish_robot(self, *, k, t, seq, phase, v, gate_fault, gate_tau,
@@ -390,11 +404,15 @@ class X2Bridge:
         self._set("e_stop", [float(v["e_stop"])])
         self.sim.AdvanceTo(t_k)
         status = self._out["lcm_status"].Eval(self.ctx)
-        self.lcm.Publish(self.status_channel, status.encode())
+        self.lcm.Publish(self.status_channel, self._signer.sign_message(status))
         if self._wait_command(seq):
             self.stats.answered += 1
-        if self._newest is not None:
-            self._command.GetMutableData().set_value(self._newest)
+        # every command received since the last latch: the gate takes the
+        # newest valid one (robot_safety.py)
+        self._batch += 1
+        self._command.GetMutableData().set_value(
+            CommandInbox(self._batch, tuple(self._received)))
+        self._received = []
         self.sim.AdvanceTo(t_k + 2 * LATCH_FRACTION * h)
         gate_tau = np.asarray(self._out["motor_torque"].Eval(self.ctx), float)
         gate_fault = int(self._out["fault"].Eval(self.ctx)[0])

@@ -68,6 +68,32 @@ class exo_command
          */
         int32_t    fault_bits;
 
+        /**
+         * Random, drawn at each start of the controller: the robot side follows
+         * one controller (another is taken only after this one fell silent).
+         */
+        int64_t    session;
+
+        /**
+         * +1 per command the controller publishes (from 1): the robot side
+         * accepts only commands newer than the last one it accepted.
+         */
+        int64_t    sequence;
+
+        /**
+         * `session` of the exo_status this command answers: commands answering
+         * another run of the robot side are refused.
+         */
+        int64_t    robot_session;
+
+        /**
+         * HMAC-SHA256 with the deployment's key over the encoded message without
+         * these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+         * untagged (an --insecure controller). Must stay the last field.
+         * LCM Type: byte[32]
+         */
+        uint8_t    tag[32];
+
     public:
         /**
          * Encode a message into binary form.
@@ -187,6 +213,18 @@ int exo_command::_encodeNoHash(void *buf, int offset, int maxlen) const
     tlen = __int32_t_encode_array(buf, offset + pos, maxlen - pos, &this->fault_bits, 1);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __int64_t_encode_array(buf, offset + pos, maxlen - pos, &this->session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __int64_t_encode_array(buf, offset + pos, maxlen - pos, &this->sequence, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __int64_t_encode_array(buf, offset + pos, maxlen - pos, &this->robot_session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __byte_encode_array(buf, offset + pos, maxlen - pos, &this->tag[0], 32);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -218,6 +256,18 @@ int exo_command::_decodeNoHash(const void *buf, int offset, int maxlen)
     tlen = __int32_t_decode_array(buf, offset + pos, maxlen - pos, &this->fault_bits, 1);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __int64_t_decode_array(buf, offset + pos, maxlen - pos, &this->session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __int64_t_decode_array(buf, offset + pos, maxlen - pos, &this->sequence, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __int64_t_decode_array(buf, offset + pos, maxlen - pos, &this->robot_session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __byte_decode_array(buf, offset + pos, maxlen - pos, &this->tag[0], 32);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -231,12 +281,16 @@ int exo_command::_getEncodedSizeNoHash() const
     enc_size += __boolean_encoded_array_size(NULL, 1);
     enc_size += __int8_t_encoded_array_size(NULL, 1);
     enc_size += __int32_t_encoded_array_size(NULL, 1);
+    enc_size += __int64_t_encoded_array_size(NULL, 1);
+    enc_size += __int64_t_encoded_array_size(NULL, 1);
+    enc_size += __int64_t_encoded_array_size(NULL, 1);
+    enc_size += __byte_encoded_array_size(NULL, 32);
     return enc_size;
 }
 
 uint64_t exo_command::_computeHash(const __lcm_hash_ptr *)
 {
-    uint64_t hash = 0x008ccd9d99881b6bLL;
+    uint64_t hash = 0x7f5f8a0765ec3f48LL;
     return (hash<<1) + ((hash>>63)&1);
 }
 

@@ -94,6 +94,21 @@ class exo_status
          */
         int8_t     enable;
 
+        /**
+         * Random, non-zero, drawn at each start of the robot side: a command must
+         * name it (exo_command.robot_session), so commands recorded in another run
+         * are refused, and the controller follows one robot's stream.
+         */
+        int64_t    session;
+
+        /**
+         * HMAC-SHA256 with the deployment's key over the encoded message without
+         * these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+         * untagged (an --insecure robot side). Must stay the last field.
+         * LCM Type: byte[32]
+         */
+        uint8_t    tag[32];
+
     public:
         /**
          * Encode a message into binary form.
@@ -232,6 +247,12 @@ int exo_status::_encodeNoHash(void *buf, int offset, int maxlen) const
     tlen = __boolean_encode_array(buf, offset + pos, maxlen - pos, &this->enable, 1);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __int64_t_encode_array(buf, offset + pos, maxlen - pos, &this->session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __byte_encode_array(buf, offset + pos, maxlen - pos, &this->tag[0], 32);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -284,6 +305,12 @@ int exo_status::_decodeNoHash(const void *buf, int offset, int maxlen)
     tlen = __boolean_decode_array(buf, offset + pos, maxlen - pos, &this->enable, 1);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __int64_t_decode_array(buf, offset + pos, maxlen - pos, &this->session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __byte_decode_array(buf, offset + pos, maxlen - pos, &this->tag[0], 32);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -302,12 +329,14 @@ int exo_status::_getEncodedSizeNoHash() const
     enc_size += __double_encoded_array_size(NULL, 2);
     enc_size += __boolean_encoded_array_size(NULL, 1);
     enc_size += __boolean_encoded_array_size(NULL, 1);
+    enc_size += __int64_t_encoded_array_size(NULL, 1);
+    enc_size += __byte_encoded_array_size(NULL, 32);
     return enc_size;
 }
 
 uint64_t exo_status::_computeHash(const __lcm_hash_ptr *)
 {
-    uint64_t hash = 0xba0b4d4e73ab3d6dLL;
+    uint64_t hash = 0x483018d215defd48LL;
     return (hash<<1) + ((hash>>63)&1);
 }
 

@@ -89,15 +89,31 @@ public final class exo_status implements lcm.lcm.LCMEncodable
      */
     public boolean enable;
 
+    /**
+     * Random, non-zero, drawn at each start of the robot side: a command must
+     * name it (exo_command.robot_session), so commands recorded in another run
+     * are refused, and the controller follows one robot's stream.
+     */
+    public long session;
+
+    /**
+     * HMAC-SHA256 with the deployment's key over the encoded message without
+     * these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+     * untagged (an --insecure robot side). Must stay the last field.
+     * LCM Type: byte[32]
+     */
+    public byte tag[];
+
  
     public exo_status()
     {
         grf_left = new double[2];
         grf_right = new double[2];
+        tag = new byte[32];
     }
  
     public static final long LCM_FINGERPRINT;
-    public static final long LCM_FINGERPRINT_BASE = 0xba0b4d4e73ab3d6dL;
+    public static final long LCM_FINGERPRINT_BASE = 0x483018d215defd48L;
  
     static {
         LCM_FINGERPRINT = _hashRecursive(new ArrayList<Class<?>>());
@@ -156,6 +172,10 @@ public final class exo_status implements lcm.lcm.LCMEncodable
         outs.writeByte( this.has_horizontal_grf ? 1 : 0); 
  
         outs.writeByte( this.enable ? 1 : 0); 
+ 
+        outs.writeLong(this.session); 
+ 
+        outs.write(this.tag, 0, 32);
  
     }
  
@@ -220,6 +240,10 @@ public final class exo_status implements lcm.lcm.LCMEncodable
  
         this.enable = ins.readByte()!=0;
  
+        this.session = ins.readLong();
+ 
+        this.tag = new byte[(int) 32];
+        ins.readFully(this.tag, 0, (int) 32); 
     }
  
     public exo_lcm.exo_status copy()
@@ -252,6 +276,10 @@ public final class exo_status implements lcm.lcm.LCMEncodable
  
         outobj.enable = this.enable;
  
+        outobj.session = this.session;
+ 
+        outobj.tag = new byte[(int) 32];
+        System.arraycopy(this.tag, 0, outobj.tag, 0, 32); 
         return outobj;
     }
  
