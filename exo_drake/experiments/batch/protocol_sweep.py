@@ -2,27 +2,12 @@
 at every point of a sweep.
 
 Each point (the ``--grid`` / ``--random`` values of
-:mod:`exo_drake.experiments.batch.sweep`, checked by the same loaders) runs
-:func:`~exo_drake.experiments.protocol.experiment.run_experiment` -- every condition
-of the protocol (transparency: no-drive, simplified, WECC; haptic:
-simplified, WECC) on ``--subjects`` subjects x ``--seeds`` trials, on the
-same Dask cluster machinery -- into ``OUT/points/<field=value,...>/``, a
-complete experiment folder (``report.md``, ``results.json``, figures,
-trials). The sweep's own outputs:
-
-* ``results.csv``: one row per point and condition: the swept values and,
-  per joint and phase, the protocol's table cell (Table VI's mean |τ_int|
-  per cycle, or Table VIII's tracking error) on the paper's basis (the
-  whole-body estimate, ``basis``) and in ground truth (``true``), with
-  the paper's value;
-* ``fig_<field>.png``: those cells against the field, one line per
-  condition (basis solid, truth dashed), the paper's value dotted;
-* ``report.md``: the table and the figures.
-
-Resumable per point: a point whose ``results.json`` lists every planned
-trial as ``ok`` is not run again; a folder holding another sweep
-(``sweep.json`` differs) is refused unless ``overwrite``, as for the
-one-trial sweep.
+:mod:`exo_drake.experiments.batch.sweep`) runs
+:func:`~exo_drake.experiments.protocol.experiment.run_experiment` into
+``OUT/points/<field=value,...>/``, a complete experiment folder. Outputs:
+``results.csv`` (per point and condition the protocol's table cell, paper
+basis and ground truth, with the paper's value), ``fig_<field>.png``,
+``report.md``. Resumable per point (docs/sweeps.md, "--protocol").
 """
 
 from __future__ import annotations

@@ -1,35 +1,14 @@
 """``exo-drake sweep``: trials over a grid or a random sample of scenario and
 exo-parameter fields, on Dask (:mod:`exo_drake.runs.cluster`).
 
-Fields are the dotted keys of ``--set`` (:mod:`exo_drake.config.scenario`,
-e.g. ``cuffs.thigh.stiffness``, ``person.joint_stiffness``,
-``controller.mode``, ``plant_config.time_step``, or a shorthand such as
-``controller``, ``mode``, ``time_step``; a field is swept once, whichever
-spelling)
-or, prefixed ``params.``, of the exo's parameter file
-(:class:`~exo_drake.config.params.ExoParams`, e.g.
-``params.virtual_mass_single.thigh`` -- the controllers' Table IV): every
-value becomes a ``--set``-style override, applied by the scenario's own
-override loader (``params.`` ones by the same YAML override on the
-parameter file, written to the point's folder as ``params.yaml``), so a
-sweep value is checked exactly as ``--set`` checks it.
-
-Specs: ``--grid FIELD=LO:HI:N`` (N >= 2 evenly spaced values),
-``--grid FIELD=V1,V2,...`` (listed values, any YAML scalar; FIELD may be
-linked fields ``A+B`` that take each value together, e.g.
-``cuffs.thigh.stiffness+cuffs.shank.stiffness``), ``--random
-FIELD=LO:HI`` (``--samples`` uniform draws of every random field together,
-from ``--seed``). The points are the product of the grid axes (and of the
-random sample). Each point runs ``--seeds`` trials; trial ``k`` of every
-point has the same seed (common random numbers: points differ by their
-values, not by their noise draw).
-
-Folder: ``OUT/sweep.json`` (the definition; a rerun with another one is
-refused), ``OUT/points/<field=value,...>/seed<k>/`` (a run folder of
-:func:`~exo_drake.runs.simulation.run_simulation`), and the outputs of
-:mod:`exo_drake.experiments.batch.sweep_report`. Resumable: a trial is finished when
-its ``metrics.json`` exists, is not marked ``interrupted`` and its
-``scenario.yaml`` is the planned one; a rerun runs only the others.
+A field is a ``--set`` key of the scenario or ``params.`` and a key of the
+parameter file; every value becomes a ``--set``-style override checked by
+the same loaders (``params.`` ones written to the point's ``params.yaml``).
+Specs ``--grid FIELD=LO:HI:N``, ``--grid FIELD=V1,V2,...`` (``A+B`` links
+fields), ``--random FIELD=LO:HI``; trial ``k`` of every point has the same
+seed (common random numbers). Folder ``OUT/sweep.json`` and
+``OUT/points/<field=value,...>/seed<k>/``; resumable per trial
+(docs/sweeps.md).
 """
 
 from __future__ import annotations

@@ -1,16 +1,10 @@
-"""The outputs of a sweep (:mod:`exo_drake.experiments.batch.sweep`):
+"""The outputs of a sweep (:mod:`exo_drake.experiments.batch.sweep`).
 
-* ``results.csv`` (and ``results.parquet`` where pyarrow is installed): one
-  row per point and seed -- the swept values, the trial's status and seed,
-  and every number of its ``metrics.json`` flattened to dotted columns
-  (``interaction_torque_nm_per_kg.hip.stance.true``, ...);
-* ``fig_<field>.png`` per swept field: the transparency metric, mean
-  |τ_int| per cycle [Nm/kg] (``metrics.json``; Table VI's measure) on the
-  paper's basis (the whole-body estimate) and in ground truth, against the
-  field's value, per joint (rows) and phase (columns): each trial a dot,
-  the mean over seeds and the other fields a line;
-* ``report.md``: the definition, what ran, what failed, the per-point
-  means and the figures.
+``results.csv`` (and ``.parquet`` with pyarrow): one row per point and seed,
+every number of ``metrics.json`` as dotted columns; ``fig_<field>.png``:
+mean |τ_int| per cycle [Nm/kg] (Table VI's measure), paper basis and ground
+truth, against the field, per joint (rows) and phase (columns);
+``report.md``: the definition, what ran and failed, the means, the figures.
 """
 
 from __future__ import annotations

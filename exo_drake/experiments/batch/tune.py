@@ -1,30 +1,12 @@
-"""``exo-drake tune``: the paper's virtual-mass rule, automated.
+"""``exo-drake tune``: the paper's virtual-mass rule (Section III-B), automated.
 
-Section III-B: the virtual masses of Table IV were found by "reducing each
-virtual mass as much as possible before compromising the stability of the
-control", by hand on a pilot user. Here, for each of the six masses
-(single / double stance x backpack / thigh / shank), the others held at
-Table IV:
-
-1. round 0: Table IV itself and the mass at ``lowest`` x its Table IV
-   value, on every subject;
-2. rounds 1..``steps``: bisection in log scale between the highest
-   unstable and the lowest stable scale (a scale is stable when the walk
-   of *every* subject is, :func:`exo_drake.logs.stability.verdict`);
-3. the tuned set: every mass at its lowest stable value x ``margin``
-   (at most Table IV), walked by every subject;
-4. if the tuned set is unstable (masses lowered one at a time can be
-   unstable together): ``steps`` bisection steps on a common factor t
-   that moves every mass from the tuned set (t = 0) back to Table IV
-   (t = 1) in log scale, m = m_tuned^(1-t) m_IV^t; the final set is the
-   lowest stable one found (the tuned set if it is stable), its
-   stability and transparency reported beside Table IV's.
-
-Each evaluation is one simulated walk (a run folder under
-``points/``); a round's walks run in parallel on Dask
-(:func:`~exo_drake.runs.cluster.run_tasks`), and a rerun into the
-same folder reuses every finished walk, so it resumes where it stopped.
-The report is :mod:`exo_drake.experiments.batch.tune_report`.
+Each of the six masses of Table IV is lowered, the others held, by
+bisection in log scale until the walk of any subject is unstable
+(:func:`exo_drake.logs.stability.verdict`); the tuned set is every mass at
+its lowest stable value x ``margin``, and if that set is unstable together
+a common factor moves it back towards Table IV. Each evaluation is one
+simulated walk under ``points/`` on Dask; a rerun reuses finished walks.
+Algorithm and outputs: docs/tuning.md.
 """
 
 from __future__ import annotations

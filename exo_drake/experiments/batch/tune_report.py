@@ -1,17 +1,10 @@
-"""The outputs of ``exo-drake tune`` (:mod:`exo_drake.experiments.batch.tune`):
+"""The outputs of ``exo-drake tune`` (:mod:`exo_drake.experiments.batch.tune`).
 
-* ``results.csv``: one row per walk -- point, subject, the scales and
-  masses, the verdict, the four stability indicators
-  (:mod:`exo_drake.logs.stability`) and every number of its
-  ``metrics.json`` flattened to dotted columns;
-* ``tune_result.json``: Table IV, the bracket of every mass [kg], the
-  tuned set, whether Table IV and the tuned set are stable;
-* ``fig_boundary.png``: the stability boundary, one panel per mass: the
-  worst indicator as a fraction of its threshold (> 1 unstable) against
-  the mass [kg], a line per subject, Table IV and the tuned value marked;
-* ``report.md``: the table of minimum stable masses beside Table IV with
-  their brackets, the transparency (mean |τ_int| per cycle, paper basis
-  and ground truth) of Table IV and of the tuned set, and every walk.
+``results.csv`` (one row per walk: scales, masses, verdict, the four
+stability indicators, ``metrics.json``), ``tune_result.json`` (Table IV,
+each mass's bracket [kg], the tuned set, stability), ``fig_boundary.png``
+(worst indicator / threshold against the mass, a line per subject),
+``report.md`` (minimum stable masses beside Table IV, transparency).
 """
 
 from __future__ import annotations

@@ -1,18 +1,10 @@
-"""Checks of a friction-identification recording and of its fit
-(:func:`exo_drake.experiments.friction.identification.identify_friction`, Section II-C):
+"""Checks of a friction-identification recording and of its fit (Section II-C).
 
-* the sampling (:func:`check_sampling`): ``t`` strictly increasing, one
-  sample period within each segment (a gap or a period change must start a
-  new segment);
-* the recording is a hung-exo chirp (:func:`chirp_problems`): the feet
-  carry no load (where the log has the ground reaction forces: at most
-  ``LOAD_MAX`` in 95 % of the samples), the backpack stays put (pitch
-  range at most ``PITCH_RANGE_MAX``), and each driven joint's command is
-  a zero-mean chirp whose zero crossings come faster in the second half of
-  each recording than in the first (eq. 12's frequency rises with t);
-* the fit (:func:`fit_problems`): c0 and c1 non-negative (friction resists
-  motion) and R² of at least ``R2_MIN`` (the paper's fits have R²
-  0.94-0.96, Table III).
+* :func:`check_sampling`: ``t`` strictly increasing, one period per segment;
+* :func:`chirp_problems`: a hung-exo chirp -- feet unloaded (``LOAD_MAX`` in
+  95 % of samples), backpack still (``PITCH_RANGE_MAX``), each driven command
+  a zero-mean chirp whose frequency rises (eq. 12);
+* :func:`fit_problems`: c0, c1 >= 0 and R² >= ``R2_MIN`` (Table III: 0.94-0.96).
 """
 
 from __future__ import annotations

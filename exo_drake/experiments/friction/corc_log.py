@@ -1,60 +1,16 @@
 """A friction chirp recorded by CORC itself: its X2 CSV log as
 :class:`~exo_drake.experiments.friction.data.FrictionData`.
 
-CORC (CANOpenRobotController, read at 1d8dc3c746d86cb284a5a7501d62a32d99d67609;
-docs/x2.md, "Facts carried over") logs with its ``LogHelper``: a file
-``spdlogs/<robot>/<dd-mm-YYYY_HH-MM-SS>.csv`` (apps/X2DemoMachine/
-X2DemoMachine.cpp:41) whose first line is the header, each variable's name
-or, for a vector, ``name_1, ..., name_n`` (core/LogHelper.h:84-95,
-205-223), and then one line per cycle, the values as ``std::to_string``
-writes them (fixed, 6 decimals; LogHelper.h:102-122), everything joined by
-``", "``. The X2 demo logs these columns, in order (X2DemoMachine.cpp:45-69):
-
-    time, mode, JointPositions_1-4, JointVelocities_1-4, JointTorques_1-4,
-    DesiredJointTorques_1-4, DesiredJointVelocities_1-4,
-    JointTorquesViaGauges_1-4, gravitationTorque_*, FrictionTorque_*,
-    InteractionForces_*, SmoothedInteractionForces_*,
-    EstimatedAcceleration_*, BackPackAngle, BackPackAngularVelocity,
-    enableJoints_1-4, greenButton, redButton, yellowButton, blueButton,
-    GroundReactionForces_1-2, GRFThresholds_*,
-    JointVelDerivativeCutOffFreq, BackpackVelDerivativeCutOffFreq,
-    DynamicParametersCutOffFreq
-
-of which this reader uses ``time`` (s since the state machine's start,
-X2DemoMachine.cpp:90-92), ``mode`` (X2DemoState's controller mode),
-``JointPositions``/``JointVelocities`` (rad, rad/s; joint order LH, LK, RH,
-RK = CORC's joint index), ``DesiredJointTorques`` (Nm, what the state
-passed to ``setTorque``), ``BackPackAngle`` and ``GroundReactionForces``
-(optional); columns are found by name, so another CORC state machine that
-logs these names with ``LogHelper`` reads too.
-
-**Pairing.** CORC's cycle (core/stateMachine/StateMachine.cpp:111-134)
-reads the robot (``hwStateUpdate`` -> ``updateRobot``), runs the state's
-``during`` (which sets the torque) and then records the line. So line j
-holds the angles measured at the start of cycle j and the torque set in
-cycle j, which acts from then until cycle j+1 sets the next: the motor
-torque acting when line j was measured is line j−1's, and sample j is
-
-    t_j, q_j, q̇_j, θ0_j from line j;  τ_motor,j = DesiredJointTorques_{j−1}
-
--- the same pairing as an LCM log's (the command answering the previous
-status, :mod:`~exo_drake.experiments.friction.log`). The drive's own
-torque (``JointTorques``, 0x6077) is not used: eq. 14's τ_motor is the
-commanded torque, as in every other recording of the project. Lines of
-X2DemoState's velocity modes (``mode`` 2 and 4, X2DemoState.cpp:50-55,
-69-78: the drive runs its velocity loop, the desired torque is not what it
-applies) are dropped. A dropped line, a time that does not increase, or a
-gap of more than 1.5 sample periods ends a segment (derivatives never cross
-one); a line with the wrong number of values or a value that is not a
-finite number (an unfinished last line of a killed run) is dropped and
-counted, and the counts go into ``FrictionData.notes``.
-
-**Signs and offsets** are those of the X2's network config
-(``models/x2_can.yaml`` ``conventions``, :class:`~exo_drake.hardware.x2.
-units.Units` ``from_corc_*``, the bridge's): CORC's joint angles are the
-project's (hip + flexion, knee 0 straight and negative in flexion), its
-backpack angle is pi/2 upright (θ0 = angle − pi/2), its ground reaction
-forces are the load on each foot.
+Columns are found by name in ``LogHelper``'s header (``time``, ``mode``,
+``JointPositions_1-4``, ``JointVelocities_1-4``, ``DesiredJointTorques_1-4``,
+``BackPackAngle``, optional ``GroundReactionForces_1-2``). Sample j pairs
+line j's angles with line j−1's desired torque (CORC records after the
+state set the torque); lines of the velocity modes (``mode`` 2, 4) are
+dropped; a dropped line, a non-increasing time or a gap > 1.5 periods ends
+a segment; bad lines are counted in ``FrictionData.notes``. Signs and
+offsets are the X2 network config's (:class:`~exo_drake.hardware.x2.units.Units`).
+CORC's file format with its source lines: docs/architecture.md,
+"Experiments and analysis".
 """
 
 from __future__ import annotations

@@ -1,70 +1,18 @@
 """Friction identification, Section II-C (eqs. 11-14, Table III).
 
-Experiment: the exo hangs by its backpack; chirp motor torques (eq. 12)
+The exo hangs by its backpack; chirp torques (eq. 12)
+``τ_motor = A sin(6π t² / T)`` drive the hip and knee of one leg. Per joint j,
+with friction *resisting* motion and the rotor inertia I_r on the diagonal,
 
-    τ_motor = A sin(6π t² / T),   A ∈ {7.5, 10, 12.5, 15} Nm, T = 60 s,
+    y_j = τ_motor,j − [(M_fly + I_r) q̈ + b_fly + g_fly]_j = c0_j sign(θ̇_j) + c1_j θ̇_j
 
-drive the hip and knee of one leg at once. (The phase 6π t²/T has the
-instantaneous frequency 6 t / T Hz, i.e. 6 Hz at t = T; the paper's "up to
-3 Hz" reads sin(2π f t) with f = 3 t / T. Eq. 12 is implemented as printed.)
-
-Model and sign (derivation)
----------------------------
-The paper writes eq. 14 with τ_friction on the right-hand side *added* to
-τ_motor, because eq. 13 defines τ_friction as the compensation torque the
-controller adds (it points along the motion). In the drive the friction
-*resists* motion, so the hanging exo obeys, on the actuated rows
-(backpack welded: ẍ0 = z̈0 = θ̈0 = 0 and the base rows carry the
-reaction)::
-
-    (M_fly + I_r) q̈ + b_fly + g_fly = τ_motor − (c0 ⊙ sign θ̇ + c1 ⊙ θ̇)
-
-with I_r = diag(ρ² J_rotor) = 1.87 kg m² on each joint row. If eq. 14 were
-fitted literally (friction added), the least-squares c0, c1 would come out
-with negative signs; Table III lists positive magnitudes, which are the
-coefficients of the resisting friction above -- the same c0, c1 that the
-compensation (eq. 11) then adds. So per joint j we regress
-
-    y_j = τ_motor,j − [(M_fly + I_r) q̈ + b_fly + g_fly]_j
-        = c0_j sign(θ̇_j) + c1_j θ̇_j
-
-by ordinary least squares and report R² = 1 − SS_res / SS_tot of y_j.
-
-Rotor inertia: the paper's M_fly comes "from CAD" and eq. 14 does not show
-the rotor; but the apparent rotor inertia (Table II, 1.87 kg m²) is the
-largest inertia of the drive and the motor torque has to accelerate it, so
-it is added on the joint diagonal here (``include_rotor=True``). Leaving it
-out turns I_r q̈ into an error the friction fit absorbs (see the test).
-
-Signal processing (Section II-C)
---------------------------------
-* Accelerations: the nine-point central difference of the joint
-  velocities (the paper cites [33] J. Barkley Rosser 1975; the stencil is
-  the 8th-order central first-derivative formula, B. Fornberg, "Generation
-  of finite difference formulas on arbitrarily spaced grids", Math. Comp.
-  51 (184), 699-706, 1988): f'(0) ≈ [1/280 f(−4) − 4/105 f(−3) + 1/5 f(−2)
-  − 4/5 f(−1) + 4/5 f(1) − 1/5 f(2) + 4/105 f(3) − 1/280 f(4)] / h.
-* Then a 10 Hz low-pass applied forwards and backwards (4th-order
-  Butterworth, ``scipy.signal.butter`` + ``filtfilt``): zero phase, which
-  is the paper's "delay compensation". The paper filters only q̈
-  (``filtering="acceleration"``); the default ``"equation"`` filters the
-  whole of eq. 14 (residual and both regressors) with the same filter,
-  which stays consistent when the Coulomb switching has harmonics above
-  the cutoff (see :func:`identify_friction`).
-* Velocities missing from a log are the nine-point difference of the
-  positions, low-passed the same way.
-* Samples used per joint: |θ̇_j| > ``v_min`` (the sign of eq. 11 is
-  undefined at rest and the stuck phases of stiction carry any friction
-  value in [−c0, c0]) and no joint of the moving leg within
-  ``limit_margin`` of its range limits (eq. 14 has no joint-limit torque),
-  with a guard of ``guard_s`` around every such excursion (the filter
-  spreads the impact); 5 samples at each end of each segment are dropped.
-
-Checks (:mod:`exo_drake.experiments.friction.checks`): :func:`identify_friction`
-raises :class:`~exo_drake.experiments.friction.checks.FrictionCheckError` for a
-recording that is not a hung-exo chirp, a bad time column or an
-implausible fit, or with ``force=True`` returns the fit with the reasons in
-``FrictionResult.warnings``.
+is fitted by ordinary least squares (R² of y_j). q̈: nine-point central
+difference; 10 Hz zero-phase Butterworth on the whole equation
+(``filtering="equation"``) or on q̈ only (the paper's); samples with
+|θ̇_j| > ``v_min`` away from the joint limits. Checks raise
+:class:`~exo_drake.experiments.friction.checks.FrictionCheckError` (or warn
+with ``force=True``). The derivation: docs/architecture.md, "Experiments
+and analysis".
 """
 
 from __future__ import annotations

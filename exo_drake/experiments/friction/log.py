@@ -1,34 +1,14 @@
 """A user's own friction-identification recording (Section II-C) as
-:class:`~exo_drake.experiments.friction.identification.FrictionData`: a CSV with the
-documented columns (:func:`~exo_drake.experiments.friction.csv_log.load_friction_csv`),
-CORC's own X2 CSV log (:mod:`~exo_drake.experiments.friction.corc_log`)
-or an LCM event log of the exo channels -- what ``lcm-logger`` records on
-the bus of ``exo-drake hardware`` (``EXO_STATUS``, ``EXO_COMMAND``) while the
-exo hangs by its backpack and the chirp torques of eq. 12 are commanded.
+:class:`~exo_drake.experiments.friction.identification.FrictionData`: a CSV
+(:func:`~exo_drake.experiments.friction.csv_log.load_friction_csv`), CORC's
+X2 CSV (:mod:`~exo_drake.experiments.friction.corc_log`) or an LCM log of
+``EXO_STATUS`` + ``EXO_COMMAND``.
 
-Pairing status and command (LCM log). Status j (sequence s_j, clock utime
-u_j) carries the encoder angles and rates and the IMU pitch measured for
-the controller's tick j; the command that answers it (``status_sequence`` =
-s_j) is computed from it and acts on the drives until the next one. So the
-motor torque acting when status j was measured is the command answering
-status j−1, and sample j of the recording is
-
-    t_j = u_j · 1e-6,  q_j, q̇_j, θ0_j from status j,
-    τ_motor,j = the command answering s_{j−1} (0 where its ``enable`` is
-                false: the drives are off), clipped to ±``torque_max``.
-
-A sample whose previous status has no answer, a status whose sequence does
-not follow its predecessor's, and a jump of the clock by more than 1.5
-sample periods end a segment (derivatives never cross one, eq. 14 is fitted
-over all of them). Messages that do not decode, or have the wrong joint
-count, non-finite values or angles, speeds or pitch beyond
-``params.plausibility`` (a corrupt message that still decodes), are
-dropped and counted in :attr:`LogSummary.rejected`; corrupt regions of the
-file are skipped and counted (:func:`~exo_drake.hardware.lcm_log.
-read_log`). Both counts go to
-``FrictionData.notes`` and so into the report. The feet's vertical forces
-of the statuses become ``FrictionData.load``, which the identification
-checks (a hung exo's feet carry nothing).
+LCM pairing: sample j = status j's angles, rates and pitch with the motor
+torque of the command answering status j−1 (0 if not enabled, clipped to
+±``torque_max``); a missing answer, a sequence gap or a clock jump > 1.5
+periods ends a segment; undecodable or implausible messages are dropped and
+counted in :attr:`LogSummary.rejected` and ``FrictionData.notes``.
 """
 
 from __future__ import annotations

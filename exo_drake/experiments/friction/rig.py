@@ -1,27 +1,15 @@
 """A simulated hanging exo for friction identification (Section II-C).
 
-The exo of :func:`exo_drake.dynamics.model.add_exo` with its backpack welded to the
-world (the paper suspends it by the backpack attachment points), the
-ankles locked at 0 (the controller's model lumps each foot into its shank,
-Appendix B; a swinging foot would be a model error the fit is not about),
-the drives' reflected rotor inertia set on the ``JointActuator`` s
-(rotor inertia ``params.drive.rotor_inertia``, gear ratio
-``params.drive.gear_ratio``: ρ² J = 1.87 kg m², Table II) and the *true*
-drive friction applied as a generalized force that resists motion::
+:func:`exo_drake.dynamics.model.add_exo` with the backpack welded to the
+world, the ankles locked at 0, the reflected rotor inertia (ρ² J = 1.87 kg m²,
+Table II) on the ``JointActuator`` s and the true friction as a generalized
+force resisting motion::
 
     τ_f = −(c0 ⊙ tanh(θ̇ / band) + c1 ⊙ θ̇)       (c0, c1 = params.drive)
 
-with a small smoothing band (default 0.01 rad/s, much narrower than the
-controller's compensation band, so it is a close stand-in for sign(θ̇)).
-The chirp torques of eq. 12 drive the hip and knee of one leg at once,
-one simulation per amplitude, each starting from rest hanging straight.
-The recording (joint positions and velocities as the encoders give them,
-commanded motor torques) is sampled at the control period and returned as
-:class:`exo_drake.experiments.friction.identification.FrictionData`.
-
-The discrete plant (SAP) integrates the joint limits (the hanging knee
-rests on its 0 rad stop); the friction force is evaluated at the start of
-each step, stable for ``time_step * c0 / band < 2 (ρ² J)``.
+with band 0.01 rad/s. One simulation per eq. 12 amplitude, from rest; the
+recording is sampled at the control period. Explicit friction is stable for
+``time_step * c0 / band < 2 (ρ² J)``.
 """
 
 from __future__ import annotations

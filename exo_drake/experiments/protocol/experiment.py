@@ -1,63 +1,18 @@
 """The paper's experiments in simulation (Sections II-C and IV): protocols,
 parallel trials, one report.
 
-Protocols (:data:`PROTOCOLS`):
-
-* ``"transparency"`` (Section IV-A, Table VI): zero desired interaction
-  torque under *no-drive* (``controller: none``, ``drive: no-drive`` -- the
-  passive exo, WECC only observing), *simplified* and *WECC*
-  (``mode: transparent``, drives on);
-* ``"haptic"`` (Section IV-B, Table VIII): *simplified* and *WECC* in
-  ``mode: haptic`` -- the Table V spring-dampers and the 5 Hz low-pass of
-  ``params.haptic``;
-* ``"friction"`` (Section II-C, Table III): the hanging exo of
-  :mod:`exo_drake.experiments.friction.rig`, eq. 12 chirps (default A ∈ {7.5,
-  10, 12.5, 15} Nm, T = 60 s) on each leg, identified with
-  :func:`exo_drake.experiments.friction.identification.identify_friction` and reported
-  against the simulated coefficients.
-
-Each walking trial is one :class:`~exo_drake.experiments.protocol.tasks.TrialSpec`: a
-resolved :class:`~exo_drake.config.scenario.Scenario` (subject of
-``models/subjects.yaml``, condition, duration, a per-trial seed) and its
-run folder ``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``
-(``scenario.yaml``, ``log.npz``, ``metrics.json`` of
-:func:`exo_drake.runs.simulation.run_simulation`, all kept). Trials and friction
-chirps (one task per leg and amplitude) are independent and run on Dask
-(:mod:`exo_drake.runs.cluster`: a ``LocalCluster`` of ``--jobs``
-processes, or ``--scheduler ADDRESS``; Dask's logs in ``OUT/dask*.log``);
-each worker simulates and then calls
-:func:`exo_drake.experiments.protocol.trial_analysis.analyze_trial`, returning only the small
-:class:`~exo_drake.experiments.protocol.trial_analysis.TrialAnalysis`. The main process then
-calls :func:`~exo_drake.experiments.protocol.report.write_report` once and adds the
-status of every task (``ok`` / ``error`` with the exception and traceback /
-``interrupted`` / ``cancelled``) to ``report.md`` and ``results.json``: a
-trial that crashes is reported, never silently dropped.
-
-Ctrl-C (or SIGTERM of the main process): tasks not started are cancelled,
-running simulations are stopped (:mod:`~exo_drake.runs.cluster`: an
-interrupt in the worker's task thread, which :func:`run_simulation` turns
-into an orderly stop that writes the log so far), and the report of every
-task that *finished* is still written; interrupted trials are listed but
-kept out of the statistics. A second Ctrl-C stops waiting; the local
-cluster and its worker processes are closed either way.
-
-Discarded start: the first 5 s of each trial (Section IV-A) when the trial
-is at least 10 s long; shorter trials discard only the first
-``SHORT_DISCARD_S`` (the standing start at t = 0 would otherwise count as a
-heel strike), so that test-sized trials still have complete cycles.
-
-Seeds and trial variation: :func:`trial_seed` derives each trial's
-``Scenario.seed`` from the base seed and (experiment, condition, subject,
-trial). The seed drives the sensor noise models only, so that trials
-differ at all each walking trial has strain-gauge noise of
-``ExperimentConfig.noise`` (default 0.1 Nm, the order of the gauges'
-0.1-0.3 Nm resolution; ``--noise 0`` gives noiseless, identical trials;
-a ``--set sensors.torque_noise_std=...`` override wins). The report says
-what made the trials differ and tests per-trial means
-(:mod:`exo_drake.experiments.protocol.statistics`).
-
-Workers: ``--jobs`` is capped by the cores and by the available memory
-(:func:`exo_drake.runs.workers.cap_jobs`), with a note saying so.
+:data:`PROTOCOLS`: ``"transparency"`` (Table VI: no-drive, simplified,
+WECC), ``"haptic"`` (Table VIII: simplified, WECC in ``mode: haptic``),
+``"friction"`` (Table III: the hanging rig's eq. 12 chirps, identified).
+Each trial is a :class:`~exo_drake.experiments.protocol.tasks.TrialSpec` (a
+resolved scenario and its run folder
+``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``); trials and
+chirps run on Dask, each worker returning a small ``TrialAnalysis``; the
+main process writes one report with every task's status (a crashed trial is
+reported, never dropped). Ctrl-C stops the runs and still reports the
+finished ones. Seeds (:func:`trial_seed`) drive only the gauge noise
+(``ExperimentConfig.noise``, 0.1 Nm). Details: docs/architecture.md,
+"Experiments and analysis".
 """
 
 from __future__ import annotations

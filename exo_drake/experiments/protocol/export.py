@@ -1,24 +1,12 @@
 """Exports other tools read: a run's or an experiment's trials as OpenSim
 storage files and one tidy per-cycle table.
 
-For every run folder (``log.npz`` + ``scenario.yaml``: ``exo-drake
-simulate``'s, ``sim-hardware --lockstep``'s, or each trial of an
-experiment under ``trials/``) :func:`export_folder` writes
-
-* ``<name>_coordinates.mot`` and ``<name>_interaction_torques.sto``
-  (:mod:`exo_drake.logs.opensim`), beside each other under the run's path
-  relative to the exported folder;
-
-and for all of them one **tidy per-cycle table**, ``cycles.csv`` and
-``cycles.parquet`` (pandas + pyarrow): one row per gait cycle, leg, joint
-and phase of each trial (Section IV-C's data points), with the columns
-``TIDY_COLUMNS``: who (experiment, condition, subject, trial, leg, cycle,
-joint, phase), when (``t_start_s``, ``duration_s``) and the per-cycle mean
-absolute interaction torque in Nm/kg -- ``true`` (the simulation's ground
-truth), ``felt`` (the moment of the person's wrenches at the joints; NaN
-when the log has none), ``estimated`` (the controller's own estimate) and
-``paper_basis`` (the whole-body estimate, the paper's Table VI basis).
-R's ``read.csv``/``arrow::read_parquet`` and pandas read it as it is.
+:func:`export_folder` writes, for every run folder under the exported one,
+``<name>_coordinates.mot`` and ``<name>_interaction_torques.sto``
+(:mod:`exo_drake.logs.opensim`), and for all of them ``cycles.csv`` /
+``cycles.parquet``: one row per cycle, leg, joint and phase (Section IV-C's
+data points), columns ``TIDY_COLUMNS`` -- mean |τ_int| per cycle [Nm/kg]
+as ``true``, ``felt``, ``estimated`` and ``paper_basis``.
 """
 
 from __future__ import annotations

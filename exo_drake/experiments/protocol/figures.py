@@ -1,24 +1,11 @@
-"""Figures of Section V as PNG (matplotlib, object API, Agg canvas).
+"""Figures of Section V as PNG (matplotlib object API, Agg canvas; no pyplot).
 
-No pyplot and no global backend switch: each function builds a
-``matplotlib.figure.Figure`` inside :func:`~exo_drake.experiments.protocol.
-style.figure_style`, draws and saves it, so importing this module never
-changes anyone's matplotlib state and it runs headless.
-
-Every function takes the per-trial :class:`exo_drake.experiments.protocol.
-trial_analysis.TrialAnalysis` list (or the pooled tables built from it) and
-a file path, and returns the path. Conditions are drawn in
-``style.CONDITION_ORDER`` with ``style.PALETTE``'s colours; every
-interaction-torque axis names its quantity (ground truth, felt, the paper's
-basis or a controller's estimate, ``style.QUANTITIES``) and its unit.
-
-Box plots (Figs. 5, 8): a box is the spread of the per-cycle values (both
-legs) of one condition after removing inter-subject variability (Section
-IV-C); the dots on it are the per-trial means, the independent samples the
-project's tests take by default (``--statistics trial``). Significance
-marks are drawn only from a test on those per-trial means
-(``pairwise_p``); the report passes none when the test pooled cycles or
-when too few trials ran.
+Each function takes the per-trial
+:class:`~exo_drake.experiments.protocol.trial_analysis.TrialAnalysis` list and
+a path, draws inside :func:`~exo_drake.experiments.protocol.style.figure_style`
+and returns the path. Box plots (Figs. 5, 8): per-cycle values after
+removing inter-subject variability, dots the per-trial means; significance
+marks only from a test on per-trial means (``pairwise_p``).
 """
 
 from __future__ import annotations

@@ -1,35 +1,12 @@
-"""Experiment report: statistics, tables, figures of the trials' analyses
-(:mod:`exo_drake.experiments.protocol.trial_analysis`).
+"""Experiment report: statistics, tables and figures of the trials' analyses.
 
-The experiment runner (protocols, parallel trials) only calls two things:
-
-1. in each worker, right after a trial::
-
-       analysis = analyze_trial(log, TrialMeta(experiment="transparency",
-                                condition="wecc", subject="s1", trial=0,
-                                body_mass=71.6))
-
-   :class:`TrialAnalysis` is small and picklable (per-cycle tables and
-   time-normalised curves, no raw log), so it can be returned from a
-   process pool; :func:`analyze_log_file` does the same from a ``log.npz``;
-2. once, with every analysis (and optionally the friction result)::
-
-       write_report(out_dir, analyses, friction=result, friction_truth=params)
-
-   which writes ``report.md``, ``results.json`` and ``fig*.png`` into
-   ``out_dir`` and returns the results dict.
-
-Conditions: ``"no-drive"`` (c1), ``"simplified"`` (c2), ``"wecc"`` (c3);
-experiments: ``"transparency"`` (Table VI, Figs. 5, 6, 9, 10, 12) and
-``"haptic"`` (Table VIII, Figs. 7, 8, 12). Data points are per-cycle mean
-absolute values of each leg (both legs and all subjects pooled, Section
-IV-C); statistics in :mod:`exo_drake.experiments.protocol.statistics`.
-
-Human effort (Table VII stand-in): the person's mean |joint torque| per
-whole cycle, divided per subject and joint by that subject's no-drive mean
-(the paper normalises EMG "with respect to the mean of the no-drive
-condition for each subject independently"); without no-drive trials it is
-reported in Nm/kg instead.
+The runner calls :func:`analyze_trial` in each worker (a small picklable
+:class:`TrialAnalysis`; :func:`analyze_log_file` from a ``log.npz``) and
+:func:`write_report` once (``report.md``, ``results.json``, ``fig*.png``).
+Conditions no-drive (c1), simplified (c2), wecc (c3); data points are
+per-cycle mean absolute values of each leg (Section IV-C). Human effort
+(Table VII stand-in): mean |person joint torque| per cycle over the
+subject's no-drive mean (Nm/kg without no-drive trials).
 """
 
 from __future__ import annotations

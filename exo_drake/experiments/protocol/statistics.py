@@ -1,47 +1,15 @@
 """Statistics as Section IV-C: two-way ANOVA, Tukey's HSD, display
-adjustment for inter-subject variability. statsmodels does the arithmetic.
+adjustment for inter-subject variability (statsmodels).
 
-The sample unit of the tests (:func:`compare_conditions`, ``unit``):
+* :func:`anova_two_way`: ``value ~ C(condition) * C(subject)``, ``anova_lm(typ=2)``
+  (additive or one-way when no residual degrees of freedom are left);
+* :func:`remove_intersubject_variability`: ``x' = x - mean(c, s) + mean(c)``;
+* :func:`tukey_hsd` on ``x'``, :func:`hsd_ordering` as ``"c3 < c1 < c2"``.
 
-* ``"trial"`` (default): one data point per trial, the mean of its cycles
-  (both legs) -- the cycles of one trial share the person, the exo and
-  the run and are not independent samples, so testing them as such
-  (pseudo-replication) reports p < 0.001 for differences the trials do
-  not support;
-* ``"cycle"``: every gait cycle of each leg is a data point, as the
-  paper's Section IV-C pools them ("the mean absolute value ... for each
-  gait cycle were used as sample points"), for comparison with its p
-  values.
-
-The descriptive mean (SD) is always over cycles (the paper's box plots and
-tables). A test needs residual degrees of freedom: the two-way model with
-interaction, else the additive model ``condition + subject``, else the
-one-way model; with none left (e.g. one trial per condition and one
-subject), or when the data points of every condition are identical (a
-deterministic simulation without noise), no test is run and
-:attr:`ConditionComparison.note` says why. Nothing here raises on such
-data: the descriptive tables are always there.
-
-* :func:`anova_two_way` -- ``value ~ C(condition) * C(subject)`` fitted by
-  ordinary least squares (``statsmodels.formula.api.ols``) and tested with
-  ``statsmodels.stats.anova.anova_lm(typ=2)``: condition and subject as
-  fixed effects plus their interaction; the p-value reported is that of
-  the condition effect (the paper reports only condition, Tables VI-VIII).
-  With a single subject the subject terms are not estimable and the model
-  falls back to the one-way ``value ~ C(condition)``.
-* :func:`remove_intersubject_variability` -- "demeaning the data of each
-  condition/subject pair and subsequently adding the overall mean of each
-  condition, including three subjects": ``x' = x - mean(c, s) + mean(c)``
-  with ``mean(c)`` the mean of all data points of condition ``c`` (pooled
-  over subjects). Box plots and the mean (SD) of the tables use ``x'``.
-* :func:`tukey_hsd` -- ``statsmodels.stats.multicomp.pairwise_tukeyhsd`` on
-  the adjusted data ``x'`` (the same within-subject comparison that the
-  display shows; ``adjusted=False`` uses the raw data), and
-  :func:`hsd_ordering` turns it into the paper's notation, e.g.
-  ``"c3 < c1 < c2"``: conditions sorted by mean ascending, ``<`` between
-  neighbours that differ significantly, ``,`` between neighbours that do
-  not; a significant pair that the chain does not already express (two
-  non-neighbours) is appended as ``"; a < b"``.
+Test unit (``unit``): ``"trial"`` (default, per-trial means: cycles of one
+trial are not independent) or ``"cycle"`` (the paper's pooling). With no
+degrees of freedom or identical data no test runs and
+:attr:`ConditionComparison.note` says why; nothing raises.
 """
 
 from __future__ import annotations

@@ -1,29 +1,12 @@
-"""The one look of every figure the project draws: a colour per condition,
-a style per quantity, the axis labels with their units, the rcParams.
+"""The one look of every figure: a colour per condition, a style per
+quantity, the axis labels with units, the rcParams.
 
-Every figure (the experiment report's Figs. 5-12, the sweep, protocol-sweep
-and tuning figures, the replay's plots) takes its colours from
-:data:`PALETTE`, its quantity names from :data:`QUANTITIES` and draws inside
-:func:`figure_style` on a :func:`new_figure`. So WECC is the same colour in
-every figure, "ground truth" and "the paper's basis" are told apart by the
-line style alone, and an axis always says which of them it plots and in
-which unit.
-
-Conditions (Section IV): no-drive (c1), simplified (c2), WECC (c3), and the
-WECC closed-chain condition (its double stance through both ankle forces,
-``wecc-closed-chain``), which has its colour here before any protocol runs
-it. The palette is Okabe and Ito's colour-blind-safe set (Wong, "Points of
-view: Color blindness", Nature Methods 8:441, 2011).
-
-Quantities (what an interaction-torque axis plots, docs/architecture.md):
-
-* ``tau_true``: the simulation's ground truth, the cuff wrenches mapped
-  into the exo's stance coordinates;
-* ``felt``: the felt torque, the moment of the person's wrenches about each
-  exo joint;
-* ``tau_wb``: the paper's basis, WECC's whole-body estimate (eqs. 15-19,
-  inertia neglected), for every condition (Appendix A; Tables VI, VIII);
-* ``tau_est``: each controller's own estimate.
+Colours :data:`PALETTE` (Okabe and Ito's colour-blind-safe set; Wong, Nature
+Methods 8:441, 2011) for no-drive (c1), simplified (c2), WECC (c3) and
+``wecc-closed-chain``; quantities :data:`QUANTITIES`: ``tau_true`` (ground
+truth), ``felt``, ``tau_wb`` (the paper's basis, the whole-body estimate)
+and ``tau_est`` (the controller's estimate). Draw inside
+:func:`figure_style` on a :func:`new_figure`.
 """
 
 from __future__ import annotations
