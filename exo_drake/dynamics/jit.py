@@ -1,22 +1,12 @@
 """Compiled numeric kernels (numba) for the per-tick hot paths.
 
-The controller tick does a few hundred floating-point operations on 5-vectors
-and 5x5 matrices; with NumPy each call costs 1-5 µs of interpreter overhead
-(most of a 100 µs budget, issue 7). The kernels compile those few loops
-(explicit signatures, compiled at the first call and cached on disk by
-numba; the systems that use them call them once at construction, so a
-control loop never waits for a compilation) and are called from the same
-pure functions the LeafSystems use; each is tested against the
-straightforward NumPy expression or the Drake model.
-
-Signature types: inputs are read-only arrays of any layout (``R1``, ``R2``:
-they accept writable arrays too, and the read-only views of a Drake context),
-outputs fresh C-contiguous arrays (``C1``, ``C2``, ``C3``). A block's
-configuration is a ``typing.NamedTuple`` of floats, booleans and float
-arrays, typed for the signatures by :func:`record` (numba passes it as one
-native struct). Per call, each array argument or member costs about 0.2 µs
-to unbox (0.3 µs if read-only) and each returned array about 1 µs to box:
-the per-tick kernels pass few arrays and return one or two.
+Explicit signatures, compiled at the first call and cached on disk; the
+systems call them once at construction, so a control loop never waits for a
+compilation. Inputs are read-only arrays of any layout (``R1``, ``R2``),
+outputs fresh C-contiguous arrays (``C1``..``C3``); a block's configuration
+is a ``NamedTuple`` typed by :func:`record` (one native struct). Each kernel
+is tested against the NumPy expression or the Drake model; what a call
+costs: docs/history.md.
 """
 
 from __future__ import annotations

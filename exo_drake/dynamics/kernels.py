@@ -1,26 +1,14 @@
 """Compiled kernels of the controller's planar model (numba).
 
-The flight model (eq. 9) of the 5 links is evaluated by a compiled planar
-recursion (:func:`planar_flight_core`), then projected to both stance
-models (eq. 1) through each ankle constraint (:func:`project_core`) -- one
-numba call per tick instead of eight Drake queries (each Drake query costs
-5-10 µs of binding overhead on the bench machine, more than the whole
-arithmetic). :func:`blend_core` is the double-stance interpolation of
-eqs. 4-7.
-
-The links, masses, CoMs, inertias and joint locations of
-:class:`PlanarModel` are the ones the Drake flight plant is built from
-(``link_inertials(params)``, the geometry; :func:`exo_drake.dynamics.whole_body.
-planar_model`), and gravity is read from that plant. In the sagittal plane
-(world x, z) every joint turns about −y, i.e. counter-clockwise in (x, z):
-R(φ) = [[cos φ, −sin φ], [sin φ, cos φ]]; absolute angles add down the
-tree. For a point p of body b, the Jacobian columns are I₂ for the hip and
-perp(p − o_k) = (−(p − o_k)_z, (p − o_k)_x) for each rotation k on the path
-from the backpack to b (o_k: that joint's position); with q̈ = 0 its
-acceleration is −Σ_k ω_k² s_k (s_k: the segment of the path carried by
-body k, ω_k its absolute rate). Then M = Σ m Jcᵀ Jc + I eᵀ e,
-b = Σ m Jcᵀ (J̇c v), τ_g = −Σ m g Jc,z (planar: no ω × Iω term, J̇_ω = 0).
-Tested against the Drake plants (tests/test_dynamics.py).
+:func:`planar_flight_core` evaluates the flight model (eq. 9) of the 5 links
+by a planar recursion; :func:`project_core` projects it to both stance
+models (eq. 1) through each ankle constraint; :func:`blend_core` is the
+double-stance interpolation of eqs. 4-7. The links are
+:class:`PlanarModel`'s, the ones the Drake flight plant is built from, with
+its gravity; every joint turns about −y. With Jc a CoM's Jacobian,
+M = Σ m Jcᵀ Jc + I eᵀ e, b = Σ m Jcᵀ (J̇c v), τ_g = −Σ m g Jc,z. Tested
+against the Drake plants (tests/test_dynamics.py); the recursion in full:
+docs/architecture.md, "Conventions and the model".
 """
 
 from __future__ import annotations

@@ -1,30 +1,15 @@
 """The ExoMotus-X2 as a Drake model: SDFormat for simulation, link inertials.
 
-Geometry (all joints turn about world -y, so positive angles swing a hanging
-leg forward; docs/architecture.md, "Conventions and the model"):
-
-* backpack frame: origin on the hip axis; CoM ``com_up`` above it and
-  ``com_forward`` ahead of it (negative: behind).
-* thigh frame at its hip, knee at (0, 0, -L_thigh); shank frame at its knee,
-  ankle at (0, 0, -L_shank); foot frame at its ankle. The foot is the
-  footplate the user's shoe is strapped onto: its underside ``ankle_height``
-  below the ankle, with heel and toe contact spheres ``heel_back`` behind
-  and ``toe_forward`` ahead (they touch the ground); its top face
-  ``footplate_thickness`` higher (a box, the shoe's support).
-
-Table II lists upper and lower thigh (and shank) separately; they are welded
-into one body per link with the parallel-axis theorem (:func:`link_inertials`):
+All joints turn about world −y (docs/architecture.md, "Conventions and the
+model"). Frames: backpack at the hip axis; thigh at its hip, knee at
+(0, 0, −L_thigh); shank at its knee, ankle at (0, 0, −L_shank); foot
+(footplate, heel and toe contact spheres) at its ankle. Table II's upper
+and lower thigh (and shank) are welded per link by :func:`link_inertials`::
 
     m = m_u + m_l,  z_c = (m_u z_u + m_l z_l) / m,
     I = I_u + m_u (z_u - z_c)^2 + I_l + m_l (z_l - z_c)^2.
 
-For the default thigh (z_u = -0.0811, z_l = -(0.39 - 0.05564) = -0.33436):
-m = 2.84 kg, z_c = -0.27194 m, I = 0.002197 + 0.7 * 0.19084^2 + 0.005901
-+ 2.14 * 0.06242^2 = 0.04193 kg m^2 (tests/test_model.py checks it).
-
-The foot CoM lies ``foot.com_offset`` (0.08834 m) ahead of the ankle along
-the sole. The controller's 5-link model (Appendix B) lumps the foot into the
-shank in its neutral pose (sole perpendicular to the shank).
+The controller's 5-link model (Appendix B) lumps the foot into the shank.
 """
 
 from __future__ import annotations

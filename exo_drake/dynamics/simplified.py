@@ -3,17 +3,10 @@ independent double pendulum.
 
 What runs is a compiled fixed-base planar chain (:func:`leg_dynamics_core`,
 the recursion of :mod:`exo_drake.dynamics.kernels` with the base pinned) of
-the links' inertials of :func:`exo_drake.dynamics.model.link_inertials`, in
-:class:`LegModels`; :class:`SimplifiedDynamics` builds the same two
-pendulums as Drake plants (:mod:`exo_drake.dynamics.plant`), the reference
-the kernel is tested against (tests/test_simplified_tick.py).
-
-Each model's joint frames: body 0 turns about the pinned joint (the ankle in
-stance, the hip in swing), body 1 about the knee; a CoM is given in its
-body's joint frame, the knee in body 0's. The plant coordinates are
-``p = P q_leg + [θ0, 0]`` (stance: ankle = hip + knee + θ0, reversed knee =
-−knee; swing: the hip and knee themselves), so ``M = Pᵀ M_p P``,
-``b = Pᵀ b_p``, ``g = Pᵀ g_p`` (:mod:`exo_drake.dynamics.plant`).
+:class:`LegModels`; :class:`SimplifiedDynamics` builds the same pendulums as
+Drake plants (the kernel's gravity is read from them), the reference it is
+tested against. Plant coordinates
+``p = P q_leg + [θ0, 0]``, so ``M = Pᵀ M_p P``, ``b = Pᵀ b_p``, ``g = Pᵀ g_p``.
 """
 
 from __future__ import annotations

@@ -1,23 +1,13 @@
-"""Whole-body (WECC) dynamics on Drake (the simplified double pendulum of
-Appendix A: :mod:`exo_drake.dynamics.simplified`).
+"""Whole-body (WECC) dynamics on Drake (eqs. 1, 4-7, 9; Appendix B).
 
-Every model here is a Drake ``MultibodyPlant`` built from the link inertials
-of :mod:`exo_drake.dynamics.model` (feet lumped into the shanks, Appendix B); M, b and
-g come from ``CalcMassMatrix``, ``CalcBiasTerm`` and
-``CalcGravityGeneralizedForces`` -- nothing is hand-typed. The per-tick path
-(:meth:`WholeBodyDynamics.stance_all`) evaluates the same links by the
-compiled recursion of :mod:`exo_drake.dynamics.kernels` (tested equal to
-the plants, :mod:`exo_drake.reference.dynamics`).
-
-Sign convention (paper): ``M q̈ + b + g = Sᵀ τ_joint + τ_int`` with
-``g = -CalcGravityGeneralizedForces`` and ``b = CalcBiasTerm``.
-
-Coordinates ``q = [θ0, θ1, θ2, θ3, θ4]`` = [backpack, LH, LK, RH, RK].
-Single stance (eq. 1) is a plant rooted at the stance ankle, hinged to the
-world. Its Drake joint coordinates ``p`` are a constant linear map of q,
-``p = P q`` (stance shank absolute angle, reversed knee, reversed hip, swing
-hip, swing knee), so ``M_q = Pᵀ M_p P``, ``b_q = Pᵀ b_p``, ``g_q = Pᵀ g_p``.
-Flight (eq. 9) is a plant with a PlanarJoint at the hip axis.
+Drake ``MultibodyPlant`` s built from the link inertials of
+:mod:`exo_drake.dynamics.model` (feet lumped into the shanks): M, b, g from
+``CalcMassMatrix``, ``CalcBiasTerm``, ``-CalcGravityGeneralizedForces``, so
+``M q̈ + b + g = Sᵀ τ_joint + τ_int`` with ``q = [θ0, LH, LK, RH, RK]``.
+Single stance: rooted at the stance ankle, ``p = P q``; flight: a
+``PlanarJoint`` at the hip axis. The per-tick path
+(:meth:`WholeBodyDynamics.stance_all`) is the compiled recursion of
+:mod:`exo_drake.dynamics.kernels`, tested equal to these plants.
 """
 
 from __future__ import annotations

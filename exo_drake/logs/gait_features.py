@@ -1,27 +1,12 @@
 """Sagittal gait features of the person's joint angles (issue 11, item 1).
 
 The features a gait laboratory reads off the mean cycle (0-100 % from heel
-strike; hip flexion, knee flexion positive, degrees):
-
-``stance_fraction``         toe-off, fraction of the cycle
-``hip_flexion_onset``       peak hip extension (where flexion begins),
-                            fraction of the cycle
-``hip_range_deg``           hip range of motion
-``hip_retraction_deg``      terminal-swing retraction: the swing peak of hip
-                            flexion minus the hip at the next heel strike
-``knee_at_toe_off_deg``     knee flexion at toe-off
-``swing_knee_peak_deg``     peak knee flexion in swing, and where
-``swing_knee_peak_at``      (fraction of the cycle)
-``loading_knee_flexion_deg`` peak knee flexion over 0-25 % (loading
-                            response)
-``peak_speed``              {joint: max |q̇| [rad/s]} over the samples
-``swing_hip_acc``           mean |q̈| of the hip in swing [rad/s²]
-
-:func:`gait_features` takes one leg's cycle-ordered curves (the reference,
-a data set); :func:`log_gait_features` the logged ``human_q`` of a walk,
-cycles from the force plates (:mod:`~exo_drake.logs.segmentation`),
-features of the mean of both legs' normalised cycles, speeds and
-accelerations over every analysed cycle's samples.
+strike, degrees): stance fraction, hip flexion onset, range and terminal
+retraction, knee at toe-off, swing knee peak and where, loading-response
+knee flexion, peak joint speeds, mean swing hip acceleration.
+:func:`gait_features` takes one leg's cycle-ordered curves;
+:func:`log_gait_features` a walk's logged ``human_q`` (cycles from the force
+plates). The list with units: docs/architecture.md, "Experiments and analysis".
 """
 
 from __future__ import annotations

@@ -1,51 +1,15 @@
 """The trial log: one dict of numpy arrays sampled at the control rate.
 
-The simulation (``exo-drake simulate``, ``log.npz``), the hardware recorder
-and the experiment runner all produce exactly this; everything in
-:mod:`exo_drake.experiments` consumes it. ``N`` is the number of control ticks
-(333 Hz, Section II-A). Joint order everywhere: left hip, left knee, right
-hip, right knee; 5-vectors prepend the backpack (θ0).
-
-Required keys
--------------
-============================  =======  =====================================
-key                           shape    meaning
-============================  =======  =====================================
-``t``                         (N,)     s, strictly increasing
-``q``                         (N, 5)   rad, [θ0, LH, LK, RH, RK] (DESIGN signs)
-``v``                         (N, 5)   rad/s, time derivative of ``q``
-``grf_left``                  (N, 2)   N, [Fx forward, Fz up] on the left foot
-``grf_right``                 (N, 2)   N, [Fx forward, Fz up] on the right foot
-``tau_int_true``              (N, 5)   Nm, ground-truth τ_int (user on exo)
-``tau_int_estimate``          (N, 5)   Nm, the controller's estimate (eqs. 15-20)
-``tau_int_desired``           (N, 5)   Nm, τ_int* after the 5 Hz filter (eq. 28)
-``motor_torque``              (N, 4)   Nm, commanded motor torque
-``human_joint_torque``        (N, k)   Nm, the person's joint torques, k = 4
-                                       [LH, LK, RH, RK] or k = 6
-                                       [LH, LK, LA, RH, RK, RA] (A = ankle)
-``gait_state``                (N,)     :class:`exo_drake.ports.GaitState` code
-``alpha``                     (N,)     eq. 8 GRF ratio in [0, 1]
-``fault``                     (N,)     :class:`exo_drake.ports.Fault` bit mask
-============================  =======  =====================================
-
-Optional keys
--------------
-``gamma`` (N,) eq. 18; ``joint_torque_measured`` (N, 4) strain gauges [Nm];
-``tau_int_estimate_gamma0`` (N, 5) the WECC estimate recomputed with γ = 0
-(horizontal GRF ignored, Section VI-C, Fig. 10); ``tau_int_estimate_wb``
-(N, 5) the whole-body (WECC) estimate of any condition's log, the paper's
-basis of Tables VI and VIII (Appendix A; control/reestimate.py);
-``tau_int_estimate_wb_inertia`` (N, 5) the same with the measured inertial
-term M_i q̈ (Section VI);
-``human_q`` (N, k) the person's joint angles [rad] in the same order as
-``human_joint_torque``.
-
-A controller that does not estimate a component (the simplified controller
-has no backpack term; the no-drive exo estimates nothing) writes 0 there.
-Use NaN only for "not available" in optional keys.
-
-:func:`validate_log` checks names, shapes and finiteness and returns a copy
-with float arrays; :func:`save_log` / :func:`load_log` round-trip ``.npz``.
+``N`` ticks at 333 Hz (Section II-A); joint order left hip, left knee, right
+hip, right knee; 5-vectors prepend the backpack (θ0). Required: ``t``,
+``q``, ``v`` (N, 5), ``grf_left``, ``grf_right`` (N, 2: Fx forward, Fz up
+[N]), ``tau_int_true``, ``tau_int_estimate``, ``tau_int_desired`` (N, 5 [Nm],
+user on exo), ``motor_torque`` (N, 4), ``human_joint_torque`` (N, 4 or 6),
+``gait_state``, ``alpha``, ``fault`` (N,); the optional keys and every unit:
+docs/architecture.md, "Experiments and analysis". A component a controller
+does not estimate is 0; NaN only for "not available" in optional keys.
+:func:`validate_log` checks names, shapes and finiteness;
+:func:`save_log` / :func:`load_log` round-trip ``.npz``.
 """
 
 from __future__ import annotations

@@ -1,44 +1,13 @@
 """Per-gait-cycle metrics of one trial log (Sections IV-C and V).
 
-Every number is a *mean absolute value over the samples of one phase of one
-gait cycle of one leg* (the paper's data points, Section IV-C), for
-phase in {stance, swing, whole}; torques are divided by the subject's body
-mass (Nm/kg, Table VI). Left and right legs are pooled: a row says which
-leg it came from. Quantities (columns of :func:`cycle_table`):
-
-``tau_true``         mean |τ_int| ground truth (user on exo), Nm/kg
-``tau_est``          mean |τ_int estimate| of the controller, Nm/kg
-``est_error``        mean |estimate − true|, Nm/kg
-``tracking_error``   mean |true − τ_int*| (Table VIII; equals ``tau_true``
-                     for transparency, τ_int* = 0), Nm/kg
-``tracking_error_est`` mean |estimate − τ_int*| (what the controller sees)
-``desired``          mean |τ_int*| (Fig. 7), Nm/kg
-``power``            mean signed interaction power τ_int,true · q̇ of the
-                     joint, W/kg (Fig. 9: positive = the user does work on
-                     the exo = resistance; negative = assistance)
-``motor``            mean |motor torque| of the joint, Nm (not normalised)
-``tau_wb``           mean |whole-body estimate| (the paper's basis of Table
-                     VI for every condition, Appendix A; NaN without the log
-                     key ``tau_int_estimate_wb``), Nm/kg
-``tracking_error_wb`` mean |whole-body estimate − τ_int*| (Table VIII's
-                     basis), Nm/kg
-``est_error_wb``     mean |whole-body estimate − true|, Nm/kg (NaN without
-                     ``tau_int_estimate_wb``)
-``est_error_inertia`` the same with the measured inertial term M_i q̈
-                     (``tau_int_estimate_wb_inertia``, control/reestimate.py)
-``floor``            the control-law floor m_virt |q̈| (eq. 21 with perfect
-                     estimation and tracking: |τ_int − τ_int*| = M_virt q̈),
-                     Table IV mass of the joint's link by the logged gait
-                     state (single / double stance; flight as double), q̈
-                     of the exo's joint (:func:`joint_accelerations`), Nm/kg
-
-:func:`human_effort_table` gives mean |person joint torque| [Nm] per cycle,
-the simulation's stand-in for the EMG of Table VII; the normalisation to
-the no-drive condition is across trials (``experiments/protocol/report.py``).
-
-:func:`cycle_curves` time-normalises any signal to 0..100 % of each cycle
-(Figs. 5, 7-10, 12), averaged over 1 % bins (:func:`binned_cycle`). :func:`summarize` gives the ``metrics.json``
-sub-dicts of one run.
+Every number is a mean absolute value over one phase (stance, swing, whole)
+of one gait cycle of one leg, torques in Nm/kg (Table VI); legs pooled, a
+row says which. :func:`cycle_table`'s columns (``tau_true``, ``tau_est``,
+``est_error``, ``tracking_error``, ``power``, ``tau_wb``, ``floor`` = m_virt
+|q̈| of eq. 21, ...) are listed in docs/architecture.md, "Experiments and
+analysis". :func:`human_effort_table` (Table VII stand-in),
+:func:`cycle_curves` (0..100 % of each cycle, 1 % bins), :func:`summarize`
+(the ``metrics.json`` sub-dicts).
 """
 
 from __future__ import annotations

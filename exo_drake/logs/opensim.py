@@ -1,31 +1,12 @@
 """A run's motion and interaction torques in OpenSim's storage format.
 
-OpenSim's Storage files (``.mot`` for motions, ``.sto`` for other time
-series; OpenSim's documentation, "Storage (.sto) File Format" and "Motion
-(.mot) Files") are text: a header -- the file's name on the first line,
-``version=1``, ``nRows=<rows>``, ``nColumns=<columns, time included>``,
-``inDegrees=yes|no``, free comment lines -- closed by ``endheader``, then one
-tab-separated line of column labels beginning with ``time`` and one
-tab-separated line of numbers per row. OpenSim, its GUI's plotter and the
-readers of OpenSim's Python and MATLAB tools all load it.
-
-Two tables of a log (:mod:`exo_drake.logs.log_schema`):
-
-* :func:`coordinates_table` (``.mot``, degrees): the person's sagittal joint
-  angles (``human_q``) and the exo's coordinates (``q``: backpack pitch,
-  hips, knees), at the control rate. Columns are named after OpenSim's
-  gait models' coordinates (``hip_flexion_l``, ``knee_angle_l``,
-  ``ankle_angle_l``, ... for the person; ``exo_`` + the same for the exo,
-  ``exo_backpack_tilt``) with **this project's signs** (hip + flexion, knee
-  0 straight and − flexion, ankle + dorsiflexion; backpack + reclining),
-  stated in the header; the person's model is not an OpenSim model, so the
-  file is for plotting and comparison, not for driving a .osim model
-  without mapping the signs (docs/architecture.md, "Conventions").
-* :func:`torques_table` (``.sto``, N m): the interaction torques at the
-  exo's hips and knees -- the simulation's ground truth (``tau_int_true``),
-  the felt torque (``tau_int_joint_true``, when logged), the controller's
-  estimate and the paper's basis (``tau_int_estimate_wb``) -- and the motor
-  command.
+Text Storage files (a header closed by ``endheader``, a tab-separated label
+line starting with ``time``, one line per row): :func:`coordinates_table`
+(``.mot``, degrees: the person's ``human_q`` and the exo's ``q``, OpenSim's
+coordinate names with **this project's signs**, stated in the header) and
+:func:`torques_table` (``.sto``, N m: ground truth, felt, estimate, the
+paper's basis, the motor command). Format and columns:
+docs/architecture.md, "Experiments and analysis".
 """
 
 from __future__ import annotations

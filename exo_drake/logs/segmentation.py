@@ -1,32 +1,12 @@
 """Gait segmentation from the vertical ground reaction force (Section IV-C).
 
-Per leg, the vertical GRF ``Fz`` is turned into a contact signal by a
-threshold with hysteresis: contact switches ON when ``Fz > on_threshold``
-and OFF when ``Fz < off_threshold`` (``off < on``), so noise around one
-threshold cannot chatter. Contact intervals shorter than ``min_stance_s``
-and flight gaps shorter than ``min_swing_s`` are then merged away.
-
-Each accepted contact interval is refined to the samples where the force
-actually leaves / returns to the unloaded level: the heel strike is the
-first sample of the run of samples with ``Fz > onset_level`` that contains
-the ON crossing, the toe-off is the first sample after the contact with
-``Fz <= onset_level``. With the default ``onset_level`` (well below the
-thresholds but above sensor noise) this places the events on the sample at
-which loading begins / ends rather than a few samples late, where the
-force first crosses a threshold.
-
-A gait cycle of a leg runs from one of its heel strikes to the next
-(Section IV-C: "windowed between the heel strikes of the corresponding
-leg"): stance = [heel strike, toe-off), swing = [toe-off, next heel strike).
-Cycles starting before ``t[0] + discard_s`` (5 s in the paper: "the first
-five seconds of data were discarded") are dropped, as are cycles without
-exactly one toe-off or with a duration outside
-[``min_cycle_s``, ``max_cycle_s``]. A contact interval that is already
-running at the first sample is not a heel strike.
-
-Thresholds default to fractions of the body-weight level of the log, the
-95th percentile of ``Fz_left + Fz_right`` (robust to impact peaks), with
-absolute floors, so they work for the exo alone and for exo + person.
+Per leg, ``Fz`` -> contact by a threshold with hysteresis (ON above
+``on_threshold``, OFF below ``off_threshold``), short contacts and gaps
+merged away; events refined to where the force leaves / returns to
+``onset_level``. A cycle runs heel strike -> next heel strike of the same leg
+with exactly one toe-off (stance [HS, TO), swing [TO, HS')); cycles starting
+before ``t[0] + discard_s`` (5 s) are dropped. Thresholds are fractions of
+the 95th percentile of ``Fz_left + Fz_right`` with absolute floors.
 """
 
 from __future__ import annotations

@@ -1,29 +1,12 @@
-"""Is a closed-loop run stable? The criterion of ``exo-drake tune``.
+"""Is a closed-loop run stable? The criterion of ``exo-drake tune`` (Section III-B).
 
-The paper tuned its virtual masses (Table IV) by "reducing each virtual
-mass as much as possible before compromising the stability of the
-control" (Section III-B). Lowering m_virt raises the gain from the
-measured interaction torque to the commanded acceleration (eq. 21), and
-past a point the loop fails in one of three ways, each measured on the
-logged motor command after the start-up (docs/tuning.md, the ladder that
-set the thresholds):
-
-* **chatter**: a limit cycle near the control rate. The share of the
-  command's power (mean removed) above ``cutoff_hz`` = 30 Hz, three times
-  the bandwidth of walking, > ``max_hf_share`` = 0.20. Table IV: 0.07;
-  all masses at 0.62x: 0.46.
-* **jumps**: the share of ticks whose command changes by more than
-  ``jump_nm`` = 20 Nm on any joint, > ``max_jump_share`` = 0.05. Table IV:
-  0.015; the single-stance shank mass at 0.3x: 0.20.
-* **riding the limit**: the share of ticks with a joint at the eq. 25
-  torque limit, > ``max_saturated_share`` = 0.02. Table IV: 0.004 (the
-  double-stance hip events the motion needs); the single-stance backpack
-  mass at 0.15x: 0.2, with 70 % more stance interaction.
-* **QP faults**: any tick with ``QP_FAILED`` or ``SPEED_LIMITED``
-  (ports.Fault): the QP could not meet eqs. 25-27.
-
-Pure numpy on the log (floor 1): :func:`stability_indicators`,
-:func:`verdict`.
+Measured on the logged motor command after the start-up: **chatter** (power
+share above ``cutoff_hz`` = 30 Hz > ``max_hf_share`` = 0.20), **jumps** (share
+of ticks with a change > ``jump_nm`` = 20 Nm > ``max_jump_share`` = 0.05),
+**riding the limit** (share at the eq. 25 limit > ``max_saturated_share`` =
+0.02) and any **QP fault** (``QP_FAILED``, ``SPEED_LIMITED``). The runs that
+set the thresholds: docs/tuning.md. :func:`stability_indicators`,
+:func:`verdict` (pure numpy).
 """
 
 from __future__ import annotations

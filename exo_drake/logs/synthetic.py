@@ -1,21 +1,9 @@
 """Synthetic trial logs with exactly known events and per-phase means.
 
-Used by the analysis tests and as a dry run of the report pipeline
-(``exo-drake experiment --synthetic``) without the simulation. Nothing here
-models physics: signals are shaped so that the answers are known exactly.
-
-Each leg has cycles of ``cycle_len`` samples (two steps of ``step_time``);
-the right leg lags the left by half a cycle. Within a phase of ``n``
-samples with local index ``i`` a torque-like signal with level ``L`` is::
-
-    x_i = L * (1 + 0.5 * sin(2 pi i / n))
-
-so its mean |x| over the phase is exactly ``L`` (the sine sums to zero over
-whole periods and the bracket stays positive). The vertical GRF of a
-stance phase is ``W * (0.3 + 0.7 sin(pi i / n))`` -- an impact step of 30 %
-body weight at the heel strike, then the loading hump (or, with
-``smooth_loading``, the same shape with 60 ms linear loading/unloading
-ramps) -- plus optional Gaussian noise; it is 0 (+ noise) in swing.
+For the analysis tests and ``exo-drake experiment --synthetic``; no physics.
+A phase of ``n`` samples with level ``L`` carries ``x_i = L (1 + 0.5 sin(2π i / n))``
+(mean |x| exactly ``L``); a stance GRF is ``W (0.3 + 0.7 sin(π i / n))``,
+0 in swing; the right leg lags the left by half a cycle.
 """
 
 from __future__ import annotations

@@ -1,17 +1,10 @@
 """Reference evaluations of the controller's stance models (tests only).
 
-The per-tick path, :meth:`exo_drake.dynamics.whole_body.WholeBodyDynamics.stance_all`
-(the compiled planar recursion of :mod:`exo_drake.dynamics.kernels`), is
-checked against these two straightforward ones (tests/test_dynamics.py,
-1e-9):
-
-* :func:`stance_all_reference`: the two Drake stance plants (eq. 1,
-  Appendix B), ≈ 170 µs;
-* :func:`stance_all_flight`: ONE evaluation of the Drake flight plant
-  projected through each ankle constraint (:class:`FlightProjection`),
-  ≈ 55 µs.
-
-Production code does not import this module.
+:func:`stance_all_reference` (the two Drake stance plants, eq. 1) and
+:func:`stance_all_flight` (one Drake flight plant projected through each
+ankle constraint, :class:`FlightProjection`) hold the compiled per-tick path
+:meth:`~exo_drake.dynamics.whole_body.WholeBodyDynamics.stance_all` to 1e-9
+(tests/test_dynamics.py). Production code does not import this module.
 """
 
 from __future__ import annotations
