@@ -1,41 +1,13 @@
 """Segment lengths and inertials of the simulated person, scaled by body mass
-and height.
+and height (Winter, *Biomechanics and Motor Control of Human Movement*, 4th
+ed., 2009).
 
-Sources (both as tabulated in Winter, D. A., *Biomechanics and Motor Control
-of Human Movement*, 4th ed., Wiley 2009):
-
-* Segment masses, CoM locations and radii of gyration: Winter Table 4.1,
-  after Dempster (1955) -- fraction of body mass M; CoM and radius of
-  gyration about the CoM as fractions of the segment length, CoM measured
-  from the proximal end:
-
-  ==========================  =======  =====  ======
-  segment                     mass/M   CoM    r_g/L
-  ==========================  =======  =====  ======
-  thigh (trochanter-knee)     0.100    0.433  0.323
-  shank (knee-malleolus)      0.0465   0.433  0.302
-  foot (malleolus-MTP II)     0.0145   0.50   0.475
-  HAT (trochanter-shoulder)   0.678    0.626  0.496
-  ==========================  =======  =====  ======
-
-* Segment lengths as fractions of height H: Drillis & Contini (1966),
-  Winter Fig. 4.1 -- hip (trochanter) at 0.530 H, knee 0.285 H, ankle
-  0.039 H, shoulder 0.818 H; so thigh 0.245 H, shank 0.246 H, ankle height
-  0.039 H, HAT 0.288 H, foot length 0.152 H.
-
-Modelling choices (ours, not from the tables): the HAT CoM is measured from
-the hip end; the heel contact lies 0.23 foot lengths behind the
-ankle and the ball (MTP) contact 0.50 foot lengths ahead of it, at the sole,
-the toe tip the rest of the foot length (0.77) ahead of it;
-the foot CoM is half way between ankle and ball, half the ankle height above
-the sole. Segment inertias are about the CoM and the sagittal axis,
-``m (r_g L)^2``; the two other principal moments are set equal to it (only
-I_yy acts in the sagittal plane).
-
-Exo fit (Section IV: "link lengths ... adjusted ... so that their joints
-were aligned"): the exo's thigh and shank lengths equal the person's hip-knee
-and knee-ankle distances; the person's shoe is strapped onto the exo's
-footplate, which carries it from heel to toe tip (station.fit_params).
+Masses, CoMs and radii of gyration: Winter Table 4.1 (Dempster 1955);
+lengths as fractions of height: Drillis & Contini (1966), Winter Fig. 4.1.
+Inertias about the CoM ``m (r_g L)^2`` (only I_yy acts in the plane). The
+exo's thigh and shank are fitted to the person's hip-knee and knee-ankle
+distances (Section IV). The tables and the modelling choices (HAT CoM, heel
+and ball contacts): docs/architecture.md, "Simulation station, ...".
 """
 
 from __future__ import annotations

@@ -1,52 +1,19 @@
-"""Person-exo cuffs as LinearBushingRollPitchYaw force elements, and the
+"""Person-exo cuffs as ``LinearBushingRollPitchYaw`` force elements, and the
 ground-truth interaction torque they produce.
 
-Cuffs (scenario ``cuffs``; stiffness/damping from the literature, see
-scenario.py): trunk brace (HAT <-> backpack), thigh cuff, shank cuff and foot
-strap on each leg. Each bushing joins a frame A on the person's segment to a
-frame C on the exo's link at the same place; person and exo frames coincide
-when the joints are aligned, so the bushings are unstretched in every
-aligned posture (the initial one included).
+Trunk brace, thigh and shank cuffs and foot strap per leg (scenario
+``cuffs``), unstretched in every aligned posture. With W_c the wrench cuff
+c applies to the exo and J_c the exo's Jacobian of its frame in flight
+coordinates (eq. 9)::
 
-Ground truth (docs/architecture.md, "Simulation station ..."). Let W_c be
-the spatial force cuff c applies to the exo at its exo frame origin C_c (the
-force the *user applies to the exo*). With J_c the exo's spatial Jacobian of
-C_c w.r.t. its flight velocities [x0, z0, θ0, LH, LK, RH, RK] (eq. 9; ankles
-held, i.e. each foot moves with its shank as in Appendix B),
+    τ_fly = Σ_c J_cᵀ W_c                          tau_int_fly_true (7)
+    tau_int_joint_true = τ_fly[2:7]               felt at the joints (5)
+    τ_side = T_sideᵀ (τ_fly − J_foot,sideᵀ w_side (W_strap + W_shoe)_side)
+    tau_int_true = α τ_ls + (1 − α) τ_rs          eq. (8) α from the true GRF
 
-    τ_fly = Σ_c J_cᵀ W_c                                   (7)   tau_int_fly_true
-
-* ``tau_int_joint_true`` (5) = τ_fly[2:7]: the backpack entry is the total
-  moment of all cuff wrenches about the hip axis; each hip (knee) entry is
-  the moment about that joint of the cuff wrenches on the links distal to
-  it -- the torque the person's own joint feels, since the joints are
-  aligned (signed as τ_int: user on exo, about -y).
-The shoes. The person's shoe stands in the exo's footplate (station.py):
-its contact wrench W_shoe on the plate is a human wrench on the exo's foot,
-which eqs. 1-3 lump into the shank (Appendix B), as is the foot strap's.
-While the footplate is off the ground these enter τ_fly through the foot's
-Jacobian with the ankle held (the lumped foot moves with its shank): the
-person carries the exo's foot. While it stands on the ground, what the
-person puts on it goes through the plate to the ground (the passive ankle
-passes no moment to the shank): eqs. 2-3 model everything on a grounded
-foot as the external force Γ at the ankle, and so does the ground truth --
-those wrenches are left out, weighted by :func:`airborne` (1 below
-FOOT_ON_GROUND_FORCE of ground force on that plate, 0 above twice it).
-
-* ``tau_int_true`` (5), in the controller's stance coordinates
-  q = [θ0, LH, LK, RH, RK] (eq. 1): with the ``side`` ankle hinged to the
-  ground, T_side = ∂q_fly/∂q = [-J_a,side; I5], J_a,side = ∂(ankle_side -
-  hip)/∂q, and the stance foot's own (weighted) wrenches -- strap and shoe
-  -- left out (that foot is part of the ground in the stance model):
-
-      τ_side = T_sideᵀ (τ_fly − J_foot,sideᵀ w_side (W_strap,side + W_shoe,side))
-      tau_int_true = α τ_ls + (1 − α) τ_rs,   α = F_l,z / (F_l,z + F_r,z)
-
-  with α of eq. (8) from the true vertical GRF (on the footplates; 0.5
-  when both are below 1 N). In single stance this is exactly the τ_int of
-  eq. (1) the WECC estimator estimates; in double stance it is the
-  α-blend of eqs. (5)-(7). Check (tests/test_station_standing.py): the
-  passive exo standing on one leg has τ_int_true = its gravity torque.
+A grounded foot's wrenches are weighted out by :func:`airborne`. In single
+stance this is eq. (1)'s τ_int; in double stance the α-blend of eqs. (5)-(7).
+The derivation: docs/architecture.md, "Simulation station, ...".
 """
 
 from __future__ import annotations

@@ -1,40 +1,17 @@
 """The X2 drives in simulation: torque saturation and true gear friction.
 
-The one place where motor torque, friction and joint torque are related
-(docs/architecture.md repeats it). Drive coordinate θ_d: the rotor side in
-link-side units (motor angle / ρ) for the compliant drive, the link angle
-for the rigid one (exo_plant.py).
+The one place where motor torque, friction and joint torque are related::
 
-    rotor side (motor, belt, harmonic gear):
-        I_r θ̈_d = τ_motor − τ_fric(θ̇_d) − τ_joint
-    compliant drive: the transmission spring-damper carries
-        τ_joint = k (θ_d − θ_link) + d (θ̇_d − θ̇_link)
-    rigid drive (θ_d = θ_link):
-        τ_joint = τ_motor − τ_fric(q̇) − I_r q̈
-    and the links obey eq. (1) with that τ_joint, the torque the link-side
-    strain gauge reads (Section II-A):
-        M q̈ + b + g = Sᵀ τ_joint + τ_int.
+    I_r θ̈_d = τ_motor − τ_fric(θ̇_d) − τ_joint            rotor side
+    τ_joint = k (θ_d − θ_link) + d (θ̇_d − θ̇_link)        compliant drive
+    τ_joint = τ_motor − τ_fric(q̇) − I_r q̈               rigid drive
+    τ_fric(θ̇) = c0 ⊙ tanh(θ̇ / band) + c1 ⊙ θ̇            Table III, resisting
 
-* ``τ_motor`` is the commanded torque (link-side units, the controller's
-  ``motor_torque``), saturated here at ±``limits.torque_max`` (80 Nm) by
-  Drake's C++ ``Saturation`` (±inf gives ±80 Nm; a NaN would pass: the
-  controllers never send one -- on non-finite inputs they fall back to
-  their safe command and set a fault bit).
-* ``τ_fric(θ̇) = c0 ⊙ tanh(θ̇ / band) + c1 ⊙ θ̇`` with Table III c0, c1
-  points along the motion and is *subtracted*: the true friction resists
-  motion. It acts where the gear is, on the drive coordinate. (The
-  controller's eq. 11 ``τ_friction`` is its estimate of this same quantity,
-  added to its command as compensation: τ_motor = τ_joint* + τ_friction.)
-  ``band`` is ``TRUE_COULOMB_BAND`` = 0.01 rad/s, a narrow smoothing of
-  sign() so the explicit force stays stable.
-* ``I_r = ρ² I_rotor = 1.87 kg m²`` is in the plant's mass matrix through
-  the JointActuator rotor inertia and gear ratio (exo_plant.py).
-
-In the plant, ``τ_motor`` enters through the exo's actuation input and
-``−τ_fric`` through the applied-generalized-force input, at the drive
-coordinates' velocities. Both are C++ systems (:func:`make_drive`): the
-plant reads them at every plant step. Drive "no-drive" (the paper's passive exo):
-τ_motor = 0, τ_fric = 0, I_r = 0.
+τ_motor saturated at ±``limits.torque_max`` (80 Nm) by Drake's ``Saturation``;
+band ``TRUE_COULOMB_BAND`` = 0.01 rad/s; I_r = ρ² I_rotor = 1.87 kg m² in the
+plant's mass matrix. Both are C++ systems (:func:`make_drive`); "no-drive":
+τ_motor = τ_fric = 0, I_r = 0. In full: docs/architecture.md, "Simulation
+station, ...".
 """
 
 from __future__ import annotations

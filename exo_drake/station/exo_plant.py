@@ -1,39 +1,15 @@
 """The exo in the station's plant: backpack on a planar joint, drives,
 footplates, contact geometry properties.
 
-* ``exo_drake.dynamics.model.add_exo`` parses the X2 (hips/knees actuated, passive
-  ankles, heel/toe spheres). The backpack gets a ``PlanarJoint`` to the
-  world; both of its frames are turned +90 deg about x so the joint's x-y
-  plane is the world's x-z plane (DESIGN pitfall): its coordinates are
-  ``[x0, z0, θ0]`` of the hip axis, θ0 about world -y (positive = reclining,
-  DESIGN sign), exactly the flight coordinates of eq. (9).
-* Drive model "compliant" (default): a two-mass drive per hip/knee. The
-  rotor side (motor, belt, harmonic gear, in link-side units) is a body on
-  its own revolute joint ``<joint>_rotor``, coaxial with the link's joint
-  and on the same parent (backpack for the hips, thigh for the knees); its
-  ``JointActuator`` carries the rotor inertia and gear ratio (Table II),
-  so Drake adds the reflected inertia ``ρ² I_r = 1.87 kg m²`` to the rotor
-  coordinate. Rotor and link are coupled by the transmission's torsional
-  spring-damper (``params.drive.transmission_stiffness`` / ``_damping``, a
-  compliant SAP distance constraint acting tangentially: implicit in the
-  plant step), whose torque
-
-      τ_joint = k (θ_rotor − θ_link) + d (θ̇_rotor − θ̇_link)
-
-  is what the link-side strain gauge reads (:func:`transmission_torque_matrix`).
-  The motor torque and the gear friction act on the rotor; the encoders
-  (on the motors) read the rotor coordinate. The link joints are passive.
-  Drive model "rigid": rotor and link one body -- the link joints carry
-  the actuators with the reflected inertia, the gauge then reads
-  τ_motor − τ_fric − I_r q̈ (drive.py, rigid_gauge.py). Drive "no-drive"
-  (the paper's passive exo): link actuators with rotor inertia 0; the drive
-  model applies no friction and no torque.
-* Footplates. Each exo foot is the footplate the user's shoe is strapped
-  onto: its heel/toe spheres touch the ground (the scenario's ground
-  contact material), its ``plate`` box carries the shoe (a stiff plate,
-  :data:`PLATE_STIFFNESS_FACTOR` x the sole's stiffness). The station's
-  collision filter lets the shoes touch only the plates and the plates'
-  spheres only the ground.
+The backpack's ``PlanarJoint`` (frames turned +90 deg about x) has the
+flight coordinates ``[x0, z0, θ0]`` of eq. (9). Drive "compliant" (default):
+a rotor body per hip/knee on its own ``<joint>_rotor`` joint with the rotor
+inertia and gear ratio (ρ² I_r = 1.87 kg m²), coupled to the link by the
+transmission spring-damper ``τ_joint = k (θ_rotor − θ_link) + d (θ̇_rotor −
+θ̇_link)`` (a compliant SAP constraint), what the gauge reads
+(:func:`transmission_torque_matrix`). "rigid": one body, actuated links.
+"no-drive": rotor inertia 0. Footplates carry the shoe (``plate``,
+:data:`PLATE_STIFFNESS_FACTOR`). In full: docs/architecture.md.
 """
 
 from __future__ import annotations

@@ -1,26 +1,12 @@
-"""Steps 3-5 of the walking reference (:mod:`exo_drake.station.
-gait_reference`): the smooth gait nearest the data's whose stance feet stay
-put, a least-squares fit (``scipy.optimize.least_squares``, MINPACK's
-Levenberg-Marquardt with the analytic Jacobian) of band-limited corrections
-of the leg's thigh, knee and foot-pitch curves (``CORRECTION_HARMONICS``
-per stride) and of a step-periodic hip path (``HIP_HARMONICS`` per step).
+"""Steps 3-5 of the walking reference (:mod:`exo_drake.station.gait_reference`):
+the smooth gait nearest the data's whose stance feet stay put.
 
-Residuals (:class:`WalkFit`): the corrections (``W_DEV``; ``W_RIDGE`` on
-their higher harmonics) and their rates (``W_RATE``), the hip's horizontal
-rate and vertical acceleration (``W_HIP_V``, ``W_HIP_A``), and -- weighted
-``W_FOOT`` -- every stance sample's pivot (heel, sole, toe) on its
-footprint, the footplate ``swing_clearance`` above the ground in swing, the
-knee stop. The fit stops when the cost changes by less than ``FIT_TOL``
-relative (or the step by less than it).
-
-Cached solutions (``models/gait_fits.yaml``): the fits of the shipped
-subjects (mean, light, heavy) at the default speed and step time, keyed by
-a hash of every input of the fit (:func:`fit_key`), so that their
-simulations reproduce exactly; they are the solutions of the
-Levenberg-Marquardt iteration this fit replaced, within ``FIT_TOL`` of this
-fit's optimum (tests/test_station_gait.py checks each against a fresh fit:
-its cost within 5e-13 relative, every parameter within 4e-8, the
-reference's samples within 2e-7).
+``scipy.optimize.least_squares`` (MINPACK's Levenberg-Marquardt, analytic
+Jacobian) of band-limited corrections of thigh, knee and foot-pitch curves
+(``CORRECTION_HARMONICS``) and a step-periodic hip path (``HIP_HARMONICS``);
+residuals in :class:`WalkFit` (weights ``W_*``), stopped at ``FIT_TOL``.
+The shipped subjects' solutions are cached in ``models/gait_fits.yaml``,
+keyed by :func:`fit_key` (docs/history.md).
 """
 
 import dataclasses as dc

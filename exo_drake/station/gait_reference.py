@@ -1,69 +1,16 @@
 """The simulated person's reference motion: slow treadmill walking from
-published slow-walking kinematics (or a standing posture), with stance
-feet that cannot slide.
+published kinematics (or a standing posture), stance feet that cannot slide.
 
-Treadmill equivalence. On the treadmill the hip stays put and the belt (with
-the stance foot) moves backward at the belt speed v. Seen from the belt, the
-hip moves forward at v over a fixed floor. The two are the same motion in
-frames that differ by a constant velocity (a Galilean change of frame, no
-acceleration), so the dynamics are identical; we simulate the second: fixed
-ground, hip (on the hand rails) moving forward at v = speed_kmh / 3.6 on
-average.
-
-Data (``models/gait_reference.yaml``, its header names the source and the
-licence): the sagittal hip-flexion, knee-flexion and ankle-dorsiflexion
-curves over the gait cycle (from foot strike) of the regression model of
-Moissenet, Leboeuf & Armand (2019) at Froude speeds v / sqrt(g L) of 0.10
-to 0.40, stored as Fourier series; the curve set of the scenario's Froude
-speed (L = the person's hip height) is interpolated linearly between them.
-
-Construction (one stride T = 2 step_time, the left heel strike at t = 0; in
-the X2 signs of docs/architecture.md: hip flexion positive, knee 0 straight
-and negative flexed, ankle dorsiflexion positive, absolute angles adding
-up, foot pitch toes-up positive):
-
-1. Joint angles from the data: knee = −flexion, kept (smoothly) at least
-   ``min_knee_flexion_deg`` flexed (the X2's knee stop is at 0: the exo
-   cannot follow a hyperextending knee); absolute thigh angle = trunk +
-   the data's hip flexion (relative to the pelvis) − the pelvis's forward
-   tilt; ankle = the data's dorsiflexion.
-2. The pelvis tilt is the constant that makes the foot flat in mid-stance
-   (the median foot pitch trunk + hip + knee + ankle over 15-40 % of the
-   cycle zero). The foot pitch is shrunk softly towards flat by
-   ``foot_flat_band_deg`` (the data's mid-stance wobble of a few degrees
-   becomes a flat foot), so in stance the foot rolls over three rockers
-   (Perry & Burnfield 2010): about the heel while toes-up, flat, and about
-   the footplate's front edge (the toe) while heel-up -- the person's shoe
-   is strapped onto the X2's rigid footplate, which carries it to the toe
-   tip. Toe-off is the end of push-off, the foot pitch's minimum in late
-   stance.
-3. The gait is the smooth one nearest the data whose stance feet stay put:
-   least squares over band-limited corrections (CORRECTION_HARMONICS per
-   stride) of the leg's thigh, knee and foot-pitch curves and a
-   step-periodic hip path (HIP_HARMONICS per step; mean forward speed v),
-   with residuals the corrections (weight W_DEV; W_RIDGE on their higher
-   harmonics), the hip's horizontal rate and vertical acceleration (the
-   pelvis moves smoothly, W_HIP_V, W_HIP_A), and -- heavily weighted,
-   W_FOOT -- every stance sample's pivot (heel, whole sole, toe) on its
-   footprint, the footplate ``swing_clearance`` above the ground in swing,
-   and the knee stop; and the corrections' rates (W_RATE: adapted
-   slowly, not with faster joints than the data's). Footprints are a
-   step v step_time apart, so the step length and cadence are the
-   scenario's; the hip height follows from
-   the data's stance knee, not from a chosen height. The right leg is the
-   left one half a stride later (symmetry), so the left leg's constraints
-   are all. Solved by ``scipy.optimize.least_squares`` with the analytic
-   Jacobian (:mod:`exo_drake.station.gait_fit`; the shipped subjects'
-   solutions cached in ``models/gait_fits.yaml``); the largest
-   stance-pivot slip left is kept as ``stance_slip`` (a GaitError above
-   5 mm).
-4. A zero-phase Gaussian smoothing (sigma ``smoothing_time``) of the
-   samples; q, v, v̇ come from a periodic cubic spline through them.
-
-Person coordinates (9, the order of the person's actuators):
-``[pelvis_x, pelvis_z, trunk_pitch, left_hip, left_knee, left_ankle,
-right_hip, right_knee, right_ankle]``; pelvis = the hip-axis point, trunk
-pitch positive = reclining (the exo's θ0 sign).
+Fixed ground, hip moving forward at v = speed_kmh / 3.6 (Galilean to the
+treadmill). Data: the hip, knee and ankle curves of Moissenet, Leboeuf &
+Armand (2019) at the scenario's Froude speed (``models/gait_reference.yaml``).
+Construction per stride T = 2 step_time: 1. joint angles from the data
+(knee kept ``min_knee_flexion_deg`` flexed); 2. the pelvis tilt making the
+foot flat in mid-stance, three rockers; 3. the fit of
+:mod:`exo_drake.station.gait_fit`; 4. Gaussian smoothing, a periodic cubic
+spline. Person coordinates: ``[pelvis_x, pelvis_z, trunk_pitch, left_hip,
+left_knee, left_ankle, right_hip, right_knee, right_ankle]``. Each step in
+full: docs/architecture.md, "Simulation station, ...".
 """
 
 

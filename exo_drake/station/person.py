@@ -1,36 +1,13 @@
 """The simulated person: a planar multibody in the station's MultibodyPlant.
 
-Bodies (Winter 2009 Table 4.1 / Drillis & Contini scaling, see
-:mod:`anthropometry`): HAT (head-arms-trunk with the pelvis), two thighs,
-shanks and feet. Frames coincide with the exo's when the joints are aligned:
-the HAT frame is on the hip axis (like the exo's backpack frame), each thigh
-frame at its hip, shank frame at its knee, foot frame at its ankle, legs at
-``y = +-hip_width/2``; every joint turns about world -y (docs/architecture.md signs).
-
-Hands on the rails (Section IV). The pelvis is carried along the prescribed
-treadmill trajectory by three PD-controlled joints -- ``pelvis_x``,
-``pelvis_z`` (prismatic) and ``trunk_pitch`` (revolute) -- whose stiff gains
-stand for the rails and the subject's intent to stay on the belt. Hips,
-knees and ankles are PD-controlled actuators that track the gait reference
-of :mod:`gait_reference` through a finite joint impedance (stiffness and
-damping per kg of body mass), plus a feed-forward torque from the person's
-own inverse dynamics along the reference (below). Drake's PD-controlled
-actuators are integrated implicitly by SAP, so stiff gains stay stable.
-
-Feed-forward. For each sample of the stride we solve the person's inverse
-dynamics (without the exo) with the ground reaction each foot is designed
-to carry: vertical share ``(1 - rail_weight_support)`` of
-``M (g + a_com,z)``, split between the feet by a minimum-jerk weight
-transfer over each double support, applied at the designed centre of
-pressure (the heel during the heel rocker, rolling heel to ball during foot
-flat, the ball during the forefoot rocker) and pointing at the whole-body
-CoM (inverted-pendulum direction); the rails take the rest (with the pelvis
-at constant speed that is up to ~100 N fore-aft: the hands on the rails).
-Standing: the CoP is under the CoM and the GRF vertical. The torques at all
-9 coordinates feed the actuators' actuation input; the PD terms then only
-correct deviations -- such as those the exo causes. The person's joint
-torques (feed-forward + PD, Drake's net actuation) are the human-effort
-output ``human_joint_torque`` (stand-in for EMG, Table VII).
+HAT, thighs, shanks and feet (:mod:`anthropometry`), frames coinciding with
+the exo's when the joints are aligned. The pelvis follows the treadmill
+path through stiff PD joints ``pelvis_x``, ``pelvis_z``, ``trunk_pitch``
+(the hands on the rails); hips, knees and ankles are PD actuators (implicit
+in SAP) tracking :mod:`gait_reference` plus the feed-forward of the
+person's inverse dynamics along it with the designed ground reaction. The
+net actuation is ``human_joint_torque`` (Table VII stand-in). In full:
+docs/architecture.md, "Simulation station, ...".
 """
 
 from __future__ import annotations

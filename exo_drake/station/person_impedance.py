@@ -1,53 +1,20 @@
 """The person's joint impedance by gait phase (``person.impedance:
-literature``): stance and swing stiffness and damping of hips, knees and
-ankles from ``models/person_impedance.yaml`` (its header cites each value).
+literature``, ``models/person_impedance.yaml``).
 
-The phase of each leg is its reference's (heel strike at phase 0, toe-off
-at the reference's ``stance_fraction``), known before the run, so the gains
-are a precomputed stride-periodic schedule K(t), D(t)::
+A stride-periodic schedule from each leg's reference phase::
 
-    w(φ) = 1 in stance, 0 in swing, a minimum-jerk blend over
-           ``blend_time`` centred on heel strike and toe-off
     K_j(t) = m (k_swing + w(φ_leg(t)) (k_stance − k_swing))    (same for D)
+    u_fb = K(t) (q_d − q) + D(t) (v_d − v)
 
-and the leg joints' feedback torque is
-
-    u_fb = K(t) (q_d − q) + D(t) (v_d − v).
-
-Drake's PD-controlled actuators (implicit in SAP) have one constant gain
-each, K_c and D_c, and the rest, (K(t) − K_c)(q_d − q) + (D(t) − D_c)
-(v_d − v), enters the actuators' feed-forward input explicitly, one plant
-step behind. K_c is the schedule's minimum stiffness, so the explicit
-stiffness is ≥ 0 (stable for ω h ≪ 2: 0.3 for 430 N m/rad on the
-0.02 kg m² foot at h = 1.5 ms; its one-step lag acts as a damping of
-−(K − K_c) h, 0.3 N m s/rad at the stance knee, below D_c). D_c is the
-schedule's maximum damping, so the explicit damping is ≤ 0 and smaller
-than the implicit one, which keeps the step stable (an explicit positive
-damping d needs d < 2 I/h + D_c: not so for the 21 N m s/rad of the
-uniform person on the foot); its lag acts as an added inertia (D_c − D) h:
-with the relaxation D_c is the uniform 0.3 N m s/(rad kg) (21.5 N m s/rad
-at 71.6 kg) at every leg joint, so 0.03 kg m² at h = 1.5 ms (the foot's
-own about the ankle is ≈ 0.02, the shank and foot's about the knee
-≈ 0.15; with D_c the literature maximum instead, the relaxing person's
-step blows up in its first stride). Both are C++ systems at the
-plant step (:func:`make_leg_impedance`): a ``TrajectoryAffineSystem`` with
-no state, y = D(t) u, its matrix D(t) = [diag K(t), diag D(t)] a
-first-order-hold ``PiecewisePolynomial`` over one stride (2 ms knots)
-repeated by the sawtooth time scaling of person_reference.py.
-
-Relaxation (``person.relax_strides`` N, default 3): the person starts at
-the uniform gains K_u = m ``joint_stiffness``, D_u = m ``joint_damping``
-and relaxes after the first stride, K(t) = K_lit(t)^(1 − r) K_u^r with
-r = 1 − s5((t − T)/(N T)) (minimum-jerk, geometric; same for D), a second
-``TrajectoryAffineSystem`` adding K(t) − K_lit(t) until t = (1 + N) T:
-a person new to a load walks co-contracted while it learns it
-(person_learning.py); without it the literature person starts far off its
-reference (docs/architecture.md).
-
-(No ``from __future__ import annotations``: ``yaml_load_typed`` reads the
-dataclass field types.)
+Drake's PD actuators carry the constant K_c (the schedule's minimum) and
+D_c (its maximum), implicit in SAP; the rest enters the feed-forward input
+one plant step behind, through a ``TrajectoryAffineSystem``
+(:func:`make_leg_impedance`). Relaxation over ``person.relax_strides``
+from the uniform gains. Stability of the split: docs/architecture.md.
 """
 
+# No `from __future__ import annotations`: yaml_load_typed reads the
+# dataclass field types.
 import dataclasses as dc
 from pathlib import Path
 

@@ -1,24 +1,12 @@
-"""The person's feed-forward learnt stride to stride (``person.
-learn_feedforward``): iterative learning control from its own feedback.
-
-A person of low joint impedance (person_impedance.py) cannot follow the
-reference against the exo's load with the designed feed-forward alone (its
-inverse dynamics without the exo, person.py). Walking is periodic, so the
-person learns the missing torque from the feedback torque it needed::
+"""The person's feed-forward learnt stride to stride (``person.learn_feedforward``):
+iterative learning control from its own feedback::
 
     u_ff,k+1(b) = u_ff,k(b) + L · Q(ū_fb,k)(b)
 
-per gait-phase bin b of the reference's stride (φ = t/T mod 1, T the
-stride period; ``BINS`` bins of T/BINS): ū_fb,k(b) is the mean over stride
-k of the leg joints' feedback torque u_fb = K(t)(q_d − q) + D(t)(v_d − v)
-sampled in bin b; Q a zero-phase circular low-pass, the [1 2 1]/4 kernel
-over neighbouring bins; L the learning gain (0 < L < 1). The table is
-updated once per stride (at t = kT) and read at the control period:
-:class:`FeedforwardLearner` is a Python LeafSystem whose periodic discrete
-update samples u_fb and, at each stride's end, updates the table; its
-output, the table linearly interpolated at the phase of the middle of the
-next hold interval, is held by a Drake ``ZeroOrderHold`` of the same
-period (:func:`make_feedforward_learner`): no Python at the plant step.
+per gait-phase bin b (``BINS`` per stride), ū_fb,k the mean feedback torque
+of stride k in bin b, Q the circular [1 2 1]/4 low-pass, 0 < L < 1.
+:class:`FeedforwardLearner` updates the table at each stride's end; a
+Drake ``ZeroOrderHold`` holds its output (:func:`make_feedforward_learner`).
 """
 
 from __future__ import annotations
@@ -58,6 +46,14 @@ def interpolate_table(table: np.ndarray, phase: float) -> np.ndarray:
 
 class FeedforwardLearner(LeafSystem):
     """ILC of the leg joints' feed-forward (module doc).
+
+    .. pydrake_system::
+
+        name: FeedforwardLearner
+        input_ports:
+        - feedback_torque
+        output_ports:
+        - learned_feedforward
 
     Input port feedback_torque (n); output port learned_feedforward (n),
     to be held by a ZeroOrderHold of the same ``period``. Discrete state:

@@ -1,29 +1,11 @@
 """The person's reference and feed-forward as Drake trajectory sources.
 
-The person's nine PD actuators (person.py) read, at every plant step, the
-desired state [q_d, v_d] of the gait reference and the feed-forward torques
-of the person's inverse dynamics along it. Both are known before the run,
-so they are evaluated in C++ (no Python at the plant step):
-
-* one stride of the 27 signals [q_d − ramp, v_d − ramp rate, feed-forward]
-  is a periodic cubic spline through the stride's samples (the same spline
-  as before: ``scipy.interpolate.CubicSpline(bc_type="periodic")`` through
-  ``GaitReference.q_samples`` / ``v_samples`` and ``FeedForward.tau``, its
-  pieces copied into a Drake ``PiecewisePolynomial`` as cubic Hermite data);
-* it repeats through a ``PathParameterizedTrajectory`` whose time scaling is
-  the sawtooth s(t) = t − k T on [k T, (k + 1) T) (one linear piece per
-  stride T = 2 step_time);
-* the pelvis's forward ramp, q_x += v t and v_x += v, is a second
-  ``TrajectorySource`` of one linear piece, added by an ``Adder``.
-
-The sources are built for t in [0, ``end_time``] (default
-:data:`~exo_drake.config.scenario_table.MAX_DURATION`, the longest trial a
-scenario allows, plus one stride); a Drake trajectory holds its end value
-beyond that.
-
-The gait phase and the reference's stance flags are two more outputs
-(:class:`ReferencePhase`, Python, evaluated only when read: nothing in the
-closed loop reads them).
+The 27 signals [q_d − ramp, v_d − ramp rate, feed-forward] of one stride are
+a periodic cubic spline in a ``PiecewisePolynomial``, repeated by a
+``PathParameterizedTrajectory`` with the sawtooth s(t) = t − k T; the
+pelvis's forward ramp is a second source, added. Built for t in
+[0, ``end_time``]; no Python at the plant step. :class:`ReferencePhase`
+outputs the gait phase and stance flags (evaluated only when read).
 """
 
 from __future__ import annotations
@@ -87,6 +69,13 @@ def reference_trajectories(ref: GaitReference, ff: FeedForward,
 
 class ReferencePhase(LeafSystem):
     """Gait phase and stance flags of the reference (time only).
+
+    .. pydrake_system::
+
+        name: ReferencePhase
+        output_ports:
+        - reference_phase
+        - reference_stance
 
     Output ports:
         reference_phase (2): gait phase [left, right] in [0, 1).

@@ -1,17 +1,9 @@
-"""The strain gauge's link torque for the rigid drive (rotor and link one
-body): an integrating converter over the sample period.
+"""The strain gauge's link torque for the rigid drive: an integrating
+converter over the sample period.
 
-With a rigid drive the link side sees τ_joint = τ_motor − τ_fric − I_r q̈
-(drive.py) at once, so a reading of one plant step would pick up the
-plant-step-scale content of I_r q̈ (heel-strike impacts, joint stops) and
-depend on the plant step. The gauge instead reads the mean link torque over
-its sample period: the mean of the τ_motor − τ_fric the plant applied
-during the last ``window_steps`` plant steps (recorded in step with the
-plant) minus I_r times the mean acceleration over them,
-(q̇ now − q̇ at their start) / (n h). n = 1 gives the last step's values and
-the plant's own v̇ exactly. (The compliant drive needs none of this: its
-gauge reads the transmission torque, a state of the plant,
-exo_plant.transmission_torque_matrix.)
+τ_joint = mean(τ_motor − τ_fric) over the last ``window_steps`` plant steps
+− I_r (q̇_now − q̇_start) / (n h), so a reading does not depend on the plant
+step (the compliant drive's gauge reads the transmission torque instead).
 """
 
 from __future__ import annotations
@@ -22,6 +14,16 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 class RigidGaugeWindow(LeafSystem):
     """Mean link-side torque of the rigid drive over the last n plant steps.
+
+    .. pydrake_system::
+
+        name: RigidGaugeWindow
+        input_ports:
+        - motor_torque_applied
+        - friction_torque
+        - plant_state
+        output_ports:
+        - joint_torque_link
 
     Input ports:
         motor_torque_applied (4), friction_torque (4): the drive's

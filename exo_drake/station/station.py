@@ -1,41 +1,26 @@
 """The simulation station: exo + simulated person + cuffs + ground + drives
-+ sensors, one Diagram with the port contract of ``exo_drake.ports``.
++ sensors, one Diagram with the port contract of ``exo_drake.ports``::
 
-    station = make_station(scenario)                  # its own Diagram
-    station = make_station(scenario, builder=b)       # added to builder b
-    ...
+    station = make_station(scenario[, builder=b])
     station.set_initial_state(root_context)           # before Initialize()
 
-Input port: ``motor_torque`` (4) [Nm, LH LK RH RK]; the station runs with it
-fixed to zero before any controller exists (drives then only resist).
+.. pydrake_system::
 
-Output ports: every ``SENSOR_PORTS`` entry (sampled at the control period),
-plus ground truth and logging signals:
+    name: station
+    input_ports:
+    - motor_torque
+    output_ports:
+    - SENSOR_PORTS (7, sampled at the control period)
+    - tau_int_true, tau_int_joint_true, tau_int_fly_true, alpha_true
+    - cuff_wrench, grf_true, shoe_wrench
+    - human_joint_torque, human_q
+    - motor_torque_applied, friction_torque, joint_torque_link
+    - reference_phase, reference_stance
+    - plant_state, contact_results, query_object
 
-=====================  ====  ==============================================
-tau_int_true            5    user-on-exo torque, stance coords, α-blend (cuffs.py)
-tau_int_joint_true      5    felt at the joints: hip-axis moment, distal moments
-tau_int_fly_true        7    cuff generalized force, flight coords (eq. 9)
-alpha_true              1    eq. (8) from the true GRF
-cuff_wrench            21    [Fx, Fz, My] per cuff (CUFF_NAMES) on the exo
-grf_true                4    [FLx, FLz, FRx, FRz], ground on the footplates
-shoe_wrench             6    [Fx, Fz, My] per side, shoe on the footplate
-human_joint_torque      6    person's [LH LK LA RH RK RA] torque (ff + PD)
-human_q                 6    person's [LH LK LA RH RK RA] joint angles [rad]
-motor_torque_applied    4    saturated τ_motor (0 for no-drive)
-friction_torque         4    true drive friction τ_fric (along the motion)
-joint_torque_link       4    gauged link torque before sampling/noise/quantisation
-reference_phase         2    person's gait phase [left, right]
-reference_stance        2    person's reference stance flags
-plant_state            nx    full MultibodyPlant state
-contact_results         -    ContactResults (abstract)
-query_object            -    SceneGraph query (for a MeshcatVisualizer)
-=====================  ====  ==============================================
-
-The exo parameters are fitted to the subject (``station.params``: link
-lengths, ankle height, heel and toe); give the controller the same
-``station.params`` (Section IV: "adjusted link lengths were also entered
-into software").
+``motor_torque`` (4) [Nm, LH LK RH RK]; sizes and units of every output:
+docs/architecture.md, "Simulation station, ...". Give the controller
+``station.params`` (the exo fitted to the subject, Section IV).
 """
 
 from __future__ import annotations
