@@ -1,20 +1,12 @@
 """`exo-drake bench`: controller tick timings, closed-loop real-time factor
-and peak memory, in one run (issue 7); prints a table, writes bench.json.
+and peak memory, in one run; prints a table, writes bench.json.
 
-Timed on a recorded stream of walking sensor readings
-(:func:`exo_drake.runs.bench.walking_stream`: single and double stance,
-limits active and inactive): one periodic discrete update of the controller
-Diagram per tick (sensor values loaded before the clock starts, the garbage
-collector frozen as in a real-time loop):
-
-* ``wecc_tick_us``: the WECC controller as used on hardware and in long
-  simulations, ``make_wecc_controller(form="fused")`` (one LeafSystem running
-  the compiled tick; persistent OSQP workspace when a limit is active);
-* ``rebuilt_qp_tick_us``: the same tick with the QP rebuilt as a fresh
-  ``MathematicalProgram`` and solved by Drake's OsqpSolver every tick;
-* ``simplified_tick_us``: the simplified controller (Appendix A) as it
-  runs, ``make_simplified_controller(form="fused")``;
-* the multi-system WECC Diagram (the documented structure) is printed too.
+Ticks are timed on :func:`exo_drake.runs.bench.walking_stream`, one periodic
+discrete update of the controller Diagram each, the garbage collector
+frozen: ``wecc_tick_us`` (the fused WECC tick), ``rebuilt_qp_tick_us`` (the
+QP rebuilt as a ``MathematicalProgram`` every tick), ``simplified_tick_us``
+(the fused simplified tick), and the multi-system WECC Diagram. Method and
+numbers: docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,21 +1,12 @@
 """`exo-drake hardware`: the controller Diagram against the exo over LCM.
 
-Runs :func:`exo_drake.hardware.interface.make_hardware_diagram` around the
-controller of :func:`exo_drake.control.factory.make_controller` (WECC by
-default, ``--controller-form fused``: ONE LeafSystem for speed; ``diagram``
-gives identical outputs) in the LCM-driven loop (:class:`exo_drake.hardware.
-driven_loop.ControllerLoop`): every status received is answered at once by
-one command, the controller's clock being the robot's. Runs for
-``--duration`` seconds of wall time or until Ctrl-C (or SIGTERM). The
-subject (link lengths) and the controller come from the scenario flags, as
-for `exo-drake simulate`. On the default ``memq://null`` there is no robot:
-the controller starts, waits, sends nothing and stops. Each tick's
-``exo_diagnostics`` (:class:`exo_drake.hardware.diagnostics.
-DiagnosticsEncoder`) follows its command on ``--diagnostics-channel``
-(default ``EXO_DIAGNOSTICS``; ``--no-diagnostics`` turns it off). It says
-when it is ready (hardware/ready.py): after 20 warm-up ticks of a copy of
-its Diagram it prints ``ready`` and publishes ``exo_ready`` on
-``EXO_READY``, then every 0.5 s until the first status.
+:func:`exo_drake.hardware.interface.make_hardware_diagram` around the
+scenario's controller in the LCM-driven loop
+(:class:`exo_drake.hardware.driven_loop.ControllerLoop`): every status is
+answered at once by one command, then the tick's ``exo_diagnostics``. Runs
+for ``--duration`` s of wall time or until Ctrl-C / SIGTERM; announces
+``ready`` after 20 warm-up ticks (hardware/ready.py). On ``memq://null``
+there is no robot: it starts, waits and stops.
 """
 
 from __future__ import annotations

@@ -1,18 +1,10 @@
 """`exo-drake replay LOG`: run the controller's estimator offline on an LCM log.
 
-LOG is an LCM event log with ``exo_status`` (and ``exo_command``) messages:
-``lcm-logger`` on a real bus, or ``exo.lcmlog`` of
-``exo-drake sim-hardware --lockstep``. The subject and controller come from
-``--scenario`` (default: the ``scenario.yaml`` next to LOG if there is one,
-else the built-in default) and the scenario flags. Writes, to ``--out``
-(default ``<LOG folder>/replay``): ``log.npz`` (log_schema keys; the ground
-truth ``tau_int_true`` / ``human_joint_torque`` are NaN -- a hardware log
-has none), ``metrics.json`` (the metrics of `exo-drake simulate` with
-``"true"`` and the estimator errors null) and, when the log has complete
-gait cycles, the plots ``interaction_estimate.png`` and
-``joint_position.png`` (:mod:`exo_drake.experiments.protocol.figures`),
-always ``replay_time_series.png``; without a complete cycle it says which
-heel strikes each leg had.
+The subject and controller come from ``--scenario`` (default: the
+``scenario.yaml`` beside LOG, else the built-in one) and the scenario flags.
+Writes to ``--out`` (default ``<LOG folder>/replay``) ``log.npz`` (ground
+truth NaN), ``metrics.json`` (``"true"`` and the estimator errors null) and
+the plots, ``replay_time_series.png`` always.
 """
 
 from __future__ import annotations

@@ -1,20 +1,11 @@
 """`exo-drake sim-hardware`: the simulated exo over LCM.
 
-Two modes:
-
-* default (two processes): the simulated exo
-  (:func:`exo_drake.hardware.sim_robot.make_sim_robot_diagram`) on the wall
-  clock on ``--lcm-url`` (:func:`exo_drake.hardware.robot_loop.
-  run_realtime`), publishing one ``exo_status`` per control period and
-  latching the answer like the real bridge; run `exo-drake hardware` with
-  the same URL in another process. ``--status-jitter``, ``--status-late``,
-  ``--status-drop``, ``--status-duplicate`` and ``--clock-drift`` inject
-  status timing faults (:class:`exo_drake.hardware.robot_loop.
-  StatusFaults`).
-* ``--lockstep``: the simulated exo and the hardware controller in ONE
-  process over ``memq://`` (:mod:`exo_drake.runs.lockstep`), writing the
-  run folder of `exo-drake simulate` (scenario.yaml, log.npz, metrics.json)
-  plus ``exo.lcmlog`` (both channels, for `exo-drake replay`).
+Default: the simulated exo on the wall clock on ``--lcm-url``
+(:func:`exo_drake.hardware.robot_loop.run_realtime`), one ``exo_status`` per
+control period, the answer latched like the real bridge; ``--status-*`` and
+``--clock-drift`` inject timing faults (:class:`~exo_drake.hardware.robot_loop.StatusFaults`).
+``--lockstep``: robot and controller in one process over ``memq://``
+(:mod:`exo_drake.runs.lockstep`), writing a run folder plus ``exo.lcmlog``.
 """
 
 from __future__ import annotations

@@ -1,27 +1,12 @@
 """Benchmark support: a recorded stream of walking sensor readings and a
-tick timer for the controller Diagrams (used by ``exo-drake bench``,
-``benchmarks/*.py`` and the exactness tests of the fast paths).
+tick timer for the controller Diagrams (``exo-drake bench``,
+``benchmarks/*.py``, the exactness tests of the fast paths).
 
-The stream (:func:`walking_stream`) is recorded once, before any timing, at
-the control period (333 Hz) from the simulated person's slow-walking
-reference (:class:`exo_drake.station.gait_reference.GaitReference`, 1.1 km/h,
-40 bpm, the paper's protocol) so the states are realistic:
-
-* joint positions / velocities: the person's hip and knee angles in the X2
-  signs, plus a small backpack sway θ0 = 0.03 sin(2π t / T_stride) and
-  deterministic sensor noise;
-* GRFs: the designed load shares of the two feet (minimum-jerk transfer in
-  double support) times the weight of person + exo, with a small forward /
-  braking horizontal component -- so the gait state machine goes through
-  left stance, double stance and right stance every stride;
-* joint torques: the strain gauges see g of the current stance model minus
-  a smooth interaction torque of ~10 Nm;
-* limits: every 2 s a 150 ms "push" of 60-90 Nm at one joint (the torque
-  limit of eqs. 25-26 becomes active) and every 2 s, offset by 1 s, a
-  300 ms fast segment in which the velocities are scaled up to about
-  q̇_max (eq. 27's velocity bound and the power limit become active).
-
-Everything is deterministic (seeded noise): two calls give the same arrays.
+:func:`walking_stream` is recorded once, before any timing, at 333 Hz from
+the person's slow-walking reference (1.1 km/h, 40 bpm): joint angles with a
+small backpack sway and seeded noise, GRFs cycling left, double and right
+stance, gauges g minus a smooth ~10 Nm interaction, and periodic pushes and
+fast segments that activate the limits of eqs. 25-27. Deterministic.
 """
 
 from __future__ import annotations

@@ -1,33 +1,13 @@
 """Independent tasks (trials, friction chirps, sweep points) on Dask.
 
-:func:`run_tasks` submits ``fn(task)`` for every task to a
-``dask.distributed`` cluster and collects one :class:`TaskResult` per task:
-by default a :class:`~distributed.LocalCluster` of ``jobs`` worker
-processes (one thread each, ``spawn``ed, :func:`worker_memory_limit`
-each); ``scheduler="tcp://host:8786"`` uses an existing cluster instead
-(docs/sweeps.md: ``dask-jobqueue`` on SLURM or PBS). A task is a plain
-picklable dataclass (a resolved Scenario, a folder, numbers): every worker
-builds its own Diagrams from it, nothing from pydrake crosses the wire
-(tests/test_cluster.py checks the pickles).
-
-Failures are per task: an exception in ``fn`` or a dead worker process is
-that task's ``error`` (with the traceback), the other tasks go on.
-
-Stopping (Ctrl-C, or SIGTERM of the main process): every worker is told to
-stop this run (:func:`_stop_run`): tasks that have not started return
-``cancelled`` at once, and a running one gets a ``KeyboardInterrupt``
-raised in its thread, which :func:`exo_drake.runs.simulation.run_simulation`
-turns into an orderly stop that writes the log so far -- the same path as
-SIGTERM of a single ``exo-drake simulate``. The main process waits up to
-``grace_s`` for them, collects what finished, then closes the client and
-the local cluster (its worker processes end with it). A second Ctrl-C stops
-waiting. The local workers are started with SIGINT ignored, so the
-terminal's Ctrl-C (sent to the whole process group) reaches only the main
-process, which stops them as above instead of killing them mid-write.
-
-Dask's own logging (scheduler, nanny, client in this process; each worker's
-``distributed`` logger) goes to ``<log_dir>/dask.log`` and
-``<log_dir>/dask-worker-<pid>.log`` instead of the terminal.
+:func:`run_tasks` submits ``fn(task)`` per task to a ``LocalCluster`` of
+``jobs`` spawned single-thread workers (or ``scheduler=`` an existing one,
+docs/sweeps.md) and returns one :class:`TaskResult` each. A task is a plain
+picklable dataclass; nothing from pydrake crosses the wire. An exception or
+a dead worker fails that task only. Ctrl-C / SIGTERM: tasks not started are
+``cancelled``, running ones are interrupted into an orderly stop that
+writes the log (:func:`_stop_run`); workers ignore SIGINT. Dask's logs go
+to ``<log_dir>/dask*.log``.
 """
 
 from __future__ import annotations

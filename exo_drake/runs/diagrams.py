@@ -1,26 +1,10 @@
-"""The Graphviz graphs of the system Diagrams (`exo-drake diagrams`).
+"""The Graphviz graphs of the system Diagrams (``exo-drake diagrams``).
 
-For every entry of :data:`REGISTRY` (name -> builder taking the parameters
-and returning a Drake ``Diagram``) this writes ``<out>/<name>.dot`` (the top
-level on one screen, :func:`overview_graphviz`), ``<out>/<name>.ports.dot``
-(``GetGraphvizString(max_depth=...)``, every port) and
-``<out>/<name>/<subsystem>.dot`` per named subsystem, and, when the ``dot``
-binary (Debian package ``graphviz``) is on the PATH, an ``.svg`` of each.
-Registered: ``wecc_controller`` (WECC as it runs: the fused tick of
-:func:`exo_drake.control.factory.make_controller`'s default config),
-``wecc_controller_reference`` (the multi-system WECC Diagram, the reference
-structure with one LeafSystem per block), ``simplified_controller`` and
-``simplified_controller_reference`` (the same two forms of Appendix A's
-controller),
-``hardware`` (the running WECC controller behind the LCM interface),
-``sim_robot`` (the simulated exo over LCM) and ``simulation`` (the directly
-wired station + controller); further ones by :func:`register` or by adding
-to ``REGISTRY``.
-
-The files are deterministic (:func:`canonical_graphviz`): Drake numbers a
-graph's nodes by system id (which depends on what the process built
-before) and writes edges in the order of a map keyed by addresses; both
-are normalised, so the same code always writes the same bytes.
+For every :data:`REGISTRY` entry (name -> builder of a Drake ``Diagram``):
+``<out>/<name>.dot`` (the top level, :func:`overview_graphviz`),
+``<name>.ports.dot`` (every port) and ``<name>/<subsystem>.dot``, with an
+``.svg`` of each when ``dot`` is on the PATH. The files are deterministic
+(:func:`canonical_graphviz` renumbers Drake's system ids and sorts edges).
 """
 
 from __future__ import annotations

@@ -1,47 +1,15 @@
 """The simulated exo and the hardware controller in ONE process, in lockstep.
 
-The two loops that run as two processes on a real LCM bus --
-``exo-drake sim-hardware`` (:class:`~exo_drake.hardware.robot_loop.
-RobotLoop` around :func:`~exo_drake.hardware.sim_robot.
-make_sim_robot_diagram`) and ``exo-drake hardware`` (:class:`~exo_drake.
-hardware.driven_loop.ControllerLoop` around :func:`~exo_drake.hardware.
-interface.make_hardware_diagram` and the unchanged controller Diagram) --
-share one ``DrakeLcm("memq://")`` here and are called in turn, the very
-code of the two processes with the waiting taken out. Nothing but LCM
-connects them: every status and every command is encoded, dispatched by
-``DrakeLcm.HandleSubscriptions`` and decoded.
-
-How a tick runs (h = control period, latch = 2 % of h)::
-
-    robot.publish_status(t_k)     status k: the sensor holds at t_k (the sample
-                                  of t_k - time_step), published on memq://
-    controller.poll(0)            receives it; the LCM-driven loop advances the
-                                  controller Diagram to t_k (decoder, controller
-                                  updates of t_k) and publishes command k at once
-    robot.advance_to_latch()      updates of t_k, plant step at t_k
-    robot.latch_newest()          command k received, fixed on the gate's input
-    robot.advance_to_next()       gate latches it at t_k + latch, the plant applies
-                                  it from its step at t_k + time_step; -> t_{k+1}
-
-This is the timing of the directly wired simulation
-(:func:`exo_drake.runs.simulation.build_simulation`) exactly: there the
-controller's discrete update at t_k reads the station's sensor holds and
-the plant sees the new command from its step at t_k + time_step on (its
-step at t_k reads the previous command, the update at t_k being
-simultaneous). Here status k carries the same holds, command k is computed
-from the same numbers (LCM encodes IEEE doubles exactly) and reaches the
-same plant step. So the two wirings give the same run **bit for bit** --
-a loop delay of one tick in both (tests/test_hardware_lockstep.py checks
-torques, states and interaction metrics to 1e-9). The controller's
-direct-feedthrough outputs are logged with a
-:class:`~exo_drake.hardware.tick_sampler.TickSampler`, which sees them as
-the controller's own updates do.
-
-Two processes in real time run the same ticks: the controller answers each
-status as it arrives, and the robot waits for the answer up to
-``command_wait`` (:func:`~exo_drake.hardware.robot_loop.run_realtime`). So
-while every answer comes in time, the two-process run equals this one;
-a late answer is latched one tick later (counted by the robot).
+``exo-drake sim-hardware``'s :class:`~exo_drake.hardware.robot_loop.RobotLoop`
+and ``exo-drake hardware``'s
+:class:`~exo_drake.hardware.driven_loop.ControllerLoop` share one
+``DrakeLcm("memq://")`` and are called in turn; every status and command is
+encoded, dispatched and decoded. Per tick: the robot publishes status k,
+the controller answers with command k at once, the robot's gate latches it
+at t_k + 2 % of h and the plant applies it from its step at t_k + time_step
+-- the timing of the directly wired simulation, so both give the same run
+bit for bit (tests/test_hardware_lockstep.py). The tick in full:
+docs/architecture.md, "Lockstep in one process".
 """
 
 from __future__ import annotations

@@ -1,32 +1,12 @@
 """Replay an LCM log offline through the controller Diagram (``exo-drake replay``).
 
-Input: an LCM event log with the ``exo_status`` (and optionally
-``exo_command``) channels -- recorded by ``lcm-logger`` on a real bus, or
-``exo.lcmlog`` of an ``exo-drake sim-hardware --lockstep`` run
-(:class:`~exo_drake.hardware.lcm_log.LcmLogRecorder`).
-
-The statuses are fed, in the order of the file (the order the bus
-delivered them), to the very loop and controller Diagram that run online:
-:class:`~exo_drake.hardware.driven_loop.ControllerLoop` around
-:func:`~exo_drake.runs.lockstep.make_controller_side` (decoder ->
-controller -> encoder), publishing on a private ``DrakeLcm("memq://")``.
-The loop's tick for each status depends only on the statuses before it
-(the robot's clock, the decoder's acceptance), never on when the
-controller received them, so every status is validated as online, the
-estimator (WECC: StanceDynamics, the GaitStateMachine's α and γ,
-InteractionTorqueEstimator, eqs. 15-19) runs through the same ticks with
-the same state, and the replayed commands are the online ones **exactly**,
-for a lockstep log and for one recorded on a real bus alike.
-
-Replayed and logged commands are matched by ``utime`` (the controller
-clock: the tick) -- the first logged command of each utime; the
-watchdog's zero commands repeat the utime of the last tick and are not
-replayed (the loop's timer does not touch the Diagram).
-
-Output: the log dict of :mod:`~exo_drake.logs.log_schema` keys, with
-``tau_int_true`` and ``human_joint_torque`` all NaN: a hardware log has no
-ground truth (so such a log does not pass ``validate_log``, whose required
-keys must be finite).
+The ``exo_status`` messages of a log (``lcm-logger`` on a real bus, or a
+lockstep run's ``exo.lcmlog``) go, in file order, through the online loop
+and Diagram (:func:`~exo_drake.runs.lockstep.make_controller_side`) on a
+private ``memq://``: each tick depends only on the statuses before it, so
+the replayed commands equal the online ones exactly. Commands are matched by
+``utime``. The output log has ``tau_int_true`` and ``human_joint_torque``
+NaN (no ground truth on hardware).
 """
 
 from __future__ import annotations

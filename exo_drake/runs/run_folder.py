@@ -1,22 +1,10 @@
 """One run per folder: a run folder is claimed before anything is written.
 
-``exo-drake simulate``, ``sim-hardware --lockstep`` and each trial of
-``exo-drake experiment`` write their files into one folder (``--out``).
-Two runs writing the same folder would leave the log and metrics of one
-with the scenario of the other, so :class:`RunFolder`
-
-- creates the folder (one-line :class:`RunFolderError` naming it when it
-  cannot: not a folder, no permission, read-only file system);
-- locks it while the run writes: an exclusive ``flock`` on ``.run.lock``
-  in the folder, so a second run is refused while the first is alive, and
-  a lock left by a run that died (the kernel drops its ``flock``) is taken
-  over;
-- refuses a folder that already holds a run (any of ``files``) unless
-  ``overwrite``, which first removes exactly those files -- never
-  anything else -- so an overwritten folder holds one run.
-
-Writes go through :func:`write_text` and :func:`save_npz` (a temporary
-file and a rename), which turn a full disk or any other ``OSError`` into a
+:class:`RunFolder` creates the folder, holds an exclusive ``flock`` on
+``.run.lock`` while the run writes (a dead run's lock is taken over), and
+refuses a folder holding a run unless ``overwrite``, which removes exactly
+the run's ``files``. :func:`write_text` and :func:`save_npz` write a
+temporary file and rename it; an ``OSError`` becomes a one-line
 :class:`RunFolderError` naming the file.
 """
 

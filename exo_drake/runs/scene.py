@@ -1,32 +1,11 @@
-"""What the Meshcat scene shows beyond the plant's illustration geometry
-(the exo's links and the person's body): the treadmill, the forces between
-the person, the exo and the ground, and the interaction torque.
+"""What the Meshcat scene shows beyond the plant's illustration geometry.
 
-:class:`SceneOverlay` is a LeafSystem with a periodic publish (the
-visualizer's period) that draws, from the station's outputs,
-
-* the **treadmill**: the belt under the walk (dark, with a stripe every
-  0.25 m; the simulation walks over fixed ground at the belt speed, the
-  treadmill equivalence of ``station/gait_reference.py``, so the belt's
-  stripes stay put and the deck with its hand rails moves forward at the
-  belt speed with the person);
-* an **arrow per cuff** (``cuff_wrench``: the force the person applies to
-  the exo at each of the seven cuffs, CUFF_NAMES order), from the exo's cuff
-  frame, ``force_scale`` metres per newton, orange;
-* an **arrow per foot** (``grf_true``: the ground's force on each
-  footplate), from the ground under the ankle, green;
-* a **disc at each exo hip and knee** coloured by the ground-truth
-  interaction torque there (``tau_int_true``, the user on the exo, stance
-  coordinates): blue negative (extension sense), grey zero, vermillion
-  positive (flexion sense), in ``TORQUE_BINS`` steps up to
-  ±``torque_range`` Nm.
-
-Every transform and property is also written into the Meshcat recording at
-the context time (``Meshcat.StartRecording``, which the visualizer starts
-for ``--record`` and ``--meshcat``), so the saved HTML replays it. Colour
-is drawn by showing one of ``TORQUE_BINS`` pre-coloured discs (the
-``visible`` property), which Meshcat animates; arrow lengths by the
-``scale`` property.
+:class:`SceneOverlay`, a LeafSystem publishing at the visualizer's period,
+draws from the station's outputs the treadmill (stripes fixed, deck moving
+with the person), an arrow per cuff (``cuff_wrench``, orange) and per foot
+(``grf_true``, green), and a disc at each hip and knee coloured by
+``tau_int_true`` (``TORQUE_BINS`` steps up to ±``torque_range`` Nm); all is
+written into Meshcat's recording, so a saved HTML replays it.
 """
 
 from __future__ import annotations
@@ -90,7 +69,17 @@ class SceneOverlay(LeafSystem):
     ``grf_true`` (4), ``tau_int_true`` (5): the station's ports of those
     names. ``station``: the built :class:`~exo_drake.station.station.
     Station` (its plant, exo joints, cuff frames, the scenario's speed and
-    duration)."""
+    duration).
+
+    .. pydrake_system::
+
+        name: SceneOverlay
+        input_ports:
+        - plant_state
+        - cuff_wrench
+        - grf_true
+        - tau_int_true
+    """
 
     def __init__(self, station, meshcat: Meshcat, *, publish_period: float,
                  force_scale: float = 0.002, torque_range: float = 30.0):

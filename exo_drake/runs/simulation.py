@@ -1,19 +1,11 @@
 """Station + controller -> Simulator -> run folder (scenario, log, metrics).
 
-The station (plant side) and the controller Diagram meet only through the
-port contract of :mod:`exo_drake.ports`; the controller comes from
-:func:`exo_drake.control.factory.make_controller` (:func:`controller_config`
-of the scenario). ``controller: none`` commands zero torque; a WECC Diagram
-then runs as an observer so the log still carries a whole-body estimate
-(the paper evaluates every condition with the whole-body model,
-Appendix A).
-
-A run folder holds ``scenario.yaml`` (the resolved scenario, written first),
-``log.npz`` (every signal of :mod:`exo_drake.logs.log_schema` at the
-control rate) and ``metrics.json``, of one run only
-(:mod:`exo_drake.runs.run_folder`). The log is checkpointed every
-``checkpoint_s`` simulated seconds and written again when the run ends for
-any reason -- Ctrl-C and SIGTERM included -- so a run's log is never lost.
+The controller comes from :func:`exo_drake.control.factory.make_controller`;
+``controller: none`` commands zero torque with a WECC Diagram observing, so
+the log carries the whole-body estimate (Appendix A). The folder holds
+``scenario.yaml`` (first), ``log.npz`` and ``metrics.json``; the log is
+checkpointed every ``checkpoint_s`` and written at any end, Ctrl-C and
+SIGTERM included.
 """
 
 from __future__ import annotations
