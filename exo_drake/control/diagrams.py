@@ -1,61 +1,16 @@
 """The controller Diagrams: WECC (Fig. 4) in its two forms, and the
 simplified controller (Fig. 13).
 
-All have exactly the exported inputs ``SENSOR_PORTS`` and the outputs
-``COMMAND_PORT`` + ``DIAGNOSTIC_PORTS`` of :mod:`exo_drake.ports` (same names,
-same sizes), so a simulated station or the LCM hardware interface can take
-any of them. Every stateful subsystem updates periodically at
-``params.control_period`` (333 Hz) with offset 0. (Which one runs is chosen
-by :func:`exo_drake.control.factory.make_controller`.)
-
-WECC, form "diagram" -- the reference structure, one LeafSystem per block
-(systems by name: inputs -> outputs):
-
-* sensor_plausibility: the seven sensor ports -> the same ports, every
-  implausible reading NaN, fault (:mod:`exo_drake.control.
-  sensor_plausibility`; every other block reads its outputs)
-* sensor_assembly: joint_position, joint_velocity, backpack_pitch,
-  backpack_rate -> q, v, fault
-* gait_state_machine: grf_left, grf_right -> gait_state, alpha, gamma, fault
-* stance_dynamics: q, v, gait_state, alpha -> dynamics (once per tick)
-* acceleration_estimate (estimator inertia "measured" only): v -> qdd
-* estimator: dynamics, joint_torque_measured, gamma (, qdd: the QP's
-  qdd_command for inertia "commanded", acceleration_estimate's for
-  "measured") -> tau_int_estimate, fault
-* estimate_conditioning: dynamics, tau_int_estimate, q -> tau_int_conditioned
-  (low-pass of the measured residual, slower along the double-stance
-  co-contraction pattern; :mod:`exo_drake.control.blocks.estimate_conditioning`)
-* haptic_reference: q, v, gait_state -> tau_int_desired
-* friction_compensation: joint_velocity -> tau_friction
-* virtual_mass_qp: dynamics, tau_int_conditioned (its tau_int_estimate
-  input), tau_int_desired, v, tau_friction -> motor_torque, qdd_command, …,
-  fault
-* fault_or: the five faults -> fault
-
-WECC, form "fused" -- what runs: the same blocks' compiled step functions
-in that order in ONE LeafSystem ``wecc_tick``
-(:class:`~exo_drake.control.fused.wecc.WeccTick`), behind a C++ Multiplexer
-(the sensor ports) and Demultiplexer (the held outputs off its state);
-identical outputs (tests/test_wecc_tick.py), a fraction of the Python
-overhead per tick.
-
-Simplified, form "diagram" (the reference structure): SensorPlausibility,
-SensorAssembly, GaitStateMachine, HapticReference and FrictionCompensation
-as above feed :class:`SimplifiedController` (which low-passes its measured
-residual the same way); FaultOr of the plausibility, the assembly, the
-state machine and the controller. Form "fused" (what runs): the same
-blocks' compiled step functions in ONE LeafSystem ``simplified_tick``
-(:class:`~exo_drake.control.fused.simplified.SimplifiedTick`) behind the
-same Multiplexer and Demultiplexer (tests/test_simplified_tick.py).
-
-Timing (one tick at t_k): the gait state machine and the haptic reference
-output discrete state, i.e. what they computed at t_{k−1} (one period of
-latency); the sensor path (assembly -> dynamics -> estimator) is direct
-feedthrough and cached, evaluated once by the QP's (or simplified
-controller's) update at t_k with the sensor values at t_k; the command and
-``qdd_command`` are discrete state (zero-order hold until t_{k+1}).
-``tau_int_estimate`` and ``fault`` are direct feedthrough: log them at the
-control period (a logger pulling them faster recomputes the dynamics).
+All export exactly ``SENSOR_PORTS`` in and ``COMMAND_PORT`` +
+``DIAGNOSTIC_PORTS`` out (:mod:`exo_drake.ports`); every stateful subsystem
+updates at ``params.control_period`` (333 Hz), offset 0. Form "diagram" is
+the reference structure, one LeafSystem per block (sensor_plausibility ->
+sensor_assembly -> gait_state_machine -> stance_dynamics -> estimator ->
+estimate_conditioning -> virtual_mass_qp, with haptic_reference,
+friction_compensation, fault_or); form "fused" (what runs) calls the same
+blocks' compiled steps in ONE LeafSystem (``wecc_tick``, ``simplified_tick``)
+behind a Multiplexer and a Demultiplexer, with identical outputs. The wiring
+and the timing of a tick: docs/architecture.md, "Controllers".
 """
 
 from __future__ import annotations

@@ -1,30 +1,11 @@
 """Offline whole-body estimates of the interaction torque from a trial log.
 
-The paper evaluates every condition with the whole-body model (Appendix A:
-the simplified and no-drive results "are calculated using the whole-body
-model"): the WECC estimator (eqs. 15-19,
-:func:`exo_drake.control.blocks.estimator.estimate`, with the controller's
-dynamics :func:`exo_drake.control.blocks.stance_dynamics.compute_tick_dynamics`)
-re-run on the logged q, q̇, strain-gauge torques, gait state, α and γ.
-Logged at the same tick as the sensors they use (the controller's
-direct-feedthrough estimate, runs/simulation.py), so on a WECC log this
-reproduces the online estimate exactly (tests/test_analysis_reestimate.py).
-
-* :func:`whole_body_estimate` -- the paper's basis for any condition's log
-  (no-drive: the gauges read 0, the estimate is the exo's own b + g);
-* ``gamma=0.0`` -- Section VI-C / Fig. 10: the horizontal GRF neglected
-  (γ enters only the double-stance solve, eq. 18);
-* ``inertia`` -- the inertial term M_i q̈ that eq. 15 neglects (Section VI:
-  "the neglected inertial torques were around 14% of the total dynamical
-  forces" in the paper's post-experiment analysis): ``"none"`` (eq. 15, the
-  paper's estimator), ``"measured"`` (q̈ of the logged q̇ low-passed at 10 Hz
-  with zero phase, :func:`~exo_drake.logs.metrics.joint_accelerations`:
-  offline the filter's delay is compensated, as the paper's offline
-  analysis does) or ``"online"`` (the controller's causal estimate,
-  :func:`~exo_drake.control.blocks.acceleration.acceleration_estimate`: reproduces
-  a run with ``estimator.inertia="measured"``).
-
-Needs the log key ``joint_torque_measured`` (N, 4).
+The paper evaluates every condition with the whole-body model (Appendix
+A): the WECC estimator (eqs. 15-19) re-run on the logged q, q̇, gauges, gait
+state, α and γ; on a WECC log it reproduces the online estimate exactly.
+:func:`whole_body_estimate` with ``gamma=0.0`` (Fig. 10) or ``inertia``
+``"none"`` (eq. 15), ``"measured"`` (zero-phase q̈) or ``"online"`` (the
+controller's causal q̈). Needs ``joint_torque_measured`` (N, 4).
 """
 
 from __future__ import annotations

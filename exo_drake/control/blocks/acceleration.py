@@ -1,34 +1,13 @@
-"""Measured generalized accelerations q̈ from the measured rates, online.
+"""Measured generalized accelerations q̈ from the measured rates, online
+(the estimator's ``inertia="measured"``, Section VI).
 
-The estimator's option ``inertia="measured"`` adds M_i q̈ to eqs. 15-19 with
-these accelerations (Section VI: "estimating joint accelerations in real
-time ... allows considering the neglected inertial terms"; the paper's
-estimator neglects them, eq. 15, and that stays the default). Per tick, for
-each coordinate of q̇ = [backpack_rate, joint velocities]:
+    d[k] = (q̇[k] − q̇[k−1]) / Δt,      q̈[k] = LP(d)[k]
 
-    d[k] = (q̇[k] − q̇[k−1]) / Δt                 (backward difference)
-    q̈[k] = LP(d)[k]                              (Butterworth low-pass)
-
-LP is :func:`~exo_drake.control.blocks.filters.design_lowpass` at ``cutoff_hz``
-(default 10 Hz, the cutoff Section II-C uses for the accelerations of the
-friction identification) of ``order`` 2 (default; 1 offered): the
-difference raises high-frequency noise by up to 2/Δt, the second order
-rolls it back off (the first order leaves it flat above the cutoff).
-
-Delay it adds (group delay at low frequencies, Δt = 3 ms): the difference
-Δt/2 = 1.5 ms plus the 10 Hz second-order filter ≈ √2/(2π f_c) = 22.5 ms,
-24.0 ms in all (first order: 1.5 + 15.9 = 17.3 ms); :func:`group_delay`
-gives the exact number for any cutoff and order. The paper's offline
-computation compensates its filter's delay; an online estimate cannot.
-
-Start and invalid rates: the first tick (and the first tick after a
-non-finite q̇) has no previous rate, d = 0 there; a non-finite q̇ outputs
-the last q̈ and leaves the filter as it was. The output is never NaN.
-
-One implementation: :func:`acceleration_step` (compiled) with an
-:class:`AccelerationConfig`; the LeafSystem :class:`AccelerationEstimate`,
-the fused WECC tick and the offline :func:`acceleration_estimate` (a logged
-q̇ series) call it.
+LP: a Butterworth low-pass at ``cutoff_hz`` (10 Hz, Section II-C) of
+``order`` 2 (:func:`group_delay`: 24.0 ms at 3 ms). A first or non-finite
+tick gives d = 0 / holds q̈; the output is never NaN. One implementation,
+:func:`acceleration_step`, for the LeafSystem, the fused tick and the
+offline :func:`acceleration_estimate`.
 """
 
 from __future__ import annotations
@@ -143,6 +122,14 @@ def acceleration_estimate(v_series, period: float, *,
 
 class AccelerationEstimate(LeafSystem):
     """q̈ from q̇ (module docstring).
+
+    .. pydrake_system::
+
+        name: AccelerationEstimate
+        input_ports:
+        - v
+        output_ports:
+        - qdd
 
     Input ports:
         v (5): [θ̇0, LH, LK, RH, RK] [rad/s].

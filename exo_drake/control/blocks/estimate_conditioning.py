@@ -1,80 +1,20 @@
 """Conditioning of the interaction-torque estimate before the virtual-mass
-law (not in the paper; docs/architecture.md, "Closed-loop stability", has
-the analysis and the measured numbers).
+law (not in the paper; docs/architecture.md, "Closed-loop stability").
 
-The estimate of eqs. 15-19 is the model part b_i + g_i plus a *measured
-residual* r = τ_int − (b_i + g_i) = −Sᵀ τ_joint (+ M_i q̈) (single stance)
-minus, in double stance, the foot-force terms the GRF ratios α, γ select
-(eqs. 16-19). The controllers feed r back to the motor with a large gain:
-eqs. 21 and 24 give τ_motor = J q̈* + b + g − τ_int + τ_fc with
-q̈* = M_virt⁻¹ τ_int, so a change δτ_motor that reaches the strain gauges
-(the joint blocked by the user or the ground) returns one tick later as
-δτ_motor' = L δτ_motor, L = (I − J P M_virt⁻¹) on the joints (J = link +
-rotor inertia 1.87 kg m², P the backpack-row projection of the QP), with
-eigenvalues down to −5.7 (single stance) and −9.5 (double stance) with the
-Table IV virtual masses -- a period-2 chatter at the ±80 Nm limit. The
-conditioning acts on r only (the model part b + g stays instantaneous):
+Only the measured residual r = τ_int − (b_i + g_i) is conditioned; the model
+part stays instantaneous, τ_used = b_i + g_i + y:
 
-1. **Low-pass** (first order, per coordinate, at the control period):
+0. joint stops: a leg's hip and knee residuals are 0 while a joint is within
+   ``joint_stop_margin_deg`` of its stop (the impact is not an interaction);
+1. low-pass: ``y[k] = a y[k−1] + (1 − a) r[k]``, ``a = exp(−2π f_c Δt)``,
+   f_c = ``params.conditioning.cutoff_hz`` (10 Hz);
+2. WECC, double stance: the co-contraction component p = w (n̂ · r) along the
+   closed chain's null direction n̂ is low-passed apart at
+   ``cocontraction_cutoff_hz`` (2 Hz), ``w = min(1, 2 min(α, 1 − α))``.
 
-       y[k] = a y[k−1] + (1 − a) r[k],  a = exp(−2π f_c Δt),
-
-   f_c = ``params.conditioning.cutoff_hz`` (10 Hz: a = 0.828 at 3 ms). The
-   current residual enters the output (no extra delay); the filter starts
-   at its first residual. The per-tick map becomes z = a + (1 − a) λ,
-   stable for λ > −(1 + a)/(1 − a) = −10.6, while gait content (< 5 Hz)
-   passes with less than 27° of lag.
-2. **Double-stance co-contraction channel** (WECC). With both feet on the
-   ground the exo is a closed chain: the joint-torque pattern balanced by
-   an equal and opposite pair of foot forces along the ankle-to-ankle line
-   moves nothing (the 1-D null space of "cocontraction" torques, Section
-   II-B). The force plates sum the person's and the exo's feet, so eq. 19
-   cannot tell that pair from an interaction torque: the pattern is the
-   double-stance blocked mode above (λ = −9.5; −20 at half the Table IV
-   masses). Its component is split off r and low-passed on its own, slower
-   (``params.conditioning.cocontraction_cutoff_hz``, 2 Hz: a_n = 0.963,
-   stable for λ > −52; 0 removes it):
-
-       p = w (n̂ · r),   r ← r − p n̂,
-       p_f[k] = a_n p_f[k−1] + (1 − a_n) p,   y ← y + p_f n̂,
-       w = min(1, 2 min(α, 1 − α)),
-
-   n̂ = n/‖n‖, n = J_r,lsᵀ F with F ⟂ J_r,ls[:, 0] (a right-ankle force
-   with no moment on the backpack row, i.e. along the ankle-to-ankle line;
-   n[0] = 0; with the ankles closer than ``MIN_ANKLE_DISTANCE`` = 5 cm,
-   feet side by side, the line is undefined and F is horizontal -- then
-   every pair has no backpack-row moment and the horizontal one is the
-   blocked mode of the per-tick map), α the blend factor of the tick's
-   dynamics: w = 0 in single stance (α = 1 or 0; p_f then decays), 1 at an
-   even load, continuous in between. Removing the component outright
-   (cutoff 0) is as stable but drops the slow weight-shift information it
-   also carries: stance mean |τ_int| then rises by about a third in the
-   simulated walk (docs). ``cocontraction_cutoff_hz >= cutoff_hz`` turns
-   the channel off (plain step 1).
-
-0. **Joint stops** (both controllers): with a joint within
-   ``params.conditioning.joint_stop_margin_deg`` of its mechanical stop
-   (``params.limits``; the knee's 0° extension stop is reached at terminal
-   swing and loading), the stop's reaction torque acts on the link beside
-   the cuffs, and its impact (the 1.87 kg m² reflected rotor stopped
-   through the transmission) reaches the leg's strain gauges: knee
-   readings of 100-250 Nm and hip readings of 20-40 Nm that eqs. 15-19
-   take for an interaction torque. The measured residuals of that leg's
-   hip and knee are then replaced by zero before steps 1-2 (y decays at
-   the low-pass's rate, 16 ms), so the command keeps the model part b + g
-   there (docs/architecture.md, "Joint stops", has the numbers).
-
-The output is τ_used = b_i + g_i + y: what the virtual-mass QP uses. The
-``tau_int_estimate`` diagnostic port stays the estimate of eqs. 15-19.
-
-Invalid inputs (non-finite estimate, invalid dynamics): the estimate is
-passed through unchanged (the QP then commands its safe torque) and the
-filter state is held.
-
-One implementation: :func:`condition_step` (compiled) with a
-:class:`ConditioningConfig` made once from the parameters; the LeafSystem,
-the fused WECC tick (and, for the plain low-pass coefficient, the simplified
-controller) use it.
+Invalid inputs pass through unchanged with the filter held. One
+implementation, :func:`condition_step`, for the LeafSystem and the fused
+WECC tick (the simplified controller uses its low-pass coefficient).
 """
 
 from __future__ import annotations
@@ -292,6 +232,16 @@ def condition(tau_int, b, g, J_r_ls, alpha: float, held, a: float,
 
 class EstimateConditioning(LeafSystem):
     """τ_int estimate -> τ_used for the virtual-mass QP (module docstring).
+
+    .. pydrake_system::
+
+        name: EstimateConditioning
+        input_ports:
+        - dynamics
+        - tau_int_estimate
+        - q
+        output_ports:
+        - tau_int_conditioned
 
     Input ports:
         dynamics (abstract): :class:`TickDynamics` of the tick.

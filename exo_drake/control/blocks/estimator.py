@@ -1,72 +1,20 @@
 """Interaction-torque estimator, Section III-A (eqs. 15-19).
 
-Convention (eq. 1/2): ``M q̈ + b + g = Sᵀ τ_joint + τ_int + Jᵀ F`` with
-τ_int the torque the user applies to the exo, τ_joint the strain-gauge
-(link-side) torques and F the force the ground applies to the *free* foot of
-a stance model, J that ankle's [x, z] Jacobian in that model. With
+With ``M q̈ + b + g = Sᵀ τ_joint + τ_int + Jᵀ F`` and
+``m_i = −Sᵀ τ_joint + b_i + g_i (+ M_i q̈ if use_acceleration)``:
 
-    m_i = −Sᵀ τ_joint + b_i + g_i (+ M_i q̈ if ``use_acceleration``)
+* single stance (eq. 15): τ_int = m_ls or m_rs;
+* double stance (eqs. 16-19), method "bounded" (default): the ratio rows
+  (α of eq. 8, γ of eq. 18) give F_l = α F_y (γ, 1), F_r = (F_r,x, (1 − α) F_y);
+  z = [F_y, F_r,x] in least squares from m_ls − m_rs, |F_r,x| bounded by the
+  friction cone, then ``τ_int = α (m_ls − J_r,lsᵀ F_r) + (1 − α) (m_rs − J_l,rsᵀ F_l)``
+  -- continuous across the stance switches; "eq19": the literal solve;
+* flight: double stance at the held α.
 
-the estimate is, per gait state:
-
-* single stance (eq. 15): τ_int = m_ls (left) or m_rs (right);
-* double stance (eqs. 16-19): τ_int + J_r,lsᵀ F_r = m_ls,
-  τ_int + J_l,rsᵀ F_l = m_rs (the signs follow from eq. 2: moving Jᵀ F to
-  the left gives the ``− Jᵀ F`` of eqs. 16/17), closed by the ratio rows
-
-      α row (eq. 8 without division):  (1 − α) F_l,y − α F_r,y = 0
-      γ row (eq. 18):                  F_l,x − γ F_l,y = 0.
-
-  (The α row printed in eq. 19, [0, 1][0, −α/(1−α)], swaps α and 1 − α and
-  divides by 1 − α; docs/architecture.md, InteractionTorqueEstimator.)
-* flight: not estimated by the paper; treated as double stance at the α the
-  gait state machine holds (consistent with :mod:`stance_dynamics`).
-
-How the double-stance system is solved (method "bounded", the default).
-The ratio rows are linear and homogeneous, so they are imposed exactly by
-writing the two foot forces with two unknowns z = [F_y, F_r,x]:
-F_l = α F_y (γ, 1), F_r = (F_r,x, (1 − α) F_y), F_y = total vertical force.
-Subtracting the two blocks eliminates τ_int (D = [J_r,lsᵀ, −J_l,rsᵀ], rank
-2, as the paper's "ten equations with rank seven"):  D N z = m_ls − m_rs,
-solved in least squares (2 unknowns; finite for every α in [0, 1]). Then the
-right foot's horizontal force is bounded to the friction cone
-|F_r,x| <= μ max(F_r,y, 0) (μ = ``friction_coefficient``, default 1.0, the
-bound the gait state machine puts on γ), and
-
-    τ_int = α (m_ls − J_r,lsᵀ F_r) + (1 − α) (m_rs − J_l,rsᵀ F_l).
-
-For data consistent with eq. 2 in both models and a force inside the cone
-this equals the exact solution of eq. 19 (tested against the literal 12x9
-least-squares solve, :func:`solve_eq19`). If the 2x2 normal equations are
-singular (never on the X2's geometry) the minimum-norm least-squares
-solution is used. At α = 1, F_r = 0 and the estimate
-*is* eq. 15 for left stance; at α = 0, F_l = 0 and it is eq. 15 for right
-stance, for any data -- so it is continuous across the single/double stance
-switches. The literal eq. 19 solve is not: at static balance the model has
-no horizontal interaction force, so F_l,x + F_r,x = 0 and at α -> 1 the
-right foot keeps F_r,x = −γ F_l,y, a jump of about |J_r,x| γ m g (16 Nm at
-γ = 0.1) when the state switches to left stance. Method "eq19" uses the
-literal solve anyway (for comparisons).
-
-The inertial term (``use_acceleration``): the q̈ input is the QP's last
-acceleration command (``inertia="commanded"``) or the measured
-accelerations of :mod:`exo_drake.control.blocks.acceleration`
-(``inertia="measured"``); the controller factory wires one or the other.
-
-Invalid inputs: a non-finite τ_joint, q̈ or invalid dynamics (non-finite
-q, q̇) -> the last estimate is held and ``Fault.SENSOR_INVALID`` is set; a
-non-finite γ -> γ = 0 and ``Fault.GRF_INVALID``. The estimate is never NaN
-(zeros before the first valid tick).
-
-Timing: ``tau_int_estimate`` and ``fault`` are direct-feedthrough outputs of
-one cache entry (inputs + held estimate as prerequisites): computed once per
-tick, when the QP's periodic update evaluates them. The held estimate is
-discrete state, refreshed by this system's periodic update at the control
-period from that same cache entry.
-
-One implementation: :func:`estimate_core` (compiled) with an
-:class:`EstimatorConfig`; the LeafSystem, the fused WECC tick and the
-offline re-estimation (:func:`estimate`) call it.
+Invalid τ_joint, q̈ or dynamics hold the last estimate (``SENSOR_INVALID``);
+a non-finite γ is 0 (``GRF_INVALID``). One implementation,
+:func:`estimate_core`. Derivation: docs/architecture.md,
+"InteractionTorqueEstimator".
 """
 
 from __future__ import annotations
@@ -334,6 +282,18 @@ def estimate(dyn: TickDynamics, tau_joint, gamma: float, qdd=None, *,
 
 class InteractionTorqueEstimator(LeafSystem):
     """τ_int ∈ R⁵ from the joint torques (eqs. 15-19), see module docstring.
+
+    .. pydrake_system::
+
+        name: InteractionTorqueEstimator
+        input_ports:
+        - dynamics
+        - joint_torque_measured
+        - gamma
+        - qdd (optional)
+        output_ports:
+        - tau_int_estimate
+        - fault
 
     Input ports:
         dynamics (abstract): :class:`TickDynamics` from StanceDynamics.

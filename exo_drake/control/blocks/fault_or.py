@@ -46,7 +46,18 @@ def fault_bits(x: float) -> int:
 
 
 class FaultOr(LeafSystem):
-    """OR of ``num_inputs`` fault masks (see the module docstring)."""
+    """OR of ``num_inputs`` fault masks (see the module docstring).
+
+    .. pydrake_system::
+
+        name: FaultOr
+        input_ports:
+        - fault_0
+        - ...
+        - fault_<num_inputs - 1>
+        output_ports:
+        - fault
+    """
 
     def __init__(self, num_inputs: int) -> None:
         super().__init__()

@@ -2,25 +2,10 @@
 
     tau_friction = c0 ⊙ s(θ̇) + c1 ⊙ θ̇,        s(θ̇) = tanh(θ̇ / band)
 
-``tau_friction`` is the *compensation* torque the controller adds to the
-motor command (eq. 13: τ_joint = τ_motor + τ_friction); it points along the
-motion. (The simulated drive's true friction resists motion with the opposite
-sign.)
-
-The smooth sign ``s`` replaces ``sign`` of eq. (11) so the command has no
-jump at zero velocity (sensor noise around θ̇ = 0 would otherwise chatter the
-Coulomb term between ±c0). The band is ``params.drive.sign_band``
-(default 0.05 rad/s): s(±band) = ±0.76, s(±2·band) = ±0.96, s(±3·band) =
-±0.995, so above about 3·band (0.15 rad/s) the compensation equals eq. (11).
-
-Invalid readings: a NaN or ±inf velocity gives 0 Nm for *that* joint (no
-compensation is the safe choice: the drive then simply feels its own
-friction); the other joints are unaffected.
-
-Joint order: left hip, left knee, right hip, right knee.
-
-One implementation: :func:`friction_core` (compiled) with a
-:class:`FrictionConfig`; the LeafSystem and the fused WECC tick call it.
+The compensation the controller adds (eq. 13), along the motion. The smooth
+sign (``params.drive.sign_band``, 0.05 rad/s) avoids chatter at θ̇ = 0; a
+non-finite velocity gives 0 Nm for that joint. Joint order LH, LK, RH, RK.
+One implementation, :func:`friction_core`.
 """
 
 from __future__ import annotations
@@ -92,6 +77,14 @@ def friction_torque(c0: Sequence[float] | np.ndarray,
 
 class FrictionCompensation(LeafSystem):
     """Eq. (11) friction compensation, stateless and direct-feedthrough.
+
+    .. pydrake_system::
+
+        name: FrictionCompensation
+        input_ports:
+        - joint_velocity
+        output_ports:
+        - tau_friction
 
     Input ports:
         joint_velocity (4): θ̇ [rad/s], [LH, LK, RH, RK].

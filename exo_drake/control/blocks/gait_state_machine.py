@@ -1,52 +1,14 @@
 """Gait state machine of Fig. 2, the GRF ratio α (eq. 8) and direction γ (eq. 18).
 
-Every control period the vertical ground reaction forces F_l, F_r of the two
-feet are classified (Fig. 2):
-
-* total F_l + F_r < ``params.gait.flight_force``       -> FLIGHT
-* F_l > F_lim and F_r > F_lim                          -> DOUBLE_STANCE
-* only F_l > F_lim                                     -> LEFT_STANCE
-* only F_r > F_lim                                     -> RIGHT_STANCE
-* neither foot above F_lim (absolute mode only)        -> FLIGHT
-
-with F_lim = ``f_lim_ratio`` · (F_l + F_r) in "ratio" mode or
-F_lim = ``f_lim_absolute`` [N] in "absolute" mode (``params.gait.f_lim_mode``).
-Any state may follow any other, but the state may not change more than once
-every ``params.gait.debounce`` s (150 ms, Fig. 2): a change the forces call
-for earlier is deferred (not dropped) -- it happens at the first tick at which
-the forces still call for a different state and the debounce has run out. The
-time of the last change is kept in discrete state. The first change after
-start-up is not debounced.
-
-α (eq. 8) = F_l / (F_l + F_r), clamped to [0, 1], in double stance; α = 1 in
-left stance, 0 in right stance (so eqs. 5-7 reduce to the single-stance
-dynamics); in flight α holds its last value (the dynamics blend the controller
-resumes with is then the one it left with, and no 0/0 occurs).
-
-γ (eq. 18) = F_l,x / F_l,y of the *left* foot, bounded to |γ| <= ``gamma_max``
-(default 1.0: a friction-cone-like limit, the foot would slip long before a
-horizontal force equal to the vertical one), and 0 when F_l,y < 1 N
-(``GAMMA_MIN_VERTICAL_FORCE``) or in insole/FSR mode
-(``use_horizontal_grf=False``, Section VI-C: only vertical forces are
-measured, horizontal GRF assumed ~0).
-
-Invalid readings: a NaN/inf component holds the last valid reading of that
-component (0 N before the first valid one); a negative vertical force is
-clamped to 0 N. Either sets ``Fault.GRF_INVALID`` on the ``fault`` output for
-that tick (not latched). Horizontal components may be negative (braking); in
-FSR mode they are ignored entirely (never a fault).
-
-All outputs are *discrete state*, updated once per tick by the periodic
-discrete update at ``params.control_period``: they are constant between ticks
-and every consumer in the controller Diagram sees the same values within a
-tick. Consumers updating at the same tick read the previous tick's values (one
-control period, 3 ms, of latency).
-
-Port ``gait_state`` carries :class:`exo_drake.ports.GaitState` as a float.
-
-One implementation: :func:`gait_step` (compiled) on the memory vector
-:data:`MEMORY` with a :class:`GaitConfig` made once from the parameters;
-the LeafSystem :class:`GaitStateMachine` and the fused WECC tick call it.
+Per tick from the vertical forces F_l, F_r: FLIGHT below
+``params.gait.flight_force`` in total, else DOUBLE_STANCE / LEFT_STANCE /
+RIGHT_STANCE by which foot exceeds F_lim (``f_lim_ratio`` of the total, or
+``f_lim_absolute``; neither: FLIGHT); a change waits for ``params.gait.debounce`` (150 ms)
+and is deferred, not dropped. α = F_l / (F_l + F_r) in double stance (1, 0
+in single stance, held in flight); γ = F_l,x / F_l,y bounded to
+``gamma_max``, 0 below 1 N or without horizontal GRF (Section VI-C). A
+non-finite reading holds that component (``GRF_INVALID``). All outputs are
+discrete state (one tick of latency). One implementation, :func:`gait_step`.
 """
 
 from __future__ import annotations
@@ -233,6 +195,18 @@ def gait_update(mem: GaitMemory, grf_left, grf_right, t: float,
 
 class GaitStateMachine(LeafSystem):
     """Fig. 2 gait states, α (eq. 8), γ (eq. 18) and a GRF fault flag.
+
+    .. pydrake_system::
+
+        name: GaitStateMachine
+        input_ports:
+        - grf_left
+        - grf_right
+        output_ports:
+        - gait_state
+        - alpha
+        - gamma
+        - fault
 
     Input ports:
         grf_left (2), grf_right (2): [F_x forward, F_z up] on each foot [N].

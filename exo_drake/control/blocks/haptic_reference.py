@@ -1,46 +1,15 @@
 """Desired interaction torque τ_int*: transparency or the eq. (28) spring-damper.
 
-mode "transparent": τ_int* = 0 (Section IV-A), exactly, always.
-
-mode "haptic" (Section IV-B), per joint i of [θ0, LH, LK, RH, RK]:
+"transparent": τ_int* = 0 (Section IV-A). "haptic" (Section IV-B), per joint i::
 
     τ*_i = k_i (q_i − q*_i) + c_i q̇_i                                   (28)
 
-with the Table V gains of the joint's leg phase (``params.haptic``:
-``hip_stance``/``hip_swing``/``knee_stance``/``knee_swing``, q* in degrees
-converted to radians) and k_0 = c_0 = 0 for the backpack. The left leg is in
-stance when the gait state is LEFT_STANCE or DOUBLE_STANCE, the right leg when
-it is RIGHT_STANCE or DOUBLE_STANCE; in FLIGHT both legs use the swing gains.
-An unknown or non-finite gait-state code is treated as flight (the softer
-swing gains).
-
-Sign: eq. (28) is followed literally. τ_int is the torque the *user applies to
-the exo*, so τ_int* = K(q − q*) means the user has to push with +k·(q − q*) to
-hold a joint at q > q*: the exo feels like a spring pulling back towards q*,
-and, through + C q̇, like a damper resisting the motion.
-
-Filter (Section IV-B, "low-pass filtered with a cutoff frequency of 5 Hz" --
-the order is not stated): a Butterworth low-pass of ``filter_order`` (default
-1, i.e. a first-order low-pass; 2 is also offered) designed with
-:func:`~exo_drake.control.blocks.filters.design_lowpass` (``scipy.signal.butter``,
-pre-warped so the -3 dB point is exactly at the cutoff) and run per joint as
-a direct-form-II-transposed recursion in discrete state, once per control
-period. The first
-order has a monotone step response (time constant ≈ 1/(2π·5 Hz) = 31.8 ms,
-no overshoot), so filtering a stance/swing gain switch never overshoots
-either side's torque. The filter starts at rest (τ_int* ramps up from 0 when
-the controller starts).
-
-Output timing: ``tau_int_desired`` is discrete state, the filter output of the
-last tick (inputs sampled at that tick); consumers updating at the same tick
-read the previous tick's value (one period of latency).
-
-Invalid inputs: a NaN/inf q_i or q̇_i gives a raw τ*_i = 0 for that joint (the
-filtered output then decays towards 0); the output is never NaN.
-
-One implementation: :func:`haptic_step` (compiled) with a
-:class:`HapticConfig` made once from the parameters; the LeafSystem
-:class:`HapticReference` and the fused WECC tick both call it.
+with Table V's gains of the leg's phase (stance in LEFT/RIGHT_STANCE of its
+side and DOUBLE_STANCE, swing otherwise), 0 for the backpack; followed
+literally (τ_int is the user's torque on the exo: a spring towards q*).
+Low-passed at 5 Hz (Butterworth ``filter_order`` 1, from rest) in discrete
+state (one tick of latency); a non-finite q_i or q̇_i gives τ*_i = 0. One
+implementation, :func:`haptic_step`.
 """
 
 from __future__ import annotations
@@ -180,6 +149,16 @@ def spring_damper_torque(q, v, gait_state: float,
 class HapticReference(LeafSystem):
     """τ_int* for transparency (0) or haptic rendering (eq. 28, Table V),
     low-passed at ``params.haptic.filter_cutoff_hz`` (Section IV-B).
+
+    .. pydrake_system::
+
+        name: HapticReference
+        input_ports:
+        - q
+        - v
+        - gait_state
+        output_ports:
+        - tau_int_desired
 
     Input ports:
         q (5): [θ0, LH, LK, RH, RK] [rad].

@@ -1,39 +1,14 @@
 """The virtual-mass QP (eqs. 22-27) as a formulation built once and
 updated every tick, and its solvers.
 
-:class:`VirtualMassQpSolver` (after dairlib's ``InverseDynamicsQp``, which
-:class:`~exo_drake.control.blocks.virtual_mass_qp.VirtualMassController` owns as
-dairlib's ``OperationalSpaceControl`` owns that): the ``MathematicalProgram``
-over x = [q̈, τ_motor] is built ONCE with all bindings (constant Hessian,
-a ``LinearCost``, the EOM ``LinearEqualityConstraint`` of eq. 24, two
-``BoundingBoxConstraint``s); every tick writes the problem of
-:mod:`exo_drake.control.blocks.qp_problem` into them (``UpdateCoefficients`` /
-``set_bounds``, Fortran-ordered arrays, DESIGN pitfalls). Solvers:
-
-* "osqp" (default), the fast path. The rows 1-4 of eq. 24 *define* τ_motor
-  (τ = (M_i + I_r)[1:] q̈ − b_eq[1:]), so τ is eliminated and the QP is
-  solved in q̈ alone (5 variables): min ‖q̈ − q̈*‖² s.t. the backpack row of
-  eq. 24, the eq. 27 box and eqs. 25-26 written on (M_i + I_r)[1:] q̈. The
-  closed-form point (:func:`~exo_drake.control.blocks.qp_problem.closed_form_core`)
-  is taken when it satisfies the bounds (the controller checks it in its
-  compiled step; ``takes_closed_form``); otherwise a persistent ``osqp``
-  workspace (pip package ``osqp``) of the reduced QP is updated (vectors
-  and the 25 values of M_i + I_r) and solved, warm started from the last
-  OSQP solution (from the closed-form point after closed-form ticks); the
-  warm start is dropped on a gait-state switch and after a failed solve
-  (dairlib OSC; Drake's ``OsqpSolver`` re-does the OSQP set-up on every
-  Solve, drake#10048). Tested against Drake's ``OsqpSolver`` on the full
-  program. Falls back to "drake" (with a warning) if ``osqp`` is not
-  importable.
-* "drake": ``OsqpSolver().Solve(prog)`` on the updated full program, every
-  tick.
-
-Both use the same OSQP settings (:data:`OSQP_SETTINGS`). A solver is any
-object with this interface (``update``, ``solve``, ``reset_warm_start``,
-``closed_form_tick``, ``takes_closed_form``, ``last_path``): the naive
-reference that builds a fresh program every tick is
-:class:`exo_drake.reference.virtual_mass_qp.RebuiltSolver` (tests and
-the bench).
+:class:`VirtualMassQpSolver` (after dairlib's ``InverseDynamicsQp``) builds
+the ``MathematicalProgram`` over [q̈, τ_motor] once and writes each tick's
+problem into its bindings. Solvers: "osqp" (default; τ eliminated by rows
+1-4 of eq. 24, the 5-variable QP in a persistent warm-started ``osqp``
+workspace, the closed-form point when feasible) and "drake"
+(``OsqpSolver().Solve`` on the full program), with the same
+:data:`OSQP_SETTINGS`. The rebuilt-every-tick reference is
+:class:`exo_drake.reference.virtual_mass_qp.RebuiltSolver`.
 """
 
 from __future__ import annotations

@@ -1,60 +1,19 @@
 """The numbers of the virtual-mass QP (eqs. 21, 24-27), its closed-form
 point and the safe-command policy -- compiled, shared by every solver.
 
-Per control tick, with the dynamics (M_i, b_i, g_i) of the current gait
-state:
-
     q̈* = M_virt⁻¹ (τ_int − τ_int*)                                      (21)
-
-with M_virt = diag(backpack, thigh, shank, thigh, shank) from Table IV
-(``params.virtual_mass_single`` in single stance, ``virtual_mass_double``
-in double stance and flight), then over x = [q̈ (5), τ_motor (4)]
-
     min ‖q̈ − q̈*‖²                                                    (22-23)
     s.t. (M_i + I_r) q̈ − Sᵀ τ_motor = −b_i − g_i + τ_int − Sᵀ τ_fc      (24)
          |τ_motor,j| <= min(τ_max, P_max / |q̇_j|)                    (25-26)
-         (−q̇_max − q̇_j)/Δt <= q̈_j <= (q̇_max − q̇_j)/Δt, j = 1..4       (27)
+         (−q̇_max − q̇_j)/Δt <= q̈_j <= (q̇_max − q̇_j)/Δt              (27)
 
-Choices (derived; they differ from the equations as printed):
-
-* Friction sign in eq. 24. ``τ_fc`` is the friction *compensation* of
-  eq. 11 (``FrictionCompensation``, along the motion). The drive's friction
-  resists motion, so the link-side torque is τ_joint = τ_motor − f(q̇)
-  (− I_r q̈, below) and the EOM M q̈ + b + g = Sᵀ τ_joint + τ_int gives
-  ``− Sᵀ τ_fc`` on the right of eq. 24: the command then *contains* the
-  compensation (τ_motor = … + τ_fc), which is what compensating means. The
-  printed ``+ Sᵀ τ_friction`` with the along-motion torque of eq. 11 would
-  double the friction instead (the same sign issue as eq. 14, see
-  ``exo_drake.experiments.friction.identification``).
-* Rotor inertia (``include_rotor_inertia``, default True). The motor also
-  accelerates its rotor, apparent inertia I_r = J_rotor ρ² = 1.87 kg m²
-  (Table II) per joint -- larger than any link inertia. The strain gauges do
-  not see it (so the estimator must not include it), but the motor command
-  must: without it the exo reaches only about M/(M + I_r) of the planned
-  acceleration and feels correspondingly heavier than M_virt. Set False for
-  the equation as printed (e.g. if the drive compensates rotor inertia
-  itself).
-* Eq. 26 at q̇ -> 0: P_max/|q̇| -> ∞, so the bound is τ_max.
-* Flight uses the double-stance virtual masses (heavier, the safer choice;
-  the paper does not control in flight).
-
-Closed-form point. Rows 1-4 of eq. 24 *define* τ_motor
-(τ = (M_i + I_r)[1:] q̈ − b_eq[1:]); the minimiser of the cost on the
-backpack row alone, q̈ = q̈* + a₀ (β − a₀·q̈*)/‖a₀‖², is the QP's solution
-whenever it satisfies eqs. 25-27 (exact; the common case when no limit is
-active). :func:`qp_step` takes it when the solver allows
-(``closed_form``) and otherwise hands the problem to the solver
-(:mod:`exo_drake.control.blocks.qp_formulation`).
-
-Safe command (:func:`finish_core`). Non-finite inputs or invalid dynamics
-(NaN sensors): zero torque, status INVALID_INPUT, ``Fault.SENSOR_INVALID``.
-A failed or infeasible solve with finite inputs: gravity + friction
-compensation of the current model, τ = g_i[1:5] + τ_fc (the exo carries its
-own weight, the user the backpack row, no acceleration pursued), status
-INFEASIBLE / SOLVER_FAILED, ``Fault.QP_FAILED``. Always last: the clip to
-±min(τ_max, P_max/|q̇|) (``Fault.COMMAND_CLIPPED`` when it moved a torque by
-more than ``CLIP_TOLERANCE``). The command is never NaN and never beyond
-the limits.
+over x = [q̈ (5), τ_motor (4)]; M_virt from Table IV (single / double
+stance; flight as double). Derived choices: ``− Sᵀ τ_fc`` (the
+compensation is along the motion) and the rotor inertia I_r (1.87 kg m²,
+``include_rotor_inertia``). :func:`qp_step` takes the closed-form point when
+it meets eqs. 25-27; :func:`finish_core` commands zero torque for invalid
+inputs, gravity + friction after a failed solve, and clips last. The
+derivations: docs/architecture.md, "VirtualMassQP".
 """
 
 from __future__ import annotations

@@ -3,18 +3,9 @@
     q = [backpack_pitch, joint_position]  = [θ0, LH, LK, RH, RK]   (5)
     v = [backpack_rate,  joint_velocity]                          (5)
 
-(SENSOR_PORTS of :mod:`exo_drake.ports`; the IMU pitch is θ0 of the stance
-models, positive = reclining, and the joint order is the contract's.)
-
-Sensor check: any non-finite entry of these four inputs sets
-``Fault.SENSOR_INVALID`` on ``fault``. The values are passed through
-unchanged (NaN included): downstream, :class:`StanceDynamics` then reports
-``valid=False`` and the QP / simplified controller command zero torque --
-the safe command for invalid sensors; the estimator holds its last
-estimate. Stateless, direct feedthrough.
-
-One implementation: :func:`assemble_core` (compiled); the LeafSystem and
-the fused WECC tick call it.
+Values pass through unchanged (NaN included); any non-finite entry sets
+``Fault.SENSOR_INVALID``. Stateless, direct feedthrough; one
+implementation, :func:`assemble_core`.
 """
 
 from __future__ import annotations
@@ -50,8 +41,26 @@ assemble = kernel(Tuple((C1, C1, I8))(R1, R1, R1, R1))(assemble_core)
 
 
 class SensorAssembly(LeafSystem):
-    """Input ports: joint_position (4), joint_velocity (4), backpack_pitch
-    (1), backpack_rate (1). Output ports: q (5), v (5), fault (1)."""
+    """q and v of the stance models from the sensors, and a fault bit.
+
+    .. pydrake_system::
+
+        name: SensorAssembly
+        input_ports:
+        - joint_position
+        - joint_velocity
+        - backpack_pitch
+        - backpack_rate
+        output_ports:
+        - q
+        - v
+        - fault
+
+    Inputs joint_position (4) [rad], joint_velocity (4) [rad/s],
+    backpack_pitch (1) [rad], backpack_rate (1) [rad/s]; outputs q (5)
+    [rad], v (5) [rad/s] as [θ0, LH, LK, RH, RK], fault (1, the bits as a
+    float). Stateless, direct feedthrough.
+    """
 
     def __init__(self) -> None:
         super().__init__()

@@ -1,40 +1,13 @@
 """Plausibility of the controllers' sensor inputs (not in the paper; the
-ranges are ``params.plausibility``, docs/architecture.md "Plausibility and
-robot-side limits").
+ranges are ``params.plausibility``).
 
-The LCM status decoder holds an implausible reading at its last plausible
-value (hardware/decoder.py); a controller wired directly to a station, or to
-any other source, gets the same ranges here, at its own inputs. A reading
-outside them is **rejected**: it is replaced by NaN before the controller's
-blocks see it, so the controller takes the path it takes for a non-finite
-reading (each with its fault bit, tested by the input fuzz):
-
-* joint angle beyond the joint ranges ± ``angle_margin_deg``, joint speed
-  at or beyond ``joint_speed_shutdown``, backpack pitch or rate beyond
-  ``pitch_max`` / ``pitch_rate_max``: ``Fault.SENSOR_INVALID``; both
-  controllers command their safe zero torque for that tick (the
-  invalid-input path; the decoder, which keeps the stream's history,
-  holds the last plausible value instead);
-* strain gauge beyond ±``joint_torque_max``: ``Fault.SENSOR_INVALID``; the
-  estimators hold their last estimate (eqs. 15-20 are not evaluated on it).
-  Not on a leg with a joint at its mechanical stop (the controllers'
-  joint-stop gate, :func:`~exo_drake.control.blocks.estimate_conditioning.
-  joints_at_stop`): the stop's impact is real and ignored there anyway;
-* a foot's GRF with Fz outside [``grf_vertical_min``, ``grf_vertical_max``]
-  or |Fx| > ``grf_friction_max`` max(Fz, 0) + ``grf_margin`` (both
-  components): ``Fault.GRF_INVALID``; the gait state machine holds that
-  foot's last reading.
-
-So no single implausible sample drives the command to a limit. The check is
-stateless (the decoder's gauge rate check needs the stream's history; the
-controllers' 10 Hz conditioning of the residual and the held estimate bound
-what one in-range sample can do). ``plausibility.enabled = False`` turns it
-off.
-
-One implementation: :func:`check_core` on the 18-vector of the sensor ports
-in ``exo_drake.ports.SENSOR_PORTS`` order; the fused WECC tick calls it on
-its input, the :class:`SensorPlausibility` LeafSystem (the first block of
-the multi-system controllers) through :func:`check_sensors`.
+A reading outside its range is replaced by NaN before the blocks see it,
+so the controller takes its non-finite path: joint angle, speed, backpack
+pitch or rate, strain gauge -> ``Fault.SENSOR_INVALID`` (gauges not on a leg
+at its joint stop); a foot's GRF -> ``Fault.GRF_INVALID``. Stateless (the
+LCM decoder holds its last plausible value instead). One implementation,
+:func:`check_core` on the 18-vector of ``SENSOR_PORTS``. The ranges and
+their reasons: docs/architecture.md, "Plausibility and robot-side limits".
 """
 
 from __future__ import annotations
@@ -153,6 +126,27 @@ class SensorPlausibility(LeafSystem):
     """The sensor ports in, the same ports out with every implausible entry
     NaN (module docstring), and ``fault`` (1, the bits as a float). Direct
     feedthrough, no state.
+
+    .. pydrake_system::
+
+        name: SensorPlausibility
+        input_ports:
+        - joint_position
+        - joint_velocity
+        - joint_torque_measured
+        - backpack_pitch
+        - backpack_rate
+        - grf_left
+        - grf_right
+        output_ports:
+        - joint_position
+        - joint_velocity
+        - joint_torque_measured
+        - backpack_pitch
+        - backpack_rate
+        - grf_left
+        - grf_right
+        - fault
 
     Args:
         params: ``params.plausibility``, ``params.limits``,

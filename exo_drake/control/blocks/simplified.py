@@ -1,58 +1,18 @@
 """The simplified (double-pendulum) controller of Appendix A, Fig. 13.
 
-Each leg runs independently with :class:`~exo_drake.dynamics.simplified.SimplifiedDynamics`
-(eq. 10, no backpack): a leg is in *stance* when its foot is loaded (left
-leg: LEFT_STANCE or DOUBLE_STANCE; right leg: RIGHT_STANCE or DOUBLE_STANCE;
-both legs swing in FLIGHT or for an unknown code) -- ankle pinned in stance,
-hip pinned in swing, with the IMU backpack pitch θ0 setting the absolute
-link angles. Per leg, q_leg = [hip, knee]:
+Each leg independently (eq. 10, no backpack; stance pinned at the ankle,
+swing at the hip, θ0 from the IMU), q_leg = [hip, knee]:
 
-1. Estimate (eq. 20):  τ_int = −τ_joint + b_i + g_i,  i ∈ {st, sw}.
-   The paper prints ``+ τ_joint``; with this project's EOM convention
-   ``M q̈ + b + g = τ_joint + τ_int`` (eq. 10, τ_int applied by the user)
-   the quasi-static estimate is ``τ_int = M q̈ + b + g − τ_joint`` ≈
-   ``b + g − τ_joint`` -- the sign of eq. 15 (``−Sᵀ τ_joint``). Check: a
-   swing leg held still by its motors with the user passive (q̈ = 0,
-   τ_int = 0) has τ_joint = g; the minus sign gives τ_int = 0, the printed
-   plus 2 g. The printed plus is taken as a different sign convention for
-   τ_joint in eq. 20.
-2. Virtual mass (eq. 21): q̈* = (τ_int − τ_int*) / [m_thigh, m_shank], Table IV
-   (``virtual_mass_single`` in single stance, ``virtual_mass_double`` in
-   double stance and flight -- the same choice as the WECC QP).
-3. Forward model (eq. 10), no QP: with τ_joint = τ_motor − f(q̇) − I_r q̈
-   (drive friction resists motion; the motor also accelerates its rotor,
-   ``include_rotor_inertia``, as in the WECC QP)
+1. estimate (eq. 20): τ_int = −τ_joint + b_i + g_i (the sign of eq. 15; the
+   printed ``+ τ_joint`` reads another convention for τ_joint);
+2. virtual mass (eq. 21): q̈* = (τ_int − τ_int*) / [m_thigh, m_shank];
+3. forward model, no QP: ``τ_motor = (M_i + I_r) q̈* + b_i + g_i − τ_int + τ_fc``,
+   clipped to ±min(τ_max, P_max/|q̇|) (eqs. 25-26).
 
-       τ_motor = (M_i + I_r) q̈* + b_i + g_i − τ_int + τ_fc,
-
-   τ_fc the friction compensation (eq. 11); then the clip to
-   ±min(τ_max, P_max/|q̇|) (eqs. 25-26; ``Fault.COMMAND_CLIPPED`` when it
-   bites by more than 0.01 Nm). No velocity limit (eq. 27 is part of the
-   QP, which the simplified controller does not have).
-
-Closed-loop conditioning (not in the paper; the same as the WECC
-controller's, :mod:`exo_drake.control.blocks.estimate_conditioning`): steps 2-3
-use τ_int = b_i + g_i + y with y the measured residual −τ_joint low-passed
-at ``params.conditioning.cutoff_hz`` (first order, per joint, started at
-the first sample; the residual is zero at a joint within
-``params.conditioning.joint_stop_margin_deg`` of its stop): the τ_joint -> τ_motor path of steps 1-3 has the
-per-tick gain 1 − (M_i + I_r)/m_virt, unstable with the one-tick delay
-(docs/architecture.md, "Closed-loop stability"). ``tau_int_estimate``
-stays eq. 20.
-
-Outputs: ``tau_int_estimate`` (5, backpack entry 0) is direct feedthrough
-(cached on the inputs, computed once per tick, as the WECC estimator);
-``motor_torque``, ``qdd_command`` (5, backpack 0) and ``fault`` are
-discrete state written by the periodic update at the control period.
-
-Invalid inputs: non-finite q or q̇ -> zero torque, q̈ 0, the estimate held,
-``Fault.SENSOR_INVALID``; a non-finite τ_joint -> that leg's estimate held
-(the command then uses the held estimate), ``Fault.SENSOR_INVALID``.
-
-The tick is one compiled function, :func:`simplified_step` (both legs'
-double pendulums by :func:`~exo_drake.dynamics.simplified.
-leg_dynamics_core`): :class:`SimplifiedController` calls it, and so does
-the fused simplified tick (:mod:`exo_drake.control.fused.simplified`).
+Steps 2-3 use the residual low-passed as WECC's
+(:mod:`~exo_drake.control.blocks.estimate_conditioning`). Invalid q or q̇:
+zero torque, ``SENSOR_INVALID``. One implementation,
+:func:`simplified_step` (on :func:`~exo_drake.dynamics.simplified.leg_dynamics_core`).
 """
 
 from __future__ import annotations
@@ -203,6 +163,22 @@ simplified_tick = kernel(
 
 class SimplifiedController(LeafSystem):
     """Appendix A controller: eq. 20 estimate, eq. 21, eq. 10 forward model.
+
+    .. pydrake_system::
+
+        name: SimplifiedController
+        input_ports:
+        - q
+        - v
+        - joint_torque_measured
+        - gait_state
+        - tau_int_desired
+        - tau_friction
+        output_ports:
+        - tau_int_estimate
+        - motor_torque
+        - qdd_command
+        - fault
 
     Input ports:
         q (5), v (5): [θ0, LH, LK, RH, RK] and rates.

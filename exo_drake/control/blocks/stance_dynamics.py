@@ -1,40 +1,12 @@
 """GRF-ratio blending: the dynamics of the current gait state, once per tick.
 
-From q, q̇, the gait state and α (eq. 8) this system outputs, as ONE
-abstract value (a :class:`TickDynamics`), everything the interaction-torque
-estimator (eqs. 15-19) and the virtual-mass QP (eq. 24) need:
-
-* ``ls``, ``rs``: left- and right-stance dynamics (eq. 1, M, b, g);
-* ``J_r_ls``, ``J_l_rs``: the free-ankle Jacobians of eqs. 16 / 17 (right
-  ankle in the left-stance model, left ankle in the right-stance model);
-* ``current``: the dynamics of the current state --
-  LEFT_STANCE -> ``ls``; RIGHT_STANCE -> ``rs``; DOUBLE_STANCE -> the blend
-  ``α X_ls + (1 − α) X_rs`` of eqs. 4-7 (X ∈ {M, b, g});
-  FLIGHT -> the same blend at the α the gait state machine holds in flight.
-  The paper neither estimates nor controls in flight ("during walking the
-  flight state never occurs", Fig. 2); blending at the held α keeps the
-  model the controller resumes with continuous through a brief unloading.
-* ``gait_state``, ``alpha`` (the α actually used: 1 in left stance, 0 in
-  right stance, the clipped input otherwise) and ``valid``.
-
-Computed once per tick: the output port is Drake-cached with only the input
-ports as prerequisites (``all_input_ports_ticket``), so every reader in the
-same tick (the estimator and the QP) gets the same object and the plant
-computation (both stance models and both Jacobians in one pass of the
-compiled planar recursion, as :meth:`WholeBodyDynamics.stance_all`) runs
-once per change of the inputs -- in a
-controller Diagram that is once per control period, when the periodic
-updates of the estimator and the QP evaluate it. Nothing here has state.
-
-Invalid inputs: a non-finite q or q̇ (or a non-finite α in double stance or
-flight) gives ``valid=False`` with NaN-filled arrays, without calling the
-plant; consumers must check ``valid`` (the estimator holds its last
-estimate, the QP commands zero torque). An unknown gait-state code is
-treated as FLIGHT.
-
-One implementation: :func:`tick_dynamics_core` (compiled) on the
-:class:`~exo_drake.dynamics.kernels.PlanarModel` of a
-:class:`WholeBodyDynamics`; the LeafSystem and the fused WECC tick call it.
+From q, q̇, the gait state and α (eq. 8), ONE abstract :class:`TickDynamics`:
+``ls``, ``rs`` (eq. 1: M, b, g), the free-ankle Jacobians ``J_r_ls``,
+``J_l_rs`` (eqs. 16-17), ``current`` (the stance model, or in double stance
+and flight the blend ``α X_ls + (1 − α) X_rs`` of eqs. 4-7), ``alpha`` as
+used and ``valid``. Cached on the input ports only, so the estimator and the
+QP share one evaluation per tick. Non-finite inputs give ``valid=False``
+with NaN arrays. One implementation, :func:`tick_dynamics_core`.
 """
 
 from __future__ import annotations
@@ -160,6 +132,17 @@ def compute_tick_dynamics(wbd: WholeBodyDynamics, q, v, gait_code: float,
 
 class StanceDynamics(LeafSystem):
     """Dynamics of the current gait state (eqs. 1, 4-7, 16-17), once per tick.
+
+    .. pydrake_system::
+
+        name: StanceDynamics
+        input_ports:
+        - q
+        - v
+        - gait_state
+        - alpha
+        output_ports:
+        - dynamics
 
     Input ports:
         q (5): [θ0, LH, LK, RH, RK] [rad].

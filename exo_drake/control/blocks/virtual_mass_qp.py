@@ -1,24 +1,12 @@
 """Virtual-mass controller (eq. 21) and the constrained QP (eqs. 22-27):
 one tick, and the LeafSystem that runs it.
 
-:class:`VirtualMassController` owns the QP formulation built once
-(:class:`~exo_drake.control.blocks.qp_formulation.VirtualMassQpSolver`, or any
-solver with its interface) and runs one tick: the compiled step
-:func:`~exo_drake.control.blocks.qp_problem.qp_step` (problem of eqs. 21, 24-27,
-closed-form point, safe zero command for invalid inputs), the solver only
-when the closed-form point is not the solution, then the compiled
-safe-command policy and final clip
-(:func:`~exo_drake.control.blocks.qp_problem.finish_core`). The LeafSystem
-:class:`VirtualMassQP` of the multi-system Diagram and the fused WECC tick
-both call :meth:`VirtualMassController.complete` on the compiled step's
-output (dairlib's ``OperationalSpaceControl`` owning its
-``InverseDynamicsQp``). The equations, sign choices and the safe command:
-:mod:`exo_drake.control.blocks.qp_problem`; the solvers:
-:mod:`exo_drake.control.blocks.qp_formulation`.
-
-Outputs of the LeafSystem are discrete state, written by the periodic
-update at the control period (zero-order hold of the command between
-ticks).
+:class:`VirtualMassController` owns the formulation built once
+(:class:`~exo_drake.control.blocks.qp_formulation.VirtualMassQpSolver`) and
+completes a tick from the compiled :func:`~exo_drake.control.blocks.qp_problem.qp_step`:
+the solver only when the closed-form point is not the solution, then
+:func:`~exo_drake.control.blocks.qp_problem.finish_core`. The LeafSystem and
+the fused WECC tick both call :meth:`VirtualMassController.complete`.
 """
 
 from __future__ import annotations
@@ -156,6 +144,22 @@ def dynamics_args(dyn) -> tuple:
 
 class VirtualMassQP(LeafSystem):
     """Eq. 21 and the QP of eqs. 22-27 -> motor torque (see module doc).
+
+    .. pydrake_system::
+
+        name: VirtualMassQP
+        input_ports:
+        - dynamics
+        - tau_int_estimate
+        - tau_int_desired
+        - v
+        - tau_friction
+        output_ports:
+        - motor_torque
+        - qdd_command
+        - qdd_desired
+        - solver_status
+        - fault
 
     Input ports:
         dynamics (abstract): :class:`TickDynamics` (current M, b, g, state).

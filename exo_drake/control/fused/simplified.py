@@ -1,40 +1,13 @@
 """The whole simplified controller tick (Appendix A, Fig. 13) in ONE
 LeafSystem, as :mod:`exo_drake.control.fused.wecc` is for WECC.
 
-The multi-system simplified Diagram (:func:`exo_drake.control.diagrams.
-make_simplified_controller`, ``form="diagram"``) is the reference
-structure: sensor plausibility, sensor assembly, the gait state machine,
-the haptic reference, friction compensation, the controller of
-:mod:`exo_drake.control.blocks.simplified` and the fault OR, each a LeafSystem
-with its own Python callbacks per tick. ``SimplifiedTick`` runs the same
-blocks in one periodic discrete update, one compiled kernel
-(:func:`simplified_update_core`) that calls the blocks' compiled step
-functions -- the very functions their LeafSystems call -- in the order and
-with the timing the Diagram wires them:
-
-0. sensor plausibility (:func:`~exo_drake.control.blocks.sensor_plausibility.
-   check_core`: an implausible reading becomes NaN);
-1. sensor assembly (:func:`~exo_drake.control.blocks.sensor_assembly.
-   assemble_core`): q, q̇, the sensor fault bit;
-2. friction compensation (eq. 11, :func:`~exo_drake.control.blocks.friction.
-   friction_core`) of this tick's q̇;
-3. the controller (eqs. 20, 21, 10, :func:`~exo_drake.control.blocks.simplified.
-   simplified_step`) with the gait state and τ_int* held from the last
-   tick;
-4. the gait state machine (:func:`~exo_drake.control.blocks.gait_state_machine.
-   gait_step`) on this tick's GRFs -> the held gait state, α, γ;
-5. the haptic reference (eq. 28, :func:`~exo_drake.control.
-   haptic_reference.haptic_step`) on this tick's q, q̇ and the held gait
-   state -> the held τ_int*.
-
-Steps 0-3 are also the Diagram's direct-feedthrough estimate
-(:func:`simplified_feedthrough`). The discrete state is the union of the
-multi-system Diagram's discrete states (:func:`state_layout`); its first
-block is the held outputs (a Demultiplexer splits them off in the
-Diagram). ``tau_int_estimate`` and ``fault`` (the OR of the plausibility,
-assembly, held gait and held controller faults, as FaultOr) are direct
-feedthrough. ``tests/test_simplified_tick.py`` runs both forms over a
-recorded walking stream with faults and requires equal outputs.
+:func:`simplified_update_core` calls the blocks' compiled steps in the
+Diagram's order and timing: 0. plausibility, 1. assembly, 2. friction (eq.
+11), 3. the controller (eqs. 20, 21, 10) with the held gait state and τ_int*,
+4. the gait state machine, 5. the haptic reference (eq. 28). Steps 0-3 are
+the direct-feedthrough estimate (:func:`simplified_feedthrough`); the state
+is the union of the Diagram's (:func:`state_layout`). Both forms give equal
+outputs (tests/test_simplified_tick.py).
 """
 
 from __future__ import annotations

@@ -69,6 +69,16 @@ def hold_gait_core(new, mem, at):
 class FusedTick(LeafSystem):
     """A controller tick in one LeafSystem (module docstring).
 
+    .. pydrake_system::
+
+        name: FusedTick
+        input_ports:
+        - sensors
+        output_ports:
+        - state
+        - tau_int_estimate
+        - fault
+
     Args:
         config: the blocks' configuration the kernels take.
         period: the control period [s].

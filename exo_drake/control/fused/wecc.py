@@ -1,52 +1,14 @@
 """The whole WECC controller tick in ONE LeafSystem (the form that runs).
 
-The multi-system WECC Diagram (:func:`exo_drake.control.diagrams.
-make_wecc_controller`, ``form="diagram"``) is the reference structure: one
-LeafSystem per block of Fig. 4. In pydrake every one of them costs Python
-call overhead per tick (each periodic update, each output calculation and
-each port evaluation crosses the C++/Python boundary): a Diagram of that
-shape with empty callbacks already costs about 100 µs per tick on the
-2-core bench machine. ``WeccTick`` runs the same blocks in one periodic
-discrete update: one compiled kernel, :func:`wecc_update_core`, that calls
-the blocks' compiled step functions -- the very functions their LeafSystems
-call -- in the order and with the timing the Diagram wires them:
-
-0. sensor plausibility (:func:`~exo_drake.control.blocks.sensor_plausibility.
-   check_core`: an implausible reading becomes NaN);
-1. sensor assembly (:func:`~exo_drake.control.blocks.sensor_assembly.
-   assemble_core`): q, q̇, the sensor fault bit;
-2. stance dynamics (:func:`~exo_drake.control.blocks.stance_dynamics.
-   tick_dynamics_core`) at the gait state and α held from the last tick;
-3. the q̈ of the inertial term: the QP's command held from the last tick
-   (inertia "commanded") or the measured-acceleration estimate
-   (:func:`~exo_drake.control.blocks.acceleration.acceleration_step`, "measured");
-4. the interaction-torque estimate (:func:`~exo_drake.control.blocks.estimator.
-   estimate_core`) with the held γ and the held estimate;
-5. its conditioning for the QP (:func:`~exo_drake.control.
-   estimate_conditioning.condition_step`);
-6. friction compensation (:func:`~exo_drake.control.blocks.friction.
-   friction_core`);
-7. the virtual-mass QP (:func:`~exo_drake.control.blocks.qp_problem.qp_step`, then
-   :meth:`~exo_drake.control.blocks.virtual_mass_qp.VirtualMassController.
-   complete` in Python: the solver only when a limit is active) with τ_int*
-   held from the last tick;
-8. the gait state machine (:func:`~exo_drake.control.blocks.gait_state_machine.
-   gait_step`) on this tick's GRFs -> the held gait state, α, γ;
-9. the haptic reference (:func:`~exo_drake.control.blocks.haptic_reference.
-   haptic_step`) on this tick's q, q̇ and the held gait state -> the held
-   τ_int*.
-
-Steps 1-4 are the Diagram's direct-feedthrough sensor path
-(:func:`wecc_feedthrough_core`), 5-9 its periodic updates. The discrete
-state is the union of the multi-system Diagram's discrete states
-(:func:`state_layout`). Outputs: the command, q̈, gait state, α, γ and
-τ_int* are that state (zero-order hold, split off by a Demultiplexer in the
-Diagram);
-``tau_int_estimate`` and ``fault`` are direct feedthrough of the inputs and
-the state, as in the multi-system Diagram (one cache entry; a reader after
-the update recomputes them with the new gait state, exactly like the
-Diagram does). ``tests/test_wecc_tick.py`` runs both forms over a recorded
-walking stream with faults and requires equal outputs.
+:func:`wecc_update_core` calls the blocks' compiled steps in the Diagram's
+order and timing: 0. plausibility, 1. assembly, 2. stance dynamics at the
+held gait state and α, 3. q̈ of the inertial term, 4. the estimate (eqs.
+15-19), 5. its conditioning, 6. friction (eq. 11), 7. the QP (eqs. 21-27,
+the solver only when a limit is active) with the held τ_int*, 8. the gait
+state machine, 9. the haptic reference. Steps 1-4 are the direct-feedthrough
+path (:func:`wecc_feedthrough_core`); the state is the union of the
+Diagram's (:func:`state_layout`). Both forms give equal outputs
+(tests/test_wecc_tick.py); why one system: docs/history.md.
 """
 
 from __future__ import annotations
