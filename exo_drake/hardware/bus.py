@@ -1,20 +1,11 @@
 """The LCM bus the loops use: ``DrakeLcm`` in process, the ``lcm`` package
 on a network.
 
-The loops (:mod:`~exo_drake.hardware.driven_loop`,
-:mod:`~exo_drake.hardware.robot_loop`) need three calls of
-``DrakeLcmInterface``: ``Publish(channel, data)``, ``Subscribe(channel,
-handler)`` and ``HandleSubscriptions(timeout_millis)``, and every message
-received between two ``HandleSubscriptions`` calls. ``DrakeLcm`` keeps, on
-a ``udpm://`` bus, only the first message per subscription between two
-calls (Drake's ``DrakeSubscriptionInterface`` queue capacity defaults to
-1, and pydrake's ``Subscribe`` returns no handle to raise it: publishing
-five messages before one ``HandleSubscriptions`` delivers one,
-tests/test_hardware_bus.py), so a status received while a tick runs would
-be lost. On ``memq://`` it delivers all of them. :func:`open_bus` therefore
-gives a ``DrakeLcm`` for ``memq://`` and, for a network URL,
-:class:`LcmBus`: the same three calls over the ``lcm`` package's ``LCM``
-(the C library Drake wraps) with a deep subscription queue.
+The loops need ``Publish``, ``Subscribe``, ``HandleSubscriptions`` and every
+message between two handle calls; on ``udpm://`` ``DrakeLcm`` keeps one per
+subscription (queue capacity 1, tests/test_hardware_bus.py). :func:`open_bus`
+gives ``DrakeLcm`` for ``memq://`` and :class:`LcmBus` (the ``lcm`` package,
+a deep queue) for a network URL.
 """
 
 from __future__ import annotations

@@ -1,75 +1,24 @@
 """StatusDecoder: validate every ``exo_status`` LCM message and expose the
 sensor ports of the simulated station (``exo_drake.ports.SENSOR_PORTS``).
 
-This is the hardware half of the port contract: the controller Diagram reads
-the same port names and sizes from this system as from the simulated
-station, so it runs unchanged on the real exo (paper Section II-A: the X2's
-PC runs the controller at 333 Hz; here the drives' bridge speaks LCM).
+At each tick the message on ``lcm_status`` (fixed by the LCM-driven loop) is
+either no news (byte-identical) or checked:
 
-At each control tick the decoder looks at the message on its input
-``lcm_status``, fixed there by the LCM-driven loop
-(:mod:`~exo_drake.hardware.driven_loop`: the status being answered). A
-message it has already seen (byte-identical) is "no news" (the ticks of
-lost statuses). A new message goes through three checks.
+1. **well-formed** (decoded, 4 joints, declared sizes, finite) else rejected:
+   ``STATUS_INVALID``, zero torque, outputs held;
+2. **in the stream** (:mod:`~exo_drake.hardware.stream`): ``OLD`` rejected, a
+   ``JUMP`` held (``STATUS_RESYNC``) until ``resync_count`` consistent messages
+   make a new stream;
+3. **plausible** per element (``params.plausibility``; gauges also by rate):
+   an implausible element is held (``SENSOR_INVALID`` / ``GRF_INVALID``), and
+   stale after the watchdog timeout; a gauge on a leg at its joint stop is
+   held fresh, without a fault.
 
-1. **Well-formed**, else rejected (``Fault.STATUS_INVALID``, zero torque
-   at that tick, outputs hold the last accepted values): it decoded (see
-   :mod:`exo_drake.hardware.serializer`) and is an ``exo_status``;
-   ``num_joints == 4`` and every array has its declared size (4 per joint
-   array, 2 per GRF); every number used is finite (``grf_*[0]`` is neither
-   used nor checked when ``has_horizontal_grf`` is false: FSR insoles give
-   only Fz, and the decoder then outputs Fx = 0).
-2. **In the stream** (:mod:`exo_drake.hardware.stream`): its sequence and
-   clock continue those of the last accepted status. A duplicate or a late
-   status (``OLD``) is rejected as above. A **jump** of the sequence or the
-   clock (a corrupted header, a replayed message, a restarted bridge) is
-   not accepted but held like a lost status (``Fault.STATUS_RESYNC``, not
-   blocking): the outputs keep the last accepted values, the watchdog runs
-   on. Jump messages that continue *each other* for ``resync_count``
-   messages (default 3) are a new stream, taken at the last of them; an
-   accepted status of the old stream drops the candidate. So no single
-   message can lock the decoder out, and a restarted bridge is taken over
-   after 3 statuses, before the watchdog (3 periods) goes stale.
-3. **Plausible**, element by element, with the ranges of
-   ``params.plausibility`` (:class:`~exo_drake.config.params.Plausibility`): joint
-   angles within the joint ranges + 5 deg; ``|joint speed| < 4.5 rad/s``;
-   strain gauges within +-100 Nm and changing by at most 2e4 Nm/s times the
-   time since that gauge's last accepted reading (60 Nm a period, more
-   after held readings, so a real step is believed a tick or two late and
-   a one-sample spike never); ``|pitch| <= 1.2 rad``, ``|pitch rate| <=
-   4 rad/s``; per foot ``-50 <= Fz <= 3400 N`` and ``|Fx| <= Fz + 50 N``
-   (the friction cone). An implausible element keeps its last accepted
-   value (``Fault.SENSOR_INVALID`` for joints and IMU, ``Fault.GRF_INVALID``
-   for a foot's force, both components), the rest of the message is
-   accepted and the command is what the controller computes from the held
-   value -- never driven to a limit by one sample. One exception: a gauge
-   reading out of range or rate on a leg with a joint at its mechanical
-   stop (the plausible angle within ``conditioning.joint_stop_margin_deg``
-   of ``limits``, as the controllers' joint-stop gate,
-   :func:`~exo_drake.control.blocks.estimate_conditioning.joint_stop_bounds`) is
-   the stop's impact, real physics that the controllers ignore there
-   anyway: it is held as well, but fresh and without a fault bit (an
-   end-stop impact holds the knee gauge above 100 Nm for 15-25 ms, which
-   would otherwise go stale and zero the torque at every heel strike). An element held for the
-   watchdog timeout (its third implausible reading in a row, or one never
-   plausible) is stale: ``Fault.STATUS_STALE``, zero torque, until a
-   plausible reading arrives.
-
-Watchdog: ``Fault.STATUS_STALE`` is set at the first tick at which no
-message has been accepted for ``timeout`` seconds (default 3 control
-periods, so two missed messages are tolerated and the third zeroes the
-torque), and before the first accepted message. ``Fault.DISABLED`` is set
-while the last accepted message had ``enable == False`` (dead-man released).
-``valid`` = 1 only when the status and every element are fresh, the latest
-message was not rejected and enable is set; the
-:class:`~exo_drake.hardware.encoder.CommandEncoder` sends zero torque
-otherwise. The first fresh, valid message clears STATUS_STALE and
-STATUS_INVALID at the tick that sees it; there is no hold-off.
-
-Timing uses the context time of the controller Diagram, which the
-LCM-driven loop advances by the robot's clock (``utime``), one tick per
-robot period; the accepted message's ``utime`` is also passed through on
-``status_utime``.
+``STATUS_STALE`` after ``timeout`` (3 periods) without an accepted message;
+``DISABLED`` while ``enable`` is false; ``valid`` = 1 only when all is fresh
+and enabled. Time is the Diagram's context time (the robot's clock). The
+ranges and their reasons: docs/architecture.md, "Plausibility and
+robot-side limits".
 """
 
 from __future__ import annotations

@@ -1,33 +1,12 @@
 """DiagnosticsEncoder: the controller's diagnostics of a tick -> one
-``exo_diagnostics`` LCM message (the bench channel ``EXO_DIAGNOSTICS``).
+``exo_diagnostics`` LCM message (``EXO_DIAGNOSTICS``).
 
-Beside the :class:`~exo_drake.hardware.encoder.CommandEncoder` in the
-hardware Diagram (:func:`~exo_drake.hardware.interface.
-make_hardware_diagram`): it reads the controller's diagnostic outputs
-(``exo_drake.ports.DIAGNOSTIC_PORTS``: the interaction torque estimate
-tau_int (eqs. 15/24), its filtered target, the accelerations pursued (eq.
-13), the gait state (Fig. 2), alpha (eq. 8), gamma (eq. 18), the fault
-output) and the ``exo_command`` of the same tick, and copies them into one
-message. The diagram feeds it the controller's outputs through a
-:class:`~exo_drake.hardware.tick_sampler.TickSampler`, so tick k's message
-carries the values the project's logs record at t_k (``hardware --log``,
-``replay``, the simulation's log.npz): what the controller's updates at
-t_k computed with -- the estimate and the fault output of status k, and
-the states in effect at t_k (gait state, alpha, gamma, the accelerations
-of the previous tick's QP) -- beside command k, the result of those
-updates. Evaluated after the updates instead, the direct-feedthrough
-estimate would mix status k with the states of t_k's updates, a value the
-controller never used. The message's ``utime``, ``status_sequence``, ``motor_torque``,
-``controller_mode`` and ``fault_bits`` are the command's, so a diagnostics
-message and the command it explains are matched by ``utime`` (or
-``status_sequence``). Nothing is computed here but the copy and
-``qp_failed`` (the fault output has ``Fault.QP_FAILED``).
-
-A gait state or a fault output that is not a non-negative integer (not
-a valid code or bit mask: the encoder then sets ``SENSOR_INVALID`` in the
-command) is written as -1; floats are copied as they are (NaN included:
-it is what the controller computed). Stateless: the message is computed
-when the loop evaluates the output.
+Copies ``DIAGNOSTIC_PORTS`` (τ_int estimate, its target, q̈, gait state, α, γ,
+fault), taken through a :class:`~exo_drake.hardware.tick_sampler.TickSampler`
+so tick k's message holds what the updates at t_k used, and the same tick's
+``exo_command`` (its ``utime``, ``status_sequence``, torque, mode and fault
+bits, to match the two). An invalid gait state or fault code is written as
+-1; floats as they are. Stateless.
 """
 
 from __future__ import annotations
@@ -58,7 +37,23 @@ class DiagnosticsEncoder(LeafSystem):
     """Inputs ``DIAGNOSTIC_INPUTS`` (vector ports of the controller's
     diagnostic outputs, same names and sizes) and ``lcm_command``
     (abstract ``exo_command`` of the tick); abstract output
-    ``lcm_diagnostics`` (``exo_diagnostics``; module doc)."""
+    ``lcm_diagnostics`` (``exo_diagnostics``; module doc).
+
+    .. pydrake_system::
+
+        name: DiagnosticsEncoder
+        input_ports:
+        - tau_int_estimate
+        - tau_int_desired
+        - qdd_command
+        - gait_state
+        - alpha
+        - gamma
+        - fault
+        - lcm_command
+        output_ports:
+        - lcm_diagnostics
+    """
 
     def __init__(self) -> None:
         super().__init__()

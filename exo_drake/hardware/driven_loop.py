@@ -1,75 +1,21 @@
 """The LCM-driven controller loop: every status answered once, at once.
 
-dairlib's ``LcmDrivenLoop`` pattern, and what a CANopen master's cycle
-does: the controller Diagram (:func:`~exo_drake.hardware.interface.
-make_hardware_diagram`, or :func:`~exo_drake.runs.lockstep.
-make_controller_side` with its tick sampler) has no clock of its own. For
-each received ``exo_status`` the loop
-
-1. decodes the bytes (never raising, :func:`~exo_drake.hardware.serializer.
-   decode_message`) and fixes the message on the Diagram's ``lcm_status``
-   input (dairlib's "lcm_parser" input);
-2. advances the Diagram to the status's tick ``t_k = k h`` (h = control
-   period): the :class:`~exo_drake.hardware.decoder.StatusDecoder` takes
-   the status in its update at ``t_k``, the controller's periodic updates
-   at ``t_k`` compute from it;
-3. publishes the encoder's ``lcm_command`` right away (no publisher
-   system, no offset): its ``status_sequence`` names the status, its
-   ``utime`` is ``t_k``.
-
-So every status gets exactly one command and the loop delay is one tick by
-construction, whatever the scheduling of the two processes. The same loop
-runs ``exo-drake hardware`` (:meth:`ControllerLoop.run`, waiting on
-``DrakeLcm.HandleSubscriptions``), the lockstep run (the robot and this
-loop on one ``memq://`` bus, :mod:`~exo_drake.runs.lockstep`) and
-``exo-drake replay`` (the statuses of a log fed to
-:meth:`ControllerLoop.handle_status` in file order), so a replay computes
-the online commands exactly.
-
-**The controller clock is the robot's** (``exo_status.sequence`` and
-``utime``). The first status is tick 0 (context time 0). A later status is
-classified against the last status the decoder *accepted* (sequence
-``s_ref``, clock ``u_ref``, tick ``k_ref``) by the one stream rule of
-:mod:`~exo_drake.hardware.stream`; with ``k_now`` the last tick run, a
-status that continues the stream ``d = s - s_ref`` sequence numbers on is
-tick::
+dairlib's ``LcmDrivenLoop`` pattern: the controller Diagram has no clock of
+its own. For each ``exo_status`` the loop decodes it (never raising), fixes
+it on ``lcm_status``, advances the Diagram to the status's tick t_k = k h and
+publishes ``lcm_command`` at once (``status_sequence`` names the status,
+``utime`` = t_k): one command per status, a loop delay of one tick. The
+controller clock is the robot's: against the last accepted status (sequence
+s_ref, tick k_ref) a status d sequence numbers on is tick::
 
     k = max(k_now + 1, k_ref + min(d, max_gap))
 
-A status one robot period after the last one is the next tick; after a
-lost status (``d = 2``) the Diagram runs two ticks, the first with no news
-(the decoder holds, as a directly wired controller's inputs would); jitter
-of the robot's stamps changes nothing. ``max_gap`` (default the decoder's
-timeout in periods + 1, 4 by default) bounds the ticks run for one status:
-after a longer silence the controller's clock falls behind the robot's by
-the rest (the decoder was stale by then anyway). The robot's clock rate
-does not matter (clock drift): the loop counts the robot's periods, not its
-own. A status whose sequence or clock **jumped** (a corrupted header, a
-replayed message, a restarted bridge) is tick ``k_now + 1``: the decoder
-holds it (``STATUS_RESYNC``) or, once the new stream has been consistent
-for a few messages, takes it, and the answer is the command computed from
-what the decoder holds.
-
-No tick and no command for a message that does not decode as an
-``exo_status`` (garbage on the channel), nor for a duplicate or a late
-status overtaken by newer ones (up to ``max_gap`` sequence numbers back,
-clock agreeing): the decoder would reject it, and answering it would name
-an old status. Counted in :attr:`ControllerLoop.num_ignored`. Every other
-status ticks, also one the decoder rejects (NaN, wrong sizes): it is
-answered by a zero command with ``STATUS_INVALID``.
-Statuses received while a tick runs wait in the inbox and are answered in
-order (each late; the robot's gate refuses answers older than its
-``max_status_lag``).
-
-**Watchdog** (a timer, only for this): when no status has ticked for
-``watchdog`` seconds of the loop's clock (default the decoder's timeout,
-3 control periods; a robot whose statuses come slower, e.g. a simulation
-that cannot keep real time, needs a longer one), the loop publishes :func:`~exo_drake.hardware.encoder.
-off_command` (zero torque, enable false, ``STATUS_STALE``, naming the last
-accepted status, ``utime`` of the last tick: the controller clock stopped
-with the robot's), then one per period while the silence lasts. It does
-not touch the Diagram, so it changes no later command: a replay, which has
-no timer, still computes every tick's command exactly.
+a jumped one is k_now + 1 (:mod:`~exo_drake.hardware.stream`). Undecodable,
+duplicate and overtaken statuses get no tick (:attr:`ControllerLoop.num_ignored`).
+The watchdog publishes :func:`~exo_drake.hardware.encoder.off_command` after
+``watchdog`` s of silence without touching the Diagram, so ``exo-drake
+replay`` computes the online commands exactly. In full: docs/architecture.md,
+"The LCM-driven loop".
 """
 
 from __future__ import annotations

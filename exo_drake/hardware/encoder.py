@@ -1,28 +1,12 @@
 """CommandEncoder: the controller's motor torque -> ``exo_command`` message.
 
-Last line of defence on the controller side (the robot side must check
-again, LCM is unauthenticated):
-
-- torque is sent only while ``valid`` is 1 -- the
-  :class:`~exo_drake.hardware.decoder.StatusDecoder`'s "fresh, valid status
-  and dead-man pressed" -- and ``status_fault`` carries none of
-  STATUS_STALE / STATUS_INVALID / DISABLED; otherwise all four torques are
-  exactly zero, ``enable`` is false and ``controller_mode`` is OFF;
-- each torque is clipped to ``+-params.limits.torque_max`` (eq. 25 bound,
-  80 Nm default) and a NaN/inf torque becomes 0; either sets
-  ``Fault.COMMAND_CLIPPED`` in ``fault_bits`` (only while enabled);
-- ``fault_bits`` = status fault | controller fault | COMMAND_CLIPPED. A
-  fault input that is not a finite non-negative integer-valued number
-  disables the command and adds ``Fault.SENSOR_INVALID``.
-
-Message fields: ``utime`` = context time of the controller Diagram in us
-(the controller clock: the tick of the status being answered,
-:mod:`~exo_drake.hardware.driven_loop`), ``status_sequence`` = sequence of
-the last accepted status (-1 before the first), ``controller_mode`` =
-:class:`ControllerMode`. :func:`off_command` is the zero-torque message
-(also what the loop's watchdog sends when statuses stop).
-
-The ``controller_fault`` input is optional: unconnected means no fault.
+The controller side's last line of defence: torque is sent only while
+``valid`` is 1 and ``status_fault`` has none of STATUS_STALE, STATUS_INVALID,
+DISABLED (else zero, ``enable`` false, mode OFF); each torque clipped to
+±``params.limits.torque_max`` and NaN -> 0 (``COMMAND_CLIPPED``);
+``fault_bits`` = status | controller | clip faults. ``utime`` is the
+controller clock, ``status_sequence`` the last accepted status (-1 before).
+:func:`off_command` is the zero-torque message.
 """
 
 from __future__ import annotations
@@ -82,7 +66,21 @@ class CommandEncoder(LeafSystem):
     """Inputs ``motor_torque`` (4), ``controller_fault`` (1, optional),
     ``status_fault`` (1), ``valid`` (1), ``status_sequence`` (1),
     ``status_utime`` (1); abstract output ``lcm_command`` (``exo_command``).
-    Stateless: the message is computed when the publisher evaluates it."""
+    Stateless: the message is computed when the publisher evaluates it.
+
+    .. pydrake_system::
+
+        name: CommandEncoder
+        input_ports:
+        - motor_torque
+        - controller_fault (optional)
+        - status_fault
+        - valid
+        - status_sequence
+        - status_utime
+        output_ports:
+        - lcm_command
+    """
 
     def __init__(self, params: ExoParams, *,
                  controller_mode: ControllerMode = ControllerMode.TRANSPARENT

@@ -1,22 +1,14 @@
-"""The LCM hardware interface: the same ports as the simulated station.
+"""The LCM hardware interface: the same ports as the simulated station
+(Drake's ``examples/hardware_sim`` pattern)::
 
-In the pattern of Drake's ``examples/hardware_sim`` (``MakeHardwareStation``
-with ``hardware=True``): the real exo is replaced by a Diagram whose output
-and input ports have the station's names, so the controller Diagram is
-identical in simulation and on hardware::
+    lcm_status -> StatusDecoder -> SENSOR_PORTS, enable, status_fault, valid,
+                                   status_sequence, status_utime, has_horizontal_grf
+    motor_torque, controller_fault -> CommandEncoder -> lcm_command
 
-    lcm_status (input: the received exo_status, or an UndecodableMessage)
-      -> StatusDecoder -> SENSOR_PORTS, enable, status_fault, valid,
-                          status_sequence, status_utime, has_horizontal_grf
-    motor_torque, controller_fault -> CommandEncoder -> lcm_command (output)
-
-The Diagram itself does no LCM I/O: the LCM-driven loop
-(:class:`~exo_drake.hardware.driven_loop.ControllerLoop`, dairlib's
-``LcmDrivenLoop`` pattern) receives each status, fixes it on ``lcm_status``,
-advances the Diagram to the status's tick and publishes ``lcm_command`` at
-once -- one command per status. LCM is unauthenticated: anyone on the bus
-can publish a status or a command, so the robot-side bridge must keep its
-own enable/dead-man check, torque limit and command watchdog.
+No LCM I/O here: the LCM-driven loop
+(:class:`~exo_drake.hardware.driven_loop.ControllerLoop`) fixes each status
+and publishes the command. The robot-side bridge keeps its own checks
+(:mod:`~exo_drake.hardware.robot_safety`).
 """
 
 from __future__ import annotations

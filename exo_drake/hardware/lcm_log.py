@@ -1,33 +1,11 @@
 """LCM event logs of the exo channels: record in-process, read for replay.
 
-The files are ordinary LCM event logs (``lcm.EventLog``), the format of
-``lcm-logger`` (shipped by the ``lcm`` pip package as
-``<venv>/bin/lcm-logger``). On a real bus, record both sides' channels
-with, e.g.::
-
-    lcm-logger --lcm-url="udpm://239.255.76.67:7667?ttl=0" \\
-        --channel="EXO_STATUS|EXO_COMMAND" exo.lcmlog
-
-(event timestamps are then the logger's wall clock at reception). In one
-process -- the lockstep run over ``memq://``, where no ``lcm-logger`` can
-listen -- :class:`LcmLogRecorder` subscribes to the channels on the shared
-``DrakeLcm`` and writes the same format, with every event stamped with its
-message's own ``utime`` (the publisher's clock when it was sent; both
-``exo_status`` and ``exo_command`` start with it), so the log is
-deterministic. :func:`read_events` returns the events of a log, from either
-source; :func:`read_log` also says what it skipped.
-
-Reading is done here, not with ``lcm.EventLog``, because that reader stops
-at the first corrupt event header as if the file ended there (a log with
-garbage in the middle reads as its first half, silently). The format
-(lcm's ``eventlog.c``) is a sequence of events, each a 28-byte big-endian
-header -- sync word ``0xEDA1DA01``, int64 event number, int64 timestamp
-[us], int32 channel length, int32 data length -- then the channel name and
-the data. An event whose header is not plausible (no sync word, a channel
-length outside 1..``MAX_CHANNEL``, a channel name that is not printable
-ASCII, data running past the end of the file) starts a corrupt region,
-which is skipped up to the next sync word that begins a plausible event;
-the regions and their bytes are counted.
+Ordinary ``lcm.EventLog`` files (``lcm-logger``'s format). In one process
+(lockstep over ``memq://``) :class:`LcmLogRecorder` writes them, each event
+stamped with its message's ``utime`` (deterministic). :func:`read_events` /
+:func:`read_log` read them here, not with ``lcm.EventLog`` (which stops at
+the first corrupt header): a corrupt region is skipped to the next plausible
+28-byte header (sync word ``0xEDA1DA01``) and counted.
 """
 
 from __future__ import annotations

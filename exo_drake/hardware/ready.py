@@ -1,22 +1,11 @@
-"""The ready handshake of the two sides of the LCM loop (channel
-``EXO_READY``, message ``exo_ready``).
+"""The ready handshake of the two sides of the LCM loop (``EXO_READY``,
+``exo_ready``).
 
-Each side says when it can take part, so neither streams into nothing:
-
-* the controller (``exo-drake hardware``) is ready once its controller
-  Diagram has computed one tick on a throwaway copy (:func:`warm_up`: the
-  compiled kernels loaded, the first tick's one-off costs paid before any
-  status waits for it); it prints ``ready`` and publishes ``exo_ready``
-  (role ``controller``) then, and every ``HEARTBEAT_S`` until the first
-  status arrives (:class:`Heartbeat`), so a robot started later hears it;
-* the robot (``exo-drake sim-hardware``; a drives' bridge the same way)
-  warms up its simulation the same way, prints ``ready``, publishes its
-  ``exo_ready`` (role ``robot``) and then waits for the controller's
-  (:func:`wait_for`), printing once that it waits; with a bound
-  (``--wait-controller S``) it warns once and starts anyway.
-
-Started in either order, however far apart, the robot's first status goes
-to a controller that is listening and has its first tick's costs behind it.
+The controller warms up one tick on a copy of its Diagram (:func:`warm_up`),
+prints ``ready`` and publishes ``exo_ready`` every ``HEARTBEAT_S`` until the
+first status (:class:`Heartbeat`); the robot warms up likewise, announces
+itself and waits for the controller (:func:`wait_for`, optionally bounded).
+Started in either order, the first status meets a listening controller.
 """
 
 from __future__ import annotations

@@ -1,23 +1,12 @@
 """Regenerate the LCM types from ``lcmtypes/*.lcm`` with ``lcm-gen``:
-Python, C++ and Java.
-
-The generated Python package ``exo_lcm`` is committed under
-``exo_drake/hardware/lcmtypes/exo_lcm/`` and imported as
-``exo_drake.hardware.lcmtypes.exo_lcm`` (lcm-gen's Python uses only relative
-imports inside the package, so it works from any parent package); the C++
-headers under ``exo_drake/hardware/lcmtypes/cpp/exo_lcm/*.hpp`` and the Java
-sources under ``exo_drake/hardware/lcmtypes/java/exo_lcm/*.java`` (shipped
-with the package: a C++ or Java program on the robot's bus, and lcm-spy,
-which reads the Java classes, :func:`build_jar`). Run after editing a
-``.lcm`` file::
+Python, C++ and Java::
 
     python -m exo_drake.hardware.regen_lcmtypes
     python -m exo_drake.hardware.regen_lcmtypes --jar exo_lcm.jar   # lcm-spy
 
-``tests/test_hardware_lcmtypes.py`` checks that regenerating reproduces the
-committed files byte for byte. The output depends on the lcm-gen version
-(it writes its version into ``__init__.py``); it is the one of the ``lcm``
-pip package (1.5.3 when these files were generated).
+Committed under ``exo_drake/hardware/lcmtypes/`` (``exo_lcm``, ``cpp/``,
+``java/``); ``tests/test_hardware_lcmtypes.py`` checks regeneration is byte
+for byte (the ``lcm`` pip package's lcm-gen).
 """
 
 from __future__ import annotations

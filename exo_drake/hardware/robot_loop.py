@@ -1,38 +1,13 @@
 """The simulated robot's side of the loop: one status per tick, the newest
 command latched.
 
-:class:`RobotLoop` drives the simulated exo (:func:`~exo_drake.hardware.
-sim_robot.make_sim_robot_diagram`) one control tick ``t_k = k h`` at a
-time, as the drives' bridge of the real X2 runs its cycle::
-
-    publish_status(base)  status k (the sensor holds at t_k) leaves at
-                          `base` (+ the injected bus faults below)
-    advance_to_latch()    the first half of the tick: the updates of t_k,
-                          the plant step at t_k (needs no new command)
-    ... wait for the controller's answer (real time: up to `command_wait`
-        after `base`; lockstep: the controller loop runs here) ...
-    latch_newest()        the newest received command -> the gate's input
-    advance_to_next()     the gate latches it at t_k + latch_offset, the
-                          plant applies it from t_k + time_step; -> t_{k+1}
-
-In lockstep (:mod:`~exo_drake.runs.lockstep`) the controller answers
-in zero time, so status k's answer is always the command latched at tick
-k. In real time (:func:`run_realtime`) the robot waits for it at most
-``command_wait`` (default 0.8 h: a CANopen master must have the command
-before it writes the drives for the next cycle) after it sent status k,
-and a later answer is latched at the next tick instead (counted as
-``late_commands``). A robot that cannot keep real time (its simulation
-slower than h per tick) sends each status when it is ready, measured as
-lateness; the loop stays one tick.
-
-Bus faults (:class:`StatusFaults`, real time only, to exercise the
-controller's LCM-driven loop): each status is delayed by ``U(0, jitter)``;
-with probability ``late_probability`` by ``late_by`` more (a late status,
-overtaken by the next one when ``late_by`` > h); dropped with
-``drop_probability``; sent twice with ``duplicate_probability``; and the
-robot's clock runs at ``1 + clock_drift`` of the wall clock (its period in
-wall time is h / (1 + clock_drift)). Draws are reproducible:
-``numpy.random.default_rng([seed, k])`` for status k.
+:class:`RobotLoop` drives the simulated exo one tick t_k = k h at a time:
+``publish_status`` (status k, the sensor holds at t_k), ``advance_to_latch``
+(the updates and plant step of t_k), wait for the answer (lockstep: the
+controller runs here; real time: up to ``command_wait``, 0.8 h),
+``latch_newest``, ``advance_to_next``. A late answer is latched a tick later
+(``late_commands``). :class:`StatusFaults` inject jitter, late, dropped and
+duplicated statuses and clock drift, reproducibly per status.
 """
 
 from __future__ import annotations

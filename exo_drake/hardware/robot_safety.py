@@ -1,74 +1,20 @@
 """RobotCommandGate: the robot side's own checks on every ``exo_command``.
 
-LCM is unauthenticated: anything on the bus can publish an ``exo_command``.
-So the robot-side bridge (the drives' bridge on the real X2, the simulated
-exo of :mod:`exo_drake.hardware.sim_robot` here) does not trust the
-controller's enable flag and limits (:mod:`exo_drake.hardware.encoder`) and
-applies its own, before any torque reaches a drive:
-
-- **dead-man**: input ``dead_man`` (optional, unconnected = pressed) below
-  0.5 -> zero torque at once (``RobotFault.DEAD_MAN``), whatever the
-  commands say;
-- **command enable**: the latest accepted command has ``enable == False``
-  -> zero torque (``COMMAND_DISABLED``);
-- **well-formed**: a new message (byte-different from the previous one) is
-  accepted only if it decoded (:mod:`~exo_drake.hardware.serializer`), is
-  an ``exo_command``, has ``num_joints == 4`` and 4 finite torques, and --
-  when it is enabled -- answers a status this robot sent recently:
-  ``0 <= last_sent_sequence - status_sequence <= max_status_lag`` (int32
-  wraparound aware; default 3 periods, the watchdog timeout). A command
-  answering a status never sent (another robot's controller, a replayed
-  old command) or one older than that is rejected. A rejected message gives
-  zero torque at that tick (``COMMAND_INVALID``); the next accepted one
-  restores it. The controller clock (``utime``) is not checked, so a
-  restarted controller is accepted at once (its status_sequence still has
-  to answer this robot's recent statuses);
-- **watchdog**: no command accepted for ``timeout`` (default 3 control
-  periods: two lost commands are tolerated, the third zeroes the torque),
-  and before the first -> zero torque (``COMMAND_STALE``); recovery at the
-  tick the next accepted command is seen;
-- **limit**: each torque clipped to ``+-params.limits.torque_max`` (80 Nm,
-  eq. 25 bound; ``CLIPPED``).
-
-Robot-side limits (``limits=True``, the default; those of the X2's own
-controller stack, CORC's ``X2Robot::safetyCheck`` and
-``config/x2_params.yaml``, numbers in ``params.plausibility``):
-
-- **shutdown**, latched: zero torque from the tick on which the measured
-  joint speed (input ``joint_velocity``, the drives' encoders) reaches
-  ``joint_speed_shutdown`` (4.5 rad/s, ``OVERSPEED``), or an accepted,
-  enabled command asks a drive for ``drive_torque_shutdown`` (100 Nm,
-  ``OVERTORQUE``: CORC tests the drives' reported torque, which a
-  torque-controlled drive makes equal to its command; a command between
-  80 and 100 Nm is clipped, one beyond is a runaway), or the **e-stop**
-  (input ``e_stop``, optional, unconnected = released, >= 0.5 pressed;
-  separate from the dead-man) is pressed (``E_STOP``). The cause stays on
-  ``fault`` and the torque stays zero until the robot is re-enabled: the
-  dead-man released and pressed again, with the e-stop released and every
-  joint slower than the limit at the press (else another release is
-  needed). Output ``shut_down`` (1 while latched)
-  makes the status's ``enable`` false (:class:`~exo_drake.hardware.
-  robot_status.RobotStatusEncoder`), so the controller sees a disabled
-  exo, as after a dead-man release;
-- **joint position limits** (hip -40..120 deg, knee -120..0 deg,
-  ``params.limits``): a joint beyond its range (input ``joint_position``)
-  gets no torque that pushes it further out (``POSITION_LIMIT``); torque
-  back into the range is applied. Not latched.
-
-``joint_position`` and ``joint_velocity`` are optional inputs (the
-simulated exo wires its encoders to them); unconnected, their checks do
-not run.
-
-Timing: a periodic unrestricted update at ``params.control_period`` with
-offset ``latch_offset`` latches the latest command; output ``motor_torque``
-is that latched value (zero-order hold). With ``latch_offset`` shorter than
-the plant's time step the station sees a command latched at
-``t_k + latch_offset`` from its step at ``t_k + time_step`` on -- exactly
-when a directly wired controller's command, updated at ``t_k``, reaches a
-discrete plant (:mod:`exo_drake.runs.lockstep`). The last sent status
-sequence is the robot's tick index at the update,
-:func:`~exo_drake.hardware.robot_status.status_tick` (the status publisher
-runs at offset 0 of the same clock).
+LCM is unauthenticated, so the robot-side bridge (the X2's, or
+:mod:`exo_drake.hardware.sim_robot`) trusts neither the controller's enable
+nor its limits. Zero torque on: the **dead-man** released (``DEAD_MAN``);
+``enable`` false (``COMMAND_DISABLED``); a new message that is malformed or
+does not answer a recent status of this robot (``0 <= last_sent_sequence -
+status_sequence <= max_status_lag``; ``COMMAND_INVALID``); no accepted
+command for ``timeout`` (``COMMAND_STALE``). Each torque is clipped to
+±``params.limits.torque_max`` (``CLIPPED``). Robot-side limits
+(``limits=True``, CORC's ``X2Robot::safetyCheck``): a latched **shutdown**
+on joint speed >= 4.5 rad/s, a command >= 100 Nm or the **e-stop**, cleared
+by re-enabling; no torque pushing a joint further beyond its range.
+``joint_position``, ``joint_velocity``, ``dead_man``, ``e_stop`` are
+optional inputs. The command is latched at ``t_k + latch_offset``, before
+the plant's next step (:mod:`exo_drake.runs.lockstep`). In full:
+docs/architecture.md, "Plausibility and robot-side limits".
 """
 
 from __future__ import annotations

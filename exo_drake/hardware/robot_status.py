@@ -1,36 +1,11 @@
 """RobotStatusEncoder: the robot side's sensor readings -> ``exo_status``.
 
-The robot-side bridge (the drives' CANopen bridge on the real X2, the
-simulated exo of :mod:`exo_drake.hardware.sim_robot` here) publishes one
-``exo_status`` per control period (paper Section II-A: 333 Hz). This system
-makes that message from the station's ``SENSOR_PORTS`` (the port contract of
-:mod:`exo_drake.ports`, so the controller's
-:class:`~exo_drake.hardware.decoder.StatusDecoder` gives back exactly the
-values the directly wired controller reads) and the robot's own dead-man /
-enable switch.
-
-Clock and sequence (stateless, from the robot's context time ``t``, the
-publisher being periodic at ``period`` with offset 0):
-
-- ``utime = round(t * 1e6)``: the robot clock when the message is sent;
-- ``sequence = k = round(t / period)`` (wrapped to int32): the tick index,
-  +1 per published message, as the .lcm file requires.
-
-The readings are the values the station's sensor ports *hold* at ``t``: the
-station's sensors are sampled zero-order holds (station/sensors.py), so at
-the publish instant ``t_k`` -- Drake runs publish events before the update
-events of the same time -- they hold the sample taken at ``t_{k-1}``, which
-is exactly what a directly wired controller reads at ``t_k``. (A hardware
-bridge publishing its last completed CANopen sample has the same one-sample
-age.) At ``t = 0`` they hold the initial sample.
-
-Input ``dead_man`` (1, optional): >= 0.5 = pressed (enable); unconnected =
-pressed (the simulated person keeps the switch pressed). Input
-``shut_down`` (1, optional, unconnected = 0): the robot side's latched
-shutdown (:class:`~exo_drake.hardware.robot_safety.RobotCommandGate`).
-``enable`` of the message is "dead-man pressed and not shut down".
-``has_horizontal_grf`` is fixed at construction (force plates: true; FSR
-insoles: false).
+One message per control period (333 Hz, Section II-A) from the station's
+``SENSOR_PORTS``, as they hold at the publish instant t_k (the sample of
+t_{k-1}, what a directly wired controller reads at t_k): ``utime =
+round(t * 1e6)``, ``sequence = round(t / period)`` (int32). ``enable`` is
+``dead_man`` (>= 0.5, unconnected = pressed) and not ``shut_down``
+(the gate's latch); ``has_horizontal_grf`` fixed at construction.
 """
 
 from __future__ import annotations
@@ -72,7 +47,24 @@ class RobotStatusEncoder(LeafSystem):
     """Inputs: every ``SENSOR_PORTS`` entry, ``dead_man`` and ``shut_down``
     (1 each, optional).
     Abstract output ``lcm_status`` (``exo_status``), computed when the
-    publisher evaluates it (module doc)."""
+    publisher evaluates it (module doc).
+
+    .. pydrake_system::
+
+        name: RobotStatusEncoder
+        input_ports:
+        - joint_position
+        - joint_velocity
+        - joint_torque_measured
+        - backpack_pitch
+        - backpack_rate
+        - grf_left
+        - grf_right
+        - dead_man (optional)
+        - shut_down (optional)
+        output_ports:
+        - lcm_status
+    """
 
     def __init__(self, params: ExoParams, *, has_horizontal_grf: bool = True
                  ) -> None:

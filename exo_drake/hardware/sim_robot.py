@@ -1,43 +1,18 @@
 """The simulated exo over LCM: the station Diagram + a robot-side bridge.
 
-``exo-drake sim-hardware`` runs this Diagram in place of the real X2 and its
-drives' bridge: it makes ``exo_status`` and applies ``exo_command`` exactly
-as the real bridge must, so the unchanged controller Diagram (``exo-drake
-hardware``, :func:`exo_drake.hardware.interface.make_hardware_diagram`)
-cannot tell the difference::
+``exo-drake sim-hardware`` runs it in place of the X2 and its bridge, so the
+unchanged controller Diagram cannot tell the difference::
 
-    station (make_station: exo + person + cuffs + drives + sensors)
-      SENSOR_PORTS -> RobotStatusEncoder -> lcm_status (output)
-                      (+ dead_man)
-    lcm_command (input: the newest received exo_command)
-      -> RobotCommandGate (dead-man, e-stop, enable, watchdog,
-                           status_sequence, +-80 Nm, speed / drive-torque
-                           shutdown and joint position limits on the
-                           station's encoders; latched at 2 % of a period)
-      -> station motor_torque                (shut_down -> status enable)
+    station SENSOR_PORTS -> RobotStatusEncoder -> lcm_status (output)
+    lcm_command (input) -> RobotCommandGate -> station motor_torque
 
-The Diagram does no LCM I/O: the robot loop (:class:`~exo_drake.hardware.
-robot_loop.RobotLoop`) publishes ``lcm_status`` once per control period
-and fixes the newest received command on ``lcm_command`` before the latch.
-
-Exported ports: inputs ``lcm_command``, ``dead_man`` (1, optional:
-unconnected = pressed; it feeds both the status's ``enable`` and the gate),
-``e_stop`` (1, optional: unconnected = released; the gate only);
-every output of the station (SENSOR_PORTS, ground truth, ``plant_state``,
-...) under its own name; ``bridge_motor_torque``, ``bridge_fault``
-(:class:`~exo_drake.hardware.robot_safety.RobotFault` bits),
-``bridge_enabled``, ``bridge_shut_down`` of the gate; ``lcm_status`` (the
-message to publish). ``robot_limits=False`` builds the gate without the
-robot-side limits (shutdowns, position limits).
-
-Timing (see :mod:`exo_drake.runs.lockstep` for the proof that one
-process in lockstep reproduces the directly wired simulation bit for bit):
-the status of tick ``t_k`` carries what the station's sensor ports hold at
-``t_k`` (the sample of ``t_k - time_step``, what a directly wired
-controller reads at ``t_k``); the gate latches the newest command at
-``t_k + latch_offset`` and the drives apply it from the plant step at
-``t_k + time_step`` on. So ``latch_offset`` (default 2 % of the control
-period, 60 us) must be shorter than the plant time step.
+It does no LCM I/O (:class:`~exo_drake.hardware.robot_loop.RobotLoop` does).
+Exported: inputs ``lcm_command``, ``dead_man``, ``e_stop`` (optional);
+every station output under its name, the gate's ``bridge_motor_torque``,
+``bridge_fault``, ``bridge_enabled``, ``bridge_shut_down``, and
+``lcm_status``. ``latch_offset`` (2 % of the period, 60 us) must be shorter
+than the plant time step. In full: docs/architecture.md, "The simulated exo
+over LCM".
 """
 
 from __future__ import annotations

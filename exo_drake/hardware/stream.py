@@ -1,28 +1,13 @@
 """Does a status continue the stream? The one rule for sequence and clock
-jumps, shared by the status decoder (:mod:`~exo_drake.hardware.decoder`:
-accept, reject, or hold and resync) and the LCM-driven loop
-(:mod:`~exo_drake.hardware.driven_loop`: how many ticks a status is worth).
+jumps, shared by the decoder and the LCM-driven loop.
 
-A robot-side bridge numbers its statuses ``sequence`` (+1 a message, int32
-wraparound) and stamps them ``utime`` (its clock, us), one control period
-``h`` apart. Against the last accepted status ``(seq_ref, utime_ref)`` a
-new one with ``d = seq - seq_ref`` (as a signed int32 difference) is
+Against the last accepted ``(seq_ref, utime_ref)``, with ``d = seq - seq_ref``
+(signed int32) and period ``h``:
 
-- ``CONTINUES`` when ``d >= 1``, ``utime > utime_ref`` and its clock
-  agrees with its sequence:
-  ``|utime - (utime_ref + d h)| <= tolerance + DRIFT |d| h``
-  (``tolerance``: the decoder's watchdog timeout, 3 periods by default;
-  ``DRIFT``: 10 % clock-rate mismatch between the bridge's stamps and its
-  tick). Lost statuses (``d`` = 2, 3, ...) and a stream resuming after a
-  silence (``d`` and the clock both far on) continue it;
-- ``OLD`` when ``-window <= d <= 0`` and the clock agrees: a duplicate or a
-  late status overtaken by newer ones (``window``: the loop's ``max_gap``);
-- ``JUMP`` otherwise: the sequence or the clock jumped alone (a corrupted
-  header, a forged or replayed message, two bridges on one channel) or
-  both went back further than ``window`` (a restarted bridge). One such
-  message must not move the reference, or every later status of the real
-  stream would look old; a new stream is taken only after it has been
-  consistent for several messages (the decoder's resync rule).
+- ``CONTINUES``: d >= 1, utime > utime_ref and
+  ``|utime - (utime_ref + d h)| <= tolerance + DRIFT |d| h``;
+- ``OLD``: ``-window <= d <= 0``, clock agreeing (a duplicate or overtaken status);
+- ``JUMP``: anything else (never moves the reference by itself).
 """
 
 from __future__ import annotations

@@ -1,35 +1,14 @@
 """``exo-drake x2-bridge``: the X2's CAN bus <-> ``exo_status`` /
 ``exo_command``, with the robot side's safety.
 
-One SYNC cycle k (status sequence s once the drives are enabled)::
-
-    SYNC (+ IMU poll)                       X2Master.begin
-    process data of the cycle               X2Master.collect / values
-    NetworkMonitor.update -> X2Fault bits, the named fault
-    exo_status s (RobotStatusEncoder)       published on EXO_STATUS
-    wait for the exo_command answering s    (command wait)
-    RobotCommandGate latches it             (the project's one gate: dead-
-                                             man, e-stop, enable, watchdog,
-                                             status_sequence, +-80 Nm,
-                                             CORC's shutdowns, joint limits)
-    EnableRamp x gate torque, 0 on any      X2Master.write (RPDO4)
-      blocking X2Fault
-    x2_robot_status                         published on X2_ROBOT_STATUS
-
-The gate and the status encoder are the LeafSystems of ``sim-hardware``
-(:mod:`~exo_drake.hardware.robot_safety`, :mod:`~exo_drake.hardware.
-robot_status`) in a Diagram advanced to t_s = s h: the gate's clock and
-watchdog count control periods. The status's ``enable`` is the effective
-dead-man (pressed, or ramping out) and no blocking X2Fault; the gate's
-``dead_man`` input is the effective dead-man alone, so a bridge fault never
-re-arms a latched shutdown.
-
-Two pacings: real time (the robot: SYNC every period on the wall clock, the
-process data awaited until ``pdo_deadline_fraction`` of a period, the
-command until ``command_wait_fraction``) and paced (tests and simulation:
-the next SYNC when the simulated robot has sent its cycle marker and the
-period has passed, whichever is later; the monitor's clock is then the SYNC
-count times the period, the simulated robot's own clock).
+One SYNC cycle: SYNC and IMU poll, the cycle's process data, the network
+monitor's :class:`~exo_drake.hardware.x2.monitor.X2Fault` bits, ``exo_status``
+published, the answering ``exo_command`` awaited and latched by the
+project's :class:`~exo_drake.hardware.robot_safety.RobotCommandGate`, the
+enable ramp x the gate's torque (0 on a blocking fault) written (RPDO4),
+``x2_robot_status`` published. Paced in real time or by the simulated
+robot's cycle marker. The cycle in full: docs/architecture.md, "The X2
+on its CAN bus".
 """
 
 from __future__ import annotations

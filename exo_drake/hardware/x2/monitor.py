@@ -1,34 +1,11 @@
 """The bridge's watch over the CAN network, and its enable ramp.
 
-:class:`NetworkMonitor` turns what arrived in one SYNC cycle (process data,
-heartbeats, EMCY, error frames) into :class:`X2Fault` bits and a sentence
-naming the node and the cause; :class:`EnableRamp` blends the gate's torque
-in and out. Both are plain Python with no I/O, driven once per SYNC by the
-bridge (:mod:`exo_drake.hardware.x2.bridge`) and tested with fabricated
-cycles (tests/test_x2_monitor.py).
-
-Faults (docs/x2.md "Faults"):
-
-- ``NODE_LOST``: no heartbeat for ``heartbeat_timeout_factor`` x a node's
-  producer time (nodes with a heartbeat configured); clears when they come
-  back with the node operational.
-- ``NODE_STATE``: a heartbeat reports a state other than operational.
-- ``EMCY``: an emergency message with a non-zero error code; the drive goes
-  to FAULT (``DRIVE_FAULT``); latched until :meth:`NetworkMonitor.
-  acknowledge` (the dead-man released and pressed again) after the drive
-  has reported no fault (an EMCY with error code 0, or its statusword).
-- ``DRIVE_FAULT``: a drive's statusword is not "operation enabled" while
-  the bridge holds it enabled (latched as EMCY).
-- ``PDO_LATE``: a process data object missed this cycle's deadline; the
-  last value is held (not blocking).
-- ``PDO_MISSING``: a node's process data missing ``pdo_timeout_periods``
-  cycles in a row; clears at the first complete cycle.
-- ``BUS_OFF``: the CAN controller reported bus-off (an error frame with
-  CAN_ERR_BUSOFF, or a send that failed); clears when a complete cycle of
-  process data has arrived after it.
-
-Every blocking fault zeroes the torque at once and resets the ramp, so the
-torque comes back only through the ramp.
+:class:`NetworkMonitor` turns one SYNC cycle's arrivals (process data,
+heartbeats, EMCY, error frames) into :class:`X2Fault` bits (``NODE_LOST``,
+``NODE_STATE``, ``EMCY``, ``DRIVE_FAULT``, ``PDO_LATE``, ``PDO_MISSING``,
+``BUS_OFF``) and a sentence naming the node; :class:`EnableRamp` blends the
+gate's torque in and out. A blocking fault zeroes the torque at once and
+resets the ramp. Plain Python, no I/O. Each fault's rule: docs/x2.md, "Faults".
 """
 
 from __future__ import annotations

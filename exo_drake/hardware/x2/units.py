@@ -1,30 +1,12 @@
 """Drive units and sensor counts <-> the project's SI values and signs.
 
-One implementation of each conversion: the bridge decodes with
-:meth:`Units.decode_*`, the simulated network encodes with the inverse
-:meth:`Units.encode_*`, so a value survives the round trip to the
-resolution of its field. The formulas are CORC's (docs/x2.md, "Facts
-carried over"), the signs and offsets to the project's conventions are
-``X2Config.conventions`` and ``drives.position_offset_rad``:
-
-- joint angle (CORC ``X2Joint``): slope = (drivePosB - drivePosA) /
-  (jointPosB - jointPosA) counts/rad, intercept = drivePosA - slope
-  jointPosA; angle = (counts - intercept) / slope - q0; project angle =
-  joint_sign * angle.
-- joint velocity: rad/s = units / (slope * 10) (Copley's 0.1 count/s);
-- torque (target 0x6071, actual 0x6077, per mille of the motor's rated
-  torque): Nm = sign(slope) * units * rated * gear / 1000. CORC truncates
-  a target to int; here it is rounded and clipped to INTEGER16.
-- strain gauge / ground reaction: value = (raw - offset) * scale, the
-  offset the mean raw reading of the zeroing (``calibrateForceSensors``).
-- backpack (Technaid quaternion x, y, z, w and gyro, CORC
-  ``updateBackpack...``): CORC angle = pi/2 - asin(R[2, 2]), CORC rate =
-  -(R_AB^T R w)[1] with R_AB from alpha = atan2(-R[0, 2], R[1, 2]);
-  project theta0 = backpack_sign * (CORC angle - backpack_upright_rad).
-
-The ``from_corc_*`` methods apply the same signs and offsets to the values
-CORC itself computes and logs (its CSV logs, :mod:`exo_drake.experiments.
-friction.corc_log`).
+One implementation of each conversion (bridge ``decode_*``, simulated network
+``encode_*``), CORC's formulas (docs/x2.md, "Facts carried over") with
+``X2Config.conventions``: joint angle from CORC's two drive/joint pairs minus
+q0, velocity in 0.1 count/s, torque in per mille of the rated torque,
+gauges and plates (raw − offset) x scale, the backpack from the IMU's
+quaternion and gyro. ``from_corc_*`` apply the same signs to values CORC
+logs. The formulas: docs/architecture.md, "The X2 on its CAN bus".
 """
 
 from __future__ import annotations
