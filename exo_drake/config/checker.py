@@ -1,25 +1,13 @@
 """The one field-table checker of every config.
 
-A config's rules are a table: rows ``(field, spec)`` in the order they are
-checked, ``field`` the dotted path of an attribute (``"drive.gear_ratio"``)
-and ``spec`` one of
-
-* :func:`number` -- a finite number (not a bool) in a range, open or
-  closed at each end; a bound is a number, :func:`ref` another field of the
-  same config (``limits.velocity_peak``) or :func:`derived` a function of it
-  (the Nyquist frequency of the control period); ``integer=True`` for counts
-  and seeds;
-* :func:`one_of` -- one of the allowed values;
-* :data:`BOOL` -- true or false;
-* :func:`vector` -- a list of ``n`` entries, each a :func:`number`;
-* :func:`rule` -- anything else: a predicate of the value and the whole
-  config, with its message (cross-field rules, files that must exist).
-
-:func:`check` raises the config's own error type with one line,
-``<prefix><field>: <what is allowed>, got <value>``, for the first row that
-fails, and returns the config. Each config is checked once, where it is
-loaded; its module calls ``checker.check`` (tests/test_configs.py counts
-the calls: one per load, none while a controller is built).
+A config's rules are rows ``(field, spec)``, checked in order: ``field`` a
+dotted attribute path, ``spec`` one of :func:`number` (finite, in a range
+whose bounds may be :func:`ref` or :func:`derived`; ``integer=True``),
+:func:`one_of`, :data:`BOOL`, :func:`vector`, :func:`rule` (a predicate of
+the value and the config, with its message). :func:`check` raises the
+config's error with one line, ``<prefix><field>: <what is allowed>, got
+<value>``, for the first failing row. Each config is checked once, where it
+is loaded (tests/test_configs.py counts the calls).
 """
 
 from __future__ import annotations

@@ -1,33 +1,23 @@
-"""Which controller runs: :class:`ControllerConfig`, a plain dataclass with
-no dependency on the controller code, so that the scenario
-(:mod:`exo_drake.config.scenario`, a floor below the controllers) embeds
-it and :func:`exo_drake.control.factory.make_controller` builds from it.
-Loadable with ``pydrake.common.yaml.yaml_load_typed``:
+"""Which controller runs: :class:`ControllerConfig`, plain data (no
+dependency on the controller code), so the scenario embeds it and
+:func:`exo_drake.control.factory.make_controller` builds from it::
 
     kind: wecc                 # wecc (Fig. 4) | simplified (Appendix A)
     mode: transparent          # transparent | haptic (eq. 28)
-    form: fused                # fused (one LeafSystem, what runs) |
-                               # diagram (one LeafSystem per block)
+    form: fused                # fused (what runs) | diagram (one system per block)
     observer: false            # true: command zero torque, still estimate
     use_horizontal_grf: true   # false: insole / FSR GRFs, γ = 0
-    solver: osqp               # osqp (persistent workspace) | drake
+    solver: osqp               # osqp | drake
     include_rotor_inertia: true
     haptic_filter_order: 1     # 1 | 2 (Section IV-B's 5 Hz low-pass)
-    estimator:
-      method: bounded          # bounded | eq19 (the literal solve)
-      inertia: none            # none (the paper, eq. 15) | commanded |
-                               # measured
-      acceleration_cutoff_hz: 10.0   # the low-pass of "measured"
+    estimator: {method: bounded, inertia: none, acceleration_cutoff_hz: 10.0}
 
-Both forms give the same outputs (tests/test_wecc_tick.py,
-tests/test_simplified_tick.py), for either kind. ``observer`` is the
-no-controller and no-drive conditions of the experiments: the controller
-runs and logs its estimate, its command is replaced by zeros.
-
-(No ``from __future__ import annotations`` here: ``yaml_load_typed`` reads
-the field types.)
+Both forms give the same outputs, for either kind; ``observer`` is the
+experiments' no-controller and no-drive conditions.
 """
 
+# No `from __future__ import annotations`: yaml_load_typed reads the
+# dataclass field types, which must be real types, not strings.
 import dataclasses as dc
 
 from pydrake.common.yaml import yaml_load_typed

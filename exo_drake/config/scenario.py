@@ -1,53 +1,24 @@
 """Scenario of a simulated trial, in the style of Drake's
-``examples/hardware_sim/scenario.h``: one dataclass tree -- the trial
-(subject, drive, treadmill, duration, seed), the person, cuffs, sensors and
-contact of the station, the controller
+``examples/hardware_sim/scenario.h``: one dataclass tree -- the trial, the
+station's person, cuffs, sensors and contact, the controller
 (:class:`~exo_drake.config.controller.ControllerConfig`) and Drake's own
-config structs for the plant (``MultibodyPlantConfig``), the simulator
-(``SimulatorConfig``), the LCM buses (``DrakeLcmParams``) and the
-visualisation (``VisualizationConfig``) -- loaded with ``yaml_load_typed``
-(unknown keys are an error) from a file, then ``--set key=value``
-overrides applied as YAML snippets on top through the same typed loader
-(each override is ``dotted.key=<YAML value>``):
+``MultibodyPlantConfig``, ``SimulatorConfig``, ``DrakeLcmParams`` and
+``VisualizationConfig`` -- loaded with ``yaml_load_typed``, then
+``dotted.key=<YAML value>`` overrides through the same loader::
 
     s = load_scenario("models/scenarios/default.yaml",
-                      ["subject=light", "drive=no-drive",
-                       "plant_config.time_step=0.001",
-                       "controller.estimator.inertia=measured"])
+                      ["subject=light", "plant_config.time_step=0.001"])
 
-Shorthands (:data:`SHORTHANDS`, the one table of them) keep the spellings
-of the earlier, flat scenario working, in files (old run folders'
-``scenario.yaml``) and overrides alike:
-
-=====================  ===================================================
-shorthand              stands for
-=====================  ===================================================
-``controller: wecc``        ``controller: {kind: wecc, form: fused, observer: false}``
-``controller: simplified``  ``controller: {kind: simplified, form: fused, observer: false}``
-``controller: none``        ``controller: {kind: wecc, form: fused, observer: true}``
-                            (zero command, WECC still estimates)
-``mode: M``                 ``controller: {mode: M}``
-``time_step: X``            ``plant_config: {time_step: X}``
-``lcm_url: U``              ``lcm_buses: {default: {lcm_url: U}}``
-``subject: NAME``           ``subject:`` the subject NAME of ``models/subjects.yaml``
-``visualize: false``,       nothing (fields of old run folders that no command
-``record_html: ''``         read; other values are an error naming
-                            ``--meshcat``/``--record`` and ``visualization``)
-=====================  ===================================================
-
-The scenario is validated once, when it is loaded (:func:`load_scenario`;
-:func:`validate_scenario` for one built in code): every error is one line
-(:class:`ScenarioError`) naming the field and its allowed range. The
-builders trust a loaded scenario; :func:`check_time_step` is the one check
-they repeat, the plant step against the exo parameters' control period.
-:func:`scenario_to_yaml` writes every field so a run folder can reproduce
-the trial; it loads back to an equal scenario (two scenarios are equal
-when they write the same YAML: Drake's structs compare by identity).
-
-(No ``from __future__ import annotations`` here: ``yaml_load_typed`` reads
-the dataclass field types, which must be real types, not strings.)
+:data:`SHORTHANDS` keep the earlier flat spellings working (``controller:
+simplified`` is ``{kind: simplified, form: fused, observer: false}``; the
+table: docs/architecture.md, "Simulation station, ..."). Validated once, at
+load (:func:`load_scenario`; :func:`validate_scenario` for one built in
+code), one-line :class:`ScenarioError` s; :func:`scenario_to_yaml` writes
+every field and loads back to an equal scenario.
 """
 
+# No `from __future__ import annotations`: yaml_load_typed reads the
+# dataclass field types, which must be real types, not strings.
 import dataclasses as dc
 from pathlib import Path
 from typing import Any, Callable, Dict, Sequence
