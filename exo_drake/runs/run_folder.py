@@ -57,6 +57,8 @@ class RunFolder:
         except OSError as e:
             raise RunFolderError(f"{p}: not writable ({_why(e)})") from e
         try:
+            # The kernel drops the flock of a run that died, so its folder is
+            # taken over; a live run's lock refuses a second one.
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as e:
             owner = os.read(fd, 64).decode(errors="replace").strip() or "?"

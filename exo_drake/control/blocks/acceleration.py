@@ -80,6 +80,7 @@ def acceleration_step(cfg, v, held):
         new[2 * n] = 0.0                      # restart the difference
         return held[n:2 * n].copy(), new
     d = np.zeros(n)
+    # No previous rate at the first tick (or after a bad one): d = 0 there.
     if held[2 * n] > 0.0:
         for i in range(n):
             d[i] = (v[i] - held[i]) / cfg.period

@@ -48,6 +48,8 @@ def friction_core(cfg, v):
         if math.isfinite(x):
             out[i] = cfg.c0[i] * math.tanh(x / cfg.band) + cfg.c1[i] * x
         else:
+            # No compensation is the safe choice: the drive then only
+            # feels its own friction.
             out[i] = 0.0
     return out
 

@@ -110,6 +110,8 @@ def spring_damper_core(cfg, q, v, code):
         if math.isfinite(q[i]) and math.isfinite(v[i]):
             raw[i] = g[r, i] * (q[i] - g[r + 2, i]) + g[r + 1, i] * v[i]
         else:
+            # A bad reading asks for nothing; the filtered output decays
+            # towards 0 instead of jumping.
             raw[i] = 0.0
     return raw
 

@@ -174,6 +174,8 @@ class StanceDynamics(LeafSystem):
             alloc=lambda: Value[object](invalid_tick_dynamics(
                 GaitState.FLIGHT, 0.5)),
             calc=self._calc,
+            # The inputs only: the estimator and the QP of one tick share one
+            # evaluation of both stance models.
             prerequisites_of_calc={self.all_input_ports_ticket()})
 
     @property
