@@ -1,95 +1,26 @@
 """The LCM-driven controller loop: every status answered once, at once.
 
-dairlib's ``LcmDrivenLoop`` pattern, and what a CANopen master's cycle
-does: the controller Diagram (:func:`~exo_drake.hardware.interface.
-make_hardware_diagram`, or :func:`~exo_drake.runs.lockstep.
-make_controller_side` with its tick sampler) has no clock of its own. For
-each received ``exo_status`` the loop
-
-1. decodes the bytes (never raising, :func:`~exo_drake.hardware.serializer.
-   decode_message`) and fixes the message on the Diagram's ``lcm_status``
-   input (dairlib's "lcm_parser" input);
-2. advances the Diagram to the status's tick ``t_k = k h`` (h = control
-   period): the :class:`~exo_drake.hardware.decoder.StatusDecoder` takes
-   the status in its update at ``t_k``, the controller's periodic updates
-   at ``t_k`` compute from it;
-3. publishes the encoder's ``lcm_command`` right away (no publisher
-   system, no offset): its ``status_sequence`` names the status, its
-   ``utime`` is ``t_k``.
-
-So every status gets exactly one command and the loop delay is one tick by
-construction, whatever the scheduling of the two processes. The same loop
-runs ``exo-drake hardware`` (:meth:`ControllerLoop.run`, waiting on
-``DrakeLcm.HandleSubscriptions``), the lockstep run (the robot and this
-loop on one ``memq://`` bus, :mod:`~exo_drake.runs.lockstep`) and
-``exo-drake replay`` (the statuses of a log fed to
-:meth:`ControllerLoop.handle_status` in file order), so a replay computes
-the online commands exactly.
-
-**The controller clock is the robot's** (``exo_status.sequence`` and
-``utime``). The first status is tick 0 (context time 0). A later status is
-classified against the last status the decoder *accepted* (sequence
-``s_ref``, clock ``u_ref``, tick ``k_ref``) by the one stream rule of
-:mod:`~exo_drake.hardware.stream`; with ``k_now`` the last tick run, a
-status that continues the stream ``d = s - s_ref`` sequence numbers on is
-tick::
+dairlib's ``LcmDrivenLoop`` pattern: the controller Diagram has no clock of
+its own. For each ``exo_status`` the loop decodes it (never raising), fixes
+it on ``lcm_status``, advances the Diagram to the status's tick t_k = k h and
+publishes ``lcm_command`` at once (``status_sequence`` names the status,
+``utime`` = t_k): one command per status, a loop delay of one tick. The
+controller clock is the robot's: against the last accepted status (sequence
+s_ref, tick k_ref) a status d sequence numbers on is tick::
 
     k = max(k_now + 1, k_ref + min(d, max_gap))
 
-A status one robot period after the last one is the next tick; after a
-lost status (``d = 2``) the Diagram runs two ticks, the first with no news
-(the decoder holds, as a directly wired controller's inputs would); jitter
-of the robot's stamps changes nothing. ``max_gap`` (default the decoder's
-timeout in periods + 1, 4 by default) bounds the ticks run for one status:
-after a longer silence the controller's clock falls behind the robot's by
-the rest (the decoder was stale by then anyway). The robot's clock rate
-does not matter (clock drift): the loop counts the robot's periods, not its
-own. A status whose sequence or clock **jumped** (a corrupted header, a
-replayed message, a restarted bridge) is tick ``k_now + 1``: the decoder
-holds it (``STATUS_RESYNC``) or, once the new stream has been consistent
-for a few messages, takes it, and the answer is the command computed from
-what the decoder holds.
-
-**Only the robot's statuses** (:class:`~exo_drake.hardware.link.
-ControllerLink`, ``docs/security.md``): no tick and no command for a
-message whose HMAC tag does not verify with the deployment's key (``auth``;
-``MessageAuth.insecure()`` checks nothing), that does not decode as an
-``exo_status`` (garbage on the channel), or that comes from another robot
-session than the one followed (another is followed only after that one has
-been silent for ``watchdog``: a restarted robot side); nor for a duplicate
-or a late status overtaken by newer ones (up to ``max_gap`` sequence
-numbers back, clock agreeing), nor, within one robot session (non-zero),
-for a status whose sequence went back (a replayed status: a restarted
-robot side has a new session): the decoder would reject it, and answering
-it would name an old status. Counted in :attr:`ControllerLoop.num_ignored`
-(by reason in ``link.rejected``). Every other status ticks, also one the
-decoder rejects (NaN, wrong sizes): it is answered by a zero command with
-``STATUS_INVALID``. Every command is signed
-(:meth:`~exo_drake.hardware.link.ControllerLink.sign_command`).
-
-**The newest status is answered** (:meth:`ControllerLoop.poll`): when
-several statuses that would tick are waiting -- they came faster than the
-controller ticks (a robot sending too fast, a burst after a stall of
-either side) -- only the newest is answered, in ONE tick (``k_now + 1``:
-the skipped statuses' ticks are not run, so the controller's clock falls
-behind the robot's by them, as after a silence longer than ``max_gap``);
-the others are counted in :attr:`ControllerLoop.num_skipped` and the
-command is flagged (``Fault.STATUS_SKIPPED``). So an answer is never later
-than one tick's compute after the newest status came, whatever the status
-rate; answering every status of a backlog in order made each answer later
-than the last. :meth:`ControllerLoop.handle_status` (the replay) answers
-every status it is given, ``skipped=True`` as one answered after skipping
-(the replay knows them by the flag of the logged command).
-
-**Watchdog** (a timer, only for this): when no status has ticked for
-``watchdog`` seconds of the loop's clock (default the decoder's timeout,
-3 control periods; a robot whose statuses come slower, e.g. a simulation
-that cannot keep real time, needs a longer one), the loop publishes :func:`~exo_drake.hardware.encoder.
-off_command` (zero torque, enable false, ``STATUS_STALE``, naming the last
-accepted status, ``utime`` of the last tick: the controller clock stopped
-with the robot's), then one per period while the silence lasts. It does
-not touch the Diagram, so it changes no later command: a replay, which has
-no timer, still computes every tick's command exactly.
+a jumped one is k_now + 1 (:mod:`~exo_drake.hardware.stream`). Only the
+robot's statuses tick (:class:`~exo_drake.hardware.link.ControllerLink`:
+the HMAC tag verified, the followed robot session, no replayed sequence;
+``docs/security.md``); undecodable, duplicate and overtaken statuses get no
+tick (:attr:`ControllerLoop.num_ignored`). When several statuses wait, only
+the newest is answered, in one tick (``num_skipped``, ``STATUS_SKIPPED``);
+every command is signed. The watchdog publishes
+:func:`~exo_drake.hardware.encoder.off_command` after ``watchdog`` s of
+silence without touching the Diagram, so ``exo-drake replay`` computes the
+online commands exactly. In full: docs/architecture.md, "The LCM-driven
+loop".
 """
 
 from __future__ import annotations

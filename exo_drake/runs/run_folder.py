@@ -1,36 +1,15 @@
 """One run per folder: a run folder is claimed before anything is written.
 
-``exo-drake simulate``, ``sim-hardware --lockstep`` and each trial of
-``exo-drake experiment`` write their files into one folder (``--out``).
-Two runs writing the same folder would leave the log and metrics of one
-with the scenario of the other, so :class:`RunFolder`
-
-- creates the folder (one-line :class:`RunFolderError` naming it when it
-  cannot: not a folder, no permission, read-only file system);
-- locks it while the run writes: an exclusive ``flock`` on ``.run.lock``
-  in the folder, so a second run is refused while the first is alive, and
-  a lock left by a run that died (the kernel drops its ``flock``) is taken
-  over;
-- refuses a folder that already holds a run (any of ``files``) unless
-  ``overwrite``, which first removes exactly those files -- never
-  anything else -- so an overwritten folder holds one run.
-
-Writes go through :func:`write_text`, :func:`save_npz` and
-:func:`atomic_output`: each file is written under a temporary name in its
-folder (``.NAME.partial``; ``log.partial.npz`` for the log, which
-``numpy`` names itself), flushed to disk (``fsync``) and only then renamed
-to its name, so a file of a run folder is either whole or absent -- never
-truncated, never empty -- whatever stops the write (a full disk, a kill).
-A full disk or any other ``OSError`` is a :class:`RunFolderError` naming
-the file that could not be written (its temporary file removed).
-
-A run is **complete** only when everything it writes is on disk: the run
-writes its files, then :func:`mark_complete` writes ``complete.json``
-(each file's size) the same way and syncs the folder. :func:`is_complete`
-is the one test the readers use (``experiment`` resuming or re-analysing
-its trials, ``sweep`` and ``tune`` resuming): the marker is there and every
-file it lists has its size. A run stopped early (Ctrl-C, a kill, an error,
-a full disk) is not marked.
+One folder per run. :class:`RunFolder` creates it, holds an exclusive
+``flock`` on ``.run.lock`` while the run writes (a dead run's lock is taken
+over), and refuses a folder holding a run unless ``overwrite``, which
+removes exactly the run's ``files``. :func:`write_text`, :func:`save_npz`
+and :func:`atomic_output` write a temporary file, ``fsync`` it and rename
+it, so a file is whole or absent; an ``OSError`` becomes a one-line
+:class:`RunFolderError` naming the file. A run is complete only when
+:func:`mark_complete` has written ``complete.json`` (each file's size);
+:func:`is_complete` is the one test readers use (resuming experiments,
+sweeps and tuning).
 """
 
 from __future__ import annotations
@@ -88,6 +67,8 @@ class RunFolder:
         except OSError as e:
             raise RunFolderError(f"{p}: not writable ({_why(e)})") from e
         try:
+            # The kernel drops the flock of a run that died, so its folder is
+            # taken over; a live run's lock refuses a second one.
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as e:
             owner = os.read(fd, 64).decode(errors="replace").strip() or "?"
