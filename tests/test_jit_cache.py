@@ -1,10 +1,17 @@
-"""The numba cache directory follows the package's sources
-(exo_drake/dynamics/jit.py): numba keys a cached kernel only by its own file, so a
-kernel inlining a ``core`` function of another file (the fused WECC tick
-inlines the conditioning step) must not load code compiled before that
-file changed."""
+"""The numba cache of the package's kernels (exo_drake/dynamics/jit.py) is
+keyed by content: its folder follows the package's sources (numba keys a
+cached kernel only by its own file, so a kernel inlining a ``core`` function
+of another file -- the fused WECC tick inlines the conditioning step -- must
+not load code compiled before that file changed), and nothing in it depends
+on where the package lies, so another checkout of the same sources loads the
+kernels instead of compiling them; two processes never compile the same
+kernel at once."""
 
+import json
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numba
@@ -15,7 +22,10 @@ from exo_drake.dynamics import jit as _jit
 
 def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
     pkg = Path(exo_drake.__file__).parent
-    assert numba.config.CACHE_DIR.endswith(_jit.source_hash())
+    assert Path(_jit.CACHE_DIR).parts[-2:] == (_jit.source_hash(),
+                                                _jit.toolchain())
+    # numba's own setting (other packages' kernels) is left as it was.
+    assert numba.config.CACHE_DIR == os.environ.get("NUMBA_CACHE_DIR", "")
     copy = tmp_path / "pkg"
     shutil.copytree(pkg, copy, ignore=shutil.ignore_patterns("__pycache__"))
     h0 = _jit.source_hash(copy)
@@ -42,3 +52,86 @@ def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
     assert "cli/main.py" not in sources
     assert "runs/simulation.py" not in sources
 
+
+
+# A process that imports the package from the folder argv[1], optionally
+# waits until argv[3] processes have reached the same point (files in the
+# folder argv[2]: they then ask for the kernel at the same moment), calls
+# one kernel (eqs. 25-26's torque limit) and prints numba's own counters
+# of its dispatcher: a cache hit is a load, a miss a compilation.
+_PROBE = """
+import json, os, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import exo_drake
+from exo_drake.control.blocks import qp_problem
+if len(sys.argv) > 2:
+    open(os.path.join(sys.argv[2], str(os.getpid())), "w").close()
+    while len(os.listdir(sys.argv[2])) < int(sys.argv[3]):
+        time.sleep(0.01)
+tau = qp_problem.torque_limit(np.array([0.0, 1.0, 4.0, -5.0]), 80.0, 200.0)
+stats = qp_problem.torque_limit.dispatcher.stats
+print(json.dumps({"package": exo_drake.__file__, "tau": tau.tolist(),
+                  "hits": sum(stats.cache_hits.values()),
+                  "misses": sum(stats.cache_misses.values()),
+                  "cache_path": stats.cache_path}))
+"""
+
+
+def _copy_package(dest: Path) -> Path:
+    dest.mkdir(parents=True)
+    shutil.copytree(Path(exo_drake.__file__).parent, dest / "exo_drake",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    return dest
+
+
+def _probe(env, *args):
+    return subprocess.Popen([sys.executable, "-c", _PROBE, *map(str, args)],
+                            env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _result(proc) -> dict:
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err[-2000:]
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_a_copy_at_another_path_loads_the_compiled_kernel(tmp_path):
+    """The cache is keyed by content: a second checkout of the same sources
+    (another folder, other modification times) loads the first one's
+    compiled kernel instead of compiling it again; an edit of the kernel's
+    module compiles anew."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    a, b = _copy_package(tmp_path / "a"), _copy_package(tmp_path / "b")
+    first = _result(_probe(env, a))
+    assert first["package"].startswith(str(a))
+    # P_max / max(|q̇|, P_max / τ_max) = min(τ_max, P_max / |q̇|).
+    assert first["tau"] == [80.0, 80.0, 50.0, 40.0]
+    assert (first["hits"], first["misses"]) == (0, 1)
+    src = b / "exo_drake" / "control" / "blocks" / "qp_problem.py"
+    os.utime(src, (1e9, 1e9))                 # a checkout's own mtime
+    second = _result(_probe(env, b))
+    assert second["package"].startswith(str(b))
+    assert (second["hits"], second["misses"]) == (1, 0)
+    assert second["cache_path"] == first["cache_path"]
+    assert second["tau"] == first["tau"]
+    # Not merely the path: a changed module is compiled, in its own folder.
+    src.write_text(src.read_text() + "\n# edited\n")
+    edited = _result(_probe(env, b))
+    assert (edited["hits"], edited["misses"]) == (0, 1)
+    assert edited["cache_path"] != first["cache_path"]
+
+
+def test_two_processes_asking_at_once_compile_the_kernel_once(tmp_path):
+    """Two fresh processes (two checkouts) that need the same kernel at the
+    same moment, as an experiment's workers at their first trial: the
+    compile lock makes one compile it and the other load it."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    barrier = tmp_path / "barrier"
+    barrier.mkdir()
+    procs = [_probe(env, _copy_package(tmp_path / name), barrier, 2)
+             for name in ("a", "b")]
+    results = [_result(p) for p in procs]
+    assert sorted((r["hits"], r["misses"]) for r in results) == [(0, 1),
+                                                                 (1, 0)]

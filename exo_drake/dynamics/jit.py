@@ -21,16 +21,21 @@ the per-tick kernels pass few arrays and return one or two.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import hashlib
 import math
 import os
 import re
+import threading
 from pathlib import Path
 
+import llvmlite
 import numba
 import numpy as np
 from numba import njit, types
+from numba.core.caching import CacheImpl, _CacheLocator
 
 F8 = types.float64
 B1 = types.boolean
@@ -43,8 +48,8 @@ C2 = types.Array(F8, 2, "C")
 C3 = types.Array(F8, 3, "C")
 Tuple = types.Tuple
 __all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
-           "UniTuple", "all_finite", "config_array", "core", "kernel", "record",
-           "sumsq", "types"]
+           "UniTuple", "all_finite", "cache_counts", "config_array", "core",
+           "kernel", "record", "sumsq", "types"]
 UniTuple = types.UniTuple
 
 
@@ -89,17 +94,128 @@ def source_hash(root: Path | None = None) -> str:
     return h.hexdigest()[:16]
 
 
-def _cache_dir() -> str:
-    """``$NUMBA_CACHE_DIR`` (or ``$XDG_CACHE_HOME``/exo_drake/numba, else
-    ~/.cache/exo_drake/numba) / the source hash."""
+ROOT = Path(__file__).resolve().parents[1]   # the exo_drake package
+
+
+def toolchain() -> str:
+    """The compiler's versions a cached kernel depends on besides its
+    sources (numba, its LLVM binding, NumPy's ABI); Python's version is in
+    numba's file names."""
+    return (f"numba-{numba.__version__}_llvmlite-{llvmlite.__version__}"
+            f"_numpy-{np.__version__}")
+
+
+def cache_dir() -> str:
+    """Where this package's kernels are cached: ``$NUMBA_CACHE_DIR`` (or
+    ``$XDG_CACHE_HOME``/exo_drake/numba, else ~/.cache/exo_drake/numba) /
+    :func:`source_hash` / :func:`toolchain`. Nothing in it depends on where
+    the package lies (:class:`ContentCacheLocator`)."""
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(
             os.path.expanduser("~"), ".cache"), "exo_drake", "numba")
-    return os.path.join(base, source_hash())
+    return os.path.join(base, source_hash(), toolchain())
 
 
-# Before any decorator below: the cache locator is chosen at decoration.
-numba.config.CACHE_DIR = _cache_dir()
+CACHE_DIR = cache_dir()   # once per process, at import (as numba's own)
+
+
+@functools.lru_cache(maxsize=None)
+def _file_hash(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+class ContentCacheLocator(_CacheLocator):
+    """numba's on-disk cache locator for the kernels of this package, keyed
+    by content alone. numba's own locators put a module's cache in a folder
+    named by a hash of the module's absolute directory (and older numba
+    versions checked it by the file's modification time), so every checkout
+    of the same sources -- a fresh clone, a worktree, a copy a Dask worker
+    imports -- compiled every kernel again (about 1 min per process,
+    docs/performance.md). Here the folder is ``CACHE_DIR`` (the hash of
+    every module compiled code can depend on, and the compiler's versions)
+    plus the module's path inside the package; the index is stamped with a
+    hash of the module's bytes; entries are keyed by numba as before (the
+    function's name and first line, its bytecode, the signature, the
+    target CPU). Registered first in numba's list of locators when this
+    module is imported; it claims only files inside the package."""
+
+    def __init__(self, py_func, py_file: str, rel: Path):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = os.path.join(CACHE_DIR, *rel.parent.parts)
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    def get_source_stamp(self) -> str:
+        return _file_hash(self._py_file)
+
+    def get_disambiguator(self) -> str:
+        return str(self._lineno)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        try:
+            rel = Path(py_file).resolve().relative_to(ROOT)
+        except (OSError, ValueError):
+            return None                   # not this package's: numba's own
+        self = cls(py_func, py_file, rel)
+        try:
+            self.ensure_cache_path()
+        except OSError:
+            return None                   # not writable: numba's own
+        return self
+
+
+if ContentCacheLocator not in CacheImpl._locator_classes:
+    CacheImpl._locator_classes.insert(0, ContentCacheLocator)
+
+_LOCK = threading.RLock()
+_LOCK_DEPTH = [0]
+
+
+@contextlib.contextmanager
+def compile_lock():
+    """Held while a kernel is compiled or loaded: an exclusive ``flock`` on
+    ``compile.lock`` in ``CACHE_DIR``, so two processes that need the
+    same kernel at once (the workers of an experiment starting their first
+    trials) do not both compile it: the second waits, then loads the
+    first's from the cache. Re-entrant within a process; without a
+    writable cache folder, no lock (each process compiles)."""
+    with _LOCK:
+        fd = None
+        if _LOCK_DEPTH[0] == 0:
+            try:
+                os.makedirs(CACHE_DIR, exist_ok=True)
+                fd = os.open(os.path.join(CACHE_DIR, "compile.lock"),
+                             os.O_RDWR | os.O_CREAT, 0o644)
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:
+                if fd is not None:
+                    os.close(fd)
+                fd = None
+        _LOCK_DEPTH[0] += 1
+        try:
+            yield
+        finally:
+            _LOCK_DEPTH[0] -= 1
+            if fd is not None:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+                os.close(fd)
+
+
+_DISPATCHERS: list = []   # every kernel's and core function's, in order
+
+
+def cache_counts() -> dict:
+    """numba's own counters, summed over every kernel and :func:`core`
+    function of the package this process has compiled or loaded:
+    ``loaded`` signatures came from the on-disk cache, ``compiled`` ones
+    were compiled here (``exo-drake bench``'s compile row, the cache
+    tests)."""
+    hits = sum(sum(d.stats.cache_hits.values()) for d in _DISPATCHERS)
+    misses = sum(sum(d.stats.cache_misses.values()) for d in _DISPATCHERS)
+    return {"loaded": int(hits), "compiled": int(misses)}
 
 
 def _converter(t):
@@ -131,12 +247,14 @@ def kernel(signature):
     def decorate(func):
         py = getattr(func, "py_func", func)      # a core function's Python
         disp = njit(cache=True, nogil=True)(py)
+        _DISPATCHERS.append(disp)
         state = {"ready": False}
         convert = [_converter(t) for t in signature.args]
 
         def ready():
             if not state["ready"]:
-                disp.compile(signature)
+                with compile_lock():
+                    disp.compile(signature)
                 disp.disable_compile()
                 state["ready"] = True
 
@@ -206,8 +324,10 @@ def core(func=None, *, inline: bool = True):
     sensor path, which several kernels call (inlining them would multiply
     the compile time)."""
     def make(f):
-        return njit(cache=True, nogil=True,
+        disp = njit(cache=True, nogil=True,
                     inline="always" if inline else "never")(f)
+        _DISPATCHERS.append(disp)
+        return disp
     return make if func is None else make(func)
 
 
