@@ -3,14 +3,16 @@
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from exo_drake.logs.log_schema import (LogError, load_log, save_log,
                                            validate_log)
-from exo_drake.logs.metrics import (add_control_law_floor, cycle_curves,
-                                        cycle_table, human_effort_table,
-                                        joint_accelerations, normalized_cycle,
-                                        summarize, virtual_masses)
+from exo_drake.logs.cycle_tables import cycle_table, human_effort_table
+from exo_drake.logs.metrics import (QUANTITIES, add_control_law_floor,
+                                    cycle_curves, cycle_rows, group_means,
+                                    joint_accelerations, normalized_cycle,
+                                    summarize, virtual_masses)
 from exo_drake.logs.segmentation import segment
 from exo_drake.logs.synthetic import Levels, synthetic_log
 from exo_drake.config.params import ExoParams
@@ -220,3 +222,43 @@ def test_control_law_floor_is_virtual_mass_times_acceleration():
     s = p.virtual_mass_single
     want = 4.0 * np.array([s.backpack, s.thigh, s.shank, s.thigh, s.shank])
     np.testing.assert_allclose(floor[mid].mean(axis=0), want, rtol=2e-3)
+
+
+def _same(a: float, b: float) -> bool:
+    return (a == b) or (np.isnan(a) and np.isnan(b))
+
+
+def test_group_means_are_pandas_groupby_means_bit_for_bit(synth):
+    """summarize() averages the cycle rows without pandas (a trial process
+    does not load it): the numbers must be exactly pandas' groupby means,
+    which metrics.json had before. Kahan's summation differs from NumPy's
+    pairwise sum in the last bits, so this compares with ==: on random
+    values of very different magnitudes with NaN (skipped) and infinities
+    (the compensation reset), and on a log's cycle rows."""
+    rng = np.random.default_rng(3)
+    n = 400
+    vals = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-8, 9, size=(n, 3))
+    vals[rng.random((n, 3)) < 0.1] = np.nan
+    vals[5, 0], vals[17, 1], vals[40, 1] = np.inf, -np.inf, np.inf
+    vals[:, 2][np.arange(n) % 7 == 3] = np.nan
+    frame = pd.DataFrame(vals, columns=["a", "b", "c"])
+    frame["g"] = rng.integers(0, 7, size=n)
+    frame["h"] = np.where(rng.random(n) < 0.5, "x", "y")
+    frame.loc[frame.g == 6, "c"] = np.nan           # a group of NaN only
+    ref = frame.groupby(["g", "h"])[["a", "b", "c"]].mean()
+    ours = group_means(frame.to_dict("records"), ("g", "h"), ("a", "b", "c"))
+    assert set(ours) == set(ref.index)
+    for key, row in ref.iterrows():
+        for col in ("a", "b", "c"):
+            assert _same(ours[key][col], row[col]), (key, col)
+    # At least one group where NumPy's mean differs: the test can fail.
+    assert any(not _same(ours[k]["a"], np.nanmean(frame[(frame.g == k[0])
+               & (frame.h == k[1])]["a"].to_numpy())) for k in ours)
+    log, _ = synth
+    rows = cycle_rows(log, MASS, discard_s=0.0)
+    ref = cycle_table(log, MASS, discard_s=0.0).groupby(
+        ["joint", "phase"])[list(QUANTITIES)].mean()
+    ours = group_means(rows, ("joint", "phase"), QUANTITIES)
+    for key, row in ref.iterrows():
+        for col in QUANTITIES:
+            assert _same(ours[key][col], row[col]), (key, col)

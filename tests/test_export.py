@@ -11,7 +11,7 @@ import exo_drake.api as exo
 from exo_drake.cli.main import main
 from exo_drake.config.scenario import load_scenario, scenario_to_yaml
 from exo_drake.experiments.protocol.export import TIDY_COLUMNS, export_folder
-from exo_drake.logs.metrics import cycle_table
+from exo_drake.logs.cycle_tables import cycle_table
 from exo_drake.logs.opensim import write_storage
 from exo_drake.logs.synthetic import Levels, synthetic_log
 from exo_drake.runs.run_folder import save_npz
@@ -99,7 +99,7 @@ def test_tidy_table_reads_back_with_pandas_and_pyarrow(experiment, tmp_path):
     assert set(csv["condition"]) == {"wecc", "simplified"}
     assert set(csv["trial"]) == {1, 2} and set(csv["phase"]) == {
         "stance", "swing", "whole"}
-    # the values are the log's per-cycle means (metrics.cycle_table)
+    # the values are the log's per-cycle means (cycle_tables.cycle_table)
     ref = cycle_table(logs[("simplified", 1)], 71.6, discard_s=5.0)
     got = csv[(csv.condition == "simplified") & (csv.trial == 1)]
     assert len(got) == len(ref)

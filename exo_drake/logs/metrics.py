@@ -4,7 +4,10 @@ Every number is a *mean absolute value over the samples of one phase of one
 gait cycle of one leg* (the paper's data points, Section IV-C), for
 phase in {stance, swing, whole}; torques are divided by the subject's body
 mass (Nm/kg, Table VI). Left and right legs are pooled: a row says which
-leg it came from. Quantities (columns of :func:`cycle_table`):
+leg it came from. Quantities (columns of :func:`cycle_rows`; as a pandas
+table ``logs/cycle_tables.cycle_table``, which the analyses use -- this
+module does not import pandas, so a trial process, which writes
+``metrics.json`` through :func:`summarize`, does not load it):
 
 ``tau_true``         mean |τ_int| ground truth (user on exo), Nm/kg
 ``tau_est``          mean |τ_int estimate| of the controller, Nm/kg
@@ -32,7 +35,7 @@ leg it came from. Quantities (columns of :func:`cycle_table`):
                      state (single / double stance; flight as double), q̈
                      of the exo's joint (:func:`joint_accelerations`), Nm/kg
 
-:func:`human_effort_table` gives mean |person joint torque| [Nm] per cycle,
+:func:`human_effort_rows` gives mean |person joint torque| [Nm] per cycle,
 the simulation's stand-in for the EMG of Table VII; the normalisation to
 the no-drive condition is across trials (``experiments/protocol/report.py``).
 
@@ -43,10 +46,11 @@ sub-dicts of one run.
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Iterable, Mapping, Sequence
+
+import math
 
 import numpy as np
-import pandas as pd
 from scipy.signal import butter, filtfilt
 
 from exo_drake.logs.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
@@ -201,12 +205,18 @@ def _phase_mean_abs(x: np.ndarray, c: Cycle, phase: str) -> float:
     return float(np.mean(np.abs(s))) if s.size else float("nan")
 
 
-def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
-                seg: Segmentation | None = None, *,
-                config: SegmentationConfig | None = None,
-                discard_s: float | None = None,
-                params: ExoParams | None = None) -> pd.DataFrame:
-    """One row per (leg, cycle, joint, phase) with the ``QUANTITIES`` columns.
+CYCLE_COLUMNS = ("leg", "cycle", "t_start", "duration", "stance_fraction",
+                 "joint", "phase", *QUANTITIES)
+EFFORT_COLUMNS = ("leg", "cycle", "joint", "phase", "effort")
+
+
+def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
+               seg: Segmentation | None = None, *,
+               config: SegmentationConfig | None = None,
+               discard_s: float | None = None,
+               params: ExoParams | None = None) -> list[dict]:
+    """One row (a dict of ``CYCLE_COLUMNS``) per (leg, cycle, joint, phase)
+    with the ``QUANTITIES`` columns.
 
     ``seg`` defaults to :func:`segment` with ``discard_s`` (``None`` ->
     :func:`auto_discard`); ``params``: the Table IV masses of the floor
@@ -251,18 +261,16 @@ def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
                         else:
                             row[q] = _phase_mean_abs(x, c, ph)
                     rows.append(row)
-    cols = ["leg", "cycle", "t_start", "duration", "stance_fraction", "joint",
-            "phase", *QUANTITIES]
-    return pd.DataFrame(rows, columns=cols)
+    return rows
 
 
-def human_effort_table(log: Mapping[str, np.ndarray],
-                       seg: Segmentation | None = None, *,
-                       config: SegmentationConfig | None = None,
-                       discard_s: float | None = None) -> pd.DataFrame:
+def human_effort_rows(log: Mapping[str, np.ndarray],
+                      seg: Segmentation | None = None, *,
+                      config: SegmentationConfig | None = None,
+                      discard_s: float | None = None) -> list[dict]:
     """Mean |person joint torque| [Nm] per (leg, cycle, joint, phase);
-    joints hip, knee (and ankle when the log has 6 columns). Column
-    ``effort``."""
+    joints hip, knee (and ankle when the log has 6 columns): rows of
+    ``EFFORT_COLUMNS`` (column ``effort``)."""
     seg = _segment(log, seg, config, discard_s)
     k = np.shape(log["human_joint_torque"])[1]
     rows = []
@@ -273,7 +281,37 @@ def human_effort_table(log: Mapping[str, np.ndarray],
                 for ph in PHASES:
                     rows.append({"leg": leg, "cycle": i, "joint": j,
                                  "phase": ph, "effort": _phase_mean_abs(x, c, ph)})
-    return pd.DataFrame(rows, columns=["leg", "cycle", "joint", "phase", "effort"])
+    return rows
+
+
+def group_means(rows: Iterable[Mapping], by: Sequence[str],
+                columns: Sequence[str]) -> dict[tuple, dict[str, float]]:
+    """Mean of each of ``columns`` over the rows of each group of equal
+    ``by`` values, NaN skipped (NaN where a group has no other value): the
+    numbers of pandas' ``DataFrame.groupby(by)[columns].mean()``,
+    bit for bit, so ``metrics.json`` is the same with or without a
+    DataFrame. pandas sums each group in row order with Kahan's
+    compensated summation (the compensation reset to 0 where it is NaN,
+    i.e. after an infinite value) and divides by the count;
+    ``tests/test_analysis_metrics.py`` checks the equality on random
+    values with NaN and infinities."""
+    acc: dict[tuple, list] = {}
+    for row in rows:
+        key = tuple(row[b] for b in by)
+        state = acc.setdefault(key, [[0.0, 0.0, 0] for _ in columns])
+        for st, col in zip(state, columns):
+            val = float(row[col])
+            if val != val:                  # NaN: skipped
+                continue
+            y = val - st[1]
+            t = st[0] + y
+            comp = t - st[0] - y
+            st[1] = 0.0 if comp != comp else comp
+            st[0] = t
+            st[2] += 1
+    return {key: {col: (st[0] / st[2] if st[2] else math.nan)
+                  for st, col in zip(state, columns)}
+            for key, state in acc.items()}
 
 
 def normalized_cycle(x: np.ndarray, c: Cycle, n_points: int = 101) -> np.ndarray:
@@ -336,6 +374,13 @@ def cycle_curves(log: Mapping[str, np.ndarray], seg: Segmentation, name: str,
     if not curves:
         return np.zeros((0, n_points)), np.zeros(0)
     return np.vstack(curves), np.asarray(fr)
+
+
+def _div(a: float, b: float) -> float:
+    """a / b as NumPy divides two float64 scalars (inf or NaN for b = 0,
+    where Python's float division raises)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(np.float64(a) / np.float64(b))
 
 
 def _finite_or_none(x) -> float | None:
@@ -406,28 +451,30 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
     ratio: dict = {}
     inertia: dict = {}
     if seg.cycles:
-        tab = cycle_table(log, m, seg, params=params)
-        g = tab.groupby(["joint", "phase"])
-        means = g[["tau_true", "tau_est", "est_error", "tracking_error",
-                   "tracking_error_est", "tau_wb", "est_error_wb",
-                   "est_error_inertia", "floor"]].mean()
+        means = group_means(
+            cycle_rows(log, m, seg, params=params), ("joint", "phase"),
+            ("tau_true", "tau_est", "est_error", "tracking_error",
+             "tracking_error_est", "tau_wb", "est_error_wb",
+             "est_error_inertia", "floor"))
         for j in JOINTS:
             itq[j], err[j], trk[j] = {}, {}, {}
             basis[j], floor[j], ratio[j], inertia[j] = {}, {}, {}, {}
             for ph in PHASES:
-                r = means.loc[(j, ph)]
-                itq[j][ph] = {"true": float(r.tau_true),
-                              "estimated": float(r.tau_est)}
-                err[j][ph] = float(r.est_error)
-                trk[j][ph] = float(r.tracking_error)
-                basis[j][ph] = _finite_or_none(r.tau_wb)
-                floor[j][ph] = float(r.floor)
+                r = means[(j, ph)]
+                itq[j][ph] = {"true": r["tau_true"],
+                              "estimated": r["tau_est"]}
+                err[j][ph] = r["est_error"]
+                trk[j][ph] = r["tracking_error"]
+                basis[j][ph] = _finite_or_none(r["tau_wb"])
+                floor[j][ph] = r["floor"]
                 inertia[j][ph] = {
-                    "none": _finite_or_none(r.est_error_wb),
-                    "measured": _finite_or_none(r.est_error_inertia)}
+                    "none": _finite_or_none(r["est_error_wb"]),
+                    "measured": _finite_or_none(r["est_error_inertia"])}
                 ratio[j][ph] = {
-                    "true": _finite_or_none(r.tracking_error / r.floor),
-                    "estimated": _finite_or_none(r.tracking_error_est / r.floor)}
+                    "true": _finite_or_none(_div(r["tracking_error"],
+                                                 r["floor"])),
+                    "estimated": _finite_or_none(_div(r["tracking_error_est"],
+                                                      r["floor"]))}
         averaging = "cycles"
     else:
         fb = _fallback_means(log, seg, m, t[0] + d)

@@ -20,8 +20,8 @@ from exo_drake.control.reestimate import (add_gamma0_estimate,
                                            add_inertia_estimate,
                                            add_whole_body_estimate)
 from exo_drake.logs.log_schema import JOINTS, load_log, validate_log
-from exo_drake.logs.metrics import (SIGNALS, auto_discard, cycle_curves,
-                                    cycle_table, human_effort_table)
+from exo_drake.logs.cycle_tables import cycle_table, human_effort_table
+from exo_drake.logs.metrics import SIGNALS, auto_discard, cycle_curves
 from exo_drake.logs.segmentation import SegmentationConfig, segment
 
 EXPERIMENTS = ("transparency", "haptic")
