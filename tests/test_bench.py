@@ -22,7 +22,13 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     assert bench.run(args) == 0
     data = json.loads((tmp_path / "bench.json").read_text())
     assert set(data) == {*TICK_KEYS, "speedup_vs_rebuilt", "realtime_factor",
-                         "wecc_vs_bare_plant", "peak_rss_mb", "machine"}
+                         "wecc_vs_bare_plant", "peak_rss_mb", "machine",
+                         "worker_start_s", "protocol_projected_min"}
+    # --quick: the start with the kernel cache only (the cold one compiles
+    # every kernel, about a minute)
+    assert data["worker_start_s"]["cold"] is None
+    assert data["worker_start_s"]["warm"] > 0
+    assert data["protocol_projected_min"] > 0
     for key in TICK_KEYS:
         t = data[key]
         assert set(t) == {"median", "p99", "max"}
@@ -44,6 +50,13 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     assert len(ratios) == 2
     assert round(data["wecc_vs_bare_plant"], 2) == min(ratios)
     assert "bare plant (no Python system)" in table
+    # 45 walking trials (5 conditions x 3 subjects x 3) and 8 chirps, each
+    # condition measured once
+    assert "45 trials of 65 s, 8 chirps" in table
+    for cond in ("transparency/no-drive", "transparency/simplified",
+                 "transparency/wecc", "haptic/simplified", "haptic/wecc"):
+        assert cond in table
+    assert "0 functions compiled" in table      # the suite's cache is warm
 
 
 def test_median_round_is_the_middle_ratio():

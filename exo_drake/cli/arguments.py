@@ -47,7 +47,9 @@ HELP = {
               "controller offline: estimated interaction torques, metrics "
               "and plots",
     "bench": "benchmark the controller ticks, the closed-loop real-time "
-             "factor and a trial's peak memory; write bench.json",
+             "factor, a trial's peak memory, a new worker's start (kernels "
+             "cached / compiled) and the protocol's projected wall time; "
+             "write bench.json",
     "export": "write a run's or an experiment's trials as OpenSim .mot/.sto "
               "and a tidy per-cycle table (CSV and Parquet)",
     "x2_bridge": "CANopen bridge of a real X2 (or of sim-x2-can) to the "
@@ -387,7 +389,8 @@ def bench(p: argparse.ArgumentParser) -> None:
                    help="simulated seconds of the peak-memory trial "
                         "(default 65; --quick 1)")
     p.add_argument("--quick", action="store_true",
-                   help="short durations (a smoke test, not a measurement)")
+                   help="short durations, no cold-cache worker start (a "
+                        "smoke test, not a measurement)")
     p.add_argument("--params", help=_PARAMS_HELP)
 
 

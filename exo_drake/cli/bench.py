@@ -15,6 +15,14 @@ collector frozen as in a real-time loop):
 * ``simplified_tick_us``: the simplified controller (Appendix A) as it
   runs, ``make_simplified_controller(form="fused")``;
 * the multi-system WECC Diagram (the documented structure) is printed too.
+
+Beside them: ``worker_start_s``, a new process's time to import the
+package and build the protocol's closed loops with the kernel cache
+(``warm``) and with an empty one (``cold``: every kernel compiled; not with
+``--quick``), and ``protocol_projected_min``, the paper's protocol
+(``exo-drake experiment all``) projected on this machine from one
+``--sim-duration`` trial of each condition and one friction chirp
+(:mod:`exo_drake.experiments.protocol.projection`).
 """
 
 from __future__ import annotations
@@ -22,8 +30,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from exo_drake.runs.bench import run_bench
 from exo_drake.config.params import load_params
+from exo_drake.experiments.protocol.projection import project_protocol
+from exo_drake.runs.bench import run_bench
 
 
 CLOSED_LOOP_GOAL = 0.6   # closed loop / bare plant real-time factor
@@ -69,6 +78,27 @@ def format_table(result: dict, details: dict) -> str:
              + " (the median round shown)",
              f"  peak RSS of a {details['rss_duration']:g} s trial incl. its "
              f"log: {result['peak_rss_mb']:.0f} MB"]
+    start = details["worker_start"]
+    for kind, label in (("warm", "kernels in the cache"),
+                        ("cold", "empty cache, every kernel compiled")):
+        s = start[kind]
+        lines.append(f"  a new worker's start, {label}: " + (
+            "skipped (--quick)" if s is None else
+            f"{s['process_s']:.1f} s (builds {s['build_s']:.1f} s, "
+            f"{s['compiled']} functions compiled)"))
+    if start["cold"] is not None:
+        lines.append("    compile time per worker (cold - warm builds): "
+                     f"{start['cold']['build_s'] - start['warm']['build_s']:.1f}"
+                     " s")
+    pr = details["protocol"]
+    lines.append(f"  the protocol's projected wall time: "
+                 f"{result['protocol_projected_min']:.1f} min ({pr['trials']} "
+                 f"trials of 65 s, {pr['chirps']} chirps, {pr['workers']} "
+                 f"workers; kernels cached):")
+    for key, c in pr["conditions"].items():
+        lines.append(f"    {key:<26s} {c['realtime_factor']:5.2f}x real time, "
+                     f"{c['trial_s']:5.1f} s per trial")
+    lines.append(f"    {'friction chirp':<26s} {pr['chirp_s']:5.1f} s per chirp")
     return "\n".join(lines)
 
 
@@ -82,9 +112,15 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"exo-drake bench: error: --rounds: must be >= 1, "
                          f"got {rounds}")
     params = load_params(args.params)
+    def log(message: str) -> None:
+        print(message, flush=True)
+
     result, details = run_bench(params, ticks=ticks, sim_duration=sim,
                                 rss_duration=rss, rounds=rounds,
-                                log=lambda m: print(m, flush=True))
+                                cold_start=not quick, log=log)
+    details["protocol"] = project_protocol(
+        trial_duration=sim, chirp_period=min(max(sim, 1.0), 60.0), log=log)
+    result["protocol_projected_min"] = details["protocol"]["projected_s"] / 60
     print()
     print(format_table(result, details))
     args.out.mkdir(parents=True, exist_ok=True)

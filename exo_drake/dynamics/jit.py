@@ -48,8 +48,8 @@ C2 = types.Array(F8, 2, "C")
 C3 = types.Array(F8, 3, "C")
 Tuple = types.Tuple
 __all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
-           "UniTuple", "all_finite", "cache_counts", "config_array", "core",
-           "kernel", "record", "sumsq", "types"]
+           "UniTuple", "all_finite", "config_array", "core", "kernel", "record",
+           "sumsq", "types"]
 UniTuple = types.UniTuple
 
 
@@ -204,20 +204,6 @@ def compile_lock():
                 os.close(fd)
 
 
-_DISPATCHERS: list = []   # every kernel's and core function's, in order
-
-
-def cache_counts() -> dict:
-    """numba's own counters, summed over every kernel and :func:`core`
-    function of the package this process has compiled or loaded:
-    ``loaded`` signatures came from the on-disk cache, ``compiled`` ones
-    were compiled here (``exo-drake bench``'s compile row, the cache
-    tests)."""
-    hits = sum(sum(d.stats.cache_hits.values()) for d in _DISPATCHERS)
-    misses = sum(sum(d.stats.cache_misses.values()) for d in _DISPATCHERS)
-    return {"loaded": int(hits), "compiled": int(misses)}
-
-
 def _converter(t):
     """How a Python caller's argument becomes numba type ``t``: arrays of
     the dtype (lists, ints, writable or read-only arrays), floats, ints,
@@ -247,7 +233,6 @@ def kernel(signature):
     def decorate(func):
         py = getattr(func, "py_func", func)      # a core function's Python
         disp = njit(cache=True, nogil=True)(py)
-        _DISPATCHERS.append(disp)
         state = {"ready": False}
         convert = [_converter(t) for t in signature.args]
 
@@ -324,10 +309,8 @@ def core(func=None, *, inline: bool = True):
     sensor path, which several kernels call (inlining them would multiply
     the compile time)."""
     def make(f):
-        disp = njit(cache=True, nogil=True,
+        return njit(cache=True, nogil=True,
                     inline="always" if inline else "never")(f)
-        _DISPATCHERS.append(disp)
-        return disp
     return make if func is None else make(func)
 
 

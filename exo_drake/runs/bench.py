@@ -40,6 +40,7 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import NamedTuple
 
 import numpy as np
+from numba.core import event
 from pydrake.systems.analysis import Simulator
 
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
@@ -49,7 +50,7 @@ from exo_drake.control.factory import (ControllerConfig,
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
 from exo_drake.ports import GaitState
-from exo_drake.runs.simulation import run_simulation
+from exo_drake.runs.simulation import build_simulation, run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.bare_plant import make_bare_plant
 from exo_drake.station.gait_design import load_gait_design
@@ -290,6 +291,47 @@ def _rss_main(duration: float, out_dir: str) -> None:
                       "sim_time": float(res.metrics.get("duration", duration))}))
 
 
+def _worker_start_main() -> None:
+    """What a new worker does before its first trial: import the package
+    and build the closed loops of the protocol's controllers (WECC; the
+    simplified controller; no-drive builds WECC as observer), loading or
+    compiling their kernels. Prints the seconds and how many of the
+    package's functions numba compiled (its ``numba:compile`` events; a
+    load from the cache has none)."""
+    t0 = time.perf_counter()
+    with event.install_recorder("numba:compile") as rec:
+        for ctrl in ("wecc", "simplified"):
+            build_simulation(load_scenario(None, [f"controller={ctrl}"]))
+    compiled = sum(1 for _, e in rec.buffer if e.is_start and getattr(
+        e.data["dispatcher"].py_func, "__module__", "").startswith(
+            "exo_drake."))
+    print(json.dumps({"build_s": time.perf_counter() - t0,
+                      "compiled": compiled}))
+
+
+def worker_start(*, cold: bool, timeout: float = 3600.0) -> dict:
+    """A fresh process's :func:`_worker_start_main`: with the machine's
+    kernel cache (``cold=False``; warm once any exo-drake command ran), or
+    with an empty one (``cold=True``: every kernel compiled, what a worker
+    on a machine that never ran these sources pays). Returns
+    ``{"process_s", "build_s", "compiled"}``: the process's wall time
+    (imports included), the builds', and how many functions numba
+    compiled."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ)
+        if cold:
+            env["NUMBA_CACHE_DIR"] = tmp
+        t0 = time.perf_counter()
+        res = subprocess.run([sys.executable, "-m", "exo_drake.runs.bench",
+                              "worker-start"], capture_output=True, text=True,
+                             timeout=timeout, check=False, env=env)
+        wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise RuntimeError(f"worker start failed:\n{res.stderr[-2000:]}")
+    return {"process_s": wall,
+            **json.loads(res.stdout.strip().splitlines()[-1])}
+
+
 def bare_plant_realtime_factor(scenario) -> float:
     """Real-time factor of the station's bare MultibodyPlant (no Python
     system, station/bare_plant.py) over ``scenario.duration``: simulated
@@ -368,12 +410,14 @@ def median_round(runs: list[dict]) -> int:
 
 
 def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
-              rss_duration: float, rounds: int = 3,
+              rss_duration: float, rounds: int = 3, cold_start: bool = True,
               log=print) -> tuple[dict, dict]:
     """Everything ``exo-drake bench`` measures, in one run. Returns
     (bench.json dict, extra details for the printed table). The real-time
     factors are those of the round (:func:`realtime_rounds`) whose WECC /
-    bare-plant ratio is the median of ``rounds``."""
+    bare-plant ratio is the median of ``rounds``. A new worker's start
+    (:func:`worker_start`) is timed with the kernel cache and, with
+    ``cold_start``, with an empty one."""
     period = params.control_period
     log(f"recording {ticks} ticks of walking ...")
     stream = walking_stream(params, ticks)
@@ -397,6 +441,12 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
     rtf = runs[median_round(runs)]
     log(f"peak memory of a {rss_duration} s trial (subprocess) ...")
     peak = peak_rss_of_trial(rss_duration)
+    log("a new worker's start with the kernel cache (subprocess) ...")
+    start = {"warm": worker_start(cold=False), "cold": None}
+    if cold_start:
+        log("a new worker's start with an empty kernel cache: every kernel "
+            "compiled (subprocess, about a minute) ...")
+        start["cold"] = worker_start(cold=True)
     result = {
         "wecc_tick_us": ticks_us["wecc"],
         "simplified_tick_us": ticks_us["simplified"],
@@ -406,18 +456,24 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
         "realtime_factor": rtf,
         "wecc_vs_bare_plant": rtf["wecc"] / rtf["bare_plant"],
         "peak_rss_mb": peak,
+        "worker_start_s": {k: (None if v is None else v["process_s"])
+                           for k, v in start.items()},
         "machine": machine_description(),
     }
     details = {"wecc_diagram_tick_us": ticks_us["wecc_diagram"],
                "stream": stream_statistics(params, stream),
                "sim_duration": sim_duration, "rss_duration": rss_duration,
                "time_step": base.time_step,
-               "round_ratios": [r["wecc"] / r["bare_plant"] for r in runs]}
+               "round_ratios": [r["wecc"] / r["bare_plant"] for r in runs],
+               "worker_start": start}
     return result, details
 
 
 if __name__ == "__main__":  # python -m exo_drake.runs.bench rss DUR DIR
     if len(sys.argv) == 4 and sys.argv[1] == "rss":
         _rss_main(float(sys.argv[2]), sys.argv[3])
+    elif sys.argv[1:] == ["worker-start"]:
+        _worker_start_main()
     else:
-        sys.exit("usage: python -m exo_drake.runs.bench rss DURATION DIR")
+        sys.exit("usage: python -m exo_drake.runs.bench rss DURATION DIR | "
+                 "worker-start")
