@@ -1,7 +1,8 @@
 """The ready handshake of the two sides of the LCM loop (``EXO_READY``,
 ``exo_ready``).
 
-The controller warms up one tick on a copy of its Diagram (:func:`warm_up`),
+The controller warms up on a copy of its Diagram (:func:`warm_up`: `exo-drake
+hardware` runs 20 ticks, the robot side one),
 prints ``ready`` and publishes ``exo_ready`` every ``HEARTBEAT_S`` until the
 first status (:class:`Heartbeat`); the robot warms up likewise, announces
 itself and waits for the controller (:func:`wait_for`, optionally bounded).
@@ -114,7 +115,7 @@ def wait_for(lcm: DrakeLcmInterface, board: ReadyBoard, role: str, *,
 
 
 def warm_up(step: Callable[[], None]) -> float:
-    """Run ``step`` (one tick of a throwaway copy of a side's Diagram) and
+    """Run ``step`` (ticks of a throwaway copy of a side's Diagram) and
     return its wall time [s]: what the first real tick no longer costs."""
     t0 = time.perf_counter()
     step()

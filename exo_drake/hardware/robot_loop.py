@@ -8,7 +8,7 @@ for a valid answer (:func:`~exo_drake.hardware.link.answers_status`: a
 forged message does not end the wait; lockstep: the controller runs here;
 real time: up to ``command_wait``, 0.8 h), ``latch_newest`` (every message
 received -> the gate's inbox), ``advance_to_next``. A late answer is latched
-a tick later (``late_commands``). :class:`StatusFaults` inject jitter, late,
+a tick later (``commands_late``). :class:`StatusFaults` inject jitter, late,
 dropped and duplicated statuses and clock drift, reproducibly per status.
 """
 
