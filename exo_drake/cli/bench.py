@@ -1,20 +1,17 @@
 """`exo-drake bench`: controller tick timings, closed-loop real-time factor
-and peak memory, in one run (issue 7); prints a table, writes bench.json.
+and peak memory, in one run; prints a table, writes bench.json.
 
-Timed on a recorded stream of walking sensor readings
-(:func:`exo_drake.runs.bench.walking_stream`: single and double stance,
-limits active and inactive): one periodic discrete update of the controller
-Diagram per tick (sensor values loaded before the clock starts, the garbage
-collector frozen as in a real-time loop):
-
-* ``wecc_tick_us``: the WECC controller as used on hardware and in long
-  simulations, ``make_wecc_controller(form="fused")`` (one LeafSystem running
-  the compiled tick; persistent OSQP workspace when a limit is active);
-* ``rebuilt_qp_tick_us``: the same tick with the QP rebuilt as a fresh
-  ``MathematicalProgram`` and solved by Drake's OsqpSolver every tick;
-* ``simplified_tick_us``: the simplified controller (Appendix A) as it
-  runs, ``make_simplified_controller(form="fused")``;
-* the multi-system WECC Diagram (the documented structure) is printed too.
+Ticks are timed on :func:`exo_drake.runs.bench.walking_stream`, one periodic
+discrete update of the controller Diagram each, the garbage collector
+frozen: ``wecc_tick_us`` (the fused WECC tick), ``rebuilt_qp_tick_us`` (the
+QP rebuilt as a ``MathematicalProgram`` every tick), ``simplified_tick_us``
+(the fused simplified tick), and the multi-system WECC Diagram. Beside them:
+``worker_start_s`` (a new process importing the package and building the
+protocol's closed loops, with the kernel cache and, not with ``--quick``,
+with an empty one) and ``protocol_projected_min`` (the paper's protocol
+projected from one ``--sim-duration`` trial of each condition and one chirp,
+:mod:`exo_drake.experiments.protocol.projection`). Method and numbers:
+docs/performance.md.
 """
 
 from __future__ import annotations
@@ -22,8 +19,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from exo_drake.runs.bench import run_bench
 from exo_drake.config.params import load_params
+from exo_drake.experiments.protocol.projection import project_protocol
+from exo_drake.runs.bench import run_bench
 
 
 CLOSED_LOOP_GOAL = 0.6   # closed loop / bare plant real-time factor
@@ -69,6 +67,27 @@ def format_table(result: dict, details: dict) -> str:
              + " (the median round shown)",
              f"  peak RSS of a {details['rss_duration']:g} s trial incl. its "
              f"log: {result['peak_rss_mb']:.0f} MB"]
+    start = details["worker_start"]
+    for kind, label in (("warm", "kernels in the cache"),
+                        ("cold", "empty cache, every kernel compiled")):
+        s = start[kind]
+        lines.append(f"  a new worker's start, {label}: " + (
+            "skipped (--quick)" if s is None else
+            f"{s['process_s']:.1f} s (builds {s['build_s']:.1f} s, "
+            f"{s['compiled']} functions compiled)"))
+    if start["cold"] is not None:
+        lines.append("    compile time per worker (cold - warm builds): "
+                     f"{start['cold']['build_s'] - start['warm']['build_s']:.1f}"
+                     " s")
+    pr = details["protocol"]
+    lines.append(f"  the protocol's projected wall time: "
+                 f"{result['protocol_projected_min']:.1f} min ({pr['trials']} "
+                 f"trials of 65 s, {pr['chirps']} chirps, {pr['workers']} "
+                 f"workers; kernels cached):")
+    for key, c in pr["conditions"].items():
+        lines.append(f"    {key:<26s} {c['realtime_factor']:5.2f}x real time, "
+                     f"{c['trial_s']:5.1f} s per trial")
+    lines.append(f"    {'friction chirp':<26s} {pr['chirp_s']:5.1f} s per chirp")
     return "\n".join(lines)
 
 
@@ -82,9 +101,15 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"exo-drake bench: error: --rounds: must be >= 1, "
                          f"got {rounds}")
     params = load_params(args.params)
+    def log(message: str) -> None:
+        print(message, flush=True)
+
     result, details = run_bench(params, ticks=ticks, sim_duration=sim,
                                 rss_duration=rss, rounds=rounds,
-                                log=lambda m: print(m, flush=True))
+                                cold_start=not quick, log=log)
+    details["protocol"] = project_protocol(
+        trial_duration=sim, chirp_period=min(max(sim, 1.0), 60.0), log=log)
+    result["protocol_projected_min"] = details["protocol"]["projected_s"] / 60
     print()
     print(format_table(result, details))
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,21 +1,12 @@
 """`exo-drake hardware`: the controller Diagram against the exo over LCM.
 
-Runs :func:`exo_drake.hardware.interface.make_hardware_diagram` around the
-controller of :func:`exo_drake.control.factory.make_controller` (WECC by
-default, ``--controller-form fused``: ONE LeafSystem for speed; ``diagram``
-gives identical outputs) in the LCM-driven loop (:class:`exo_drake.hardware.
-driven_loop.ControllerLoop`): every status received is answered at once by
-one command, the controller's clock being the robot's. Runs for
-``--duration`` seconds of wall time or until Ctrl-C (or SIGTERM). The
-subject (link lengths) and the controller come from the scenario flags, as
-for `exo-drake simulate`. On the default ``memq://null`` there is no robot:
-the controller starts, waits, sends nothing and stops. Each tick's
-``exo_diagnostics`` (:class:`exo_drake.hardware.diagnostics.
-DiagnosticsEncoder`) follows its command on ``--diagnostics-channel``
-(default ``EXO_DIAGNOSTICS``; ``--no-diagnostics`` turns it off). It says
-when it is ready (hardware/ready.py): after 20 warm-up ticks of a copy of
-its Diagram it prints ``ready`` and publishes ``exo_ready`` on
-``EXO_READY``, then every 0.5 s until the first status.
+:func:`exo_drake.hardware.interface.make_hardware_diagram` around the
+scenario's controller in the LCM-driven loop
+(:class:`exo_drake.hardware.driven_loop.ControllerLoop`): every status is
+answered at once by one command, then the tick's ``exo_diagnostics``. Runs
+for ``--duration`` s of wall time or until Ctrl-C / SIGTERM; announces
+``ready`` after 20 warm-up ticks (hardware/ready.py). On ``memq://null``
+there is no robot: it starts, waits and stops.
 """
 
 from __future__ import annotations
@@ -27,8 +18,9 @@ from pydrake.lcm import DrakeLcm
 
 from exo_drake.cli.flags import (check_channel, check_channels,
                                  check_positive, check_url, fail)
-from exo_drake.cli.resolve import resolve
+from exo_drake.cli.resolve import resolve, security_of
 from exo_drake.control.factory import ControllerConfigError
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.driven_loop import ControllerLoop
 from exo_drake.hardware.lcmtypes import exo_status
@@ -40,6 +32,7 @@ from exo_drake.runs.lockstep import (controller_mode_of, make_controller_side,
                                      scenario_controller)
 from exo_drake.config.params import ParamError
 from exo_drake.ports import Fault, format_fault_counts
+from exo_drake.runs.run_folder import RunFolderError, save_npz
 from exo_drake.runs.simulation import SigtermAsInterrupt
 
 
@@ -87,20 +80,24 @@ def tick_once(diagram, params) -> None:
     loads the compiled kernels and pays the first ticks' one-off costs
     (hardware/ready.py). A copy, so the running Diagram's state (the QP's
     warm start) is untouched."""
-    loop = ControllerLoop(diagram, params, lcm=DrakeLcm("memq://"))
+    loop = ControllerLoop(diagram, params, lcm=DrakeLcm("memq://"),
+                          auth=MessageAuth.insecure())   # a private bus
     for k in range(WARM_UP_TICKS):
         loop.handle_status(warm_up_status(k, params.control_period).encode(),
                            k * params.control_period)
 
 
-def write_tick_log(path: str, rows: list[dict], period: float) -> None:
+def write_tick_log(path: str, rows: list[dict], period: float, *,
+                   authenticated: bool) -> None:
     """The sampled signals of every answered tick, stacked, with ``t`` (s,
-    the tick number times the control period) and ``tick``."""
+    the tick number times the control period), ``tick`` and
+    ``authenticated`` (0: the controller ran --insecure)."""
     stack = {name: np.array([r[name] for r in rows]) for name in
              (rows[0] if rows else {})}
     ticks = np.array([r["_tick"] for r in rows], dtype=np.int64)
     stack.pop("_tick", None)
-    np.savez(path, t=ticks * period, tick=ticks, **stack)
+    save_npz(path, dict(t=ticks * period, tick=ticks,
+                        authenticated=np.array(bool(authenticated)), **stack))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -115,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     check_positive("hardware", "--duration", args.duration, upper=1e6)
     check_positive("hardware", "--timeout", args.timeout, upper=10.0)
     check_positive("hardware", "--watchdog", args.watchdog, upper=10.0)
+    auth = security_of("hardware", args)
     scenario, params = resolve("hardware", args)
     url = scenario.lcm_buses["default"].lcm_url
 
@@ -139,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         def on_tick(k: int, context) -> None:
             rows.append({**side.read_tick(context), "_tick": k})
         loop = ControllerLoop(
-            diagram, params, lcm=lcm,
+            diagram, params, lcm=lcm, auth=auth,
             status_channel=args.status_channel,
             command_channel=args.command_channel, timeout=args.timeout,
             watchdog=args.watchdog, on_command=on_command,
@@ -171,17 +169,27 @@ def run(args: argparse.Namespace) -> int:
           + (f", diagnostics {diagnostics}" if diagnostics else "")
           + f"), driven by the statuses ({1 / h:.0f} Hz "
           f"ticks), " + (f"{args.duration:g} s" if args.duration
-                         else "until Ctrl-C"), flush=True)
+                         else "until Ctrl-C")
+          + f"; statuses {auth.describe()}", flush=True)
     with SigtermAsInterrupt():  # SIGTERM ends the loop like Ctrl-C
         if loop.run(args.duration, idle=idle):
             print("interrupted")
     if side is not None:
-        write_tick_log(args.log, rows, params.control_period)
+        try:
+            write_tick_log(args.log, rows, params.control_period,
+                           authenticated=auth.secure)
+        except RunFolderError as e:
+            raise fail("hardware", f"--log: {e}")
         print(f"{len(rows)} ticks of controller signals written to {args.log}")
     faults = format_fault_counts(counts)
     print(f"{loop.num_received} statuses received, {loop.num_answered} "
-          f"answered, {loop.num_ignored} ignored (undecodable, duplicate or "
-          f"overtaken); {loop.num_watchdog} watchdog zero commands")
+          f"answered, {loop.num_skipped} skipped (older than the newest "
+          f"waiting), {loop.num_ignored} ignored (not authentic, "
+          f"undecodable, another robot session, duplicate or overtaken); "
+          f"{loop.num_watchdog} watchdog zero commands")
+    rejected = ", ".join(f"{k} {v}" for k, v in loop.link.rejected.items())
+    print(f"statuses rejected by the link: {rejected or 'none'}; "
+          f"{auth.describe()}")
     print(f"{stats['commands']} commands sent, {stats['enabled']} with torque "
           f"enabled, max |torque| {stats['max_torque']:.1f} Nm")
     print(f"fault bits in commands: {faults}")

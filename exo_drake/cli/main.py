@@ -38,6 +38,7 @@ SUBCOMMANDS = {
     "hardware": "hardware",
     "sim-hardware": "sim_hardware",
     "replay": "replay",
+    "keygen": "keygen",
     "export": "export",
     "bench": "bench",
     "dynamics": "dynamics",

@@ -1,18 +1,10 @@
 """`exo-drake replay LOG`: run the controller's estimator offline on an LCM log.
 
-LOG is an LCM event log with ``exo_status`` (and ``exo_command``) messages:
-``lcm-logger`` on a real bus, or ``exo.lcmlog`` of
-``exo-drake sim-hardware --lockstep``. The subject and controller come from
-``--scenario`` (default: the ``scenario.yaml`` next to LOG if there is one,
-else the built-in default) and the scenario flags. Writes, to ``--out``
-(default ``<LOG folder>/replay``): ``log.npz`` (log_schema keys; the ground
-truth ``tau_int_true`` / ``human_joint_torque`` are NaN -- a hardware log
-has none), ``metrics.json`` (the metrics of `exo-drake simulate` with
-``"true"`` and the estimator errors null) and, when the log has complete
-gait cycles, the plots ``interaction_estimate.png`` and
-``joint_position.png`` (:mod:`exo_drake.experiments.protocol.figures`),
-always ``replay_time_series.png``; without a complete cycle it says which
-heel strikes each leg had.
+The subject and controller come from ``--scenario`` (default: the
+``scenario.yaml`` beside LOG, else the built-in one) and the scenario flags.
+Writes to ``--out`` (default ``<LOG folder>/replay``) ``log.npz`` (ground
+truth NaN), ``metrics.json`` (``"true"`` and the estimator errors null) and
+the plots, ``replay_time_series.png`` always.
 """
 
 from __future__ import annotations
@@ -26,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_drake.cli.flags import check_channels, check_positive, fail
-from exo_drake.cli.resolve import resolve
+from exo_drake.cli.resolve import resolve, security_of
 from exo_drake.experiments.protocol import figures as plots
 from exo_drake.experiments.protocol import replay_figures
 from exo_drake.experiments.protocol.trial_analysis import (analyze_trial,
@@ -35,6 +27,8 @@ from exo_drake.runs.lockstep import controller_mode_of, scenario_controller
 from exo_drake.logs.summary import format_table
 from exo_drake.runs.replay import (ReplayError, estimate_only_metrics,
                                    replay_log)
+from exo_drake.runs.run_folder import (COMPLETE_NAME, RunFolderError,
+                                      mark_complete, save_npz, write_text)
 from exo_drake.runs.simulation import compute_metrics
 from exo_drake.logs.segmentation import segment
 
@@ -89,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if args.scenario is None and (log_path.parent / "scenario.yaml").is_file():
         args.scenario = str(log_path.parent / "scenario.yaml")
         print(f"subject and controller from {args.scenario}")
+    auth = security_of("replay", args, optional=True)
     scenario, params = resolve("replay", args)
 
     out = Path(args.out) if args.out else log_path.parent / "replay"
@@ -96,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         r = replay_log(log_path, params,
                        controller=scenario_controller(scenario, params),
+                       auth=auth,
                        status_channel=args.status_channel,
                        command_channel=args.command_channel,
                        timeout=args.timeout,
@@ -113,6 +109,13 @@ def run(args: argparse.Namespace) -> int:
         "command_messages": r.num_command, "ticks": r.ticks,
         "status_fault_ticks": int(np.count_nonzero(log["status_fault"])),
         "statuses_ignored": r.statuses_ignored,
+        "statuses_rejected": r.statuses_rejected,
+        "statuses_skipped_online": r.skipped_online,
+        "authenticated": r.authenticated,
+        "authentication": (auth.describe() if r.authenticated else
+                           "not checked (no --key): a status forged on the "
+                           "bus and recorded in the log is replayed as if "
+                           "it were the robot's"),
         "commands_matched": r.commands_matched,
         "command_max_abs_diff_nm": r.command_max_abs_diff,
         "commands_note": ("replayed commands compared with the first logged "
@@ -120,11 +123,17 @@ def run(args: argparse.Namespace) -> int:
                           "watchdog's zero commands are not replayed"),
         "online_answers": r.answers.as_dict(),
     }
-    out.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out / "log.npz", **log)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    figures, note = (([], "") if args.no_plots
-                     else write_plots(log, out, scenario))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / COMPLETE_NAME).unlink(missing_ok=True)
+        save_npz(out / "log.npz", log)
+        write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+        figures, note = (([], "") if args.no_plots
+                         else write_plots(log, out, scenario))
+        mark_complete(out, ["log.npz", "metrics.json",
+                            *(Path(p).name for p in figures)])
+    except (OSError, RunFolderError) as e:
+        raise fail("replay", f"--out: {getattr(e, 'strerror', None) or e}")
 
     shown = json.loads(json.dumps(metrics), parse_constant=float)
     for joint in (shown.get("interaction_torque_nm_per_kg") or {}).values():
@@ -140,7 +149,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"{rp['status_messages']} statuses, {rp['command_messages']} "
           f"commands in the log; {rp['ticks']} statuses answered, "
           f"{rp['statuses_ignored']} ignored, status faults in "
-          f"{rp['status_fault_ticks']}")
+          f"{rp['status_fault_ticks']}"
+          + (f"; {r.skipped_online} skipped as online" if r.skipped_online
+             else ""))
+    print(f"statuses: {rp['authentication']}")
     print("online (from the log's timestamps): " + r.answers.summary())
     if r.commands_matched:
         print(f"replayed vs logged commands: {r.commands_matched} matched, "

@@ -10,7 +10,7 @@ import numpy as np
 
 from exo_drake.cli.flags import (check_channel, check_channels,
                                  check_positive, check_url, fail, one_line)
-from exo_drake.cli.resolve import x2_config
+from exo_drake.cli.resolve import security_of, x2_config
 from exo_drake.hardware.bus import open_bus
 from exo_drake.hardware.x2.bridge import X2Bridge
 from exo_drake.hardware.x2.master import StartupError
@@ -33,8 +33,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = x2_config(args)
         params = load_params(args.params)
+        auth = security_of(cmd, args)   # after the config's own errors
         lcm = open_bus(args.lcm_url or DEFAULT_LCM_URL)
-        bridge = X2Bridge(config, params, lcm=lcm,
+        bridge = X2Bridge(config, params, lcm=lcm, auth=auth,
                           status_channel=args.status_channel,
                           command_channel=args.command_channel,
                           robot_channel=args.robot_channel, paced=args.paced,
@@ -46,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         raise fail(cmd, one_line(str(e)))
     print(f"exo-drake {cmd}: {config.bus.interface} {config.bus.channel}, "
           f"{'paced' if args.paced else 'real time'}, period "
-          f"{params.control_period:g} s", flush=True)
+          f"{params.control_period:g} s; commands {auth.describe()}",
+          flush=True)
     try:
         st = bridge.run(duration=args.duration)
     except StartupError as e:
@@ -59,6 +61,10 @@ def run(args: argparse.Namespace) -> int:
                  if z[2] else ""))
     print(f"{st.cycles} SYNC cycles, {st.statuses} statuses, {st.answered} "
           f"answered in time")
+    gs = bridge.gate.gate_state(bridge.gate.GetMyContextFromRoot(bridge.ctx))
+    rejected = ", ".join(f"{k} {v}" for k, v in gs.rejected.items()) or "none"
+    print(f"commands: {gs.num_accepted} accepted, {gs.num_rejected} rejected "
+          f"({rejected}); {auth.describe()}")
     if st.fault_cycles:
         print("bridge fault cycles: " + ", ".join(
             f"{k} {v}" for k, v in st.fault_cycles.items()))

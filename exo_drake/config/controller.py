@@ -1,56 +1,42 @@
-"""Which controller runs: :class:`ControllerConfig`, a plain dataclass with
-no dependency on the controller code, so that the scenario
-(:mod:`exo_drake.config.scenario`, a floor below the controllers) embeds
-it and :func:`exo_drake.control.factory.make_controller` builds from it.
-Loadable with ``pydrake.common.yaml.yaml_load_typed``:
+"""Which controller runs: :class:`ControllerConfig`, plain data (no
+dependency on the controller code), so the scenario embeds it and
+:func:`exo_drake.control.factory.make_controller` builds from it::
 
     kind: wecc                 # wecc (Fig. 4) | simplified (Appendix A)
     mode: transparent          # transparent | haptic (eq. 28)
-    form: fused                # fused (one LeafSystem, what runs) |
-                               # diagram (one LeafSystem per block)
+    form: fused                # fused (what runs) | diagram (one system per block)
     observer: false            # true: command zero torque, still estimate
     use_horizontal_grf: true   # false: insole / FSR GRFs, γ = 0
-    solver: osqp               # osqp (persistent workspace) | drake
+    solver: osqp               # osqp | drake
     include_rotor_inertia: true
     haptic_filter_order: 1     # 1 | 2 (Section IV-B's 5 Hz low-pass)
-    estimator:
-      method: bounded          # bounded | eq19 (the literal solve)
-      inertia: none            # none (the paper, eq. 15) | commanded |
-                               # measured
-      acceleration_cutoff_hz: 10.0   # the low-pass of "measured"
-      foot_forces: plates      # plates (α, γ of eqs. 8, 18 in eqs. 16-17) |
-                               # load_cells (the exo's own ankle forces)
-      inertia_gain: 1.0        # β of β M_i q̈ (inertia measured / commanded)
+    estimator: {method: bounded, inertia: none, acceleration_cutoff_hz: 10.0,
+                foot_forces: plates, inertia_gain: 1.0}
     double_stance: blended     # blended (the paper's α-blend in the QP) |
                                # closed_chain (control/blocks/closed_chain.py)
-    closed_chain:              # the closed-chain QP's numbers
-      double_stance_mass_scale: 0.3   # × Table IV's double-stance masses
-      effort_weight: 0.05      # ε of ε |τ|²
-      rock_threshold: 0.003    # m, ankle height difference of a rocking foot
-      contact_share: 0.25      # plate share at which a contact is fully on
-      contact_weight: 10000.0  # W_c of the soft contact
-      friction: 0.8            # μ of the ground force's cone
-      ground_max: 3000.0       # N, a full contact's largest ground force
+    closed_chain: {double_stance_mass_scale: 0.3, effort_weight: 0.05,
+                   rock_threshold: 0.003, contact_share: 0.25,
+                   contact_weight: 10000.0, friction: 0.8, ground_max: 3000.0}
 
-The defaults are the paper's WECC (the closed-chain numbers are used only
-with ``double_stance: closed_chain``; docs/architecture.md, "The
-closed-chain WECC", gives each one's physical reason).
+The defaults are the paper's WECC; ``foot_forces: load_cells`` takes the
+exo's own ankle forces in eqs. 16-17, ``inertia_gain`` is β of β M_i q̈, and
+the closed-chain numbers are used only with ``double_stance: closed_chain``
+(docs/architecture.md, "The closed-chain WECC", gives each one's physical
+reason).
 
-Both forms give the same outputs (tests/test_wecc_tick.py,
-tests/test_simplified_tick.py), for either kind. ``observer`` is the
-no-controller and no-drive conditions of the experiments: the controller
-runs and logs its estimate, its command is replaced by zeros.
-
-(No ``from __future__ import annotations`` here: ``yaml_load_typed`` reads
-the field types.)
+Both forms give the same outputs, for either kind; ``observer`` is the
+experiments' no-controller and no-drive conditions.
 """
 
+# No `from __future__ import annotations`: yaml_load_typed reads the
+# dataclass field types, which must be real types, not strings.
 import dataclasses as dc
 
 from pydrake.common.yaml import yaml_load_typed
 
 from exo_drake.config import checker
 from exo_drake.config.checker import BOOL, Table, number, one_of, rule
+from exo_drake.config.yaml_io import check_bounds
 
 KINDS = ("wecc", "simplified")
 MODES = ("transparent", "haptic")
@@ -173,7 +159,8 @@ def load_controller_config(text: str) -> ControllerConfig:
     """A validated :class:`ControllerConfig` from YAML text
     (``yaml_load_typed``; unknown keys are an error)."""
     try:
-        cfg = yaml_load_typed(schema=ControllerConfig, data=text)
-    except RuntimeError as e:
+        cfg = yaml_load_typed(schema=ControllerConfig,
+                              data=check_bounds(text))
+    except (RuntimeError, ValueError) as e:
         raise ControllerConfigError(str(e).splitlines()[0]) from None
     return cfg.validate()

@@ -1,36 +1,31 @@
 """Compiled numeric kernels (numba) for the per-tick hot paths.
 
-The controller tick does a few hundred floating-point operations on 5-vectors
-and 5x5 matrices; with NumPy each call costs 1-5 µs of interpreter overhead
-(most of a 100 µs budget, issue 7). The kernels compile those few loops
-(explicit signatures, compiled at the first call and cached on disk by
-numba; the systems that use them call them once at construction, so a
-control loop never waits for a compilation) and are called from the same
-pure functions the LeafSystems use; each is tested against the
-straightforward NumPy expression or the Drake model.
-
-Signature types: inputs are read-only arrays of any layout (``R1``, ``R2``:
-they accept writable arrays too, and the read-only views of a Drake context),
-outputs fresh C-contiguous arrays (``C1``, ``C2``, ``C3``). A block's
-configuration is a ``typing.NamedTuple`` of floats, booleans and float
-arrays, typed for the signatures by :func:`record` (numba passes it as one
-native struct). Per call, each array argument or member costs about 0.2 µs
-to unbox (0.3 µs if read-only) and each returned array about 1 µs to box:
-the per-tick kernels pass few arrays and return one or two.
+Explicit signatures, compiled at the first call and cached on disk; the
+systems call them once at construction, so a control loop never waits for a
+compilation. Inputs are read-only arrays of any layout (``R1``, ``R2``),
+outputs fresh C-contiguous arrays (``C1``..``C3``); a block's configuration
+is a ``NamedTuple`` typed by :func:`record` (one native struct). Each kernel
+is tested against the NumPy expression or the Drake model; what a call
+costs: docs/history.md.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import hashlib
 import math
 import os
 import re
+import threading
 from pathlib import Path
 
+import llvmlite
 import numba
 import numpy as np
 from numba import njit, types
+from numba.core.caching import CacheImpl, _CacheLocator
 
 F8 = types.float64
 B1 = types.boolean
@@ -89,17 +84,114 @@ def source_hash(root: Path | None = None) -> str:
     return h.hexdigest()[:16]
 
 
-def _cache_dir() -> str:
-    """``$NUMBA_CACHE_DIR`` (or ``$XDG_CACHE_HOME``/exo_drake/numba, else
-    ~/.cache/exo_drake/numba) / the source hash."""
+ROOT = Path(__file__).resolve().parents[1]   # the exo_drake package
+
+
+def toolchain() -> str:
+    """The compiler's versions a cached kernel depends on besides its
+    sources (numba, its LLVM binding, NumPy's ABI); Python's version is in
+    numba's file names."""
+    return (f"numba-{numba.__version__}_llvmlite-{llvmlite.__version__}"
+            f"_numpy-{np.__version__}")
+
+
+def cache_dir() -> str:
+    """Where this package's kernels are cached: ``$NUMBA_CACHE_DIR`` (or
+    ``$XDG_CACHE_HOME``/exo_drake/numba, else ~/.cache/exo_drake/numba) /
+    :func:`source_hash` / :func:`toolchain`. Nothing in it depends on where
+    the package lies (:class:`ContentCacheLocator`)."""
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(
             os.path.expanduser("~"), ".cache"), "exo_drake", "numba")
-    return os.path.join(base, source_hash())
+    return os.path.join(base, source_hash(), toolchain())
 
 
-# Before any decorator below: the cache locator is chosen at decoration.
-numba.config.CACHE_DIR = _cache_dir()
+CACHE_DIR = cache_dir()   # once per process, at import (as numba's own)
+
+
+@functools.lru_cache(maxsize=None)
+def _file_hash(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+class ContentCacheLocator(_CacheLocator):
+    """numba's on-disk cache locator for the kernels of this package, keyed
+    by content alone. numba's own locators put a module's cache in a folder
+    named by a hash of the module's absolute directory (and older numba
+    versions checked it by the file's modification time), so every checkout
+    of the same sources -- a fresh clone, a worktree, a copy a Dask worker
+    imports -- compiled every kernel again (about 1 min per process,
+    docs/performance.md). Here the folder is ``CACHE_DIR`` (the hash of
+    every module compiled code can depend on, and the compiler's versions)
+    plus the module's path inside the package; the index is stamped with a
+    hash of the module's bytes; entries are keyed by numba as before (the
+    function's name and first line, its bytecode, the signature, the
+    target CPU). Registered first in numba's list of locators when this
+    module is imported; it claims only files inside the package."""
+
+    def __init__(self, py_func, py_file: str, rel: Path):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = os.path.join(CACHE_DIR, *rel.parent.parts)
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    def get_source_stamp(self) -> str:
+        return _file_hash(self._py_file)
+
+    def get_disambiguator(self) -> str:
+        return str(self._lineno)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        try:
+            rel = Path(py_file).resolve().relative_to(ROOT)
+        except (OSError, ValueError):
+            return None                   # not this package's: numba's own
+        self = cls(py_func, py_file, rel)
+        try:
+            self.ensure_cache_path()
+        except OSError:
+            return None                   # not writable: numba's own
+        return self
+
+
+if ContentCacheLocator not in CacheImpl._locator_classes:
+    CacheImpl._locator_classes.insert(0, ContentCacheLocator)
+
+_LOCK = threading.RLock()
+_LOCK_DEPTH = [0]
+
+
+@contextlib.contextmanager
+def compile_lock():
+    """Held while a kernel is compiled or loaded: an exclusive ``flock`` on
+    ``compile.lock`` in ``CACHE_DIR``, so two processes that need the
+    same kernel at once (the workers of an experiment starting their first
+    trials) do not both compile it: the second waits, then loads the
+    first's from the cache. Re-entrant within a process; without a
+    writable cache folder, no lock (each process compiles)."""
+    with _LOCK:
+        fd = None
+        if _LOCK_DEPTH[0] == 0:
+            try:
+                os.makedirs(CACHE_DIR, exist_ok=True)
+                fd = os.open(os.path.join(CACHE_DIR, "compile.lock"),
+                             os.O_RDWR | os.O_CREAT, 0o644)
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:
+                if fd is not None:
+                    os.close(fd)
+                fd = None
+        _LOCK_DEPTH[0] += 1
+        try:
+            yield
+        finally:
+            _LOCK_DEPTH[0] -= 1
+            if fd is not None:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+                os.close(fd)
 
 
 def _converter(t):
@@ -136,7 +228,8 @@ def kernel(signature):
 
         def ready():
             if not state["ready"]:
-                disp.compile(signature)
+                with compile_lock():
+                    disp.compile(signature)
                 disp.disable_compile()
                 state["ready"] = True
 

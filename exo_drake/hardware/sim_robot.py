@@ -1,43 +1,19 @@
 """The simulated exo over LCM: the station Diagram + a robot-side bridge.
 
-``exo-drake sim-hardware`` runs this Diagram in place of the real X2 and its
-drives' bridge: it makes ``exo_status`` and applies ``exo_command`` exactly
-as the real bridge must, so the unchanged controller Diagram (``exo-drake
-hardware``, :func:`exo_drake.hardware.interface.make_hardware_diagram`)
-cannot tell the difference::
+``exo-drake sim-hardware`` runs it in place of the X2 and its bridge, so the
+unchanged controller Diagram cannot tell the difference::
 
-    station (make_station: exo + person + cuffs + drives + sensors)
-      SENSOR_PORTS -> RobotStatusEncoder -> lcm_status (output)
-                      (+ dead_man)
-    lcm_command (input: the newest received exo_command)
-      -> RobotCommandGate (dead-man, e-stop, enable, watchdog,
-                           status_sequence, +-80 Nm, speed / drive-torque
-                           shutdown and joint position limits on the
-                           station's encoders; latched at 2 % of a period)
-      -> station motor_torque                (shut_down -> status enable)
+    station SENSOR_PORTS -> RobotStatusEncoder -> lcm_status (output)
+    lcm_command (input, a CommandInbox) -> RobotCommandGate -> station motor_torque
 
-The Diagram does no LCM I/O: the robot loop (:class:`~exo_drake.hardware.
-robot_loop.RobotLoop`) publishes ``lcm_status`` once per control period
-and fixes the newest received command on ``lcm_command`` before the latch.
-
-Exported ports: inputs ``lcm_command``, ``dead_man`` (1, optional:
-unconnected = pressed; it feeds both the status's ``enable`` and the gate),
-``e_stop`` (1, optional: unconnected = released; the gate only);
-every output of the station (SENSOR_PORTS, ground truth, ``plant_state``,
-...) under its own name; ``bridge_motor_torque``, ``bridge_fault``
-(:class:`~exo_drake.hardware.robot_safety.RobotFault` bits),
-``bridge_enabled``, ``bridge_shut_down`` of the gate; ``lcm_status`` (the
-message to publish). ``robot_limits=False`` builds the gate without the
-robot-side limits (shutdowns, position limits).
-
-Timing (see :mod:`exo_drake.runs.lockstep` for the proof that one
-process in lockstep reproduces the directly wired simulation bit for bit):
-the status of tick ``t_k`` carries what the station's sensor ports hold at
-``t_k`` (the sample of ``t_k - time_step``, what a directly wired
-controller reads at ``t_k``); the gate latches the newest command at
-``t_k + latch_offset`` and the drives apply it from the plant step at
-``t_k + time_step`` on. So ``latch_offset`` (default 2 % of the control
-period, 60 us) must be shorter than the plant time step.
+It does no LCM I/O (:class:`~exo_drake.hardware.robot_loop.RobotLoop`
+publishes the status signed with the gate's key, ``SimRobot.auth``, and
+fills the inbox). Exported: inputs ``lcm_command``, ``dead_man``,
+``e_stop`` (optional); every station output under its name, the gate's
+``bridge_motor_torque``, ``bridge_fault``, ``bridge_enabled``,
+``bridge_shut_down``, and ``lcm_status``. ``latch_offset`` (2 % of the
+period, 60 us) must be shorter than the plant time step. In full:
+docs/architecture.md, "The simulated exo over LCM".
 """
 
 from __future__ import annotations
@@ -47,6 +23,7 @@ from typing import Any
 
 from pydrake.systems.framework import DiagramBuilder
 
+from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.robot_safety import RobotCommandGate
 from exo_drake.hardware.robot_status import RobotStatusEncoder
 from exo_drake.config.params import ExoParams, ParamError
@@ -69,6 +46,15 @@ class SimRobot:
     params: ExoParams          # the subject-fitted parameters (station.params)
     latch_offset: float        # s after each tick at which the gate latches
 
+    @property
+    def auth(self) -> MessageAuth | None:
+        """The gate's key (``None``: no key, the gate never enables)."""
+        return self.gate.auth
+
+    @property
+    def robot_session(self) -> int:
+        return self.gate.robot_session
+
     def set_initial_state(self, root_context, t: float = 0.0) -> None:
         """The station's consistent start (before ``Initialize()``)."""
         self.station.set_initial_state(root_context, t)
@@ -76,6 +62,8 @@ class SimRobot:
 
 def make_sim_robot_diagram(
         scenario: Scenario, params: ExoParams | None = None, *,
+        auth: MessageAuth | None = None,
+        robot_session: int | None = None,
         timeout: float | None = None,
         max_status_lag: int | None = None,
         latch_offset: float | None = None,
@@ -84,7 +72,10 @@ def make_sim_robot_diagram(
     """Build the simulated exo over LCM (module doc).
 
     ``params``: exo parameters before the subject fit (as
-    :func:`~exo_drake.station.make_station`). ``timeout`` / ``max_status_lag``:
+    :func:`~exo_drake.station.make_station`). ``auth`` / ``robot_session``:
+    the gate's key and session (:class:`~exo_drake.hardware.robot_safety.
+    RobotCommandGate`; ``auth=None``: no key, never enabled).
+    ``timeout`` / ``max_status_lag``:
     robot-side command watchdog (default 3 control periods / 3 statuses).
     ``robot_limits``: the gate's shutdowns and position limits (on by
     default, as on the X2). With ``builder`` the Diagram is also added to it. Raises
@@ -102,11 +93,14 @@ def make_sim_robot_diagram(
             f"latch_offset: must be shorter than the plant time_step "
             f"{scenario.time_step:g} s, got {latch_offset:g} s")
     sd = station.diagram
+    gate = RobotCommandGate(
+        p, auth=auth, robot_session=robot_session, timeout=timeout,
+        max_status_lag=max_status_lag, latch_offset=latch_offset,
+        limits=robot_limits)
     encoder = b.AddNamedSystem("status_encoder", RobotStatusEncoder(
-        p, has_horizontal_grf=scenario.sensors.grf_mode == "force_plate"))
-    gate = b.AddNamedSystem("command_gate", RobotCommandGate(
-        p, timeout=timeout, max_status_lag=max_status_lag,
-        latch_offset=latch_offset, limits=robot_limits))
+        p, has_horizontal_grf=scenario.sensors.grf_mode == "force_plate",
+        session=gate.robot_session))
+    b.AddNamedSystem("command_gate", gate)
     for name in (*SENSOR_PORTS, *LOAD_CELL_PORTS):   # NaN cells: none
         b.Connect(sd.GetOutputPort(name), encoder.GetInputPort(name))
     for name in ("joint_position", "joint_velocity"):

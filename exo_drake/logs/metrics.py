@@ -1,63 +1,28 @@
 """Per-gait-cycle metrics of one trial log (Sections IV-C and V).
 
-Every number is a *mean absolute value over the samples of one phase of one
-gait cycle of one leg* (the paper's data points, Section IV-C), for
-phase in {stance, swing, whole}; torques are divided by the subject's body
-mass (Nm/kg, Table VI). Left and right legs are pooled: a row says which
-leg it came from. Quantities (columns of :func:`cycle_table`):
-
-``tau_true``         mean |τ_int| ground truth (user on exo), Nm/kg
-``tau_est``          mean |τ_int estimate| of the controller, Nm/kg
-``est_error``        mean |estimate − true|, Nm/kg
-``tracking_error``   mean |true − τ_int*| (Table VIII; equals ``tau_true``
-                     for transparency, τ_int* = 0), Nm/kg
-``tracking_error_est`` mean |estimate − τ_int*| (what the controller sees)
-``desired``          mean |τ_int*| (Fig. 7), Nm/kg
-``power``            mean signed interaction power τ_int,true · q̇ of the
-                     joint, W/kg (Fig. 9: positive = the user does work on
-                     the exo = resistance; negative = assistance)
-``motor``            mean |motor torque| of the joint, Nm (not normalised)
-``tau_wb``           mean |whole-body estimate| (the paper's basis of Table
-                     VI for every condition, Appendix A; NaN without the log
-                     key ``tau_int_estimate_wb``), Nm/kg
-``tracking_error_wb`` mean |whole-body estimate − τ_int*| (Table VIII's
-                     basis), Nm/kg
-``est_error_wb``     mean |whole-body estimate − true|, Nm/kg (NaN without
-                     ``tau_int_estimate_wb``)
-``est_error_inertia`` the same with the measured inertial term M_i q̈
-                     (``tau_int_estimate_wb_inertia``, control/reestimate.py)
-``floor``            the control-law floor m_virt |q̈| (eq. 21 with perfect
-                     estimation and tracking: |τ_int − τ_int*| = M_virt q̈),
-                     Table IV mass of the joint's link by the logged gait
-                     state (single / double stance; flight as double), q̈
-                     of the exo's joint (:func:`joint_accelerations`), Nm/kg
-``felt``             mean |felt torque|: the moment of the person's wrenches
-                     about the exo's joint (``tau_int_joint_true``; the
-                     stance-coordinate truth is this minus the moment of
-                     the person's net force about the stance ankle), Nm/kg
-                     (NaN without the key)
-``force_x``, ``force_z`` mean |horizontal| and |vertical| net force of the
-                     person on the exo (``tau_int_fly_true[:, 0:2]``), N/kg
-                     (the same in both joints' rows; NaN without the key)
-
-:func:`window_table` gives the same per cycle and window of
+Every number is a mean absolute value over one phase (stance, swing, whole)
+of one gait cycle of one leg, torques in Nm/kg (Table VI); legs pooled, a
+row says which. :func:`cycle_rows`' columns (``tau_true``, ``tau_est``,
+``est_error``, ``tracking_error``, ``power``, ``tau_wb``, ``floor`` = m_virt
+|q̈| of eq. 21, ``felt`` = the moment of the person's wrenches about each exo
+joint, ``force_x``/``force_z`` = the person's net force on the exo [N/kg],
+...) are listed in docs/architecture.md, "Experiments and analysis".
+:func:`window_rows` gives them per window of
 :data:`~exo_drake.logs.segmentation.WINDOWS` (initial double stance, single
-stance, terminal double stance, swing).
-
-:func:`human_effort_table` gives mean |person joint torque| [Nm] per cycle,
-the simulation's stand-in for the EMG of Table VII; the normalisation to
-the no-drive condition is across trials (``experiments/protocol/report.py``).
-
-:func:`summarize` gives the ``metrics.json`` sub-dicts of one run (the
-cycle curves of the figures: :mod:`exo_drake.logs.cycle_curves`).
+stance, terminal double stance, swing), :func:`human_effort_rows` the Table
+VII stand-in, :func:`summarize` the ``metrics.json`` sub-dicts (the cycle
+curves of the figures: :mod:`exo_drake.logs.cycle_curves`). NumPy only, so
+a trial process does not load pandas; the analyses' pandas tables are
+:mod:`exo_drake.logs.cycle_tables`.
 """
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Iterable, Mapping, Sequence
+
+import math
 
 import numpy as np
-import pandas as pd
 from scipy.signal import butter, filtfilt
 
 from exo_drake.logs.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
@@ -72,9 +37,11 @@ QUANTITIES = ("tau_true", "tau_est", "est_error", "tracking_error",
               "tracking_error_est", "desired", "power", "motor", "tau_wb",
               "tracking_error_wb", "est_error_wb", "est_error_inertia", "floor",
               "felt", "force_x", "force_z")
-# Columns of window_table (per cycle and window, WINDOWS).
+# Columns of window_rows (per cycle and window, WINDOWS).
 WINDOW_QUANTITIES = ("tau_true", "tau_est", "felt", "tau_wb", "force_x",
                      "force_z")
+WINDOW_COLUMNS = ("leg", "cycle", "joint", "window", "n_samples",
+                  *WINDOW_QUANTITIES)
 # Signals of :func:`signal`; True -> divided by body mass when given.
 SIGNALS = {
     "tau_true": True, "tau_est": True, "tau_desired": True,
@@ -231,12 +198,18 @@ def _phase_mean_abs(x: np.ndarray, c: Cycle, phase: str) -> float:
     return float(np.mean(np.abs(s))) if s.size else float("nan")
 
 
-def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
-                seg: Segmentation | None = None, *,
-                config: SegmentationConfig | None = None,
-                discard_s: float | None = None,
-                params: ExoParams | None = None) -> pd.DataFrame:
-    """One row per (leg, cycle, joint, phase) with the ``QUANTITIES`` columns.
+CYCLE_COLUMNS = ("leg", "cycle", "t_start", "duration", "stance_fraction",
+                 "joint", "phase", *QUANTITIES)
+EFFORT_COLUMNS = ("leg", "cycle", "joint", "phase", "effort")
+
+
+def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
+               seg: Segmentation | None = None, *,
+               config: SegmentationConfig | None = None,
+               discard_s: float | None = None,
+               params: ExoParams | None = None) -> list[dict]:
+    """One row (a dict of ``CYCLE_COLUMNS``) per (leg, cycle, joint, phase)
+    with the ``QUANTITIES`` columns.
 
     ``seg`` defaults to :func:`segment` with ``discard_s`` (``None`` ->
     :func:`auto_discard`); ``params``: the Table IV masses of the floor
@@ -284,9 +257,7 @@ def cycle_table(log: Mapping[str, np.ndarray], body_mass: float,
                         else:
                             row[q] = _phase_mean_abs(x, c, ph)
                     rows.append(row)
-    cols = ["leg", "cycle", "t_start", "duration", "stance_fraction", "joint",
-            "phase", *QUANTITIES]
-    return pd.DataFrame(rows, columns=cols)
+    return rows
 
 
 def _slice_mean_abs(x: np.ndarray, s: slice) -> float:
@@ -294,17 +265,16 @@ def _slice_mean_abs(x: np.ndarray, s: slice) -> float:
     return float(np.mean(np.abs(v))) if v.size else float("nan")
 
 
-def window_table(log: Mapping[str, np.ndarray], body_mass: float,
-                 seg: Segmentation | None = None, *,
-                 config: SegmentationConfig | None = None,
-                 discard_s: float | None = None) -> pd.DataFrame:
+def window_rows(log: Mapping[str, np.ndarray], body_mass: float,
+                seg: Segmentation | None = None, *,
+                config: SegmentationConfig | None = None,
+                discard_s: float | None = None) -> list[dict]:
     """One row per (leg, cycle, joint, window) of
     :data:`~exo_drake.logs.segmentation.WINDOWS` with the
     ``WINDOW_QUANTITIES`` columns: mean |true|, |estimate|, |felt|,
     |whole-body estimate| [Nm/kg] and the person's mean |net force| on the
     exo, horizontal and vertical [N/kg], over the window's samples (NaN for
-    an empty window or a missing log key); columns ``leg``, ``cycle``,
-    ``joint``, ``window``, ``n_samples``."""
+    an empty window or a missing log key); rows of ``WINDOW_COLUMNS``."""
     m = _check_mass(body_mass)
     seg = _segment(log, seg, config, discard_s)
     force = np.abs(net_force(log, m))
@@ -324,17 +294,16 @@ def window_table(log: Mapping[str, np.ndarray], body_mass: float,
                     for q, x in sigs[j].items():
                         row[q] = _slice_mean_abs(x, sl)
                     rows.append(row)
-    return pd.DataFrame(rows, columns=["leg", "cycle", "joint", "window",
-                                       "n_samples", *WINDOW_QUANTITIES])
+    return rows
 
 
-def human_effort_table(log: Mapping[str, np.ndarray],
-                       seg: Segmentation | None = None, *,
-                       config: SegmentationConfig | None = None,
-                       discard_s: float | None = None) -> pd.DataFrame:
+def human_effort_rows(log: Mapping[str, np.ndarray],
+                      seg: Segmentation | None = None, *,
+                      config: SegmentationConfig | None = None,
+                      discard_s: float | None = None) -> list[dict]:
     """Mean |person joint torque| [Nm] per (leg, cycle, joint, phase);
-    joints hip, knee (and ankle when the log has 6 columns). Column
-    ``effort``."""
+    joints hip, knee (and ankle when the log has 6 columns): rows of
+    ``EFFORT_COLUMNS`` (column ``effort``)."""
     seg = _segment(log, seg, config, discard_s)
     k = np.shape(log["human_joint_torque"])[1]
     rows = []
@@ -345,7 +314,44 @@ def human_effort_table(log: Mapping[str, np.ndarray],
                 for ph in PHASES:
                     rows.append({"leg": leg, "cycle": i, "joint": j,
                                  "phase": ph, "effort": _phase_mean_abs(x, c, ph)})
-    return pd.DataFrame(rows, columns=["leg", "cycle", "joint", "phase", "effort"])
+    return rows
+
+
+def group_means(rows: Iterable[Mapping], by: Sequence[str],
+                columns: Sequence[str]) -> dict[tuple, dict[str, float]]:
+    """Mean of each of ``columns`` over the rows of each group of equal
+    ``by`` values, NaN skipped (NaN where a group has no other value): the
+    numbers of pandas' ``DataFrame.groupby(by)[columns].mean()``,
+    bit for bit, so ``metrics.json`` is the same with or without a
+    DataFrame. pandas sums each group in row order with Kahan's
+    compensated summation (the compensation reset to 0 where it is NaN,
+    i.e. after an infinite value) and divides by the count;
+    ``tests/test_analysis_metrics.py`` checks the equality on random
+    values with NaN and infinities."""
+    acc: dict[tuple, list] = {}
+    for row in rows:
+        key = tuple(row[b] for b in by)
+        state = acc.setdefault(key, [[0.0, 0.0, 0] for _ in columns])
+        for st, col in zip(state, columns):
+            val = float(row[col])
+            if val != val:                  # NaN: skipped
+                continue
+            y = val - st[1]
+            t = st[0] + y
+            comp = t - st[0] - y
+            st[1] = 0.0 if comp != comp else comp
+            st[0] = t
+            st[2] += 1
+    return {key: {col: (st[0] / st[2] if st[2] else math.nan)
+                  for st, col in zip(state, columns)}
+            for key, state in acc.items()}
+
+
+def _div(a: float, b: float) -> float:
+    """a / b as NumPy divides two float64 scalars (inf or NaN for b = 0,
+    where Python's float division raises)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(np.float64(a) / np.float64(b))
 
 
 def _finite_or_none(x) -> float | None:
@@ -428,49 +434,50 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
     force: dict = {}
     windows: dict = {}
     if seg.cycles:
-        tab = cycle_table(log, m, seg, params=params)
-        g = tab.groupby(["joint", "phase"])
-        means = g[["tau_true", "tau_est", "est_error", "tracking_error",
-                   "tracking_error_est", "tau_wb", "est_error_wb",
-                   "est_error_inertia", "floor", "felt", "force_x",
-                   "force_z"]].mean()
+        means = group_means(
+            cycle_rows(log, m, seg, params=params), ("joint", "phase"),
+            ("tau_true", "tau_est", "est_error", "tracking_error",
+             "tracking_error_est", "tau_wb", "est_error_wb",
+             "est_error_inertia", "floor", "felt", "force_x", "force_z"))
         for j in JOINTS:
             itq[j], err[j], trk[j] = {}, {}, {}
             basis[j], floor[j], ratio[j], inertia[j] = {}, {}, {}, {}
             for ph in PHASES:
-                r = means.loc[(j, ph)]
-                itq[j][ph] = {"true": float(r.tau_true),
-                              "estimated": float(r.tau_est)}
-                err[j][ph] = float(r.est_error)
-                trk[j][ph] = float(r.tracking_error)
-                basis[j][ph] = _finite_or_none(r.tau_wb)
-                floor[j][ph] = float(r.floor)
+                r = means[(j, ph)]
+                itq[j][ph] = {"true": r["tau_true"],
+                              "estimated": r["tau_est"]}
+                err[j][ph] = r["est_error"]
+                trk[j][ph] = r["tracking_error"]
+                basis[j][ph] = _finite_or_none(r["tau_wb"])
+                floor[j][ph] = r["floor"]
                 inertia[j][ph] = {
-                    "none": _finite_or_none(r.est_error_wb),
-                    "measured": _finite_or_none(r.est_error_inertia)}
+                    "none": _finite_or_none(r["est_error_wb"]),
+                    "measured": _finite_or_none(r["est_error_inertia"])}
                 ratio[j][ph] = {
-                    "true": _finite_or_none(r.tracking_error / r.floor),
-                    "estimated": _finite_or_none(r.tracking_error_est / r.floor)}
+                    "true": _finite_or_none(_div(r["tracking_error"],
+                                                 r["floor"])),
+                    "estimated": _finite_or_none(_div(r["tracking_error_est"],
+                                                      r["floor"]))}
         for j in JOINTS:
-            felt[j] = {ph: _finite_or_none(means.loc[(j, ph)].felt)
+            felt[j] = {ph: _finite_or_none(means[(j, ph)]["felt"])
                        for ph in PHASES}
-        force = {ph: {"horizontal": _finite_or_none(means.loc[("hip", ph)].force_x),
-                      "vertical": _finite_or_none(means.loc[("hip", ph)].force_z)}
+        force = {ph: {"horizontal": _finite_or_none(means[("hip", ph)]["force_x"]),
+                      "vertical": _finite_or_none(means[("hip", ph)]["force_z"])}
                  for ph in PHASES}
-        wm = window_table(log, m, seg).groupby(["joint", "window"])[
-            list(WINDOW_QUANTITIES)].mean()
+        wm = group_means(window_rows(log, m, seg), ("joint", "window"),
+                         WINDOW_QUANTITIES)
         for w in WINDOWS:
             for j in JOINTS:
-                r = wm.loc[(j, w)]
+                r = wm.get((j, w), dict.fromkeys(WINDOW_QUANTITIES, math.nan))
                 windows.setdefault(j, {})[w] = {
-                    "true": _finite_or_none(r.tau_true),
-                    "estimated": _finite_or_none(r.tau_est),
-                    "felt": _finite_or_none(r.felt),
-                    "paper_basis": _finite_or_none(r.tau_wb)}
+                    "true": _finite_or_none(r["tau_true"]),
+                    "estimated": _finite_or_none(r["tau_est"]),
+                    "felt": _finite_or_none(r["felt"]),
+                    "paper_basis": _finite_or_none(r["tau_wb"])}
             if w != "swing":
-                r = wm.loc[("hip", w)]
-                force[w] = {"horizontal": _finite_or_none(r.force_x),
-                            "vertical": _finite_or_none(r.force_z)}
+                r = wm.get(("hip", w), dict.fromkeys(WINDOW_QUANTITIES, math.nan))
+                force[w] = {"horizontal": _finite_or_none(r["force_x"]),
+                            "vertical": _finite_or_none(r["force_z"])}
         averaging = "cycles"
     else:
         fb = _fallback_means(log, seg, m, t[0] + d)

@@ -1,19 +1,11 @@
 """Station + controller -> Simulator -> run folder (scenario, log, metrics).
 
-The station (plant side) and the controller Diagram meet only through the
-port contract of :mod:`exo_drake.ports`; the controller comes from
-:func:`exo_drake.control.factory.make_controller` (:func:`controller_config`
-of the scenario). ``controller: none`` commands zero torque; a WECC Diagram
-then runs as an observer so the log still carries a whole-body estimate
-(the paper evaluates every condition with the whole-body model,
-Appendix A).
-
-A run folder holds ``scenario.yaml`` (the resolved scenario, written first),
-``log.npz`` (every signal of :mod:`exo_drake.logs.log_schema` at the
-control rate) and ``metrics.json``, of one run only
-(:mod:`exo_drake.runs.run_folder`). The log is checkpointed every
-``checkpoint_s`` simulated seconds and written again when the run ends for
-any reason -- Ctrl-C and SIGTERM included -- so a run's log is never lost.
+The controller comes from :func:`exo_drake.control.factory.make_controller`;
+``controller: none`` commands zero torque with a WECC Diagram observing, so
+the log carries the whole-body estimate (Appendix A). The folder holds
+``scenario.yaml`` (first), ``log.npz`` and ``metrics.json``; the log is
+checkpointed every ``checkpoint_s`` and written at any end, Ctrl-C and
+SIGTERM included.
 """
 
 from __future__ import annotations
@@ -45,14 +37,17 @@ from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
                              bit_counts, block_slices)
+from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
+                                      write_text)
 from exo_drake.runs.saturation import saturation_counts
-from exo_drake.runs.run_folder import RunFolder, save_npz, write_text
 from exo_drake.runs.scene import add_scene_overlay
 from exo_drake.runs.viewer import start_meshcat
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
 
 # log key -> (side, port name); side "station" or "controller".
+# What a finished run writes into its folder (marked complete after them).
+RUN_FOLDER_FILES = ("scenario.yaml", "log.npz", "metrics.json")
 STATION_LOGS = {
     "joint_position": "joint_position",
     "joint_velocity": "joint_velocity",
@@ -426,6 +421,8 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
             if out is not None:
                 save_npz(out / "log.npz", log)
                 write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+                if not interrupted:
+                    mark_complete(out, RUN_FOLDER_FILES)
             return log, metrics
 
         # A second stop while the log is written (Ctrl-C again, a cluster's

@@ -25,6 +25,22 @@ from exo_drake.control.blocks.estimator import (NO_QDD, NO_LOAD_CELLS, NQ,
 class InteractionTorqueEstimator(LeafSystem):
     """τ_int ∈ R⁵ from the joint torques (eqs. 15-19), see module docstring.
 
+    .. pydrake_system::
+
+        name: InteractionTorqueEstimator
+        input_ports:
+        - dynamics
+        - joint_torque_measured
+        - gamma
+        - qdd (optional)
+        - grf (split only)
+        - load_cells (load cells only)
+        output_ports:
+        - tau_int_estimate
+        - fault
+        - tau_int_stances (split only)
+        - load_cells_used (split only)
+
     Input ports:
         dynamics (abstract): :class:`TickDynamics` from StanceDynamics.
         joint_torque_measured (4): strain-gauge τ_joint [Nm].

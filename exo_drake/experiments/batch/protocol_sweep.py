@@ -2,27 +2,12 @@
 at every point of a sweep.
 
 Each point (the ``--grid`` / ``--random`` values of
-:mod:`exo_drake.experiments.batch.sweep`, checked by the same loaders) runs
-:func:`~exo_drake.experiments.protocol.experiment.run_experiment` -- every condition
-of the protocol (transparency: no-drive, simplified, WECC; haptic:
-simplified, WECC) on ``--subjects`` subjects x ``--seeds`` trials, on the
-same Dask cluster machinery -- into ``OUT/points/<field=value,...>/``, a
-complete experiment folder (``report.md``, ``results.json``, figures,
-trials). The sweep's own outputs:
-
-* ``results.csv``: one row per point and condition: the swept values and,
-  per joint and phase, the protocol's table cell (Table VI's mean |τ_int|
-  per cycle, or Table VIII's tracking error) on the paper's basis (the
-  whole-body estimate, ``basis``) and in ground truth (``true``), with
-  the paper's value;
-* ``fig_<field>.png``: those cells against the field, one line per
-  condition (basis solid, truth dashed), the paper's value dotted;
-* ``report.md``: the table and the figures.
-
-Resumable per point: a point whose ``results.json`` lists every planned
-trial as ``ok`` is not run again; a folder holding another sweep
-(``sweep.json`` differs) is refused unless ``overwrite``, as for the
-one-trial sweep.
+:mod:`exo_drake.experiments.batch.sweep`) runs
+:func:`~exo_drake.experiments.protocol.experiment.run_experiment` into
+``OUT/points/<field=value,...>/``, a complete experiment folder. Outputs:
+``results.csv`` (per point and condition the protocol's table cell, paper
+basis and ground truth, with the paper's value), ``fig_<field>.png``,
+``report.md``. Resumable per point (docs/sweeps.md, "--protocol").
 """
 
 from __future__ import annotations
@@ -50,6 +35,7 @@ from exo_drake.config.scenario import fields_clash
 from exo_drake.experiments.protocol import style
 from exo_drake.experiments.protocol.trial_analysis import EXPERIMENT_CONDITIONS
 from exo_drake.logs import paper_values as pv
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 PROTOCOLS = ("transparency", "haptic")
 # results.json keys of the protocol's table: (paper basis, ground truth)
@@ -149,7 +135,7 @@ def run_protocol_sweep(config: SweepConfig, points: Sequence[ProtocolPoint],
     Dask cluster of ``--jobs`` workers), then the table and report."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(config.definition(), indent=1))
+    write_text(out / "sweep.json", json.dumps(config.definition(), indent=1))
     interrupted, n_run = False, 0
     for p in points:
         if p.finished:
@@ -171,7 +157,8 @@ def run_protocol_sweep(config: SweepConfig, points: Sequence[ProtocolPoint],
             p.error = f"{len(bad)} trial(s) not ok: {', '.join(bad)}"
     protocol = str(config.protocol)   # checked by plan_protocol_sweep
     table = protocol_table(protocol, points)
-    table.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        table.to_csv(tmp, index=False)
     fields = [a.field for a in axes_of(config)]
     figs = [f for f in fields if _figure(protocol, table, f,
                                          out / f"fig_{f}.png")]
@@ -278,4 +265,4 @@ def _report(config: SweepConfig, points, df: pd.DataFrame, fields, figs,
                                      r.condition, *(cell(c) for c in cells)])
                   + " |")
     md += [""] + [f"![{f}](fig_{f}.png)" for f in figs] + [""]
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")

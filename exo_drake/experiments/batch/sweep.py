@@ -1,35 +1,14 @@
 """``exo-drake sweep``: trials over a grid or a random sample of scenario and
 exo-parameter fields, on Dask (:mod:`exo_drake.runs.cluster`).
 
-Fields are the dotted keys of ``--set`` (:mod:`exo_drake.config.scenario`,
-e.g. ``cuffs.thigh.stiffness``, ``person.joint_stiffness``,
-``controller.mode``, ``plant_config.time_step``, or a shorthand such as
-``controller``, ``mode``, ``time_step``; a field is swept once, whichever
-spelling)
-or, prefixed ``params.``, of the exo's parameter file
-(:class:`~exo_drake.config.params.ExoParams`, e.g.
-``params.virtual_mass_single.thigh`` -- the controllers' Table IV): every
-value becomes a ``--set``-style override, applied by the scenario's own
-override loader (``params.`` ones by the same YAML override on the
-parameter file, written to the point's folder as ``params.yaml``), so a
-sweep value is checked exactly as ``--set`` checks it.
-
-Specs: ``--grid FIELD=LO:HI:N`` (N >= 2 evenly spaced values),
-``--grid FIELD=V1,V2,...`` (listed values, any YAML scalar; FIELD may be
-linked fields ``A+B`` that take each value together, e.g.
-``cuffs.thigh.stiffness+cuffs.shank.stiffness``), ``--random
-FIELD=LO:HI`` (``--samples`` uniform draws of every random field together,
-from ``--seed``). The points are the product of the grid axes (and of the
-random sample). Each point runs ``--seeds`` trials; trial ``k`` of every
-point has the same seed (common random numbers: points differ by their
-values, not by their noise draw).
-
-Folder: ``OUT/sweep.json`` (the definition; a rerun with another one is
-refused), ``OUT/points/<field=value,...>/seed<k>/`` (a run folder of
-:func:`~exo_drake.runs.simulation.run_simulation`), and the outputs of
-:mod:`exo_drake.experiments.batch.sweep_report`. Resumable: a trial is finished when
-its ``metrics.json`` exists, is not marked ``interrupted`` and its
-``scenario.yaml`` is the planned one; a rerun runs only the others.
+A field is a ``--set`` key of the scenario or ``params.`` and a key of the
+parameter file; every value becomes a ``--set``-style override checked by
+the same loaders (``params.`` ones written to the point's ``params.yaml``).
+Specs ``--grid FIELD=LO:HI:N``, ``--grid FIELD=V1,V2,...`` (``A+B`` links
+fields), ``--random FIELD=LO:HI``; trial ``k`` of every point has the same
+seed (common random numbers). Folder ``OUT/sweep.json`` and
+``OUT/points/<field=value,...>/seed<k>/``; resumable per trial
+(docs/sweeps.md).
 """
 
 from __future__ import annotations
@@ -44,7 +23,6 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import yaml
 from pydrake.common.yaml import yaml_dump_typed
 
 from exo_drake.runs.cluster import dask_client, run_tasks
@@ -54,8 +32,8 @@ from exo_drake.runs.workers import cap_jobs
 from exo_drake.experiments.batch.sweep_report import write_sweep_report
 from exo_drake.config.params import (ExoParams, ParamError, load_params,
                                      validate)
-from exo_drake.config.yaml_io import load_typed_yaml
-from exo_drake.runs.run_folder import RUN_FILES
+from exo_drake.config.yaml_io import load_typed_yaml, safe_load
+from exo_drake.runs.run_folder import resume_state, write_text
 from exo_drake.runs.simulation import run_simulation
 from exo_drake.config import checker
 from exo_drake.config.checker import Table, rule
@@ -317,7 +295,10 @@ def point_name(point: Sequence[tuple[str, str]]) -> str:
 
 
 def _value(text: str):
-    v = yaml.safe_load(text)
+    try:
+        v = safe_load(text)
+    except ValueError:   # over a bound: not a number
+        return text
     return float(v) if isinstance(v, (int, float)) and not isinstance(
         v, bool) else text
 
@@ -333,7 +314,7 @@ def _params_file(base: str, overrides: Sequence[str], out: Path) -> str:
         except (ScenarioError, ValueError, ParamError) as e:
             raise SweepError(f"{o}: {str(e).splitlines()[0]}") from e
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(yaml_dump_typed(p))
+    write_text(out, yaml_dump_typed(p))
     return str(out)
 
 
@@ -405,34 +386,17 @@ def _check_definition(out: Path, config: SweepConfig, overwrite: bool) -> None:
 
 
 def _resume_state(t: PointTrial, planned_yaml: str, overwrite: bool) -> PointTrial:
-    d = Path(t.out_dir)
-    has_run = any((d / f).exists() for f in RUN_FILES)
-    if not has_run:
+    state = resume_state(t.out_dir, planned_yaml)
+    if state == "empty":
         return t
     if overwrite:
         return dc.replace(t, overwrite=True)
-    m = d / "metrics.json"
-    same = (d / "scenario.yaml").is_file() and \
-        _scenario_text(d / "scenario.yaml") == planned_yaml
-    if not same:
-        raise SweepError(f"--out: {d} holds a run of another scenario; "
-                         "--overwrite replaces it, or choose another --out")
-    try:
-        done = m.is_file() and not json.loads(m.read_text()).get("interrupted")
-    except ValueError:
-        done = False
+    if state == "other":
+        raise SweepError(f"--out: {t.out_dir} holds a run of another "
+                         "scenario; --overwrite replaces it, or choose "
+                         "another --out")
+    done = state == "complete"   # every file on disk (run_folder.py)
     return dc.replace(t, finished=done, overwrite=not done)
-
-
-def _scenario_text(path: Path) -> str | None:
-    """A run folder's scenario.yaml as the current loader writes it (a
-    folder of an earlier, flat scenario reads through its shorthands); its
-    text as it is if it does not load."""
-    text = path.read_text()
-    try:
-        return scenario_to_yaml(load_scenario(path, validate=False))
-    except ScenarioError:
-        return text
 
 
 def run_point(t: PointTrial) -> dict:
@@ -462,7 +426,7 @@ def run_sweep(config: SweepConfig, trials: Sequence[PointTrial],
     (:func:`~exo_drake.experiments.batch.sweep_report.write_sweep_report`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / DEFINITION).write_text(json.dumps(config.definition(), indent=1))
+    write_text(out / DEFINITION, json.dumps(config.definition(), indent=1))
     todo = [t for t in trials if not t.finished]
     status = {t.key: {"status": "ok", "error": None, "resumed": True}
               for t in trials if t.finished}

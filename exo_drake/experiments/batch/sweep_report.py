@@ -1,16 +1,10 @@
-"""The outputs of a sweep (:mod:`exo_drake.experiments.batch.sweep`):
+"""The outputs of a sweep (:mod:`exo_drake.experiments.batch.sweep`).
 
-* ``results.csv`` (and ``results.parquet`` where pyarrow is installed): one
-  row per point and seed -- the swept values, the trial's status and seed,
-  and every number of its ``metrics.json`` flattened to dotted columns
-  (``interaction_torque_nm_per_kg.hip.stance.true``, ...);
-* ``fig_<field>.png`` per swept field: the transparency metric, mean
-  |τ_int| per cycle [Nm/kg] (``metrics.json``; Table VI's measure) on the
-  paper's basis (the whole-body estimate) and in ground truth, against the
-  field's value, per joint (rows) and phase (columns): each trial a dot,
-  the mean over seeds and the other fields a line;
-* ``report.md``: the definition, what ran, what failed, the per-point
-  means and the figures.
+``results.csv`` (and ``.parquet`` with pyarrow): one row per point and seed,
+every number of ``metrics.json`` as dotted columns; ``fig_<field>.png``:
+mean |τ_int| per cycle [Nm/kg] (Table VI's measure), paper basis and ground
+truth, against the field, per joint (rows) and phase (columns);
+``report.md``: the definition, what ran and failed, the means, the figures.
 """
 
 from __future__ import annotations
@@ -21,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 from exo_drake.experiments.protocol import style
 
@@ -122,7 +117,8 @@ def write_sweep_report(config, result, axes) -> dict:
     the swept ``axes`` (``sweep.axes_of(config)``)."""
     out = Path(result.out_dir)
     df = results_table(result)
-    df.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        df.to_csv(tmp, index=False)
     try:
         import pyarrow  # noqa: F401, PLC0415  (optional: parquet if installed)
         df.to_parquet(out / "results.parquet", index=False)
@@ -171,7 +167,7 @@ def write_sweep_report(config, result, axes) -> dict:
         where = (os.path.relpath(r.out_dir, out) if r.status == "ok"
                  else (r.error or "–"))
         md.append(f"| {r.point}/seed{r.seed_index} | {r.status} | {where} |")
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")
     return {"figures": figs, "n_ok": n_ok, "n": len(df)}
 
 

@@ -1,17 +1,10 @@
-"""The outputs of ``exo-drake tune`` (:mod:`exo_drake.experiments.batch.tune`):
+"""The outputs of ``exo-drake tune`` (:mod:`exo_drake.experiments.batch.tune`).
 
-* ``results.csv``: one row per walk -- point, subject, the scales and
-  masses, the verdict, the four stability indicators
-  (:mod:`exo_drake.logs.stability`) and every number of its
-  ``metrics.json`` flattened to dotted columns;
-* ``tune_result.json``: Table IV, the bracket of every mass [kg], the
-  tuned set, whether Table IV and the tuned set are stable;
-* ``fig_boundary.png``: the stability boundary, one panel per mass: the
-  worst indicator as a fraction of its threshold (> 1 unstable) against
-  the mass [kg], a line per subject, Table IV and the tuned value marked;
-* ``report.md``: the table of minimum stable masses beside Table IV with
-  their brackets, the transparency (mean |τ_int| per cycle, paper basis
-  and ground truth) of Table IV and of the tuned set, and every walk.
+``results.csv`` (one row per walk: scales, masses, verdict, the four
+stability indicators, ``metrics.json``), ``tune_result.json`` (Table IV,
+each mass's bracket [kg], the tuned set, stability), ``fig_boundary.png``
+(worst indicator / threshold against the mass, a line per subject),
+``report.md`` (minimum stable masses beside Table IV, transparency).
 """
 
 from __future__ import annotations
@@ -27,6 +20,7 @@ from matplotlib.ticker import NullFormatter
 from exo_drake.experiments.batch.sweep_report import JOINTS, PHASES, flatten
 from exo_drake.experiments.protocol import style
 from exo_drake.logs.stability import StabilityCriterion
+from exo_drake.runs.run_folder import atomic_output, write_text
 
 TABLE_IV = "table_iv"   # the point of the parameter file's masses
 TUNED = "tuned"         # the point of the tuned set
@@ -124,7 +118,8 @@ def write_tune_report(result) -> dict:
     out = Path(result.out_dir)
     cfg = result.config
     df = results_table(result)
-    df.to_csv(out / "results.csv", index=False)
+    with atomic_output(out / "results.csv") as tmp:
+        df.to_csv(tmp, index=False)
     summary = {
         "table_iv_kg": result.table_iv,
         "baseline_stable": result.baseline_stable,
@@ -147,7 +142,7 @@ def write_tune_report(result) -> dict:
         "criterion": StabilityCriterion().__dict__,
         "interrupted": result.interrupted,
     }
-    (out / "tune_result.json").write_text(json.dumps(summary, indent=1))
+    write_text(out / "tune_result.json", json.dumps(summary, indent=1))
     fig = _figure(result, df, out / "fig_boundary.png")
     md = ["# exo_drake tune: the virtual masses of Table IV", ""]
     if cfg.command:
@@ -231,5 +226,5 @@ def write_tune_report(result) -> dict:
                   f"{s.get('stable', '–')} | {', '.join(s.get('tripped', []))}"
                   f" | {f('hf_share')} | {f('jump_share')} | "
                   f"{f('saturated_share')} | {where} |")
-    (out / "report.md").write_text("\n".join(md) + "\n")
+    write_text(out / "report.md", "\n".join(md) + "\n")
     return summary

@@ -1,63 +1,18 @@
 """The paper's experiments in simulation (Sections II-C and IV): protocols,
 parallel trials, one report.
 
-Protocols (:data:`PROTOCOLS`):
-
-* ``"transparency"`` (Section IV-A, Table VI): zero desired interaction
-  torque under *no-drive* (``controller: none``, ``drive: no-drive`` -- the
-  passive exo, WECC only observing), *simplified* and *WECC*
-  (``mode: transparent``, drives on);
-* ``"haptic"`` (Section IV-B, Table VIII): *simplified* and *WECC* in
-  ``mode: haptic`` -- the Table V spring-dampers and the 5 Hz low-pass of
-  ``params.haptic``;
-* ``"friction"`` (Section II-C, Table III): the hanging exo of
-  :mod:`exo_drake.experiments.friction.rig`, eq. 12 chirps (default A ∈ {7.5,
-  10, 12.5, 15} Nm, T = 60 s) on each leg, identified with
-  :func:`exo_drake.experiments.friction.identification.identify_friction` and reported
-  against the simulated coefficients.
-
-Each walking trial is one :class:`~exo_drake.experiments.protocol.tasks.TrialSpec`: a
-resolved :class:`~exo_drake.config.scenario.Scenario` (subject of
-``models/subjects.yaml``, condition, duration, a per-trial seed) and its
-run folder ``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``
-(``scenario.yaml``, ``log.npz``, ``metrics.json`` of
-:func:`exo_drake.runs.simulation.run_simulation`, all kept). Trials and friction
-chirps (one task per leg and amplitude) are independent and run on Dask
-(:mod:`exo_drake.runs.cluster`: a ``LocalCluster`` of ``--jobs``
-processes, or ``--scheduler ADDRESS``; Dask's logs in ``OUT/dask*.log``);
-each worker simulates and then calls
-:func:`exo_drake.experiments.protocol.trial_analysis.analyze_trial`, returning only the small
-:class:`~exo_drake.experiments.protocol.trial_analysis.TrialAnalysis`. The main process then
-calls :func:`~exo_drake.experiments.protocol.report.write_report` once and adds the
-status of every task (``ok`` / ``error`` with the exception and traceback /
-``interrupted`` / ``cancelled``) to ``report.md`` and ``results.json``: a
-trial that crashes is reported, never silently dropped.
-
-Ctrl-C (or SIGTERM of the main process): tasks not started are cancelled,
-running simulations are stopped (:mod:`~exo_drake.runs.cluster`: an
-interrupt in the worker's task thread, which :func:`run_simulation` turns
-into an orderly stop that writes the log so far), and the report of every
-task that *finished* is still written; interrupted trials are listed but
-kept out of the statistics. A second Ctrl-C stops waiting; the local
-cluster and its worker processes are closed either way.
-
-Discarded start: the first 5 s of each trial (Section IV-A) when the trial
-is at least 10 s long; shorter trials discard only the first
-``SHORT_DISCARD_S`` (the standing start at t = 0 would otherwise count as a
-heel strike), so that test-sized trials still have complete cycles.
-
-Seeds and trial variation: :func:`trial_seed` derives each trial's
-``Scenario.seed`` from the base seed and (experiment, condition, subject,
-trial). The seed drives the sensor noise models only, so that trials
-differ at all each walking trial has strain-gauge noise of
-``ExperimentConfig.noise`` (default 0.1 Nm, the order of the gauges'
-0.1-0.3 Nm resolution; ``--noise 0`` gives noiseless, identical trials;
-a ``--set sensors.torque_noise_std=...`` override wins). The report says
-what made the trials differ and tests per-trial means
-(:mod:`exo_drake.experiments.protocol.statistics`).
-
-Workers: ``--jobs`` is capped by the cores and by the available memory
-(:func:`exo_drake.runs.workers.cap_jobs`), with a note saying so.
+:data:`PROTOCOLS`: ``"transparency"`` (Table VI: no-drive, simplified,
+WECC), ``"haptic"`` (Table VIII: simplified, WECC in ``mode: haptic``),
+``"friction"`` (Table III: the hanging rig's eq. 12 chirps, identified).
+Each trial is a :class:`~exo_drake.experiments.protocol.tasks.TrialSpec` (a
+resolved scenario and its run folder
+``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``); trials and
+chirps run on Dask, each worker returning a small ``TrialAnalysis``; the
+main process writes one report with every task's status (a crashed trial is
+reported, never dropped). Ctrl-C stops the runs and still reports the
+finished ones. Seeds (:func:`trial_seed`) drive only the gauge noise
+(``ExperimentConfig.noise``, 0.1 Nm). Details: docs/architecture.md,
+"Experiments and analysis".
 """
 
 from __future__ import annotations
@@ -84,9 +39,9 @@ from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
                                                   run_friction_chirp,
                                                   run_trial)
 from exo_drake.config.params import ParamError, load_params
-from exo_drake.runs.run_folder import RUN_FILES
+from exo_drake.runs.run_folder import resume_state, write_text
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
-                                       load_scenario)
+                                       load_scenario, scenario_to_yaml)
 from exo_drake.experiments.protocol.options import (EXPERIMENTS, PROTOCOLS,
                                                     SUBJECT_ORDER,
                                                     ExperimentConfig,
@@ -172,10 +127,38 @@ def _params_file(config: ExperimentConfig) -> str:
 REPORT_FILES = ("report.md", "results.json")
 
 
-def taken_trial_folders(trials: Sequence[TrialSpec]) -> list[str]:
-    """The planned trials whose run folder already holds a run."""
-    return [t.out_dir for t in trials
-            if any((Path(t.out_dir) / f).exists() for f in RUN_FILES)]
+@dc.dataclass
+class Resume:
+    """What a rerun into an ``--out`` found (:func:`resume_trials`)."""
+
+    trials: list            # the TrialSpecs, each set to reuse or rerun
+    complete: int = 0       # complete runs of the planned scenario: reused
+    partial: int = 0        # runs of it that did not finish: run again
+    other: list = dc.field(default_factory=list)  # folders of other runs
+
+
+def resume_trials(trials: Sequence[TrialSpec]) -> Resume:
+    """Each planned trial against what its run folder holds
+    (:func:`~exo_drake.runs.run_folder.resume_state`): a complete run of
+    the same scenario is analysed from the folder instead of being run
+    (``reuse``), one that did not finish is run again (``overwrite``), an
+    empty folder is run; a run of another scenario is listed in ``other``
+    (the caller refuses: different flags into the same ``--out``). So a
+    rerun of a killed experiment runs only the trials that are not complete
+    and reports what an uninterrupted run reports."""
+    out = Resume([])
+    for t in trials:
+        state = resume_state(t.out_dir, scenario_to_yaml(t.scenario))
+        if state == "complete":
+            out.complete += 1
+            t = dc.replace(t, reuse=True)
+        elif state == "partial":
+            out.partial += 1
+            t = dc.replace(t, overwrite=True)
+        elif state == "other":
+            out.other.append(t.out_dir)
+        out.trials.append(t)
+    return out
 
 
 # -- main side -----------------------------------------------------------------
@@ -314,7 +297,7 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
     except Exception as e:  # the trials ran: keep their status, say why
         res = {"report_error": f"{type(e).__name__}: {e}",
                "report_traceback": traceback.format_exc()}
-        (out / "report.md").write_text(
+        write_text(out / "report.md",
             f"# {title}\n\n**The report could not be built ({type(e).__name__}: "
             f"{e}); the trials' run folders are listed below and "
             "`--report-only` rebuilds it (traceback in results.json).**\n")
@@ -344,7 +327,7 @@ def _add_run_status(out: Path, res: dict, trials, chirps, outcomes, interrupted,
     res["tasks"] = rows
     res["failed"] = [{"task": o.key, "error": o.error, "traceback": o.traceback}
                      for o in failed]
-    (out / "results.json").write_text(json.dumps(_jsonable(res), indent=1,
+    write_text(out / "results.json", json.dumps(_jsonable(res), indent=1,
                                                  allow_nan=False))
     md = (out / "report.md").read_text().split("\n")
     head = []
@@ -374,7 +357,7 @@ def _add_run_status(out: Path, res: dict, trials, chirps, outcomes, interrupted,
                   f"{'–' if r['seed'] is None else r['seed']} | {r['wall_time_s']:.1f} | "
                   f"{'–' if rtf is None else f'{rtf:.2f}'} | {where} |")
     md.append("")
-    (out / "report.md").write_text("\n".join(md))
+    write_text(out / "report.md", "\n".join(md))
     return res
 
 

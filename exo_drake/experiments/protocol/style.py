@@ -1,28 +1,12 @@
-"""The one look of every figure the project draws: a colour per condition,
-a style per quantity, the axis labels with their units, the rcParams.
+"""The one look of every figure: a colour per condition, a style per
+quantity, the axis labels with units, the rcParams.
 
-Every figure (the experiment report's Figs. 5-12, the sweep, protocol-sweep
-and tuning figures, the replay's plots) takes its colours from
-:data:`PALETTE`, its quantity names from :data:`QUANTITIES` and draws inside
-:func:`figure_style` on a :func:`new_figure`. So WECC is the same colour in
-every figure, "ground truth" and "the paper's basis" are told apart by the
-line style alone, and an axis always says which of them it plots and in
-which unit.
-
-Conditions (Section IV): no-drive (c1), simplified (c2), WECC (c3), and the
-WECC closed-chain condition (c4, its double stance through both ankle
-forces, ``wecc-closed-chain``; logs/paper_values.py). The palette is Okabe and Ito's colour-blind-safe set (Wong, "Points of
-view: Color blindness", Nature Methods 8:441, 2011).
-
-Quantities (what an interaction-torque axis plots, docs/architecture.md):
-
-* ``tau_true``: the simulation's ground truth, the cuff wrenches mapped
-  into the exo's stance coordinates;
-* ``felt``: the felt torque, the moment of the person's wrenches about each
-  exo joint;
-* ``tau_wb``: the paper's basis, WECC's whole-body estimate (eqs. 15-19,
-  inertia neglected), for every condition (Appendix A; Tables VI, VIII);
-* ``tau_est``: each controller's own estimate.
+Colours :data:`PALETTE` (Okabe and Ito's colour-blind-safe set; Wong, Nature
+Methods 8:441, 2011) for no-drive (c1), simplified (c2), WECC (c3) and
+``wecc-closed-chain``; quantities :data:`QUANTITIES`: ``tau_true`` (ground
+truth), ``felt``, ``tau_wb`` (the paper's basis, the whole-body estimate)
+and ``tau_est`` (the controller's estimate). Draw inside
+:func:`figure_style` on a :func:`new_figure`.
 """
 
 from __future__ import annotations
@@ -40,6 +24,8 @@ from matplotlib.patches import Patch
 
 from exo_drake.logs.paper_values import (CLOSED_CHAIN, CONDITION_LABELS,
                                          CONDITION_NAMES)
+from exo_drake.runs.run_folder import atomic_output
+
 
 CONDITION_ORDER = ("no-drive", "simplified", "wecc", CLOSED_CHAIN)
 PALETTE = {
@@ -113,14 +99,19 @@ def new_figure(nrows: int, ncols: int, size: tuple[float, float], **kw):
 
 
 def save(fig: Figure, path: str | Path, *, rect=None) -> Path:
-    """Lay out and write ``fig`` as PNG to ``path`` (folders made)."""
+    """Lay out and write ``fig`` as PNG to ``path`` (folders made), whole or
+    not at all (runs/run_folder.atomic_output: a full disk leaves no
+    truncated figure and names the file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if rect is None:
-        fig.tight_layout()
-    else:
+        # constrained layout: room for a (multi-line) suptitle and the
+        # legends, which tight_layout lets overlap the first row's titles
+        fig.set_layout_engine("constrained")
+    else:  # the caller keeps ``rect``'s margin free for its own text
         fig.tight_layout(rect=rect)
-    fig.savefig(path, format="png")
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
     return path
 
 

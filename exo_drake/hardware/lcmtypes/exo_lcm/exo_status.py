@@ -19,11 +19,11 @@ class exo_status(object):
     backward (reclining).
     """
 
-    __slots__ = ["utime", "sequence", "num_joints", "joint_position", "joint_velocity", "joint_torque", "backpack_pitch", "backpack_rate", "grf_left", "grf_right", "has_horizontal_grf", "enable", "has_load_cells", "load_cell_left", "load_cell_right"]
+    __slots__ = ["utime", "sequence", "num_joints", "joint_position", "joint_velocity", "joint_torque", "backpack_pitch", "backpack_rate", "grf_left", "grf_right", "has_horizontal_grf", "enable", "has_load_cells", "load_cell_left", "load_cell_right", "session", "tag"]
 
-    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double", "double", "double", "boolean", "boolean", "boolean", "double", "double"]
+    __typenames__ = ["int64_t", "int32_t", "int8_t", "double", "double", "double", "double", "double", "double", "double", "boolean", "boolean", "boolean", "double", "double", "int64_t", "byte"]
 
-    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], None, None, [2], [2], None, None, None, [2], [2]]
+    __dimensions__ = [None, None, None, ["num_joints"], ["num_joints"], ["num_joints"], None, None, [2], [2], None, None, None, [2], [2], None, [32]]
 
     def __init__(self):
         self.utime = 0
@@ -108,6 +108,22 @@ class exo_status(object):
         """ LCM Type: double[2] """
         self.load_cell_right = [ 0.0 for dim0 in range(2) ]
         """ LCM Type: double[2] """
+        self.session = 0
+        """
+        Random, non-zero, drawn at each start of the robot side: a command must
+        name it (exo_command.robot_session), so commands recorded in another run
+        are refused, and the controller follows one robot's stream.
+        LCM Type: int64_t
+        """
+
+        self.tag = b""
+        """
+        HMAC-SHA256 with the deployment's key over the encoded message without
+        these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+        untagged (an --insecure robot side). Must stay the last field.
+        LCM Type: byte[32]
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -126,6 +142,8 @@ class exo_status(object):
         buf.write(struct.pack(">bbb", self.has_horizontal_grf, self.enable, self.has_load_cells))
         buf.write(struct.pack('>2d', *self.load_cell_left[:2]))
         buf.write(struct.pack('>2d', *self.load_cell_right[:2]))
+        buf.write(struct.pack(">q", self.session))
+        buf.write(bytearray(self.tag[:32]))
 
     @staticmethod
     def decode(data: bytes):
@@ -152,12 +170,14 @@ class exo_status(object):
         self.has_load_cells = bool(struct.unpack('b', buf.read(1))[0])
         self.load_cell_left = struct.unpack('>2d', buf.read(16))
         self.load_cell_right = struct.unpack('>2d', buf.read(16))
+        self.session = struct.unpack(">q", buf.read(8))[0]
+        self.tag = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if exo_status in parents: return 0
-        tmphash = (0x76b7c2e6ab55becf) & 0xffffffffffffffff
+        tmphash = (0x2703af5bdb26588c) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

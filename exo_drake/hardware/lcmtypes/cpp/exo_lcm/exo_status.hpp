@@ -113,6 +113,21 @@ class exo_status
          */
         double     load_cell_right[2];
 
+        /**
+         * Random, non-zero, drawn at each start of the robot side: a command must
+         * name it (exo_command.robot_session), so commands recorded in another run
+         * are refused, and the controller follows one robot's stream.
+         */
+        int64_t    session;
+
+        /**
+         * HMAC-SHA256 with the deployment's key over the encoded message without
+         * these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+         * untagged (an --insecure robot side). Must stay the last field.
+         * LCM Type: byte[32]
+         */
+        uint8_t    tag[32];
+
     public:
         /**
          * Encode a message into binary form.
@@ -260,6 +275,12 @@ int exo_status::_encodeNoHash(void *buf, int offset, int maxlen) const
     tlen = __double_encode_array(buf, offset + pos, maxlen - pos, &this->load_cell_right[0], 2);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __int64_t_encode_array(buf, offset + pos, maxlen - pos, &this->session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __byte_encode_array(buf, offset + pos, maxlen - pos, &this->tag[0], 32);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -321,6 +342,12 @@ int exo_status::_decodeNoHash(const void *buf, int offset, int maxlen)
     tlen = __double_decode_array(buf, offset + pos, maxlen - pos, &this->load_cell_right[0], 2);
     if(tlen < 0) return tlen; else pos += tlen;
 
+    tlen = __int64_t_decode_array(buf, offset + pos, maxlen - pos, &this->session, 1);
+    if(tlen < 0) return tlen; else pos += tlen;
+
+    tlen = __byte_decode_array(buf, offset + pos, maxlen - pos, &this->tag[0], 32);
+    if(tlen < 0) return tlen; else pos += tlen;
+
     return pos;
 }
 
@@ -342,12 +369,14 @@ int exo_status::_getEncodedSizeNoHash() const
     enc_size += __boolean_encoded_array_size(NULL, 1);
     enc_size += __double_encoded_array_size(NULL, 2);
     enc_size += __double_encoded_array_size(NULL, 2);
+    enc_size += __int64_t_encoded_array_size(NULL, 1);
+    enc_size += __byte_encoded_array_size(NULL, 32);
     return enc_size;
 }
 
 uint64_t exo_status::_computeHash(const __lcm_hash_ptr *)
 {
-    uint64_t hash = 0x76b7c2e6ab55becfLL;
+    uint64_t hash = 0x2703af5bdb26588cLL;
     return (hash<<1) + ((hash>>63)&1);
 }
 

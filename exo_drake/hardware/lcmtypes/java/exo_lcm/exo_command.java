@@ -63,13 +63,40 @@ public final class exo_command implements lcm.lcm.LCMEncodable
      */
     public int fault_bits;
 
+    /**
+     * Random, drawn at each start of the controller: the robot side follows
+     * one controller (another is taken only after this one fell silent).
+     */
+    public long session;
+
+    /**
+     * +1 per command the controller publishes (from 1): the robot side
+     * accepts only commands newer than the last one it accepted.
+     */
+    public long sequence;
+
+    /**
+     * `session` of the exo_status this command answers: commands answering
+     * another run of the robot side are refused.
+     */
+    public long robot_session;
+
+    /**
+     * HMAC-SHA256 with the deployment's key over the encoded message without
+     * these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+     * untagged (an --insecure controller). Must stay the last field.
+     * LCM Type: byte[32]
+     */
+    public byte tag[];
+
  
     public exo_command()
     {
+        tag = new byte[32];
     }
  
     public static final long LCM_FINGERPRINT;
-    public static final long LCM_FINGERPRINT_BASE = 0x008ccd9d99881b6bL;
+    public static final long LCM_FINGERPRINT_BASE = 0x7f5f8a0765ec3f48L;
  
     static {
         LCM_FINGERPRINT = _hashRecursive(new ArrayList<Class<?>>());
@@ -110,6 +137,14 @@ public final class exo_command implements lcm.lcm.LCMEncodable
         outs.writeByte(this.controller_mode); 
  
         outs.writeInt(this.fault_bits); 
+ 
+        outs.writeLong(this.session); 
+ 
+        outs.writeLong(this.sequence); 
+ 
+        outs.writeLong(this.robot_session); 
+ 
+        outs.write(this.tag, 0, 32);
  
     }
  
@@ -152,6 +187,14 @@ public final class exo_command implements lcm.lcm.LCMEncodable
  
         this.fault_bits = ins.readInt();
  
+        this.session = ins.readLong();
+ 
+        this.sequence = ins.readLong();
+ 
+        this.robot_session = ins.readLong();
+ 
+        this.tag = new byte[(int) 32];
+        ins.readFully(this.tag, 0, (int) 32); 
     }
  
     public exo_lcm.exo_command copy()
@@ -172,6 +215,14 @@ public final class exo_command implements lcm.lcm.LCMEncodable
  
         outobj.fault_bits = this.fault_bits;
  
+        outobj.session = this.session;
+ 
+        outobj.sequence = this.sequence;
+ 
+        outobj.robot_session = this.robot_session;
+ 
+        outobj.tag = new byte[(int) 32];
+        System.arraycopy(this.tag, 0, outobj.tag, 0, 32); 
         return outobj;
     }
  

@@ -108,6 +108,21 @@ public final class exo_status implements lcm.lcm.LCMEncodable
      */
     public double load_cell_right[];
 
+    /**
+     * Random, non-zero, drawn at each start of the robot side: a command must
+     * name it (exo_command.robot_session), so commands recorded in another run
+     * are refused, and the controller follows one robot's stream.
+     */
+    public long session;
+
+    /**
+     * HMAC-SHA256 with the deployment's key over the encoded message without
+     * these 32 bytes (exo_drake.hardware.auth; docs/security.md); all zeros =
+     * untagged (an --insecure robot side). Must stay the last field.
+     * LCM Type: byte[32]
+     */
+    public byte tag[];
+
  
     public exo_status()
     {
@@ -115,10 +130,11 @@ public final class exo_status implements lcm.lcm.LCMEncodable
         grf_right = new double[2];
         load_cell_left = new double[2];
         load_cell_right = new double[2];
+        tag = new byte[32];
     }
  
     public static final long LCM_FINGERPRINT;
-    public static final long LCM_FINGERPRINT_BASE = 0x76b7c2e6ab55becfL;
+    public static final long LCM_FINGERPRINT_BASE = 0x2703af5bdb26588cL;
  
     static {
         LCM_FINGERPRINT = _hashRecursive(new ArrayList<Class<?>>());
@@ -187,6 +203,10 @@ public final class exo_status implements lcm.lcm.LCMEncodable
         for (int a = 0; a < 2; a++) {
             outs.writeDouble(this.load_cell_right[a]); 
         }
+ 
+        outs.writeLong(this.session); 
+ 
+        outs.write(this.tag, 0, 32);
  
     }
  
@@ -263,6 +283,10 @@ public final class exo_status implements lcm.lcm.LCMEncodable
             this.load_cell_right[a] = ins.readDouble();
         }
  
+        this.session = ins.readLong();
+ 
+        this.tag = new byte[(int) 32];
+        ins.readFully(this.tag, 0, (int) 32); 
     }
  
     public exo_lcm.exo_status copy()
@@ -301,6 +325,10 @@ public final class exo_status implements lcm.lcm.LCMEncodable
         System.arraycopy(this.load_cell_left, 0, outobj.load_cell_left, 0, 2); 
         outobj.load_cell_right = new double[(int) 2];
         System.arraycopy(this.load_cell_right, 0, outobj.load_cell_right, 0, 2); 
+        outobj.session = this.session;
+ 
+        outobj.tag = new byte[(int) 32];
+        System.arraycopy(this.tag, 0, outobj.tag, 0, 32); 
         return outobj;
     }
  
