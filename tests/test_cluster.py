@@ -149,7 +149,8 @@ def test_ctrl_c_stops_cleanly_and_keeps_partial_trials(tmp_path):
     assert res["run"]["interrupted"] is True
     status = {t["condition"]: t["status"] for t in res["tasks"]}
     assert status == {"no-drive": "interrupted", "simplified": "interrupted",
-                      "wecc": "cancelled"}, status
+                      "wecc": "cancelled", "wecc-closed-chain": "cancelled"}, \
+        status
     for t in res["tasks"][:2]:
         m = json.loads((Path(t["out_dir"]) / "metrics.json").read_text())
         assert m["interrupted"] is True and 10.0 <= m["duration_s"] < 60.0, m

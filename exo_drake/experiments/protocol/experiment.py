@@ -137,11 +137,12 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
                                            config.discard_for(sc.duration),
                                            reuse))
     if config.record and not reuse and specs:
-        # one replay: the first trial of the last condition (WECC) of the
-        # first experiment, first subject
+        # one replay: the first trial of the paper's WECC (else the last
+        # condition) of the first experiment, first subject
         first = [s for s in specs if s.trial == 1 and s.subject == subjects[0]
                  and s.experiment == specs[0].experiment]
-        first[-1].record = True
+        wecc = [s for s in first if s.condition == "wecc"]
+        (wecc or first)[-1].record = True
     return specs
 
 
