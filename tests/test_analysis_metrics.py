@@ -6,13 +6,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from exo_drake.logs.group_means import group_means
 from exo_drake.logs.log_schema import (LogError, load_log, save_log,
                                            validate_log)
 from exo_drake.logs.cycle_curves import cycle_curves, normalized_cycle
 from exo_drake.logs.cycle_tables import (cycle_table, human_effort_table,
                                          window_table)
 from exo_drake.logs.metrics import (QUANTITIES, add_control_law_floor,
-                                    cycle_rows, group_means,
+                                    cycle_rows,
                                     joint_accelerations, summarize,
                                     virtual_masses)
 from exo_drake.logs.segmentation import WINDOWS, segment
