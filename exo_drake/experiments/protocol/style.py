@@ -20,6 +20,7 @@ from typing import Iterator, Sequence
 import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
 from matplotlib.patches import Patch
 
 from exo_drake.logs.paper_values import (CLOSED_CHAIN, CONDITION_LABELS,
@@ -98,6 +99,18 @@ def new_figure(nrows: int, ncols: int, size: tuple[float, float], **kw):
     return fig, axes
 
 
+def suptitle_height(fig: Figure) -> float:
+    """The figure-height fraction a (multi-line) suptitle of the style's
+    ``figure.titlesize`` takes at the top, with a margin; 0 without one."""
+    text = fig.get_suptitle()
+    if not text:
+        return 0.0
+    size = FontProperties(size=matplotlib.rcParams["figure.titlesize"]
+                          ).get_size_in_points()
+    lines = text.count("\n") + 1
+    return (lines * 1.35 * size + 8.0) / 72.0 / fig.get_figheight()
+
+
 def save(fig: Figure, path: str | Path, *, rect=None) -> Path:
     """Lay out and write ``fig`` as PNG to ``path`` (folders made), whole or
     not at all (runs/run_folder.atomic_output: a full disk leaves no
@@ -105,11 +118,10 @@ def save(fig: Figure, path: str | Path, *, rect=None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if rect is None:
-        # constrained layout: room for a (multi-line) suptitle and the
-        # legends, which tight_layout lets overlap the first row's titles
-        fig.set_layout_engine("constrained")
-    else:  # the caller keeps ``rect``'s margin free for its own text
-        fig.tight_layout(rect=rect)
+        rect = (0.0, 0.0, 1.0, 1.0 - suptitle_height(fig))
+    # ``rect`` keeps the suptitle's lines (or the caller's own text) free:
+    # tight_layout alone lays the panels out under a one-line title only
+    fig.tight_layout(rect=rect)
     with atomic_output(path) as tmp:
         fig.savefig(tmp, format="png")
     return path
