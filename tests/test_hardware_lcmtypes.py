@@ -55,9 +55,10 @@ def test_status_round_trip_and_size():
     m = _status()
     data = m.encode()
     # 8 fingerprint + 8 utime + 4 sequence + 1 num_joints + 3*4*8 joint
-    # arrays + 2*8 IMU + 2*2*8 GRF + 2 booleans + 8 session + 32 tag = 205
-    # bytes, the tag last (hardware/auth.py signs all bytes before it).
-    assert len(data) == 8 + 8 + 4 + 1 + 96 + 16 + 32 + 2 + 8 + 32
+    # arrays + 2*8 IMU + 2*2*8 GRF + 2 booleans + has_load_cells + 2*2*8
+    # load cells + 8 session + 32 tag = 241 bytes, the tag last
+    # (hardware/auth.py signs all bytes before it).
+    assert len(data) == 8 + 8 + 4 + 1 + 96 + 16 + 32 + 2 + 1 + 32 + 8 + 32
     assert data[-32:] == bytes(range(32))
     d = exo_status.decode(data)
     assert d.session == 2 ** 62 + 3 and d.tag == bytes(range(32))

@@ -63,6 +63,18 @@ class Subject:
 
 
 @dc.dataclass
+class LoadCellOptions:
+    """Two-axis load cells between each shoe and its footplate (not on the
+    X2 as sold); their error class: station/load_cells.py."""
+
+    enabled: bool = False
+    range_n: float = 2000.0    # N, nominal load (a heavy subject's impact)
+    accuracy: float = 0.005    # offset within ± accuracy × range per axis
+    crosstalk: float = 0.01    # × the other axis's force, sign drawn per axis
+    noise_std: float = 2.0     # N per axis and sample
+
+
+@dc.dataclass
 class SensorOptions:
     """Measurement models (station/sensors.py). Noise is Gaussian, seeded by
     ``Scenario.seed``; zero means noiseless."""
@@ -75,6 +87,7 @@ class SensorOptions:
     imu_rate_bias: float = 0.0        # rad/s
     grf_mode: str = "force_plate"     # "force_plate" [Fx, Fz] | "insole" [0, Fz]
     grf_noise_std: float = 0.0        # N
+    load_cells: LoadCellOptions = dc.field(default_factory=LoadCellOptions)
 
 
 @dc.dataclass

@@ -87,6 +87,11 @@ def scenario_table(s, *, control_period: float = 0.003,
         ("sensors.imu_rate_bias", number(-1.0, 1.0, unit=" rad/s")),
         ("sensors.grf_mode", one_of(*GRF_MODES)),
         ("sensors.grf_noise_std", number(0.0, 200.0, unit=" N")),
+        ("sensors.load_cells.enabled", BOOL),
+        ("sensors.load_cells.range_n", number(100.0, 1e5, unit=" N")),
+        ("sensors.load_cells.accuracy", number(0.0, 0.1)),
+        ("sensors.load_cells.crosstalk", number(0.0, 0.1)),
+        ("sensors.load_cells.noise_std", number(0.0, 100.0, unit=" N")),
         *((f"cuffs.{name}.{f}", spec)
           for name, (lo, hi) in _CUFF_POSITIONS.items()
           for f, spec in (

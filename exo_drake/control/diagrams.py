@@ -18,9 +18,11 @@ from __future__ import annotations
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
+from exo_drake.control.blocks.closed_chain import ClosedChainConfig
+from exo_drake.control.blocks.closed_chain_qp import ClosedChainQP
 from exo_drake.control.blocks.acceleration import AccelerationEstimate
 from exo_drake.control.blocks.estimate_conditioning import EstimateConditioning
-from exo_drake.control.blocks.estimator import InteractionTorqueEstimator
+from exo_drake.control.blocks.estimator_system import InteractionTorqueEstimator
 from exo_drake.control.blocks.fault_or import FaultOr
 from exo_drake.control.blocks.friction import FrictionCompensation
 from exo_drake.control.blocks.gait_state_machine import GaitStateMachine
@@ -39,19 +41,21 @@ from exo_drake.config.controller import (FORMS, ControllerConfig,
                                          ControllerConfigError)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, LOAD_CELL_PORTS,
+                             SENSOR_PORTS)
 
 WECC_NAME = "wecc_controller"
 SIMPLIFIED_NAME = "simplified_controller"
 
 
 def _common(builder: DiagramBuilder, params: ExoParams,
-            config: ControllerConfig):
-    """Sensor plausibility, sensor assembly, gait state machine, haptic
-    reference, friction."""
+            config: ControllerConfig, *, load_cells: bool = False):
+    """Sensor plausibility (of the load cells too with ``load_cells``),
+    sensor assembly, gait state machine, haptic reference, friction."""
     plaus = builder.AddNamedSystem("sensor_plausibility",
-                                   SensorPlausibility(params))
-    for name in SENSOR_PORTS:
+                                   SensorPlausibility(params,
+                                                      load_cells=load_cells))
+    for name in (*SENSOR_PORTS, *(LOAD_CELL_PORTS if load_cells else ())):
         builder.ExportInput(plaus.GetInputPort(name), name)
     sensors = builder.AddNamedSystem("sensor_assembly", SensorAssembly())
     gait = builder.AddNamedSystem(
@@ -82,7 +86,7 @@ def _common(builder: DiagramBuilder, params: ExoParams,
     return plaus, sensors, gait, haptic, friction
 
 
-def _check_contract(diagram: Diagram) -> Diagram:
+def _check_contract(diagram: Diagram, *, load_cells: bool = False) -> Diagram:
     ins = {diagram.get_input_port(i).get_name(): diagram.get_input_port(i).size()
            for i in range(diagram.num_input_ports())}
     outs = {diagram.get_output_port(i).get_name():
@@ -90,7 +94,8 @@ def _check_contract(diagram: Diagram) -> Diagram:
             for i in range(diagram.num_output_ports())}
     want_out = dict(DIAGNOSTIC_PORTS)
     want_out[COMMAND_PORT[0]] = COMMAND_PORT[1]
-    if ins != SENSOR_PORTS or outs != want_out:  # a bug here, not user error
+    want_in = dict(SENSOR_PORTS, **(LOAD_CELL_PORTS if load_cells else {}))
+    if ins != want_in or outs != want_out:  # a bug here, not user error
         raise AssertionError(f"{diagram.get_name()}: ports {ins} -> {outs} "
                              "differ from exo_drake.ports")
     return diagram
@@ -105,14 +110,19 @@ def _form(config: ControllerConfig) -> str:
     return config.form
 
 
-def _export_fused(builder: DiagramBuilder, tick, blocks) -> None:
+def _export_fused(builder: DiagramBuilder, tick, blocks, *,
+                  load_cells: bool = False) -> None:
     """The contract's ports around a fused tick (:class:`WeccTick`,
     :class:`SimplifiedTick`) whose state starts with the held outputs
     ``blocks`` ((name, size) in order): a Multiplexer packs the sensor ports
-    into its one input, a Demultiplexer splits the held outputs off its
-    state (both C++ systems: no Python per tick)."""
-    mux = builder.AddNamedSystem("sensor_mux", Multiplexer(list(SENSOR_SIZES)))
-    for i, name in enumerate(SENSOR_ORDER):
+    (and the load cells' with ``load_cells``) into its one input, a
+    Demultiplexer splits the held outputs off its state (both C++ systems:
+    no Python per tick)."""
+    names = list(SENSOR_ORDER) + (list(LOAD_CELL_PORTS) if load_cells else [])
+    sizes = list(SENSOR_SIZES) + ([LOAD_CELL_PORTS[n] for n in LOAD_CELL_PORTS]
+                                  if load_cells else [])
+    mux = builder.AddNamedSystem("sensor_mux", Multiplexer(sizes))
+    for i, name in enumerate(names):
         builder.ExportInput(mux.get_input_port(i), name)
     builder.Connect(mux.get_output_port(0), tick.GetInputPort("sensors"))
     held = sum(n for _, n in blocks)
@@ -141,8 +151,11 @@ def make_wecc_controller(params: ExoParams,
             ``ControllerConfig()``): ``form`` "fused" (one LeafSystem, what
             runs) or "diagram" (one LeafSystem per block, the reference
             structure), same outputs; ``mode`` (eq. 28), GRF use, rotor
-            inertia (eq. 24), estimator options (eqs. 15-19), QP solver,
-            haptic filter order.
+            inertia (eq. 24), estimator options (eqs. 15-19; with
+            ``foot_forces: load_cells`` the Diagram takes the
+            ``LOAD_CELL_PORTS`` of exo_drake.ports too), QP solver, haptic
+            filter order, the double-stance model (``closed_chain``:
+            control/blocks/closed_chain.py) and its numbers.
         dynamics: a :class:`WholeBodyDynamics` of ``params`` to share.
         solver: a QP solver object to use instead of ``config.solver``
             (:mod:`exo_drake.control.blocks.qp_formulation`; the bench's
@@ -152,35 +165,70 @@ def make_wecc_controller(params: ExoParams,
     form = _form(config)
     solver = config.solver if solver is None else solver
     dynamics = dynamics if dynamics is not None else WholeBodyDynamics(params)
+    load_cells = config.estimator.foot_forces == "load_cells"
     builder = DiagramBuilder()
     if form == "fused":
         tick = builder.AddNamedSystem("wecc_tick", WeccTick(
             WeccConfig.from_params(params, config, dynamics=dynamics),
             period=params.control_period, solver=solver))
-        _export_fused(builder, tick, OUTPUT_BLOCKS)
+        _export_fused(builder, tick, OUTPUT_BLOCKS, load_cells=load_cells)
     else:
         _wecc_systems(builder, params, config, solver=solver,
                       dynamics=dynamics)
     diagram = builder.Build()
     diagram.set_name(WECC_NAME)
-    return _check_contract(diagram)
+    return _check_contract(diagram, load_cells=load_cells)
 
 
 def _wecc_systems(builder: DiagramBuilder, params: ExoParams,
                   config: ControllerConfig, *, solver, dynamics) -> None:
     """The multi-system WECC Diagram's systems and wiring (module
-    docstring), into ``builder``."""
+    docstring), into ``builder``; with the closed chain its QP is
+    :class:`ClosedChainQP` (fed the estimate in both stance models, the
+    plates and the load cells the estimate used)."""
     e = config.estimator
-    plaus, sensors, gait, haptic, friction = _common(builder, params, config)
+    cc = config.double_stance == "closed_chain"
+    load_cells = e.foot_forces == "load_cells"
+    plaus, sensors, gait, haptic, friction = _common(
+        builder, params, config, load_cells=load_cells)
     dyn = builder.AddNamedSystem("stance_dynamics",
                                  StanceDynamics(params, dynamics=dynamics))
     est = builder.AddNamedSystem(
         "estimator", InteractionTorqueEstimator(
-            params, use_acceleration=e.inertia != "none", method=e.method))
-    qp = builder.AddNamedSystem(
-        "virtual_mass_qp",
-        VirtualMassQP(params, solver=solver,
-                      include_rotor_inertia=config.include_rotor_inertia))
+            params, use_acceleration=e.inertia != "none", method=e.method,
+            load_cells=load_cells, inertia_gain=float(e.inertia_gain),
+            split=cc))
+    if cc or load_cells:
+        grf = builder.AddNamedSystem("grf_mux", Multiplexer([2, 2]))
+        for i, name in enumerate(("grf_left", "grf_right")):
+            builder.Connect(plaus.GetOutputPort(name), grf.get_input_port(i))
+        builder.Connect(grf.get_output_port(0), est.GetInputPort("grf"))
+    if load_cells:
+        cells = builder.AddNamedSystem("load_cell_mux", Multiplexer([2, 2]))
+        for i, name in enumerate(LOAD_CELL_PORTS):
+            builder.Connect(plaus.GetOutputPort(name),
+                            cells.get_input_port(i))
+        builder.Connect(cells.get_output_port(0),
+                        est.GetInputPort("load_cells"))
+    if cc:
+        qp = builder.AddNamedSystem("closed_chain_qp", ClosedChainQP(
+            ClosedChainConfig.from_params(
+                params, config.closed_chain,
+                include_rotor_inertia=config.include_rotor_inertia),
+            dynamics=dynamics, period=params.control_period))
+        builder.Connect(sensors.GetOutputPort("q"), qp.GetInputPort("q"))
+        builder.Connect(est.GetOutputPort("tau_int_estimate"),
+                        qp.GetInputPort("tau_int_estimate"))
+        builder.Connect(est.GetOutputPort("tau_int_stances"),
+                        qp.GetInputPort("tau_int_stances"))
+        builder.Connect(est.GetOutputPort("load_cells_used"),
+                        qp.GetInputPort("load_cells"))
+        builder.Connect(grf.get_output_port(0), qp.GetInputPort("grf"))
+    else:
+        qp = builder.AddNamedSystem(
+            "virtual_mass_qp",
+            VirtualMassQP(params, solver=solver,
+                          include_rotor_inertia=config.include_rotor_inertia))
     faults = builder.AddNamedSystem("fault_or", FaultOr(5))
     builder.Connect(sensors.GetOutputPort("q"), dyn.GetInputPort("q"))
     builder.Connect(sensors.GetOutputPort("v"), dyn.GetInputPort("v"))
@@ -213,7 +261,8 @@ def _wecc_systems(builder: DiagramBuilder, params: ExoParams,
                     cond.GetInputPort("tau_int_estimate"))
     builder.Connect(sensors.GetOutputPort("q"), cond.GetInputPort("q"))
     builder.Connect(cond.GetOutputPort("tau_int_conditioned"),
-                    qp.GetInputPort("tau_int_estimate"))
+                    qp.GetInputPort("tau_int_conditioned" if cc
+                                    else "tau_int_estimate"))
     builder.Connect(haptic.GetOutputPort("tau_int_desired"),
                     qp.GetInputPort("tau_int_desired"))
     builder.Connect(sensors.GetOutputPort("v"), qp.GetInputPort("v"))

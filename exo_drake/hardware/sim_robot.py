@@ -27,7 +27,7 @@ from exo_drake.hardware.auth import MessageAuth
 from exo_drake.hardware.robot_safety import RobotCommandGate
 from exo_drake.hardware.robot_status import RobotStatusEncoder
 from exo_drake.config.params import ExoParams, ParamError
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
+from exo_drake.ports import COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS
 from exo_drake.config.scenario import Scenario
 from exo_drake.station import Station, make_station
 
@@ -101,7 +101,7 @@ def make_sim_robot_diagram(
         p, has_horizontal_grf=scenario.sensors.grf_mode == "force_plate",
         session=gate.robot_session))
     b.AddNamedSystem("command_gate", gate)
-    for name in SENSOR_PORTS:
+    for name in (*SENSOR_PORTS, *LOAD_CELL_PORTS):   # NaN cells: none
         b.Connect(sd.GetOutputPort(name), encoder.GetInputPort(name))
     for name in ("joint_position", "joint_velocity"):
         b.Connect(sd.GetOutputPort(name), gate.GetInputPort(name))

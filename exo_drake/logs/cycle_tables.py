@@ -14,8 +14,9 @@ import numpy as np
 import pandas as pd
 
 from exo_drake.config.params import ExoParams
-from exo_drake.logs.metrics import (CYCLE_COLUMNS, EFFORT_COLUMNS, cycle_rows,
-                                    human_effort_rows)
+from exo_drake.logs.metrics import (CYCLE_COLUMNS, EFFORT_COLUMNS,
+                                    WINDOW_COLUMNS, cycle_rows,
+                                    human_effort_rows, window_rows)
 from exo_drake.logs.segmentation import Segmentation, SegmentationConfig
 
 
@@ -40,3 +41,14 @@ def human_effort_table(log: Mapping[str, np.ndarray],
     return pd.DataFrame(human_effort_rows(log, seg, config=config,
                                           discard_s=discard_s),
                         columns=list(EFFORT_COLUMNS))
+
+
+def window_table(log: Mapping[str, np.ndarray], body_mass: float,
+                 seg: Segmentation | None = None, *,
+                 config: SegmentationConfig | None = None,
+                 discard_s: float | None = None) -> pd.DataFrame:
+    """:func:`~exo_drake.logs.metrics.window_rows` as a table: one row per
+    (leg, cycle, joint, window), columns ``WINDOW_COLUMNS``."""
+    return pd.DataFrame(window_rows(log, body_mass, seg, config=config,
+                                    discard_s=discard_s),
+                        columns=list(WINDOW_COLUMNS))

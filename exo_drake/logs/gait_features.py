@@ -17,7 +17,7 @@ from typing import Mapping
 import numpy as np
 
 from exo_drake.logs.log_schema import LEGS, human_column
-from exo_drake.logs.metrics import normalized_cycle
+from exo_drake.logs.cycle_curves import normalized_cycle
 from exo_drake.logs.segmentation import Segmentation, segment
 
 LOADING_WINDOW = 0.25     # fraction of the cycle of the loading response

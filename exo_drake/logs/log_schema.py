@@ -5,11 +5,13 @@ hip, right knee; 5-vectors prepend the backpack (θ0). Required: ``t``,
 ``q``, ``v`` (N, 5), ``grf_left``, ``grf_right`` (N, 2: Fx forward, Fz up
 [N]), ``tau_int_true``, ``tau_int_estimate``, ``tau_int_desired`` (N, 5 [Nm],
 user on exo), ``motor_torque`` (N, 4), ``human_joint_torque`` (N, 4 or 6),
-``gait_state``, ``alpha``, ``fault`` (N,); the optional keys and every unit:
-docs/architecture.md, "Experiments and analysis". A component a controller
-does not estimate is 0; NaN only for "not available" in optional keys.
-:func:`validate_log` checks names, shapes and finiteness;
-:func:`save_log` / :func:`load_log` round-trip ``.npz``.
+``gait_state``, ``alpha``, ``fault`` (N,); optional among others
+``tau_int_joint_true`` (N, 5: the felt torque, the moment of the person's
+wrenches about each exo joint [Nm]) and ``tau_int_fly_true`` (N, 7: the
+person's generalized force in flight coordinates, eq. 9, [0:2] its net
+force on the exo [N]); every optional key and unit: docs/architecture.md,
+"Experiments and analysis". A component a controller does not estimate is
+0; NaN only for "not available" in optional keys.
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ OPTIONAL_KEYS: dict[str, int | None] = {
     "tau_int_estimate_wb": 5,
     "tau_int_estimate_wb_inertia": 5,
     "human_q": -1,
+    "tau_int_joint_true": 5,
+    "tau_int_fly_true": 7,
 }
 # Optional keys that may hold NaN ("not available").
 _NAN_ALLOWED = {"gamma", "tau_int_estimate_gamma0", "tau_int_estimate_wb",

@@ -4,26 +4,31 @@ Every number is a mean absolute value over one phase (stance, swing, whole)
 of one gait cycle of one leg, torques in Nm/kg (Table VI); legs pooled, a
 row says which. :func:`cycle_rows`' columns (``tau_true``, ``tau_est``,
 ``est_error``, ``tracking_error``, ``power``, ``tau_wb``, ``floor`` = m_virt
-|q̈| of eq. 21, ...) are listed in docs/architecture.md, "Experiments and
-analysis". :func:`human_effort_rows` (Table VII stand-in),
-:func:`cycle_curves` (0..100 % of each cycle, 1 % bins), :func:`summarize`
-(the ``metrics.json`` sub-dicts). NumPy only, so a trial process does not
-load pandas; the analyses' pandas tables are
+|q̈| of eq. 21, ``felt`` = the moment of the person's wrenches about each exo
+joint, ``force_x``/``force_z`` = the person's net force on the exo [N/kg],
+...) are listed in docs/architecture.md, "Experiments and analysis".
+:func:`window_rows` gives them per window of
+:data:`~exo_drake.logs.segmentation.WINDOWS` (initial double stance, single
+stance, terminal double stance, swing), :func:`human_effort_rows` the Table
+VII stand-in, :func:`summarize` the ``metrics.json`` sub-dicts (the cycle
+curves of the figures: :mod:`exo_drake.logs.cycle_curves`). NumPy only, so
+a trial process does not load pandas; the analyses' pandas tables are
 :mod:`exo_drake.logs.cycle_tables`.
 """
 
 from __future__ import annotations
 
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping
 
 import math
 
 import numpy as np
 from scipy.signal import butter, filtfilt
 
+from exo_drake.logs.group_means import group_means
 from exo_drake.logs.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
                                            LEGS, MOTOR_COLUMNS, human_column)
-from exo_drake.logs.segmentation import (Cycle, Segmentation,
+from exo_drake.logs.segmentation import (WINDOWS, Cycle, Segmentation,
                                              SegmentationConfig, segment)
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import GaitState
@@ -31,7 +36,13 @@ from exo_drake.ports import GaitState
 PHASES = ("stance", "swing", "whole")
 QUANTITIES = ("tau_true", "tau_est", "est_error", "tracking_error",
               "tracking_error_est", "desired", "power", "motor", "tau_wb",
-              "tracking_error_wb", "est_error_wb", "est_error_inertia", "floor")
+              "tracking_error_wb", "est_error_wb", "est_error_inertia", "floor",
+              "felt", "force_x", "force_z")
+# Columns of window_rows (per cycle and window, WINDOWS).
+WINDOW_QUANTITIES = ("tau_true", "tau_est", "felt", "tau_wb", "force_x",
+                     "force_z")
+WINDOW_COLUMNS = ("leg", "cycle", "joint", "window", "n_samples",
+                  *WINDOW_QUANTITIES)
 # Signals of :func:`signal`; True -> divided by body mass when given.
 SIGNALS = {
     "tau_true": True, "tau_est": True, "tau_desired": True,
@@ -39,7 +50,7 @@ SIGNALS = {
     "power": True, "q": False, "v": False, "motor": False,
     "human_torque": False, "human_q": False, "tau_wb": True,
     "tracking_error_wb": True, "est_error_wb": True,
-    "est_error_inertia": True, "floor": True,
+    "est_error_inertia": True, "floor": True, "felt": True,
 }
 # Low-pass of the measured accelerations of the floor metric: 10 Hz, zero
 # phase (Section II-C filters its numerically differentiated accelerations
@@ -129,6 +140,9 @@ def signal(log: Mapping[str, np.ndarray], name: str, leg: str, joint: str,
         if "control_law_floor" not in log:
             log = add_control_law_floor(dict(log))
         x = log["control_law_floor"][:, c]
+    elif name == "felt":
+        x = (log["tau_int_joint_true"][:, c] if "tau_int_joint_true" in log
+             else np.full(np.shape(log["t"]), np.nan))
     elif name == "tracking_error":
         x = log["tau_int_true"][:, c] - log["tau_int_desired"][:, c]
     elif name == "est_error":
@@ -145,6 +159,18 @@ def signal(log: Mapping[str, np.ndarray], name: str, leg: str, joint: str,
     if body_mass is not None and SIGNALS[name]:
         x = x / float(body_mass)
     return x
+
+
+def net_force(log: Mapping[str, np.ndarray],
+              body_mass: float | None = None) -> np.ndarray:
+    """(N, 2) [horizontal, vertical] net force of the person on the exo
+    (``tau_int_fly_true[:, 0:2]``, eq. 9's base rows) [N], divided by
+    ``body_mass`` when given; NaN without the key."""
+    if "tau_int_fly_true" in log:
+        f = np.asarray(log["tau_int_fly_true"], dtype=float)[:, 0:2]
+    else:
+        f = np.full((np.shape(log["t"])[0], 2), np.nan)
+    return f / float(body_mass) if body_mass is not None else f
 
 
 def _check_mass(body_mass: float) -> float:
@@ -197,6 +223,7 @@ def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
     t = np.asarray(log["t"], dtype=float)
     floor_log = (log if "control_law_floor" in log
                  else add_control_law_floor(dict(log), params))
+    force = np.abs(net_force(log, m))
     rows = []
     for leg in LEGS:
         sigs = {j: {
@@ -214,6 +241,8 @@ def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
             "est_error_wb": signal(log, "est_error_wb", leg, j, m),
             "est_error_inertia": signal(log, "est_error_inertia", leg, j, m),
             "floor": signal(floor_log, "floor", leg, j, m),
+            "felt": signal(log, "felt", leg, j, m),
+            "force_x": force[:, 0], "force_z": force[:, 1],
         } for j in JOINTS}
         for i, c in enumerate(seg.cycles_of(leg)):
             for j in JOINTS:
@@ -228,6 +257,43 @@ def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
                             row[q] = float(np.mean(s)) if s.size else float("nan")
                         else:
                             row[q] = _phase_mean_abs(x, c, ph)
+                    rows.append(row)
+    return rows
+
+
+def _slice_mean_abs(x: np.ndarray, s: slice) -> float:
+    v = x[s]
+    return float(np.mean(np.abs(v))) if v.size else float("nan")
+
+
+def window_rows(log: Mapping[str, np.ndarray], body_mass: float,
+                seg: Segmentation | None = None, *,
+                config: SegmentationConfig | None = None,
+                discard_s: float | None = None) -> list[dict]:
+    """One row per (leg, cycle, joint, window) of
+    :data:`~exo_drake.logs.segmentation.WINDOWS` with the
+    ``WINDOW_QUANTITIES`` columns: mean |true|, |estimate|, |felt|,
+    |whole-body estimate| [Nm/kg] and the person's mean |net force| on the
+    exo, horizontal and vertical [N/kg], over the window's samples (NaN for
+    an empty window or a missing log key); rows of ``WINDOW_COLUMNS``."""
+    m = _check_mass(body_mass)
+    seg = _segment(log, seg, config, discard_s)
+    force = np.abs(net_force(log, m))
+    rows = []
+    for leg in LEGS:
+        sigs = {j: {"tau_true": signal(log, "tau_true", leg, j, m),
+                    "tau_est": signal(log, "tau_est", leg, j, m),
+                    "felt": signal(log, "felt", leg, j, m),
+                    "tau_wb": signal(log, "tau_wb", leg, j, m),
+                    "force_x": force[:, 0], "force_z": force[:, 1]}
+                for j in JOINTS}
+        for i, c in enumerate(seg.cycles_of(leg)):
+            for w, sl in seg.windows(c).items():
+                for j in JOINTS:
+                    row = {"leg": leg, "cycle": i, "joint": j, "window": w,
+                           "n_samples": len(range(*sl.indices(len(force))))}
+                    for q, x in sigs[j].items():
+                        row[q] = _slice_mean_abs(x, sl)
                     rows.append(row)
     return rows
 
@@ -250,98 +316,6 @@ def human_effort_rows(log: Mapping[str, np.ndarray],
                     rows.append({"leg": leg, "cycle": i, "joint": j,
                                  "phase": ph, "effort": _phase_mean_abs(x, c, ph)})
     return rows
-
-
-def group_means(rows: Iterable[Mapping], by: Sequence[str],
-                columns: Sequence[str]) -> dict[tuple, dict[str, float]]:
-    """Mean of each of ``columns`` over the rows of each group of equal
-    ``by`` values, NaN skipped (NaN where a group has no other value): the
-    numbers of pandas' ``DataFrame.groupby(by)[columns].mean()``,
-    bit for bit, so ``metrics.json`` is the same with or without a
-    DataFrame. pandas sums each group in row order with Kahan's
-    compensated summation (the compensation reset to 0 where it is NaN,
-    i.e. after an infinite value) and divides by the count;
-    ``tests/test_analysis_metrics.py`` checks the equality on random
-    values with NaN and infinities."""
-    acc: dict[tuple, list] = {}
-    for row in rows:
-        key = tuple(row[b] for b in by)
-        state = acc.setdefault(key, [[0.0, 0.0, 0] for _ in columns])
-        for st, col in zip(state, columns):
-            val = float(row[col])
-            if val != val:                  # NaN: skipped
-                continue
-            y = val - st[1]
-            t = st[0] + y
-            comp = t - st[0] - y
-            st[1] = 0.0 if comp != comp else comp
-            st[0] = t
-            st[2] += 1
-    return {key: {col: (st[0] / st[2] if st[2] else math.nan)
-                  for st, col in zip(state, columns)}
-            for key, state in acc.items()}
-
-
-def normalized_cycle(x: np.ndarray, c: Cycle, n_points: int = 101) -> np.ndarray:
-    """``x`` over cycle ``c`` resampled to ``n_points`` at 0..100 % of the
-    cycle (linear interpolation in sample index, end sample = next heel
-    strike)."""
-    seg = np.asarray(x, dtype=float)[c.start:c.end + 1]
-    if c.end >= np.shape(x)[0]:
-        seg = np.asarray(x, dtype=float)[c.start:c.end]
-    src = np.linspace(0.0, 1.0, seg.shape[0])
-    return np.interp(np.linspace(0.0, 1.0, n_points), src, seg)
-
-
-def binned_cycle(x: np.ndarray, c: Cycle, n_points: int = 101) -> np.ndarray:
-    """``x`` over cycle ``c`` at 0..100 % of the cycle, each point the mean
-    of ``x`` (linear between samples) over its bin of 100/(n_points - 1) %
-    of the cycle, centred on the point: the curve a 1 % grid can show.
-
-    :func:`normalized_cycle` samples the signal at the grid points; a cycle
-    of ~500 samples then shows every fifth sample, so a transient of a
-    few samples appears as an isolated spike -- always at 0 and 100 %
-    when it follows the heel strike that both ends of the window are
-    (WECC's estimate answers the heel-strike impact for ~3 ticks). The
-    bins of 0 % and 100 % are centred on the two heel strikes and reach
-    into the neighbouring cycles (clipped at the ends of the log), so the
-    two ends are averaged the same way as every other point."""
-    x = np.asarray(x, dtype=float)
-    n = x.shape[0]
-    # the integral of the piecewise-linear signal from sample 0 to u
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (x[1:] + x[:-1]))])
-
-    def integral(u: np.ndarray) -> np.ndarray:
-        i = np.minimum(np.floor(u).astype(int), n - 2)
-        f = u - i
-        return cum[i] + x[i] * f + 0.5 * (x[i + 1] - x[i]) * f * f
-
-    centre = c.start + (c.end - c.start) * np.linspace(0.0, 1.0, n_points)
-    half = 0.5 * (c.end - c.start) / (n_points - 1)
-    lo = np.clip(centre - half, 0.0, n - 1.0)
-    hi = np.clip(centre + half, 0.0, n - 1.0)
-    width = hi - lo
-    mean = (integral(hi) - integral(lo)) / np.where(width > 0, width, 1.0)
-    return np.where(width > 0, mean,
-                    np.interp(centre, np.arange(n, dtype=float), x))
-
-
-def cycle_curves(log: Mapping[str, np.ndarray], seg: Segmentation, name: str,
-                 joint: str, body_mass: float | None = None, *,
-                 legs: tuple[str, ...] = LEGS,
-                 n_points: int = 101) -> tuple[np.ndarray, np.ndarray]:
-    """Time-normalised curves of signal ``name`` over every valid cycle of
-    ``legs`` (pooled, :func:`binned_cycle`): returns (curves (n_cycles,
-    n_points), stance fractions (n_cycles,))."""
-    curves, fr = [], []
-    for leg in legs:
-        x = signal(log, name, leg, joint, body_mass)
-        for c in seg.cycles_of(leg):
-            curves.append(binned_cycle(x, c, n_points))
-            fr.append(c.stance_fraction())
-    if not curves:
-        return np.zeros((0, n_points)), np.zeros(0)
-    return np.vstack(curves), np.asarray(fr)
 
 
 def _div(a: float, b: float) -> float:
@@ -406,6 +380,15 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
         "estimator_error_inertia_nm_per_kg": {joint: {phase: {
             "none": mean |whole-body estimate − true|,
             "measured": the same with M_i q̈ measured}}} (null without the keys)
+        "felt_nm_per_kg": {joint: {phase: mean |felt torque|}}
+            (tau_int_joint_true; null without the key)
+        "person_net_force_n_per_kg": {phase or window: {"horizontal": x,
+            "vertical": x}}  mean |net force of the person on the exo|
+            (tau_int_fly_true[:, 0:2]; null without the key)
+        "windows_nm_per_kg": {joint: {window: {"true", "estimated", "felt",
+            "paper_basis"}}}  per window of a cycle (segmentation.WINDOWS:
+            initial_double_stance, single_stance, terminal_double_stance,
+            swing)
     """
     m = _check_mass(body_mass)
     t = np.asarray(log["t"], dtype=float)
@@ -418,12 +401,15 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
     floor: dict = {}
     ratio: dict = {}
     inertia: dict = {}
+    felt: dict = {}
+    force: dict = {}
+    windows: dict = {}
     if seg.cycles:
         means = group_means(
             cycle_rows(log, m, seg, params=params), ("joint", "phase"),
             ("tau_true", "tau_est", "est_error", "tracking_error",
              "tracking_error_est", "tau_wb", "est_error_wb",
-             "est_error_inertia", "floor"))
+             "est_error_inertia", "floor", "felt", "force_x", "force_z"))
         for j in JOINTS:
             itq[j], err[j], trk[j] = {}, {}, {}
             basis[j], floor[j], ratio[j], inertia[j] = {}, {}, {}, {}
@@ -443,6 +429,26 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
                                                  r["floor"])),
                     "estimated": _finite_or_none(_div(r["tracking_error_est"],
                                                       r["floor"]))}
+        for j in JOINTS:
+            felt[j] = {ph: _finite_or_none(means[(j, ph)]["felt"])
+                       for ph in PHASES}
+        force = {ph: {"horizontal": _finite_or_none(means[("hip", ph)]["force_x"]),
+                      "vertical": _finite_or_none(means[("hip", ph)]["force_z"])}
+                 for ph in PHASES}
+        wm = group_means(window_rows(log, m, seg), ("joint", "window"),
+                         WINDOW_QUANTITIES)
+        for w in WINDOWS:
+            for j in JOINTS:
+                r = wm.get((j, w), dict.fromkeys(WINDOW_QUANTITIES, math.nan))
+                windows.setdefault(j, {})[w] = {
+                    "true": _finite_or_none(r["tau_true"]),
+                    "estimated": _finite_or_none(r["tau_est"]),
+                    "felt": _finite_or_none(r["felt"]),
+                    "paper_basis": _finite_or_none(r["tau_wb"])}
+            if w != "swing":
+                r = wm.get(("hip", w), dict.fromkeys(WINDOW_QUANTITIES, math.nan))
+                force[w] = {"horizontal": _finite_or_none(r["force_x"]),
+                            "vertical": _finite_or_none(r["force_z"])}
         averaging = "cycles"
     else:
         fb = _fallback_means(log, seg, m, t[0] + d)
@@ -461,6 +467,9 @@ def summarize(log: Mapping[str, np.ndarray], body_mass: float, *,
         out["control_law_floor_nm_per_kg"] = floor
         out["floor_ratio"] = ratio
         out["estimator_error_inertia_nm_per_kg"] = inertia
+        out["felt_nm_per_kg"] = felt
+        out["person_net_force_n_per_kg"] = force
+        out["windows_nm_per_kg"] = windows
     if extra:
         out["tracking_error_nm_per_kg"] = trk
         out["n_cycles"] = len(seg.cycles)

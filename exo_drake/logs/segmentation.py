@@ -4,9 +4,12 @@ Per leg, ``Fz`` -> contact by a threshold with hysteresis (ON above
 ``on_threshold``, OFF below ``off_threshold``), short contacts and gaps
 merged away; events refined to where the force leaves / returns to
 ``onset_level``. A cycle runs heel strike -> next heel strike of the same leg
-with exactly one toe-off (stance [HS, TO), swing [TO, HS')); cycles starting
-before ``t[0] + discard_s`` (5 s) are dropped. Thresholds are fractions of
-the 95th percentile of ``Fz_left + Fz_right`` with absolute floors.
+with exactly one toe-off (stance [HS, TO), swing [TO, HS')); its stance
+splits by the other leg's contact into windows (:meth:`Segmentation.windows`:
+initial double stance, single stance, terminal double stance); cycles
+starting before ``t[0] + discard_s`` (5 s) are dropped. Thresholds are
+fractions of the 95th percentile of ``Fz_left + Fz_right`` with absolute
+floors.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ import numpy as np
 from exo_drake.config import checker
 from exo_drake.config.checker import Table, number, rule
 from exo_drake.logs.log_schema import LEGS
+
+# The windows of a gait cycle (Segmentation.windows), in the order they come.
+WINDOWS = ("initial_double_stance", "single_stance", "terminal_double_stance",
+           "swing")
 
 
 @dc.dataclass
@@ -116,6 +123,25 @@ class Segmentation:
     on_threshold: float
     off_threshold: float
     onset_level: float
+
+    def windows(self, c: Cycle) -> dict[str, slice]:
+        """The stance windows of cycle ``c`` by the other leg's contact
+        signal, and its swing: ``WINDOWS`` name -> slice. Initial double
+        stance = [heel strike, first sample the other foot is off), single
+        stance = up to the last such sample, terminal double stance = the
+        rest of the stance; a stance whose other foot never leaves the
+        ground is all initial double stance."""
+        other = "right" if c.leg == "left" else "left"
+        off = ~self.events[other].contact[c.start:c.toe_off]
+        idx = np.flatnonzero(off)
+        if idx.size:
+            a, b = c.start + int(idx[0]), c.start + int(idx[-1]) + 1
+        else:
+            a = b = c.toe_off
+        return {"initial_double_stance": slice(c.start, a),
+                "single_stance": slice(a, b),
+                "terminal_double_stance": slice(b, c.toe_off),
+                "swing": c.swing}
 
     def cycles_of(self, leg: str) -> list[Cycle]:
         return [c for c in self.cycles if c.leg == leg]

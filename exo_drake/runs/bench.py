@@ -34,7 +34,7 @@ from exo_drake.control.factory import (ControllerConfig,
                                        make_wecc_controller)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
-from exo_drake.ports import GaitState
+from exo_drake.ports import LOAD_CELL_PORTS, GaitState
 from exo_drake.runs.simulation import build_simulation, run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.bare_plant import make_bare_plant
@@ -145,7 +145,9 @@ class DiagramTicker:
         self.context = diagram.CreateDefaultContext()
         self.period = float(period)
         self._inputs = []
-        for name in SENSOR_ORDER:
+        for name in (*SENSOR_ORDER, *LOAD_CELL_PORTS):
+            if not diagram.HasInputPort(name):   # the optional ports
+                continue
             port = diagram.GetInputPort(name)
             fixed = port.FixValue(self.context, np.zeros(port.size()))
             self._inputs.append((name, fixed))

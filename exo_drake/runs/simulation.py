@@ -35,9 +35,11 @@ from exo_drake.control.reestimate import (add_inertia_estimate,
 from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
                                        make_controller)
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS, bit_counts, block_slices
+from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
+                             bit_counts, block_slices)
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
+from exo_drake.runs.saturation import saturation_counts
 from exo_drake.runs.scene import add_scene_overlay
 from exo_drake.runs.viewer import start_meshcat
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
@@ -57,6 +59,8 @@ STATION_LOGS = {
     "human_joint_torque": "human_joint_torque",
     "human_q": "human_q",
     "joint_torque_measured": "joint_torque_measured",
+    "tau_int_joint_true": "tau_int_joint_true",
+    "tau_int_fly_true": "tau_int_fly_true",
 }
 CONTROLLER_LOGS = {
     "tau_int_estimate": "tau_int_estimate",
@@ -162,6 +166,9 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
         p))
     for name in SENSOR_PORTS:
         builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
+    for name in LOAD_CELL_PORTS:   # optional: only a controller that takes them
+        if ctrl.HasInputPort(name):
+            builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
     builder.Connect(ctrl.GetOutputPort(COMMAND_PORT[0]),
                     sd.GetInputPort(COMMAND_PORT[0]))
     # One log of every signal: a C++ Multiplexer into one sink at the
@@ -221,6 +228,9 @@ def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
         out["motor_torque"] = np.zeros_like(out["motor_torque"])
     for key in ("gait_state", "alpha", "gamma", "fault"):
         out[key] = raw[key][:, 0]
+    for key in ("tau_int_joint_true", "tau_int_fly_true"):
+        if key in raw:   # the felt torque and the person's net force
+            out[key] = raw[key]
     return out
 
 
@@ -244,14 +254,18 @@ def add_paper_basis(log: dict, config: ControllerConfig,
 
 
 def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
-                    duration: float, torque_max: float | None = None) -> dict:
+                    duration: float, torque_max: float | None = None,
+                    params: ExoParams | None = None) -> dict:
     """The ``metrics.json`` dict (schema kept stable; ``faults``: ticks with
     any fault bit, ``fault_ticks_by_bit``: ticks per bit name (ports.Fault);
     ``saturated_ticks``:
     ticks with a motor command at ``torque_max``, default
-    ``limits.torque_max`` of the default parameters, 80 Nm; ``stability``:
-    :func:`~exo_drake.logs.stability.stability_indicators` and their
-    :func:`~exo_drake.logs.stability.verdict`)."""
+    ``limits.torque_max`` of the default parameters, 80 Nm, and
+    ``saturated_ticks_needed``, ``saturated_ticks_double_stance``
+    (:func:`~exo_drake.runs.saturation.saturation_counts`; ``params``: the subject-fitted exo whose
+    kinematics close the chain, default the default parameters);
+    ``stability``: :func:`~exo_drake.logs.stability.stability_indicators`
+    and their :func:`~exo_drake.logs.stability.verdict`)."""
     if torque_max is None:
         torque_max = ExoParams().limits.torque_max
 
@@ -266,8 +280,9 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
         if len(log["t"]) else 0.0
     m["faults"] = int(np.count_nonzero(log["fault"])) if len(log["t"]) else 0
     m["fault_ticks_by_bit"] = bit_counts(log["fault"][:len(log["t"])], zeros=True)
-    m["saturated_ticks"], m["saturated_ticks_needed"] = saturation_counts(
-        log, torque_max)
+    (m["saturated_ticks"], m["saturated_ticks_needed"],
+     m["saturated_ticks_double_stance"]) = saturation_counts(
+        log, torque_max, params)
     if len(log["t"]):
         ind = stability_indicators(log, period=ExoParams().control_period,
                                    torque_max=torque_max)
@@ -276,25 +291,6 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
                                 "worst_ratio": worst if math.isfinite(worst)
                                 else None}
     return m
-
-
-def saturation_counts(log: dict, torque_max: float) -> tuple[int, int]:
-    """(ticks with a motor command at ±``torque_max``, those of them at
-    which the motion itself needs more: on a joint at the limit, the
-    ground-truth transparent command τ_motor + τ_int_true − τ_int* (the
-    motor torque that would have removed the true interaction error of
-    that tick, eqs. 1 and 21 with the motion unchanged) is beyond the
-    limit with the same sign)."""
-    if not len(log["t"]):
-        return 0, 0
-    u = np.asarray(log["motor_torque"])
-    at = np.abs(u) >= torque_max - 1e-6
-    ideal = u + np.asarray(log["tau_int_true"])[:, 1:] \
-        - np.asarray(log["tau_int_desired"])[:, 1:]
-    needed = at & (np.sign(ideal) == np.sign(u)) \
-        & (np.abs(ideal) >= torque_max - 1e-6)
-    return (int(np.count_nonzero(np.any(at, axis=1))),
-            int(np.count_nonzero(np.any(needed, axis=1))))
 
 
 def is_interrupt(exc: BaseException) -> bool:
@@ -419,7 +415,8 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
                                   sim.station.params)
             metrics = compute_metrics(
                 scenario, log, realtime_factor=rtf, duration=sim_t,
-                torque_max=sim.station.params.limits.torque_max)
+                torque_max=sim.station.params.limits.torque_max,
+                params=sim.station.params)
             metrics["interrupted"] = interrupted
             if out is not None:
                 save_npz(out / "log.npz", log)

@@ -12,9 +12,12 @@ With ``M q̈ + b + g = Sᵀ τ_joint + τ_int + Jᵀ F`` and
 * flight: double stance at the held α.
 
 Invalid τ_joint, q̈ or dynamics hold the last estimate (``SENSOR_INVALID``);
-a non-finite γ is 0 (``GRF_INVALID``). One implementation,
-:func:`estimate_core`. Derivation: docs/architecture.md,
-"InteractionTorqueEstimator".
+a non-finite γ is 0 (``GRF_INVALID``). With load cells (``load_cells``) the
+double-stance split uses the exo's own ankle forces instead of α, γ
+(:func:`estimate_split_core`); ``inertia_gain`` is β of β M_i q̈. One
+implementation, :func:`estimate_core`; its LeafSystem is
+:class:`~exo_drake.control.blocks.estimator_system.InteractionTorqueEstimator`.
+Derivation: docs/architecture.md, "InteractionTorqueEstimator".
 """
 
 from __future__ import annotations
@@ -23,17 +26,19 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
-                                       LeafSystem, ValueProducer)
 
 from exo_drake.dynamics.jit import (B1, C1, C2, F8, I8, R1, R2, Tuple,
                                     all_finite, core, kernel, record)
 from exo_drake.control.blocks.stance_dynamics import TickDynamics
-from exo_drake.config.params import ExoParams
 from exo_drake.ports import Fault
 
 NQ = 5
+NO_LOAD_CELLS = ("WECC: no load cell readings (the robot has none, or they "
+                 "failed): the exo's ankle forces are split by the plates' "
+                 "alpha and gamma (the paper's eqs. 16-19)")
+# A footplate carrying less than this ground force [N] is off the ground
+# (plate_airborne_core); the ground truth's rule (station/cuffs.py).
+FOOT_ON_GROUND_FORCE = 20.0
 METHODS = ("bounded", "eq19")
 _EPS = float(np.finfo(float).eps)
 
@@ -44,10 +49,13 @@ class EstimatorConfig(NamedTuple):
     bounded: bool      # method "bounded" (else the literal "eq19")
     use_qdd: bool      # add M_i q̈ (the paper neglects it, eq. 15)
     mu: float          # friction coefficient of the right-foot cone
+    load_cells: bool = False    # the exo's own ankle forces (load cells)
+    inertia_gain: float = 1.0   # β of β M_i q̈ (use_qdd only)
 
     @classmethod
     def make(cls, *, method: str = "bounded", use_acceleration: bool = False,
-             friction_coefficient: float = 1.0) -> "EstimatorConfig":
+             friction_coefficient: float = 1.0, load_cells: bool = False,
+             inertia_gain: float = 1.0) -> "EstimatorConfig":
         if method not in METHODS:
             raise ValueError(f"method: must be one of {METHODS}, "
                              f"got {method!r}")
@@ -56,7 +64,8 @@ class EstimatorConfig(NamedTuple):
             raise ValueError("friction_coefficient: must be a finite value "
                              f">= 0, got {friction_coefficient}")
         return cls(method == "bounded", bool(use_acceleration),
-                   float(friction_coefficient))
+                   float(friction_coefficient), bool(load_cells),
+                   float(inertia_gain))
 
 
 ESTIMATOR_T = record(EstimatorConfig)
@@ -168,21 +177,24 @@ def eq19_core(m_ls, m_rs, Jr, Jl, alpha, gamma):
 
 
 @core
-def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
-                  Jl, tau_joint, gamma, qdd, last):
-    """One estimate (module docstring): (τ_int (5), Fault bits) from the
-    tick's dynamics (gait state, α, valid, both stance models, the
-    free-ankle Jacobians), τ_joint, γ, q̈ and the held estimate."""
+def estimate_forces_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
+                         grs, Jr, Jl, tau_joint, gamma, qdd, last):
+    """:func:`estimate_core` with the foot forces of its double-stance
+    solve: ([τ_int (5), F_l (2), F_r (2), 1], Fault bits); the forces are
+    zero in single stance and after an invalid input (the held estimate)."""
+    sol = np.zeros(10)
     if not valid or not all_finite(tau_joint) or (cfg.use_qdd
                                                and not all_finite(qdd)):
-        return last.copy(), 2                         # SENSOR_INVALID
+        sol[:5] = last
+        return sol, 2                                 # SENSOR_INVALID
+    qdd = qdd * cfg.inertia_gain                      # β M_i q̈
     fault = 0
     if not math.isfinite(gamma):
         gamma, fault = 0.0, 1                         # GRF_INVALID
     if state == 1:
-        tau = residual_core(Mls, bls, gls, tau_joint, qdd, cfg.use_qdd)
+        sol[:5] = residual_core(Mls, bls, gls, tau_joint, qdd, cfg.use_qdd)
     elif state == 2:
-        tau = residual_core(Mrs, brs, grs, tau_joint, qdd, cfg.use_qdd)
+        sol[:5] = residual_core(Mrs, brs, grs, tau_joint, qdd, cfg.use_qdd)
     else:
         m_ls = residual_core(Mls, bls, gls, tau_joint, qdd, cfg.use_qdd)
         m_rs = residual_core(Mrs, brs, grs, tau_joint, qdd, cfg.use_qdd)
@@ -190,16 +202,114 @@ def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
             sol = double_stance_core(m_ls, m_rs, Jr, Jl, alpha, gamma, cfg.mu)
         else:
             sol = eq19_core(m_ls, m_rs, Jr, Jl, alpha, gamma)
-        tau = sol[:5].copy()
-    if not all_finite(tau):  # cannot happen with finite inputs
-        return last.copy(), 2
-    return tau, fault
+    if not all_finite(sol[:5]):  # cannot happen with finite inputs
+        sol[:] = 0.0
+        sol[:5] = last
+        return sol, 2
+    return sol, fault
+
+
+@core
+def estimate_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs, grs, Jr,
+                  Jl, tau_joint, gamma, qdd, last):
+    """One estimate (module docstring): (τ_int (5), Fault bits) from the
+    tick's dynamics (gait state, α, valid, both stance models, the
+    free-ankle Jacobians), τ_joint, γ, q̈ and the held estimate."""
+    sol, fault = estimate_forces_core(cfg, state, alpha, valid, Mls, bls,
+                                      gls, Mrs, brs, grs, Jr, Jl, tau_joint,
+                                      gamma, qdd, last)
+    return sol[:5].copy(), fault
+
+
+@core
+def plate_airborne_core(fz):
+    """Weight, 1 (plate off the ground) to 0 (on it), of the person's load
+    on a footplate in the interaction: a plate whose ground force fz [N]
+    is below FOOT_ON_GROUND_FORCE passes nothing to the ground, one above
+    twice it passes everything (linear between) -- the rule by which the
+    simulation's ground truth counts the shoe and strap of a grounded foot
+    as the ground's, not the person's (station/cuffs.py)."""
+    return min(max(2.0 - fz / FOOT_ON_GROUND_FORCE, 0.0), 1.0)
+
+
+@core
+def exo_ankle_forces_core(grf, load):
+    """Γ (4) = per side [x, z] the external force on the exo's foot other
+    than the person's interaction: the plate's ground force plus the
+    person's load on the plate (load cell: shoe and strap) weighted by
+    1 − :func:`plate_airborne_core` (a lifted foot's load is the person
+    carrying the exo's foot, part of τ_int)."""
+    out = np.empty(4)
+    for s_ in range(2):
+        w = 1.0 - plate_airborne_core(grf[2 * s_ + 1])
+        out[2 * s_] = grf[2 * s_] + w * load[2 * s_]
+        out[2 * s_ + 1] = grf[2 * s_ + 1] + w * load[2 * s_ + 1]
+    return out
+
+
+@core
+def plate_alpha_core(grf):
+    """α of eq. 8 from the plates' vertical forces (0.5 below 1 N in all),
+    every tick whatever the gait state: the α-blend in which the ground
+    truth is defined (station/cuffs.py)."""
+    fl, fr = max(grf[1], 0.0), max(grf[3], 0.0)
+    return fl / (fl + fr) if fl + fr > 1.0 else 0.5
+
+
+@core
+def estimate_split_core(cfg, state, alpha, valid, Mls, bls, gls, Mrs, brs,
+                        grs, Jr, Jl, tau_joint, gamma, qdd, last, grf, load):
+    """The estimate in both stance models: (τ_int (5), τ_ls (5), τ_rs (5),
+    Fault bits, whether the load cells were used).
+
+    With ``cfg.load_cells`` and finite readings, eqs. 16-17 with the exo's
+    own ankle forces Γ measured (:func:`exo_ankle_forces_core`) instead of
+    split by α and γ: τ_ls = m_ls − J_r,lsᵀ Γ_r, τ_rs = m_rs − J_l,rsᵀ Γ_l
+    -- the tension case (Γ_z < 0, the trailing exo leg pulling its foot
+    up) included -- and τ_int = α τ_ls + (1 − α) τ_rs with α of the plates
+    (:func:`plate_alpha_core`), exactly eq. 15 where the other plate is
+    unloaded. Otherwise (no load cells, or a non-finite reading) the
+    paper's estimate (:func:`estimate_forces_core`): τ_ls, τ_rs from its
+    foot forces in double stance, both τ_int in single stance."""
+    if (cfg.load_cells and valid and all_finite(load) and all_finite(grf)
+            and all_finite(tau_joint)
+            and not (cfg.use_qdd and not all_finite(qdd))):
+        qb = qdd * cfg.inertia_gain                   # β M_i q̈
+        m_ls = residual_core(Mls, bls, gls, tau_joint, qb, cfg.use_qdd)
+        m_rs = residual_core(Mrs, brs, grs, tau_joint, qb, cfg.use_qdd)
+        G = exo_ankle_forces_core(grf, load)
+        t_ls = np.empty(5)
+        t_rs = np.empty(5)
+        for i in range(5):
+            t_ls[i] = m_ls[i] - (Jr[0, i] * G[2] + Jr[1, i] * G[3])
+            t_rs[i] = m_rs[i] - (Jl[0, i] * G[0] + Jl[1, i] * G[1])
+        a = plate_alpha_core(grf)
+        tau = a * t_ls + (1.0 - a) * t_rs
+        return tau, t_ls, t_rs, 0, True
+    sol, fault = estimate_forces_core(cfg, state, alpha, valid, Mls, bls,
+                                      gls, Mrs, brs, grs, Jr, Jl, tau_joint,
+                                      gamma, qdd, last)
+    tau = sol[:5].copy()
+    t_ls = tau.copy()
+    t_rs = tau.copy()
+    if fault != 2 and state != 1 and state != 2:
+        qb = qdd * cfg.inertia_gain
+        m_ls = residual_core(Mls, bls, gls, tau_joint, qb, cfg.use_qdd)
+        m_rs = residual_core(Mrs, brs, grs, tau_joint, qb, cfg.use_qdd)
+        for i in range(5):
+            t_ls[i] = m_ls[i] - (Jr[0, i] * sol[7] + Jr[1, i] * sol[8])
+            t_rs[i] = m_rs[i] - (Jl[0, i] * sol[5] + Jl[1, i] * sol[6])
+    return tau, t_ls, t_rs, fault, False
 
 
 estimate_tick = kernel(
     Tuple((C1, I8))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1, R1, R2, R2, R1, F8, R1, R1))(estimate_core)
 
 
+estimate_split_tick = kernel(
+    Tuple((C1, C1, C1, I8, B1))(ESTIMATOR_T, I8, F8, B1, R2, R1, R1, R2, R1,
+                                R1, R2, R2, R1, F8, R1, R1, R1, R1))(
+    estimate_split_core)
 _residual = kernel(C1(R2, R1, R1, R1, R1, B1))(residual_core)
 
 
@@ -213,7 +323,7 @@ def _double_stance(m_ls, m_rs, Jr, Jl, a, gamma, mu, bounded):
 eq19_matrix = kernel(C2(R2, R2, F8, F8))(eq19_matrix_core)
 
 
-_NO_QDD = np.zeros(NQ)
+NO_QDD = np.zeros(NQ)
 
 
 def _f(x) -> np.ndarray:
@@ -223,7 +333,7 @@ def _f(x) -> np.ndarray:
 def stance_residual(dyn_M, dyn_b, dyn_g, tau_joint, qdd=None) -> np.ndarray:
     """m_i = −Sᵀ τ_joint + b_i + g_i (+ M_i q̈): eq. 15's right-hand side."""
     return _residual(_f(dyn_M), _f(dyn_b), _f(dyn_g), _f(tau_joint),
-                     _NO_QDD if qdd is None else _f(qdd), qdd is not None)
+                     NO_QDD if qdd is None else _f(qdd), qdd is not None)
 
 
 def _solution(out: np.ndarray) -> DoubleStanceSolution:
@@ -254,6 +364,36 @@ class EstimatorResult(NamedTuple):
     fault: int
 
 
+class SplitEstimate(NamedTuple):
+    """:func:`estimate_split_core` as the LeafSystem's cached value."""
+
+    tau_int: np.ndarray
+    fault: int
+    stances: np.ndarray    # 10: τ_int in the left, then the right model
+    load: np.ndarray       # 4: the load cells eqs. 16-17 used (zeros: none)
+    used: bool
+
+
+def estimate_split_dynamics(cfg: EstimatorConfig, dyn, tau_joint,
+                            gamma: float, qdd, last, grf, load,
+                            step=estimate_split_tick) -> SplitEstimate:
+    """:func:`estimate_split_core` on a :class:`TickDynamics` (anything
+    else: the held estimate and ``Fault.SENSOR_INVALID``)."""
+    if not isinstance(dyn, TickDynamics):
+        held = np.array(last)
+        return SplitEstimate(held, int(Fault.SENSOR_INVALID),
+                             np.r_[held, held], np.zeros(4), False)
+    tau, t_ls, t_rs, fault, used = step(
+        cfg, int(dyn.gait_state), dyn.alpha, dyn.valid, dyn.ls.M, dyn.ls.b,
+        dyn.ls.g, dyn.rs.M, dyn.rs.b, dyn.rs.g, dyn.J_r_ls, dyn.J_l_rs,
+        np.asarray(tau_joint, float), float(gamma), np.asarray(qdd, float),
+        np.asarray(last, float), np.asarray(grf, float),
+        np.asarray(load, float))
+    return SplitEstimate(tau, int(fault), np.r_[t_ls, t_rs],
+                         np.asarray(load, float) if used else np.zeros(4),
+                         bool(used))
+
+
 def estimate_dynamics(cfg: EstimatorConfig, dyn, tau_joint, gamma: float,
                       qdd, last, step=estimate_tick) -> EstimatorResult:
     """:func:`estimate_core` on a :class:`TickDynamics` (anything else:
@@ -276,104 +416,5 @@ def estimate(dyn: TickDynamics, tau_joint, gamma: float, qdd=None, *,
                                use_acceleration=qdd is not None,
                                friction_coefficient=friction_coefficient)
     return estimate_dynamics(
-        cfg, dyn, _f(tau_joint), gamma, _NO_QDD if qdd is None else _f(qdd),
+        cfg, dyn, _f(tau_joint), gamma, NO_QDD if qdd is None else _f(qdd),
         np.zeros(NQ) if last is None else _f(last))
-
-
-class InteractionTorqueEstimator(LeafSystem):
-    """τ_int ∈ R⁵ from the joint torques (eqs. 15-19), see module docstring.
-
-    .. pydrake_system::
-
-        name: InteractionTorqueEstimator
-        input_ports:
-        - dynamics
-        - joint_torque_measured
-        - gamma
-        - qdd (optional)
-        output_ports:
-        - tau_int_estimate
-        - fault
-
-    Input ports:
-        dynamics (abstract): :class:`TickDynamics` from StanceDynamics.
-        joint_torque_measured (4): strain-gauge τ_joint [Nm].
-        gamma (1): eq. 18 (left foot F_x/F_y).
-        qdd (5): q̈ [rad/s²] for the inertial term; only with
-        ``use_acceleration=True``.
-    Output ports:
-        tau_int_estimate (5): [backpack, LH, LK, RH, RK] [Nm].
-        fault (1): Fault bits of this estimate, as a float.
-
-    Args:
-        params: ``params.control_period`` (the hold update period).
-        use_acceleration: add M_i q̈ (the paper neglects it, Section III-A).
-        method: "bounded" (default, continuous) or "eq19" (literal).
-        friction_coefficient: μ of the right-foot cone, method "bounded".
-    """
-
-    def __init__(self, params: ExoParams, *, use_acceleration: bool = False,
-                 method: str = "bounded",
-                 friction_coefficient: float = 1.0) -> None:
-        super().__init__()
-        self._cfg = EstimatorConfig.make(
-            method=method, use_acceleration=use_acceleration,
-            friction_coefficient=friction_coefficient)
-        self._method = method
-        self._step = estimate_tick.entry()
-        self._period = float(params.control_period)
-        self._dyn = self.DeclareAbstractInputPort(
-            "dynamics", Value[object](None))
-        self._tau_j = self.DeclareVectorInputPort("joint_torque_measured", 4)
-        self._gamma = self.DeclareVectorInputPort("gamma", 1)
-        self._qdd = (self.DeclareVectorInputPort("qdd", NQ)
-                     if self._cfg.use_qdd else None)
-        self._i_last = self.DeclareDiscreteState(NQ)
-        self.num_calcs = 0
-        self._cache = self.DeclareCacheEntry(
-            "tau_int estimate and fault",
-            ValueProducer(allocate=lambda: Value[object](None),
-                          calc=self._calc),
-            prerequisites_of_calc={self.all_input_ports_ticket(),
-                                   self.xd_ticket()})
-        deps = {self._cache.ticket()}
-        self.DeclareVectorOutputPort("tau_int_estimate", NQ, self._out_tau,
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("fault", 1, self._out_fault,
-                                     prerequisites_of_calc=deps)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update)
-
-    @property
-    def period(self) -> float:
-        return self._period
-
-    @property
-    def method(self) -> str:
-        return self._method
-
-    @property
-    def config(self) -> EstimatorConfig:
-        return self._cfg
-
-    def _calc(self, context: Context, value) -> None:
-        self.num_calcs += 1
-        qdd = self._qdd.Eval(context) if self._qdd is not None else _NO_QDD
-        value.set_value(estimate_dynamics(
-            self._cfg, self._dyn.Eval(context), self._tau_j.Eval(context),
-            float(self._gamma.Eval(context)[0]), qdd,
-            context.get_discrete_state(self._i_last).get_value(),
-            self._step))
-
-    def _result(self, context: Context) -> EstimatorResult:
-        return self._cache.Eval(context)
-
-    def _out_tau(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self._result(context).tau_int)
-
-    def _out_fault(self, context: Context, out: BasicVector) -> None:
-        out.SetAtIndex(0, float(self._result(context).fault))
-
-    def _update(self, context: Context, xd: DiscreteValues) -> None:
-        xd.get_mutable_vector(self._i_last).SetFromVector(
-            self._result(context).tau_int)

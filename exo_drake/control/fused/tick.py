@@ -34,6 +34,7 @@ U_Q, U_V, U_TAU = (_U["joint_position"], _U["joint_velocity"],
                    _U["joint_torque_measured"])
 U_PITCH, U_RATE = _U["backpack_pitch"], _U["backpack_rate"]
 U_GRF_L, U_GRF_R = _U["grf_left"], _U["grf_right"]
+U_GRF = slice(U_GRF_L.start, U_GRF_R.stop)      # both plates [Fx, Fz] x 2
 
 
 def initial_gait(x0: np.ndarray, at) -> None:
@@ -87,18 +88,21 @@ class FusedTick(LeafSystem):
             functions; compiled (or loaded) here, not in the first tick.
             The default :meth:`tick` calls ``update_kernel(config, u, x,
             t)``.
+        sensor_size: the sensor vector's size (default: SENSOR_PORTS;
+            more when the controller takes optional ports too).
     """
 
     def __init__(self, config: Any, *, period: float,
                  initial_state: np.ndarray, update_kernel,
-                 feedthrough_kernel) -> None:
+                 feedthrough_kernel, sensor_size: int | None = None) -> None:
         super().__init__()
         self._cfg = config
         self._period = float(period)
         self._update_kernel = update_kernel.entry()
         self._feedthrough = feedthrough_kernel.entry()
         self._u = self.DeclareVectorInputPort(
-            "sensors", sum(SENSOR_PORTS.values()))
+            "sensors", sum(SENSOR_PORTS.values()) if sensor_size is None
+            else int(sensor_size))
         self._i_x = self.DeclareDiscreteState(initial_state)
         self.DeclareStateOutputPort("state", self._i_x)
         self._cache = self.DeclareCacheEntry(

@@ -13,6 +13,7 @@ Diagram's (:func:`state_layout`). Both forms give equal outputs
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -21,19 +22,24 @@ from exo_drake.dynamics.jit import B1, C1, F8, R1, Tuple, core, kernel, record
 from exo_drake.control.blocks.acceleration import (ACCEL_T,
                                                    AccelerationConfig,
                                                    acceleration_step)
-from exo_drake.control.blocks.sensor_plausibility import (PLAUSIBILITY_T,
-                                                          PlausibilityConfig,
-                                                          check_core)
+from exo_drake.control.blocks.sensor_plausibility import (
+    PLAUSIBILITY_T, PlausibilityConfig, check_core, check_load_cells_core)
 from exo_drake.control.blocks.estimate_conditioning import (CONDITIONING_T,
                                                             HELD_SIZE,
                                                             ConditioningConfig,
                                                             condition_step)
-from exo_drake.control.blocks.estimator import (ESTIMATOR_T, EstimatorConfig,
-                                                estimate_core)
+from exo_drake.control.blocks.closed_chain import (
+    CLOSED_CHAIN_T, STEP_SIZE as CC_STEP_SIZE, ClosedChainConfig, pack_core,
+    problem_core)
+from exo_drake.control.blocks.closed_chain_qp import ClosedChainController
+from exo_drake.control.blocks.estimator import (ESTIMATOR_T, NO_LOAD_CELLS,
+                                                EstimatorConfig,
+                                                estimate_split_core)
 from exo_drake.control.blocks.fault_or import fault_bits_core
 from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
                                                friction_core)
-from exo_drake.control.fused.tick import (U_GRF_L, U_GRF_R, U_PITCH, U_Q,
+from exo_drake.control.fused.tick import (U_GRF, U_GRF_L, U_GRF_R, U_PITCH,
+                                          U_Q,
                                           U_RATE, U_TAU, U_V, FusedTick,
                                           held_gait_core, hold_gait_core,
                                           initial_gait)
@@ -48,16 +54,21 @@ from exo_drake.control.blocks.sensor_assembly import assemble_core
 from exo_drake.control.blocks.stance_dynamics import tick_dynamics_core
 from exo_drake.control.blocks.virtual_mass_qp import VirtualMassController
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
-from exo_drake.dynamics.kernels import PLANAR_T, S_B, S_G, S_M, PlanarModel
-from exo_drake.config.controller import INERTIAS, ControllerConfig
+from exo_drake.dynamics.kernels import (PLANAR_T, S_B, S_G, S_M, PlanarModel,
+                                        ankle_terms_core)
+from exo_drake.config.controller import (DOUBLE_STANCES, INERTIAS,
+                                         ControllerConfig)
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import SENSOR_PORTS, block_slices
+from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS, block_slices
 
 NQ, NJ = 5, 4
+_CLOSED_CHAIN = DOUBLE_STANCES.index("closed_chain")
 
-# The sensor vector of the single input port: SENSOR_PORTS concatenated.
+# The sensor vector of the single input port: SENSOR_PORTS concatenated
+# (then LOAD_CELL_PORTS when the estimator uses the load cells).
 SENSOR_ORDER = tuple(SENSOR_PORTS)
 SENSOR_SIZES = tuple(SENSOR_PORTS[n] for n in SENSOR_ORDER)
+_LOAD0 = sum(SENSOR_SIZES)                    # the load cells' offset
 
 # The discrete state vector: (name, size) in order. The first block holds
 # the zero-order-hold outputs in order (the Diagram splits it with a
@@ -100,6 +111,8 @@ class WeccConfig(NamedTuple):
     qp: QpConfig
     haptic: HapticConfig
     plausibility: PlausibilityConfig
+    double_stance: int              # index in DOUBLE_STANCE
+    closed_chain: ClosedChainConfig
 
     @classmethod
     def from_params(cls, params: ExoParams, config: ControllerConfig, *,
@@ -107,7 +120,9 @@ class WeccConfig(NamedTuple):
                     ) -> "WeccConfig":
         """The blocks' configurations for ``config`` (a checked
         :class:`~exo_drake.config.controller.ControllerConfig`: mode, GRF
-        use, rotor inertia, estimator options, haptic filter order) and the
+        use, rotor inertia, estimator options (the load cells, β), haptic
+        filter order, the double-stance model and the closed chain's
+        numbers) and the
         (checked) ``params``; ``dynamics``: a WholeBodyDynamics of
         ``params`` to share."""
         e = config.estimator
@@ -121,20 +136,34 @@ class WeccConfig(NamedTuple):
             AccelerationConfig.make(
                 period, cutoff_hz=float(e.acceleration_cutoff_hz)),
             EstimatorConfig.make(method=e.method,
-                                 use_acceleration=e.inertia != "none"),
+                                 use_acceleration=e.inertia != "none",
+                                 load_cells=e.foot_forces == "load_cells",
+                                 inertia_gain=float(e.inertia_gain)),
             ConditioningConfig.from_params(params),
             FrictionConfig.from_params(params),
             QpConfig.from_params(
                 params, include_rotor_inertia=config.include_rotor_inertia),
             HapticConfig.from_params(params, mode=config.mode,
                                      filter_order=config.haptic_filter_order),
-            PlausibilityConfig.from_params(params))
+            PlausibilityConfig.from_params(params),
+            DOUBLE_STANCES.index(config.double_stance),
+            ClosedChainConfig.from_params(
+                params, config.closed_chain,
+                include_rotor_inertia=config.include_rotor_inertia))
+
+    @property
+    def sensor_size(self) -> int:
+        """The sensor vector's size: SENSOR_PORTS, and LOAD_CELL_PORTS with
+        the load cells."""
+        return _LOAD0 + (sum(LOAD_CELL_PORTS.values())
+                         if self.estimator.load_cells else 0)
 
 
 WECC_T = record(WeccConfig, model=PLANAR_T, gait=GAIT_T,
                 acceleration=ACCEL_T, estimator=ESTIMATOR_T,
                 conditioning=CONDITIONING_T, friction=FRICTION_T, qp=QP_T,
-                haptic=HAPTIC_T, plausibility=PLAUSIBILITY_T)
+                haptic=HAPTIC_T, plausibility=PLAUSIBILITY_T,
+                closed_chain=CLOSED_CHAIN_T)
 
 
 def state_layout(cfg: WeccConfig) -> dict:
@@ -176,6 +205,11 @@ class Feedthrough(NamedTuple):
     estimator_fault: int   # Fault bits
     sensor_fault: int      # Fault bits
     acceleration: np.ndarray   # the measured-q̈ filter's new state (or empty)
+    S: np.ndarray          # (2, 35) both stance models (M, b, g)
+    tau_left: np.ndarray   # (5) τ_int in the left stance model
+    tau_right: np.ndarray  # (5) τ_int in the right stance model
+    load_cells_used: bool  # eqs. 16-17 took the load cells
+    load: np.ndarray       # (4) the load cells' readings (zeros unused)
 
 
 @core(inline=False)
@@ -193,13 +227,18 @@ def wecc_feedthrough_core(cfg, u, x):
     else:                                              # the held command
         qdd = x[_QDD:_QDD + NQ].copy()
         acc = np.empty(0)
-    tau, f_est = estimate_core(
+    load = np.zeros(4)
+    if u.shape[0] >= _LOAD0 + 4:
+        load = u[_LOAD0:_LOAD0 + 4].copy()
+    tau, t_ls, t_rs, f_est, used = estimate_split_core(
         cfg.estimator, state, alpha, valid, S[0, S_M].reshape((NQ, NQ)),
         S[0, S_B], S[0, S_G], S[1, S_M].reshape((NQ, NQ)), S[1, S_B],
         S[1, S_G], J[0], J[1], u[U_TAU], x[_GAMMA], qdd,
-        x[_HELD:_HELD + NQ])
+        x[_HELD:_HELD + NQ], u[U_GRF], load)
+    if not used:
+        load[:] = 0.0
     return Feedthrough(q, v, state, alpha, valid, M, b, g, J, tau, f_est,
-                       f_sensor, acc)
+                       f_sensor, acc, S, t_ls, t_rs, used, load)
 
 
 @kernel(C1(WECC_T, R1, R1))
@@ -207,6 +246,9 @@ def wecc_feedthrough(cfg, u, x):
     """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]: the OR
     of the sensor, estimator, held gait and held QP faults (FaultOr)."""
     u, f_plaus = check_core(cfg.plausibility, u)
+    if cfg.estimator.load_cells:
+        u, f_cells = check_load_cells_core(cfg.plausibility, u, _LOAD0)
+        f_plaus |= f_cells
     r = wecc_feedthrough_core(cfg, u, x)
     out = np.empty(NQ + 1)
     out[:NQ] = r.tau
@@ -221,6 +263,8 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     step vector). Unless the QP step's flags say NEED_QP the QP entries of
     the new state are complete; else the caller solves."""
     u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
+    if cfg.estimator.load_cells:
+        u = check_load_cells_core(cfg.plausibility, u, _LOAD0)[0]
     r = wecc_feedthrough_core(cfg, u, x)            # 1-4.
     new = np.empty(x.shape[0])
     # 5. conditioning of the estimate for the QP
@@ -229,10 +273,28 @@ def wecc_update_core(cfg, u, x, t, closed_form):
                                     x[_COND:_COND + HELD_SIZE], r.q)
     # 6. friction compensation (eq. 11)
     tau_f = friction_core(cfg.friction, u[U_V])
-    # 7. the virtual-mass QP (eqs. 21-27), τ_int* held from the last tick
-    step = qp_step(cfg.qp, r.valid, r.state, int(x[_PREV]), r.M, r.b, r.g,
-                   tau_used, x[_YD:_YD + NQ], r.v, tau_f, closed_form)
-    res = step[:RESULT_SIZE]
+    # 7. the virtual-mass QP (eqs. 21-27), τ_int* held from the last tick:
+    # the paper's (the α-blend in double stance) or the closed chain's
+    # (closed_chain.py: solved by the caller, which writes its result)
+    if cfg.double_stance == _CLOSED_CHAIN and r.valid:
+        A_k, a_k = ankle_terms_core(cfg.model, r.q, r.v)
+        corr = tau_used - r.tau        # the conditioning, in both models
+        P, qv, Am, lo, hi, info, gp, lim, qs = problem_core(
+            cfg.closed_chain, r.state, r.v, r.S, r.J, A_k, a_k, tau_used,
+            r.tau_left + corr, r.tau_right + corr, x[_YD:_YD + NQ], tau_f,
+            u[U_GRF], r.load)
+        step = pack_core(r.load_cells_used, P, qv, Am, lo, hi, info, gp,
+                         lim, qs, tau_f)
+        res = np.zeros(RESULT_SIZE)    # the caller's solve overwrites these
+        res[R_TAU] = x[_TAU:_TAU + NJ]
+        res[R_QDD] = x[_QDD:_QDD + NQ]
+        res[R_QDS] = x[_QDS:_QDS + NQ]
+        res[R_STATUS], res[R_FAULT] = x[_STATUS], x[_QPFAULT]
+    else:
+        step = qp_step(cfg.qp, r.valid, r.state, int(x[_PREV]), r.M, r.b,
+                       r.g, tau_used, x[_YD:_YD + NQ], r.v, tau_f,
+                       closed_form)
+        res = step[:RESULT_SIZE]
     # 8. gait state machine on this tick's GRFs
     gm = gait_step(cfg.gait, held_gait_core(x, _GAIT_AT), u[U_GRF_L],
                    u[U_GRF_R], t)
@@ -288,13 +350,24 @@ class WeccTick(FusedTick):
         super().__init__(config, period=period,
                          initial_state=initial_state(config),
                          update_kernel=wecc_update,
-                         feedthrough_kernel=wecc_feedthrough)
+                         feedthrough_kernel=wecc_feedthrough,
+                         sensor_size=config.sensor_size)
         self._qp = VirtualMassController(config.qp, solver=solver)
         self._closed_form = self._qp.closed_form
+        self._cc = (ClosedChainController() if config.double_stance == 1
+                    else None)
+        self._said_no_load_cells = False
 
     @property
     def config(self) -> WeccConfig:
         return self._cfg
+
+    def _say_no_load_cells(self) -> None:
+        """Once per controller: the load cells read NaN (the robot has none,
+        or a reading failed); eqs. 16-17 use the plates' α and γ."""
+        if not self._said_no_load_cells:
+            self._said_no_load_cells = True
+            warnings.warn(NO_LOAD_CELLS, RuntimeWarning, stacklevel=3)
 
     @property
     def controller(self) -> VirtualMassController:
@@ -308,7 +381,15 @@ class WeccTick(FusedTick):
         is active."""
         new, step = self._update_kernel(self._cfg, u, x, t,
                                         self._closed_form)
-        res = self._qp.complete(step)
+        if self._cc is not None and step.shape[0] == CC_STEP_SIZE:
+            if self._cfg.estimator.load_cells and step[0] < 0.5:
+                self._say_no_load_cells()
+            res = self._cc.complete(step)
+            new[_QDS:_QDS + NQ] = res[R_QDS]
+        else:
+            if self._cc is not None:   # invalid input: the safe zero command
+                self._cc.reset_warm_start()
+            res = self._qp.complete(step)
         if res is not None:  # the solver's result
             new[_TAU:_TAU + NJ] = res[R_TAU]
             new[_QDD:_QDD + NQ] = res[R_QDD]

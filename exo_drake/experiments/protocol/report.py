@@ -3,9 +3,10 @@
 The runner calls :func:`analyze_trial` in each worker (a small picklable
 :class:`TrialAnalysis`; :func:`analyze_log_file` from a ``log.npz``) and
 :func:`write_report` once (``report.md``, ``results.json``, ``fig*.png``).
-Conditions no-drive (c1), simplified (c2), wecc (c3); data points are
-per-cycle mean absolute values of each leg (Section IV-C). Human effort
-(Table VII stand-in): mean |person joint torque| per cycle over the
+Conditions no-drive (c1), simplified (c2), wecc (c3) and
+``wecc-closed-chain`` (c4, not in the paper; logs/paper_values.py); data
+points are per-cycle mean absolute values of each leg (Section IV-C). Human
+effort (Table VII stand-in): mean |person joint torque| per cycle over the
 subject's no-drive mean (Nm/kg without no-drive trials).
 """
 
@@ -23,7 +24,7 @@ import pandas as pd
 from exo_drake.logs import paper_values as pv
 from exo_drake.experiments.protocol import figures as plots
 from exo_drake.logs.log_schema import JOINTS
-from exo_drake.logs.metrics import (PHASES)
+from exo_drake.logs.metrics import PHASES
 from exo_drake.config.params import JOINT_NAMES
 from exo_drake.runs.run_folder import write_text
 from exo_drake.experiments.protocol.tables import (floor_markdown,
@@ -33,7 +34,11 @@ from exo_drake.experiments.protocol.tables import (floor_markdown,
                                                    table_iii_markdown,
                                                    table_vi_markdown,
                                                    table_vii_markdown,
-                                                   table_viii_markdown)
+                                                   table_viii_markdown,
+                                                   window_markdown)
+from exo_drake.experiments.protocol.result_blocks import (floor_ratios,
+                                                           mean_or_none,
+                                                           window_results)
 from exo_drake.experiments.protocol.statistics import compare_conditions
 
 from exo_drake.experiments.protocol.trial_analysis import (CONDITIONS,
@@ -41,7 +46,8 @@ from exo_drake.experiments.protocol.trial_analysis import (CONDITIONS,
                                                            EXPERIMENTS,
                                                            TrialAnalysis,
                                                            pooled_cycles,
-                                                           pooled_effort)
+                                                           pooled_effort,
+                                                           pooled_windows)
 
 
 def normalized_effort(effort: pd.DataFrame) -> tuple[pd.DataFrame, str]:
@@ -114,7 +120,7 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
         {**dc.asdict(a.meta), "n_cycles": a.n_cycles, "duration_s": a.duration_s,
          "discard_s": a.discard_s, "n_fault_samples": a.n_fault_samples,
          "max_abs_motor_torque_nm": a.max_abs_motor_torque,
-         "step_time_s": _mean_or_none(a.step_times)} for a in analyses]}
+         "step_time_s": mean_or_none(a.step_times)} for a in analyses]}
     for exp in EXPERIMENTS:
         d = cyc[cyc["experiment"] == exp] if len(cyc) else cyc
         if d.empty:
@@ -131,6 +137,10 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
                                                          True, u)
             r["estimated_interaction_torque_nm_per_kg"] = _compare(
                 d, "tau_est", conds, False, u)
+            if "felt" in d and d["felt"].notna().all():
+                # The moment of the person's wrenches about each exo joint.
+                r["felt_interaction_torque_nm_per_kg"] = _compare(
+                    d, "felt", conds, True, u)
             r["human_effort"] = _effort_results(pooled_effort(analyses), u)
         else:
             if d["tracking_error_wb"].notna().all():
@@ -153,16 +163,20 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
                                                       len(active) > 2, u)
             r["control_law_floor_nm_per_kg"] = _compare(d, "floor", active,
                                                         False, u)
-            r["floor_ratio"] = _floor_ratios(d, active)
+            r["floor_ratio"] = floor_ratios(d, active)
+        wd = pooled_windows(analyses)
+        wd = wd[wd["experiment"] == exp] if len(wd) else wd
+        if len(wd):
+            r["windows"] = window_results(wd, conds)
         r["hip_power_w_per_kg"] = {
-            c: _mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
+            c: mean_or_none(d[(d["condition"] == c) & (d["joint"] == "hip")
                                & (d["phase"] == "whole")]["power"]) for c in conds}
         st = {}
         for c in conds:
             x = np.concatenate([a.step_times for a in analyses
                                 if a.meta.experiment == exp
                                 and a.meta.condition == c] or [np.zeros(0)])
-            st[c] = {"mean": _mean_or_none(x),
+            st[c] = {"mean": mean_or_none(x),
                      "sd": float(np.std(x, ddof=1)) if x.size > 1 else None}
         r["step_time_s"] = st
         res[exp] = r
@@ -175,29 +189,6 @@ def build_results(analyses: Sequence[TrialAnalysis], *, friction=None,
         "step_times": pv.STEP_TIMES,
     }
     return res
-
-
-def _floor_ratios(d: pd.DataFrame, conds: Sequence[str]) -> dict:
-    """Per condition, joint and phase: mean |τ_int − τ_int*| (true and the
-    controller's estimate) over the mean control-law floor m_virt |q̈|."""
-    out: dict = {}
-    for c in conds:
-        out[c] = {}
-        for j in JOINTS:
-            for ph in PHASES:
-                x = d[(d["condition"] == c) & (d["joint"] == j) & (d["phase"] == ph)]
-                fl = float(x["floor"].mean()) if len(x) else float("nan")
-                out[c][f"{j}/{ph}"] = {
-                    "true": _mean_or_none(x["tracking_error"]) / fl if fl > 0 else None,
-                    "estimated": (_mean_or_none(x["tracking_error_est"]) / fl
-                                  if fl > 0 else None)}
-    return out
-
-
-def _mean_or_none(x) -> float | None:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    return float(x.mean()) if x.size else None
 
 
 def _effort_results(effort: pd.DataFrame, statistics: str) -> dict:
@@ -324,6 +315,15 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
                "of a lifted foot), Nm/kg:", ""]
         _table(md, table_vi_markdown(r["interaction_torque_nm_per_kg"], conds),
                r["interaction_torque_nm_per_kg"])
+        if "felt_interaction_torque_nm_per_kg" in r:
+            md += ["Felt -- the moment of the person's wrenches about each "
+                   "exo joint (the ground truth above is this minus the "
+                   "moment of the person's net force about the stance "
+                   "ankle), Nm/kg:", ""]
+            _table(md, plain_table(r["felt_interaction_torque_nm_per_kg"],
+                                   conds, True),
+                   r["felt_interaction_torque_nm_per_kg"])
+        md += window_markdown(r, conds)
         md += ["Controller's own estimate of the same quantity (what each "
                "controller believes), Nm/kg:", ""]
         _table(md, plain_table(r["estimated_interaction_torque_nm_per_kg"],
@@ -383,6 +383,7 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
         md += ["Ground truth -- |τ_int − τ_int*|, Nm/kg:", ""]
         _table(md, table_viii_markdown(r["tracking_error_nm_per_kg"], conds),
                r["tracking_error_nm_per_kg"])
+        md += window_markdown(r, conds)
         if "estimator_error_nm_per_kg" in r:
             md += ["Estimator error |estimate − truth|, Nm/kg:", ""]
             _table(md, plain_table(r["estimator_error_nm_per_kg"], conds,
@@ -403,7 +404,7 @@ def write_report(out_dir: str | Path, analyses: Sequence[TrialAnalysis], *,
                 ("tracking_error_wb", "paper_basis_tracking_error_nm_per_kg"),
                 ("tracking_error", "tracking_error_nm_per_kg"))
                 if tested and k in r}))
-    if any(a.meta.condition in ("simplified", "wecc") for a in analyses):
+    if any(a.meta.condition != "no-drive" for a in analyses):
         figs.draw("fig12", lambda: plots.joint_position_figure(
             analyses, out / "fig12_joint_positions.png",
             representative=_representative(analyses, "transparency")

@@ -90,6 +90,25 @@ public final class exo_status implements lcm.lcm.LCMEncodable
     public boolean enable;
 
     /**
+     * true: two-axis load cells between each shoe and its footplate; the
+     * force the person's foot (shoe and strap) puts on the footplate,
+     * [Fx forward, Fz up], N (pushing down: Fz < 0). false (the X2 as sold):
+     * the fields are ignored and the controller splits the feet's forces by
+     * the plates' ratios (the paper's eqs. 16-19).
+     */
+    public boolean has_load_cells;
+
+    /**
+     * LCM Type: double[2]
+     */
+    public double load_cell_left[];
+
+    /**
+     * LCM Type: double[2]
+     */
+    public double load_cell_right[];
+
+    /**
      * Random, non-zero, drawn at each start of the robot side: a command must
      * name it (exo_command.robot_session), so commands recorded in another run
      * are refused, and the controller follows one robot's stream.
@@ -109,11 +128,13 @@ public final class exo_status implements lcm.lcm.LCMEncodable
     {
         grf_left = new double[2];
         grf_right = new double[2];
+        load_cell_left = new double[2];
+        load_cell_right = new double[2];
         tag = new byte[32];
     }
  
     public static final long LCM_FINGERPRINT;
-    public static final long LCM_FINGERPRINT_BASE = 0x483018d215defd48L;
+    public static final long LCM_FINGERPRINT_BASE = 0x2703af5bdb26588cL;
  
     static {
         LCM_FINGERPRINT = _hashRecursive(new ArrayList<Class<?>>());
@@ -172,6 +193,16 @@ public final class exo_status implements lcm.lcm.LCMEncodable
         outs.writeByte( this.has_horizontal_grf ? 1 : 0); 
  
         outs.writeByte( this.enable ? 1 : 0); 
+ 
+        outs.writeByte( this.has_load_cells ? 1 : 0); 
+ 
+        for (int a = 0; a < 2; a++) {
+            outs.writeDouble(this.load_cell_left[a]); 
+        }
+ 
+        for (int a = 0; a < 2; a++) {
+            outs.writeDouble(this.load_cell_right[a]); 
+        }
  
         outs.writeLong(this.session); 
  
@@ -240,6 +271,18 @@ public final class exo_status implements lcm.lcm.LCMEncodable
  
         this.enable = ins.readByte()!=0;
  
+        this.has_load_cells = ins.readByte()!=0;
+ 
+        this.load_cell_left = new double[(int) 2];
+        for (int a = 0; a < 2; a++) {
+            this.load_cell_left[a] = ins.readDouble();
+        }
+ 
+        this.load_cell_right = new double[(int) 2];
+        for (int a = 0; a < 2; a++) {
+            this.load_cell_right[a] = ins.readDouble();
+        }
+ 
         this.session = ins.readLong();
  
         this.tag = new byte[(int) 32];
@@ -276,6 +319,12 @@ public final class exo_status implements lcm.lcm.LCMEncodable
  
         outobj.enable = this.enable;
  
+        outobj.has_load_cells = this.has_load_cells;
+ 
+        outobj.load_cell_left = new double[(int) 2];
+        System.arraycopy(this.load_cell_left, 0, outobj.load_cell_left, 0, 2); 
+        outobj.load_cell_right = new double[(int) 2];
+        System.arraycopy(this.load_cell_right, 0, outobj.load_cell_right, 0, 2); 
         outobj.session = this.session;
  
         outobj.tag = new byte[(int) 32];
