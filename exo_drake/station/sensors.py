@@ -1,65 +1,21 @@
 """Simulated X2 sensors: one LeafSystem, :class:`SensorSampler`, samples
-every sensor each control period (a zero-order hold: one discrete state
-vector updated at t = k·period − offset and at initialization, output =
-state, so no direct feedthrough) and adds what each real sensor adds. Its
-one output holds the ``exo_drake.ports.SENSOR_PORTS`` in their order; the
-station splits it into the named ports with a C++ ``Demultiplexer``. (One
-system and one event per tick instead of one per sensor: every Python
-system in the loop costs its event dispatch, port evaluations and
-callbacks each tick, docs/performance.md.)
+every sensor each control period into one zero-order hold (``SENSOR_PORTS``
+in order, then the load cells' ports when the scenario has them; the
+station splits it with a C++ ``Demultiplexer``).
 
-Timing (``offset``; the station passes half a plant step). Drake runs all
-discrete updates of one instant on the same pre-update context, so a
-sensor sampled at the controller's tick t_k would be read by the
-controller only at t_{k+1}: with the command's own zero-order hold that is
-a two-tick (6 ms) loop delay, one more than the hardware's read -> compute
--> send tick. Sampling between the plant's steps, half a step before the
-tick (t_k − h/2), gives the controller at t_k the state after the plant's
-step at t_k − h, which already shows the command of the previous tick: a
-one-tick loop (docs/architecture.md, "Closed-loop stability"). Not at a
-plant step itself: the discrete plant steps in an unrestricted update,
-which Drake runs before the discrete updates of the same instant, but
-t_k − h computed as offset + k·period and the plant's own step time
-m·h differ by one rounding in a fraction of the ticks that changes with
-the exponent of t (none below 64 s, half of them from 64 to 128 s, none
-from 256 to 512 s), and each such tick read the state one step older: the
-loop's delay, and with it the swing command's 35 Hz ripple, changed at
-64, 128, 256 and 512 s of every long run. (The rigid drive's gauge window
--- the plant steps since the previous sample -- starts with the step at
-the previous tick, which Drake's discrete plant still runs with the
-command before it, so at the 1.5 ms default that reading is half the new
-command's step and half the previous one's.)
-
-Noise is Gaussian and reproducible: sample k of channel c is row k mod B
-of the block ``numpy.random.default_rng([seed, c, k div B])`` draws
-(B = NOISE_BLOCK samples), so the same scenario seed gives the same noise
-whatever the context, the order of evaluation or the run's length.
-
-What each sensor reads (:meth:`SensorSampler.measure`):
-
-* encoders -- exo hip/knee angles and rates (exact; on the motors: the
-  drive coordinates).
-* strain gauges -- link-side joint torque (drive.py): the
-  transmission torque of the compliant drive (a plant state), or, for the
-  rigid drive, τ_motor − τ_fric − I_r q̈ averaged over the sample period
-  (rigid_gauge.py); optional noise, then quantised to the resolution
-  (0.3 Nm hip, 0.1 Nm knee, Section II-A).
-* IMU -- θ0 and θ̇0 of the backpack with optional noise and a constant
-  bias.
-* force plates -- per-foot GRF summed from the plant's contact results
-  (:class:`ContactTotals`): ``force_plate`` gives [Fx, Fz], ``insole``
-  gives [0, Fz] (vertical only, an FSR insole).
-
-The ground truth (cuffs.CuffGroundTruth) is sampled in the same update, on
-the same state, with the shoes' wrenches on the footplates from the same
-:class:`ContactTotals` pass.
-
-Speed (docs/performance.md): the sample is one numba kernel
-(:func:`_measure_kernel`, ≈ 19 µs per tick with its port evaluation; the
-NumPy code it replaced took ≈ 45 µs) and so is the packed ground truth
-(``cuffs._packed_kernel``, ≈ 9 µs instead of ≈ 34 µs); the contact pass
-stays Python, ≈ 5 pybind calls per contact (no vectorised accessor of
-``ContactResults`` in pydrake).
+Samples at t_k − ``offset`` (the station passes half a plant step): the
+controller at t_k reads the state after the plant's step at t_k − h, a
+one-tick loop; never at a plant step itself, whose rounding against
+k·period changes with the exponent of t. Encoders: the drive coordinates,
+exact. Gauges: the transmission torque (compliant) or the rigid drive's
+window mean (rigid_gauge.py), noise, quantised to 0.3 / 0.1 Nm (Section
+II-A). IMU: θ0, θ̇0 with noise and a bias. Force plates: per-foot [Fx, Fz]
+from the contact results (``insole``: [0, Fz]). Load cells (optional,
+station/load_cells.py): the shoe's force on each footplate with a load
+cell's errors. Noise reproducible per (seed, channel, sample block of
+``NOISE_BLOCK``); the ground truth sampled in the same update. Timing in
+full: docs/architecture.md, "Closed-loop stability"; speed:
+docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,15 +1,6 @@
 """The closed-chain QP: eq. 21's objective on the motion the feet allow
-(a WECC option, not in the paper; docs/architecture.md, "The closed-chain
-QP").
-
-The paper's QP (:mod:`exo_drake.control.blocks.qp_problem`) uses in double
-stance the α-blend of the two stance models (eqs. 4-7): a 5-DOF model in
-which q̈* of eq. 21 can always be pursued. With both feet on the ground the
-exo is a closed chain: a q̈ that moves one ankle relative to the other is
-not available, and the command that pursues it squeezes the ground along
-the co-contraction direction (Section II-B) -- the 80 Nm bursts at
-foot-flat. This QP is written in the stance model of one foot p, its ankle
-hinged to the ground (eq. 1), over x = [q̈ (5), y (2), τ_motor (4)]:
+(a WECC option, not in the paper). In the stance model of the flat foot p,
+over x = [q̈ (5), y (2), τ_motor (4)]:
 
     min ½ (q̈ − q̈*)ᵀ W (q̈ − q̈*) + ½ c W_c |C q̈ − d|² + ½ ε |τ|²
     s.t. (M_p + I_r) q̈ − Sᵀ τ − J_fᵀ B y = −b_p − g_p + τ_int,p − Sᵀ τ_fc
@@ -17,49 +8,16 @@ hinged to the ground (eq. 1), over x = [q̈ (5), y (2), τ_motor (4)]:
          ground force B y: 0 <= (B y)_z <= c G_max, |(B y)_x| <= μ (B y)_z
          eqs. 25-27
 
-with the other foot f's contact from the exo's own kinematics (flat
-treadmill, rigid footplates; :func:`contact_core`):
-
-* free (its plate unloaded: single stance): no constraint, y = 0;
-* pinned (both feet flat): C = J_f, d = −J̇_f q̇ (eq. 16's ankle fixed), y
-  its ground force;
-* pivoting about its toe (the trailing foot, its ankle higher than the
-  leading one's: the heel has lifted) or its heel (the leading foot before
-  foot-flat, its ankle lower): the ankle moves on a circle of radius r
-  about the contact: C = eᵀ J_f, d = −eᵀ J̇_f q̇ − |v_t|²/r (e from the
-  contact to the ankle, v_t the ankle's tangential velocity), and its force
-  along e (a massless foot on a hinge with one contact point passes a
-  force along the line between them): B = [e, e⊥], y_1 = 0.
-
-p is the flat foot (the leading one when the trailing foot pivots, the
-trailing one when the leading foot is still on its heel), the more loaded
-one when both are flat (then both formulations describe the same chain).
-The contact weight c rises from 0 to 1 with the free foot's share of the
-plates' load (up to ``contact_share``), so the constraint fades in and out
-with the load instead of switching. W = diag(M_virt) (Table IV) with a
-contact -- Gauss's principle for a virtual-mass system under constraints,
-which makes q̈ independent of which ankle the model pins (τ_int,ls − τ_int,rs
-lies in the range of J_fᵀ) -- and the paper's unweighted norm without one
-(the backpack row unactuated in single stance, eqs. 22-23), blended by c
-between the two so that the objective changes continuously as a foot lands
-or lifts: W = c diag(M_virt) + (1 − c) I; likewise M_virt itself, Table
-IV's single-stance masses without a contact and the double-stance ones
-(scaled) with a full one. ε |τ|² (motor
-effort) resolves what the constraints leave free: the co-contraction
-direction of a pinned pair, and the near-null direction of a pivoting foot
-whose contact line runs along the ankle-to-ankle line. τ_int,p is the
-estimate in p's stance model (:func:`~exo_drake.control.blocks.estimator.
-estimate_split_core`), L_f the person's load on f's plate (load cells; 0
-without), w_f its airborne weight.
-
-One implementation: :func:`problem_core` (compiled) builds the QP's dense
-data; :class:`~exo_drake.control.blocks.closed_chain_qp.ClosedChainSolver`
-keeps one OSQP workspace of that fixed
-pattern (updated in place, warm started, warm start dropped on a change of
-the contact mode or the pinned foot and after a failed solve, as the
-paper's QP, DESIGN pitfalls); the command then passes the paper's safe
-command and final clip (:func:`~exo_drake.control.blocks.qp_problem.
-finish_core`).
+The other foot f is free (single stance: y = 0), pinned (both feet flat:
+C = J_f, d = −J̇_f q̇) or pivoting about its toe or heel (a radial constraint
+on the ankle, the force along the contact line), from the ankles' heights
+(:func:`contact_core`); the contact weight c follows f's share of the
+plates' load, and W = c diag(M_virt) + (1 − c) I. τ_int,p is the estimate
+in p's stance model (:func:`~exo_drake.control.blocks.estimator.
+estimate_split_core`). One implementation, :func:`problem_core`, solved by
+:class:`~exo_drake.control.blocks.closed_chain_qp.ClosedChainSolver`; the
+physical reasons and the design: docs/architecture.md, "The closed-chain
+WECC".
 """
 
 from __future__ import annotations
