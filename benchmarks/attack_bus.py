@@ -56,7 +56,6 @@ status it names) and how many statuses were answered or skipped.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import inspect
 import json
 import os
@@ -70,6 +69,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from cli_module import CLI
 
 ATTACKS = ("none", "forge-commands", "forge-statuses", "replay-commands",
            "overtorque", "garbage")
@@ -81,19 +81,6 @@ GARBAGE = 25_000
 PERIOD = 0.003
 HERE = Path(__file__).resolve()
 
-
-
-def _cli_module() -> str:
-    """``python -m`` name of the command line (``exo_drake.cli`` before the
-    layout step, so that the same script measures that code too)."""
-    try:
-        importlib.util.find_spec("exo_drake.cli.main")
-        return "exo_drake.cli.main"
-    except (ImportError, AttributeError):
-        return "exo_drake.cli"
-
-
-CLI = _cli_module()
 
 def _url() -> str:
     return f"udpm://239.255.76.{random.randint(1, 250)}:" \

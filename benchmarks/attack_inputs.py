@@ -45,6 +45,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from cli_module import CLI
 
 ROOT = Path(__file__).resolve().parent.parent
 ATTACKS = ("url-victim", "billion-laughs", "gait-file", "path-escape",
@@ -52,18 +53,6 @@ ATTACKS = ("url-victim", "billion-laughs", "gait-file", "path-escape",
 AS_LIMIT = 8 * 2 ** 30
 
 
-
-def _cli_module() -> str:
-    """``python -m`` name of the command line (``exo_drake.cli`` before the
-    layout step, so that the same script measures that code too)."""
-    try:
-        importlib.util.find_spec("exo_drake.cli.main")
-        return "exo_drake.cli.main"
-    except (ImportError, AttributeError):
-        return "exo_drake.cli"
-
-
-CLI = _cli_module()
 # the code under test authenticates its messages: no key, no start
 INSECURE = (["--insecure"] if importlib.util.find_spec(
     "exo_drake.hardware.auth") is not None else [])

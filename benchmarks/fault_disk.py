@@ -27,7 +27,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import re
@@ -41,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_drake.hardware.lcm_log import read_log
+from cli_module import CLI
 
 try:
     from exo_drake.config.scenario import load_scenario
@@ -62,19 +62,6 @@ SIZES_KB = {"simulate": (16, 128, 256, 288, 292, 296, 300, 304, 308, 312,
             "lockstep": (16, 128, 256, 400, 504, 512, 516, 520, 524, 528,
                          536, 600)}
 
-
-
-def _cli_module() -> str:
-    """``python -m`` name of the command line (``exo_drake.cli`` before the
-    layout step, so that the same script measures that code too)."""
-    try:
-        importlib.util.find_spec("exo_drake.cli.main")
-        return "exo_drake.cli.main"
-    except (ImportError, AttributeError):
-        return "exo_drake.cli"
-
-
-CLI = _cli_module()
 
 def _exo(args, **kw):
     return subprocess.run([sys.executable, "-m", CLI, *args],

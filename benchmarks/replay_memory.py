@@ -17,7 +17,6 @@ process alone), its wall time, and what it printed about the commands
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import re
@@ -29,23 +28,11 @@ import time
 from pathlib import Path
 
 from exo_drake.hardware.lcm_log import read_events
+from cli_module import CLI
 
 _HEADER = struct.Struct(">IqqII")
 _SYNC = 0xEDA1DA01
 
-
-
-def _cli_module() -> str:
-    """``python -m`` name of the command line (``exo_drake.cli`` before the
-    layout step, so that the same script measures that code too)."""
-    try:
-        importlib.util.find_spec("exo_drake.cli.main")
-        return "exo_drake.cli.main"
-    except (ImportError, AttributeError):
-        return "exo_drake.cli"
-
-
-CLI = _cli_module()
 
 def write_log(path: Path, base, n_tiny: int) -> None:
     """``base`` events with ``n_tiny`` one-byte status events between them."""
