@@ -50,11 +50,14 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     assert len(ratios) == 2
     assert round(data["wecc_vs_bare_plant"], 2) == min(ratios)
     assert "bare plant (no Python system)" in table
-    # 45 walking trials (5 conditions x 3 subjects x 3) and 8 chirps, each
+    # 63 walking trials (the paper's 5 conditions and the closed-chain WECC
+    # in both experiments: 7 conditions x 3 subjects x 3) and 8 chirps, each
     # condition measured once
-    assert "45 trials of 65 s, 8 chirps" in table
+    assert "63 trials of 65 s, 8 chirps" in table
     for cond in ("transparency/no-drive", "transparency/simplified",
-                 "transparency/wecc", "haptic/simplified", "haptic/wecc"):
+                 "transparency/wecc", "transparency/wecc-closed-chain",
+                 "haptic/simplified", "haptic/wecc",
+                 "haptic/wecc-closed-chain"):
         assert cond in table
     assert "0 functions compiled" in table      # the suite's cache is warm
 

@@ -128,7 +128,8 @@ def test_a_killed_experiment_resumes_to_the_same_report(tiny, tmp_path,
     capsys.readouterr()
     assert main([*TINY, "--out", str(killed)]) == 0
     err = capsys.readouterr().err
-    assert ("2 trial(s) complete there are analysed from their run folders, "
+    # four conditions (the closed-chain WECC the fourth), one unfinished
+    assert ("3 trial(s) complete there are analysed from their run folders, "
             "1 unfinished one(s) run again") in err
     assert nodrive.stat().st_mtime_ns == mtime          # not run again
     assert (wecc / "complete.json").is_file()            # run again, whole
@@ -137,7 +138,7 @@ def test_a_killed_experiment_resumes_to_the_same_report(tiny, tmp_path,
     assert _numbers(again) == _numbers(res)
     # and a third time: everything complete, nothing runs, same numbers
     assert main([*TINY, "--out", str(killed)]) == 0
-    assert "3 trial(s) complete" in capsys.readouterr().err
+    assert "4 trial(s) complete" in capsys.readouterr().err
     assert _numbers(json.loads((killed / "results.json").read_text())) == \
         _numbers(res)
 

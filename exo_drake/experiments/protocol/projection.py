@@ -4,8 +4,9 @@ measured tasks (``exo-drake bench``).
 The protocol is ``exo-drake experiment all`` with its defaults: the tasks
 :func:`~exo_drake.experiments.protocol.experiment.plan_trials` and
 :func:`~exo_drake.experiments.protocol.experiment.plan_friction` make for
-it (3 subjects x 3 trials of 65 s in each of the five conditions of
-Section IV, and the friction chirps of both legs). One task of each
+it (3 subjects x 3 trials of 65 s in each of the seven conditions: the
+five of Section IV and the closed-chain WECC in both experiments; and the
+friction chirps of both legs). One task of each
 condition is run here, shortened to ``trial_duration``, by the worker's own
 :func:`~exo_drake.experiments.protocol.experiment.run_task` (simulation,
 run folder, per-trial analysis), and one chirp of ``chirp_period``:
