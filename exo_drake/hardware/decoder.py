@@ -100,6 +100,28 @@ class DecoderState:
 class StatusDecoder(LeafSystem):
     """Validates ``exo_status`` messages; outputs the station's sensor ports.
 
+    .. pydrake_system::
+
+        name: StatusDecoder
+        input_ports:
+        - lcm_status
+        output_ports:
+        - joint_position
+        - joint_velocity
+        - joint_torque_measured
+        - backpack_pitch
+        - backpack_rate
+        - grf_left
+        - grf_right
+        - load_cell_left
+        - load_cell_right
+        - enable
+        - fault
+        - valid
+        - status_sequence
+        - status_utime
+        - has_horizontal_grf
+
     Input ``lcm_status`` (abstract): the received ``exo_status`` (or an
     ``UndecodableMessage``), fixed by the LCM-driven loop.
     Outputs: every port of ``SENSOR_PORTS`` (same names and sizes, last

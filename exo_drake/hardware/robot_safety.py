@@ -97,7 +97,24 @@ class GateState:
 
 
 class RobotCommandGate(LeafSystem):
-    """Input ``lcm_command`` (abstract, a
+    """The robot side's command gate (module docstring).
+
+    .. pydrake_system::
+
+        name: RobotCommandGate
+        input_ports:
+        - lcm_command
+        - dead_man (optional)
+        - e_stop (optional)
+        - joint_position (optional)
+        - joint_velocity (optional)
+        output_ports:
+        - motor_torque
+        - fault
+        - enabled
+        - shut_down
+
+    Input ``lcm_command`` (abstract, a
     :class:`~exo_drake.hardware.link.CommandInbox` the robot loop fixes:
     the raw messages received since the last latch), ``dead_man`` (1,
     optional), ``e_stop`` (1, optional), ``joint_position`` and
