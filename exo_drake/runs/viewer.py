@@ -14,10 +14,10 @@ from typing import Callable
 
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from exo_drake.ports import MESHCAT_HOST as DEFAULT_HOST
+from exo_drake.ports import MESHCAT_HOST
 
 
-def start_meshcat(*, host: str = DEFAULT_HOST, port: int | None = None
+def start_meshcat(*, host: str = MESHCAT_HOST, port: int | None = None
                   ) -> Meshcat:
     """A Meshcat server on ``host`` (default localhost only) and ``port``
     (default: the first free one of Drake's range). ``ValueError`` naming
