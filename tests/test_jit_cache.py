@@ -51,6 +51,63 @@ def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
             "control/fused/wecc.py", "config/params.py", "ports.py"} <= sources
     assert "cli/main.py" not in sources
     assert "runs/simulation.py" not in sources
+    # The LCM status decoder uses a helper of jit.py but defines no kernel
+    # and no kernel's module imports it: editing it keeps the kernels.
+    assert "hardware/decoder.py" not in sources
+    f = copy / "hardware" / "decoder.py"
+    f.write_text(f.read_text() + "\n")
+    assert _jit.source_hash(copy) == h2
+
+
+def _state(base: Path, name: str, used: float, toolchains=("tc",)) -> Path:
+    d = base / name
+    for t in toolchains:
+        (d / t / "control").mkdir(parents=True)
+        (d / t / "control" / "k.nbi").write_bytes(b"x")
+        lock = d / t / "compile.lock"
+        lock.touch()
+        os.utime(lock, (used, used))
+    return d
+
+
+def test_old_source_states_are_pruned_the_newest_kept(tmp_path):
+    # Ten old states used at t = 1000 ... 10000 s, the current one, and a
+    # folder of another name (numba's own caches may share NUMBA_CACHE_DIR).
+    names = [f"{i:016x}" for i in range(10)]
+    for i, n in enumerate(names):
+        _state(tmp_path, n, 1000.0 * (i + 1), ("tc", "tc2") if i == 9 else ("tc",))
+    current = "f" * 16
+    _state(tmp_path, current, 0.0)          # oldest stamp, yet kept
+    (tmp_path / "site-packages_numba").mkdir()
+    deleted = _jit.prune_states(str(tmp_path), current, keep=4)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    # keep = 4: the current state and the 3 most recently used others.
+    assert left == sorted([current, names[7], names[8], names[9],
+                           "site-packages_numba"])
+    assert len(deleted) == 7
+
+
+def test_a_state_in_use_by_another_process_is_not_pruned(tmp_path):
+    old = _state(tmp_path, "0" * 16, 1.0)
+    _state(tmp_path, "1" * 16, 2.0)
+    # Another process holds the oldest state's lock (loading its kernels).
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import fcntl, os, sys, time\n"
+         "fd = os.open(sys.argv[1], os.O_RDWR)\n"
+         "fcntl.flock(fd, fcntl.LOCK_EX)\n"
+         "print('held', flush=True)\n"
+         "time.sleep(30)\n", str(old / "tc" / "compile.lock")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert _jit.prune_states(str(tmp_path), "2" * 16, keep=1) == [
+            str(tmp_path / ("1" * 16))]
+        assert old.is_dir()
+    finally:
+        holder.kill()
+        holder.wait()
+    assert _jit.prune_states(str(tmp_path), "2" * 16, keep=1) == [str(old)]
 
 
 

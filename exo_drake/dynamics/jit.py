@@ -18,6 +18,7 @@ import hashlib
 import math
 import os
 import re
+import shutil
 import threading
 from pathlib import Path
 
@@ -46,16 +47,23 @@ UniTuple = types.UniTuple
 _IMPORT = re.compile(rb"^\s*(?:from|import)\s+exo_drake\.([\w.]+)", re.M)
 _USES_JIT = re.compile(rb"exo_drake\.dynamics\.jit\b"
                        rb"|from\s+exo_drake\.dynamics\s+import\s+jit\b")
+# A module that defines compiled code: a @kernel or @core function, or one
+# wrapped by a call of them.
+_DEFINES = re.compile(rb"^\s*@(?:kernel|core)\b|\b(?:kernel|core)\(", re.M)
 
 
 def kernel_sources(root: Path) -> list[Path]:
-    """The modules compiled code can depend on: every module that imports
-    this one (it defines a kernel or a :func:`core` function) and, with
+    """The modules compiled code can depend on: this one, every module that
+    defines a :func:`kernel` or a :func:`core` function with it and, with
     them, every package module they import, transitively (numba freezes
-    the globals a kernel reads, constants of other modules included)."""
+    the globals a kernel reads, constants of other modules included). A
+    module that only uses a helper of this one (``config_array`` in the
+    LCM status decoder) is not one of them unless a kernel's module
+    imports it."""
     files = {f.relative_to(root): f.read_bytes() for f in root.rglob("*.py")}
     todo = [r for r, b in files.items()
-            if r.as_posix() == "dynamics/jit.py" or _USES_JIT.search(b)]
+            if r.as_posix() == "dynamics/jit.py"
+            or (_USES_JIT.search(b) and _DEFINES.search(b))]
     seen = set(todo)
     while todo:
         for name in _IMPORT.findall(files[todo.pop()]):
@@ -107,6 +115,58 @@ def cache_dir() -> str:
 
 
 CACHE_DIR = cache_dir()   # once per process, at import (as numba's own)
+KEEP_STATES = 8           # source states whose kernels stay on disk
+_STATE_NAME = re.compile(r"^[0-9a-f]{16}$")   # a source_hash() folder
+
+
+def prune_states(base: str, current: str, keep: int = KEEP_STATES) -> list[str]:
+    """Delete the kernels of all but the ``keep`` most recently used source
+    states under ``base`` (the folders :func:`source_hash` names; the one
+    named ``current`` is always kept): every edit of a kernel's sources
+    starts a new state of ~9 MB, and nothing else removes the old ones.
+    Last use is the newest modification time of a state's ``compile.lock``
+    files (touched whenever a process takes the lock); a state whose lock
+    another process holds is kept. Returns the paths deleted."""
+    try:
+        names = [n for n in os.listdir(base)
+                 if _STATE_NAME.match(n) and n != current]
+    except OSError:
+        return []
+
+    def last_use(name: str) -> float:
+        d = os.path.join(base, name)
+        stamps = [os.path.getmtime(os.path.join(d, t, "compile.lock"))
+                  for t in os.listdir(d)
+                  if os.path.exists(os.path.join(d, t, "compile.lock"))]
+        return max(stamps, default=os.path.getmtime(d))
+
+    ages = []
+    for n in names:
+        try:
+            ages.append((last_use(n), n))
+        except OSError:
+            continue
+    deleted = []
+    for _, name in sorted(ages, reverse=True)[max(keep - 1, 0):]:
+        d = os.path.join(base, name)
+        held = []
+        try:
+            for t in os.listdir(d):
+                lock = os.path.join(d, t, "compile.lock")
+                if not os.path.exists(lock):
+                    continue
+                fd = os.open(lock, os.O_RDWR)
+                held.append(fd)
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:       # in use by another process (or vanished)
+            for fd in held:
+                os.close(fd)
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+        for fd in held:
+            os.close(fd)
+        deleted.append(d)
+    return deleted
 
 
 @functools.lru_cache(maxsize=None)
@@ -162,6 +222,7 @@ if ContentCacheLocator not in CacheImpl._locator_classes:
 
 _LOCK = threading.RLock()
 _LOCK_DEPTH = [0]
+_PRUNED = [False]
 
 
 @contextlib.contextmanager
@@ -171,7 +232,9 @@ def compile_lock():
     same kernel at once (the workers of an experiment starting their first
     trials) do not both compile it: the second waits, then loads the
     first's from the cache. Re-entrant within a process; without a
-    writable cache folder, no lock (each process compiles)."""
+    writable cache folder, no lock (each process compiles). Taking it marks
+    the source state used; the first time in a process the old states are
+    pruned (:func:`prune_states`)."""
     with _LOCK:
         fd = None
         if _LOCK_DEPTH[0] == 0:
@@ -180,6 +243,12 @@ def compile_lock():
                 fd = os.open(os.path.join(CACHE_DIR, "compile.lock"),
                              os.O_RDWR | os.O_CREAT, 0o644)
                 fcntl.flock(fd, fcntl.LOCK_EX)
+                os.utime(fd)
+                if not _PRUNED[0]:
+                    _PRUNED[0] = True
+                    state = os.path.dirname(CACHE_DIR)
+                    prune_states(os.path.dirname(state),
+                                 os.path.basename(state))
             except OSError:
                 if fd is not None:
                     os.close(fd)
