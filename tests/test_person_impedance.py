@@ -146,26 +146,29 @@ def test_leg_impedance_is_k_e_plus_d_edot():
         (K - kmin) * e + (D - dmin) * edot, rtol=1e-12)
 
 
-def test_literature_person_gets_the_constant_gains_in_sap(station):
-    """SAP's implicit gains: the schedule's minimum stiffness, the maximum
-    damping with the relaxation's uniform 0.3 N m s/(rad kg) included."""
+def test_literature_person_gets_the_constant_gains(station):
+    """The joints' constant gains: the schedule's minimum stiffness, the
+    maximum damping with the relaxation's uniform 0.3 N m s/(rad kg)
+    included, the damping as the joint's own (implicit in SAP)."""
     kmin, dmin = actuator_gains(load_impedance(), MASS, 0.3)
     np.testing.assert_allclose(dmin, 0.3 * MASS)
     for i, name in enumerate(LEG_JOINTS):
-        g = station.person.actuators[name].get_controller_gains()
-        assert (g.p, g.d) == pytest.approx((kmin[i], dmin[i]))
+        assert station.person.gains[name] == pytest.approx((kmin[i], dmin[i]))
+        assert station.person.joints[name].default_damping() == pytest.approx(
+            dmin[i])
+        assert not station.person.actuators[name].has_controller()
 
 
 def test_uniform_default_has_no_extra_systems():
-    """The default person (uniform, no learning) is wired as before: the
-    reference's feed-forward straight into the actuators (bit-identical
-    runs), 430 N m/rad on every leg joint of the 71.6 kg subject."""
+    """The default person (uniform, no learning): the joints' PD and the
+    reference's feed-forward into the actuators, no schedule, 430 N m/rad
+    and 21.5 N m s/rad on every leg joint of the 71.6 kg subject."""
     st = make_station(load_scenario(None))
     names = {s.get_name() for s in st.diagram.GetSystems()}
-    assert "person_actuation" not in names and "leg_impedance" not in names
+    assert {"person_pd", "person_actuation"} <= names
+    assert "leg_impedance" not in names and "person_leg_torque" not in names
     for name in LEG_JOINTS:
-        g = st.person.actuators[name].get_controller_gains()
-        assert (g.p, g.d) == pytest.approx((6.0 * MASS, 0.3 * MASS))
+        assert st.person.gains[name] == pytest.approx((6.0 * MASS, 0.3 * MASS))
 
 
 @pytest.mark.parametrize("override, field", [

@@ -1,7 +1,7 @@
 """The station's MultibodyPlant assembled (before any system around it):
 the exo fitted to the subject (:func:`fit_params`), the person, the cuffs,
 the ground and the contact (:func:`add_station_plant`), and the person's
-joints driven towards the reference with the feed-forward
+joints driven towards the reference by their PD law with the feed-forward
 (:func:`connect_person`). :func:`exo_drake.station.station.make_station`
 wraps it with the drives, sensors and ground truth."""
 
@@ -27,7 +27,7 @@ from exo_drake.station.gait_design import load_gait_design
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 from exo_drake.station.person import (LEG_JOINTS, FeedForward, PersonModel,
                                       add_person, design_feedforward,
-                                      person_coordinate_map,
+                                      make_person_pd, person_coordinate_map,
                                       set_person_gains)
 from exo_drake.station.person_impedance import (PhaseImpedance,
                                                 gain_trajectory,
@@ -199,25 +199,44 @@ def add_station_plant(builder: DiagramBuilder, scenario: Scenario,
 
 def connect_person(b: DiagramBuilder, sp: StationPlant, scenario: Scenario,
                    person_ref, *, period: float | None = None) -> None:
-    """The person's desired state and actuation: the reference's desired
-    state into the PD actuators; into their feed-forward input the designed
-    feed-forward, plus (``person.impedance: literature``) the phase
-    schedule's torque beyond the actuators' own gains (person_impedance.py)
-    and (``person.learn_feedforward``, given a control ``period``) the
+    """The person's actuation: the explicit part of each joint's PD law
+    towards the reference's desired state (person.make_person_pd; the
+    damping is the joints' own), plus the designed feed-forward, plus
+    (``person.impedance: literature``) the phase schedule's torque beyond
+    the joints' constant gains (person_impedance.py) and
+    (``person.learn_feedforward``, given a control ``period``) the
     feed-forward learnt stride to stride (person_learning.py)."""
-    plant, person, ref = sp.plant, sp.person, sp.reference
+    plant, person = sp.plant, sp.person
     p = scenario.person
     m = scenario.subject.body_mass
-    b.Connect(person_ref.GetOutputPort("desired_state"),
-              plant.get_desired_state_input_port(person.instance))
-    learn = p.learn_feedforward and period is not None
-    if sp.impedance is None and not learn:
-        b.Connect(person_ref.GetOutputPort("feedforward"),
-                  plant.get_actuation_input_port(person.instance))
-        return
     order = [n for n, _ in sorted(person.actuators.items(),
                                   key=lambda kv: int(kv[1].index()))]
     qi, vi = person_coordinate_map(plant, person)
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    pd = b.AddSystem(make_person_pd(person, actuator_order=order, nq=nq,
+                                    nv=nv, position_indices=qi))
+    b.Connect(person_ref.GetOutputPort("desired_state"),
+              pd.GetInputPort("desired_state"))
+    b.Connect(plant.get_state_output_port(), pd.GetInputPort("plant_state"))
+    parts = [pd.GetOutputPort("pd_torque"),
+             person_ref.GetOutputPort("feedforward")]
+    learn = p.learn_feedforward and period is not None
+    if sp.impedance is not None or learn:
+        parts.append(_leg_feedback(b, sp, scenario, person_ref, order, qi, vi,
+                                   learn=learn, period=period, body_mass=m))
+    total = b.AddNamedSystem("person_actuation", Adder(len(parts), 9))
+    for i, port in enumerate(parts):
+        b.Connect(port, total.get_input_port(i))
+    b.Connect(total.get_output_port(),
+              plant.get_actuation_input_port(person.instance))
+
+
+def _leg_feedback(b: DiagramBuilder, sp: StationPlant, scenario: Scenario,
+                  person_ref, order, qi, vi, *, learn: bool,
+                  period: float | None, body_mass: float):
+    """The leg torques beyond the joints' constant PD (actuator order): the
+    literature schedule's rest and the learnt feed-forward."""
+    plant, ref, p, m = sp.plant, sp.reference, scenario.person, body_mass
     if sp.impedance is not None:
         gains = [gain_trajectory(ref, sp.impedance, m)]
         if p.relax_strides > 0:
@@ -253,8 +272,4 @@ def connect_person(b: DiagramBuilder, sp: StationPlant, scenario: Scenario,
     to_act = b.AddNamedSystem("person_leg_to_actuators",
                               MatrixGain(legs_to_actuators(order)))
     b.Connect(leg_sum.get_output_port(), to_act.get_input_port())
-    total = b.AddNamedSystem("person_actuation", Adder(2, 9))
-    b.Connect(person_ref.GetOutputPort("feedforward"), total.get_input_port(0))
-    b.Connect(to_act.get_output_port(), total.get_input_port(1))
-    b.Connect(total.get_output_port(),
-              plant.get_actuation_input_port(person.instance))
+    return to_act.get_output_port()

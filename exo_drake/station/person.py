@@ -3,10 +3,15 @@
 HAT, thighs, shanks and feet (:mod:`anthropometry`), frames coinciding with
 the exo's when the joints are aligned. The pelvis follows the treadmill
 path through stiff PD joints ``pelvis_x``, ``pelvis_z``, ``trunk_pitch``
-(the hands on the rails); hips, knees and ankles are PD actuators (implicit
-in SAP) tracking :mod:`gait_reference` plus the feed-forward of the
-person's inverse dynamics along it with the designed ground reaction. The
-net actuation is ``human_joint_torque`` (Table VII stand-in). In full:
+(the hands on the rails); hips, knees and ankles are actuators tracking
+:mod:`gait_reference` plus the feed-forward of the person's inverse
+dynamics along it with the designed ground reaction. Each joint's PD law
+is split as a muscle acts: the stiffness and the reference's damping term,
+K (q_d − q) + D v_d, computed from the state at each plant step (a C++
+``MatrixGain``, :func:`make_person_pd`), and the damping −D v as the
+joint's own damping, which SAP integrates implicitly, so the stiff gains
+stay stable (docs/architecture.md: ωh = 0.2 at the ankle). Their sum with
+the feed-forward is ``human_joint_torque`` (Table VII stand-in). In full:
 docs/architecture.md, "Simulation station, ...".
 """
 
@@ -19,10 +24,12 @@ from pydrake.geometry import Box, ProximityProperties, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (FixedOffsetFrame, JacobianWrtVariable,
-                                    PdControllerGains,
                                     PrismaticJoint, RevoluteJoint,
                                     SpatialInertia, RotationalInertia,
                                     UnitInertia)
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 from exo_drake.dynamics.model import CONTACT_RADIUS
 from exo_drake.station.anthropometry import Anthropometry
@@ -45,6 +52,7 @@ class PersonModel:
     actuators: dict     # PERSON_COORDS -> JointActuator
     anthro: Anthropometry
     hip_width: float
+    gains: dict = dc.field(default_factory=dict)   # coord -> (K, D), set_person_gains
 
     def foot_points(self) -> dict:
         """Heel and ball points in each foot frame [x, y, z] (sole level)."""
@@ -148,10 +156,13 @@ def set_person_gains(model: PersonModel, *, joint_stiffness: float,
                      rail_damping: float, trunk_stiffness: float,
                      trunk_damping: float,
                      leg_gains: dict | None = None) -> None:
-    """PD gains of every person actuator (absolute units: joint values are
-    already multiplied by body mass). ``leg_gains``: {LEG_JOINTS name:
-    (stiffness, damping)} replacing ``joint_stiffness``/``joint_damping``
-    per joint (the phase schedule's minimum, person_impedance.py)."""
+    """PD gains (K, D) of every person coordinate (absolute units: joint
+    values are already multiplied by body mass), before the plant is
+    finalized: D becomes the joint's damping (implicit in SAP), K and D
+    are kept in ``model.gains`` for :func:`make_person_pd`. ``leg_gains``:
+    {LEG_JOINTS name: (stiffness, damping)} replacing
+    ``joint_stiffness``/``joint_damping`` per joint (the phase schedule's
+    constant part, person_impedance.py)."""
     gains = {"pelvis_x": (rail_stiffness, rail_damping),
              "pelvis_z": (rail_stiffness, rail_damping),
              "trunk_pitch": (trunk_stiffness, trunk_damping)}
@@ -159,9 +170,62 @@ def set_person_gains(model: PersonModel, *, joint_stiffness: float,
         gains[c] = (joint_stiffness, joint_damping)
     gains.update(leg_gains or {})
     for c, (kp, kd) in gains.items():
-        model.actuators[c].set_controller_gains(PdControllerGains(p=kp, d=kd))
-    for c in PERSON_COORDS:  # DESIGN pitfall: nothing warns if gains are unset
-        assert model.actuators[c].has_controller(), c
+        model.joints[c].set_default_damping(float(kd))
+    model.gains = {c: (float(gains[c][0]), float(gains[c][1]))
+                   for c in PERSON_COORDS}
+
+
+def person_pd_matrix(model: PersonModel, *, actuator_order: list[str],
+                     nq: int, nv: int, position_indices) -> np.ndarray:
+    """(9, 18 + nq + nv) map of [q_d, v_d (actuator order); plant state]
+    to K (q_d − q) + D v_d in actuator order: the PD law less the joint
+    damping −D v, which the plant applies (:func:`set_person_gains`)."""
+    qi = np.asarray(position_indices, int)
+    n = len(actuator_order)
+    m = np.zeros((n, 2 * n + nq + nv))
+    for a, name in enumerate(actuator_order):
+        kp, kd = model.gains[name]
+        m[a, a], m[a, n + a] = kp, kd
+        m[a, 2 * n + qi[PERSON_COORDS.index(name)]] = -kp
+    return m
+
+
+def joint_torque_matrix(model: PersonModel, *, actuator_order: list[str],
+                        nq: int, nv: int, velocity_indices) -> np.ndarray:
+    """(6, 9 + nq + nv) map of [the person's net actuation (actuator
+    order); plant state] to the leg joints' torque (LEG_JOINTS order): the
+    actuation plus the joint damping −D v the plant applies (at the
+    state's velocity, the one the step that produced it used)."""
+    vi = np.asarray(velocity_indices, int)
+    n = len(actuator_order)
+    m = np.zeros((6, n + nq + nv))
+    for r, name in enumerate(LEG_JOINTS):
+        m[r, actuator_order.index(name)] = 1.0
+        m[r, n + nq + vi[PERSON_COORDS.index(name)]] = -model.gains[name][1]
+    return m
+
+
+def make_person_pd(model: PersonModel, *, actuator_order: list[str], nq: int,
+                   nv: int, position_indices) -> Diagram:
+    """The explicit part of the person's PD law as C++ systems (a
+    ``Multiplexer`` and a ``MatrixGain``, :func:`person_pd_matrix`).
+
+    Input ports: desired_state (18, ``actuator_order``), plant_state.
+    Output port: pd_torque (9, ``actuator_order``) [N, N m].
+    """
+    b = DiagramBuilder()
+    mux = b.AddNamedSystem("mux", Multiplexer([2 * len(actuator_order),
+                                               nq + nv]))
+    gain = b.AddNamedSystem("gains", MatrixGain(person_pd_matrix(
+        model, actuator_order=actuator_order, nq=nq, nv=nv,
+        position_indices=position_indices)))
+    b.Connect(mux.get_output_port(), gain.get_input_port())
+    b.ExportInput(mux.get_input_port(0), "desired_state")
+    b.ExportInput(mux.get_input_port(1), "plant_state")
+    b.ExportOutput(gain.get_output_port(), "pd_torque")
+    d = b.Build()
+    d.set_name("person_pd")
+    return d
 
 
 # ---------------------------------------------------------------- feed-forward

@@ -6,9 +6,10 @@ A stride-periodic schedule from each leg's reference phase::
     K_j(t) = m (k_swing + w(φ_leg(t)) (k_stance − k_swing))    (same for D)
     u_fb = K(t) (q_d − q) + D(t) (v_d − v)
 
-Drake's PD actuators carry the constant K_c (the schedule's minimum) and
-D_c (its maximum), implicit in SAP; the rest enters the feed-forward input
-one plant step behind, through a ``TrajectoryAffineSystem``
+The joints' own PD law (person.make_person_pd) carries the constant K_c
+(the schedule's minimum) and D_c (its maximum, the joint's damping,
+implicit in SAP); the rest enters the actuation one plant step behind,
+through a ``TrajectoryAffineSystem``
 (:func:`make_leg_impedance`). Relaxation over ``person.relax_strides``
 from the uniform gains. Stability of the split: docs/architecture.md.
 """
@@ -205,8 +206,8 @@ def make_leg_impedance(*, actuator_order: list[str], nq: int, nv: int,
     """The leg joints' feedback as C++ systems (module doc).
 
     ``gains``: a 6 x 12 trajectory D(t) (:func:`gain_trajectory`) or a
-    constant 6 x 12 matrix; ``implicit_gains``: the (K_min, D_min) the SAP
-    actuators already apply (None: none is subtracted and no explicit
+    constant 6 x 12 matrix; ``implicit_gains``: the (K_min, D_min) the
+    joints' own PD law already applies (None: none is subtracted and no explicit
     torque is output). ``position_indices``/``velocity_indices``: the
     PERSON_COORDS' indices in the plant's q and v.
 

@@ -29,7 +29,7 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, MatrixGain
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, Multiplexer
 
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import (GRAVITY, JOINT_NAMES, ExoParams)
@@ -44,7 +44,8 @@ from exo_drake.station.exo_plant import (PLATE_STIFFNESS_FACTOR, ExoModel,
                                          transmission_torque_matrix)
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 from exo_drake.station.person import (LEG_JOINTS, FeedForward, PersonModel,
-                                      load_shares, person_coordinate_map)
+                                      joint_torque_matrix, load_shares,
+                                      person_coordinate_map)
 from exo_drake.station.person_reference import make_person_reference
 from exo_drake.station.load_cells import LoadCellModel
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
@@ -225,12 +226,18 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     person_ref = b.AddSystem(make_person_reference(ref, ff,
                                                    actuator_order=p_names))
     connect_person(b, sp, scenario, person_ref, period=period)
-    sel = np.zeros((6, 9))
-    for r, name in enumerate(LEG_JOINTS):
-        sel[r, p_names.index(name)] = 1.0
-    human = b.AddNamedSystem("human_joint_torque", MatrixGain(sel))
+    # The person's leg joint torques: the actuation plus the joints' own
+    # damping (person.py).
+    _, vi_person = person_coordinate_map(plant, person)
+    torque_in = b.AddNamedSystem("human_torque_inputs",
+                                 Multiplexer([9, nq + nv]))
     b.Connect(plant.get_net_actuation_output_port(person.instance),
-              human.get_input_port())
+              torque_in.get_input_port(0))
+    b.Connect(plant.get_state_output_port(), torque_in.get_input_port(1))
+    human = b.AddNamedSystem("human_joint_torque", MatrixGain(
+        joint_torque_matrix(person, actuator_order=p_names, nq=nq, nv=nv,
+                            velocity_indices=vi_person)))
+    b.Connect(torque_in.get_output_port(), human.get_input_port())
     # The person's leg joint angles, same order (Fig. 12).
     qi_person, _ = person_coordinate_map(plant, person)
     sel_q = np.zeros((6, nq + nv))
