@@ -228,7 +228,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     connect_person(b, sp, scenario, person_ref, period=period)
     # The person's leg joint torques: the actuation plus the joints' own
     # damping (person.py).
-    _, vi_person = person_coordinate_map(plant, person)
+    qi_person, vi_person = person_coordinate_map(plant, person)
     torque_in = b.AddNamedSystem("human_torque_inputs",
                                  Multiplexer([9, nq + nv]))
     b.Connect(plant.get_net_actuation_output_port(person.instance),
@@ -239,7 +239,6 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
                             velocity_indices=vi_person)))
     b.Connect(torque_in.get_output_port(), human.get_input_port())
     # The person's leg joint angles, same order (Fig. 12).
-    qi_person, _ = person_coordinate_map(plant, person)
     sel_q = np.zeros((6, nq + nv))
     for r, name in enumerate(LEG_JOINTS):
         sel_q[r, qi_person[PERSON_COORDS.index(name)]] = 1.0
