@@ -3,7 +3,7 @@ scenario, grouped by where the time is spent, per 3 ms control tick.
 
     python benchmarks/profile_simulation.py [--duration 10]
         [--controller wecc|simplified|none] [--controller-form fused|diagram]
-        [--set key=value ...]
+        [--scenario FILE] [--set key=value ...]
 
 Groups (exclusive time of each function, summed):
 
@@ -61,6 +61,8 @@ def main(argv=None) -> int:
                     default="wecc")
     ap.add_argument("--controller-form", choices=("fused", "diagram"),
                     help="the fused tick (default) or the multi-system Diagram")
+    ap.add_argument("--scenario", default=None,
+                    help="scenario YAML (default: models/scenarios/default.yaml)")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--top", type=int, default=15,
                     help="list the N functions of most exclusive time, with "
@@ -68,7 +70,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     form = ([f"controller.form={args.controller_form}"]
             if args.controller_form else [])
-    s = load_scenario(None, [f"duration={args.duration}",
+    s = load_scenario(args.scenario, [f"duration={args.duration}",
                              f"controller={args.controller}", *form,
                              *args.overrides])
     # Unprofiled run first: the real-time factor without cProfile's cost.
