@@ -8,7 +8,6 @@ finish are :mod:`exo_drake.control.blocks.closed_chain`."""
 from __future__ import annotations
 
 import numpy as np
-import osqp
 import scipy.sparse as sparse
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
@@ -19,7 +18,7 @@ from exo_drake.control.blocks.closed_chain import (NC, NJ, NQ, NX,
                                                    closed_chain_finish,
                                                    closed_chain_problem,
                                                    unpack)
-from exo_drake.control.blocks.qp_formulation import OSQP_SETTINGS
+from exo_drake.control.blocks.qp_formulation import OsqpWorkspace
 from exo_drake.control.blocks.qp_problem import (R_FAULT, R_QDD, R_QDS,
                                                  R_STATUS, R_TAU, RESULT_SIZE,
                                                  QpStatus)
@@ -45,9 +44,7 @@ class ClosedChainSolver:
                               shape=(NC, NX))
         self._A_order = self._csc_order(A, (rows, cols))
         self._A_rows, self._A_cols = rows, cols
-        self._ws = osqp.OSQP()
-        self._ws.setup(P, np.zeros(NX), A, -np.ones(NC), np.ones(NC),
-                       **OSQP_SETTINGS)
+        self._ws = OsqpWorkspace(P, np.zeros(NX), A, -np.ones(NC), np.ones(NC))
         self._key = None
         self.last_status = QpStatus.NOT_RUN
 
@@ -73,15 +70,13 @@ class ClosedChainSolver:
         ``key`` (pinned foot, mode) drops the warm start when it changes."""
         Px = np.ascontiguousarray(P[self._P_rows, self._P_cols][self._P_order])
         Ax = np.ascontiguousarray(A[self._A_rows, self._A_cols][self._A_order])
-        ws = self._ws
-        ws.update(q=q, l=lo, u=hi, Px=Px, Ax=Ax)
+        self._ws.update(q=q, lo=lo, hi=hi, Px=Px, Ax=Ax)
         if key != self._key:
-            ws.warm_start(x=np.zeros(NX), y=np.zeros(NC))
-        res = ws.solve(raise_error=False)
-        x = np.asarray(res.x, dtype=float)
+            self._ws.warm_start(np.zeros(NX), np.zeros(NC))
+        x, status_val, _ = self._ws.solve()
         st = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED_INACCURATE,
               3: QpStatus.INFEASIBLE, 4: QpStatus.INFEASIBLE}.get(
-                  int(res.info.status_val), QpStatus.SOLVER_FAILED)
+                  status_val, QpStatus.SOLVER_FAILED)
         if not np.all(np.isfinite(x)):
             st = QpStatus.SOLVER_FAILED
         ok = st in (QpStatus.SOLVED, QpStatus.SOLVED_INACCURATE)

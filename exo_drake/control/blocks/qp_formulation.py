@@ -90,6 +90,54 @@ def solve_with_drake(solver: OsqpSolver, prog: MathematicalProgram,
                       int(details.iter))
 
 
+class OsqpWorkspace:
+    """One persistent OSQP problem with :data:`OSQP_SETTINGS`, set up and
+    warm started through osqp's Python interface and, with osqp 1.x,
+    updated and solved through its extension object: the interface's
+    per-call bookkeeping (the bounds clipped with two constant lookups, the
+    derivative cache, a results namespace of every info field) costs more
+    than a small solve (docs/performance.md). Both QPs' persistent
+    workspaces are one of these."""
+
+    def __init__(self, P, q, A, lo, hi) -> None:
+        ws = _osqp.OSQP()
+        ws.setup(P, q, A, lo, hi, **OSQP_SETTINGS)
+        self._ws = ws
+        inner = getattr(ws, "_solver", None)
+        self._inner = (inner if inner is not None
+                       and hasattr(inner, "update_data_vec") else None)
+        self._inf = float(ws.constant("OSQP_INFTY"))
+
+    def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
+        """The next solve's start (OSQP takes z = A x with the A it holds
+        then: the order of this and :meth:`update` matters)."""
+        self._ws.warm_start(x=x, y=y)
+
+    def update(self, *, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               Px: np.ndarray | None = None,
+               Ax: np.ndarray | None = None) -> None:
+        """q, the bounds (clipped to ±OSQP_INFTY, as the interface does)
+        and the values of P and A in their CSC order (None: unchanged)."""
+        inner = self._inner
+        if inner is None:   # pragma: no cover - other osqp versions
+            self._ws.update(q=q, l=lo, u=hi, Px=Px, Ax=Ax)
+            return
+        inner.update_data_vec(q=q, l=np.maximum(lo, -self._inf),
+                              u=np.minimum(hi, self._inf))
+        inner.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+
+    def solve(self) -> tuple[np.ndarray, int, int]:
+        """x (a copy), OSQP's status value and iterations."""
+        inner = self._inner
+        if inner is None:   # pragma: no cover - other osqp versions
+            res = self._ws.solve(raise_error=False)
+            return (np.array(res.x, dtype=float), int(res.info.status_val),
+                    int(res.info.iter))
+        inner.solve()
+        return (np.array(inner.solution.x, dtype=float),
+                int(inner.info.status_val), int(inner.info.iter))
+
+
 class VirtualMassQpSolver:
     """The QP of eqs. 22-27 built once; coefficients updated per tick.
 
@@ -190,13 +238,7 @@ class VirtualMassQpSolver:
         self._q = np.zeros(NQ)
         self._l = np.zeros(rows)
         self._u = np.zeros(rows)
-        ws = _osqp.OSQP()
-        ws.setup(P, self._q, A, -np.ones(rows), np.ones(rows),
-                 **OSQP_SETTINGS)
-        self._ws = ws
-        inner = getattr(ws, "_solver", None)
-        self._inner = (inner if inner is not None
-                       and hasattr(inner, "update_data_vec") else None)
+        self._ws = OsqpWorkspace(P, self._q, A, -np.ones(rows), np.ones(rows))
         self._zero_x, self._zero_y = np.zeros(NQ), np.zeros(rows)
 
     def closed_form_tick(self) -> None:
@@ -271,26 +313,13 @@ class VirtualMassQpSolver:
             return QpSolution(x0, QpStatus.SOLVED, 0)
         self.last_path = "osqp"
         self._stage(p)
-        l, u = self._l, self._u
-        ws, inner = self._ws, self._inner
         if not self._osqp_last:  # reset or closed-form ticks since
-            ws.warm_start(x=x0[:NQ], y=self._zero_y)
+            self._ws.warm_start(x0[:NQ], self._zero_y)
         self._osqp_last = True
-        if inner is not None:
-            # osqp 1.x extension object: skips the Python wrapper's
-            # per-call bookkeeping (derivative cache, result namespace).
-            inner.update_data_vec(q=self._q, l=l, u=u)
-            inner.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
-            inner.solve()
-            x5 = np.array(inner.solution.x, dtype=float)
-            status_val, iters = inner.info.status_val, inner.info.iter
-        else:  # pragma: no cover - other osqp versions
-            ws.update(q=self._q, l=l, u=u, Ax=self._Ax)
-            res = ws.solve(raise_error=False)
-            x5 = np.array(res.x, dtype=float)
-            status_val, iters = res.info.status_val, res.info.iter
+        self._ws.update(q=self._q, lo=self._l, hi=self._u, Ax=self._Ax)
+        x5, status_val, iters = self._ws.solve()
         x = _with_tau(p.A_M, p.b_eq, x5)
-        return QpSolution(x, _from_osqp_status(status_val, x), int(iters))
+        return QpSolution(x, _from_osqp_status(status_val, x), iters)
 
 
 @kernel(types.void(R2, R1, R1, R1, R1, R1, I1, C1, C1, C1, C1))
