@@ -30,6 +30,20 @@ def _order(person):
                                  key=lambda kv: int(kv[1].index()))]
 
 
+def _pd_torque(station, xd, x):
+    """The explicit part's output (actuator order) for [q_d, v_d] ``xd`` and
+    the plant state ``x``."""
+    plant, person = station.plant, station.person
+    qi, _ = person_coordinate_map(plant, person)
+    pd = make_person_pd(person, actuator_order=_order(person),
+                        nq=plant.num_positions(), nv=plant.num_velocities(),
+                        position_indices=qi)
+    ctx = pd.CreateDefaultContext()
+    pd.GetInputPort("desired_state").FixValue(ctx, xd)
+    pd.GetInputPort("plant_state").FixValue(ctx, x)
+    return pd.GetOutputPort("pd_torque").Eval(ctx)
+
+
 def test_gains_are_the_scenario_s_and_no_actuator_is_sap_pd(station):
     person = station.person
     # default.yaml: legs 6 N m/rad/kg and 0.3 N m s/rad/kg; rails 5e4 N/m,
@@ -46,16 +60,11 @@ def test_explicit_part_is_stiffness_and_the_reference_damping(station):
     plant, person = station.plant, station.person
     order = _order(person)
     nq, nv = plant.num_positions(), plant.num_velocities()
-    qi, vi = person_coordinate_map(plant, person)
-    pd = make_person_pd(person, actuator_order=order, nq=nq, nv=nv,
-                        position_indices=qi)
+    qi, _ = person_coordinate_map(plant, person)
     rng = np.random.default_rng(3)
     xd = rng.normal(size=18)
     x = rng.normal(size=nq + nv)
-    ctx = pd.CreateDefaultContext()
-    pd.GetInputPort("desired_state").FixValue(ctx, xd)
-    pd.GetInputPort("plant_state").FixValue(ctx, x)
-    out = pd.GetOutputPort("pd_torque").Eval(ctx)
+    out = _pd_torque(station, xd, x)
     for a, name in enumerate(order):
         k, d = person.gains[name]
         c = PERSON_COORDS.index(name)
@@ -74,12 +83,7 @@ def test_logged_joint_torque_is_the_whole_pd_law_plus_feedforward(station):
                             velocity_indices=vi)
     rng = np.random.default_rng(4)
     xd, x, ff = rng.normal(size=18), rng.normal(size=nq + nv), rng.normal(size=9)
-    pd = make_person_pd(person, actuator_order=order, nq=nq, nv=nv,
-                        position_indices=qi)
-    ctx = pd.CreateDefaultContext()
-    pd.GetInputPort("desired_state").FixValue(ctx, xd)
-    pd.GetInputPort("plant_state").FixValue(ctx, x)
-    net = pd.GetOutputPort("pd_torque").Eval(ctx) + ff
+    net = _pd_torque(station, xd, x) + ff
     tau = m @ np.concatenate([net, x])
     for r, name in enumerate(LEG_JOINTS):
         a, c = order.index(name), PERSON_COORDS.index(name)

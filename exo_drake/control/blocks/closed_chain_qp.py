@@ -18,7 +18,7 @@ from exo_drake.control.blocks.closed_chain import (NC, NJ, NQ, NX,
                                                    closed_chain_finish,
                                                    closed_chain_problem,
                                                    unpack)
-from exo_drake.control.blocks.qp_formulation import OsqpWorkspace
+from exo_drake.control.blocks.qp_formulation import OSQP_STATUS, OsqpWorkspace
 from exo_drake.control.blocks.qp_problem import (R_FAULT, R_QDD, R_QDS,
                                                  R_STATUS, R_TAU, RESULT_SIZE,
                                                  QpStatus)
@@ -74,9 +74,7 @@ class ClosedChainSolver:
         if key != self._key:
             self._ws.warm_start(np.zeros(NX), np.zeros(NC))
         x, status_val, _ = self._ws.solve()
-        st = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED_INACCURATE,
-              3: QpStatus.INFEASIBLE, 4: QpStatus.INFEASIBLE}.get(
-                  status_val, QpStatus.SOLVER_FAILED)
+        st = OSQP_STATUS.get(status_val, QpStatus.SOLVER_FAILED)
         if not np.all(np.isfinite(x)):
             st = QpStatus.SOLVER_FAILED
         ok = st in (QpStatus.SOLVED, QpStatus.SOLVED_INACCURATE)

@@ -63,8 +63,9 @@ def drake_options() -> SolverOptions:
     return opts
 
 
-_OSQP_STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED_INACCURATE,
-                3: QpStatus.INFEASIBLE, 4: QpStatus.INFEASIBLE}
+# OSQP's status value -> QpStatus (any other: SOLVER_FAILED); both QPs.
+OSQP_STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED_INACCURATE,
+               3: QpStatus.INFEASIBLE, 4: QpStatus.INFEASIBLE}
 
 
 def _all_finite(x: np.ndarray) -> bool:
@@ -73,7 +74,7 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 def _from_osqp_status(status_val: int, x: np.ndarray) -> QpStatus:
-    st = _OSQP_STATUS.get(int(status_val), QpStatus.SOLVER_FAILED)
+    st = OSQP_STATUS.get(int(status_val), QpStatus.SOLVER_FAILED)
     if st in (QpStatus.SOLVED, QpStatus.SOLVED_INACCURATE) and not _all_finite(
             x):
         return QpStatus.SOLVER_FAILED
