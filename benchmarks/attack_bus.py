@@ -64,11 +64,11 @@ import signal
 import struct
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from cases import run_cases
 from cli_module import CLI
 
 ATTACKS = ("none", "forge-commands", "forge-statuses", "replay-commands",
@@ -505,15 +505,10 @@ def main(argv=None) -> int:
     bad = [a for a in args.attacks if a not in (*ATTACKS, *TIMING)]
     if bad:
         ap.error(f"unknown attack {bad[0]!r}")
-    results = []
-    for kind in args.attacks or (*ATTACKS, *TIMING):
-        with tempfile.TemporaryDirectory(prefix=f"attack-{kind}-") as tmp:
-            fn = timing_fault if kind in TIMING else bus_attack
-            r = fn(kind, args.duration, Path(tmp))
-        results.append(r)
-        print(json.dumps(r), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+    run_cases(args.attacks or (*ATTACKS, *TIMING),
+              lambda kind, tmp: (timing_fault if kind in TIMING else bus_attack)(
+                  kind, args.duration, tmp),
+              prefix="attack", json_path=args.json)
     return 0
 
 

@@ -35,16 +35,15 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import os
 import resource
 import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
+from cases import run_cases
 from cli_module import CLI
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -208,14 +207,9 @@ def main(argv=None) -> int:
     fns = {"url-victim": url_victim, "billion-laughs": billion_laughs,
            "gait-file": gait_file, "path-escape": path_escape,
            "meshcat": meshcat}
-    results = []
-    for kind in args.attacks or ATTACKS:
-        with tempfile.TemporaryDirectory(prefix=f"attack-{kind}-") as tmp:
-            r = {"attack": kind, **fns[kind](Path(tmp))}
-        results.append(r)
-        print(json.dumps(r), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+    run_cases(args.attacks or ATTACKS,
+              lambda kind, tmp: {"attack": kind, **fns[kind](tmp)},
+              prefix="attack", json_path=args.json)
     return 0
 
 

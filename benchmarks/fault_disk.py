@@ -33,13 +33,13 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from exo_drake.hardware.lcm_log import read_log
+from cases import run_cases
 from cli_module import CLI
 
 try:
@@ -221,14 +221,9 @@ def main(argv=None) -> int:
     bad = [a for a in args.faults if a not in fns]
     if bad:
         ap.error(f"unknown fault {bad[0]!r}")
-    results = []
-    for kind in args.faults or fns:
-        with tempfile.TemporaryDirectory(prefix=f"fault-{kind}-") as tmp:
-            r = {"fault": kind, **fns[kind](Path(tmp))}
-        results.append(r)
-        print(json.dumps(r), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+    run_cases(args.faults or fns,
+              lambda kind, tmp: {"fault": kind, **fns[kind](tmp)},
+              prefix="fault", json_path=args.json)
     return 0
 
 
