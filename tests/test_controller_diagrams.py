@@ -165,7 +165,9 @@ def test_diagrams_command_writes_dot(tmp_path, monkeypatch):
     assert diagrams_cmd.run(args) == 0
     files = sorted(p.relative_to(again) for p in again.rglob("*.dot"))
     # 2 graphs each + their subsystems (hardware: decoder, encoder,
-    # controller, diagnostics sampler and encoder; WECC fused: 3)
-    assert len(files) == 2 * 2 + 5 + 3
+    # controller, diagnostics sampler and encoder; WECC fused: 4, the
+    # sensor Multiplexer, the tick and the Demultiplexers of its state and
+    # of its feedthrough)
+    assert len(files) == 2 * 2 + 5 + 4
     for f in files:
         assert (again / f).read_bytes() == (tmp_path / f).read_bytes(), f

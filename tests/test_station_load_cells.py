@@ -82,3 +82,14 @@ def test_station_ports_read_the_persons_load_on_each_footplate():
     none = make_station(load_scenario(None, ["duration=1"]))
     ctx2 = none.diagram.CreateDefaultContext()
     assert np.isnan(none.diagram.GetOutputPort("load_cell_left").Eval(ctx2)).all()
+    # Without load cells the sampler leaves their state alone (no reading
+    # per tick): NaN after the initialization and samples of a walk too.
+    sim2 = Simulator(none.diagram)
+    ctx2 = sim2.get_mutable_context()
+    none.diagram.GetInputPort("motor_torque").FixValue(ctx2, np.zeros(4))
+    none.set_initial_state(ctx2, 0.0)
+    sim2.Initialize()
+    sim2.AdvanceTo(0.3)
+    for side in ("left", "right"):
+        assert np.isnan(none.diagram.GetOutputPort(
+            f"load_cell_{side}").Eval(ctx2)).all()

@@ -116,8 +116,9 @@ def _export_fused(builder: DiagramBuilder, tick, blocks, *,
     :class:`SimplifiedTick`) whose state starts with the held outputs
     ``blocks`` ((name, size) in order): a Multiplexer packs the sensor ports
     (and the load cells' with ``load_cells``) into its one input, a
-    Demultiplexer splits the held outputs off its state (both C++ systems:
-    no Python per tick)."""
+    Demultiplexer splits the held outputs off its state and another its
+    ``feedthrough`` into ``tau_int_estimate`` and ``fault`` (C++ systems:
+    no Python per tick beyond the tick's own update and feedthrough)."""
     names = list(SENSOR_ORDER) + (list(LOAD_CELL_PORTS) if load_cells else [])
     sizes = list(SENSOR_SIZES) + ([LOAD_CELL_PORTS[n] for n in LOAD_CELL_PORTS]
                                   if load_cells else [])
@@ -130,12 +131,15 @@ def _export_fused(builder: DiagramBuilder, tick, blocks, *,
         tick.GetOutputPort("state").size() - held]
     demux = builder.AddNamedSystem("state_demux", Demultiplexer(sizes))
     builder.Connect(tick.GetOutputPort("state"), demux.get_input_port(0))
-    held = {name: i for i, (name, _) in enumerate(blocks)}
+    split = builder.AddNamedSystem("feedthrough_demux", Demultiplexer(
+        [DIAGNOSTIC_PORTS["tau_int_estimate"], DIAGNOSTIC_PORTS["fault"]]))
+    builder.Connect(tick.GetOutputPort("feedthrough"), split.get_input_port(0))
+    ports = {name: demux.get_output_port(i)
+             for i, (name, _) in enumerate(blocks)}
+    ports["tau_int_estimate"] = split.get_output_port(0)
+    ports["fault"] = split.get_output_port(1)
     for name in (COMMAND_PORT[0], *DIAGNOSTIC_PORTS):
-        if name in held:
-            builder.ExportOutput(demux.get_output_port(held[name]), name)
-        else:
-            builder.ExportOutput(tick.GetOutputPort(name), name)
+        builder.ExportOutput(ports[name], name)
 
 
 def make_wecc_controller(params: ExoParams,

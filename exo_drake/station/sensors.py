@@ -262,6 +262,7 @@ class SensorSampler(LeafSystem):
             self._truth_state = self.DeclareDiscreteState(truth.size)
             self.DeclareStateOutputPort("truth", self._truth_state)
         self._cells = load_cells
+        self._cells_present = load_cells is not None and load_cells.present
         if load_cells is not None:
             if truth is None:
                 raise ValueError("load cells: the sampler needs the ground "
@@ -298,8 +299,9 @@ class SensorSampler(LeafSystem):
             truth = self._truth.packed(x, grf, shoe)
             discrete_state.set_value(self._truth_state, truth)
             # The load cells, like the plates, keep the state's value at
-            # initialization (the static load, Station.set_initial_state).
-            if self._cells is not None and held is None:
+            # initialization (the static load, Station.set_initial_state);
+            # absent ones keep their NaN state (load_cell_core's reading).
+            if self._cells_present and held is None:
                 wrench = truth[_T["cuff_wrench"]]
                 discrete_state.set_value(self._cell_state, self._cell_reading(
                     self._cells, shoe, wrench[_STRAP],

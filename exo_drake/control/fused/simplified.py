@@ -182,7 +182,8 @@ class SimplifiedTick(FusedTick):
         entries being the held outputs of :data:`OUTPUT_BLOCKS`
         (motor_torque, gait_state, alpha, gamma, tau_int_desired,
         qdd_command) in order;
-        tau_int_estimate (5), fault (1): direct feedthrough.
+        feedthrough (6): direct feedthrough, [tau_int_estimate (5),
+        fault (1)] (the Diagram splits it into those two ports).
 
     Args:
         config: every block's configuration

@@ -6,8 +6,11 @@ One input port ``sensors`` (the SENSOR_PORTS of :mod:`exo_drake.ports`
 concatenated in their order), one discrete state vector (output port
 ``state``), one periodic discrete update at the control period that
 replaces the state by :meth:`FusedTick.tick`, and the direct-feedthrough
-outputs ``tau_int_estimate`` (5) and ``fault`` (1) of one cached call of the
-feedthrough kernel, ``feedthrough(config, u, x) -> [τ_int (5), fault]``.
+output ``feedthrough`` = [τ_int estimate (5), fault (1)], one call of the
+feedthrough kernel ``feedthrough(config, u, x)`` (Drake caches the port's
+value; the controller Diagram splits it with a C++ ``Demultiplexer`` into
+its ``tau_int_estimate`` and ``fault`` ports: one Python entry when a log
+reads both).
 """
 
 from __future__ import annotations
@@ -15,9 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
-                                       ValueProducer)
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from exo_drake.control.blocks.gait_state_machine import (M_ALPHA, M_FAULT,
                                                           M_GAMMA, M_GRF,
@@ -77,8 +78,7 @@ class FusedTick(LeafSystem):
         - sensors
         output_ports:
         - state
-        - tau_int_estimate
-        - fault
+        - feedthrough
 
     Args:
         config: the blocks' configuration the kernels take.
@@ -105,20 +105,10 @@ class FusedTick(LeafSystem):
             else int(sensor_size))
         self._i_x = self.DeclareDiscreteState(initial_state)
         self.DeclareStateOutputPort("state", self._i_x)
-        self._cache = self.DeclareCacheEntry(
-            "tick feedthrough",
-            ValueProducer(allocate=lambda: Value[object](None),
-                          calc=self._calc_feedthrough),
+        self.DeclareVectorOutputPort(
+            "feedthrough", NQ + 1, self._calc_feedthrough,
             prerequisites_of_calc={self.all_input_ports_ticket(),
                                    self.xd_ticket()})
-        deps = {self._cache.ticket()}
-        self.DeclareVectorOutputPort(
-            "tau_int_estimate", NQ,
-            lambda c, o: o.SetFromVector(self._cache.Eval(c)[:NQ]),
-            prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort(
-            "fault", 1, lambda c, o: o.SetAtIndex(0, self._cache.Eval(c)[NQ]),
-            prerequisites_of_calc=deps)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update)
 
@@ -130,8 +120,8 @@ class FusedTick(LeafSystem):
     def config(self) -> Any:
         return self._cfg
 
-    def _calc_feedthrough(self, context: Context, value) -> None:
-        value.set_value(self._feedthrough(
+    def _calc_feedthrough(self, context: Context, out) -> None:
+        out.SetFromVector(self._feedthrough(
             self._cfg, self._u.Eval(context),
             context.get_discrete_state_vector().get_value()))
 
