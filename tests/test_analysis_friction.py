@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from exo_drake.experiments.friction.checks import FrictionCheckError
+from exo_drake.experiments.friction.chirp import chirp_torque
 from exo_drake.experiments.friction.identification import (FrictionData,
-                                                           chirp_torque,
                                                            identify_friction,
                                                            lowpass_zero_phase,
                                                            nine_point_derivative)

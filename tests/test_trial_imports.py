@@ -9,8 +9,14 @@ controller's Butterworth design and the metrics' zero-phase filter) and
 the ``matplotlib`` package itself, which Drake's ``pydrake.visualization``
 imports with the ``VisualizationConfig`` the scenario embeds."""
 
+import pickle
 import subprocess
 import sys
+
+from exo_drake.experiments.protocol.experiment import (plan_friction,
+                                                       plan_trials, run_task)
+from exo_drake.experiments.protocol.options import ExperimentConfig
+from exo_drake.runs.cluster import dask_client, run_tasks
 
 ANALYSIS = ("pandas", "statsmodels", "dask", "distributed",
             "matplotlib.pyplot", "matplotlib.figure", "pyarrow")
@@ -32,3 +38,74 @@ def test_a_simulation_run_imports_none_of_the_analysis_stack(tmp_path):
     # What stays (the module docstring): if one goes, update the docs.
     assert lines[-1] == "SIGNAL True True"
     assert (tmp_path / "run" / "metrics.json").exists()
+
+
+WORKER_EXTRA = ("exo_drake.experiments.protocol.trial_analysis",
+                "exo_drake.logs.cycle_tables",
+                "exo_drake.experiments.friction.identification")
+
+
+def test_an_experiment_worker_imports_none_of_the_analysis_stack(tmp_path):
+    """What a Dask worker of ``exo-drake experiment`` receives -- the
+    pickled ``run_task`` and its tasks, a walking trial and a friction
+    chirp as the experiment plans them -- unpickled and run in a fresh
+    process (as the worker does): both finish, and neither pandas (the
+    report's tables), statsmodels, Dask, matplotlib's plotting nor the
+    friction identification and the table-building modules are loaded.
+    The trial's result is plain rows: the main process makes the tables."""
+    cfg = ExperimentConfig(experiments=("transparency", "friction"),
+                           subjects=1, trials=1, duration=2.0,
+                           friction_amplitudes=(7.5,), friction_period=1.0
+                           ).validate()
+    trial = next(s for s in plan_trials(cfg, tmp_path)
+                 if s.condition == "wecc")
+    chirp = plan_friction(cfg, tmp_path)[0]
+    blob = tmp_path / "tasks.pkl"
+    blob.write_bytes(pickle.dumps((run_task, [trial, chirp])))
+    code = (
+        "import pickle, sys\n"
+        f"fn, tasks = pickle.loads(open({str(blob)!r}, 'rb').read())\n"
+        "outs = [fn(t) for t in tasks]\n"
+        "assert [o.status for o in outs] == ['ok', 'ok'], "
+        "[(o.error, o.traceback) for o in outs]\n"
+        f"print('LOADED', sorted(set(sys.modules) & set({ANALYSIS + WORKER_EXTRA!r})))\n"
+        "r = outs[0].analysis\n"
+        "print('RESULT', type(r).__name__, "
+        "type(getattr(r, 'cycle_rows', None)).__name__)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = r.stdout.strip().splitlines()
+    assert lines[-2] == "LOADED []"
+    assert lines[-1] == "RESULT TrialResult list"   # rows, not a table
+
+
+def test_a_dask_worker_of_an_experiment_loads_none_of_the_analysis_stack(
+        tmp_path):
+    """The same on a real worker of the experiment's LocalCluster: after a
+    walking trial and a chirp ran through ``run_tasks`` as ``exo-drake
+    experiment`` submits them, the worker process holds no pandas,
+    statsmodels, matplotlib plotting, table-building or identification
+    module (Dask and ``scipy.signal`` are the worker's own: loaded before
+    any task)."""
+    cfg = ExperimentConfig(experiments=("transparency", "friction"),
+                           subjects=1, trials=1, duration=2.0,
+                           friction_amplitudes=(7.5,), friction_period=1.0
+                           ).validate()
+    tasks = [next(s for s in plan_trials(cfg, tmp_path)
+                  if s.condition == "simplified"),
+             plan_friction(cfg, tmp_path)[0]]
+    names = (*ANALYSIS, *WORKER_EXTRA)
+
+    def loaded():  # runs on the worker (pickled by value: a local function)
+        return sorted(set(sys.modules) & set(names))
+
+    with dask_client(jobs=1, log_dir=tmp_path) as client:
+        before = list(client.run(loaded).values())
+        res, interrupted = run_tasks(client, tasks, run_task,
+                                     key=lambda t: t.key, progress=False)
+        after = list(client.run(loaded).values())
+    assert not interrupted
+    assert [r.value.status for r in res.values()] == ["ok", "ok"]
+    assert before == [["dask", "distributed"]]
+    assert after == before

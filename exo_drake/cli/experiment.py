@@ -12,8 +12,8 @@ from pathlib import Path
 from exo_drake.cli.flags import one_line, progress_wanted
 from exo_drake.cli.resolve import trial_fields
 from exo_drake.config.params import ParamError, load_params
-from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
-                                                           identify_friction)
+from exo_drake.experiments.friction.chirp import AMPLITUDES, CHIRP_T
+from exo_drake.experiments.friction.identification import identify_friction
 from exo_drake.experiments.friction.corc_log import CorcSummary
 from exo_drake.experiments.friction.log import (FrictionLogError,
                                                 load_friction_log)

@@ -32,18 +32,8 @@ from exo_drake.experiments.friction.data import (FrictionData, FrictionResult,
                                                  JointFit)
 from exo_drake.config.params import JOINT_NAMES, ExoParams
 
-AMPLITUDES = (7.5, 10.0, 12.5, 15.0)  # Nm, Section II-C
-
-CHIRP_T = 60.0  # s, Section II-C
 NINE_POINT = np.array([1 / 280, -4 / 105, 1 / 5, -4 / 5, 0.0,
                        4 / 5, -1 / 5, 4 / 105, -1 / 280])
-
-
-def chirp_torque(t: np.ndarray | float, amplitude: float,
-                 period: float = CHIRP_T) -> np.ndarray:
-    """Eq. 12: ``A sin(6π t² / T)`` [Nm]."""
-    t = np.asarray(t, dtype=float)
-    return amplitude * np.sin(6.0 * np.pi * t ** 2 / period)
 
 
 def nine_point_derivative(x: np.ndarray, dt: float) -> np.ndarray:

@@ -27,11 +27,9 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from exo_drake.config import checker
 from exo_drake.config.checker import Table, number, rule
-from exo_drake.experiments.friction.identification import (AMPLITUDES, CHIRP_T,
-                                                           FrictionData,
-                                                           FrictionResult,
-                                                           chirp_torque,
-                                                           identify_friction)
+from exo_drake.experiments.friction.chirp import (AMPLITUDES, CHIRP_T,
+                                                  chirp_torque)
+from exo_drake.experiments.friction.data import FrictionData
 from exo_drake.dynamics.model import add_exo
 from exo_drake.config.params import JOINT_NAMES, ExoParams
 
@@ -173,17 +171,3 @@ def simulate_hanging_chirp(params: ExoParams, *, leg: str = "left",
         t_offset += cfg.period + (cfg.sample_period or params.control_period)
     return data
 
-
-def identify_simulated(params: ExoParams, *, config: RigConfig | None = None,
-                       legs: Sequence[str] = ("left", "right"), **id_kw):
-    """The whole simulated Section II-C experiment: chirp each leg of the
-    hanging exo in turn and identify its hip and knee. Returns
-    (:class:`~exo_drake.experiments.friction.identification.FrictionResult` of all joints,
-    {leg: FrictionData}). ``id_kw`` go to ``identify_friction``."""
-    fits, data, res = {}, {}, None
-    for leg in legs:
-        data[leg] = simulate_hanging_chirp(params, leg=leg, config=config)
-        res = identify_friction(data[leg], params, **id_kw)
-        fits.update(res.fits)
-    return FrictionResult(fits, res.include_rotor, res.cutoff_hz,
-                          res.filtering), data

@@ -7,9 +7,11 @@ WECC), ``"haptic"`` (Table VIII: simplified, WECC in ``mode: haptic``),
 Each trial is a :class:`~exo_drake.experiments.protocol.tasks.TrialSpec` (a
 resolved scenario and its run folder
 ``OUT/trials/<experiment>/<condition>/<subject>/trial<k>/``); trials and
-chirps run on Dask, each worker returning a small ``TrialAnalysis``; the
-main process writes one report with every task's status (a crashed trial is
-reported, never dropped). Ctrl-C stops the runs and still reports the
+chirps run on Dask (:func:`~exo_drake.experiments.protocol.tasks.run_task`),
+each worker returning a small ``TrialResult`` (plain rows and arrays: a
+worker imports no analysis stack); the main process builds the tables
+(``TrialAnalysis``) and writes one report with every task's status (a
+crashed trial is reported, never dropped). Ctrl-C stops the runs and still reports the
 finished ones. Seeds (:func:`trial_seed`) drive only the gauge noise
 (``ExperimentConfig.noise``, 0.1 Nm). Details: docs/architecture.md,
 "Experiments and analysis".
@@ -36,8 +38,8 @@ from exo_drake.experiments.friction.csv_log import save_friction_csv
 from exo_drake.experiments.protocol.report import _jsonable, write_report
 from exo_drake.experiments.protocol.tasks import (FrictionSpec, TaskOutcome,
                                                   TrialSpec, cancelled_outcome,
-                                                  run_friction_chirp,
-                                                  run_trial)
+                                                  run_task)
+from exo_drake.experiments.protocol.trial_analysis import TrialAnalysis
 from exo_drake.config.params import ParamError, load_params
 from exo_drake.runs.run_folder import resume_state, write_text
 from exo_drake.config.scenario import (DEFAULT_SCENARIO_FILE, ScenarioError,
@@ -182,12 +184,6 @@ def execute(tasks: Sequence[TrialSpec | FrictionSpec], *, jobs: int,
     return {k: outcome_of(r, by_key[k]) for k, r in results.items()}, interrupted
 
 
-def run_task(task: TrialSpec | FrictionSpec) -> TaskOutcome:
-    """One task in a worker (what :func:`execute` submits)."""
-    return run_trial(task) if isinstance(task, TrialSpec) \
-        else run_friction_chirp(task)
-
-
 def outcome_of(r: TaskResult, task) -> TaskOutcome:
     """The :class:`TaskOutcome` of a task's Dask result."""
     if r.status == "ok":
@@ -278,8 +274,8 @@ def run_planned(out_dir: str | Path, trials: Sequence[TrialSpec],
                                     scheduler=scheduler, log_dir=out,
                                     progress=progress)
     wall = time.perf_counter() - t0
-    analyses = [outcomes[s.key].analysis for s in trials
-                if outcomes[s.key].status == "ok"]
+    analyses = [TrialAnalysis.from_result(outcomes[s.key].analysis)
+                for s in trials if outcomes[s.key].status == "ok"]
     friction, truth, fnotes = None, None, []
     if chirps:
         truth = load_params(chirps[0].params_file or None)

@@ -15,7 +15,7 @@ import numpy as np
 from exo_drake.config import checker
 from exo_drake.config.checker import Table, number, one_of, rule
 from exo_drake.config.scenario import fields_clash
-from exo_drake.experiments.friction.identification import AMPLITUDES, CHIRP_T
+from exo_drake.experiments.friction.chirp import AMPLITUDES, CHIRP_T
 from exo_drake.logs.paper_values import CLOSED_CHAIN
 from exo_drake.runs.workers import cap_jobs
 

@@ -3,10 +3,14 @@
 A task is a plain picklable dataclass -- :class:`TrialSpec` (a resolved
 :class:`~exo_drake.config.scenario.Scenario` and its run folder) or
 :class:`FrictionSpec` (one chirp of the hanging-exo rig) -- and
-:func:`run_trial` / :func:`run_friction_chirp` build every Drake object
-from it inside the worker and return a :class:`TaskOutcome` holding only
-numbers (the :class:`~exo_drake.experiments.protocol.trial_analysis.TrialAnalysis` or
-:class:`~exo_drake.experiments.friction.identification.FrictionData`). Any exception is
+:func:`run_task` (:func:`run_trial` / :func:`run_friction_chirp`) builds
+every Drake object from it inside the worker and returns a
+:class:`TaskOutcome` holding only numbers (the
+:class:`~exo_drake.experiments.protocol.trial_result.TrialResult` or
+:class:`~exo_drake.experiments.friction.data.FrictionData`). This module
+and what it imports are all a worker loads: no pandas, statsmodels,
+matplotlib's plotting or friction identification (the main process builds
+the tables, the figures and the fits). Any exception is
 returned as an ``error`` outcome with its traceback; a ``KeyboardInterrupt``
 (the stop of :mod:`exo_drake.runs.cluster`) as ``interrupted``, after
 :func:`~exo_drake.runs.simulation.run_simulation` has written the log so far.
@@ -23,12 +27,12 @@ from typing import Any
 
 import numpy as np
 
-from exo_drake.experiments.friction.identification import FrictionData
 from exo_drake.experiments.friction.csv_log import load_friction_csv
+from exo_drake.experiments.friction.data import FrictionData
 from exo_drake.experiments.friction.rig import (RigConfig,
                                                 simulate_hanging_chirp)
-from exo_drake.experiments.protocol.trial_analysis import (TrialMeta,
-                                                           analyze_trial)
+from exo_drake.experiments.protocol.trial_result import (TrialMeta,
+                                                         measure_trial)
 from exo_drake.logs.log_schema import load_log
 from exo_drake.config.params import load_params
 from exo_drake.runs.run_folder import is_complete
@@ -82,7 +86,7 @@ class FrictionSpec:
 @dc.dataclass
 class TaskOutcome:
     """What came back for one task (``status`` ok | error | interrupted |
-    cancelled). ``analysis`` is a TrialAnalysis (trials) or FrictionData
+    cancelled). ``analysis`` is a TrialResult (trials) or FrictionData
     (friction chirps)."""
 
     key: str
@@ -113,6 +117,12 @@ def cancelled_outcome(task) -> TaskOutcome:
 
 
 # -- worker side ---------------------------------------------------------------
+def run_task(task: TrialSpec | FrictionSpec) -> TaskOutcome:
+    """One task in a worker (what the experiment submits)."""
+    return run_trial(task) if isinstance(task, TrialSpec) \
+        else run_friction_chirp(task)
+
+
 def run_trial(spec: TrialSpec) -> TaskOutcome:
     """Simulate one trial into its run folder and analyse it (worker)."""
     seed = spec.scenario.seed
@@ -145,7 +155,7 @@ def run_trial(spec: TrialSpec) -> TaskOutcome:
                  if getattr(sc.sensors, f) > 0}
         meta = TrialMeta(spec.experiment, spec.condition, spec.subject,
                          spec.trial, sub.body_mass, seed, noise)
-        analysis = analyze_trial(log, meta, discard_s=spec.discard_s,
+        analysis = measure_trial(log, meta, discard_s=spec.discard_s,
                                  params=params)
         return TaskOutcome(spec.key, "ok", analysis,
                            wall_time=time.perf_counter() - t0,
