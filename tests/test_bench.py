@@ -23,12 +23,16 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     data = json.loads((tmp_path / "bench.json").read_text())
     assert set(data) == {*TICK_KEYS, "speedup_vs_rebuilt", "realtime_factor",
                          "wecc_vs_bare_plant", "peak_rss_mb", "machine",
-                         "worker_start_s", "protocol_projected_min"}
+                         "worker_start_s", "protocol_projected_min",
+                         "paper_protocol_projected_min"}
     # --quick: the start with the kernel cache only (the cold one compiles
     # every kernel, about a minute)
     assert data["worker_start_s"]["cold"] is None
     assert data["worker_start_s"]["warm"] > 0
     assert data["protocol_projected_min"] > 0
+    # the paper's protocol alone: the same measurements, fewer trials
+    assert 0 < data["paper_protocol_projected_min"] \
+        < data["protocol_projected_min"]
     for key in TICK_KEYS:
         t = data[key]
         assert set(t) == {"median", "p99", "max"}
@@ -54,6 +58,9 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     # in both experiments: 7 conditions x 3 subjects x 3) and 8 chirps, each
     # condition measured once
     assert "63 trials of 65 s, 8 chirps" in table
+    assert ("the paper's protocol alone (--conditions no-drive,simplified,"
+            "wecc)") in table
+    assert "45 trials of 65 s, 8 chirps" in table
     for cond in ("transparency/no-drive", "transparency/simplified",
                  "transparency/wecc", "transparency/wecc-closed-chain",
                  "haptic/simplified", "haptic/wecc",

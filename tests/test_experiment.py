@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from exo_drake.experiments.protocol.options import (CLOSED_CHAIN_OVERRIDES,
+                                                    CONDITION_NAMES,
+                                                    PAPER_CONDITIONS,
                                                     PROTOCOLS,
                                                     ExperimentConfig,
                                                     ExperimentError)
@@ -21,7 +23,7 @@ from exo_drake.experiments.protocol.experiment import (FrictionSpec,
                                                        plan_trials,
                                                        run_planned, trial_seed)
 from exo_drake.runs.workers import cap_jobs
-from exo_drake.cli.main import main
+from exo_drake.cli.main import build_parser, main
 from exo_drake.config.params import JOINT_NAMES, load_params
 from exo_drake.config.scenario import load_scenario
 
@@ -217,6 +219,10 @@ def test_transparency_swing_parity_as_the_paper(tiny):
     (["--discard", "9", "--duration", "8"], ["--discard", "[0, duration=8)"]),
     (["--friction-amplitudes", "5,100"], ["--friction-amplitudes", "(0, 80]"]),
     (["--set", "speed_kmh=99"], ["speed_kmh", "(0, 4]"]),
+    (["--conditions", "wecc,c3"],
+     ["--conditions", "no-drive,simplified,wecc,wecc-closed-chain",
+      "got wecc,c3"]),
+    (["--conditions", ","], ["--conditions", "got nothing"]),
 ])
 def test_bad_flags_name_the_flag_and_range(tmp_path, capsys, flags, names):
     code = main(["experiment", "transparency", "--out", str(tmp_path), *flags])
@@ -276,6 +282,43 @@ def test_plan_protocols_and_short_trial_note(tmp_path):
     fr = ExperimentConfig(experiments=("friction",))
     assert plan_trials(fr, tmp_path) == []
     assert len(plan_friction(fr)) == 8
+
+
+def test_conditions_select_the_papers_protocol_alone(tmp_path, capsys):
+    """``--conditions`` (default: every condition of PROTOCOLS) keeps the
+    named ones in every walking experiment: the paper's three give its five
+    conditions (per subject and trial 5 of the 7 of ``all``: 45 of 63 with
+    the default 3 subjects x 3 trials); a name no chosen experiment has is
+    refused with the experiment's own."""
+    one = dict(experiments=("transparency", "haptic"), subjects=1, trials=1)
+    everything = plan_trials(ExperimentConfig(**one).validate(), tmp_path)
+    assert len(everything) == 7
+    paper = ExperimentConfig(**one, conditions=("wecc", "simplified",
+                                                "no-drive")).validate()
+    assert paper.conditions == PAPER_CONDITIONS   # PROTOCOLS' order
+    specs = plan_trials(paper, tmp_path)
+    assert len(specs) == 5
+    assert {(s.experiment, s.condition) for s in specs} == {
+        ("transparency", "no-drive"), ("transparency", "simplified"),
+        ("transparency", "wecc"), ("haptic", "simplified"),
+        ("haptic", "wecc")}
+    # the same trials, seeds and folders as in the full plan
+    assert [(s.key, s.scenario.seed, s.out_dir) for s in specs] == [
+        (s.key, s.scenario.seed, s.out_dir) for s in everything
+        if s.condition != CLOSED_CHAIN]
+    only = ExperimentConfig(experiments=("haptic",), conditions=("wecc",),
+                            subjects=1, trials=1).validate()
+    assert [s.key for s in plan_trials(only, tmp_path)] == [
+        "haptic/wecc/mean/trial1"]
+    code = main(["experiment", "haptic", "--out", str(tmp_path / "x"),
+                 "--conditions", "no-drive"])
+    assert code == 2
+    assert ("--conditions: no-drive is not a condition of haptic (theirs: "
+            "simplified,wecc,wecc-closed-chain)") in capsys.readouterr().err
+    # the flag's help names every condition there is
+    sub = build_parser()._subparsers._group_actions[0].choices["experiment"]
+    text = " ".join(sub.format_help().split())
+    assert "of " + ", ".join(CONDITION_NAMES) + " (default" in text
 
 
 def test_fourth_condition_is_the_closed_chain_scenario():

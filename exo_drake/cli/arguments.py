@@ -76,6 +76,11 @@ def _floats(text: str) -> tuple[float, ...]:
             f"expected comma-separated numbers, e.g. 7.5,10,12.5,15; got {text!r}")
 
 
+def _names(text: str) -> tuple[str, ...]:
+    """Comma-separated names (checked where the config is made)."""
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
 def simulate(p: argparse.ArgumentParser) -> None:
     add_scenario_flags(p, duration_help="simulated seconds (scenario default 10)")
     add_run_folder_flags(p, out_help="run folder (default: runs/<date>-"
@@ -117,6 +122,12 @@ def experiment(p: argparse.ArgumentParser) -> None:
                                   "<condition>/<subject>/trial<k>/",
                          overwrite_help="replace the report and the trials "
                                         "already in --out (refused otherwise)")
+    p.add_argument("--conditions", type=_names, default=None,
+                   metavar="NAME,..",
+                   help="the walking conditions to run, of no-drive, "
+                        "simplified, wecc, wecc-closed-chain (default: all "
+                        "of them; the paper's protocol alone: "
+                        "no-drive,simplified,wecc)")
     p.add_argument("--subjects", type=int, default=3, metavar="N",
                    help="1..3 simulated subjects, in the order mean, light, "
                         "heavy (models/subjects.yaml; default 3)")

@@ -8,9 +8,11 @@ QP rebuilt as a ``MathematicalProgram`` every tick), ``simplified_tick_us``
 (the fused simplified tick), and the multi-system WECC Diagram. Beside them:
 ``worker_start_s`` (a new process importing the package and building the
 protocol's closed loops, with the kernel cache and, not with ``--quick``,
-with an empty one) and ``protocol_projected_min`` (the paper's protocol
-projected from one ``--sim-duration`` trial of each condition and one chirp,
-:mod:`exo_drake.experiments.protocol.projection`). Method and numbers:
+with an empty one), ``protocol_projected_min`` (``exo-drake experiment
+all`` projected from one ``--sim-duration`` trial of each condition and one
+chirp, :mod:`exo_drake.experiments.protocol.projection`) and
+``paper_protocol_projected_min`` (the paper's protocol alone, its five
+conditions: ``--conditions no-drive,simplified,wecc``). Method and numbers:
 docs/performance.md.
 """
 
@@ -88,6 +90,12 @@ def format_table(result: dict, details: dict) -> str:
         lines.append(f"    {key:<26s} {c['realtime_factor']:5.2f}x real time, "
                      f"{c['trial_s']:5.1f} s per trial")
     lines.append(f"    {'friction chirp':<26s} {pr['chirp_s']:5.1f} s per chirp")
+    pp = pr["paper"]
+    lines.append(f"  the paper's protocol alone (--conditions "
+                 f"{','.join(pp['conditions'])}): "
+                 f"{result['paper_protocol_projected_min']:.1f} min "
+                 f"({pp['trials']} trials of 65 s, {pp['chirps']} chirps, "
+                 f"{pr['workers']} workers; the same measurements)")
     return "\n".join(lines)
 
 
@@ -110,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     details["protocol"] = project_protocol(
         trial_duration=sim, chirp_period=min(max(sim, 1.0), 60.0), log=log)
     result["protocol_projected_min"] = details["protocol"]["projected_s"] / 60
+    result["paper_protocol_projected_min"] = (
+        details["protocol"]["paper"]["projected_s"] / 60)
     print()
     print(format_table(result, details))
     args.out.mkdir(parents=True, exist_ok=True)

@@ -17,7 +17,8 @@ from exo_drake.experiments.friction.identification import identify_friction
 from exo_drake.experiments.friction.corc_log import CorcSummary
 from exo_drake.experiments.friction.log import (FrictionLogError,
                                                 load_friction_log)
-from exo_drake.experiments.protocol.options import (DEFAULT_DURATION_S,
+from exo_drake.experiments.protocol.options import (CONDITION_NAMES,
+                                                    DEFAULT_DURATION_S,
                                                     DEFAULT_NOISE_NM,
                                                     ExperimentConfig,
                                                     ExperimentError)
@@ -44,6 +45,8 @@ def command_line(args: argparse.Namespace) -> list[str]:
     in the report, so a report says how to reproduce it)."""
     argv = ["experiment", *args.experiment, "--out", str(args.out)]
     duration = DEFAULT_DURATION_S if args.duration is None else args.duration
+    if trials_planned(args) and args.conditions is not None:
+        argv += ["--conditions", ",".join(args.conditions)]
     if trials_planned(args):  # friction alone: no walking trial to describe
         argv += ["--subjects", str(args.subjects), "--trials",
                  str(args.trials), "--duration", f"{duration:g}",
@@ -81,7 +84,10 @@ def build_config(args: argparse.Namespace):
     exps = (("transparency", "haptic", "friction") if "all" in names
             else tuple(dict.fromkeys(names)))
     cfg = ExperimentConfig(
-        experiments=exps, subjects=args.subjects, trials=args.trials,
+        experiments=exps,
+        conditions=(CONDITION_NAMES if args.conditions is None
+                    else tuple(args.conditions)),
+        subjects=args.subjects, trials=args.trials,
         duration=args.duration, jobs=args.jobs, seed=args.seed,
         overrides=tuple(args.overrides), scenario_file=args.scenario,
         discard_s=args.discard,

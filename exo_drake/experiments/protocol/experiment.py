@@ -71,6 +71,8 @@ def plan_trials(config: ExperimentConfig, out_dir: str | Path, *,
         for subject in subjects:
             for exp in config.experiments:
                 for cond, cond_over in PROTOCOLS.get(exp, {}).items():
+                    if cond not in config.conditions:
+                        continue
                     seed = trial_seed(config.seed, exp, cond, subject, k)
                     # the --set items after the condition: they refine
                     # it (controller.form=diagram) in every condition

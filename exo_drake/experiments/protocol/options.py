@@ -58,6 +58,10 @@ PROTOCOLS: dict[str, dict[str, tuple[str, ...]]] = {
                        *CLOSED_CHAIN_OVERRIDES),
     },
 }
+# --conditions: every condition of PROTOCOLS (default), in their order;
+# Section IV's own are c1-c3 (the closed chain, c4, is the project's).
+CONDITION_NAMES = tuple(dict.fromkeys(c for p in PROTOCOLS.values() for c in p))
+PAPER_CONDITIONS = ("no-drive", "simplified", "wecc")
 # --subjects N takes the first N (the cohort mean first, then mean -/+ 1 SD).
 SUBJECT_ORDER = ("mean", "light", "heavy")
 DEFAULT_DURATION_S = 65.0   # Section IV-A: "three trials of around 65 s"
@@ -80,6 +84,8 @@ class ExperimentConfig:
     flag (``--subjects``, ``--trials``, ...)."""
 
     experiments: tuple[str, ...] = ("transparency",)
+    # the walking conditions to run (--conditions), of CONDITION_NAMES
+    conditions: tuple[str, ...] = CONDITION_NAMES
     subjects: int = 3
     trials: int = DEFAULT_TRIALS
     duration: float = DEFAULT_DURATION_S
@@ -105,6 +111,8 @@ class ExperimentConfig:
         made (the command line, :func:`run_experiment`)."""
         checker.check(self, EXPERIMENT_TABLE, ExperimentError)
         self.experiments = tuple(dict.fromkeys(self.experiments))
+        self.conditions = tuple(c for c in CONDITION_NAMES
+                                if c in self.conditions)
         self.friction_amplitudes = tuple(float(a) for a in
                                          self.friction_amplitudes)
         return self
@@ -161,11 +169,33 @@ def _set_by_experiment(overrides, config=None) -> str:
     return ""
 
 
+def _conditions_problem(conditions, config) -> str:
+    """Why ``--conditions`` is bad (one line, without the flag), or '':
+    a name not in :data:`CONDITION_NAMES`, or one that none of the walking
+    experiments asked for has (it would run nothing)."""
+    names = list(conditions) if isinstance(conditions, (list, tuple)) else []
+    if not names or not all(isinstance(x, str) and x in CONDITION_NAMES
+                            for x in names):
+        got = (",".join(map(str, names)) or "nothing") if names or isinstance(
+            conditions, (list, tuple)) else repr(conditions)
+        return (f"each one of {','.join(CONDITION_NAMES)} (the paper's "
+                f"protocol alone: {','.join(PAPER_CONDITIONS)}), got {got}")
+    walking = [e for e in config.experiments if e in PROTOCOLS]
+    for x in names:
+        if walking and not any(x in PROTOCOLS[e] for e in walking):
+            theirs = dict.fromkeys(k for e in walking for k in PROTOCOLS[e])
+            return (f"{x} is not a condition of {' or '.join(walking)} "
+                    f"(theirs: {','.join(theirs)})")
+    return ""
+
+
 EXPERIMENT_TABLE: Table = (
     ("experiments", _flag("experiment", rule(
         lambda e, c: bool(e) and all(x in EXPERIMENTS for x in e),
         lambda e, c: f"each one of {list(EXPERIMENTS)} (or 'all'), got "
                      f"{list(e)}"))),
+    ("conditions", _flag("--conditions", rule(
+        lambda x, c: not _conditions_problem(x, c), _conditions_problem))),
     ("subjects", _flag("--subjects", rule(
         lambda n, c: _is_int(n) and 1 <= n <= len(SUBJECT_ORDER),
         lambda n, c: f"must be an integer in 1..{len(SUBJECT_ORDER)} "

@@ -8,7 +8,7 @@ it (3 subjects x 3 trials of 65 s in each of the seven conditions: the
 five of Section IV and the closed-chain WECC in both experiments; and the
 friction chirps of both legs). One task of each
 condition is run here, shortened to ``trial_duration``, by the worker's own
-:func:`~exo_drake.experiments.protocol.experiment.run_task` (simulation,
+:func:`~exo_drake.experiments.protocol.tasks.run_task` (simulation,
 run folder, per-trial analysis), and one chirp of ``chirp_period``:
 
 * a walking trial costs its overhead (its wall time less the simulated time
@@ -20,27 +20,49 @@ run folder, per-trial analysis), and one chirp of ``chirp_period``:
   (the two cores of this machine run two trials at 1.84-2.06 times one's
   throughput, docs/performance.md), with the kernels warm in the cache (a
   cold cache adds one compilation, ``exo-drake bench``'s compile row).
+
+Beside it, from the same measurements, the paper's protocol alone: the
+plan of ``exo-drake experiment all --conditions no-drive,simplified,wecc``
+(its five conditions, 45 trials, and the same chirps; no closed chain).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
 import tempfile
-from typing import Callable
+from typing import Callable, Mapping, Sequence
 
 from exo_drake.experiments.protocol.experiment import (plan_friction,
-                                                       plan_trials, run_task)
-from exo_drake.experiments.protocol.options import ExperimentConfig
+                                                       plan_trials)
+from exo_drake.experiments.protocol.options import (CONDITION_NAMES,
+                                                    PAPER_CONDITIONS,
+                                                    ExperimentConfig)
+from exo_drake.experiments.protocol.tasks import TrialSpec, run_task
 
 
 class ProjectionError(RuntimeError):
     """A measured task did not finish (its error is in the message)."""
 
 
-def protocol_config() -> ExperimentConfig:
-    """The protocol as ``exo-drake experiment all`` runs it by default."""
+def protocol_config(conditions=CONDITION_NAMES) -> ExperimentConfig:
+    """The protocol as ``exo-drake experiment all`` runs it by default
+    (``conditions``: as ``--conditions``)."""
     return ExperimentConfig(experiments=("transparency", "haptic",
-                                         "friction")).validate()
+                                         "friction"),
+                            conditions=tuple(conditions)).validate()
+
+
+def projected(trials: Sequence[TrialSpec], n_chirps: int, *,
+              trial_s: Mapping[str, float], chirp_s: float,
+              workers: int) -> dict:
+    """``{"projected_s", "serial_s", "trials", "chirps"}`` of planned
+    ``trials`` and ``n_chirps`` chirps: each trial costs ``trial_s`` of its
+    ``"<experiment>/<condition>"``, each chirp ``chirp_s``; the sum shared
+    by ``workers`` (module docstring)."""
+    serial = (sum(trial_s[f"{s.experiment}/{s.condition}"] for s in trials)
+              + chirp_s * n_chirps)
+    return {"projected_s": serial / workers, "serial_s": serial,
+            "trials": len(trials), "chirps": int(n_chirps)}
 
 
 def project_protocol(*, trial_duration: float, chirp_period: float,
@@ -48,7 +70,9 @@ def project_protocol(*, trial_duration: float, chirp_period: float,
     """Projected wall time of :func:`protocol_config` (module docstring):
     ``{"projected_s", "serial_s", "workers", "trials", "chirps",
     "conditions": {"<experiment>/<condition>": {"realtime_factor",
-    "overhead_s", "trial_s"}}, "chirp_s"}``."""
+    "overhead_s", "trial_s"}}, "chirp_s", "paper"}``; ``"paper"``: the
+    :func:`projected` of the paper's protocol alone
+    (``PAPER_CONDITIONS``)."""
     full = protocol_config()
     short = dc.replace(full, duration=float(trial_duration),
                        friction_period=float(chirp_period),
@@ -56,6 +80,9 @@ def project_protocol(*, trial_duration: float, chirp_period: float,
     with tempfile.TemporaryDirectory() as tmp:
         planned = plan_trials(full, tmp)
         chirps = plan_friction(full, tmp)
+        paper = protocol_config(PAPER_CONDITIONS)
+        paper_trials = plan_trials(paper, tmp)
+        paper_chirps = plan_friction(paper, tmp)
         measured = {}
         for spec in plan_trials(short, tmp):
             key = f"{spec.experiment}/{spec.condition}"
@@ -77,10 +104,13 @@ def project_protocol(*, trial_duration: float, chirp_period: float,
     for m in measured.values():
         m["trial_s"] = m["overhead_s"] + full.duration / m["realtime_factor"]
     chirp_s = chirp.wall_time * full.friction_period / float(chirp_period)
-    serial = (sum(measured[f"{s.experiment}/{s.condition}"]["trial_s"]
-                  for s in planned) + chirp_s * len(chirps))
+    trial_s = {k: m["trial_s"] for k, m in measured.items()}
     workers = full.n_jobs
-    return {"projected_s": serial / workers, "serial_s": serial,
-            "workers": workers, "trials": len(planned),
-            "chirps": len(chirps), "conditions": measured,
-            "chirp_s": chirp_s}
+    out = projected(planned, len(chirps), trial_s=trial_s, chirp_s=chirp_s,
+                    workers=workers)
+    out.update(workers=workers, conditions=measured, chirp_s=chirp_s,
+               paper=dict(projected(paper_trials, len(paper_chirps),
+                                    trial_s=trial_s, chirp_s=chirp_s,
+                                    workers=workers),
+                          conditions=list(paper.conditions)))
+    return out
