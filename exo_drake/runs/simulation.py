@@ -200,12 +200,25 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
                            visualizer)
 
 
-def collect_log(sim: BuiltSimulation, root_context) -> dict[str, np.ndarray]:
-    """The logs so far as the :mod:`~exo_drake.logs.log_schema` dict."""
+def collect_log(sim: BuiltSimulation, root_context, *,
+                copy: bool = True) -> dict[str, np.ndarray]:
+    """The logs so far as the :mod:`~exo_drake.logs.log_schema` dict.
+    ``copy=False``: the arrays are read-only views of the log sink's buffer
+    where the schema allows (all but ``q``, ``v``, which are stacked), valid
+    until the simulation advances -- for a checkpoint written at once: the
+    per-signal copies were a transient 10 MB at 65 s (58 values per tick,
+    docs/performance.md "A trial's peak memory"), and ``np.savez`` writes
+    a view's values as it writes a copy's."""
     log = sim.sink.FindLog(root_context)
     rows = log.data().T
-    raw = {key: rows[:, cols].copy() for key, cols in sim.log_slices.items()}
-    return assemble_log(raw, log.sample_times().copy(), sim.station.scenario)
+    t = log.sample_times()
+    if copy:
+        raw = {key: rows[:, cols].copy()
+               for key, cols in sim.log_slices.items()}
+        t = t.copy()
+    else:
+        raw = {key: rows[:, cols] for key, cols in sim.log_slices.items()}
+    return assemble_log(raw, t, sim.station.scenario)
 
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
@@ -394,7 +407,8 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
                 if bar is not None:
                     bar.update(t - bar.n)
                 if out is not None and t >= next_ckpt:
-                    save_npz(out / "log.npz", collect_log(sim, root))
+                    save_npz(out / "log.npz", collect_log(sim, root,
+                                                          copy=False))
                     next_ckpt += checkpoint_s
     except KeyboardInterrupt:
         interrupted = True
@@ -408,9 +422,24 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
             bar.close()
         sim_t = root.get_time()
         rtf = sim_t / wall if wall > 0 else float("inf")
+        # A second stop while the log is gathered or written (Ctrl-C again,
+        # a cluster's stop that lands late) must not lose it: done once more.
+        try:
+            raw = collect_log(sim, root)
+        except (KeyboardInterrupt, SystemError) as e:
+            if not is_interrupt(e):
+                raise
+            interrupted = True
+            raw = collect_log(sim, root)
+        # The simulator's context holds the log sink's buffer (58 values per
+        # tick in a buffer doubled as it fills: 15 MB at 65 s) besides the
+        # copy just taken; released before the analysis, whose temporaries
+        # are the trial's peak (docs/performance.md "A trial's peak
+        # memory").
+        del simulator, root
 
         def finish():
-            log = add_paper_basis(collect_log(sim, root),
+            log = add_paper_basis(dict(raw),
                                   controller or controller_config(scenario),
                                   sim.station.params)
             metrics = compute_metrics(
@@ -425,8 +454,6 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
                     mark_complete(out, RUN_FOLDER_FILES)
             return log, metrics
 
-        # A second stop while the log is written (Ctrl-C again, a cluster's
-        # stop that lands late) must not lose it: written once more.
         try:
             log, metrics = finish()
         except (KeyboardInterrupt, SystemError) as e:

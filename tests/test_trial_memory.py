@@ -1,0 +1,77 @@
+"""A trial's log and its peak memory (docs/performance.md, "A trial's peak
+memory: the log and the analysis", issue 27): a checkpoint writes the log
+sink's buffer without copying it, and the simulator (whose context holds
+that buffer, 15 MB at 65 s) is released before the analysis."""
+
+import numpy as np
+
+from exo_drake.config.scenario import load_scenario
+import exo_drake.runs.simulation as simulation
+
+
+def _owns_its_data(a: np.ndarray) -> bool:
+    """Whether the array at the root of ``a``'s ``base`` chain is a NumPy
+    array owning its memory (a copy), not a view of a buffer someone else
+    owns (Drake's ``VectorLog``)."""
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return a.base is None and a.flags.owndata
+
+
+def test_a_checkpoint_writes_views_of_the_sink_and_the_final_log_copies(
+        tmp_path, monkeypatch):
+    # 0.6 s, a checkpoint every 0.25 s: two checkpoints (t = 0.25, 0.5) and
+    # the final write. A checkpoint's arrays are views of the sink's buffer
+    # except q and v (stacked from two signals each): no second copy of
+    # 58 values per tick. The final log is copied (every array owns its
+    # memory), because it outlives the simulator's context. The checkpoint
+    # holds the values a copy holds: its file equals the final log's rows.
+    writes = []
+    save = simulation.save_npz
+
+    def recording_save(path, arrays):
+        n = len(arrays["t"])
+        ck = tmp_path / f"checkpoint_{len(writes)}.npz"
+        save(ck, arrays)
+        writes.append((n, ck, {k: _owns_its_data(v) for k, v in arrays.items()}))
+        save(path, arrays)
+
+    monkeypatch.setattr(simulation, "save_npz", recording_save)
+    s = load_scenario(None, ["duration=0.6"])
+    r = simulation.run_simulation(s, out_dir=tmp_path / "run", checkpoint_s=0.25)
+    assert [n for n, _, _ in writes] == [84, 167, 201]   # ticks at 3 ms, t = 0
+    for n, ck, owns in writes[:2]:
+        assert {k for k, o in owns.items() if o} == {"q", "v"}
+        saved = np.load(ck)
+        for key in saved.files:
+            np.testing.assert_array_equal(saved[key], r.log[key][:n])
+    assert all(writes[2][2].values())
+    final = np.load(tmp_path / "run" / "log.npz")
+    assert set(final.files) == set(r.log)
+    for key in final.files:
+        np.testing.assert_array_equal(final[key], r.log[key])
+
+
+def test_the_simulator_is_released_before_the_analysis(tmp_path, monkeypatch):
+    # The analysis (paper basis, metrics) is the trial's peak; the simulator
+    # and its context (the log sink's buffer, a second copy of the log)
+    # must be gone by then: at compute_metrics, the run's Simulator has
+    # been destroyed. The metrics are those of the same run as before.
+    events = []
+
+    class TrackedSimulator(simulation.Simulator):
+        def __del__(self):
+            events.append("simulator destroyed")
+
+    metrics = simulation.compute_metrics
+
+    def recording_metrics(*args, **kwargs):
+        events.append("compute_metrics")
+        return metrics(*args, **kwargs)
+
+    monkeypatch.setattr(simulation, "Simulator", TrackedSimulator)
+    monkeypatch.setattr(simulation, "compute_metrics", recording_metrics)
+    s = load_scenario(None, ["duration=0.3"])
+    r = simulation.run_simulation(s, out_dir=tmp_path)
+    assert events == ["simulator destroyed", "compute_metrics"]
+    assert len(r.log["t"]) == 101 and r.metrics["interrupted"] is False
