@@ -3,6 +3,8 @@ memory: the log and the analysis", issue 27): a checkpoint writes the log
 sink's buffer without copying it, and the simulator (whose context holds
 that buffer, 15 MB at 65 s) is released before the analysis."""
 
+import sys
+
 import numpy as np
 
 from exo_drake.config.scenario import load_scenario
@@ -75,3 +77,37 @@ def test_the_simulator_is_released_before_the_analysis(tmp_path, monkeypatch):
     r = simulation.run_simulation(s, out_dir=tmp_path)
     assert events == ["simulator destroyed", "compute_metrics"]
     assert len(r.log["t"]) == 101 and r.metrics["interrupted"] is False
+
+
+def _loaded_kernels() -> dict:
+    """name -> the numba dispatcher of every :func:`~exo_drake.dynamics.jit.
+    kernel` of the package this process has compiled or loaded."""
+    out = {}
+    for mod_name, mod in list(sys.modules.items()):
+        if not mod_name.startswith("exo_drake."):
+            continue
+        for name, obj in vars(mod).items():
+            disp = getattr(obj, "dispatcher", None)
+            if callable(getattr(obj, "entry", None)) and disp is not None \
+                    and disp.overloads:
+                out[f"{mod_name}.{name}"] = disp
+    return out
+
+
+def test_a_loaded_kernel_keeps_no_llvm_module_for_linking():
+    # A kernel is called from Python only; the LLVM IR numba parses back
+    # from the cache so that other compiled code could inline it (13 MB for
+    # a default trial's 11 kernels) is freed once the kernel is ready. The
+    # closed loop still runs on the kernels' machine code: 101 ticks in
+    # 0.3 s, and the WECC tick's and the ground truth's kernels are among
+    # those released.
+    r = simulation.run_simulation(load_scenario(None, ["duration=0.3"]))
+    assert len(r.log["t"]) == 101 and np.all(np.isfinite(r.log["tau_int_true"]))
+    kernels = _loaded_kernels()
+    assert {"exo_drake.control.fused.wecc.wecc_update",
+            "exo_drake.control.fused.wecc.wecc_feedthrough",
+            "exo_drake.station.truth_kernels._truth_kernel"} <= set(kernels)
+    kept = [name for name, disp in kernels.items()
+            for cres in disp.overloads.values()
+            if cres.library._shared_module is not None]
+    assert kept == []

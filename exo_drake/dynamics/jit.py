@@ -280,6 +280,23 @@ def _converter(t):
     return None
 
 
+def release_linking_module(cres) -> None:
+    """Free the LLVM module numba keeps beside a compiled function's machine
+    code so that other compiled code can link (inline) it: the library's
+    bitcode, parsed back into LLVM IR when the function is loaded from the
+    cache (``CodeLibrary._shared_module``). For the 11 kernels of a default
+    trial that IR is 13 MB of resident memory (1.5 MB of bitcode, 1.1 MB of
+    it the fused WECC tick's two kernels; docs/performance.md, "A trial's
+    peak memory: the log and the analysis"). Only for a :func:`kernel`: a
+    dispatcher of its own, called from Python alone (compiled code calls
+    the :func:`core` function, a different dispatcher) and closed to
+    compilation after its one signature, so nothing links against it
+    again; its machine code and entry point stay as they are."""
+    lib = cres.library
+    if getattr(lib, "_shared_module", None) is not None:
+        lib._shared_module = None
+
+
 def kernel(signature):
     """A kernel called from Python: ``numba.njit`` (on-disk cache, no GIL)
     compiled for exactly ``signature`` at its first call -- not at import,
@@ -300,6 +317,7 @@ def kernel(signature):
                 with compile_lock():
                     disp.compile(signature)
                 disp.disable_compile()
+                release_linking_module(disp.overloads[signature.args])
                 state["ready"] = True
 
         @functools.wraps(py)
