@@ -81,7 +81,7 @@ def main() -> None:
     pending: list[tuple[str, float]] = []
     depth = [0]
     compile_ = dispatcher.Dispatcher.compile
-    release = jit.release_linking_module
+    release = getattr(jit, "release_linking_module", None)
 
     def compile_measured(self, sig):   # a kernel's load (or compilation)
         if depth[0] == 0:
@@ -92,6 +92,9 @@ def main() -> None:
             return compile_(self, sig)
         finally:
             depth[0] -= 1
+            if depth[0] == 0 and release is None:   # a version without it
+                name, r0 = pending.pop()
+                kernels.append((name, status()["VmRSS"] - r0))
 
     def release_measured(cres):        # ... with its linking module freed
         release(cres)
@@ -99,7 +102,8 @@ def main() -> None:
         kernels.append((name, status()["VmRSS"] - r0))
 
     dispatcher.Dispatcher.compile = compile_measured
-    jit.release_linking_module = release_measured
+    if release is not None:
+        jit.release_linking_module = release_measured
 
     def wrap(name, label):
         f = getattr(simulation, name)
@@ -122,8 +126,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         simulation.run_simulation(scenario, out_dir=args.out or f"{tmp}/run")
     table.mark("end")
-    print("\nkernels loaded or compiled, linking module freed "
-          "(VmRSS added):")
+    print("\nkernels loaded or compiled"
+          + (", linking module freed" if release is not None else "")
+          + " (VmRSS added):")
     for name, mb in kernels:
         print(f"  {mb:6.1f} MB  {name}")
     print(f"  {sum(mb for _, mb in kernels):6.1f} MB  in all")

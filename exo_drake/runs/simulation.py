@@ -206,9 +206,10 @@ def collect_log(sim: BuiltSimulation, root_context, *,
     ``copy=False``: the arrays are read-only views of the log sink's buffer
     where the schema allows (all but ``q``, ``v``, which are stacked), valid
     until the simulation advances -- for a checkpoint written at once: the
-    per-signal copies were a transient 10 MB at 65 s (58 values per tick,
-    docs/performance.md "A trial's peak memory"), and ``np.savez`` writes
-    a view's values as it writes a copy's."""
+    per-signal copies were a transient 10 MB at 65 s (58 values per tick;
+    docs/performance.md, "A trial's peak memory: the log and the
+    analysis"), and ``np.savez`` writes a view's values as it writes a
+    copy's."""
     log = sim.sink.FindLog(root_context)
     rows = log.data().T
     t = log.sample_times()
@@ -434,8 +435,8 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
         # The simulator's context holds the log sink's buffer (58 values per
         # tick in a buffer doubled as it fills: 15 MB at 65 s) besides the
         # copy just taken; released before the analysis, whose temporaries
-        # are the trial's peak (docs/performance.md "A trial's peak
-        # memory").
+        # are the trial's peak (docs/performance.md, "A trial's peak
+        # memory: the log and the analysis").
         del simulator, root
 
         def finish():
