@@ -1,7 +1,7 @@
 """A trial's log and its peak memory (docs/performance.md, "A trial's peak
 memory: the log and the analysis", issue 27): a checkpoint writes the log
 sink's buffer without copying it, and the simulator (whose context holds
-that buffer, 15 MB at 65 s) is released before the analysis."""
+that buffer, 10 MB at 65 s) is released before the analysis."""
 
 import sys
 

@@ -433,7 +433,7 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
             interrupted = True
             raw = collect_log(sim, root)
         # The simulator's context holds the log sink's buffer (58 values per
-        # tick in a buffer doubled as it fills: 15 MB at 65 s) besides the
+        # tick, 10 MB at 65 s, in a buffer doubled as it fills) besides the
         # copy just taken; released before the analysis, whose temporaries
         # are the trial's peak (docs/performance.md, "A trial's peak
         # memory: the log and the analysis").
