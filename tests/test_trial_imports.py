@@ -22,6 +22,15 @@ ANALYSIS = ("pandas", "statsmodels", "dask", "distributed",
             "matplotlib.pyplot", "matplotlib.figure", "pyarrow")
 
 
+def _run_fresh(code: str) -> list[str]:
+    """``code`` in a fresh Python process (it must succeed): its output
+    lines."""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return r.stdout.strip().splitlines()
+
+
 def test_a_simulation_run_imports_none_of_the_analysis_stack(tmp_path):
     code = (
         "import sys\n"
@@ -30,10 +39,7 @@ def test_a_simulation_run_imports_none_of_the_analysis_stack(tmp_path):
         "assert rc == 0, rc\n"
         f"print('LOADED', sorted(set(sys.modules) & set({ANALYSIS!r})))\n"
         "print('SIGNAL', 'scipy.signal' in sys.modules, 'matplotlib' in sys.modules)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True,
-                       text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    lines = r.stdout.strip().splitlines()
+    lines = _run_fresh(code)
     assert lines[-2] == "LOADED []"
     # What stays (the module docstring): if one goes, update the docs.
     assert lines[-1] == "SIGNAL True True"
@@ -72,10 +78,7 @@ def test_an_experiment_worker_imports_none_of_the_analysis_stack(tmp_path):
         "r = outs[0].analysis\n"
         "print('RESULT', type(r).__name__, "
         "type(getattr(r, 'cycle_rows', None)).__name__)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True,
-                       text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    lines = r.stdout.strip().splitlines()
+    lines = _run_fresh(code)
     assert lines[-2] == "LOADED []"
     assert lines[-1] == "RESULT TrialResult list"   # rows, not a table
 

@@ -23,6 +23,7 @@ from exo_drake.experiments.protocol.trial_result import (CONDITIONS,
                                                          EXPERIMENT_CONDITIONS,
                                                          EXPERIMENTS,
                                                          TrialMeta,
+                                                         TrialNumbers,
                                                          TrialResult,
                                                          measure_trial,
                                                          scenario_meta)
@@ -38,20 +39,12 @@ __all__ = ["CONDITIONS", "CURVE_SIGNALS", "EXPERIMENT_CONDITIONS",
 
 
 @dc.dataclass
-class TrialAnalysis:
-    """Per-trial results; small and picklable (no raw log)."""
+class TrialAnalysis(TrialNumbers):
+    """Per-trial results; small and picklable (no raw log): the shared
+    numbers of :class:`TrialNumbers` and the tables."""
 
-    meta: TrialMeta
     cycles: pd.DataFrame      # cycle_table rows + meta columns
     effort: pd.DataFrame      # human_effort_table rows + meta columns
-    curves: dict[str, dict[str, np.ndarray]]  # signal -> joint -> (n, 101)
-    stance_fraction: np.ndarray  # per curve row (same order as curves)
-    step_times: np.ndarray    # s
-    n_cycles: int
-    duration_s: float
-    discard_s: float
-    n_fault_samples: int
-    max_abs_motor_torque: float
     # window_table rows + meta columns (initial double stance, single
     # stance, terminal double stance, swing)
     windows: pd.DataFrame = dc.field(default_factory=pd.DataFrame)
@@ -64,12 +57,9 @@ class TrialAnalysis:
         eff = effort_frame(r.effort_rows)
         eff["effort_nm_per_kg"] = eff["effort"] / float(meta.body_mass)
         return cls(
-            meta=meta, cycles=_with_meta(cycles_frame(r.cycle_rows), meta),
-            effort=_with_meta(eff, meta), curves=r.curves,
-            stance_fraction=r.stance_fraction, step_times=r.step_times,
-            n_cycles=r.n_cycles, duration_s=r.duration_s,
-            discard_s=r.discard_s, n_fault_samples=r.n_fault_samples,
-            max_abs_motor_torque=r.max_abs_motor_torque,
+            **r.numbers(),
+            cycles=_with_meta(cycles_frame(r.cycle_rows), meta),
+            effort=_with_meta(eff, meta),
             windows=_with_meta(windows_frame(r.window_rows), meta))
 
 

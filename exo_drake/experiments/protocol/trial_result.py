@@ -82,17 +82,11 @@ def scenario_meta(scenario, trial: int = 1) -> TrialMeta:
 
 
 @dc.dataclass
-class TrialResult:
-    """One trial's numbers as a worker returns them: the rows of
-    :func:`~exo_drake.logs.metrics.cycle_rows`,
-    :func:`~exo_drake.logs.metrics.human_effort_rows` and
-    :func:`~exo_drake.logs.metrics.window_rows` as they came (one dict
-    each), the curves and the scalars."""
+class TrialNumbers:
+    """What a trial's result and its tables share: the meta, the curves and
+    the scalars."""
 
     meta: TrialMeta
-    cycle_rows: list[dict]
-    effort_rows: list[dict]
-    window_rows: list[dict]
     curves: dict[str, dict[str, np.ndarray]]  # signal -> joint -> (n, 101)
     stance_fraction: np.ndarray  # per curve row (same order as curves)
     step_times: np.ndarray    # s
@@ -101,6 +95,24 @@ class TrialResult:
     discard_s: float
     n_fault_samples: int
     max_abs_motor_torque: float
+
+    def numbers(self) -> dict:
+        """The shared fields by name (to build the other form)."""
+        return {f.name: getattr(self, f.name)
+                for f in dc.fields(TrialNumbers)}
+
+
+@dc.dataclass
+class TrialResult(TrialNumbers):
+    """One trial's numbers as a worker returns them: the rows of
+    :func:`~exo_drake.logs.metrics.cycle_rows`,
+    :func:`~exo_drake.logs.metrics.human_effort_rows` and
+    :func:`~exo_drake.logs.metrics.window_rows` as they came (one dict
+    each), beside the curves and the scalars."""
+
+    cycle_rows: list[dict]
+    effort_rows: list[dict]
+    window_rows: list[dict]
 
 
 def measure_trial(log: Mapping[str, np.ndarray], meta: TrialMeta, *,
