@@ -176,8 +176,8 @@ def _conditions_problem(conditions, config) -> str:
     names = list(conditions) if isinstance(conditions, (list, tuple)) else []
     if not names or not all(isinstance(x, str) and x in CONDITION_NAMES
                             for x in names):
-        got = (",".join(map(str, names)) or "nothing") if names or isinstance(
-            conditions, (list, tuple)) else repr(conditions)
+        got = ((",".join(map(str, names)) or "nothing")
+               if isinstance(conditions, (list, tuple)) else repr(conditions))
         return (f"each one of {','.join(CONDITION_NAMES)} (the paper's "
                 f"protocol alone: {','.join(PAPER_CONDITIONS)}), got {got}")
     walking = [e for e in config.experiments if e in PROTOCOLS]
