@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from exo_drake.experiments.protocol.options import (CLOSED_CHAIN_OVERRIDES,
-                                                    CONDITION_NAMES,
+                                                    PROTOCOL_CONDITIONS,
                                                     PAPER_CONDITIONS,
                                                     PROTOCOLS,
                                                     ExperimentConfig,
@@ -318,7 +318,7 @@ def test_conditions_select_the_papers_protocol_alone(tmp_path, capsys):
     # the flag's help names every condition there is
     sub = build_parser()._subparsers._group_actions[0].choices["experiment"]
     text = " ".join(sub.format_help().split())
-    assert "of " + ", ".join(CONDITION_NAMES) + " (default" in text
+    assert "of " + ", ".join(PROTOCOL_CONDITIONS) + " (default" in text
 
 
 def test_fourth_condition_is_the_closed_chain_scenario():

@@ -17,7 +17,7 @@ from exo_drake.experiments.friction.identification import identify_friction
 from exo_drake.experiments.friction.corc_log import CorcSummary
 from exo_drake.experiments.friction.log import (FrictionLogError,
                                                 load_friction_log)
-from exo_drake.experiments.protocol.options import (CONDITION_NAMES,
+from exo_drake.experiments.protocol.options import (PROTOCOL_CONDITIONS,
                                                     DEFAULT_DURATION_S,
                                                     DEFAULT_NOISE_NM,
                                                     ExperimentConfig,
@@ -85,7 +85,7 @@ def build_config(args: argparse.Namespace):
             else tuple(dict.fromkeys(names)))
     cfg = ExperimentConfig(
         experiments=exps,
-        conditions=(CONDITION_NAMES if args.conditions is None
+        conditions=(PROTOCOL_CONDITIONS if args.conditions is None
                     else tuple(args.conditions)),
         subjects=args.subjects, trials=args.trials,
         duration=args.duration, jobs=args.jobs, seed=args.seed,

@@ -60,7 +60,7 @@ PROTOCOLS: dict[str, dict[str, tuple[str, ...]]] = {
 }
 # --conditions: every condition of PROTOCOLS (default), in their order;
 # Section IV's own are c1-c3 (the closed chain, c4, is the project's).
-CONDITION_NAMES = tuple(dict.fromkeys(c for p in PROTOCOLS.values() for c in p))
+PROTOCOL_CONDITIONS = tuple(dict.fromkeys(c for p in PROTOCOLS.values() for c in p))
 PAPER_CONDITIONS = ("no-drive", "simplified", "wecc")
 # --subjects N takes the first N (the cohort mean first, then mean -/+ 1 SD).
 SUBJECT_ORDER = ("mean", "light", "heavy")
@@ -84,8 +84,8 @@ class ExperimentConfig:
     flag (``--subjects``, ``--trials``, ...)."""
 
     experiments: tuple[str, ...] = ("transparency",)
-    # the walking conditions to run (--conditions), of CONDITION_NAMES
-    conditions: tuple[str, ...] = CONDITION_NAMES
+    # the walking conditions to run (--conditions), of PROTOCOL_CONDITIONS
+    conditions: tuple[str, ...] = PROTOCOL_CONDITIONS
     subjects: int = 3
     trials: int = DEFAULT_TRIALS
     duration: float = DEFAULT_DURATION_S
@@ -111,7 +111,7 @@ class ExperimentConfig:
         made (the command line, :func:`run_experiment`)."""
         checker.check(self, EXPERIMENT_TABLE, ExperimentError)
         self.experiments = tuple(dict.fromkeys(self.experiments))
-        self.conditions = tuple(c for c in CONDITION_NAMES
+        self.conditions = tuple(c for c in PROTOCOL_CONDITIONS
                                 if c in self.conditions)
         self.friction_amplitudes = tuple(float(a) for a in
                                          self.friction_amplitudes)
@@ -171,14 +171,14 @@ def _set_by_experiment(overrides, config=None) -> str:
 
 def _conditions_problem(conditions, config) -> str:
     """Why ``--conditions`` is bad (one line, without the flag), or '':
-    a name not in :data:`CONDITION_NAMES`, or one that none of the walking
+    a name not in :data:`PROTOCOL_CONDITIONS`, or one that none of the walking
     experiments asked for has (it would run nothing)."""
     names = list(conditions) if isinstance(conditions, (list, tuple)) else []
-    if not names or not all(isinstance(x, str) and x in CONDITION_NAMES
+    if not names or not all(isinstance(x, str) and x in PROTOCOL_CONDITIONS
                             for x in names):
         got = ((",".join(map(str, names)) or "nothing")
                if isinstance(conditions, (list, tuple)) else repr(conditions))
-        return (f"each one of {','.join(CONDITION_NAMES)} (the paper's "
+        return (f"each one of {','.join(PROTOCOL_CONDITIONS)} (the paper's "
                 f"protocol alone: {','.join(PAPER_CONDITIONS)}), got {got}")
     walking = [e for e in config.experiments if e in PROTOCOLS]
     for x in names:

@@ -34,7 +34,7 @@ from typing import Callable, Mapping, Sequence
 
 from exo_drake.experiments.protocol.experiment import (plan_friction,
                                                        plan_trials)
-from exo_drake.experiments.protocol.options import (CONDITION_NAMES,
+from exo_drake.experiments.protocol.options import (PROTOCOL_CONDITIONS,
                                                     PAPER_CONDITIONS,
                                                     ExperimentConfig)
 from exo_drake.experiments.protocol.tasks import TrialSpec, run_task
@@ -44,7 +44,7 @@ class ProjectionError(RuntimeError):
     """A measured task did not finish (its error is in the message)."""
 
 
-def protocol_config(conditions=CONDITION_NAMES) -> ExperimentConfig:
+def protocol_config(conditions=PROTOCOL_CONDITIONS) -> ExperimentConfig:
     """The protocol as ``exo-drake experiment all`` runs it by default
     (``conditions``: as ``--conditions``)."""
     return ExperimentConfig(experiments=("transparency", "haptic",

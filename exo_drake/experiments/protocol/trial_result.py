@@ -18,6 +18,8 @@ import numpy as np
 from exo_drake.control.reestimate import (add_gamma0_estimate,
                                            add_inertia_estimate,
                                            add_whole_body_estimate)
+from exo_drake.experiments.protocol.options import (PROTOCOL_CONDITIONS,
+                                                    PROTOCOLS)
 from exo_drake.logs.cycle_curves import cycle_curves
 from exo_drake.logs.log_schema import JOINTS, validate_log
 from exo_drake.logs.metrics import (SIGNALS, auto_discard, cycle_rows,
@@ -25,11 +27,10 @@ from exo_drake.logs.metrics import (SIGNALS, auto_discard, cycle_rows,
 from exo_drake.logs.paper_values import CLOSED_CHAIN
 from exo_drake.logs.segmentation import SegmentationConfig, segment
 
-EXPERIMENTS = ("transparency", "haptic")
-CONDITIONS = ("no-drive", "simplified", "wecc", CLOSED_CHAIN)
-EXPERIMENT_CONDITIONS = {"transparency": ("no-drive", "simplified", "wecc",
-                                          CLOSED_CHAIN),
-                         "haptic": ("simplified", "wecc", CLOSED_CHAIN)}
+# The walking experiments and their conditions, as the protocol runs them.
+EXPERIMENTS = tuple(PROTOCOLS)
+CONDITIONS = PROTOCOL_CONDITIONS
+EXPERIMENT_CONDITIONS = {e: tuple(c) for e, c in PROTOCOLS.items()}
 CURVE_SIGNALS = ("tau_true", "tau_est", "tau_desired", "tracking_error",
                  "est_error", "power", "q")
 
