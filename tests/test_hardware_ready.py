@@ -118,7 +118,11 @@ def test_six_second_gap_either_order_leaves_no_status_unanswered(tmp_path,
     controller started 6 s before the robot, or 6 s after it, the
     recording's 1001 statuses (3 s at 333 Hz) are each answered by exactly
     one enabled command. (Before the handshake: 421 of them unanswered
-    with the robot started 6 s late.)"""
+    with the robot started 6 s late.) The robot waits up to 1 s for each
+    answer, as in test_hardware_two_process.py: with a 50 ms wait, a
+    controller held up longer than that under the full suite found two
+    statuses waiting and answered only the newer (one ``skipped``, seen
+    once in CI as 1000 answered and 1 unanswered)."""
     url = _url()
     reason = _loopback_multicast(url)
     if reason:
@@ -135,7 +139,7 @@ def test_six_second_gap_either_order_leaves_no_status_unanswered(tmp_path,
     hw_args = ("hardware", "--lcm-url", url, "--key", str(key), "--watchdog",
                "0.2", "--timing")
     sim_args = ("sim-hardware", "--lcm-url", url, "--key", str(key),
-                "--duration", str(DURATION), "--command-wait", "0.05",
+                "--duration", str(DURATION), "--command-wait", "1.0",
                 "--timing")
     procs = []
     try:
@@ -176,4 +180,7 @@ def test_six_second_gap_either_order_leaves_no_status_unanswered(tmp_path,
     assert roles == {"controller", "robot"}
     a = AnswerStats.from_events(events, period=0.003)
     assert a.statuses == int(round(DURATION / 0.003)) + 1 == 1001
-    assert (a.answered_once, a.answered_twice, a.unanswered) == (1001, 0, 0)
+    assert (a.answered_once, a.answered_twice, a.unanswered) == (
+        1001, 0, 0), hw_out
+    assert ("1001 statuses received, 1001 answered, 0 skipped (older than "
+            "the newest waiting), 0 ignored") in hw_out
