@@ -37,6 +37,7 @@ from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
                              bit_counts, block_slices)
+from exo_drake.runs.diagram_release import release_diagram
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
 from exo_drake.runs.saturation import saturation_counts
@@ -467,4 +468,6 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
             sim.visualizer.PublishRecording()
             if record_html is not None:
                 Path(record_html).write_text(meshcat.StaticHtml())
+        else:   # freed on return, not kept for the process's life
+            release_diagram(sim.diagram)
     return SimulationResult(scenario, metrics, log, rtf, wall, interrupted, out)

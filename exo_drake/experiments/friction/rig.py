@@ -32,6 +32,7 @@ from exo_drake.experiments.friction.chirp import (AMPLITUDES, CHIRP_T,
 from exo_drake.experiments.friction.data import FrictionData
 from exo_drake.dynamics.model import add_exo
 from exo_drake.config.params import JOINT_NAMES, ExoParams
+from exo_drake.runs.diagram_release import release_diagram
 
 
 @dc.dataclass
@@ -168,6 +169,8 @@ def simulate_hanging_chirp(params: ExoParams, *, leg: str = "left",
         part = FrictionData(t + t_offset, q, tau, v, None,
                             np.zeros(t.size, dtype=int), source=f"rig:{leg}")
         data = part if data is None else data.concatenate(part)
+        del sim, ctx, pctx, log
+        release_diagram(diagram)
         t_offset += cfg.period + (cfg.sample_period or params.control_period)
     return data
 
