@@ -62,6 +62,7 @@ def _diagrams() -> int:
 def test_pydrake_keeps_the_diagram_and_release_frees_it():
     d, sys = _nested()
     kept, system = weakref.ref(d), weakref.ref(sys)
+    payload = weakref.ref(sys.payload)
     del d, sys
     gc.collect()
     # pydrake 1.51.1: still alive with no reference of ours (if a newer
@@ -69,9 +70,10 @@ def test_pydrake_keeps_the_diagram_and_release_frees_it():
     assert kept() is not None and system() is not None
     release_diagram(kept())
     gc.collect()
-    assert kept() is None
-    # the Python system's calculation still holds the (emptied) object
-    assert system() is None or vars(system()) == {}
+    assert kept() is None and payload() is None
+    # its output port's bound method, held from C++, still holds the
+    # Python system: an empty object of its class
+    assert system() is not None and vars(system()) == {}
 
 
 def test_walks_in_one_process_leave_no_diagram_and_log_the_same():
