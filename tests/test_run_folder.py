@@ -70,7 +70,7 @@ def test_unusable_folders_named(tmp_path, make, needle):
 def test_full_disk_names_the_file_and_leaves_no_partial(tmp_path, monkeypatch):
     def full(*a, **k):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-    monkeypatch.setattr(np, "savez_compressed", full)
+    monkeypatch.setattr(np, "savez", full)
     with pytest.raises(RunFolderError, match="log.npz: cannot write "
                        r"\(No space left on device\)"):
         save_npz(tmp_path / "log.npz", {"t": np.zeros(3)})
@@ -196,7 +196,7 @@ def test_simulate_twice_into_one_folder(tmp_path, capsys):
 def test_full_disk_during_simulate_is_one_line(tmp_path, monkeypatch):
     def full(*a, **k):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-    monkeypatch.setattr(np, "savez_compressed", full)
+    monkeypatch.setattr(np, "savez", full)
     with pytest.raises(SystemExit) as e:
         main(["simulate", "--duration", "0.03", "--out", str(tmp_path / "r")])
     msg = _one_line_error(e.value)

@@ -196,15 +196,18 @@ def write_text(path: str | Path, text: str) -> None:
 
 
 def save_npz(path: str | Path, arrays: dict) -> None:
-    """Write ``arrays`` as a compressed ``.npz`` whole or not at all
+    """Write ``arrays`` as an ``.npz`` whole or not at all
     (:func:`atomic_output`; the temporary file is ``<stem>.partial.npz``,
     since ``numpy`` adds ``.npz`` to a name without it), so an interrupted
     or failed write never leaves a truncated log; :class:`RunFolderError`
-    naming the file on failure (full disk, ...)."""
+    naming the file on failure (full disk, ...). Not compressed: a 65 s
+    trial's log (14.0 MB of sensor noise and contact forces) deflates only
+    to 11.4 MB, and deflating it and its six checkpoints took ≈ 2 s of the
+    trial's ≈ 20 (docs/performance.md, "The log written as it is")."""
     path = Path(path)
     with atomic_output(path, partial=path.with_name(
             path.stem + ".partial.npz")) as tmp:
-        np.savez_compressed(tmp, **arrays)
+        np.savez(tmp, **arrays)
 
 
 def mark_complete(folder: str | Path, files: Iterable[str]) -> None:
