@@ -169,7 +169,6 @@ def simulate_hanging_chirp(params: ExoParams, *, leg: str = "left",
         part = FrictionData(t + t_offset, q, tau, v, None,
                             np.zeros(t.size, dtype=int), source=f"rig:{leg}")
         data = part if data is None else data.concatenate(part)
-        del sim, ctx, pctx, log
         release_diagram(diagram)
         t_offset += cfg.period + (cfg.sample_period or params.control_period)
     return data
