@@ -55,8 +55,11 @@ def _nested() -> tuple[Diagram, _Doubler]:
 
 
 def _diagrams() -> int:
+    """Diagrams alive in this process (by ``type``, not ``isinstance``:
+    some objects other tests leave, canopen's unassigned network among
+    them, raise on any attribute, ``__class__`` included)."""
     gc.collect()
-    return sum(isinstance(o, Diagram) for o in gc.get_objects())
+    return sum(issubclass(type(o), Diagram) for o in gc.get_objects())
 
 
 def test_pydrake_keeps_the_diagram_and_release_frees_it():
