@@ -39,9 +39,9 @@ class _Doubler(LeafSystem):
 
 def _nested() -> tuple[Diagram, _Doubler]:
     inner = DiagramBuilder()
-    sys = inner.AddNamedSystem("doubler", _Doubler())
-    inner.ExportInput(sys.get_input_port(), "u")
-    inner.ExportOutput(sys.get_output_port(), "y")
+    doubler = inner.AddNamedSystem("doubler", _Doubler())
+    inner.ExportInput(doubler.get_input_port(), "u")
+    inner.ExportOutput(doubler.get_output_port(), "y")
     outer = DiagramBuilder()
     sub = outer.AddNamedSystem("inner", inner.Build())
     outer.ExportInput(sub.get_input_port(), "u")
@@ -51,7 +51,7 @@ def _nested() -> tuple[Diagram, _Doubler]:
     d.get_input_port().FixValue(sim.get_mutable_context(), [1.5])
     sim.AdvanceTo(0.1)
     assert d.get_output_port().Eval(sim.get_context())[0] == 3.0
-    return d, sys
+    return d, doubler
 
 
 def _diagrams() -> int:
@@ -63,10 +63,10 @@ def _diagrams() -> int:
 
 
 def test_pydrake_keeps_the_diagram_and_release_frees_it():
-    d, sys = _nested()
-    kept, system = weakref.ref(d), weakref.ref(sys)
-    payload = weakref.ref(sys.payload)
-    del d, sys
+    d, doubler = _nested()
+    kept, system = weakref.ref(d), weakref.ref(doubler)
+    payload = weakref.ref(doubler.payload)
+    del d, doubler
     gc.collect()
     # pydrake 1.51.1: still alive with no reference of ours (if a newer
     # pydrake frees it, release_diagram is no longer needed)
@@ -98,6 +98,6 @@ def test_the_chirp_rig_leaves_no_diagram():
         load_params(), leg="left",
         config=RigConfig(amplitudes=(10.0, 20.0), period=0.2))
     assert _diagrams() == before     # was + 1 per amplitude
-    # two 0.2 s segments sampled at the 3 ms control period, one sample
-    # each end: 2 x 67 samples
+    # two 0.2 s segments sampled at the 3 ms control period (0, 3, ...,
+    # 198 ms): 2 x 67 samples
     assert data.t.size == 2 * 67 and np.isfinite(data.q).all()
