@@ -14,24 +14,11 @@ moves by more than the difference of one pair.
 from __future__ import annotations
 
 import argparse
-import gc
 
 import exo_drake.runs.simulation as simulation
 from exo_drake.config.scenario import load_scenario
-from pydrake.systems.framework import Diagram
-
-
-def rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
-
-
-def diagrams() -> int:
-    gc.collect()
-    return sum(issubclass(type(o), Diagram) for o in gc.get_objects())
+from exo_drake.runs.diagram_release import diagrams_alive
+from trial_memory import status
 
 
 def main() -> None:
@@ -51,8 +38,8 @@ def main() -> None:
         r = simulation.run_simulation(sc)
         wall = r.wall_time
         del r
-        print(f"{i + 1:4d}  {wall:13.2f}  {diagrams():14d}  {rss_mb():10.1f}",
-              flush=True)
+        print(f"{i + 1:4d}  {wall:13.2f}  {diagrams_alive():14d}  "
+              f"{status()['VmRSS']:10.1f}", flush=True)
 
 
 if __name__ == "__main__":

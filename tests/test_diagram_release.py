@@ -19,7 +19,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from exo_drake.config.params import load_params
 from exo_drake.config.scenario import load_scenario
 from exo_drake.experiments.friction.rig import RigConfig, simulate_hanging_chirp
-from exo_drake.runs.diagram_release import release_diagram
+from exo_drake.runs.diagram_release import diagrams_alive, release_diagram
 from exo_drake.runs.simulation import run_simulation
 
 
@@ -54,14 +54,6 @@ def _nested() -> tuple[Diagram, _Doubler]:
     return d, doubler
 
 
-def _diagrams() -> int:
-    """Diagrams alive in this process (by ``type``, not ``isinstance``:
-    some objects other tests leave, canopen's unassigned network among
-    them, raise on any attribute, ``__class__`` included)."""
-    gc.collect()
-    return sum(issubclass(type(o), Diagram) for o in gc.get_objects())
-
-
 def test_pydrake_keeps_the_diagram_and_release_frees_it():
     d, doubler = _nested()
     kept, system = weakref.ref(d), weakref.ref(doubler)
@@ -71,9 +63,11 @@ def test_pydrake_keeps_the_diagram_and_release_frees_it():
     # pydrake 1.51.1: still alive with no reference of ours (if a newer
     # pydrake frees it, release_diagram is no longer needed)
     assert kept() is not None and system() is not None
+    alive = diagrams_alive()
     release_diagram(kept())
     gc.collect()
     assert kept() is None and payload() is None
+    assert diagrams_alive() == alive - 2     # the outer and the inner one
     # its output port's bound method, held from C++, still holds the
     # Python system: an empty object of its class
     assert system() is not None and vars(system()) == {}
@@ -81,23 +75,23 @@ def test_pydrake_keeps_the_diagram_and_release_frees_it():
 
 def test_walks_in_one_process_leave_no_diagram_and_log_the_same():
     sc = load_scenario(None, ["duration=0.3"])
-    before = _diagrams()
+    before = diagrams_alive()
     first = run_simulation(sc)
-    assert _diagrams() == before     # was + 6 per walk (the simulation,
+    assert diagrams_alive() == before     # was + 6 per walk (the simulation,
     #                                  station, reference, controller, ...)
     second = run_simulation(sc)
-    assert _diagrams() == before
+    assert diagrams_alive() == before
     assert first.log.keys() == second.log.keys()
     for k in first.log:
         np.testing.assert_array_equal(first.log[k], second.log[k], err_msg=k)
 
 
 def test_the_chirp_rig_leaves_no_diagram():
-    before = _diagrams()
+    before = diagrams_alive()
     data = simulate_hanging_chirp(
         load_params(), leg="left",
         config=RigConfig(amplitudes=(10.0, 20.0), period=0.2))
-    assert _diagrams() == before     # was + 1 per amplitude
+    assert diagrams_alive() == before     # was + 1 per amplitude
     # two 0.2 s segments sampled at the 3 ms control period (0, 3, ...,
     # 198 ms): 2 x 67 samples
     assert data.t.size == 2 * 67 and np.isfinite(data.q).all()

@@ -18,6 +18,8 @@ Diagram that nothing will use again, so it is freed with its last reference
 
 from __future__ import annotations
 
+import gc
+
 from pydrake.systems.framework import Diagram, System
 
 PEERS = "_pydrake_internal_ref_cycle_peers"
@@ -47,3 +49,11 @@ def release_diagram(diagram: Diagram) -> None:
     Diagram that is finished: no Simulator, context or system of it may be
     used afterwards."""
     _release_system(diagram)
+
+
+def diagrams_alive() -> int:
+    """How many Diagrams this process holds, after a collection (by
+    ``type``: some objects, canopen's unassigned network among them, raise
+    on any attribute lookup, ``isinstance``'s ``__class__`` included)."""
+    gc.collect()
+    return sum(issubclass(type(o), Diagram) for o in gc.get_objects())
