@@ -1,3 +1,4 @@
+import fcntl
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # before anything imports matplotlib
@@ -19,6 +20,33 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+    # The modules with slow tests first, each module's tests together and in
+    # their order: with -n 2 the run then ends on quick tests on both workers
+    # instead of one worker alone on the last module's closed loops
+    # (docs/performance.md, "The test suite on two workers").
+    slow = {item.module.__name__ for item in items
+            if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.module.__name__ not in slow)
+
+
+@pytest.fixture(scope="module")
+def realtime_turn(tmp_path_factory):
+    """Taken by the tests whose processes walk in real time against each
+    other over a real bus (LCM ``udpm://``, CAN) and count every message:
+    the test workers take turns with them (an ``flock`` in the folder all
+    workers' temporary folders share), so two never share the machine's two
+    cores. Run side by side, the CAN faults test and the two-process LCM
+    walk once lost 12 consecutive statuses in the LCM logger
+    (docs/performance.md, "The test suite on two workers"). Module-scoped,
+    so a module's reference run waits for the turn too."""
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    fd = os.open(shared / "realtime.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)            # closing the file releases the lock
 
 
 @pytest.fixture(scope="session")

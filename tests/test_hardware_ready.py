@@ -111,6 +111,7 @@ DURATION = 3.0
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("realtime_turn")
 @pytest.mark.parametrize("first", ["controller", "robot"])
 def test_six_second_gap_either_order_leaves_no_status_unanswered(tmp_path,
                                                                  first):

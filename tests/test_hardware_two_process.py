@@ -51,7 +51,7 @@ from exo_drake.runs.replay import replay_events
 from exo_drake.ports import Fault
 from exo_drake.config.scenario import load_scenario
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("realtime_turn")]
 
 DURATION = 10.0        # s of WECC walking (the default scenario)
 FAULT_DURATION = 5.0

@@ -12,12 +12,15 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numba
 
 import exo_drake
+from exo_drake.control.blocks import qp_problem
 from exo_drake.dynamics import jit as _jit
+from exo_drake.dynamics import kernels
 
 
 def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
@@ -192,3 +195,124 @@ def test_two_processes_asking_at_once_compile_the_kernel_once(tmp_path):
     results = [_result(p) for p in procs]
     assert sorted((r["hits"], r["misses"]) for r in results) == [(0, 1),
                                                                  (1, 0)]
+
+
+# A process that imports the package from argv[1], takes the compile lock
+# named argv[2] (as a process compiling that function holds it), says so and
+# holds it until its stdin has a line.
+_HOLD = """
+import sys
+import time
+sys.path.insert(0, sys.argv[1])
+from exo_drake.dynamics import jit
+with jit.compile_lock(sys.argv[2]):
+    print("held", flush=True)
+    sys.stdin.readline()
+"""
+
+
+def _holder(env, pkg: Path, name: str):
+    proc = subprocess.Popen([sys.executable, "-c", _HOLD, str(pkg), name],
+                            env=env, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "held"
+    return proc
+
+
+def _release(proc) -> None:
+    proc.communicate("\n", timeout=60)
+    assert proc.returncode == 0
+
+
+def test_a_kernel_waits_for_its_own_lock_and_no_other(tmp_path):
+    """The lock is one function's (its cache index), not the whole cache's:
+    while another process compiles a different function, a kernel loads at
+    once (two test workers, or two experiment workers on different
+    conditions, compile side by side); while another holds the kernel's
+    own lock, it waits for it."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    pkg = _copy_package(tmp_path / "a")
+    assert (_result(_probe(env, pkg))["misses"]) == 1     # compiled once
+    own = _jit.lock_name(qp_problem.torque_limit.dispatcher.py_func)
+    other = _jit.lock_name(kernels.chain_core.py_func)
+    assert own == "exo_drake.control.blocks.qp_problem.torque_limit_core-" \
+        + str(qp_problem.torque_limit.dispatcher.py_func.__code__.co_firstlineno)
+    holder = _holder(env, pkg, other)
+    try:
+        loaded = _result(_probe(env, pkg))
+    finally:
+        _release(holder)
+    assert (loaded["hits"], loaded["misses"]) == (1, 0)
+    holder = _holder(env, pkg, own)
+    barrier = tmp_path / "barrier"
+    barrier.mkdir()
+    probe = _probe(env, pkg, barrier, 1)
+    try:
+        deadline = time.monotonic() + 120
+        while not any(barrier.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert any(barrier.iterdir()), "the probe never reached its call"
+        # Loading a cached kernel takes well under 0.1 s: still running
+        # 2 s later, the probe waits for the lock.
+        time.sleep(2.0)
+        assert probe.poll() is None
+    finally:
+        _release(holder)
+    waited = _result(probe)
+    assert (waited["hits"], waited["misses"]) == (1, 0)
+
+
+# Records every compile lock a process takes while it builds one kernel
+# that calls non-inlined core functions (the closed-chain QP's ankle terms:
+# ankle_terms_core calls chain_core and point_terms_core), with the locks
+# it already held.
+_NESTED = """
+import contextlib, json
+import numpy as np
+from exo_drake.dynamics import jit
+from exo_drake.dynamics.kernels import ankle_terms
+from exo_drake.config.params import load_params
+from exo_drake.dynamics.whole_body import WholeBodyDynamics
+taken = []
+lock = jit.compile_lock
+
+@contextlib.contextmanager
+def recording(name):
+    with lock(name):
+        taken.append([name, sorted(jit._HELD)])
+        yield
+
+jit.compile_lock = recording
+wbd = WholeBodyDynamics(load_params())
+ankle_terms(wbd.planar, np.zeros(5), np.zeros(5))
+print(json.dumps(taken))
+"""
+
+
+def test_a_non_inlined_core_compiles_under_its_own_lock_inside_its_kernels(
+        tmp_path):
+    """numba compiles a non-inlined core function while it types the kernel
+    that calls it; the core has a cache index of its own, which several
+    kernels' compilations share, so it takes its own lock, inside the
+    kernel's and in call order (so no two processes wait on each other).
+    With an empty cache: the planar recursion's kernels compile."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", _NESTED], capture_output=True,
+                         text=True, timeout=600, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    taken = json.loads(out.stdout.splitlines()[-1])
+    names = [n for n, _ in taken]
+    assert len(names) == len(set(names))       # each compiled once
+    held = dict(taken)
+
+    def name(core):
+        return _jit.lock_name(getattr(kernels, core).py_func)
+    # The kernels (called from Python) alone; stance_set_core's
+    # compilation compiles planar_flight_core, which compiles chain_core.
+    for k in ("stance_set_core", "ankle_terms_core", "blend_core"):
+        assert held[name(k)] == [name(k)]
+    assert held[name("planar_flight_core")] == sorted(
+        [name("stance_set_core"), name("planar_flight_core")])
+    assert held[name("chain_core")] == sorted(
+        [name("stance_set_core"), name("planar_flight_core"),
+         name("chain_core")])

@@ -169,6 +169,7 @@ def lockstep(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("realtime_turn")
 def test_three_processes_walk_like_lockstep(tmp_path, lockstep):
     events, sim, out = run_three(tmp_path, DURATION)
     statuses, commands, robot = _decode(events)
@@ -249,6 +250,7 @@ def h_plus(watchdog: float) -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("realtime_turn")
 def test_faults_zero_the_torque_and_come_back_through_the_ramp(tmp_path):
     args = [a for spec in [*(f[1] for f in FAULTS), *ACKS]
             for a in ("--fault", spec)]

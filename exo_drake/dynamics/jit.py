@@ -26,6 +26,7 @@ import llvmlite
 import numba
 import numpy as np
 from numba import njit, types
+from numba.core import sigutils
 from numba.core.caching import CacheImpl, _CacheLocator
 
 F8 = types.float64
@@ -221,46 +222,103 @@ if ContentCacheLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, ContentCacheLocator)
 
 _LOCK = threading.RLock()
-_LOCK_DEPTH = [0]
-_PRUNED = [False]
+_HELD: dict[str, list] = {}     # lock name -> [its fd (or None), depth]
+_STATE = {"fd": None, "depth": 0, "pruned": False}
 
 
-@contextlib.contextmanager
-def compile_lock():
-    """Held while a kernel is compiled or loaded: an exclusive ``flock`` on
-    ``compile.lock`` in ``CACHE_DIR``, so two processes that need the
-    same kernel at once (the workers of an experiment starting their first
-    trials) do not both compile it: the second waits, then loads the
-    first's from the cache. Re-entrant within a process; without a
-    writable cache folder, no lock (each process compiles). Taking it marks
-    the source state used; the first time in a process the old states are
-    pruned (:func:`prune_states`)."""
-    with _LOCK:
-        fd = None
-        if _LOCK_DEPTH[0] == 0:
+def lock_name(py_func) -> str:
+    """The lock of one compiled function's cache entries: what names its
+    numba index file (module, qualified name, first line), so a kernel and
+    the :func:`core` function it registers (the same Python function, two
+    dispatchers, one index) share it."""
+    return (f"{py_func.__module__}.{py_func.__qualname__}"
+            f"-{py_func.__code__.co_firstlineno}")
+
+
+def lock_path(name: str, cache: str | None = None) -> str:
+    """The file :func:`compile_lock` locks for ``name`` in ``cache``
+    (default ``CACHE_DIR``)."""
+    return os.path.join(cache or CACHE_DIR, "locks", name + ".lock")
+
+
+def _flock(path: str, op: int) -> int | None:
+    """An open ``path`` locked with ``op``; None without a writable cache
+    folder (then each process compiles on its own)."""
+    fd = None
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        fcntl.flock(fd, op)
+        return fd
+    except OSError:
+        if fd is not None:
+            os.close(fd)
+        return None
+
+
+def _unlock(fd: int | None) -> None:
+    if fd is not None:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def _enter_state() -> None:
+    """A shared lock on the source state's ``compile.lock`` while any
+    function's lock is held, touching it (its last use): :func:`prune_states`
+    leaves a state in use alone. The first time in a process the old states
+    are pruned."""
+    if _STATE["depth"] == 0:
+        fd = _flock(os.path.join(CACHE_DIR, "compile.lock"), fcntl.LOCK_SH)
+        if fd is not None:
             try:
-                os.makedirs(CACHE_DIR, exist_ok=True)
-                fd = os.open(os.path.join(CACHE_DIR, "compile.lock"),
-                             os.O_RDWR | os.O_CREAT, 0o644)
-                fcntl.flock(fd, fcntl.LOCK_EX)
                 os.utime(fd)
-                if not _PRUNED[0]:
-                    _PRUNED[0] = True
+                if not _STATE["pruned"]:
+                    _STATE["pruned"] = True
                     state = os.path.dirname(CACHE_DIR)
                     prune_states(os.path.dirname(state),
                                  os.path.basename(state))
             except OSError:
-                if fd is not None:
-                    os.close(fd)
-                fd = None
-        _LOCK_DEPTH[0] += 1
+                pass
+        _STATE["fd"] = fd
+    _STATE["depth"] += 1
+
+
+def _leave_state() -> None:
+    _STATE["depth"] -= 1
+    if _STATE["depth"] == 0:
+        _unlock(_STATE["fd"])
+        _STATE["fd"] = None
+
+
+@contextlib.contextmanager
+def compile_lock(name: str):
+    """Held while one function's cache entries (:func:`lock_name`) are
+    compiled or loaded: an exclusive ``flock`` on :func:`lock_path`, so two
+    processes that need the same kernel at once (the workers of an
+    experiment starting their first trials) do not both compile it, nor
+    write its index at once: the second waits, then loads the first's from
+    the cache. Different functions compile at the same time in different
+    processes (two test workers, or two experiment workers on different
+    conditions). A kernel's lock is held while numba compiles the
+    non-inlined :func:`core` functions it calls, each under its own lock:
+    locks are taken in call order, so without recursion between functions
+    no two processes wait on each other. Re-entrant within a process (one
+    thread compiles at a time, as numba's own compiler lock has it);
+    without a writable cache folder, no lock."""
+    with _LOCK:
+        held = _HELD.get(name)
+        if held is None:
+            _enter_state()
+            held = _HELD[name] = [_flock(lock_path(name), fcntl.LOCK_EX), 0]
+        held[1] += 1
         try:
             yield
         finally:
-            _LOCK_DEPTH[0] -= 1
-            if fd is not None:
-                fcntl.flock(fd, fcntl.LOCK_UN)
-                os.close(fd)
+            held[1] -= 1
+            if held[1] == 0:
+                del _HELD[name]
+                _unlock(held[0])
+                _leave_state()
 
 
 def _converter(t):
@@ -312,9 +370,11 @@ def kernel(signature):
         state = {"ready": False}
         convert = [_converter(t) for t in signature.args]
 
+        name = lock_name(py)
+
         def ready():
             if not state["ready"]:
-                with compile_lock():
+                with compile_lock(name):
                     disp.compile(signature)
                 disp.disable_compile()
                 release_linking_module(disp.overloads[signature.args])
@@ -384,11 +444,32 @@ def core(func=None, *, inline: bool = True):
     tick is then as fast as one hand-written kernel, docs/performance.md
     "Performance"); False for the planar recursion and the fused tick's
     sensor path, which several kernels call (inlining them would multiply
-    the compile time)."""
+    the compile time; compiled once, under its own :func:`compile_lock`)."""
     def make(f):
-        return njit(cache=True, nogil=True,
+        disp = njit(cache=True, nogil=True,
                     inline="always" if inline else "never")(f)
+        return disp if inline else _locked(disp)
     return make if func is None else make(func)
+
+
+def _locked(disp):
+    """A non-inlined core function's dispatcher whose compilations take its
+    :func:`compile_lock`: numba compiles it for a kernel's argument types
+    (or loads it from the cache) while typing that kernel, and it has a
+    cache index of its own that several kernels' compilations share. An
+    inlined one is only ever inlined (numba compiles no code of its own
+    for it, and writes no cache entry)."""
+    compile_ = disp.compile
+    name = lock_name(disp.py_func)
+
+    def compile(sig):
+        args, _ = sigutils.normalize_signature(sig)
+        if tuple(args) in disp.overloads:
+            return compile_(sig)
+        with compile_lock(name):
+            return compile_(sig)
+    disp.compile = compile
+    return disp
 
 
 @core
