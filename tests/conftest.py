@@ -20,13 +20,6 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
-    # The modules with slow tests first, each module's tests together and in
-    # their order: with -n 2 the run then ends on quick tests on both workers
-    # instead of one worker alone on the last module's closed loops
-    # (docs/performance.md, "The test suite on two workers").
-    slow = {item.module.__name__ for item in items
-            if item.get_closest_marker("slow") is not None}
-    items.sort(key=lambda item: item.module.__name__ not in slow)
 
 
 @pytest.fixture(scope="module")
