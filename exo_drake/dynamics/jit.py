@@ -448,17 +448,18 @@ def core(func=None, *, inline: bool = True):
     def make(f):
         disp = njit(cache=True, nogil=True,
                     inline="always" if inline else "never")(f)
-        return disp if inline else _locked(disp)
+        return _locked(disp)
     return make if func is None else make(func)
 
 
 def _locked(disp):
-    """A non-inlined core function's dispatcher whose compilations take its
-    :func:`compile_lock`: numba compiles it for a kernel's argument types
-    (or loads it from the cache) while typing that kernel, and it has a
-    cache index of its own that several kernels' compilations share. An
-    inlined one is only ever inlined (numba compiles no code of its own
-    for it, and writes no cache entry)."""
+    """A core function's dispatcher whose compilations take its
+    :func:`compile_lock`: numba compiles a non-inlined one for a kernel's
+    argument types (or loads it from the cache) while typing that kernel,
+    into a cache index of its own that several kernels' compilations
+    share. An inlined one is inlined without a compilation of its own (no
+    cache entry, the wrapper not called); called from Python, it would
+    compile into the index its kernel shares (:func:`lock_name`)."""
     compile_ = disp.compile
     name = lock_name(disp.py_func)
 
