@@ -202,7 +202,6 @@ def test_two_processes_asking_at_once_compile_the_kernel_once(tmp_path):
 # holds it until its stdin has a line.
 _HOLD = """
 import sys
-import time
 sys.path.insert(0, sys.argv[1])
 from exo_drake.dynamics import jit
 with jit.compile_lock(sys.argv[2]):
