@@ -261,10 +261,10 @@ def test_a_kernel_waits_for_its_own_lock_and_no_other(tmp_path):
     assert (waited["hits"], waited["misses"]) == (1, 0)
 
 
-# Records every compile lock a process takes while it builds one kernel
-# that calls non-inlined core functions (the closed-chain QP's ankle terms:
-# ankle_terms_core calls chain_core and point_terms_core), with the locks
-# it already held.
+# Records every compile lock a process takes, with the locks it already
+# held, while it builds the whole-body model and calls the closed-chain QP's
+# ankle terms: kernels of the planar recursion, whose non-inlined core
+# functions (planar_flight_core, chain_core, point_terms_core) they call.
 _NESTED = """
 import contextlib, json
 import numpy as np

@@ -235,10 +235,9 @@ def lock_name(py_func) -> str:
             f"-{py_func.__code__.co_firstlineno}")
 
 
-def lock_path(name: str, cache: str | None = None) -> str:
-    """The file :func:`compile_lock` locks for ``name`` in ``cache``
-    (default ``CACHE_DIR``)."""
-    return os.path.join(cache or CACHE_DIR, "locks", name + ".lock")
+def lock_path(name: str) -> str:
+    """The file :func:`compile_lock` locks for ``name``."""
+    return os.path.join(CACHE_DIR, "locks", name + ".lock")
 
 
 def _flock(path: str, op: int) -> int | None:
@@ -369,7 +368,6 @@ def kernel(signature):
         disp = njit(cache=True, nogil=True)(py)
         state = {"ready": False}
         convert = [_converter(t) for t in signature.args]
-
         name = lock_name(py)
 
         def ready():
