@@ -6,6 +6,10 @@ compiled kernel (docs/performance.md, "A trial's peak memory: the log and
 the analysis").
 
     python benchmarks/trial_memory.py [--duration 65] [--out DIR]
+                                      [--kernels jit|aot]
+
+``--kernels aot`` (``$EXO_DRAKE_KERNELS``; built by ``exo-drake kernels
+build``): no numba among the imports, no kernel compiled or loaded by it.
 
 The phases are the real ones: the runner's functions are wrapped, not
 re-implemented. Memory does not depend on the machine's load.
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import tempfile
 
 
@@ -58,30 +63,15 @@ IMPORTS = [
 ]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration", type=float, default=65.0)
-    ap.add_argument("--out", help="run folder (default: a temporary one)")
-    args = ap.parse_args()
-    table = Table()
-    for name, modules in IMPORTS:
-        for m in modules:
-            importlib.import_module(m)
-        table.mark(name)
-
-    # Imported in the order measured above (the package's own modules
-    # last), so each group's memory is its own.
+def measure_kernel_loads(kernels: list[tuple[str, float]]) -> None:
+    """Record in ``kernels`` the VmRSS each numba kernel's load (or
+    compilation) adds, its linking module freed."""
     dispatcher = importlib.import_module("numba.core.dispatcher")
-    simulation = importlib.import_module("exo_drake.runs.simulation")
-    load_scenario = importlib.import_module(
-        "exo_drake.config.scenario").load_scenario
-
-    jit = importlib.import_module("exo_drake.dynamics.jit")
-    kernels: list[tuple[str, float]] = []
+    jit_numba = importlib.import_module("exo_drake.dynamics.jit_numba")
     pending: list[tuple[str, float]] = []
     depth = [0]
     compile_ = dispatcher.Dispatcher.compile
-    release = getattr(jit, "release_linking_module", None)
+    release = getattr(jit_numba, "release_linking_module", None)
 
     def compile_measured(self, sig):   # a kernel's load (or compilation)
         if depth[0] == 0:
@@ -103,7 +93,33 @@ def main() -> None:
 
     dispatcher.Dispatcher.compile = compile_measured
     if release is not None:
-        jit.release_linking_module = release_measured
+        jit_numba.release_linking_module = release_measured
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=65.0)
+    ap.add_argument("--out", help="run folder (default: a temporary one)")
+    ap.add_argument("--kernels", choices=("jit", "aot"), default="jit",
+                    help="numba's kernels, or the ahead-of-time module")
+    args = ap.parse_args()
+    os.environ["EXO_DRAKE_KERNELS"] = args.kernels
+    table = Table()
+    for name, modules in IMPORTS:
+        if name == "numba" and args.kernels == "aot":
+            continue
+        for m in modules:
+            importlib.import_module(m)
+        table.mark(name)
+
+    # Imported in the order measured above (the package's own modules
+    # last), so each group's memory is its own.
+    simulation = importlib.import_module("exo_drake.runs.simulation")
+    load_scenario = importlib.import_module(
+        "exo_drake.config.scenario").load_scenario
+    kernels: list[tuple[str, float]] = []
+    if args.kernels == "jit":      # (aot: loaded with the package's modules)
+        measure_kernel_loads(kernels)
 
     def wrap(name, label):
         f = getattr(simulation, name)
@@ -126,9 +142,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         simulation.run_simulation(scenario, out_dir=args.out or f"{tmp}/run")
     table.mark("end")
-    print("\nkernels loaded or compiled"
-          + (", linking module freed" if release is not None else "")
-          + " (VmRSS added):")
+    if args.kernels == "aot":
+        return
+    print("\nkernels loaded or compiled, linking module freed (VmRSS added):")
     for name, mb in kernels:
         print(f"  {mb:6.1f} MB  {name}")
     print(f"  {sum(mb for _, mb in kernels):6.1f} MB  in all")

@@ -10,7 +10,7 @@ chirp of the left leg, ``--duration`` s long) and pickles ``run_task`` with
 it, as Dask sends them. A fresh process unpickles both -- the worker's
 imports, timed -- and runs the task (simulation, run folder, per-trial
 result), then reports its peak resident memory (``VmHWM``,
-:func:`exo_drake.runs.bench.peak_rss_mb`, read after the task) and which
+:func:`exo_drake.runs.probes.peak_rss_mb`, read after the task) and which
 of the analysis stack's modules it holds. The fresh process's main module
 is this file, whose top level imports only the standard library, as the
 ``exo-drake`` entry point's does for a spawned worker.
@@ -40,7 +40,7 @@ def _child(blob: str) -> None:
     out = fn(task)
     wall = time.perf_counter() - t0 - imports_s
     loaded = sorted(set(sys.modules) & set(ANALYSIS))
-    from exo_drake.runs.bench import peak_rss_mb  # noqa: PLC0415 (after the task: not the worker's)
+    from exo_drake.runs.probes import peak_rss_mb  # noqa: PLC0415 (after the task: not the worker's)
     print(json.dumps({"task": out.key, "status": out.status,
                       "error": out.error, "imports_s": imports_s,
                       "task_s": wall, "realtime_factor": out.realtime_factor,

@@ -2,6 +2,10 @@ import fcntl
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # before anything imports matplotlib
+# The suite compiles its kernels with numba (its processes too), whatever
+# ahead-of-time module this machine has built (tests/test_aot.py builds its
+# own and loads it in processes of its own).
+os.environ["EXO_DRAKE_KERNELS"] = "jit"
 
 import numpy as np
 import pytest

@@ -24,10 +24,15 @@ def test_bench_quick_writes_the_schema(tmp_path, capsys):
     assert set(data) == {*TICK_KEYS, "speedup_vs_rebuilt", "realtime_factor",
                          "wecc_vs_bare_plant", "peak_rss_mb", "machine",
                          "worker_start_s", "protocol_projected_min",
-                         "paper_protocol_projected_min"}
+                         "paper_protocol_projected_min",
+                         "peak_rss_mb_by_kernels", "aot_build_s"}
     # --quick: the start with the kernel cache only (the cold one compiles
-    # every kernel, about a minute)
+    # every kernel, about a minute; the ahead-of-time module takes two)
     assert data["worker_start_s"]["cold"] is None
+    assert data["worker_start_s"]["aot"] is None
+    assert data["aot_build_s"] is None
+    assert data["peak_rss_mb_by_kernels"]["aot"] is None
+    assert data["peak_rss_mb"] == data["peak_rss_mb_by_kernels"]["jit"]
     assert data["worker_start_s"]["warm"] > 0
     assert data["protocol_projected_min"] > 0
     # the paper's protocol alone: the same measurements, fewer trials
@@ -89,11 +94,11 @@ def test_a_trials_peak_memory_is_its_own_not_its_parents():
     # resident here, a child reading getrusage's ru_maxrss reports >= 1.5 GB
     # (Linux keeps the replaced image's peak across exec); peak_rss_mb()
     # reads the child's own high-water mark: the interpreter with
-    # exo_drake.runs.bench imported, measured ~300 MB, far below 1 GB.
+    # exo_drake.runs.probes imported, measured ~300 MB, far below 1 GB.
     held = bytearray(1536 * 1024 * 1024)
     held[::4096] = b"\x01" * len(held[::4096])    # touch every page
     code = ("import resource, json\n"
-            "from exo_drake.runs.bench import peak_rss_mb\n"
+            "from exo_drake.runs.probes import peak_rss_mb\n"
             "print(json.dumps([peak_rss_mb(), resource.getrusage("
             "resource.RUSAGE_SELF).ru_maxrss / 1024]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True,

@@ -71,8 +71,9 @@ def test_help_of_every_command_imports_no_drake_or_numba():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    # 14 commands: the paper's 10, export, x2-bridge, sim-x2-can and keygen
-    assert r.stdout.strip().splitlines()[-1] == "HEAVY [] 14"
+    # 15 commands: the paper's 10, export, x2-bridge, sim-x2-can, keygen and
+    # kernels
+    assert r.stdout.strip().splitlines()[-1] == "HEAVY [] 15"
 
 
 # -- a field given twice ------------------------------------------------------------

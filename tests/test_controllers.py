@@ -16,6 +16,7 @@ from exo_drake.control.blocks import (acceleration, estimate_conditioning,
                                       estimator, friction, gait_state_machine,
                                       haptic_reference, qp_problem)
 from exo_drake.control.fused import wecc as wecc_tick
+from exo_drake.dynamics.jit_numba import to_numba
 from exo_drake.control.factory import (ControllerConfig, ControllerConfigError,
                                        EstimatorOptions,
                                        load_controller_config, make_controller)
@@ -191,7 +192,7 @@ def test_block_configs_are_the_struct_types_the_kernels_take(params, wbd):
     cfg = wecc_tick.WeccConfig.from_params(
         params, ControllerConfig(mode="haptic", estimator=EstimatorOptions(
             inertia="measured")), dynamics=wbd)
-    assert numba.typeof(cfg) == wecc_tick.WECC_T
+    assert numba.typeof(cfg) == to_numba(wecc_tick.WECC_T)
     for value, declared in (
             (cfg.gait, gait_state_machine.GAIT_T),
             (cfg.acceleration, acceleration.ACCEL_T),
@@ -200,7 +201,7 @@ def test_block_configs_are_the_struct_types_the_kernels_take(params, wbd):
             (cfg.friction, friction.FRICTION_T),
             (cfg.qp, qp_problem.QP_T),
             (cfg.haptic, haptic_reference.HAPTIC_T)):
-        assert numba.typeof(value) == declared, type(value).__name__
+        assert numba.typeof(value) == to_numba(declared), type(value).__name__
 
 
 def _calls_of(code, fn) -> int:

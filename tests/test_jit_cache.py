@@ -50,7 +50,9 @@ def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
     assert _jit.source_hash(copy) == h2
     sources = {p.relative_to(copy).as_posix()
                for p in _jit.kernel_sources(copy)}
-    assert {"dynamics/jit.py", "control/blocks/qp_problem.py",
+    assert {"dynamics/jit.py", "dynamics/jit_numba.py",
+            "dynamics/aot_compile.py",
+            "control/blocks/qp_problem.py",
             "control/fused/wecc.py", "config/params.py", "ports.py"} <= sources
     assert "cli/main.py" not in sources
     assert "runs/simulation.py" not in sources

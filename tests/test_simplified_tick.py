@@ -13,6 +13,7 @@ from exo_drake.control.factory import (ControllerConfig, make_controller,
                                        make_simplified_controller,
                                        make_wecc_controller)
 from exo_drake.control.blocks.simplified import SIMPLIFIED_T
+from exo_drake.dynamics.jit_numba import to_numba
 from exo_drake.control.fused.simplified import (SIMPLIFIED_TICK_T,
                                                 SimplifiedTickConfig)
 from exo_drake.dynamics.simplified import (LEG_MODELS_T, SimplifiedDynamics,
@@ -121,9 +122,9 @@ def test_configs_are_the_struct_types_the_kernels_take(params):
     # configs made from the parameters must be exactly the declared types.
     cfg = SimplifiedTickConfig.from_params(params, ControllerConfig(
         kind="simplified", mode="haptic", haptic_filter_order=2))
-    assert numba.typeof(cfg) == SIMPLIFIED_TICK_T
-    assert numba.typeof(cfg.control) == SIMPLIFIED_T
-    assert numba.typeof(cfg.control.legs) == LEG_MODELS_T
+    assert numba.typeof(cfg) == to_numba(SIMPLIFIED_TICK_T)
+    assert numba.typeof(cfg.control) == to_numba(SIMPLIFIED_T)
+    assert numba.typeof(cfg.control.legs) == to_numba(LEG_MODELS_T)
 
 
 @pytest.mark.parametrize("make", [make_simplified_controller,

@@ -47,6 +47,10 @@ HELP = {
     "replay": "replay an LCM log (exo_status/exo_command) through the "
               "controller offline: estimated interaction torques, metrics "
               "and plots",
+    "kernels": "compile the numeric kernels ahead of time into one module "
+               "(once per state of the sources), so simulations and "
+               "experiment workers load them without numba; or show which "
+               "kind a process would use",
     "keygen": "write a new key file for authenticating the LCM messages "
               "between the controller and the robot side (mode 0600)",
     "bench": "benchmark the controller ticks, the closed-loop real-time "
@@ -387,6 +391,16 @@ def replay(p: argparse.ArgumentParser) -> None:
                    help="status watchdog of the replayed controller "
                         "(default 3 control periods)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+def kernels(p: argparse.ArgumentParser) -> None:
+    p.add_argument("action", choices=("build", "status"),
+                   help="build: compile the module unless it exists (about "
+                        "2 min); status: where it is and which kernels "
+                        "($EXO_DRAKE_KERNELS: auto, jit or aot) a process "
+                        "runs")
+    p.add_argument("--force", action="store_true",
+                   help="build again even if the module exists")
 
 
 def keygen(p: argparse.ArgumentParser) -> None:

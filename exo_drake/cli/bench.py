@@ -7,8 +7,11 @@ frozen: ``wecc_tick_us`` (the fused WECC tick), ``rebuilt_qp_tick_us`` (the
 QP rebuilt as a ``MathematicalProgram`` every tick), ``simplified_tick_us``
 (the fused simplified tick), and the multi-system WECC Diagram. Beside them:
 ``worker_start_s`` (a new process importing the package and building the
-protocol's closed loops, with the kernel cache and, not with ``--quick``,
-with an empty one), ``protocol_projected_min`` (``exo-drake experiment
+protocol's closed loops, with numba's kernel cache and, not with
+``--quick``, with an empty one and with the kernels compiled ahead of
+time), ``peak_rss_mb`` (a 65 s trial's; not with ``--quick``, with the
+ahead-of-time kernels, built first unless they exist: ``aot_build_s``,
+and ``peak_rss_mb_by_kernels``), ``protocol_projected_min`` (``exo-drake experiment
 all`` projected from one ``--sim-duration`` trial of each condition and one
 chirp, :mod:`exo_drake.experiments.protocol.projection`) and
 ``paper_protocol_projected_min`` (the paper's protocol alone, its five
@@ -69,9 +72,21 @@ def format_table(result: dict, details: dict) -> str:
              + " (the median round shown)",
              f"  peak RSS of a {details['rss_duration']:g} s trial incl. its "
              f"log: {result['peak_rss_mb']:.0f} MB"]
+    peaks = result["peak_rss_mb_by_kernels"]
+    lines.append("    by kernels: " + ", ".join(
+        f"{label} " + ("skipped (--quick)" if peaks[kind] is None
+                       else f"{peaks[kind]:.0f} MB")
+        for kind, label in (("aot", "ahead of time (no numba)"),
+                            ("jit", "numba"))))
+    build = details["aot_build"]
+    lines.append("  the kernels compiled ahead of time: " + (
+        "skipped (--quick)" if build is None else
+        f"built in {build['seconds']:.0f} s ({build['kernels']} kernels)"
+        if build["built"] else "already built for these sources"))
     start = details["worker_start"]
-    for kind, label in (("warm", "kernels in the cache"),
-                        ("cold", "empty cache, every kernel compiled")):
+    for kind, label in (("warm", "numba, kernels in the cache"),
+                        ("cold", "numba, empty cache, every kernel compiled"),
+                        ("aot", "ahead-of-time kernels")):
         s = start[kind]
         lines.append(f"  a new worker's start, {label}: " + (
             "skipped (--quick)" if s is None else
@@ -114,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
 
     result, details = run_bench(params, ticks=ticks, sim_duration=sim,
                                 rss_duration=rss, rounds=rounds,
-                                cold_start=not quick, log=log)
+                                cold_start=not quick, aot_kernels=not quick,
+                                log=log)
     details["protocol"] = project_protocol(
         trial_duration=sim, chirp_period=min(max(sim, 1.0), 60.0), log=log)
     result["protocol_projected_min"] = details["protocol"]["projected_s"] / 60

@@ -27,6 +27,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from exo_drake.cli import arguments  # noqa: E402  (after the thread count)
+from exo_drake.dynamics import KernelModeError  # noqa: E402
 
 # command -> its module in cli/ (the flags: arguments.<module>)
 SUBCOMMANDS = {
@@ -39,6 +40,7 @@ SUBCOMMANDS = {
     "sim-hardware": "sim_hardware",
     "replay": "replay",
     "keygen": "keygen",
+    "kernels": "kernels",
     "export": "export",
     "bench": "bench",
     "dynamics": "dynamics",
@@ -76,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         # handles it itself and keeps its log)
         print(f"exo-drake {args.command}: interrupted", file=sys.stderr)
         return 130
+    except KernelModeError as e:   # $EXO_DRAKE_KERNELS, read at import
+        raise SystemExit(f"exo-drake {args.command}: error: {e}") from None
     except OSError as e:  # a file-system error no command anticipated
         where = f"{e.filename}: " if e.filename else ""
         raise SystemExit(f"exo-drake {args.command}: error: {where}"

@@ -1,12 +1,18 @@
-"""Compiled numeric kernels (numba) for the per-tick hot paths.
+"""Compiled numeric kernels for the per-tick hot paths.
 
-Explicit signatures, compiled at the first call and cached on disk; the
-systems call them once at construction, so a control loop never waits for a
-compilation. Inputs are read-only arrays of any layout (``R1``, ``R2``),
-outputs fresh C-contiguous arrays (``C1``..``C3``); a block's configuration
-is a ``NamedTuple`` typed by :func:`record` (one native struct). Each kernel
-is tested against the NumPy expression or the Drake model; what a call
-costs: docs/history.md.
+Explicit signatures; compiled by numba at the first call and cached on disk
+(``jit``), or compiled ahead of time into one extension module per state of
+the sources (``aot``, :mod:`exo_drake.dynamics.aot`), which a process loads
+without importing numba. ``$EXO_DRAKE_KERNELS`` picks: ``auto`` (the
+default: the ahead-of-time module when it has been built, else numba),
+``jit`` or ``aot``. The systems call the kernels once at construction, so a
+control loop never waits for a compilation. Inputs are read-only arrays of
+any layout (``R1``, ``R2``), outputs fresh C-contiguous arrays
+(``C1``..``C3``); a block's configuration is a ``NamedTuple`` typed by
+:func:`record` (one native struct). The types here describe numba's types
+without importing numba (:mod:`exo_drake.dynamics.jit_numba` makes them).
+Each kernel is tested against the NumPy expression or the Drake model; what
+a call costs: docs/history.md.
 """
 
 from __future__ import annotations
@@ -15,34 +21,94 @@ import contextlib
 import fcntl
 import functools
 import hashlib
+import importlib.machinery
+import importlib.metadata
+import importlib.util
 import math
 import os
 import re
 import shutil
 import threading
+from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
-import llvmlite
-import numba
 import numpy as np
-from numba import njit, types
-from numba.core import sigutils
-from numba.core.caching import CacheImpl, _CacheLocator
 
-F8 = types.float64
-B1 = types.boolean
-I8 = types.int64
-R1 = types.Array(F8, 1, "A", readonly=True)
-R2 = types.Array(F8, 2, "A", readonly=True)
-I1 = types.Array(types.int64, 1, "A", readonly=True)
-C1 = types.Array(F8, 1, "C")
-C2 = types.Array(F8, 2, "C")
-C3 = types.Array(F8, 3, "C")
-Tuple = types.Tuple
+from exo_drake.dynamics import KernelModeError
+
+
+class KernelType:
+    """A numba type, described (numba makes it only where it compiles):
+    called with argument types, a :class:`Signature`."""
+
+    def __call__(self, *args: "KernelType") -> "Signature":
+        return Signature(self, tuple(args))
+
+
+@dataclass(frozen=True)
+class Scalar(KernelType):
+    """float64, boolean, int64, or none (a kernel without a result)."""
+    name: str
+
+
+@dataclass(frozen=True)
+class ArrayType(KernelType):
+    dtype: Scalar
+    ndim: int
+    layout: str                 # "C" or "A"
+    readonly: bool = False
+
+
+@dataclass(frozen=True)
+class TupleType(KernelType):
+    items: tuple
+
+
+@dataclass(frozen=True)
+class RecordType(KernelType):
+    """A ``typing.NamedTuple`` class and its fields' types (:func:`record`)."""
+    cls: type
+    fields: tuple
+
+
+@dataclass(frozen=True)
+class Signature:
+    return_type: KernelType
+    args: tuple
+
+
+def _array(dtype: Scalar, ndim: int, layout: str,
+           readonly: bool = False) -> ArrayType:
+    return ArrayType(dtype, ndim, layout, readonly)
+
+
+F8 = Scalar("float64")
+B1 = Scalar("boolean")
+I8 = Scalar("int64")
+R1 = ArrayType(F8, 1, "A", readonly=True)
+R2 = ArrayType(F8, 2, "A", readonly=True)
+I1 = ArrayType(I8, 1, "A", readonly=True)
+C1 = ArrayType(F8, 1, "C")
+C2 = ArrayType(F8, 2, "C")
+C3 = ArrayType(F8, 3, "C")
+# The part of numba's ``types`` the kernels' modules use.
+types = SimpleNamespace(Array=_array, float64=F8, boolean=B1, int64=I8,
+                        void=Scalar("none"))
+
+
+def Tuple(items) -> TupleType:
+    """A tuple of the given types (numba's ``types.Tuple``)."""
+    return TupleType(tuple(items))
+
+
+def UniTuple(item: KernelType, count: int) -> TupleType:
+    return TupleType((item,) * count)
+
+
 __all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
            "UniTuple", "all_finite", "config_array", "core", "kernel", "record",
            "sumsq", "types"]
-UniTuple = types.UniTuple
 
 
 _IMPORT = re.compile(rb"^\s*(?:from|import)\s+exo_drake\.([\w.]+)", re.M)
@@ -53,17 +119,23 @@ _USES_JIT = re.compile(rb"exo_drake\.dynamics\.jit\b"
 _DEFINES = re.compile(rb"^\s*@(?:kernel|core)\b|\b(?:kernel|core)\(", re.M)
 
 
+# How the kernels are compiled (numba's options, the ahead-of-time build).
+COMPILER_MODULES = ("dynamics/jit.py", "dynamics/jit_numba.py",
+                    "dynamics/aot_compile.py")
+
+
 def kernel_sources(root: Path) -> list[Path]:
-    """The modules compiled code can depend on: this one, every module that
-    defines a :func:`kernel` or a :func:`core` function with it and, with
-    them, every package module they import, transitively (numba freezes
+    """The modules compiled code can depend on: these three (how it is
+    compiled), every module that defines a :func:`kernel` or a :func:`core`
+    function with it and, with them, every package module they import,
+    transitively (numba freezes
     the globals a kernel reads, constants of other modules included). A
     module that only uses a helper of this one (``config_array`` in the
     LCM status decoder) is not one of them unless a kernel's module
     imports it."""
     files = {f.relative_to(root): f.read_bytes() for f in root.rglob("*.py")}
     todo = [r for r, b in files.items()
-            if r.as_posix() == "dynamics/jit.py"
+            if r.as_posix() in COMPILER_MODULES
             or (_USES_JIT.search(b) and _DEFINES.search(b))]
     seen = set(todo)
     while todo:
@@ -99,8 +171,10 @@ ROOT = Path(__file__).resolve().parents[1]   # the exo_drake package
 def toolchain() -> str:
     """The compiler's versions a cached kernel depends on besides its
     sources (numba, its LLVM binding, NumPy's ABI); Python's version is in
-    numba's file names."""
-    return (f"numba-{numba.__version__}_llvmlite-{llvmlite.__version__}"
+    numba's file names. Read from the installed packages' metadata, so a
+    process that loads the ahead-of-time kernels does not import numba."""
+    return (f"numba-{importlib.metadata.version('numba')}"
+            f"_llvmlite-{importlib.metadata.version('llvmlite')}"
             f"_numpy-{np.__version__}")
 
 
@@ -169,57 +243,6 @@ def prune_states(base: str, current: str, keep: int = KEEP_STATES) -> list[str]:
         deleted.append(d)
     return deleted
 
-
-@functools.lru_cache(maxsize=None)
-def _file_hash(path: str) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-class ContentCacheLocator(_CacheLocator):
-    """numba's on-disk cache locator for the kernels of this package, keyed
-    by content alone. numba's own locators put a module's cache in a folder
-    named by a hash of the module's absolute directory (and older numba
-    versions checked it by the file's modification time), so every checkout
-    of the same sources -- a fresh clone, a worktree, a copy a Dask worker
-    imports -- compiled every kernel again (about 1 min per process,
-    docs/performance.md). Here the folder is ``CACHE_DIR`` (the hash of
-    every module compiled code can depend on, and the compiler's versions)
-    plus the module's path inside the package; the index is stamped with a
-    hash of the module's bytes; entries are keyed by numba as before (the
-    function's name and first line, its bytecode, the signature, the
-    target CPU). Registered first in numba's list of locators when this
-    module is imported; it claims only files inside the package."""
-
-    def __init__(self, py_func, py_file: str, rel: Path):
-        self._py_file = py_file
-        self._lineno = py_func.__code__.co_firstlineno
-        self._cache_path = os.path.join(CACHE_DIR, *rel.parent.parts)
-
-    def get_cache_path(self) -> str:
-        return self._cache_path
-
-    def get_source_stamp(self) -> str:
-        return _file_hash(self._py_file)
-
-    def get_disambiguator(self) -> str:
-        return str(self._lineno)
-
-    @classmethod
-    def from_function(cls, py_func, py_file):
-        try:
-            rel = Path(py_file).resolve().relative_to(ROOT)
-        except (OSError, ValueError):
-            return None                   # not this package's: numba's own
-        self = cls(py_func, py_file, rel)
-        try:
-            self.ensure_cache_path()
-        except OSError:
-            return None                   # not writable: numba's own
-        return self
-
-
-if ContentCacheLocator not in CacheImpl._locator_classes:
-    CacheImpl._locator_classes.insert(0, ContentCacheLocator)
 
 _LOCK = threading.RLock()
 _HELD: dict[str, list] = {}     # lock name -> [its fd (or None), depth]
@@ -320,69 +343,123 @@ def compile_lock(name: str):
                 _leave_state()
 
 
-def _converter(t):
-    """How a Python caller's argument becomes numba type ``t``: arrays of
-    the dtype (lists, ints, writable or read-only arrays), floats, ints,
+# -- which compiled code a process runs -------------------------------------
+KERNELS_ENV = "EXO_DRAKE_KERNELS"
+MODES = ("auto", "jit", "aot")
+AOT_MODULE = "exo_drake_kernels"
+
+
+def aot_path() -> str:
+    """The ahead-of-time module of this state of the sources
+    (:mod:`exo_drake.dynamics.aot` builds it): in :data:`CACHE_DIR`, so it
+    follows the sources and the compiler's versions like numba's cache, and
+    old states are pruned with it."""
+    return os.path.join(CACHE_DIR, "aot",
+                        AOT_MODULE + importlib.machinery.EXTENSION_SUFFIXES[0])
+
+
+def aot_name(name: str) -> str:
+    """The exported name of the kernel :func:`lock_name` ``name`` in the
+    ahead-of-time module (short: numba's ahead-of-time compiler failed to
+    type an inlined function under some long export names)."""
+    return "k" + hashlib.sha256(name.encode()).hexdigest()[:16]
+
+
+def kernel_mode(value: str | None = None) -> str:
+    """``jit`` or ``aot`` for ``$EXO_DRAKE_KERNELS`` (``value``): ``auto``
+    is ``aot`` when this state's module has been built."""
+    mode = (os.environ.get(KERNELS_ENV, "") if value is None else value) \
+        or "auto"
+    if mode not in MODES:
+        raise KernelModeError(f"{KERNELS_ENV}={mode!r}: must be one of "
+                              f"{', '.join(MODES)}")
+    built = os.path.exists(aot_path())
+    if mode == "aot" and not built:
+        raise KernelModeError(
+            f"{KERNELS_ENV}=aot: no ahead-of-time kernels for this state of "
+            f"the sources ({aot_path()}); build them with "
+            "`exo-drake kernels build`")
+    return "aot" if mode == "aot" or (mode == "auto" and built) else "jit"
+
+
+def _load_aot():
+    """The ahead-of-time module, loaded from :func:`aot_path` (touching the
+    state, so :func:`prune_states` counts it as used)."""
+    path = aot_path()
+    loader = importlib.machinery.ExtensionFileLoader(AOT_MODULE, path)
+    spec = importlib.util.spec_from_file_location(AOT_MODULE, path,
+                                                  loader=loader)
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    _enter_state()
+    _leave_state()
+    return module
+
+
+MODE = kernel_mode()
+if MODE == "aot":
+    _AOT = _load_aot()
+    _numba = None
+else:
+    _AOT = None
+    from exo_drake.dynamics import jit_numba as _numba   # noqa: E402
+
+# Every kernel of the modules imported so far: (lock name, Python
+# function, signature) -- what the ahead-of-time build compiles.
+KERNELS: list[tuple[str, object, Signature]] = []
+
+
+def _converter(t: KernelType):
+    """How a Python caller's argument becomes type ``t``: arrays of the
+    dtype (lists, ints, writable or read-only arrays), floats, ints,
     booleans; anything else (a configuration struct) as it is."""
-    if isinstance(t, types.Array):
-        dtype = np.dtype(str(t.dtype))
-        return lambda x: x if (isinstance(x, np.ndarray) and x.dtype == dtype) \
-            else np.asarray(x, dtype=dtype)
-    if isinstance(t, types.Boolean):
-        return bool
-    if isinstance(t, types.Integer):
-        return int
-    if isinstance(t, types.Float):
-        return float
-    return None
+    if isinstance(t, ArrayType):
+        dtype = np.dtype(t.dtype.name)
+
+        def array(x):
+            if not (isinstance(x, np.ndarray) and x.dtype == dtype):
+                x = np.asarray(x, dtype=dtype)
+            if x.ndim != t.ndim:    # the ahead-of-time module would not check
+                raise TypeError(f"a kernel's argument has {x.ndim} "
+                                f"dimensions, not {t.ndim}")
+            return x
+        return array
+    return {"boolean": bool, "int64": int, "float64": float}.get(
+        getattr(t, "name", None))
 
 
-def release_linking_module(cres) -> None:
-    """Free the LLVM module numba keeps beside a compiled function's machine
-    code so that other compiled code can link (inline) it: the library's
-    bitcode, parsed back into LLVM IR when the function is loaded from the
-    cache (``CodeLibrary._shared_module``). For the 11 kernels of a default
-    trial that IR is 13 MB of resident memory (1.5 MB of bitcode, 1.1 MB of
-    it the fused WECC tick's two kernels; docs/performance.md, "A trial's
-    peak memory: the log and the analysis"). Only for a :func:`kernel`: a
-    dispatcher of its own, called from Python alone (compiled code calls
-    the :func:`core` function, a different dispatcher) and closed to
-    compilation after its one signature, so nothing links against it
-    again; its machine code and entry point stay as they are."""
-    lib = cres.library
-    if getattr(lib, "_shared_module", None) is not None:
-        lib._shared_module = None
-
-
-def kernel(signature):
-    """A kernel called from Python: ``numba.njit`` (on-disk cache, no GIL)
-    compiled for exactly ``signature`` at its first call -- not at import,
-    so a process compiles (or loads from numba's cache) only the kernels it
-    uses -- and never for other argument types: a Python caller's arguments
-    are converted to the signature's (:func:`_converter`). Decorates a
-    function, or registers a :func:`core` function in one line
+def kernel(signature: Signature):
+    """A kernel called from Python, for exactly ``signature``: a Python
+    caller's arguments are converted to its types (:func:`_converter`).
+    With numba (``jit``), ``numba.njit`` (on-disk cache, no GIL) compiled
+    at its first call -- not at import, so a process compiles (or loads
+    from numba's cache) only the kernels it uses -- and never for other
+    argument types; ahead of time (``aot``), the module's function.
+    Decorates a function, or registers a :func:`core` function in one line
     (``torque_limit = kernel(C1(R1, F8, F8))(torque_limit_core)``: the
     kernel is the core function itself, compiled for ``signature``)."""
     def decorate(func):
         py = getattr(func, "py_func", func)      # a core function's Python
-        disp = njit(cache=True, nogil=True)(py)
-        state = {"ready": False}
-        convert = [_converter(t) for t in signature.args]
         name = lock_name(py)
-
-        def ready():
-            if not state["ready"]:
-                with compile_lock(name):
-                    disp.compile(signature)
-                disp.disable_compile()
-                release_linking_module(disp.overloads[signature.args])
-                state["ready"] = True
+        KERNELS.append((name, py, signature))
+        convert = [_converter(t) for t in signature.args]
+        if _AOT is not None:
+            fn = getattr(_AOT, aot_name(name), None)
+            if fn is None:
+                raise RuntimeError(
+                    f"{name}: not in the ahead-of-time kernels {aot_path()} "
+                    "(rebuild them: `exo-drake kernels build`)")
+            disp, entry_point = None, (lambda: fn)
+        else:
+            disp, entry_point = _numba.kernel_entry(py, signature, name)
 
         @functools.wraps(py)
         def call(*args):
-            ready()
-            return disp(*(c(a) if c is not None else a
-                          for c, a in zip(convert, args)))
+            fn = entry_point()
+            if disp is not None:
+                fn = disp        # numba checks the converted arguments' types
+            return fn(*(c(a) if c is not None else a
+                        for c, a in zip(convert, args)))
 
         def entry():
             """The compiled function without numba's type dispatch (about
@@ -390,8 +467,7 @@ def kernel(signature):
             for per-tick callers that pass exactly the signature's types
             (float64 arrays of the declared dimensions; nothing is
             checked)."""
-            ready()
-            return disp.overloads[signature.args].entry_point
+            return entry_point()
 
         call.dispatcher = disp
         call.entry = entry
@@ -402,11 +478,11 @@ def kernel(signature):
 _SCALARS = {"float": F8, "bool": B1, "int": I8}
 
 
-def record(cls, **fields):
-    """The numba type of the ``typing.NamedTuple`` class ``cls``. Fields
+def record(cls, **fields) -> RecordType:
+    """The type of the ``typing.NamedTuple`` class ``cls``. Fields
     annotated ``float`` / ``bool`` / ``int`` are float64 / boolean / int64;
     the others are given in ``fields``: an int = a float array of that
-    dimension, or a numba type (e.g. the :func:`record` of a nested
+    dimension, or a type (e.g. the :func:`record` of a nested
     configuration). Arrays are C-contiguous: make them with
     :func:`config_array` (numba does not convert the members of a
     struct)."""
@@ -414,7 +490,7 @@ def record(cls, **fields):
     for name, ann in cls.__annotations__.items():
         if name in fields:
             f = fields[name]
-            out.append(types.Array(F8, f, "C") if isinstance(f, int) else f)
+            out.append(ArrayType(F8, f, "C") if isinstance(f, int) else f)
             continue
         key = (ann if isinstance(ann, str)
                else getattr(ann, "__forward_arg__", None)
@@ -423,9 +499,7 @@ def record(cls, **fields):
             raise TypeError(f"{cls.__name__}.{name}: annotate float, bool "
                             "or int, or give its type in fields")
         out.append(_SCALARS[key])
-    if all(t == out[0] for t in out):  # as numba.typeof types it
-        return types.NamedUniTuple(out[0], len(out), cls)
-    return types.NamedTuple(out, cls)
+    return RecordType(cls, tuple(out))
 
 
 def config_array(x, dtype=float) -> np.ndarray:
@@ -437,38 +511,20 @@ def config_array(x, dtype=float) -> np.ndarray:
 
 def core(func=None, *, inline: bool = True):
     """A generic ``numba.njit`` function, compiled for the argument types of
-    the kernels that call it (not meant to be called from Python).
-    ``inline``: numba inlines it into its callers (the fused controller
-    tick is then as fast as one hand-written kernel, docs/performance.md
-    "Performance"); False for the planar recursion and the fused tick's
-    sensor path, which several kernels call (inlining them would multiply
-    the compile time; compiled once, under its own :func:`compile_lock`)."""
+    the kernels that call it (not meant to be called from Python; with the
+    ahead-of-time kernels it stays the Python function, compiled only into
+    the module). ``inline``: numba inlines it into its callers (the fused
+    controller tick is then as fast as one hand-written kernel,
+    docs/performance.md "Performance"); False for the planar recursion and
+    the fused tick's sensor path, which several kernels call (inlining them
+    would multiply the compile time; compiled once, under its own
+    :func:`compile_lock`)."""
     def make(f):
-        disp = njit(cache=True, nogil=True,
-                    inline="always" if inline else "never")(f)
-        return _locked(disp)
+        if _numba is None:
+            f.py_func = f
+            return f
+        return _numba.core_dispatcher(f, inline)
     return make if func is None else make(func)
-
-
-def _locked(disp):
-    """A core function's dispatcher whose compilations take its
-    :func:`compile_lock`: numba compiles a non-inlined one for a kernel's
-    argument types (or loads it from the cache) while typing that kernel,
-    into a cache index of its own that several kernels' compilations
-    share. An inlined one is inlined without a compilation of its own (no
-    cache entry, the wrapper not called); called from Python, it would
-    compile into the index its kernel shares (:func:`lock_name`)."""
-    compile_ = disp.compile
-    name = lock_name(disp.py_func)
-
-    def compile(sig):
-        args, _ = sigutils.normalize_signature(sig)
-        if tuple(args) in disp.overloads:
-            return compile_(sig)
-        with compile_lock(name):
-            return compile_(sig)
-    disp.compile = compile
-    return disp
 
 
 @core

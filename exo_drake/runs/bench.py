@@ -16,7 +16,6 @@ import json
 import math
 import os
 import platform
-import resource
 import subprocess
 import sys
 import tempfile
@@ -25,17 +24,17 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import NamedTuple
 
 import numpy as np
-from numba.core import event
 from pydrake.systems.analysis import Simulator
 
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
 from exo_drake.control.factory import (ControllerConfig,
                                        make_simplified_controller,
                                        make_wecc_controller)
+from exo_drake.dynamics import aot, jit
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
 from exo_drake.ports import LOAD_CELL_PORTS, GaitState
-from exo_drake.runs.simulation import build_simulation, run_simulation
+from exo_drake.runs.simulation import run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.bare_plant import make_bare_plant
 from exo_drake.station.gait_design import load_gait_design
@@ -234,89 +233,55 @@ def machine_description() -> str:
             f"{platform.system()} {platform.release()}")
 
 
+def _probe(args: list[str], *, kernels: str | None, timeout: float,
+           cache_dir: str | None = None) -> dict:
+    """The last JSON line of ``python -m exo_drake.runs.probes ARGS`` in a
+    fresh process, with ``$EXO_DRAKE_KERNELS`` = ``kernels`` (None: as this
+    process has it) and ``$NUMBA_CACHE_DIR`` = ``cache_dir`` (None: as
+    this process has it)."""
+    env = dict(os.environ)
+    if kernels is not None:
+        env[jit.KERNELS_ENV] = kernels
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    res = subprocess.run([sys.executable, "-m", "exo_drake.runs.probes",
+                          *args], capture_output=True, text=True,
+                         timeout=timeout, check=False, env=env)
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(args[:1])} probe failed:\n"
+                           f"{res.stderr[-2000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def peak_rss_of_trial(duration: float, *, out_dir: str | None = None,
+                      kernels: str | None = None,
                       timeout: float = 3600.0) -> float:
     """Peak resident memory [MB] of a fresh process that simulates the
     default scenario for ``duration`` s and writes its run folder (log
-    included) -- :func:`_rss_main` in a subprocess."""
+    included), with the ``kernels`` given (``jit``, ``aot``; None: as this
+    process's ``$EXO_DRAKE_KERNELS``) -- :func:`exo_drake.runs.probes.
+    rss_main`."""
     with tempfile.TemporaryDirectory() as tmp:
-        target = out_dir or tmp
-        cmd = [sys.executable, "-m", "exo_drake.runs.bench", "rss",
-               str(float(duration)), str(target)]
-        res = subprocess.run(cmd, capture_output=True, text=True,
-                             timeout=timeout, check=False)
-        if res.returncode != 0:
-            raise RuntimeError(f"peak-RSS trial failed:\n{res.stderr[-2000:]}")
-        return float(json.loads(res.stdout.strip().splitlines()[-1])
-                     ["peak_rss_mb"])
+        return float(_probe(["rss", str(float(duration)), str(out_dir or tmp)],
+                            kernels=kernels, timeout=timeout)["peak_rss_mb"])
 
 
-def peak_rss_mb() -> float:
-    """This process's peak resident memory [MB]: ``VmHWM`` of
-    ``/proc/self/status``, the high-water mark of this process image.
-    (``getrusage``'s ``ru_maxrss`` is not that for a child: Linux carries
-    the peak of the image an ``exec`` replaces into it, so a process that
-    ``subprocess`` starts reports at least its parent's resident size.)
-    Without ``/proc``: ``ru_maxrss`` (kB on Linux, bytes on macOS)."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return r / 1024.0 ** (2 if sys.platform == "darwin" else 1)
-
-
-def _rss_main(duration: float, out_dir: str) -> None:
-    scenario = load_scenario(None, [f"duration={duration}"])
-    res = run_simulation(scenario, out_dir=out_dir)
-    log_entries = sum(int(np.asarray(v).size) for v in res.log.values())
-    print(json.dumps({"peak_rss_mb": peak_rss_mb(),
-                      "log_values": log_entries,
-                      "sim_time": float(res.metrics.get("duration", duration))}))
-
-
-def _worker_start_main() -> None:
-    """What a new worker does before its first trial: import the package
-    and build the closed loops of the protocol's controllers (WECC; the
-    simplified controller; no-drive builds WECC as observer), loading or
-    compiling their kernels. Prints the seconds and how many of the
-    package's functions numba compiled (its ``numba:compile`` events; a
-    load from the cache has none)."""
-    t0 = time.perf_counter()
-    with event.install_recorder("numba:compile") as rec:
-        for ctrl in ("wecc", "simplified"):
-            build_simulation(load_scenario(None, [f"controller={ctrl}"]))
-    compiled = sum(1 for _, e in rec.buffer if e.is_start and getattr(
-        e.data["dispatcher"].py_func, "__module__", "").startswith(
-            "exo_drake."))
-    print(json.dumps({"build_s": time.perf_counter() - t0,
-                      "compiled": compiled}))
-
-
-def worker_start(*, cold: bool, timeout: float = 3600.0) -> dict:
-    """A fresh process's :func:`_worker_start_main`: with the machine's
-    kernel cache (``cold=False``; warm once any exo-drake command ran), or
-    with an empty one (``cold=True``: every kernel compiled, what a worker
-    on a machine that never ran these sources pays). Returns
-    ``{"process_s", "build_s", "compiled"}``: the process's wall time
-    (imports included), the builds', and how many functions numba
-    compiled."""
+def worker_start(*, cold: bool, kernels: str | None = "jit",
+                 timeout: float = 3600.0) -> dict:
+    """A fresh process's :func:`exo_drake.runs.probes.worker_start_main`,
+    with numba's kernels (``kernels="jit"``) from the machine's kernel
+    cache (``cold=False``; warm once any exo-drake command ran) or from an
+    empty one (``cold=True``: every kernel compiled, what a worker on a
+    machine that never ran these sources pays), or with the ahead-of-time
+    module (``kernels="aot"``). Returns ``{"process_s", "build_s",
+    "compiled", "kernels"}``: the process's wall time (imports included),
+    the builds', how many functions numba compiled, which kernels ran."""
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ)
-        if cold:
-            env["NUMBA_CACHE_DIR"] = tmp
         t0 = time.perf_counter()
-        res = subprocess.run([sys.executable, "-m", "exo_drake.runs.bench",
-                              "worker-start"], capture_output=True, text=True,
-                             timeout=timeout, check=False, env=env)
+        out = _probe(["worker-start"], kernels=kernels, timeout=timeout,
+                     cache_dir=tmp if cold else None)
         wall = time.perf_counter() - t0
-    if res.returncode != 0:
-        raise RuntimeError(f"worker start failed:\n{res.stderr[-2000:]}")
-    return {"process_s": wall,
-            **json.loads(res.stdout.strip().splitlines()[-1])}
+    return {"process_s": wall, **out}
 
 
 def bare_plant_realtime_factor(scenario) -> float:
@@ -398,13 +363,18 @@ def median_round(runs: list[dict]) -> int:
 
 def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
               rss_duration: float, rounds: int = 3, cold_start: bool = True,
-              log=print) -> tuple[dict, dict]:
+              aot_kernels: bool = True, log=print) -> tuple[dict, dict]:
     """Everything ``exo-drake bench`` measures, in one run. Returns
     (bench.json dict, extra details for the printed table). The real-time
     factors are those of the round (:func:`realtime_rounds`) whose WECC /
     bare-plant ratio is the median of ``rounds``. A new worker's start
     (:func:`worker_start`) is timed with the kernel cache and, with
-    ``cold_start``, with an empty one."""
+    ``cold_start``, with an empty one. With ``aot_kernels`` the kernels are
+    compiled ahead of time first (:func:`exo_drake.dynamics.aot.build`;
+    its seconds when it was not built yet), and a trial's peak memory and a
+    worker's start are measured with them too: ``peak_rss_mb`` is then the
+    ahead-of-time trial's, what every trial of these sources runs once the
+    module is built."""
     period = params.control_period
     log(f"recording {ticks} ticks of walking ...")
     stream = walking_stream(params, ticks)
@@ -426,10 +396,22 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
     base = load_scenario(None, [f"duration={sim_duration}"])
     runs = realtime_rounds(sim_duration, rounds=rounds, log=log)
     rtf = runs[median_round(runs)]
-    log(f"peak memory of a {rss_duration} s trial (subprocess) ...")
-    peak = peak_rss_of_trial(rss_duration)
+    build = None
+    if aot_kernels:
+        log("the kernels compiled ahead of time, unless built for these "
+            "sources (about 2 min) ...")
+        build = aot.build()
+    peaks = {"aot": None, "jit": None}
+    for kind in (("aot", "jit") if aot_kernels else ("jit",)):
+        log(f"peak memory of a {rss_duration} s trial, {kind} kernels "
+            "(subprocess) ...")
+        peaks[kind] = peak_rss_of_trial(rss_duration, kernels=kind)
     log("a new worker's start with the kernel cache (subprocess) ...")
-    start = {"warm": worker_start(cold=False), "cold": None}
+    start = {"warm": worker_start(cold=False), "cold": None, "aot": None}
+    if aot_kernels:
+        log("a new worker's start with the ahead-of-time kernels "
+            "(subprocess) ...")
+        start["aot"] = worker_start(cold=False, kernels="aot")
     if cold_start:
         log("a new worker's start with an empty kernel cache: every kernel "
             "compiled (subprocess, about a minute) ...")
@@ -442,7 +424,10 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
                                / ticks_us["wecc"]["median"]),
         "realtime_factor": rtf,
         "wecc_vs_bare_plant": rtf["wecc"] / rtf["bare_plant"],
-        "peak_rss_mb": peak,
+        "peak_rss_mb": peaks["aot"] if aot_kernels else peaks["jit"],
+        "peak_rss_mb_by_kernels": peaks,
+        "aot_build_s": (None if build is None or not build["built"]
+                        else build["seconds"]),
         "worker_start_s": {k: (None if v is None else v["process_s"])
                            for k, v in start.items()},
         "machine": machine_description(),
@@ -452,15 +437,5 @@ def run_bench(params: ExoParams, *, ticks: int, sim_duration: float,
                "sim_duration": sim_duration, "rss_duration": rss_duration,
                "time_step": base.time_step,
                "round_ratios": [r["wecc"] / r["bare_plant"] for r in runs],
-               "worker_start": start}
+               "worker_start": start, "aot_build": build}
     return result, details
-
-
-if __name__ == "__main__":  # python -m exo_drake.runs.bench rss DUR DIR
-    if len(sys.argv) == 4 and sys.argv[1] == "rss":
-        _rss_main(float(sys.argv[2]), sys.argv[3])
-    elif sys.argv[1:] == ["worker-start"]:
-        _worker_start_main()
-    else:
-        sys.exit("usage: python -m exo_drake.runs.bench rss DURATION DIR | "
-                 "worker-start")

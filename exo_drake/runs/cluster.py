@@ -18,6 +18,7 @@ import dataclasses as dc
 import logging
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -31,6 +32,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from distributed.scheduler import KilledWorker
 from tqdm import tqdm
 
+from exo_drake.dynamics import aot, jit
 from exo_drake.runs.workers import worker_memory_limit
 from exo_drake.runs.simulation import SigtermAsInterrupt
 
@@ -185,6 +187,21 @@ def _sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, old)
 
 
+def workers_load_compiled_kernels() -> None:
+    """Before a local cluster starts: with ``$EXO_DRAKE_KERNELS`` auto (the
+    default), the kernels compiled ahead of time for these sources, once
+    (about 2 min; :func:`exo_drake.dynamics.aot.build`), so that every
+    worker loads them without numba (≈ 100 MB less per trial process, no
+    compilation in any worker; docs/performance.md). ``jit`` (the test
+    suite) or ``aot`` leave it as it is."""
+    if (os.environ.get(jit.KERNELS_ENV) or "auto") != "auto":
+        return
+    if not os.path.exists(jit.aot_path()):
+        print("compiling the kernels ahead of time for the workers (once for "
+              "these sources, about 2 min) ...", file=sys.stderr, flush=True)
+    aot.build()
+
+
 @contextlib.contextmanager
 def dask_client(*, jobs: int, scheduler: str | None = None,
                 log_dir: str | Path) -> Iterator[Client]:
@@ -198,6 +215,7 @@ def dask_client(*, jobs: int, scheduler: str | None = None,
         if scheduler:
             client = Client(scheduler, timeout="30s")
         else:
+            workers_load_compiled_kernels()
             with _sigint_ignored(), dask.config.set({
                     # a dead worker fails its task at once (as a crashed
                     # process did), the nanny restarts the worker

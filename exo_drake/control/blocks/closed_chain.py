@@ -103,6 +103,21 @@ CLOSED_CHAIN_T = record(ClosedChainConfig, m_virt_single=1, m_virt_double=1)
 
 
 @core
+def pivot_core(dz, threshold, lead_left, left_heavier):
+    """The pivot foot (True = left) and the contact mode of a double stance
+    whose trailing ankle is ``dz`` above the leading one: the trailing
+    foot's toe above ``threshold``, the leading foot's heel below
+    ``-threshold``, else the heavier foot pinned. (One return per mode:
+    the mode is then an int, not one of three literals that numba's
+    ahead-of-time compilation of the inlined caller failed to unify.)"""
+    if dz > threshold:                         # trailing foot on its toe
+        return lead_left, TOE
+    if dz < -threshold:                        # leading foot on its heel
+        return not lead_left, HEEL
+    return left_heavier, PINNED
+
+
+@core
 def contact_core(cfg, state, ankles, grf):
     """(p is the left foot, the other foot's mode, e (2), r [m], c) for the
     ankles' [x, z] relative to the hip axis (2, 2: left, right) and the
@@ -120,12 +135,7 @@ def contact_core(cfg, state, ankles, grf):
     lead_left = ankles[0, 0] > ankles[1, 0]
     il = 0 if lead_left else 1
     dz = ankles[1 - il, 1] - ankles[il, 1]     # trailing above leading
-    if dz > cfg.rock_threshold:                # trailing foot on its toe
-        left, mode = lead_left, TOE
-    elif dz < -cfg.rock_threshold:             # leading foot on its heel
-        left, mode = not lead_left, HEEL
-    else:
-        left, mode = (fl >= fr), PINNED
+    left, mode = pivot_core(dz, cfg.rock_threshold, lead_left, fl >= fr)
     ip = 0 if left else 1
     share = (fr if left else fl) / max(tot, 1.0)
     c = min(1.0, share / cfg.contact_share)
