@@ -56,8 +56,6 @@ IMPORTS = [
     ("scipy.interpolate, ndimage, optimize",
      ["scipy.interpolate", "scipy.ndimage", "scipy.optimize"]),
     ("matplotlib", ["matplotlib"]),
-    ("scipy.stats", ["scipy.stats"]),
-    ("scipy.signal", ["scipy.signal"]),
     ("pydrake.visualization", ["pydrake.visualization"]),
     ("the rest of exo_drake.runs.simulation", ["exo_drake.runs.simulation"]),
 ]

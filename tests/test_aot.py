@@ -14,13 +14,15 @@ import numpy as np
 import pytest
 
 from exo_drake.cli.main import main
-from exo_drake.dynamics import KernelModeError, aot, aot_compile, jit
+from exo_drake.dynamics import KernelModeError, aot, jit, kernel_cache
+from exo_drake.runs import aot_compile
 
 # What a child process computes with the kernels its mode gives it: each
 # result as float.hex, so equal means equal bit for bit.
 _CHILD = r"""
 import json, sys
 import numpy as np
+from exo_drake.control.blocks import friction, qp_problem
 from exo_drake.dynamics import jit
 """ + "\n".join(["def hexes(x):",
                  "    return [float(v).hex() for v in np.ravel(x)]"]) + r"""
@@ -52,13 +54,13 @@ MODULES = ["exo_drake.control.blocks.friction",
 def _state_path(cache: str) -> str:
     """Where a process whose ``$NUMBA_CACHE_DIR`` is ``cache`` looks for the
     ahead-of-time module of these sources."""
-    return os.path.join(cache, jit.source_hash(), jit.toolchain(), "aot",
-                        os.path.basename(jit.aot_path()))
+    return os.path.join(cache, kernel_cache.source_hash(), kernel_cache.toolchain(), "aot",
+                        os.path.basename(kernel_cache.aot_path()))
 
 
 def _child(cache, kernels: str, code: str = _CHILD):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache),
-           jit.KERNELS_ENV: kernels}
+           kernel_cache.KERNELS_ENV: kernels}
     return subprocess.run([sys.executable, "-c", code], capture_output=True,
                           text=True, timeout=600, env=env)
 
@@ -117,21 +119,21 @@ def test_a_kernel_missing_from_the_module_stops_the_import(built):
 
 def test_the_mode_and_its_errors(tmp_path, monkeypatch):
     missing = str(tmp_path / "none.so")
-    monkeypatch.setattr(jit, "aot_path", lambda: missing)
-    assert jit.kernel_mode("auto") == "jit" == jit.kernel_mode("")
-    assert jit.kernel_mode("jit") == "jit"
+    monkeypatch.setattr(kernel_cache, "aot_path", lambda: missing)
+    assert kernel_cache.kernel_mode("auto") == "jit" == kernel_cache.kernel_mode("")
+    assert kernel_cache.kernel_mode("jit") == "jit"
     with pytest.raises(KernelModeError, match=r"EXO_DRAKE_KERNELS='fast': "
                        r"must be one of auto, jit, aot"):
-        jit.kernel_mode("fast")
+        kernel_cache.kernel_mode("fast")
     with pytest.raises(KernelModeError, match="exo-drake kernels build"):
-        jit.kernel_mode("aot")
+        kernel_cache.kernel_mode("aot")
     open(missing, "wb").close()
-    assert jit.kernel_mode("auto") == "aot" == jit.kernel_mode("aot")
-    assert jit.kernel_mode("jit") == "jit"
+    assert kernel_cache.kernel_mode("auto") == "aot" == kernel_cache.kernel_mode("aot")
+    assert kernel_cache.kernel_mode("jit") == "jit"
 
 
 def test_a_bad_mode_is_a_one_line_error_of_the_command(tmp_path):
-    env = {**os.environ, jit.KERNELS_ENV: "fast"}
+    env = {**os.environ, kernel_cache.KERNELS_ENV: "fast"}
     r = subprocess.run([sys.executable, "-m", "exo_drake.cli.main", "kernels",
                         "status"], capture_output=True, text=True, env=env,
                        timeout=120)
@@ -144,7 +146,7 @@ def test_a_bad_mode_is_a_one_line_error_of_the_command(tmp_path):
 def test_kernels_status_names_the_module_and_the_mode(capsys):
     assert main(["kernels", "status"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith(f"ahead-of-time module: {jit.aot_path()} (")
+    assert out[0].startswith(f"ahead-of-time module: {kernel_cache.aot_path()} (")
     # the suite runs numba's kernels (tests/conftest.py)
     assert out[1] == ("$EXO_DRAKE_KERNELS=jit: this process runs the numba "
                       "kernels")

@@ -19,39 +19,39 @@ import numba
 
 import exo_drake
 from exo_drake.control.blocks import qp_problem
-from exo_drake.dynamics import jit as _jit
+from exo_drake.dynamics import kernel_cache
 from exo_drake.dynamics import kernels
 
 
 def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
     pkg = Path(exo_drake.__file__).parent
-    assert Path(_jit.CACHE_DIR).parts[-2:] == (_jit.source_hash(),
-                                                _jit.toolchain())
+    assert Path(kernel_cache.CACHE_DIR).parts[-2:] == (kernel_cache.source_hash(),
+                                                kernel_cache.toolchain())
     # numba's own setting (other packages' kernels) is left as it was.
     assert numba.config.CACHE_DIR == os.environ.get("NUMBA_CACHE_DIR", "")
     copy = tmp_path / "pkg"
     shutil.copytree(pkg, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    h0 = _jit.source_hash(copy)
-    assert h0 == _jit.source_hash(pkg) and len(h0) == 16
+    h0 = kernel_cache.source_hash(copy)
+    assert h0 == kernel_cache.source_hash(pkg) and len(h0) == 16
     # One byte in a file other than the kernel's own changes the key.
     f = copy / "control" / "blocks" / "estimate_conditioning.py"
     f.write_text(f.read_text() + "\n")
-    assert _jit.source_hash(copy) != h0
-    h1 = _jit.source_hash(copy)
+    assert kernel_cache.source_hash(copy) != h0
+    h1 = kernel_cache.source_hash(copy)
     # A module imported by a kernel's module (ports.py: fault bits, port
     # sizes) changes it too; the CLI's commands, which no kernel reaches,
     # do not (editing them keeps the compiled kernels).
     f = copy / "ports.py"
     f.write_text(f.read_text() + "\n")
-    assert _jit.source_hash(copy) != h1
-    h2 = _jit.source_hash(copy)
+    assert kernel_cache.source_hash(copy) != h1
+    h2 = kernel_cache.source_hash(copy)
     f = copy / "cli" / "simulate.py"
     f.write_text(f.read_text() + "\n")
-    assert _jit.source_hash(copy) == h2
+    assert kernel_cache.source_hash(copy) == h2
     sources = {p.relative_to(copy).as_posix()
-               for p in _jit.kernel_sources(copy)}
+               for p in kernel_cache.kernel_sources(copy)}
     assert {"dynamics/jit.py", "dynamics/jit_numba.py",
-            "dynamics/aot_compile.py",
+            "runs/aot_compile.py",
             "control/blocks/qp_problem.py",
             "control/fused/wecc.py", "config/params.py", "ports.py"} <= sources
     assert "cli/main.py" not in sources
@@ -61,7 +61,7 @@ def test_cache_dir_is_keyed_by_the_kernels_sources(tmp_path):
     assert "hardware/decoder.py" not in sources
     f = copy / "hardware" / "decoder.py"
     f.write_text(f.read_text() + "\n")
-    assert _jit.source_hash(copy) == h2
+    assert kernel_cache.source_hash(copy) == h2
 
 
 def _state(base: Path, name: str, used: float, toolchains=("tc",)) -> Path:
@@ -84,7 +84,7 @@ def test_old_source_states_are_pruned_the_newest_kept(tmp_path):
     current = "f" * 16
     _state(tmp_path, current, 0.0)          # oldest stamp, yet kept
     (tmp_path / "site-packages_numba").mkdir()
-    deleted = _jit.prune_states(str(tmp_path), current, keep=4)
+    deleted = kernel_cache.prune_states(str(tmp_path), current, keep=4)
     left = sorted(p.name for p in tmp_path.iterdir())
     # keep = 4: the current state and the 3 most recently used others.
     assert left == sorted([current, names[7], names[8], names[9],
@@ -106,13 +106,13 @@ def test_a_state_in_use_by_another_process_is_not_pruned(tmp_path):
         stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
-        assert _jit.prune_states(str(tmp_path), "2" * 16, keep=1) == [
+        assert kernel_cache.prune_states(str(tmp_path), "2" * 16, keep=1) == [
             str(tmp_path / ("1" * 16))]
         assert old.is_dir()
     finally:
         holder.kill()
         holder.wait()
-    assert _jit.prune_states(str(tmp_path), "2" * 16, keep=1) == [str(old)]
+    assert kernel_cache.prune_states(str(tmp_path), "2" * 16, keep=1) == [str(old)]
 
 
 
@@ -205,8 +205,8 @@ def test_two_processes_asking_at_once_compile_the_kernel_once(tmp_path):
 _HOLD = """
 import sys
 sys.path.insert(0, sys.argv[1])
-from exo_drake.dynamics import jit
-with jit.compile_lock(sys.argv[2]):
+from exo_drake.dynamics import kernel_cache
+with kernel_cache.compile_lock(sys.argv[2]):
     print("held", flush=True)
     sys.stdin.readline()
 """
@@ -234,8 +234,8 @@ def test_a_kernel_waits_for_its_own_lock_and_no_other(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     pkg = _copy_package(tmp_path / "a")
     assert (_result(_probe(env, pkg))["misses"]) == 1     # compiled once
-    own = _jit.lock_name(qp_problem.torque_limit.dispatcher.py_func)
-    other = _jit.lock_name(kernels.chain_core.py_func)
+    own = kernel_cache.lock_name(qp_problem.torque_limit.dispatcher.py_func)
+    other = kernel_cache.lock_name(kernels.chain_core.py_func)
     assert own == "exo_drake.control.blocks.qp_problem.torque_limit_core-" \
         + str(qp_problem.torque_limit.dispatcher.py_func.__code__.co_firstlineno)
     holder = _holder(env, pkg, other)
@@ -270,20 +270,20 @@ def test_a_kernel_waits_for_its_own_lock_and_no_other(tmp_path):
 _NESTED = """
 import contextlib, json
 import numpy as np
-from exo_drake.dynamics import jit
+from exo_drake.dynamics import kernel_cache
 from exo_drake.dynamics.kernels import ankle_terms
 from exo_drake.config.params import load_params
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 taken = []
-lock = jit.compile_lock
+lock = kernel_cache.compile_lock
 
 @contextlib.contextmanager
 def recording(name):
     with lock(name):
-        taken.append([name, sorted(jit._HELD)])
+        taken.append([name, sorted(kernel_cache._HELD)])
         yield
 
-jit.compile_lock = recording
+kernel_cache.compile_lock = recording
 wbd = WholeBodyDynamics(load_params())
 ankle_terms(wbd.planar, np.zeros(5), np.zeros(5))
 print(json.dumps(taken))
@@ -307,7 +307,7 @@ def test_a_non_inlined_core_compiles_under_its_own_lock_inside_its_kernels(
     held = dict(taken)
 
     def name(core):
-        return _jit.lock_name(getattr(kernels, core).py_func)
+        return kernel_cache.lock_name(getattr(kernels, core).py_func)
     # The kernels (called from Python) alone; stance_set_core's
     # compilation compiles planar_flight_core, which compiles chain_core.
     for k in ("stance_set_core", "ankle_terms_core", "blend_core"):

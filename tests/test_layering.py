@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from exo_drake.dynamics.aot import kernel_modules
+
 PKG = Path(__file__).resolve().parents[1] / "exo_drake"
 
 # (floor, floor inside the package) of each package or module, by the
@@ -80,6 +82,8 @@ def _dynamic(name: str, tree: ast.Module) -> list[str] | None:
             found.append(arg.value)
         elif name == "exo_drake.cli.main":
             found += _command_table(tree)
+        elif name == "exo_drake.runs.aot_compile":   # the kernels' modules
+            found += kernel_modules()
         else:
             return None
     return found

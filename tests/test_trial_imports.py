@@ -3,11 +3,12 @@ simulate`` (and the bench's trial, an experiment's simulation) builds the
 closed loop, simulates, writes its run folder and ``metrics.json`` without
 loading the analysis stack -- pandas (≈ 60 MB resident, the protocol's
 tables), statsmodels (the statistics), Dask (the experiment's executor),
-matplotlib's plotting (the figures). Two pieces stay, for a measured reason
-(docs/performance.md, "Lean trial processes"): ``scipy.signal`` (the
-controller's Butterworth design and the metrics' zero-phase filter) and
-the ``matplotlib`` package itself, which Drake's ``pydrake.visualization``
-imports with the ``VisualizationConfig`` the scenario embeds."""
+matplotlib's plotting (the figures) -- nor ``scipy.signal`` (with
+``scipy.stats``; logs/butterworth.py designs and applies the filters as it
+does). One piece stays, for a measured reason (docs/performance.md, "Lean
+trial processes"): the ``matplotlib`` package itself, which Drake's
+``pydrake.visualization`` imports with the ``VisualizationConfig`` the
+scenario embeds."""
 
 import pickle
 import subprocess
@@ -42,7 +43,7 @@ def test_a_simulation_run_imports_none_of_the_analysis_stack(tmp_path):
     lines = _run_fresh(code)
     assert lines[-2] == "LOADED []"
     # What stays (the module docstring): if one goes, update the docs.
-    assert lines[-1] == "SIGNAL True True"
+    assert lines[-1] == "SIGNAL False True"
     assert (tmp_path / "run" / "metrics.json").exists()
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from exo_drake.dynamics import aot, jit
+from exo_drake.dynamics import aot, jit, kernel_cache
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,10 +28,10 @@ def run(args: argparse.Namespace) -> int:
         else:
             print(f"already built: {res['path']}")
         return 0
-    path = jit.aot_path()
+    path = kernel_cache.aot_path()
     print(f"ahead-of-time module: {path} "
           f"({'built' if os.path.exists(path) else 'not built'})")
-    print(f"${jit.KERNELS_ENV}="
-          f"{os.environ.get(jit.KERNELS_ENV) or 'auto'}: this process runs "
+    print(f"${kernel_cache.KERNELS_ENV}="
+          f"{os.environ.get(kernel_cache.KERNELS_ENV) or 'auto'}: this process runs "
           f"the {'ahead-of-time' if jit.MODE == 'aot' else 'numba'} kernels")
     return 0

@@ -7,7 +7,7 @@ Built once per state of the kernels' sources with numba's ahead-of-time
 compiler (``numba.pycc``), the same kernels load as one extension module
 without numba (:mod:`exo_drake.dynamics.jit`, ``$EXO_DRAKE_KERNELS``).
 The module is built in a process of its own that compiles with numba
-(:mod:`exo_drake.dynamics.aot_compile`), once: a second builder waits for
+(:mod:`exo_drake.runs.aot_compile`), once: a second builder waits for
 the first and finds it done. This module imports neither.
 """
 
@@ -20,16 +20,16 @@ import tempfile
 import time
 from pathlib import Path
 
-from exo_drake.dynamics import jit
+from exo_drake.dynamics import kernel_cache
 
 BUILD_LOCK = "aot-build"
 
 
-def kernel_modules(root: Path = jit.ROOT) -> list[str]:
+def kernel_modules(root: Path = kernel_cache.ROOT) -> list[str]:
     """The package's modules that define kernels (and the modules they
-    import): :func:`~exo_drake.dynamics.jit.kernel_sources` as names."""
+    import): :func:`~exo_drake.dynamics.kernel_cache.kernel_sources` as names."""
     names = []
-    for path in jit.kernel_sources(root):
+    for path in kernel_cache.kernel_sources(root):
         parts = path.relative_to(root.parent).with_suffix("").parts
         names.append(".".join(parts[:-1] if parts[-1] == "__init__"
                               else parts))
@@ -39,13 +39,13 @@ def kernel_modules(root: Path = jit.ROOT) -> list[str]:
 def build(*, force: bool = False, modules: list[str] | None = None,
           path: str | None = None) -> dict:
     """Build the ahead-of-time module of this state of the sources (at
-    :func:`~exo_drake.dynamics.jit.aot_path`, or ``path``) unless it
+    :func:`~exo_drake.dynamics.kernel_cache.aot_path`, or ``path``) unless it
     exists; ``modules`` (default: all that define kernels) for a module of
     some kernels only. Returns ``{"path", "built", "seconds",
     "kernels"}``."""
-    path = path or jit.aot_path()
+    path = path or kernel_cache.aot_path()
     t0 = time.perf_counter()
-    with jit.compile_lock(BUILD_LOCK):
+    with kernel_cache.compile_lock(BUILD_LOCK):
         if os.path.exists(path) and not force:
             return {"path": path, "built": False, "kernels": None,
                     "seconds": time.perf_counter() - t0}
@@ -54,9 +54,9 @@ def build(*, force: bool = False, modules: list[str] | None = None,
                                    suffix=".building")
         os.close(fd)
         try:
-            env = {**os.environ, jit.KERNELS_ENV: "jit"}
+            env = {**os.environ, kernel_cache.KERNELS_ENV: "jit"}
             proc = subprocess.run(
-                [sys.executable, "-m", "exo_drake.dynamics.aot_compile", tmp,
+                [sys.executable, "-m", "exo_drake.runs.aot_compile", tmp,
                  *(modules or kernel_modules())],
                 env=env, capture_output=True, text=True)
             if proc.returncode != 0:

@@ -15,7 +15,7 @@ from numba import njit, types
 from numba.core import sigutils
 from numba.core.caching import CacheImpl, _CacheLocator
 
-from exo_drake.dynamics import jit
+from exo_drake.dynamics import kernel_cache, kernel_types as kt
 
 
 @functools.lru_cache(maxsize=None)
@@ -23,16 +23,16 @@ def to_numba(t):
     """numba's type (or signature) of a :mod:`~exo_drake.dynamics.jit`
     type: a struct whose fields have one type is a ``NamedUniTuple``, as
     ``numba.typeof`` types its value."""
-    if isinstance(t, jit.Signature):
+    if isinstance(t, kt.Signature):
         return to_numba(t.return_type)(*(to_numba(a) for a in t.args))
-    if isinstance(t, jit.Scalar):
+    if isinstance(t, kt.Scalar):
         return getattr(types, t.name)
-    if isinstance(t, jit.ArrayType):
+    if isinstance(t, kt.ArrayType):
         return types.Array(to_numba(t.dtype), t.ndim, t.layout,
                            readonly=t.readonly)
-    if isinstance(t, jit.TupleType):
+    if isinstance(t, kt.TupleType):
         return types.Tuple([to_numba(x) for x in t.items])
-    if isinstance(t, jit.RecordType):
+    if isinstance(t, kt.RecordType):
         fields = [to_numba(f) for f in t.fields]
         if all(f == fields[0] for f in fields):
             return types.NamedUniTuple(fields[0], len(fields), t.cls)
@@ -69,7 +69,7 @@ def kernel_entry(py, signature, name: str):
 
     def entry_point():
         if state["entry"] is None:
-            with jit.compile_lock(name):
+            with kernel_cache.compile_lock(name):
                 disp.compile(sig)
             disp.disable_compile()
             cres = disp.overloads[sig.args]
@@ -89,21 +89,21 @@ def core_dispatcher(f, inline: bool):
 
 def _locked(disp):
     """A core function's dispatcher whose compilations take its
-    :func:`~exo_drake.dynamics.jit.compile_lock`: numba compiles a
+    :func:`~exo_drake.dynamics.kernel_cache.compile_lock`: numba compiles a
     non-inlined one for a kernel's argument types (or loads it from the
     cache) while typing that kernel, into a cache index of its own that
     several kernels' compilations share. An inlined one is inlined without
     a compilation of its own (no cache entry, the wrapper not called);
     called from Python, it would compile into the index its kernel shares
-    (:func:`~exo_drake.dynamics.jit.lock_name`)."""
+    (:func:`~exo_drake.dynamics.kernel_cache.lock_name`)."""
     compile_ = disp.compile
-    name = jit.lock_name(disp.py_func)
+    name = kernel_cache.lock_name(disp.py_func)
 
     def compile(sig):
         args, _ = sigutils.normalize_signature(sig)
         if tuple(args) in disp.overloads:
             return compile_(sig)
-        with jit.compile_lock(name):
+        with kernel_cache.compile_lock(name):
             return compile_(sig)
     disp.compile = compile
     return disp
@@ -121,7 +121,7 @@ class ContentCacheLocator(_CacheLocator):
     versions checked it by the file's modification time), so every checkout
     of the same sources -- a fresh clone, a worktree, a copy a Dask worker
     imports -- compiled every kernel again (about 1 min per process,
-    docs/performance.md). Here the folder is ``jit.CACHE_DIR`` (the hash of
+    docs/performance.md). Here the folder is ``kernel_cache.CACHE_DIR`` (the hash of
     every module compiled code can depend on, and the compiler's versions)
     plus the module's path inside the package; the index is stamped with a
     hash of the module's bytes; entries are keyed by numba as before (the
@@ -132,7 +132,7 @@ class ContentCacheLocator(_CacheLocator):
     def __init__(self, py_func, py_file: str, rel: Path):
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
-        self._cache_path = os.path.join(jit.CACHE_DIR, *rel.parent.parts)
+        self._cache_path = os.path.join(kernel_cache.CACHE_DIR, *rel.parent.parts)
 
     def get_cache_path(self) -> str:
         return self._cache_path
@@ -146,7 +146,7 @@ class ContentCacheLocator(_CacheLocator):
     @classmethod
     def from_function(cls, py_func, py_file):
         try:
-            rel = Path(py_file).resolve().relative_to(jit.ROOT)
+            rel = Path(py_file).resolve().relative_to(kernel_cache.ROOT)
         except (OSError, ValueError):
             return None                   # not this package's: numba's own
         self = cls(py_func, py_file, rel)

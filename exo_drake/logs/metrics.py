@@ -23,8 +23,8 @@ from typing import Mapping
 import math
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
+from exo_drake.logs.butterworth import butter_lowpass, filtfilt
 from exo_drake.logs.group_means import group_means
 from exo_drake.logs.log_schema import (HUMAN_JOINTS, JOINT_COLUMNS, JOINTS,
                                            LEGS, MOTOR_COLUMNS, human_column)
@@ -67,10 +67,10 @@ def joint_accelerations(t: np.ndarray, v: np.ndarray, *,
     v = np.asarray(v, dtype=float)
     a = np.gradient(v, t, axis=0)
     dt = float(np.median(np.diff(t)))
-    b, c = butter(4, cutoff_hz * 2.0 * dt)
+    b, c = butter_lowpass(4, cutoff_hz * 2.0 * dt)
     if len(t) <= 3 * max(len(b), len(c)):
         return a
-    return filtfilt(b, c, a, axis=0)
+    return filtfilt(b, c, a)
 
 
 def virtual_masses(gait_state: np.ndarray, params: ExoParams | None = None
@@ -224,39 +224,59 @@ def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
     floor_log = (log if "control_law_floor" in log
                  else add_control_law_floor(dict(log), params))
     force = np.abs(net_force(log, m))
+
+    def quantities(leg: str, j: str):
+        """(name, the signal's function) in the rows' column order."""
+        return (
+            ("tau_true", lambda: signal(log, "tau_true", leg, j, m)),
+            ("tau_est", lambda: signal(log, "tau_est", leg, j, m)),
+            ("est_error", lambda: signal(log, "est_error", leg, j, m)),
+            ("tracking_error",
+             lambda: signal(log, "tracking_error", leg, j, m)),
+            ("tracking_error_est", lambda: (
+                signal(log, "tau_est", leg, j, m)
+                - signal(log, "tau_desired", leg, j, m))),
+            ("desired", lambda: signal(log, "tau_desired", leg, j, m)),
+            ("power", lambda: signal(log, "power", leg, j, m)),
+            ("motor", lambda: signal(log, "motor", leg, j)),
+            ("tau_wb", lambda: signal(log, "tau_wb", leg, j, m)),
+            ("tracking_error_wb",
+             lambda: signal(log, "tracking_error_wb", leg, j, m)),
+            ("est_error_wb", lambda: signal(log, "est_error_wb", leg, j, m)),
+            ("est_error_inertia",
+             lambda: signal(log, "est_error_inertia", leg, j, m)),
+            ("floor", lambda: signal(floor_log, "floor", leg, j, m)),
+            ("felt", lambda: signal(log, "felt", leg, j, m)),
+            ("force_x", lambda: force[:, 0]),
+            ("force_z", lambda: force[:, 1]))
+
     rows = []
     for leg in LEGS:
-        sigs = {j: {
-            "tau_true": signal(log, "tau_true", leg, j, m),
-            "tau_est": signal(log, "tau_est", leg, j, m),
-            "est_error": signal(log, "est_error", leg, j, m),
-            "tracking_error": signal(log, "tracking_error", leg, j, m),
-            "tracking_error_est": (signal(log, "tau_est", leg, j, m)
-                                   - signal(log, "tau_desired", leg, j, m)),
-            "desired": signal(log, "tau_desired", leg, j, m),
-            "power": signal(log, "power", leg, j, m),
-            "motor": signal(log, "motor", leg, j),
-            "tau_wb": signal(log, "tau_wb", leg, j, m),
-            "tracking_error_wb": signal(log, "tracking_error_wb", leg, j, m),
-            "est_error_wb": signal(log, "est_error_wb", leg, j, m),
-            "est_error_inertia": signal(log, "est_error_inertia", leg, j, m),
-            "floor": signal(floor_log, "floor", leg, j, m),
-            "felt": signal(log, "felt", leg, j, m),
-            "force_x": force[:, 0], "force_z": force[:, 1],
-        } for j in JOINTS}
-        for i, c in enumerate(seg.cycles_of(leg)):
+        cycles = seg.cycles_of(leg)
+        # One signal at a time, reduced to its phase means before the next
+        # is made: the metrics are a trial's memory peak, and 28 signals of
+        # a 65 s log held at once were 5 MB of it (docs/performance.md).
+        means: dict[str, dict[str, list]] = {j: {} for j in JOINTS}
+        for j in JOINTS:
+            for q, make in quantities(leg, j):
+                x = make()
+                if q == "power":  # signed mean, not |.|
+                    means[j][q] = [[float(np.mean(x[c.phase(ph)]))
+                                    if x[c.phase(ph)].size else float("nan")
+                                    for ph in PHASES] for c in cycles]
+                else:
+                    means[j][q] = [[_phase_mean_abs(x, c, ph)
+                                    for ph in PHASES] for c in cycles]
+                del x
+        for i, c in enumerate(cycles):
             for j in JOINTS:
-                for ph in PHASES:
+                for k, ph in enumerate(PHASES):
                     row = {"leg": leg, "cycle": i, "t_start": float(t[c.start]),
                            "duration": float(t[c.end] - t[c.start]),
                            "stance_fraction": c.stance_fraction(),
                            "joint": j, "phase": ph}
-                    for q, x in sigs[j].items():
-                        if q == "power":  # signed mean, not |.|
-                            s = x[c.phase(ph)]
-                            row[q] = float(np.mean(s)) if s.size else float("nan")
-                        else:
-                            row[q] = _phase_mean_abs(x, c, ph)
+                    for q, values in means[j].items():
+                        row[q] = values[i][k]
                     rows.append(row)
     return rows
 

@@ -30,7 +30,7 @@ from exo_drake.reference.virtual_mass_qp import RebuiltSolver
 from exo_drake.control.factory import (ControllerConfig,
                                        make_simplified_controller,
                                        make_wecc_controller)
-from exo_drake.dynamics import aot, jit
+from exo_drake.dynamics import aot, kernel_cache
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
 from exo_drake.ports import LOAD_CELL_PORTS, GaitState
@@ -241,7 +241,7 @@ def _probe(args: list[str], *, kernels: str | None, timeout: float,
     this process has it)."""
     env = dict(os.environ)
     if kernels is not None:
-        env[jit.KERNELS_ENV] = kernels
+        env[kernel_cache.KERNELS_ENV] = kernels
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
     res = subprocess.run([sys.executable, "-m", "exo_drake.runs.probes",

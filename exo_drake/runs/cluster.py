@@ -32,7 +32,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from distributed.scheduler import KilledWorker
 from tqdm import tqdm
 
-from exo_drake.dynamics import aot, jit
+from exo_drake.dynamics import aot, kernel_cache
 from exo_drake.runs.workers import worker_memory_limit
 from exo_drake.runs.simulation import SigtermAsInterrupt
 
@@ -194,9 +194,9 @@ def workers_load_compiled_kernels() -> None:
     worker loads them without numba (≈ 100 MB less per trial process, no
     compilation in any worker; docs/performance.md). ``jit`` (the test
     suite) or ``aot`` leave it as it is."""
-    if (os.environ.get(jit.KERNELS_ENV) or "auto") != "auto":
+    if (os.environ.get(kernel_cache.KERNELS_ENV) or "auto") != "auto":
         return
-    if not os.path.exists(jit.aot_path()):
+    if not os.path.exists(kernel_cache.aot_path()):
         print("compiling the kernels ahead of time for the workers (once for "
               "these sources, about 2 min) ...", file=sys.stderr, flush=True)
     aot.build()

@@ -18,6 +18,8 @@ Diagram that nothing will use again, so it is freed with its last reference
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import gc
 
 from pydrake.systems.framework import Diagram, System
@@ -57,3 +59,18 @@ def diagrams_alive() -> int:
     on any attribute lookup, ``isinstance``'s ``__class__`` included)."""
     gc.collect()
     return sum(issubclass(type(o), Diagram) for o in gc.get_objects())
+
+
+def return_freed_memory() -> bool:
+    """Give the C heap's free pages back to the system (glibc's
+    ``malloc_trim(0)``): freed large buffers, the log sink's among them,
+    otherwise stay resident in the process's heap. Called when a walk's
+    simulator is released, before the analysis, a trial's memory peak
+    (about 1 MB there; docs/performance.md). False where the C library has
+    no ``malloc_trim``."""
+    name = ctypes.util.find_library("c")
+    trim = getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+    if trim is None:
+        return False
+    trim(0)
+    return True

@@ -37,7 +37,7 @@ from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
                              bit_counts, block_slices)
-from exo_drake.runs.diagram_release import release_diagram
+from exo_drake.runs.diagram_release import release_diagram, return_freed_memory
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
 from exo_drake.runs.saturation import saturation_counts
@@ -213,14 +213,14 @@ def collect_log(sim: BuiltSimulation, root_context, *,
     copy's."""
     log = sim.sink.FindLog(root_context)
     rows = log.data().T
-    t = log.sample_times()
+    raw = {key: rows[:, cols] for key, cols in sim.log_slices.items()}
+    out = assemble_log(raw, log.sample_times(), sim.station.scenario)
     if copy:
-        raw = {key: rows[:, cols].copy()
-               for key, cols in sim.log_slices.items()}
-        t = t.copy()
-    else:
-        raw = {key: rows[:, cols] for key, cols in sim.log_slices.items()}
-    return assemble_log(raw, t, sim.station.scenario)
+        # The views copied, the arrays assemble_log made (q, v) kept: the
+        # signals they are stacked from are not copied first (the end of a
+        # trial is its memory peak).
+        out = {k: v if v.flags.owndata else v.copy() for k, v in out.items()}
+    return out
 
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
@@ -439,6 +439,7 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
         # are the trial's peak (docs/performance.md, "A trial's peak
         # memory: the log and the analysis").
         del simulator, root
+        return_freed_memory()
 
         def finish():
             log = add_paper_basis(dict(raw),

@@ -16,13 +16,13 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import scipy.signal
 from pydrake.common.value import Value
 from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
                                        LeafSystem, ValueProducer)
 
 from exo_drake.dynamics.jit import C1, C2, R1, R2, Tuple, core, kernel, record
 from exo_drake.control.blocks.filters import design_lowpass, df2t_core
+from exo_drake.logs import butterworth
 
 NQ = 5
 DEFAULT_CUTOFF_HZ = 10.0
@@ -62,8 +62,7 @@ def group_delay(cfg: AccelerationConfig, frequency_hz: float = 0.5) -> float:
     """Delay [s] of the estimate at ``frequency_hz``: the backward
     difference's Δt/2 plus the low-pass's group delay."""
     w = 2.0 * math.pi * frequency_hz * cfg.period  # rad/sample
-    _, gd = scipy.signal.group_delay((cfg.b, cfg.a), w=[w])
-    return (0.5 + float(gd[0])) * cfg.period
+    return (0.5 + butterworth.group_delay(cfg.b, cfg.a, w)) * cfg.period
 
 
 @core

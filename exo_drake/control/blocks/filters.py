@@ -2,7 +2,8 @@
 one compiled function.
 
 * :func:`design_lowpass`: a Butterworth low-pass (b, a) of order 1 or 2,
-  ``scipy.signal.butter(order, cutoff, fs=1/period)`` (bilinear transform,
+  ``scipy.signal.butter(order, cutoff, fs=1/period)``, bit for bit
+  (:func:`exo_drake.logs.butterworth.butter_lowpass`; bilinear transform,
   pre-warped: the -3 dB point is exactly at the cutoff). Used by the haptic
   reference (Section IV-B, 5 Hz) and the measured-acceleration estimate
   (Section II-C, 10 Hz).
@@ -18,9 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 
 from exo_drake.dynamics.jit import C1, R1, Tuple, config_array, core, kernel
+from exo_drake.logs.butterworth import butter_lowpass
 
 ORDERS = (1, 2)
 
@@ -34,8 +35,7 @@ def design_lowpass(cutoff_hz: float, period: float,
     if not (math.isfinite(cutoff_hz) and 0 < cutoff_hz < 0.5 / period):
         raise ValueError(f"cutoff_hz: must be in (0, {0.5 / period:g}) Hz "
                          f"(below Nyquist), got {cutoff_hz}")
-    b, a = scipy.signal.butter(order, cutoff_hz, btype="low",
-                               fs=1.0 / period)
+    b, a = butter_lowpass(order, cutoff_hz, fs=1.0 / period)
     return config_array(b), config_array(a)
 
 

@@ -21,9 +21,9 @@ import math
 from typing import Sequence
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
+from exo_drake.logs.butterworth import butter_lowpass, filtfilt
 from exo_drake.experiments.friction.checks import (FrictionCheckError,
                                                    chirp_problems,
                                                    check_sampling,
@@ -60,7 +60,7 @@ def lowpass_zero_phase(x: np.ndarray, dt: float, cutoff_hz: float = 10.0,
     nyq = 0.5 / dt
     if not 0 < cutoff_hz < nyq:
         raise ValueError(f"cutoff_hz: must be in (0, {nyq:g}) Hz, got {cutoff_hz}")
-    b, a = butter(order, cutoff_hz / nyq)
+    b, a = butter_lowpass(order, cutoff_hz / nyq)
     ok = np.all(np.isfinite(x.reshape(x.shape[0], -1)), axis=1)
     out = np.full_like(x, np.nan)
     idx = np.flatnonzero(ok)
@@ -70,7 +70,7 @@ def lowpass_zero_phase(x: np.ndarray, dt: float, cutoff_hz: float = 10.0,
     if not ok[lo:hi].all():
         raise ValueError("lowpass_zero_phase: NaN inside the signal")
     padlen = min(3 * max(len(a), len(b)), hi - lo - 1)
-    out[lo:hi] = filtfilt(b, a, x[lo:hi], axis=0, padlen=padlen)
+    out[lo:hi] = filtfilt(b, a, x[lo:hi], padlen=padlen)
     return out
 
 

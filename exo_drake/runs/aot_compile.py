@@ -1,9 +1,11 @@
 """The compiler of the ahead-of-time kernels (:mod:`exo_drake.dynamics.aot`
-runs it): ``python -m exo_drake.dynamics.aot_compile OUT MODULE...`` imports
+runs it): ``python -m exo_drake.runs.aot_compile OUT MODULE...`` imports
 the modules with numba's kernels and compiles every kernel they define,
 from the same Python functions and for the same signatures, into one
 extension module with numba's ahead-of-time compiler (``numba.pycc``);
-prints how many."""
+prints how many. Here, on the floor of the runs, because it imports the
+kernels' modules of every floor below (tests/test_layering.py follows
+them: :func:`exo_drake.dynamics.aot.kernel_modules`)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import os
 import sys
 import warnings
 
-from exo_drake.dynamics import jit
+from exo_drake.dynamics import jit, kernel_cache
 from exo_drake.dynamics.jit_numba import to_numba
 
 with warnings.catch_warnings():
@@ -38,7 +40,7 @@ def _compile(out: str, modules: list[str]) -> int:
                            f"process in jit mode, not {jit.MODE}")
     for name in modules:
         importlib.import_module(name)
-    cc = CC(jit.AOT_MODULE)
+    cc = CC(kernel_cache.AOT_MODULE)
     cc.target_cpu = TARGET_CPU
     cc.output_dir = os.path.dirname(out)
     cc.output_file = os.path.basename(out)
@@ -49,14 +51,14 @@ def _compile(out: str, modules: list[str]) -> int:
                 raise RuntimeError(f"{name}: two kernels of one function")
             continue
         seen[name] = signature
-        cc.export(jit.aot_name(name), to_numba(signature))(py)
+        cc.export(kernel_cache.aot_name(name), to_numba(signature))(py)
     cc.compile()
     return len(seen)
 
 
 def main(argv: list[str]) -> int:
     if len(argv) < 2:
-        sys.exit("usage: python -m exo_drake.dynamics.aot_compile OUT MODULE...")
+        sys.exit("usage: python -m exo_drake.runs.aot_compile OUT MODULE...")
     print(_compile(argv[0], argv[1:]))
     return 0
 
