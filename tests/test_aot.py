@@ -15,7 +15,7 @@ import pytest
 
 from exo_drake.cli.main import main
 from exo_drake.dynamics import KernelModeError, aot, jit, kernel_cache
-from exo_drake.runs import aot_compile
+from exo_drake.runs import aot_compile, cluster
 
 # What a child process computes with the kernels its mode gives it: each
 # result as float.hex, so equal means equal bit for bit.
@@ -159,3 +159,22 @@ def test_the_builder_runs_numba(monkeypatch, tmp_path):
     with pytest.raises(RuntimeError, match="compiled by a process in jit "
                        "mode, not aot"):
         aot_compile._compile(str(tmp_path / "x.so"), MODULES)
+
+
+def test_a_local_clusters_workers_get_the_module_unless_told_otherwise(
+        monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(aot, "build", lambda: calls.append(1))
+    monkeypatch.setenv(kernel_cache.KERNELS_ENV, "jit")   # the suite's
+    cluster.workers_load_compiled_kernels()
+    assert calls == []
+    monkeypatch.setenv(kernel_cache.KERNELS_ENV, "auto")
+    cluster.workers_load_compiled_kernels()
+    assert calls == [1]
+
+    def fails():
+        raise RuntimeError("compiling the ahead-of-time kernels failed:\nno cc")
+    monkeypatch.setattr(aot, "build", fails)
+    cluster.workers_load_compiled_kernels()      # the workers keep numba's
+    assert capsys.readouterr().err.strip().endswith(
+        "the workers use numba's: compiling the ahead-of-time kernels failed:")

@@ -193,13 +193,20 @@ def workers_load_compiled_kernels() -> None:
     (about 2 min; :func:`exo_drake.dynamics.aot.build`), so that every
     worker loads them without numba (≈ 100 MB less per trial process, no
     compilation in any worker; docs/performance.md). ``jit`` (the test
-    suite) or ``aot`` leave it as it is."""
+    suite) or ``aot`` leave it as it is. If the module cannot be built (no C
+    compiler, a read-only cache folder), a warning, and the workers compile
+    with numba as before."""
     if (os.environ.get(kernel_cache.KERNELS_ENV) or "auto") != "auto":
         return
     if not os.path.exists(kernel_cache.aot_path()):
         print("compiling the kernels ahead of time for the workers (once for "
               "these sources, about 2 min) ...", file=sys.stderr, flush=True)
-    aot.build()
+    try:
+        aot.build()
+    except (OSError, RuntimeError) as e:   # no compiler, a read-only cache
+        print("warning: the kernels could not be compiled ahead of time, the "
+              f"workers use numba's: {str(e).splitlines()[0]}",
+              file=sys.stderr, flush=True)
 
 
 @contextlib.contextmanager
