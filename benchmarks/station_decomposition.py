@@ -51,7 +51,7 @@ from exo_drake.control.factory import make_controller
 from exo_drake.ports import COMMAND_PORT, SENSOR_PORTS
 from exo_drake.runs.simulation import (CONTROLLER_LOGS, STATION_LOGS,
                                        build_simulation, collect_log,
-                                       controller_config)
+                                       controller_config, log_drain)
 from exo_drake.station.bare_plant import make_bare_plant
 from exo_drake.station.sensors import SensorSampler
 
@@ -125,7 +125,7 @@ def recorded_command(sc):
     sim.station.set_initial_state(root, 0.0)
     s.Initialize()
     s.AdvanceTo(sc.duration)
-    log = collect_log(sim, root)
+    log = collect_log(sim, log_drain(sim, root, sc.duration))
     period, h = sim.station.params.control_period, sc.time_step
     rows = log["motor_torque"]
     breaks = np.concatenate([[0.0], np.arange(len(rows)) * period + 0.5 * h])

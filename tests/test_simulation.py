@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
+from scipy.optimize import linprog
 from pydrake.systems.analysis import Simulator
 
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
@@ -323,3 +324,24 @@ def test_one_log_sink_holds_every_signal_as_its_port_gives_it():
             row[sim.log_slices[key]],
             port.Eval(port.get_system().GetMyContextFromRoot(root)),
             err_msg=key)
+
+
+def test_the_closed_chains_best_command_is_the_exact_minimax():
+    # min_s max_j |a_j + s c_j| on random problems: never above a linear
+    # program's optimum (scipy's HiGHS, which it replaced) by more than
+    # rounding, the smallest |s| among minimisers, 0 when c = 0; a case by
+    # hand: a = (3, -1), c = (1, 1) -> s = -1, both at |2|.
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        a = rng.normal(0.0, 50.0, 4)
+        c = rng.normal(0.0, 1.0, 4) * (rng.random(4) > 0.2)
+        lp = linprog([0.0, 1.0], A_ub=np.r_[np.c_[c, -np.ones(4)],
+                                            np.c_[-c, -np.ones(4)]],
+                     b_ub=np.r_[-a, a], bounds=[(None, None), (0, None)],
+                     method="highs")
+        exact = np.max(np.abs(a + saturation.minimax_step(a, c) * c))
+        assert exact <= lp.fun + 1e-9 * max(1.0, lp.fun)
+    assert saturation.minimax_step(np.array([3.0, -1.0]),
+                                   np.array([1.0, 1.0])) == -1.0
+    assert saturation.minimax_step(np.array([3.0, -1.0]), np.zeros(2)) == 0.0
+

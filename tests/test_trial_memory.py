@@ -1,7 +1,7 @@
 """A trial's log and its peak memory (docs/performance.md, "A trial's peak
-memory: the log and the analysis", issue 27): a checkpoint writes the log
-sink's buffer without copying it, and the simulator (whose context holds
-that buffer, 10 MB at 65 s) is released before the analysis."""
+memory: the log and the analysis" and "A trial without numba", issue 27):
+the log leaves the sink as the walk runs and exists once, and the simulator
+is released before the analysis."""
 
 import sys
 
@@ -11,43 +11,53 @@ from exo_drake.config.scenario import load_scenario
 import exo_drake.runs.simulation as simulation
 
 
-def _owns_its_data(a: np.ndarray) -> bool:
-    """Whether the array at the root of ``a``'s ``base`` chain is a NumPy
-    array owning its memory (a copy), not a view of a buffer someone else
-    owns (Drake's ``VectorLog``)."""
+def _root(a: np.ndarray) -> np.ndarray:
+    """The array at the root of ``a``'s ``base`` chain."""
     while isinstance(a.base, np.ndarray):
         a = a.base
-    return a.base is None and a.flags.owndata
+    return a
 
 
-def test_a_checkpoint_writes_views_of_the_sink_and_the_final_log_copies(
+def test_the_log_leaves_the_sink_as_the_walk_runs_and_exists_once(
         tmp_path, monkeypatch):
     # 0.6 s, a checkpoint every 0.25 s: two checkpoints (t = 0.25, 0.5) and
-    # the final write. A checkpoint's arrays are views of the sink's buffer
-    # except q and v (stacked from two signals each): no second copy of
-    # 58 values per tick. The final log is copied (every array owns its
-    # memory), because it outlives the simulator's context. The checkpoint
-    # holds the values a copy holds: its file equals the final log's rows.
-    writes = []
+    # the final write. The sink's rows are moved into one block after every
+    # 0.25 s chunk and the sink cleared: it never holds more than a chunk's
+    # 84 ticks (not the walk's 201), and every array of the checkpoints and
+    # of the final log but q and v (stacked from two signals each) is a
+    # view of that one block (the times one of their own), which owns its
+    # memory and outlives the simulator: no second copy of 58 values per
+    # tick. A checkpoint holds the final log's rows.
+    writes, held = [], []
     save = simulation.save_npz
+    drain_ = simulation.LogDrain.drain
+
+    def recording_drain(self):
+        held.append(self._log.num_samples())
+        return drain_(self)
 
     def recording_save(path, arrays):
         n = len(arrays["t"])
         ck = tmp_path / f"checkpoint_{len(writes)}.npz"
         save(ck, arrays)
-        writes.append((n, ck, {k: _owns_its_data(v) for k, v in arrays.items()}))
+        writes.append((n, ck, {k: id(_root(v)) for k, v in arrays.items()}))
         save(path, arrays)
 
+    monkeypatch.setattr(simulation.LogDrain, "drain", recording_drain)
     monkeypatch.setattr(simulation, "save_npz", recording_save)
     s = load_scenario(None, ["duration=0.6"])
     r = simulation.run_simulation(s, out_dir=tmp_path / "run", checkpoint_s=0.25)
     assert [n for n, _, _ in writes] == [84, 167, 201]   # ticks at 3 ms, t = 0
-    for n, ck, owns in writes[:2]:
-        assert {k for k, o in owns.items() if o} == {"q", "v"}
+    assert max(held) == 84 and sum(held) == 201
+    logged = set(writes[0][2]) - {"q", "v", "t"}   # the final write adds the
+    for n, ck, roots in writes:                     # paper basis's arrays
+        block = {k: b for k, b in roots.items() if k in logged}
+        assert len(set(block.values())) == 1
+        assert roots["q"] != roots["tau_int_true"] != roots["t"]
         saved = np.load(ck)
         for key in saved.files:
             np.testing.assert_array_equal(saved[key], r.log[key][:n])
-    assert all(writes[2][2].values())
+    assert _root(r.log["tau_int_true"]).flags.owndata
     final = np.load(tmp_path / "run" / "log.npz")
     assert set(final.files) == set(r.log)
     for key in final.files:

@@ -63,7 +63,12 @@ def stability_indicators(log: Mapping[str, np.ndarray], *, period: float,
         return out | {"hf_share": None, "jump_share": None,
                       "saturated_share": None}
     x = u - u.mean(axis=0)
-    power = np.abs(np.fft.rfft(x, axis=0)) ** 2
+    # One column at a time (the same values as along axis 0 at once): the
+    # transform's complex temporaries of all four were 5 MB of a 65 s
+    # trial's memory peak (docs/performance.md, "A trial without numba").
+    power = np.empty((len(x) // 2 + 1, x.shape[1]))
+    for j in range(x.shape[1]):
+        power[:, j] = np.abs(np.fft.rfft(x[:, j])) ** 2
     f = np.fft.rfftfreq(len(x), period)
     total = float(power.sum())
     hf = float(power[f > criterion.cutoff_hz].sum() / total) if total > 0 \

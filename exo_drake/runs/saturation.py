@@ -7,7 +7,6 @@ closed chain's best command in double stance
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog
 
 from exo_drake.config.params import ExoParams
 from exo_drake.dynamics.kernels import planar_flight
@@ -86,10 +85,26 @@ def closed_chain_command(model, q: np.ndarray, tau_motor: np.ndarray,
     n = np.linalg.svd(A)[2][-1]                  # its null direction
     a = tau_motor + r[3:] - J[:, 3:].T @ d0      # τ'(s) = a + s c
     c = -J[:, 3:].T @ n
-    # min_s max_j |a_j + s c_j|: a linear program in (s, t).
-    res = linprog([0.0, 1.0], A_ub=np.r_[np.c_[c, -np.ones(4)],
-                                         np.c_[-c, -np.ones(4)]],
-                  b_ub=np.r_[-a, a], bounds=[(None, None), (0, None)],
-                  method="highs")
-    s_best = float(res.x[0]) if res.success else 0.0
-    return a + s_best * c
+    return a + minimax_step(a, c) * c
+
+
+def minimax_step(a: np.ndarray, c: np.ndarray) -> float:
+    """The s minimising max_j |a_j + s c_j| (the smallest |s| among
+    minimisers; 0 when c = 0). The function is the upper envelope of the
+    lines ±(a_j + s c_j), convex, so its minimum lies where a rising line
+    meets a falling one: each such crossing is a candidate, the best is
+    taken. Exact, where a linear program (scipy's HiGHS, used before) meets
+    it to its tolerance; and HiGHS's code was 8.5 MB of a trial's memory
+    at its peak, the metrics (docs/performance.md, "A trial without
+    numba")."""
+    slope = np.r_[c, -c]
+    offset = np.r_[a, -a]
+    up, down = slope > 0, slope < 0
+    if not up.any():
+        return 0.0
+    mu, bu = slope[up][:, None], offset[up][:, None]
+    md, bd = slope[down][None, :], offset[down][None, :]
+    cand = np.unique(((bd - bu) / (mu - md)).ravel())
+    value = np.max(np.abs(a[None, :] + cand[:, None] * c[None, :]), axis=1)
+    best = cand[value <= value.min()]
+    return float(best[np.argmin(np.abs(best))])

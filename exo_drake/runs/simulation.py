@@ -38,6 +38,7 @@ from exo_drake.config.params import ExoParams
 from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
                              bit_counts, block_slices)
 from exo_drake.runs.diagram_release import release_diagram, return_freed_memory
+from exo_drake.runs.log_drain import LogDrain
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
 from exo_drake.runs.saturation import saturation_counts
@@ -201,26 +202,26 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
                            visualizer)
 
 
-def collect_log(sim: BuiltSimulation, root_context, *,
-                copy: bool = True) -> dict[str, np.ndarray]:
-    """The logs so far as the :mod:`~exo_drake.logs.log_schema` dict.
-    ``copy=False``: the arrays are read-only views of the log sink's buffer
-    where the schema allows (all but ``q``, ``v``, which are stacked), valid
-    until the simulation advances -- for a checkpoint written at once: the
-    per-signal copies were a transient 10 MB at 65 s (58 values per tick;
-    docs/performance.md, "A trial's peak memory: the log and the
-    analysis"), and ``np.savez`` writes a view's values as it writes a
-    copy's."""
-    log = sim.sink.FindLog(root_context)
-    rows = log.data().T
+def collect_log(sim: BuiltSimulation, drain: LogDrain) -> dict[str, np.ndarray]:
+    """The logs so far as the :mod:`~exo_drake.logs.log_schema` dict: the
+    sink's new rows moved into ``drain`` (:func:`log_drain`), then views
+    of its block (``q``, ``v`` stacked from two signals each), which stay
+    valid after the simulator is gone; ``np.savez`` writes a view's values
+    as it writes a copy's."""
+    drain.drain()
+    rows, t = drain.rows()
     raw = {key: rows[:, cols] for key, cols in sim.log_slices.items()}
-    out = assemble_log(raw, log.sample_times(), sim.station.scenario)
-    if copy:
-        # The views copied, the arrays assemble_log made (q, v) kept: the
-        # signals they are stacked from are not copied first (the end of a
-        # trial is its memory peak).
-        out = {k: v if v.flags.owndata else v.copy() for k, v in out.items()}
-    return out
+    return assemble_log(raw, t, sim.station.scenario)
+
+
+def log_drain(sim: BuiltSimulation, root_context,
+              duration: float) -> LogDrain:
+    """A :class:`~exo_drake.runs.log_drain.LogDrain` of the simulation's
+    sink, sized for ``duration`` s of control ticks."""
+    period = sim.station.params.control_period
+    return LogDrain(sim.sink, root_context,
+                    width=sim.sink.get_input_port().size(),
+                    rows=int(math.ceil(duration / period)) + 2)
 
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
@@ -396,6 +397,7 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
     if sim.visualizer is not None:   # a replay for --record and the browser
         sim.visualizer.StartRecording()
     simulator.Initialize()
+    drain = log_drain(sim, root, scenario.duration)
     bar = progress_bar(scenario.duration) if progress else None
     interrupted = False
     wall0 = time.perf_counter()
@@ -406,11 +408,11 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
             while t < scenario.duration - 1e-12:
                 t = min(scenario.duration, t + chunk_s)
                 simulator.AdvanceTo(t)
+                drain.drain()
                 if bar is not None:
                     bar.update(t - bar.n)
                 if out is not None and t >= next_ckpt:
-                    save_npz(out / "log.npz", collect_log(sim, root,
-                                                          copy=False))
+                    save_npz(out / "log.npz", collect_log(sim, drain))
                     next_ckpt += checkpoint_s
     except KeyboardInterrupt:
         interrupted = True
@@ -427,18 +429,17 @@ def _run(scenario, out, params, progress, meshcat, record_html, checkpoint_s,
         # A second stop while the log is gathered or written (Ctrl-C again,
         # a cluster's stop that lands late) must not lose it: done once more.
         try:
-            raw = collect_log(sim, root)
+            raw = collect_log(sim, drain)
         except (KeyboardInterrupt, SystemError) as e:
             if not is_interrupt(e):
                 raise
             interrupted = True
-            raw = collect_log(sim, root)
-        # The simulator's context holds the log sink's buffer (58 values per
-        # tick, 10 MB at 65 s, in a buffer doubled as it fills) besides the
-        # copy just taken; released before the analysis, whose temporaries
+            raw = collect_log(sim, drain)
+        # The log is the drain's; the simulator (its context, the sink's
+        # last rows) is released before the analysis, whose temporaries
         # are the trial's peak (docs/performance.md, "A trial's peak
         # memory: the log and the analysis").
-        del simulator, root
+        del simulator, root, drain
         return_freed_memory()
 
         def finish():
