@@ -199,6 +199,12 @@ def _phase_mean_abs(x: np.ndarray, c: Cycle, phase: str) -> float:
     return float(np.mean(np.abs(s))) if s.size else float("nan")
 
 
+def _phase_mean(x: np.ndarray, c: Cycle, phase: str) -> float:
+    """The signed mean (power) of ``x`` over ``phase`` of cycle ``c``."""
+    s = x[c.phase(phase)]
+    return float(np.mean(s)) if s.size else float("nan")
+
+
 CYCLE_COLUMNS = ("leg", "cycle", "t_start", "duration", "stance_fraction",
                  "joint", "phase", *QUANTITIES)
 EFFORT_COLUMNS = ("leg", "cycle", "joint", "phase", "effort")
@@ -260,13 +266,9 @@ def cycle_rows(log: Mapping[str, np.ndarray], body_mass: float,
         for j in JOINTS:
             for q, make in quantities(leg, j):
                 x = make()
-                if q == "power":  # signed mean, not |.|
-                    means[j][q] = [[float(np.mean(x[c.phase(ph)]))
-                                    if x[c.phase(ph)].size else float("nan")
-                                    for ph in PHASES] for c in cycles]
-                else:
-                    means[j][q] = [[_phase_mean_abs(x, c, ph)
-                                    for ph in PHASES] for c in cycles]
+                mean = _phase_mean if q == "power" else _phase_mean_abs
+                means[j][q] = [[mean(x, c, ph) for ph in PHASES]
+                               for c in cycles]
                 del x
         for i, c in enumerate(cycles):
             for j in JOINTS:

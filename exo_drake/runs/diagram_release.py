@@ -19,7 +19,6 @@ Diagram that nothing will use again, so it is freed with its last reference
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import gc
 
 from pydrake.systems.framework import Diagram, System
@@ -66,10 +65,9 @@ def return_freed_memory() -> bool:
     ``malloc_trim(0)``): freed large buffers, the log sink's among them,
     otherwise stay resident in the process's heap. Called when a walk's
     simulator is released, before the analysis, a trial's memory peak
-    (about 1 MB there; docs/performance.md). False where the C library has
-    no ``malloc_trim``."""
-    name = ctypes.util.find_library("c")
-    trim = getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+    (about 1 MB there; docs/performance.md: "A trial without numba"). False
+    where the C library has no ``malloc_trim``."""
+    trim = getattr(ctypes.CDLL(None), "malloc_trim", None)  # the process's libc
     if trim is None:
         return False
     trim(0)
