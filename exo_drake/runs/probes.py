@@ -6,6 +6,7 @@ with the ahead-of-time kernels a trial runs without it,
 
 from __future__ import annotations
 
+import contextlib
 import json
 import resource
 import sys
@@ -57,20 +58,19 @@ def worker_start_main() -> None:
     package's functions numba compiled (its ``numba:compile`` events; a
     load from the cache has none; none with the ahead-of-time kernels)."""
     t0 = time.perf_counter()
-    compiled = 0
+    recording = contextlib.nullcontext(None)
     if jit.MODE == "jit":
         # Here only: numba is imported where it compiles, not with the
         # ahead-of-time kernels.
         from numba.core import event  # noqa: PLC0415
-        with event.install_recorder("numba:compile") as rec:
-            for ctrl in ("wecc", "simplified"):
-                build_simulation(load_scenario(None, [f"controller={ctrl}"]))
-        compiled = sum(1 for _, e in rec.buffer if e.is_start and getattr(
-            e.data["dispatcher"].py_func, "__module__", "").startswith(
-                "exo_drake."))
-    else:
+        recording = event.install_recorder("numba:compile")
+    with recording as rec:
         for ctrl in ("wecc", "simplified"):
             build_simulation(load_scenario(None, [f"controller={ctrl}"]))
+    compiled = 0 if rec is None else sum(
+        1 for _, e in rec.buffer if e.is_start and getattr(
+            e.data["dispatcher"].py_func, "__module__", "").startswith(
+                "exo_drake."))
     print(json.dumps({"build_s": time.perf_counter() - t0,
                       "compiled": compiled, "kernels": jit.MODE}))
 
