@@ -16,7 +16,6 @@ import json
 
 import numpy as np
 import yaml
-from scipy.optimize import least_squares
 
 from exo_drake.config.params import MODELS_DIR
 
@@ -210,6 +209,9 @@ class WalkFit:
 def fit(problem: WalkFit) -> tuple[np.ndarray, bool]:
     """The least-squares solution of ``problem`` from its start: (the
     parameters, whether the fit converged)."""
+    # Here, not at the top: only a fit that is not cached needs
+    # scipy.optimize, 25 MB of a trial process (docs/performance.md).
+    from scipy.optimize import least_squares  # noqa: PLC0415
     sol = least_squares(problem.residuals, problem.start(),
                         jac=problem.jacobian, method="lm", x_scale="jac",
                         ftol=FIT_TOL, xtol=FIT_TOL, gtol=FIT_TOL,

@@ -18,13 +18,13 @@ import dataclasses as dc
 import math
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.ndimage import gaussian_filter1d
 
 from exo_drake.config.params import GRAVITY
 from exo_drake.station.anthropometry import Anthropometry
 from exo_drake.station.gait_design import (GaitDesign, GaitError, fourier,
                                            validate_design)
+from exo_drake.station.periodic_smoothing import smooth_periodic
+from exo_drake.station.periodic_spline import PeriodicCubicSpline
 from exo_drake.station.gait_fit import (CORRECTION_HARMONICS, HIP_HARMONICS,
                                         OPT_SAMPLES, WalkFit, fit_key,
                                         fourier_basis, rot, s5, solve)
@@ -128,12 +128,12 @@ class GaitReference:
         q[:, 0] -= self.speed * self.t
         if design.smoothing_time > 0:
             sigma = design.smoothing_time / (self.period / n)
-            q = gaussian_filter1d(q, sigma, axis=0, mode="wrap")
+            q = smooth_periodic(q, sigma)
             self.q_samples = q.copy()
             self.q_samples[:, 0] += self.speed * self.t
         tt = np.append(self.t, self.period)
         qq = np.vstack([q, q[:1]])
-        self._spline = CubicSpline(tt, qq, axis=0, bc_type="periodic")
+        self._spline = PeriodicCubicSpline(tt, qq)
         self._dspline = self._spline.derivative(1)
         self._ddspline = self._spline.derivative(2)
         self.v_samples = self._dspline(self.t)

@@ -15,15 +15,16 @@ from pydrake.polynomial import Polynomial
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, Demultiplexer, TrajectorySource
 from pydrake.trajectories import PathParameterizedTrajectory, PiecewisePolynomial
-from scipy.interpolate import CubicSpline
 
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
+from exo_drake.station.periodic_spline import PeriodicCubicSpline
 from exo_drake.station.person import FeedForward
 from exo_drake.config.scenario_table import MAX_DURATION
 
 
 def stride_spline(ref: GaitReference, ff: FeedForward,
-                  actuator_order: list[str] | None = None) -> CubicSpline:
+                  actuator_order: list[str] | None = None
+                  ) -> PeriodicCubicSpline:
     """Periodic cubic spline over one stride of the 27 signals [q_d, v_d,
     feed-forward] in ``actuator_order`` (default PERSON_COORDS), with the
     pelvis ramp v t (and v) taken out of pelvis_x."""
@@ -35,8 +36,7 @@ def stride_spline(ref: GaitReference, ff: FeedForward,
     v[:, 0] -= ref.speed
     data = np.hstack([q[:, perm], v[:, perm], ff.tau[:, perm]])
     tt = np.append(ref.t, ref.period)
-    return CubicSpline(tt, np.vstack([data, data[:1]]), axis=0,
-                       bc_type="periodic")
+    return PeriodicCubicSpline(tt, np.vstack([data, data[:1]]))
 
 
 def reference_trajectories(ref: GaitReference, ff: FeedForward,
