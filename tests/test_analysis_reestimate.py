@@ -5,6 +5,9 @@ WECC estimate of a simulated walk exactly."""
 import numpy as np
 import pytest
 
+from exo_drake.control.blocks.acceleration import acceleration_estimate
+from exo_drake.control.blocks.estimator import estimate
+from exo_drake.control.blocks.stance_dynamics import compute_tick_dynamics
 from exo_drake.control.reestimate import whole_body_estimate
 from exo_drake.runs.simulation import run_simulation
 from exo_drake.config.scenario import load_scenario
@@ -70,3 +73,35 @@ def test_offline_estimate_reproduces_the_online_wecc_estimate():
     wb = whole_body_estimate(r.log, params)
     np.testing.assert_allclose(wb, r.log["tau_int_estimate"], atol=1e-9)
     assert np.max(np.abs(wb)) > 5.0
+
+
+@pytest.mark.parametrize("inertia, gamma", [("none", None), ("none", 0.0),
+                                            ("online", None)])
+def test_the_log_kernel_is_the_blocks_tick_by_tick(inertia, gamma):
+    # One kernel over the log calls the stance-dynamics and estimator steps
+    # the blocks call once per tick: bit for bit the same estimates, in
+    # every gait state, with γ logged or fixed, the inertial term, and
+    # invalid samples (NaN: the held estimate).
+    p = load_params()
+    wbd = WholeBodyDynamics(p)
+    rng = np.random.default_rng(4)
+    n = 300
+    q = np.array([0.05, 0.3, -0.2, -0.15, -0.1]) + 0.2 * rng.standard_normal((n, 5))
+    v = rng.standard_normal((n, 5))
+    q[[17, 200]] = np.nan
+    log = {"q": q, "v": v, "t": np.arange(n) * p.control_period,
+           "joint_torque_measured": 10.0 * rng.standard_normal((n, 4)),
+           "gait_state": rng.choice([float(s) for s in GaitState], n),
+           "alpha": rng.uniform(0, 1, n), "gamma": rng.uniform(0, 1, n)}
+    out = whole_body_estimate(log, p, gamma=gamma, inertia=inertia)
+    gam = log["gamma"] if gamma is None else np.full(n, gamma)
+    qdd = (None if inertia == "none"
+           else acceleration_estimate(v, p.control_period))
+    last = None
+    for i in range(n):
+        dyn = compute_tick_dynamics(wbd, q[i], v[i], log["gait_state"][i],
+                                    log["alpha"][i])
+        last = estimate(dyn, log["joint_torque_measured"][i], float(gam[i]),
+                        None if qdd is None else qdd[i], last=last).tau_int
+        np.testing.assert_array_equal(out[i], last)
+    assert np.all(np.isfinite(out)) and np.max(np.abs(out)) > 1.0
