@@ -76,6 +76,11 @@ DIAGNOSTIC_PORTS = {
     "qdd_command": 5,       # rad/s^2, accelerations the controller pursues
     "fault": 1,             # Fault bit mask as a float
 }
+# The fused controllers also export, held in their state, the direct
+# feedthrough of their last tick, [tau_int_estimate (5), fault (1)]: at
+# t_k the values the two ports had at t_(k-1). A simulation's log reads it
+# instead of evaluating the feedthrough at every tick (runs/log_drain.py).
+HELD_FEEDTHROUGH_PORT = ("feedthrough_held", 6)
 
 
 class GaitState(enum.IntEnum):

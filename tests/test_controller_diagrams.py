@@ -13,8 +13,9 @@ from exo_drake.reference.virtual_mass_qp import RebuiltSolver
 from exo_drake.control.factory import (ControllerConfig,
                                        make_simplified_controller,
                                        make_wecc_controller)
-from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS,
-                             Fault, GaitState)
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS,
+                             HELD_FEEDTHROUGH_PORT, SENSOR_PORTS, Fault,
+                             GaitState)
 
 # Standing in double stance: a slightly flexed posture, the person's and the
 # exo's weight shared 55/45 by the feet (force plates measure both).
@@ -63,7 +64,33 @@ def test_port_contract(diagrams, name):
     assert ports(d, "in") == SENSOR_PORTS
     want = dict(DIAGNOSTIC_PORTS)
     want[COMMAND_PORT[0]] = COMMAND_PORT[1]
+    if not name.endswith("_diagram"):   # the fused forms' held feedthrough
+        want[HELD_FEEDTHROUGH_PORT[0]] = HELD_FEEDTHROUGH_PORT[1]
     assert ports(d, "out") == want
+
+
+@pytest.mark.parametrize("name", ["wecc", "simplified"])
+def test_the_held_feedthrough_is_the_last_ticks(diagrams, params, name):
+    # After the update at t_k the held copy is [tau_int_estimate, fault] as
+    # the feedthrough ports gave them at t_k, before the update (a walk:
+    # the stream's changing sensor values, a NaN velocity at tick 6).
+    d = diagrams[name]
+    ctx = d.CreateDefaultContext()
+    held = d.GetOutputPort(HELD_FEEDTHROUGH_PORT[0])
+    for k in range(12):
+        vals = dict(STANDING)
+        vals["joint_position"] = np.asarray(STANDING["joint_position"],
+                                            float) + 0.02 * k
+        vals["joint_velocity"] = np.full(4, np.nan if k == 6 else 0.1 * k)
+        for port, val in vals.items():
+            d.GetInputPort(port).FixValue(ctx, np.asarray(val, dtype=float))
+        ctx.SetTime(k * params.control_period)
+        before = np.r_[d.GetOutputPort("tau_int_estimate").Eval(ctx),
+                       d.GetOutputPort("fault").Eval(ctx)]
+        ctx.SetDiscreteState(d.EvalUniquePeriodicDiscreteUpdate(ctx))
+        np.testing.assert_array_equal(held.Eval(ctx), before)
+        if k == 6:
+            assert before[5] > 0   # the fault bit of the NaN velocity
 
 
 @pytest.mark.parametrize("name", ["wecc", "wecc_diagram", "simplified"])

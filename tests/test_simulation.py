@@ -296,34 +296,66 @@ def test_a_stop_wrapped_by_a_compiled_kernel_is_an_interrupt():
 
 def test_one_log_sink_holds_every_signal_as_its_port_gives_it():
     # The run logs every signal through one Multiplexer into one sink at the
-    # control period; its column blocks (log_slices) are the ports' sizes in
-    # order, and each block equals what a sink of that port alone records.
+    # control period; its column blocks (log_slices) are the ports' sizes,
+    # the fused controller's feedthrough (estimate, fault) last, from its
+    # held copy, one tick late: the drain moves it back, so each drained
+    # block equals what its port gives at that tick.
     s = load_scenario(None, ["duration=0.15"])
     sim = simulation.build_simulation(s)
     ports = {**{k: sim.station.diagram.GetOutputPort(p)
                 for k, p in simulation.STATION_LOGS.items()},
              **{k: sim.controller.GetOutputPort(p)
-                for k, p in simulation.CONTROLLER_LOGS.items()}}
+                for k, p in simulation.CONTROLLER_LOGS.items()
+                if k not in simulation.HELD_LOGS}}
+    for k in simulation.HELD_LOGS:
+        ports[k] = sim.controller.GetOutputPort(simulation.CONTROLLER_LOGS[k])
     assert list(sim.log_slices) == list(ports)
     assert [sl.stop - sl.start for sl in sim.log_slices.values()] == [
         p.size() for p in ports.values()]
     assert sim.sink.get_input_port().size() == sum(
         p.size() for p in ports.values())
+    assert sim.late == slice(sim.log_slices["tau_int_estimate"].start,
+                             sim.log_slices["fault"].stop)
     simulator = Simulator(sim.diagram)
     root = simulator.get_mutable_context()
     sim.station.set_initial_state(root, 0.0)
     simulator.Initialize()
-    simulator.AdvanceTo(0.15)
-    log = sim.sink.FindLog(root)
-    assert log.num_samples() == 51            # t = 0, 3 ms, ..., 150 ms
-    np.testing.assert_allclose(np.diff(log.sample_times()), 0.003, atol=1e-12)
-    # The last row is the ports' values now (published at t = 150 ms).
-    row = log.data()[:, -1]
-    for key, port in ports.items():
-        np.testing.assert_array_equal(
-            row[sim.log_slices[key]],
-            port.Eval(port.get_system().GetMyContextFromRoot(root)),
-            err_msg=key)
+    drain = simulation.log_drain(sim, root, 0.3)
+    for t_end in (0.15, 0.1505):   # at a tick, then between two
+        simulator.AdvanceTo(t_end)
+        drain.drain()
+        rows, t = drain.rows()
+        assert len(t) == 51                 # t = 0, 3 ms, ..., 150 ms
+        np.testing.assert_allclose(np.diff(t), 0.003, atol=1e-12)
+        if t_end == 0.15:
+            # The last row is the ports' values now (published at 150 ms).
+            for key, port in ports.items():
+                np.testing.assert_array_equal(
+                    rows[-1, sim.log_slices[key]],
+                    port.Eval(port.get_system().GetMyContextFromRoot(root)),
+                    err_msg=key)
+            at_tick = rows[-1].copy()
+    # Past the tick (its update done), the same row from the held copy.
+    np.testing.assert_array_equal(rows[-1], at_tick)
+
+
+def test_the_log_from_the_held_feedthrough_is_the_live_ports(monkeypatch):
+    # The same walk logged from the fused controller's held feedthrough
+    # (one tick late, moved back by the drain) and from its live ports:
+    # every array equal, in chunks of 0.1 s ending between ticks, the walk
+    # ending between ticks (0.5 s) and on one (0.3 s: the last row's
+    # feedthrough evaluated there).
+    for duration in (0.5, 0.3):
+        s = load_scenario(None, [f"duration={duration}"])
+        held = simulation.run_simulation(s, chunk_s=0.1)
+        with monkeypatch.context() as m:
+            m.setattr(simulation, "HELD_FEEDTHROUGH_PORT", ("no_port", 6))
+            live = simulation.run_simulation(s, chunk_s=0.1)
+        assert sorted(held.log) == sorted(live.log)
+        for key in held.log:
+            np.testing.assert_array_equal(held.log[key], live.log[key],
+                                          err_msg=key)
+        assert np.max(np.abs(held.log["tau_int_estimate"])) > 1.0
 
 
 def test_the_closed_chains_best_command_is_the_exact_minimax():

@@ -12,8 +12,9 @@ from exo_drake.runs.bench import DiagramTicker, SensorStream, walking_stream
 from exo_drake.reference.virtual_mass_qp import RebuiltSolver
 from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
                                        make_wecc_controller)
-from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS,
-                             Fault, GaitState)
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS,
+                             HELD_FEEDTHROUGH_PORT, SENSOR_PORTS, Fault,
+                             GaitState)
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,8 @@ def test_fused_port_contract_and_period(params, wbd):
     outs = {d.get_output_port(i).get_name(): d.get_output_port(i).size()
             for i in range(d.num_output_ports())}
     assert ins == SENSOR_PORTS
-    assert outs == {**DIAGNOSTIC_PORTS, COMMAND_PORT[0]: COMMAND_PORT[1]}
+    assert outs == {**DIAGNOSTIC_PORTS, COMMAND_PORT[0]: COMMAND_PORT[1],
+                    HELD_FEEDTHROUGH_PORT[0]: HELD_FEEDTHROUGH_PORT[1]}
     attr = d.GetUniquePeriodicDiscreteUpdateAttribute()
     assert attr.period_sec() == pytest.approx(0.003) and attr.offset_sec() == 0
 

@@ -2,7 +2,8 @@
 simplified controller (Fig. 13).
 
 All export exactly ``SENSOR_PORTS`` in and ``COMMAND_PORT`` +
-``DIAGNOSTIC_PORTS`` out (:mod:`exo_drake.ports`); every stateful subsystem
+``DIAGNOSTIC_PORTS`` out (:mod:`exo_drake.ports`), the fused forms also
+``HELD_FEEDTHROUGH_PORT``; every stateful subsystem
 updates at ``params.control_period`` (333 Hz), offset 0. Form "diagram" is
 the reference structure, one LeafSystem per block (sensor_plausibility ->
 sensor_assembly -> gait_state_machine -> stance_dynamics -> estimator ->
@@ -41,7 +42,8 @@ from exo_drake.config.controller import (FORMS, ControllerConfig,
                                          ControllerConfigError)
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, LOAD_CELL_PORTS,
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS,
+                             HELD_FEEDTHROUGH_PORT, LOAD_CELL_PORTS,
                              SENSOR_PORTS)
 
 WECC_NAME = "wecc_controller"
@@ -94,6 +96,8 @@ def _check_contract(diagram: Diagram, *, load_cells: bool = False) -> Diagram:
             for i in range(diagram.num_output_ports())}
     want_out = dict(DIAGNOSTIC_PORTS)
     want_out[COMMAND_PORT[0]] = COMMAND_PORT[1]
+    if HELD_FEEDTHROUGH_PORT[0] in outs:   # the fused forms' (ports.py)
+        want_out[HELD_FEEDTHROUGH_PORT[0]] = HELD_FEEDTHROUGH_PORT[1]
     want_in = dict(SENSOR_PORTS, **(LOAD_CELL_PORTS if load_cells else {}))
     if ins != want_in or outs != want_out:  # a bug here, not user error
         raise AssertionError(f"{diagram.get_name()}: ports {ins} -> {outs} "
@@ -118,7 +122,8 @@ def _export_fused(builder: DiagramBuilder, tick, blocks, *,
     (and the load cells' with ``load_cells``) into its one input, a
     Demultiplexer splits the held outputs off its state and another its
     ``feedthrough`` into ``tau_int_estimate`` and ``fault`` (C++ systems:
-    no Python per tick beyond the tick's own update and feedthrough)."""
+    no Python per tick beyond the tick's own update and feedthrough); and
+    the tick's ``feedthrough_held`` (``HELD_FEEDTHROUGH_PORT``)."""
     names = list(SENSOR_ORDER) + (list(LOAD_CELL_PORTS) if load_cells else [])
     sizes = list(SENSOR_SIZES) + ([LOAD_CELL_PORTS[n] for n in LOAD_CELL_PORTS]
                                   if load_cells else [])
@@ -140,6 +145,8 @@ def _export_fused(builder: DiagramBuilder, tick, blocks, *,
     ports["fault"] = split.get_output_port(1)
     for name in (COMMAND_PORT[0], *DIAGNOSTIC_PORTS):
         builder.ExportOutput(ports[name], name)
+    builder.ExportOutput(tick.GetOutputPort(HELD_FEEDTHROUGH_PORT[0]),
+                         HELD_FEEDTHROUGH_PORT[0])
 
 
 def make_wecc_controller(params: ExoParams,

@@ -41,13 +41,15 @@ def whole_body_estimate_core(model, cfg, q, v, tau_j, gs, alpha, gam, qdd):
     out = np.empty((n, 5))
     last = np.zeros(5)
     for i in range(n):
-        state, a, valid, _, _, _, S, J = tick_dynamics_core(
+        # (every output named: numba's ahead-of-time typing cannot unify
+        # one ``_`` assigned arrays of two shapes)
+        state, a, valid, m, b, g, S, J = tick_dynamics_core(
             model, q[i], v[i], gs[i], alpha[i])
-        tau, _ = estimate_core(cfg, state, a, valid,
-                               S[0, S_M].reshape((5, 5)), S[0, S_B],
-                               S[0, S_G], S[1, S_M].reshape((5, 5)),
-                               S[1, S_B], S[1, S_G], J[0], J[1], tau_j[i],
-                               gam[i], qdd[i], last)
+        tau, fault = estimate_core(cfg, state, a, valid,
+                                   S[0, S_M].reshape((5, 5)), S[0, S_B],
+                                   S[0, S_G], S[1, S_M].reshape((5, 5)),
+                                   S[1, S_B], S[1, S_G], J[0], J[1],
+                                   tau_j[i], gam[i], qdd[i], last)
         out[i] = tau
         last = tau
     return out

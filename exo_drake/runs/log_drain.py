@@ -7,22 +7,37 @@ peak of a trial. :class:`LogDrain` moves the sink's rows after every chunk
 of simulated time into one block allocated for the whole walk and clears
 the sink, so the sink holds one chunk's rows and the log exists once: the
 checkpoints and the final log are views of the block, which outlives the
-simulator (docs/performance.md, "A trial without numba")."""
+simulator (docs/performance.md, "A trial without numba").
+
+Columns logged one tick late (``late``: a fused controller's held
+feedthrough, ``HELD_FEEDTHROUGH_PORT`` of :mod:`exo_drake.ports`, whose
+value at t_k is the feedthrough of t_(k−1)) are moved one row up as they
+are drained, so every row holds the values of its own tick; the last
+row's, not logged yet, are ``tail(t_last)``'s when the rows are read."""
 
 from __future__ import annotations
+
+from typing import Callable
 
 import numpy as np
 
 
 class LogDrain:
     """The rows of ``sink``'s log in ``context`` (``width`` values each),
-    in a block for ``rows`` samples (grown if a walk logs more)."""
+    in a block for ``rows`` samples (grown if a walk logs more); the
+    columns ``late`` one tick late, their last row from ``tail`` (module
+    docstring)."""
 
-    def __init__(self, sink, context, *, width: int, rows: int):
+    def __init__(self, sink, context, *, width: int, rows: int,
+                 late: slice | None = None,
+                 tail: Callable[[float], np.ndarray] | None = None):
+        if (late is None) != (tail is None):
+            raise ValueError("LogDrain: late columns need their tail")
         self._log = sink.FindMutableLog(context)
         self._data = np.empty((max(int(rows), 1), int(width)))
         self._t = np.empty(self._data.shape[0])
         self._n = 0
+        self._late, self._tail = late, tail
 
     def drain(self) -> int:
         """Move the sink's samples into the block and clear the sink;
@@ -38,7 +53,12 @@ class LogDrain:
                                                  self._data.shape[1]))))
             self._t = np.concatenate((self._t[:self._n],
                                       np.empty(grow - self._n)))
-        self._data[self._n:end] = self._log.data().T[:k]
+        new = self._log.data().T[:k]
+        self._data[self._n:end] = new
+        if self._late is not None:   # row j's late values belong to j − 1
+            first = self._n - 1 if self._n > 0 else 0
+            src = new[:, self._late] if self._n > 0 else new[1:, self._late]
+            self._data[first:end - 1, self._late] = src
         self._t[self._n:end] = self._log.sample_times()[:k]
         self._n = end
         self._log.Clear()
@@ -46,6 +66,8 @@ class LogDrain:
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         """(the samples so far (n, width), their times (n)): views of the
-        block."""
+        block (the last row's late columns set from ``tail``)."""
         data, t = self._data[:self._n], self._t[:self._n]
+        if self._late is not None and self._n > 0:
+            data[-1, self._late] = self._tail(float(t[-1]))
         return data, t

@@ -35,8 +35,9 @@ from exo_drake.control.reestimate import (add_inertia_estimate,
 from exo_drake.control.factory import (ControllerConfig, EstimatorOptions,
                                        make_controller)
 from exo_drake.config.params import ExoParams
-from exo_drake.ports import (COMMAND_PORT, LOAD_CELL_PORTS, SENSOR_PORTS,
-                             bit_counts, block_slices)
+from exo_drake.ports import (COMMAND_PORT, HELD_FEEDTHROUGH_PORT,
+                             LOAD_CELL_PORTS, SENSOR_PORTS, bit_counts,
+                             block_slices)
 from exo_drake.runs.diagram_release import release_diagram, return_freed_memory
 from exo_drake.runs.log_drain import LogDrain
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
@@ -74,6 +75,9 @@ CONTROLLER_LOGS = {
     "fault": "fault",
     "qdd_command": "qdd_command",
 }
+# The controller's direct feedthrough, in the order of HELD_FEEDTHROUGH_PORT:
+# logged from that port, one tick late, when the controller has it.
+HELD_LOGS = ("tau_int_estimate", "fault")
 
 
 @dc.dataclass
@@ -87,6 +91,7 @@ class BuiltSimulation:
     log_slices: dict         # log key -> its columns in the sink's rows
     meshcat: Any = None
     visualizer: Any = None   # the first Meshcat visualizer (it records)
+    late: slice | None = None    # columns logged one tick late (HELD_LOGS)
 
 
 @dc.dataclass
@@ -175,19 +180,33 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
                     sd.GetInputPort(COMMAND_PORT[0]))
     # One log of every signal: a C++ Multiplexer into one sink at the
     # control period (one publish event per tick instead of one per signal,
-    # docs/performance.md).
+    # docs/performance.md); a fused controller's feedthrough from its held
+    # copy, one tick late (no Python at the log's publish; the drain moves
+    # it back to its tick: runs/log_drain.py).
+    held = (ctrl.GetOutputPort(HELD_FEEDTHROUGH_PORT[0])
+            if ctrl.HasOutputPort(HELD_FEEDTHROUGH_PORT[0]) else None)
     logged = ([(key, sd.GetOutputPort(port))
                for key, port in STATION_LOGS.items()]
               + [(key, ctrl.GetOutputPort(port))
-                 for key, port in CONTROLLER_LOGS.items()])
+                 for key, port in CONTROLLER_LOGS.items()
+                 if held is None or key not in HELD_LOGS])
+    inputs = [port for _, port in logged] + ([held] if held is not None
+                                            else [])
     mux = builder.AddNamedSystem("log_signals", Multiplexer(
-        [port.size() for _, port in logged]))
-    for i, (_, port) in enumerate(logged):
+        [port.size() for port in inputs]))
+    for i, port in enumerate(inputs):
         builder.Connect(port, mux.get_input_port(i))
     sink = LogVectorOutput(mux.get_output_port(), builder,
                            p.control_period)
     sink.set_name("log")
-    log_slices = block_slices((key, port.size()) for key, port in logged)
+    blocks = [(key, port.size()) for key, port in logged]
+    if held is not None:
+        blocks += [(key, ctrl.GetOutputPort(CONTROLLER_LOGS[key]).size())
+                   for key in HELD_LOGS]
+    log_slices = block_slices(blocks)
+    late = (slice(log_slices[HELD_LOGS[0]].start,
+                  log_slices[HELD_LOGS[-1]].stop) if held is not None
+            else None)
     visualizers = (add_visualization(builder, sd, meshcat,
                                      scenario.visualization)
                    if meshcat is not None else [])
@@ -199,7 +218,7 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
     diagram = builder.Build()
     diagram.set_name("simulation")
     return BuiltSimulation(diagram, station, ctrl, sink, log_slices, meshcat,
-                           visualizer)
+                           visualizer, late)
 
 
 def collect_log(sim: BuiltSimulation, drain: LogDrain) -> dict[str, np.ndarray]:
@@ -219,9 +238,24 @@ def log_drain(sim: BuiltSimulation, root_context,
     """A :class:`~exo_drake.runs.log_drain.LogDrain` of the simulation's
     sink, sized for ``duration`` s of control ticks."""
     period = sim.station.params.control_period
+    tail = None
+    if sim.late is not None:
+        ctrl = sim.controller
+        live = [ctrl.GetOutputPort(CONTROLLER_LOGS[k]) for k in HELD_LOGS]
+        held = ctrl.GetOutputPort(HELD_FEEDTHROUGH_PORT[0])
+
+        def tail(t_last: float) -> np.ndarray:
+            """The late columns of the row at ``t_last``: the tick's update
+            has held them once the time is past it, else the feedthrough
+            is the row's."""
+            ctx = ctrl.GetMyContextFromRoot(root_context)
+            if root_context.get_time() > t_last:
+                return held.Eval(ctx)
+            return np.concatenate([port.Eval(ctx) for port in live])
     return LogDrain(sim.sink, root_context,
                     width=sim.sink.get_input_port().size(),
-                    rows=int(math.ceil(duration / period)) + 2)
+                    rows=int(math.ceil(duration / period)) + 2,
+                    late=sim.late, tail=tail)
 
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario

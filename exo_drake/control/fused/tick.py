@@ -10,7 +10,10 @@ output ``feedthrough`` = [τ_int estimate (5), fault (1)], one call of the
 feedthrough kernel ``feedthrough(config, u, x)`` (Drake caches the port's
 value; the controller Diagram splits it with a C++ ``Demultiplexer`` into
 its ``tau_int_estimate`` and ``fault`` ports: one Python entry when a log
-reads both).
+reads both). The update also holds the feedthrough of the tick it takes, in
+a second state group (output port ``feedthrough_held``): at t_k the value
+``feedthrough`` had at t_(k−1), read with no Python (a simulation's log,
+:mod:`exo_drake.runs.log_drain`).
 """
 
 from __future__ import annotations
@@ -79,6 +82,7 @@ class FusedTick(LeafSystem):
         output_ports:
         - state
         - feedthrough
+        - feedthrough_held
 
     Args:
         config: the blocks' configuration the kernels take.
@@ -104,11 +108,13 @@ class FusedTick(LeafSystem):
             "sensors", sum(SENSOR_PORTS.values()) if sensor_size is None
             else int(sensor_size))
         self._i_x = self.DeclareDiscreteState(initial_state)
+        self._i_held = self.DeclareDiscreteState(np.zeros(NQ + 1))
         self.DeclareStateOutputPort("state", self._i_x)
         self.DeclareVectorOutputPort(
             "feedthrough", NQ + 1, self._calc_feedthrough,
             prerequisites_of_calc={self.all_input_ports_ticket(),
                                    self.xd_ticket()})
+        self.DeclareStateOutputPort("feedthrough_held", self._i_held)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update)
 
@@ -123,7 +129,7 @@ class FusedTick(LeafSystem):
     def _calc_feedthrough(self, context: Context, out) -> None:
         out.SetFromVector(self._feedthrough(
             self._cfg, self._u.Eval(context),
-            context.get_discrete_state_vector().get_value()))
+            context.get_discrete_state(self._i_x).get_value()))
 
     def tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
         """The new state vector after one tick at time ``t`` from the
@@ -131,7 +137,9 @@ class FusedTick(LeafSystem):
         return self._update_kernel(self._cfg, u, x, t)
 
     def _update(self, context: Context, xd: DiscreteValues) -> None:
-        xd.get_mutable_vector(0).SetFromVector(self.tick(
-            self._u.Eval(context),
-            context.get_discrete_state_vector().get_value(),
-            context.get_time()))
+        u = self._u.Eval(context)
+        x = context.get_discrete_state(self._i_x).get_value()
+        xd.get_mutable_vector(self._i_x).SetFromVector(
+            self.tick(u, x, context.get_time()))
+        xd.get_mutable_vector(self._i_held).SetFromVector(
+            self._feedthrough(self._cfg, u, x))
