@@ -9,6 +9,8 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -178,3 +180,28 @@ def test_a_local_clusters_workers_get_the_module_unless_told_otherwise(
     cluster.workers_load_compiled_kernels()      # the workers keep numba's
     assert capsys.readouterr().err.strip().endswith(
         "the workers use numba's: compiling the ahead-of-time kernels failed:")
+
+
+def test_a_failed_build_says_why_and_leaves_no_build_folder(tmp_path,
+                                                            monkeypatch):
+    # A kernel numba cannot compile for its signature (a string for an
+    # array): the command's error names numba's typing error; pycc's own
+    # build folder (which it leaves behind on a failure) was in the
+    # builder's scratch folder, removed, and no module is written.
+    (tmp_path / "broken_kernel.py").write_text(
+        "from exo_drake.dynamics.jit import C1, F8, kernel\n\n\n"
+        "@kernel(C1(F8))\n"
+        "def broken(x):\n"
+        "    return 'not an array'\n")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    out = tmp_path / "cache" / "x.so"
+
+    def leftovers():
+        return {p.name for p in Path(tempfile.gettempdir()).glob(
+            "pycc-build-*")}
+    before = leftovers()
+    with pytest.raises(RuntimeError, match="TypingError"):
+        aot.build(modules=["broken_kernel"], path=str(out))
+    assert leftovers() == before
+    assert not out.exists() and list(out.parent.iterdir()) == []

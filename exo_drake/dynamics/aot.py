@@ -54,11 +54,15 @@ def build(*, force: bool = False, modules: list[str] | None = None,
                                    suffix=".building")
         os.close(fd)
         try:
-            env = {**os.environ, kernel_cache.KERNELS_ENV: "jit"}
-            proc = subprocess.run(
-                [sys.executable, "-m", "exo_drake.runs.aot_compile", tmp,
-                 *(modules or kernel_modules())],
-                env=env, capture_output=True, text=True)
+            # numba.pycc's build folder in a scratch folder of ours: pycc
+            # leaves its own behind when a kernel fails to compile.
+            with tempfile.TemporaryDirectory(prefix="exo-drake-aot-") as tdir:
+                env = {**os.environ, kernel_cache.KERNELS_ENV: "jit",
+                       "TMPDIR": tdir}
+                proc = subprocess.run(
+                    [sys.executable, "-m", "exo_drake.runs.aot_compile", tmp,
+                     *(modules or kernel_modules())],
+                    env=env, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise RuntimeError("compiling the ahead-of-time kernels "
                                    "failed:\n" + proc.stderr[-4000:])
