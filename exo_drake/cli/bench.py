@@ -29,7 +29,10 @@ from exo_drake.experiments.protocol.projection import project_protocol
 from exo_drake.runs.bench import run_bench
 
 
-CLOSED_LOOP_GOAL = 0.6   # closed loop / bare plant real-time factor
+# Issue 27's goals for the WECC closed loop: its real-time factor over the
+# bare plant's, and its own.
+CLOSED_LOOP_GOAL = 0.8
+CLOSED_LOOP_RT_GOAL = 6.0
 
 
 def _row(name: str, t: dict) -> str:
@@ -64,7 +67,8 @@ def format_table(result: dict, details: dict) -> str:
              f"    WECC transparency closed loop    "
              f"{result['realtime_factor']['wecc']:7.2f}x   "
              f"{result['wecc_vs_bare_plant']:.2f} of the bare plant's "
-             f"(goal >= {CLOSED_LOOP_GOAL:g})",
+             f"(goals >= {CLOSED_LOOP_GOAL:g} of it, >= "
+             f"{CLOSED_LOOP_RT_GOAL:g}x)",
              f"    no controller (WECC observing)   "
              f"{result['realtime_factor']['none']:7.2f}x",
              "    WECC / bare plant per round: "
