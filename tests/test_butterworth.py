@@ -1,10 +1,7 @@
 """exo_drake/logs/butterworth.py computes what scipy.signal's butter,
 group_delay and filtfilt compute, bit for bit (so the controller's filters,
 the logs and the metrics are the same as with scipy), without importing
-scipy.signal."""
-
-import subprocess
-import sys
+scipy.signal (a trial's modules: tests/test_periodic_spline.py)."""
 
 import numpy as np
 import pytest
@@ -71,16 +68,3 @@ def test_the_group_delay_is_scipys():
     p = -a[1]
     assert bw.group_delay(b, a, 1e-6) == pytest.approx(0.5 + p / (1 - p),
                                                         rel=1e-6)
-
-
-def test_a_trials_modules_do_not_import_scipy_signal():
-    # what a trial imports: the simulation, the controllers' filters, the
-    # metrics; scipy.signal would bring scipy.stats (23 MB)
-    code = ("import sys\n"
-            "import exo_drake.runs.simulation, exo_drake.logs.metrics\n"
-            "import exo_drake.control.blocks.acceleration\n"
-            "print(sorted(m for m in sys.modules if m.startswith("
-            "('scipy.signal', 'scipy.stats'))))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
-                         text=True, timeout=300, check=True).stdout
-    assert out.strip().splitlines()[-1] == "[]"

@@ -107,11 +107,14 @@ def test_the_smoothing_kernel_sums_to_one_and_keeps_a_constant():
         smooth_periodic(np.zeros(5), 0.0)
 
 
-def test_a_trial_imports_none_of_scipys_interpolation_or_optimization():
-    # what a trial imports, and the reference of the shipped default
-    # subject built (its gait fit cached: no least-squares fit runs)
+def test_a_trial_imports_none_of_scipys_interpolation_or_signals():
+    # what a trial imports (the simulation, the controllers' filters, the
+    # metrics), and the reference of the shipped default subject built (its
+    # gait fit cached: no least-squares fit runs); scipy.signal would bring
+    # scipy.stats (23 MB), scipy.interpolate scipy.optimize and more (24.5)
     code = ("import sys\n"
             "import exo_drake.runs.simulation, exo_drake.logs.metrics\n"
+            "import exo_drake.control.blocks.acceleration\n"
             "from exo_drake.config.scenario import load_scenario\n"
             "from exo_drake.station.assembly import add_station_plant\n"
             "from pydrake.systems.framework import DiagramBuilder\n"

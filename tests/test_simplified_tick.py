@@ -18,8 +18,9 @@ from exo_drake.control.fused.simplified import (SIMPLIFIED_TICK_T,
                                                 SimplifiedTickConfig)
 from exo_drake.dynamics.simplified import (LEG_MODELS_T, SimplifiedDynamics,
                                            leg_dynamics)
-from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS, SENSOR_PORTS,
-                             Fault, GaitState)
+from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS,
+                             HELD_FEEDTHROUGH_PORT, SENSOR_PORTS, Fault,
+                             GaitState)
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +55,9 @@ def run_side_by_side(params, stream, n=None, **kw):
         multi(r)
         fused(r)
         a, b = multi.outputs(), fused.outputs()
+        # the fused form's held feedthrough (the multi-system Diagram has
+        # none; tests/test_controller_diagrams.py checks it)
+        b.pop(HELD_FEEDTHROUGH_PORT[0])
         assert a.keys() == b.keys()
         for name in a:
             # The same compiled functions in the same order: bit for bit.
@@ -93,7 +97,8 @@ def test_fused_is_what_the_config_builds(params):
     outs = {d.get_output_port(i).get_name(): d.get_output_port(i).size()
             for i in range(d.num_output_ports())}
     assert ins == SENSOR_PORTS
-    assert outs == {**DIAGNOSTIC_PORTS, COMMAND_PORT[0]: COMMAND_PORT[1]}
+    assert outs == {**DIAGNOSTIC_PORTS, COMMAND_PORT[0]: COMMAND_PORT[1],
+                    HELD_FEEDTHROUGH_PORT[0]: HELD_FEEDTHROUGH_PORT[1]}
     attr = d.GetUniquePeriodicDiscreteUpdateAttribute()
     assert attr.period_sec() == pytest.approx(0.003) and attr.offset_sec() == 0
 

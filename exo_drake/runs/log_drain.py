@@ -71,3 +71,20 @@ class LogDrain:
         if self._late is not None and self._n > 0:
             data[-1, self._late] = self._tail(float(t[-1]))
         return data, t
+
+
+def held_tail(controller, root_context, *, live: list[str],
+              held: str) -> Callable[[float], np.ndarray]:
+    """:class:`LogDrain`'s ``tail`` for a controller's held feedthrough:
+    the late columns of the row at ``t_last``, from the port ``held`` once
+    the time is past that tick (its update has held them), else from the
+    ports ``live`` (the row's own feedthrough, concatenated)."""
+    live_ports = [controller.GetOutputPort(name) for name in live]
+    held_port = controller.GetOutputPort(held)
+
+    def tail(t_last: float) -> np.ndarray:
+        ctx = controller.GetMyContextFromRoot(root_context)
+        if root_context.get_time() > t_last:
+            return held_port.Eval(ctx)
+        return np.concatenate([port.Eval(ctx) for port in live_ports])
+    return tail

@@ -39,7 +39,7 @@ from exo_drake.ports import (COMMAND_PORT, HELD_FEEDTHROUGH_PORT,
                              LOAD_CELL_PORTS, SENSOR_PORTS, bit_counts,
                              block_slices)
 from exo_drake.runs.diagram_release import release_diagram, return_freed_memory
-from exo_drake.runs.log_drain import LogDrain
+from exo_drake.runs.log_drain import LogDrain, held_tail
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
 from exo_drake.runs.saturation import saturation_counts
@@ -238,20 +238,10 @@ def log_drain(sim: BuiltSimulation, root_context,
     """A :class:`~exo_drake.runs.log_drain.LogDrain` of the simulation's
     sink, sized for ``duration`` s of control ticks."""
     period = sim.station.params.control_period
-    tail = None
-    if sim.late is not None:
-        ctrl = sim.controller
-        live = [ctrl.GetOutputPort(CONTROLLER_LOGS[k]) for k in HELD_LOGS]
-        held = ctrl.GetOutputPort(HELD_FEEDTHROUGH_PORT[0])
-
-        def tail(t_last: float) -> np.ndarray:
-            """The late columns of the row at ``t_last``: the tick's update
-            has held them once the time is past it, else the feedthrough
-            is the row's."""
-            ctx = ctrl.GetMyContextFromRoot(root_context)
-            if root_context.get_time() > t_last:
-                return held.Eval(ctx)
-            return np.concatenate([port.Eval(ctx) for port in live])
+    tail = (None if sim.late is None else held_tail(
+        sim.controller, root_context,
+        live=[CONTROLLER_LOGS[k] for k in HELD_LOGS],
+        held=HELD_FEEDTHROUGH_PORT[0]))
     return LogDrain(sim.sink, root_context,
                     width=sim.sink.get_input_port().size(),
                     rows=int(math.ceil(duration / period)) + 2,

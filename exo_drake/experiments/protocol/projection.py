@@ -7,19 +7,21 @@ The protocol is ``exo-drake experiment all`` with its defaults: the tasks
 it (3 subjects x 3 trials of 65 s in each of the seven conditions: the
 five of Section IV and the closed-chain WECC in both experiments; and the
 friction chirps of both legs). One task of each
-condition is run here, shortened to ``trial_duration``, by the worker's own
-:func:`~exo_drake.experiments.protocol.tasks.run_task` (simulation,
-run folder, per-trial analysis), and one chirp of ``chirp_period``:
+condition, shortened to ``trial_duration``, and one chirp of
+``chirp_period`` run as the protocol runs its tasks: the worker's own
+:func:`~exo_drake.experiments.protocol.tasks.run_task` (simulation, run
+folder, per-trial analysis) on a local Dask cluster of the protocol's
+``workers`` processes, as many tasks at once, so each is measured sharing
+the machine's cores as the protocol's do:
 
 * a walking trial costs its overhead (its wall time less the simulated time
   over its real-time factor: build, analysis, run folder) plus the full
   trial's simulated time over that real-time factor;
 * a chirp costs its measured wall time scaled by the full period over the
   measured one (its build included: an upper bound);
-* the tasks share ``workers`` processes: projected = their sum / workers
-  (the two cores of this machine run two trials at 1.84-2.06 times one's
-  throughput, docs/performance.md), with the kernels warm in the cache (a
-  cold cache adds one compilation, ``exo-drake bench``'s compile row).
+* the tasks share ``workers`` processes: projected = their sum / workers,
+  with the kernels warm in the cache (a cold cache adds one compilation,
+  ``exo-drake bench``'s compile row; the cluster's start is not counted).
 
 Beside it, from the same measurements, the paper's protocol alone: the
 plan of ``exo-drake experiment all --conditions no-drive,simplified,wecc``
@@ -38,6 +40,7 @@ from exo_drake.experiments.protocol.options import (PROTOCOL_CONDITIONS,
                                                     PAPER_CONDITIONS,
                                                     ExperimentConfig)
 from exo_drake.experiments.protocol.tasks import TrialSpec, run_task
+from exo_drake.runs.cluster import dask_client, run_tasks
 
 
 class ProjectionError(RuntimeError):
@@ -83,29 +86,42 @@ def project_protocol(*, trial_duration: float, chirp_period: float,
         paper = protocol_config(PAPER_CONDITIONS)
         paper_trials = plan_trials(paper, tmp)
         paper_chirps = plan_friction(paper, tmp)
-        measured = {}
+        specs: dict = {}
         for spec in plan_trials(short, tmp):
-            key = f"{spec.experiment}/{spec.condition}"
-            if key in measured:
-                continue
-            log(f"protocol projection: one {trial_duration:g} s trial, "
-                f"{key} ...")
-            out = run_task(spec)
-            if out.status != "ok" or not out.realtime_factor:
-                raise ProjectionError(f"{key}: {out.status}: {out.error}")
+            specs.setdefault(f"{spec.experiment}/{spec.condition}", spec)
+        chirp_spec = plan_friction(short, tmp)[0]
+        workers = full.n_jobs
+        log(f"protocol projection: one {trial_duration:g} s trial of each "
+            f"of {len(specs)} conditions and one {chirp_period:g} s friction "
+            f"chirp, {workers} at a time on a local cluster ...")
+        tasks = [*specs.values(), chirp_spec]
+        with dask_client(jobs=workers, log_dir=tmp) as client:
+            done, interrupted = run_tasks(client, tasks, run_task,
+                                          key=lambda t: t.key,
+                                          progress=False, desc="projection")
+        if interrupted:
+            raise KeyboardInterrupt
+        outcomes = {}
+        for name, task in (*specs.items(), ("friction chirp", chirp_spec)):
+            res = done[task.key]
+            out = res.value if res.status == "ok" else None
+            if out is None or out.status != "ok":
+                why = (f"{out.status}: {out.error}" if out is not None
+                       else f"{res.status}: {res.error}")
+                raise ProjectionError(f"{name}: {why}")
+            outcomes[name] = out
+        chirp = outcomes.pop("friction chirp")
+        measured = {}
+        for key, out in outcomes.items():
+            if not out.realtime_factor:
+                raise ProjectionError(f"{key}: no real-time factor")
             rtf = float(out.realtime_factor)
             overhead = max(out.wall_time - trial_duration / rtf, 0.0)
             measured[key] = {"realtime_factor": rtf, "overhead_s": overhead}
-        log(f"protocol projection: one {chirp_period:g} s friction chirp ...")
-        chirp = run_task(plan_friction(short, tmp)[0])
-        if chirp.status != "ok":
-            raise ProjectionError(f"friction chirp: {chirp.status}: "
-                                  f"{chirp.error}")
     for m in measured.values():
         m["trial_s"] = m["overhead_s"] + full.duration / m["realtime_factor"]
     chirp_s = chirp.wall_time * full.friction_period / float(chirp_period)
     trial_s = {k: m["trial_s"] for k, m in measured.items()}
-    workers = full.n_jobs
     out = projected(planned, len(chirps), trial_s=trial_s, chirp_s=chirp_s,
                     workers=workers)
     out.update(workers=workers, conditions=measured, chirp_s=chirp_s,
