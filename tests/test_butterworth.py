@@ -1,7 +1,7 @@
 """exo_drake/logs/butterworth.py computes what scipy.signal's butter,
 group_delay and filtfilt compute, bit for bit (so the controller's filters,
 the logs and the metrics are the same as with scipy), without importing
-scipy.signal (a trial's modules: tests/test_periodic_spline.py)."""
+scipy.signal (a trial's modules: tests/test_trial_imports.py)."""
 
 import numpy as np
 import pytest

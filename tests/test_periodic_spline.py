@@ -3,10 +3,8 @@ scipy's ``CubicSpline(..., bc_type="periodic")`` (with its ``PPoly``
 derivatives and evaluation) and ``gaussian_filter1d(..., mode="wrap")``
 compute, bit for bit, so the person's reference -- and every walk -- is
 the same without importing scipy.interpolate, scipy.optimize and
-scipy.ndimage in a trial (docs/performance.md, issue 27)."""
-
-import subprocess
-import sys
+scipy.ndimage in a trial (docs/performance.md, issue 27; a trial's modules:
+tests/test_trial_imports.py)."""
 
 import numpy as np
 import pytest
@@ -105,23 +103,3 @@ def test_the_smoothing_kernel_sums_to_one_and_keeps_a_constant():
                                2.5, rtol=1e-14)
     with pytest.raises(ValueError, match="sigma"):
         smooth_periodic(np.zeros(5), 0.0)
-
-
-def test_a_trial_imports_none_of_scipys_interpolation_or_signals():
-    # what a trial imports (the simulation, the controllers' filters, the
-    # metrics), and the reference of the shipped default subject built (its
-    # gait fit cached: no least-squares fit runs); scipy.signal would bring
-    # scipy.stats (23 MB), scipy.interpolate scipy.optimize and more (24.5)
-    code = ("import sys\n"
-            "import exo_drake.runs.simulation, exo_drake.logs.metrics\n"
-            "import exo_drake.control.blocks.acceleration\n"
-            "from exo_drake.config.scenario import load_scenario\n"
-            "from exo_drake.station.assembly import add_station_plant\n"
-            "from pydrake.systems.framework import DiagramBuilder\n"
-            "add_station_plant(DiagramBuilder(), load_scenario(None))\n"
-            "print(sorted(m for m in sys.modules if m.startswith(("
-            "'scipy.interpolate', 'scipy.ndimage', 'scipy.optimize', "
-            "'scipy.special', 'scipy.signal', 'scipy.stats'))))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
-                         text=True, timeout=300, check=True).stdout
-    assert out.strip().splitlines()[-1] == "[]"

@@ -5,7 +5,10 @@ loading the analysis stack -- pandas (≈ 60 MB resident, the protocol's
 tables), statsmodels (the statistics), Dask (the experiment's executor),
 matplotlib's plotting (the figures) -- nor ``scipy.signal`` (with
 ``scipy.stats``; logs/butterworth.py designs and applies the filters as it
-does). One piece stays, for a measured reason (docs/performance.md, "Lean
+does), nor ``scipy.interpolate``, ``scipy.optimize``, ``scipy.special`` or
+``scipy.ndimage`` (station/periodic_spline.py and periodic_smoothing.py
+make the person's reference as they do; a shipped subject's gait fit is
+cached). One piece stays, for a measured reason (docs/performance.md, "Lean
 trial processes"): the ``matplotlib`` package itself, which Drake's
 ``pydrake.visualization`` imports with the ``VisualizationConfig`` the
 scenario embeds."""
@@ -21,6 +24,8 @@ from exo_drake.runs.cluster import dask_client, run_tasks
 
 ANALYSIS = ("pandas", "statsmodels", "dask", "distributed",
             "matplotlib.pyplot", "matplotlib.figure", "pyarrow")
+SCIPY_LEFT_OUT = ("scipy.signal", "scipy.stats", "scipy.interpolate",
+                  "scipy.optimize", "scipy.special", "scipy.ndimage")
 
 
 def _run_fresh(code: str) -> list[str]:
@@ -39,9 +44,12 @@ def test_a_simulation_run_imports_none_of_the_analysis_stack(tmp_path):
         f"rc = main(['simulate', '--duration', '0.2', '--out', {str(tmp_path / 'run')!r}, '-q'])\n"
         "assert rc == 0, rc\n"
         f"print('LOADED', sorted(set(sys.modules) & set({ANALYSIS!r})))\n"
+        "print('SCIPY', sorted(m for m in sys.modules if m.startswith("
+        f"{SCIPY_LEFT_OUT!r})))\n"
         "print('SIGNAL', 'scipy.signal' in sys.modules, 'matplotlib' in sys.modules)\n")
     lines = _run_fresh(code)
-    assert lines[-2] == "LOADED []"
+    assert lines[-3] == "LOADED []"
+    assert lines[-2] == "SCIPY []"
     # What stays (the module docstring): if one goes, update the docs.
     assert lines[-1] == "SIGNAL False True"
     assert (tmp_path / "run" / "metrics.json").exists()
