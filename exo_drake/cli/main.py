@@ -28,6 +28,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from exo_drake.cli import arguments  # noqa: E402  (after the thread count)
 from exo_drake.dynamics import KernelModeError  # noqa: E402
+from exo_drake.runs import allocator  # noqa: E402
 
 # command -> its module in cli/ (the flags: arguments.<module>)
 SUBCOMMANDS = {
@@ -48,6 +49,11 @@ SUBCOMMANDS = {
     "sim-x2-can": "sim_x2_can",
 }
 
+# the commands that step a Simulator: started again on tcmalloc where it is
+# installed (runs/allocator.py, $EXO_DRAKE_MALLOC)
+ON_TCMALLOC = frozenset({"simulate", "experiment", "sweep", "tune", "replay",
+                         "bench", "sim-hardware", "sim-x2-can"})
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``exo-drake`` parser, every subcommand with its flags."""
@@ -63,12 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; ``argv`` None: this process's own command line, the
+    only case in which a walking command may start the process again on
+    another allocator (a caller's ``main(argv)`` runs where it is)."""
+    entry = argv is None
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
+    if entry and args.command in ON_TCMALLOC:
+        try:
+            allocator.reexec_with_allocator()   # returns unless it execs
+        except allocator.AllocatorError as e:
+            raise SystemExit(f"exo-drake {args.command}: error: {e}") from None
     try:
         module = importlib.import_module(
             f"exo_drake.cli.{SUBCOMMANDS[args.command]}")

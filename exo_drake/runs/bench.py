@@ -34,6 +34,7 @@ from exo_drake.dynamics import aot, kernel_cache
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.config.params import GRAVITY, ExoParams
 from exo_drake.ports import LOAD_CELL_PORTS, GaitState
+from exo_drake.runs import allocator
 from exo_drake.runs.simulation import run_simulation
 from exo_drake.station.anthropometry import make_anthropometry
 from exo_drake.station.bare_plant import make_bare_plant
@@ -212,7 +213,8 @@ def summary(us: np.ndarray) -> dict:
 
 def machine_description() -> str:
     """CPU model, cores, Python, Drake (and the compiled-kernel / QP
-    package versions) of this machine, one line."""
+    package versions) of this machine and the allocator this process runs
+    on (runs/allocator.py; the walks' speed depends on it), one line."""
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
@@ -230,7 +232,8 @@ def machine_description() -> str:
             vers.append(f"{pkg} ?")
     return (f"{cpu}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}, {', '.join(vers)}, "
-            f"{platform.system()} {platform.release()}")
+            f"{platform.system()} {platform.release()}, allocator "
+            f"{allocator.in_use()}")
 
 
 def _probe(args: list[str], *, kernels: str | None, timeout: float,

@@ -33,6 +33,7 @@ from distributed.scheduler import KilledWorker
 from tqdm import tqdm
 
 from exo_drake.dynamics import aot, kernel_cache
+from exo_drake.runs import allocator
 from exo_drake.runs.workers import worker_memory_limit
 from exo_drake.runs.simulation import SigtermAsInterrupt
 
@@ -210,6 +211,21 @@ def workers_load_compiled_kernels() -> None:
 
 
 @contextlib.contextmanager
+def _environ_kept(keys: tuple[str, ...]) -> Iterator[None]:
+    """These variables of this process's environment as they were, once the
+    block ends (a nanny writes its workers' ``pre-spawn-environ`` here)."""
+    saved = {k: os.environ.get(k) for k in keys}
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
 def dask_client(*, jobs: int, scheduler: str | None = None,
                 log_dir: str | Path) -> Iterator[Client]:
     """A client of ``scheduler`` or of a new :class:`LocalCluster` of
@@ -217,17 +233,27 @@ def dask_client(*, jobs: int, scheduler: str | None = None,
     worker; Dask's logs under ``log_dir``."""
     log_dir = Path(log_dir)
     plugin_name = f"exo-drake-setup-{uuid.uuid4().hex[:8]}"
-    with captured_logs(log_dir / DASK_LOG):
+    with captured_logs(log_dir / DASK_LOG), contextlib.ExitStack() as stack:
         cluster = None
         if scheduler:
             client = Client(scheduler, timeout="30s")
         else:
             workers_load_compiled_kernels()
+            # the workers' allocator (runs/allocator.py): set before each
+            # worker process is spawned, restarts included, so it stays in
+            # this process's environment while the cluster lives
+            # (Dask's own, the thread counts and glibc's trim threshold,
+            # kept beside it)
+            preload = allocator.preload_environ()
+            stack.enter_context(_environ_kept(tuple(preload)))
+            spawn_env = {**dask.config.get(
+                "distributed.nanny.pre-spawn-environ", default={}), **preload}
             with _sigint_ignored(), dask.config.set({
                     # a dead worker fails its task at once (as a crashed
                     # process did), the nanny restarts the worker
                     "distributed.scheduler.allowed-failures": 0,
-                    "distributed.worker.daemon": True}):
+                    "distributed.worker.daemon": True,
+                    "distributed.nanny.pre-spawn-environ": spawn_env}):
                 cluster = LocalCluster(
                     n_workers=int(jobs), threads_per_worker=1, processes=True,
                     memory_limit=worker_memory_limit(int(jobs)),
