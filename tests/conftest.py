@@ -10,6 +10,15 @@ os.environ["EXO_DRAKE_KERNELS"] = "jit"
 import numpy as np
 import pytest
 
+from exo_drake.runs import allocator
+
+# The test workers walk on the allocator the commands walk on (tcmalloc
+# where it is installed, runs/allocator.py): set here, in the process that
+# spawns pytest-xdist's workers, before it spawns them; every process a
+# test starts inherits it (tests/test_allocator.py sets its own).
+if not os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ.update(allocator.preload_environ())
+
 from exo_drake.dynamics.whole_body import WholeBodyDynamics
 from exo_drake.experiments.friction.rig import (RigConfig,
                                                 simulate_hanging_chirp)

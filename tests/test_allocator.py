@@ -129,6 +129,7 @@ def test_a_local_clusters_workers_run_on_the_chosen_allocator(
         tmp_path, monkeypatch, choice, expected):
     monkeypatch.setenv("EXO_DRAKE_MALLOC", choice)
     monkeypatch.setenv("EXO_DRAKE_KERNELS", "jit")   # no ahead-of-time build
+    monkeypatch.delenv("LD_PRELOAD", raising=False)  # conftest.py's
     before = os.environ.get("LD_PRELOAD")
     with dask_client(jobs=1, log_dir=tmp_path) as client:
         on = set(client.run(allocator.in_use).values())

@@ -126,10 +126,8 @@ def reexec_with_allocator() -> None:
     loader did with the preload. For the ``exo-drake`` entry point only
     (``sys.orig_argv``): a library caller or a test calling ``main(argv)``
     is never replaced."""
-    if os.environ.get(REEXEC_MARK) or in_use() == "tcmalloc":
-        return
-    path = preload_path()
-    if path is None:
+    path = preload_path()       # checks the value first, whatever runs
+    if path is None or os.environ.get(REEXEC_MARK) or in_use() == "tcmalloc":
         return
     env = with_preload(dict(os.environ), path)
     env[REEXEC_MARK] = "1"
