@@ -50,14 +50,20 @@ def run_side_by_side(params, stream, n=None, **kw):
         params, ControllerConfig(kind="simplified", form="fused", **kw)),
         period=params.control_period)
     seen = {"states": set(), "faults": 0}
+    feedthrough = [fused.diagram.GetOutputPort(p)
+                   for p in ("tau_int_estimate", "fault")]
     for k in range(n or stream.n):
         r = stream.tick(k)
         multi(r)
-        fused(r)
+        fused.load(r)
+        before = np.concatenate([p.Eval(fused.context) for p in feedthrough])
+        fused.step()
         a, b = multi.outputs(), fused.outputs()
         # the fused form's held feedthrough (the multi-system Diagram has
-        # none; tests/test_controller_diagrams.py checks it)
-        b.pop(HELD_FEEDTHROUGH_PORT[0])
+        # none), which the update kernel computes on its way: the
+        # feedthrough kernel's value before the update, bit for bit
+        np.testing.assert_array_equal(b.pop(HELD_FEEDTHROUGH_PORT[0]), before,
+                                      err_msg=f"tick {k}, held feedthrough")
         assert a.keys() == b.keys()
         for name in a:
             # The same compiled functions in the same order: bit for bit.

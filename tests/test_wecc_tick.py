@@ -50,11 +50,20 @@ def run_side_by_side(params, wbd, stream, n=None, **kw):
     fused = DiagramTicker(fused_d, period=params.control_period)
     tick = fused_d.GetSubsystemByName("wecc_tick")
     seen = {"states": set(), "paths": set(), "faults": 0}
+    feedthrough = [fused_d.GetOutputPort(p) for p in ("tau_int_estimate",
+                                                      "fault")]
     for k in range(n or stream.n):
         r = stream.tick(k)
         multi(r)
-        fused(r)
+        fused.load(r)
+        before = np.concatenate([p.Eval(fused.context) for p in feedthrough])
+        fused.step()
         a, b = multi.outputs(), fused.outputs()
+        # the held copy, which the update kernel computes on its way, is the
+        # feedthrough kernel's value before the update: the same steps, bit
+        # for bit
+        np.testing.assert_array_equal(b[HELD_FEEDTHROUGH_PORT[0]], before,
+                                      err_msg=f"tick {k}, held feedthrough")
         for name in a:
             # Same kernels in the same order: equal to rounding (bitwise in
             # practice).

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from exo_drake.dynamics.jit import C1, F8, R1, core, kernel, record
+from exo_drake.dynamics.jit import C1, F8, R1, Tuple, core, kernel, record
 from exo_drake.control.blocks.fault_or import fault_bits_core
 from exo_drake.control.blocks.friction import (FRICTION_T, FrictionConfig,
                                                friction_core)
@@ -130,12 +130,10 @@ def _control_core(cfg, u, x):
     return Control(q, v, f_sensor, tau_int, tau, qdd, fault, filt)
 
 
-@kernel(C1(SIMPLIFIED_TICK_T, R1, R1))
-def simplified_feedthrough(cfg, u, x):
-    """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]: the OR
-    of the plausibility, sensor, held gait and held controller faults."""
-    u, f_plaus = check_core(cfg.plausibility, u)
-    r = _control_core(cfg, u, x)
+@core
+def _feedthrough_out_core(r, f_plaus, x):
+    """[τ_int (5), fault bits (1)] of steps 1-3 ``r``: the OR of the
+    plausibility, sensor, held gait and held controller faults."""
     out = np.empty(NQ + 1)
     out[:NQ] = r.tau_int
     out[NQ] = float(f_plaus | r.sensor_fault | fault_bits_core(x[_GFAULT])
@@ -143,11 +141,20 @@ def simplified_feedthrough(cfg, u, x):
     return out
 
 
+@kernel(C1(SIMPLIFIED_TICK_T, R1, R1))
+def simplified_feedthrough(cfg, u, x):
+    """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]
+    (:func:`_feedthrough_out_core`)."""
+    u, f_plaus = check_core(cfg.plausibility, u)
+    return _feedthrough_out_core(_control_core(cfg, u, x), f_plaus, x)
+
+
 @core(inline=False)
 def simplified_update_core(cfg, u, x, t):
-    """One simplified tick at time ``t`` (module docstring): the new
-    state."""
-    u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
+    """One simplified tick at time ``t`` (module docstring): (the new
+    state, the feedthrough of ``u`` and ``x`` as
+    :func:`simplified_feedthrough` gives it, from the same steps 1-3)."""
+    u, f_plaus = check_core(cfg.plausibility, u)    # 0. plausibility
     r = _control_core(cfg, u, x)                    # 1-3.
     gm = gait_step(cfg.gait, held_gait_core(x, _GAIT_AT),   # 4. gait
                    u[U_GRF_L], u[U_GRF_R], t)
@@ -163,11 +170,11 @@ def simplified_update_core(cfg, u, x, t):
     new[_CFAULT] = float(r.fault)
     new[_FILT:_FILT + NJ + 1] = r.filt
     new[_Z:_Z + nz] = z
-    return new
+    return new, _feedthrough_out_core(r, f_plaus, x)
 
 
 simplified_update = kernel(
-    C1(SIMPLIFIED_TICK_T, R1, R1, F8))(simplified_update_core)
+    Tuple((C1, C1))(SIMPLIFIED_TICK_T, R1, R1, F8))(simplified_update_core)
 
 
 class SimplifiedTick(FusedTick):

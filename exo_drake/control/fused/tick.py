@@ -10,7 +10,8 @@ output ``feedthrough`` = [τ_int estimate (5), fault (1)], one call of the
 feedthrough kernel ``feedthrough(config, u, x)`` (Drake caches the port's
 value; the controller Diagram splits it with a C++ ``Demultiplexer`` into
 its ``tau_int_estimate`` and ``fault`` ports: one Python entry when a log
-reads both). The update also holds the feedthrough of the tick it takes, in
+reads both). The update also holds the feedthrough of the tick it takes (its
+kernel computes it on the way to the new state), in
 a second state group (output port ``feedthrough_held``): at t_k the value
 ``feedthrough`` had at t_(k−1), read with no Python (a simulation's log,
 :mod:`exo_drake.runs.log_drain`).
@@ -90,8 +91,8 @@ class FusedTick(LeafSystem):
         initial_state: the default discrete state.
         update_kernel, feedthrough_kernel: :func:`exo_drake.dynamics.jit.kernel`
             functions; compiled (or loaded) here, not in the first tick.
-            The default :meth:`tick` calls ``update_kernel(config, u, x,
-            t)``.
+            The default :meth:`step` calls ``update_kernel(config, u, x,
+            t)`` -> (new state, feedthrough).
         sensor_size: the sensor vector's size (default: SENSOR_PORTS;
             more when the controller takes optional ports too).
     """
@@ -131,15 +132,22 @@ class FusedTick(LeafSystem):
             self._cfg, self._u.Eval(context),
             context.get_discrete_state(self._i_x).get_value()))
 
-    def tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
-        """The new state vector after one tick at time ``t`` from the
-        sensor vector ``u`` and the state ``x``."""
+    def step(self, u: np.ndarray, x: np.ndarray,
+             t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(The new state vector after one tick at time ``t`` from the
+        sensor vector ``u`` and the state ``x``, the feedthrough of ``u``
+        and ``x``): one call of ``update_kernel(config, u, x, t)``, which
+        computes the feedthrough on its way."""
         return self._update_kernel(self._cfg, u, x, t)
 
+    def tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
+        """The new state vector of :meth:`step`."""
+        return self.step(u, x, t)[0]
+
     def _update(self, context: Context, xd: DiscreteValues) -> None:
-        u = self._u.Eval(context)
-        x = context.get_discrete_state(self._i_x).get_value()
-        xd.get_mutable_vector(self._i_x).SetFromVector(
-            self.tick(u, x, context.get_time()))
-        xd.get_mutable_vector(self._i_held).SetFromVector(
-            self._feedthrough(self._cfg, u, x))
+        new, feedthrough = self.step(
+            self._u.Eval(context),
+            context.get_discrete_state(self._i_x).get_value(),
+            context.get_time())
+        xd.get_mutable_vector(self._i_x).SetFromVector(new)
+        xd.get_mutable_vector(self._i_held).SetFromVector(feedthrough)

@@ -241,15 +241,20 @@ def wecc_feedthrough_core(cfg, u, x):
                        f_sensor, acc, S, t_ls, t_rs, used, load)
 
 
-@kernel(C1(WECC_T, R1, R1))
-def wecc_feedthrough(cfg, u, x):
-    """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]: the OR
-    of the sensor, estimator, held gait and held QP faults (FaultOr)."""
+@core
+def _checked_core(cfg, u):
+    """0. plausibility: (the checked sensor vector, its fault bits)."""
     u, f_plaus = check_core(cfg.plausibility, u)
     if cfg.estimator.load_cells:
         u, f_cells = check_load_cells_core(cfg.plausibility, u, _LOAD0)
         f_plaus |= f_cells
-    r = wecc_feedthrough_core(cfg, u, x)
+    return u, f_plaus
+
+
+@core
+def _feedthrough_out_core(r, f_plaus, x):
+    """[τ_int (5), fault bits (1)] of steps 1-4 ``r``: the OR of the
+    sensor, estimator, held gait and held QP faults (FaultOr)."""
     out = np.empty(NQ + 1)
     out[:NQ] = r.tau
     out[NQ] = float(f_plaus | r.sensor_fault | fault_bits_core(x[_GFAULT])
@@ -257,14 +262,22 @@ def wecc_feedthrough(cfg, u, x):
     return out
 
 
+@kernel(C1(WECC_T, R1, R1))
+def wecc_feedthrough(cfg, u, x):
+    """The direct-feedthrough outputs: [τ_int (5), fault bits (1)]
+    (:func:`_feedthrough_out_core`)."""
+    u, f_plaus = _checked_core(cfg, u)
+    return _feedthrough_out_core(wecc_feedthrough_core(cfg, u, x), f_plaus, x)
+
+
 @core(inline=False)
 def wecc_update_core(cfg, u, x, t, closed_form):
     """One WECC tick at time ``t`` (module docstring): (new state, the QP
-    step vector). Unless the QP step's flags say NEED_QP the QP entries of
-    the new state are complete; else the caller solves."""
-    u = check_core(cfg.plausibility, u)[0]          # 0. plausibility
-    if cfg.estimator.load_cells:
-        u = check_load_cells_core(cfg.plausibility, u, _LOAD0)[0]
+    step vector, the feedthrough of ``u`` and ``x`` as
+    :func:`wecc_feedthrough` gives it, from the same steps 1-4). Unless the
+    QP step's flags say NEED_QP the QP entries of the new state are
+    complete; else the caller solves."""
+    u, f_plaus = _checked_core(cfg, u)              # 0. plausibility
     r = wecc_feedthrough_core(cfg, u, x)            # 1-4.
     new = np.empty(x.shape[0])
     # 5. conditioning of the estimate for the QP
@@ -315,10 +328,11 @@ def wecc_update_core(cfg, u, x, t, closed_form):
     new[_PREV] = float(r.state)
     new[_COND:_COND + HELD_SIZE] = cond
     new[_Z + nz:_Z + nz + r.acceleration.shape[0]] = r.acceleration
-    return new, step
+    return new, step, _feedthrough_out_core(r, f_plaus, x)
 
 
-wecc_update = kernel(Tuple((C1, C1))(WECC_T, R1, R1, F8, B1))(wecc_update_core)
+wecc_update = kernel(Tuple((C1, C1, C1))(WECC_T, R1, R1, F8, B1))(
+    wecc_update_core)
 
 
 class WeccTick(FusedTick):
@@ -375,25 +389,26 @@ class WeccTick(FusedTick):
         """The QP part (its solver workspace, last solution)."""
         return self._qp
 
-    def tick(self, u: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
-        """The new state vector after one tick at time ``t`` from the
-        sensor vector ``u`` and the state ``x`` (pure apart from the QP
-        solver's warm start): the kernel, then the QP's solve when a limit
-        is active."""
-        new, step = self._update_kernel(self._cfg, u, x, t,
-                                        self._closed_form)
-        if self._cc is not None and step.shape[0] == CC_STEP_SIZE:
-            if self._cfg.estimator.load_cells and step[0] < 0.5:
+    def step(self, u: np.ndarray, x: np.ndarray,
+             t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(The new state vector after one tick at time ``t`` from the
+        sensor vector ``u`` and the state ``x``, the feedthrough of ``u``
+        and ``x``); pure apart from the QP solver's warm start: the kernel,
+        then the QP's solve when a limit is active."""
+        new, qp_step, feedthrough = self._update_kernel(
+            self._cfg, u, x, t, self._closed_form)
+        if self._cc is not None and qp_step.shape[0] == CC_STEP_SIZE:
+            if self._cfg.estimator.load_cells and qp_step[0] < 0.5:
                 self._say_no_load_cells()
-            res = self._cc.complete(step)
+            res = self._cc.complete(qp_step)
             new[_QDS:_QDS + NQ] = res[R_QDS]
         else:
             if self._cc is not None:   # invalid input: the safe zero command
                 self._cc.reset_warm_start()
-            res = self._qp.complete(step)
+            res = self._qp.complete(qp_step)
         if res is not None:  # the solver's result
             new[_TAU:_TAU + NJ] = res[R_TAU]
             new[_QDD:_QDD + NQ] = res[R_QDD]
             new[_STATUS] = res[R_STATUS]
             new[_QPFAULT] = res[R_FAULT]
-        return new
+        return new, feedthrough
