@@ -14,10 +14,12 @@ import time
 from pathlib import Path
 
 import cloudpickle
+import dask
 import psutil
 import pytest
 
-from exo_drake.runs.cluster import TaskResult, dask_client, run_tasks
+from exo_drake.runs.cluster import (QUIET_WORKERS, TaskResult, dask_client,
+                                    run_tasks)
 from exo_drake.experiments.protocol.options import ExperimentConfig
 from exo_drake.experiments.protocol.experiment import (plan_trials,
                                                        run_planned, run_task)
@@ -96,6 +98,15 @@ def test_a_failing_task_is_reported_and_the_others_finish(tmp_path):
     assert res["bad"].status == "error"
     assert res["bad"].error == "RuntimeError: bad task"
     assert "_boom" in res["bad"].traceback
+    # the workers got the quiet intervals (runs/cluster.py, QUIET_WORKERS):
+    # no profiler sampling the task's thread every 10 ms
+    with dask_client(jobs=1, log_dir=tmp_path / "quiet") as client:
+        seen = client.run(lambda: {k: dask.config.get(k)
+                                   for k in QUIET_WORKERS})
+        profiling = client.run(
+            lambda dask_worker: dask_worker.periodic_callbacks.get("profile"))
+    assert list(seen.values()) == [QUIET_WORKERS]
+    assert list(profiling.values()) == [None]
 
 
 def test_worker_memory_limit():

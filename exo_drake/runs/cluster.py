@@ -210,6 +210,22 @@ def workers_load_compiled_kernels() -> None:
               file=sys.stderr, flush=True)
 
 
+# A local worker walks in a thread beside its event loop, which takes the
+# GIL for every periodic callback: Dask's statistical profiler samples the
+# walk's stack every 10 ms, the event loop's own tick runs every 20 ms, the
+# memory monitors (nanny and worker) read /proc every 100 ms, the system
+# monitor every 500 ms. None of them serves a local run of ours (no
+# dashboard); with them this far apart two walks side by side ran ≈ 1.13x
+# faster (docs/performance.md, "Quiet workers"). The memory limit is still
+# enforced, within 2 s.
+QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "2s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
+
 @contextlib.contextmanager
 def _environ_kept(keys: tuple[str, ...]) -> Iterator[None]:
     """These variables of this process's environment as they were, once the
@@ -253,7 +269,8 @@ def dask_client(*, jobs: int, scheduler: str | None = None,
                     # process did), the nanny restarts the worker
                     "distributed.scheduler.allowed-failures": 0,
                     "distributed.worker.daemon": True,
-                    "distributed.nanny.pre-spawn-environ": spawn_env}):
+                    "distributed.nanny.pre-spawn-environ": spawn_env,
+                    **QUIET_WORKERS}):
                 cluster = LocalCluster(
                     n_workers=int(jobs), threads_per_worker=1, processes=True,
                     memory_limit=worker_memory_limit(int(jobs)),
