@@ -4,8 +4,8 @@ glibc's ``malloc`` when it is installed (Debian's ``libtcmalloc-minimal4``).
 Drake's discrete MultibodyPlant allocates and frees SAP's problem, its
 model and its contexts at every step; with glibc's allocator that is about
 a fifth of the plant step's samples (docs/performance.md, "A cheaper plant
-step"), and tcmalloc's thread caches take most of it away (the plant step
-≈ 1.3x faster, a closed loop ≈ 1.15-1.2x: "The allocator",
+step"), and tcmalloc's thread caches take most of it away (the bare plant
+≈ 1.4x faster, a closed loop ≈ 1.15-1.2x: "The allocator",
 docs/performance.md). The arithmetic is the same: every log array equal.
 
 An allocator is chosen before a process starts, so it reaches a walk two
