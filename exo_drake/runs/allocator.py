@@ -71,8 +71,10 @@ def preload_path(value: str | None = None) -> str | None:
     tcmalloc found for auto and tcmalloc, None for system or on a machine
     without it (auto). Linux only (``LD_PRELOAD``)."""
     choice = requested(value)
-    if choice == "system" or not sys.platform.startswith("linux"):
-        if choice == "tcmalloc" and not sys.platform.startswith("linux"):
+    if choice == "system":
+        return None
+    if not sys.platform.startswith("linux"):
+        if choice == "tcmalloc":
             raise AllocatorError(f"${MALLOC_ENV}=tcmalloc: Linux only "
                                  f"(LD_PRELOAD), this is {sys.platform}")
         return None
