@@ -22,7 +22,7 @@ from exo_drake.runs import aot_compile, cluster
 # What a child process computes with the kernels its mode gives it: each
 # result as float.hex, so equal means equal bit for bit.
 _CHILD = r"""
-import json, sys
+import _pickle, json, pickle, sys
 import numpy as np
 from exo_drake.control.blocks import friction, qp_problem
 from exo_drake.dynamics import jit
@@ -42,6 +42,8 @@ out = {
     "clip": [hexes(x) for x in qp_problem.clip_command(
         np.array([90.0, -10.0, 200.0, -5.0]), np.array([80.0, 80, 80, 80]))],
     "mode": jit.MODE,
+    "classes": sorted(c.__name__ for c in jit.AOT_CLASSES.values()),
+    "pickle_restored": pickle.loads is _pickle.loads,
     "numba": sorted(m for m in sys.modules if m.split(".")[0] in
                     ("numba", "llvmlite")),
 }
@@ -87,11 +89,16 @@ def test_the_module_gives_numbas_numbers_without_numba(built, tmp_path):
     assert ahead.returncode == 0, ahead.stderr[-3000:]
     a = json.loads(ahead.stdout.splitlines()[-1])
     assert a["mode"] == "aot" and a["numba"] == []
+    # numba's ahead-of-time runtime unpickled the array class once (at the
+    # first array a kernel returned), not at every one; Python's own
+    # pickle.loads is back in place
+    assert a["classes"] == ["ndarray"] and a["pickle_restored"]
     # The same calls with numba's kernels (an empty cache of its own).
     numba_run = _child(tmp_path / "jit_cache", "jit")
     assert numba_run.returncode == 0, numba_run.stderr[-3000:]
     j = json.loads(numba_run.stdout.splitlines()[-1])
     assert j["mode"] == "jit" and "numba" in j["numba"]
+    assert j["classes"] == [] and j["pickle_restored"]
     for key in ("friction", "limit", "bounds", "qdd", "clip"):
         assert a[key] == j[key], key
     # and what they compute: eq. (11) at v = 0.013 rad/s, the NaN entry 0

@@ -3,7 +3,7 @@ systems: FixValue the inputs, evaluate outputs / the periodic update,
 compare with hand numbers."""
 
 import numpy as np
-from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 import pytest
 
@@ -12,10 +12,10 @@ from exo_drake.station.drive import (TRUE_COULOMB_BAND, make_drive,
                                      true_friction)
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.config.scenario import SensorOptions
+from exo_drake.station.contact_totals import ContactTotals
 from exo_drake.station.sensors import (NOISE_BLOCK, SAMPLE_SIZE,
-                                       SAMPLE_SLICES, ContactTotals,
-                                       SensorSampler, _Noise, gaussian,
-                                       quantise)
+                                       SAMPLE_SLICES, SensorSampler, _Noise,
+                                       gaussian, quantise)
 
 
 @pytest.fixture(scope="module")
@@ -149,8 +149,8 @@ def _sampler(params, **options):
     plant = MultibodyPlant(0.0)
     plant.Finalize()
     seed = options.pop("seed", 0)
-    s = SensorSampler(params, ContactTotals(plant, left_bodies=[],
-                                            right_bodies=[]),
+    contact = ContactTotals(plant, left_bodies=[], right_bodies=[])
+    s = SensorSampler(params, contact,
                       period=0.003, nq=5, nv=5,
                       position_indices=[0, 1, 2, 3],
                       velocity_indices=[0, 1, 2, 3], pitch_index=4,
@@ -159,7 +159,7 @@ def _sampler(params, **options):
     ctx = s.CreateDefaultContext()
     s.GetInputPort("plant_state").FixValue(ctx, np.zeros(10))
     s.GetInputPort("joint_torque_link").FixValue(ctx, np.zeros(4))
-    s.GetInputPort("contact_results").FixValue(ctx, ContactResults())
+    s.GetInputPort("contact_message").FixValue(ctx, contact.message_model())
     return s, ctx
 
 

@@ -17,21 +17,23 @@ a call costs: docs/history.md.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.machinery
 import importlib.util
 import math
+import pickle
 
 import numpy as np
 
 from exo_drake.dynamics import kernel_cache
 from exo_drake.dynamics.kernel_cache import aot_name, aot_path, lock_name
 from exo_drake.dynamics.kernel_types import (B1, C1, C2, C3, F8, I1, I8, R1,
-                                             R2, ArrayType, KernelType,
+                                             R2, U1, ArrayType, KernelType,
                                              Signature, Tuple, UniTuple,
                                              record, types)
 
-__all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "Tuple",
+__all__ = ["B1", "C1", "C2", "C3", "F8", "I1", "I8", "R1", "R2", "U1", "Tuple",
            "UniTuple", "all_finite", "config_array", "core", "kernel", "record",
            "sumsq", "types"]
 
@@ -44,10 +46,45 @@ def _load_aot():
     loader = importlib.machinery.ExtensionFileLoader(name, path)
     spec = importlib.util.spec_from_file_location(name, path,
                                                   loader=loader)
-    module = importlib.util.module_from_spec(spec)
-    loader.exec_module(module)
+    with _class_pickles_once():   # an extension initializes as it is made
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
     kernel_cache.touch_state()
     return module
+
+
+# The classes the ahead-of-time runtime has unpickled (_class_pickles_once).
+AOT_CLASSES: dict[bytes, type] = {}
+
+
+@contextlib.contextmanager
+def _class_pickles_once():
+    """numba's ahead-of-time runtime (``numba_unpickle``) looks up
+    ``pickle.loads`` at its first use, the module's initialization (which
+    unpickles the kernels' environments), and then unpickles the array
+    class with it at every array a kernel returns (in
+    ``NRT_adapt_ndarray_to_python``: about 0.6 µs hot, five times per
+    closed-loop tick; numba's own runtime memoizes it). While the module
+    initializes, ``pickle.loads`` is one that keeps the classes it
+    unpickles (a class unpickles to the one object anyway, so it is
+    returned again) and unpickles anything else as ``pickle.loads`` does;
+    Python's ``pickle.loads`` is back in place after it."""
+    keep = pickle.loads
+
+    def loads(data):
+        cls = AOT_CLASSES.get(data)
+        if cls is None:
+            obj = keep(data)
+            if not isinstance(obj, type):
+                return obj
+            AOT_CLASSES[data] = cls = obj
+        return cls
+
+    pickle.loads = loads
+    try:
+        yield
+    finally:
+        pickle.loads = keep
 
 
 MODE = kernel_cache.kernel_mode()
@@ -168,3 +205,4 @@ def sumsq(x):
 def all_finite(x):
     """All entries of the vector ``x`` finite (by :func:`sumsq`)."""
     return math.isfinite(sumsq(x))
+

@@ -21,7 +21,7 @@ class KernelType:
 
 @dataclass(frozen=True)
 class Scalar(KernelType):
-    """float64, boolean, int64, or none (a kernel without a result)."""
+    """float64, boolean, int64, uint8, or none (a kernel without a result)."""
     name: str
 
 
@@ -59,9 +59,11 @@ def _array(dtype: Scalar, ndim: int, layout: str,
 F8 = Scalar("float64")
 B1 = Scalar("boolean")
 I8 = Scalar("int64")
+U8 = Scalar("uint8")
 R1 = ArrayType(F8, 1, "A", readonly=True)
 R2 = ArrayType(F8, 2, "A", readonly=True)
 I1 = ArrayType(I8, 1, "A", readonly=True)
+U1 = ArrayType(U8, 1, "A", readonly=True)     # bytes (a serialized message)
 C1 = ArrayType(F8, 1, "C")
 C2 = ArrayType(F8, 2, "C")
 C3 = ArrayType(F8, 3, "C")

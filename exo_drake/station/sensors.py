@@ -10,7 +10,7 @@ k·period changes with the exponent of t. Encoders: the drive coordinates,
 exact. Gauges: the transmission torque (compliant) or the rigid drive's
 window mean (rigid_gauge.py), noise, quantised to 0.3 / 0.1 Nm (Section
 II-A). IMU: θ0, θ̇0 with noise and a bias. Force plates: per-foot [Fx, Fz]
-from the contact results (``insole``: [0, Fz]). Load cells (optional,
+from the contact results (station/contact_totals.py; ``insole``: [0, Fz]). Load cells (optional,
 station/load_cells.py): the shoe's force on each footplate with a load
 cell's errors. Noise reproducible per (seed, channel, sample block of
 ``NOISE_BLOCK``); the ground truth sampled in the same update. Timing in
@@ -21,13 +21,12 @@ docs/performance.md.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
 from exo_drake.dynamics.jit import B1, C1, I1, R1, core, kernel
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
+from exo_drake.station.contact_totals import ContactTotals
 from exo_drake.station.cuffs import CuffGroundTruth
 from exo_drake.station.truth_kernels import TRUTH_PORTS
 from exo_drake.station.load_cells import LoadCellModel, load_cell_reading
@@ -126,64 +125,6 @@ def _measure_kernel(x, tau, grf, noise, enc, imu, res, bias, insole):
     return out
 
 
-class ContactTotals:
-    """Ground reaction and shoe-footplate wrench on each side, summed from
-    the plant's ContactResults (one pass over the point contacts).
-
-    ``(results) -> (grf, shoe)``: grf (4) = [F_left_x, F_left_z, F_right_x,
-    F_right_z] [N], the ground's force on that side's footplate (the
-    person's shoe touches only the plate) -- what a force plate under the
-    foot measures; shoe (6) = per side [Fx, Fz, My] the shoe applies to the
-    exo's footplate: world x/z force [N] and moment about the world origin,
-    about -y (the planar sign of every wrench here) [N m].
-    """
-
-    def __init__(self, plant, *, left_bodies, right_bodies, plates=(),
-                 shoes=()):
-        self._side = {}
-        for b in left_bodies:
-            self._side[int(b.index())] = 0
-        for b in right_bodies:
-            self._side[int(b.index())] = 1
-        self._world = int(plant.world_body().index())
-        # (plate body, shoe body) index -> side
-        self._plate = {int(b.index()): k for k, b in enumerate(plates)}
-        self._shoe = {int(b.index()): k for k, b in enumerate(shoes)}
-
-    def __call__(self, res: ContactResults) -> tuple[np.ndarray, np.ndarray]:
-        f = [0.0, 0.0, 0.0, 0.0]
-        w = [0.0] * 6
-        side, world = self._side, self._world
-        plate, shoe = self._plate, self._shoe
-        for i in range(res.num_point_pair_contacts()):
-            info = res.point_pair_contact_info(i)
-            a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            if a == world and b in side:
-                k, sign = 2 * side[b], 1.0
-            elif b == world and a in side:
-                k, sign = 2 * side[a], -1.0
-            else:
-                # Shoe on plate: the force on the plate (body A or B).
-                if a in plate and b in shoe:
-                    k, sign = 3 * plate[a], -1.0
-                elif b in plate and a in shoe:
-                    k, sign = 3 * plate[b], 1.0
-                else:
-                    continue
-                fx, _, fz = info.contact_force().tolist()   # on body B
-                px, _, pz = info.contact_point().tolist()
-                fx, fz = sign * fx, sign * fz
-                w[k] += fx
-                w[k + 1] += fz
-                # Moment about -y of f at p: -(p x f)_y = px fz - pz fx.
-                w[k + 2] += px * fz - pz * fx
-                continue
-            fx, _, fz = info.contact_force().tolist()   # on body B
-            f[k] += sign * fx
-            f[k + 1] += sign * fz
-        return np.array(f), np.array(w)
-
-
 class SensorSampler(LeafSystem):
     """The X2's sensors, sampled together (module doc).
 
@@ -193,7 +134,9 @@ class SensorSampler(LeafSystem):
             [Nm] -- the transmission torque of the compliant drive
             (exo_plant.transmission_torque_matrix), or the rigid drive's
             window mean (rigid_gauge.py);
-        contact_results (abstract ContactResults).
+        contact_message (abstract ``lcmt_contact_results_for_viz``): the
+            plant's contact results as a ``ContactResultsToLcmSystem``
+            writes them (station/contact_totals.py).
     Output ports:
         samples (SAMPLE_SIZE): the ``SENSOR_PORTS`` in their order
             (``SAMPLE_SLICES``), the station splits it into the named ports;
@@ -253,8 +196,8 @@ class SensorSampler(LeafSystem):
         self._insole = options.grf_mode == "insole"
         self._in_x = self.DeclareVectorInputPort("plant_state", nq + nv)
         self._in_tau = self.DeclareVectorInputPort("joint_torque_link", 4)
-        self._in_res = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
+        self._in_msg = self.DeclareAbstractInputPort(
+            "contact_message", contact.message_model())
         self._state = self.DeclareDiscreteState(SAMPLE_SIZE)
         self.DeclareStateOutputPort("samples", self._state)
         self._truth = truth
@@ -290,7 +233,7 @@ class SensorSampler(LeafSystem):
 
     def _sample(self, context, discrete_state, held) -> None:
         x = self._in_x.Eval(context)
-        grf, shoe = self._contact(self._in_res.Eval(context))
+        grf, shoe = self._contact(self._in_msg.EvalAbstract(context))
         out = self.measure(context, grf, x)
         if held is not None:
             out[GRF_SLICE] = held

@@ -50,8 +50,9 @@ from exo_drake.station.person_reference import make_person_reference
 from exo_drake.station.load_cells import LoadCellModel
 from exo_drake.station.rigid_gauge import RigidGaugeWindow
 from exo_drake.config.scenario import Scenario
-from exo_drake.station.sensors import (GRF_SLICE, ContactTotals,
-                                       SensorSampler)
+from exo_drake.station.contact_totals import (ContactTotals,
+                                              contact_message_system)
+from exo_drake.station.sensors import GRF_SLICE, SensorSampler
 from exo_drake.station.assembly import (add_station_plant,
                                         connect_person)
 
@@ -301,8 +302,13 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     b.Connect(plant.get_state_output_port(),
               sensors.GetInputPort("plant_state"))
     b.Connect(link_torque_out, sensors.GetInputPort("joint_torque_link"))
+    # The contact results as one message (C++), summed by one kernel.
+    message = b.AddNamedSystem("contact_message",
+                               contact_message_system(plant))
     b.Connect(plant.get_contact_results_output_port(),
-              sensors.GetInputPort("contact_results"))
+              message.get_contact_result_input_port())
+    b.Connect(message.get_lcm_message_output_port(),
+              sensors.GetInputPort("contact_message"))
     sensor_out = _split(b, "sensor_ports", sensors.GetOutputPort("samples"),
                         SENSOR_PORTS)
     # Ground truth, sampled with the sensors on the same state (cuffs.py).
