@@ -111,8 +111,8 @@ def _role(codes, j, column):
     return codes[4 * j + column] if j >= 0 else -1
 
 
-@kernel(Tuple((C1, C1))(U1, U1, I1, I1))
-def contact_totals_kernel(buf, names, starts, codes):
+@core
+def contact_totals_core(buf, names, starts, codes):
     """(grf (4), shoe (6)) of :class:`ContactTotals` from the serialized
     message ``buf``; ``names`` the known bodies' names concatenated,
     ``starts`` their offsets (one more than names), ``codes`` four roles
@@ -154,6 +154,10 @@ def contact_totals_kernel(buf, names, starts, codes):
         f[k] += sign * fx
         f[k + 1] += sign * fz
     return f, w
+
+
+contact_totals_kernel = kernel(Tuple((C1, C1))(U1, U1, I1, I1))(
+    contact_totals_core)
 
 
 class ContactTotals:
@@ -202,6 +206,9 @@ class ContactTotals:
         """The message's bytes (Drake's C++ serializer)."""
         return np.frombuffer(self._serializer.Serialize(message), np.uint8)
 
+    def table(self) -> tuple:
+        """The kernel's name table after the bytes: (names, starts, codes)."""
+        return self.names, self.starts, self.codes
+
     def __call__(self, message) -> tuple[np.ndarray, np.ndarray]:
-        return self._kernel(self.serialize(message), self.names,
-                            self.starts, self.codes)
+        return self._kernel(self.serialize(message), *self.table())

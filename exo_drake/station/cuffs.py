@@ -135,9 +135,15 @@ class CuffGroundTruth:
                shoe: np.ndarray) -> np.ndarray:
         """The ``truth`` output for a plant state, the true GRF and the
         shoes' wrenches (:meth:`evaluate`), in ``TRUTH_PORTS`` order."""
-        return self._packed(x, grf, shoe, self._gather, self._k_side,
-                            self._k_level, self._k_point, self._k_joint_off,
-                            self._k_person_off, self._k_gains)
+        return self._packed(x, grf, shoe, *self.constants())
+
+    def constants(self) -> tuple:
+        """The packed truth's constants after (x, grf, shoe), as
+        ``truth_kernels.packed_truth_core`` takes them: the state's gather,
+        the cuffs' side, level and point, the exo's and the person's joint
+        offsets, the bushings' gains."""
+        return (self._gather, self._k_side, self._k_level, self._k_point,
+                self._k_joint_off, self._k_person_off, self._k_gains)
 
     def _init_chain(self, exo, person) -> None:
         """Planar chain data: joint offsets (x, z) in the parent body frame,

@@ -23,12 +23,14 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from exo_drake.dynamics.jit import B1, C1, I1, R1, core, kernel
+from exo_drake.dynamics.jit import B1, C1, I1, R1, U1, core, kernel
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
-from exo_drake.station.contact_totals import ContactTotals
+from exo_drake.station.contact_totals import (ContactTotals,
+                                              contact_totals_core)
 from exo_drake.station.cuffs import CuffGroundTruth
-from exo_drake.station.truth_kernels import TRUTH_PORTS
+from exo_drake.station.truth_kernels import (PACKED_CONSTANTS, TRUTH_PORTS,
+                                             TRUTH_SIZE, packed_truth_core)
 from exo_drake.station.load_cells import LoadCellModel, load_cell_reading
 from exo_drake.config.scenario import SensorOptions
 
@@ -101,8 +103,8 @@ _ENC0, _TAU0, _IMU0, _GRF0 = (SAMPLE_SLICES[n].start for n in (
     "joint_position", "joint_torque_measured", "backpack_pitch", "grf_left"))
 
 
-@kernel(C1(R1, R1, R1, R1, I1, I1, R1, R1, B1))
-def _measure_kernel(x, tau, grf, noise, enc, imu, res, bias, insole):
+@core
+def _measure_core(x, tau, grf, noise, enc, imu, res, bias, insole):
     """:meth:`SensorSampler.measure`'s sample from the plant state ``x``,
     the link torque ``tau`` (4) and the true GRF (4), with ``noise`` (10:
     torque 4, pitch, rate, GRF 4; already scaled by the channels' σ, zero
@@ -122,6 +124,29 @@ def _measure_kernel(x, tau, grf, noise, enc, imu, res, bias, insole):
     for i in range(4):
         f = grf[i] + noise[6 + i]
         out[_GRF0 + i] = 0.0 if insole and i % 2 == 0 else f
+    return out
+
+
+_MEASURE_ARGS = (R1, R1, R1, R1, I1, I1, R1, R1, B1)
+_measure_kernel = kernel(C1(*_MEASURE_ARGS))(_measure_core)
+
+
+@kernel(C1(U1, U1, I1, I1, *_MEASURE_ARGS[:2], *_MEASURE_ARGS[3:],
+           *PACKED_CONSTANTS))
+def _sample_kernel(buf, names, starts, codes, x, tau, noise, enc, imu, res,
+                   bias, insole, gather, side, level, point, joint_off,
+                   person_off, gains):
+    """One update's sample and its ground truth, [samples (SAMPLE_SIZE),
+    truth (TRUTH_SIZE)], in one call: the contact sums of the serialized
+    contact message ``buf`` with its name table (contact_totals), the
+    sensors (:func:`_measure_core`) and the packed truth
+    (``truth_kernels.packed_truth_core``, its constants after ``insole``)."""
+    grf, shoe = contact_totals_core(buf, names, starts, codes)
+    out = np.empty(SAMPLE_SIZE + TRUTH_SIZE)
+    out[:SAMPLE_SIZE] = _measure_core(x, tau, grf, noise, enc, imu, res,
+                                      bias, insole)
+    out[SAMPLE_SIZE:] = packed_truth_core(x, grf, shoe, gather, side, level,
+                                          point, joint_off, person_off, gains)
     return out
 
 
@@ -183,6 +208,10 @@ class SensorSampler(LeafSystem):
                        or options.grf_noise_std > 0)
         self._no_noise = np.zeros(10)
         self._measure = _measure_kernel.entry()
+        self._sample_kernel = _sample_kernel.entry()
+        self._table = contact.table()
+        self._truth_constants = (truth.constants() if truth is not None
+                                 else ())
         self._noise = {c: _Noise(seed, c, n) for c, n in (
             (CH_TORQUE, 4), (CH_PITCH, 1), (CH_RATE, 1), (CH_GRF, 4))}
         # State entries read off the plant state, in sample order:
@@ -233,13 +262,20 @@ class SensorSampler(LeafSystem):
 
     def _sample(self, context, discrete_state, held) -> None:
         x = self._in_x.Eval(context)
-        grf, shoe = self._contact(self._in_msg.EvalAbstract(context))
-        out = self.measure(context, grf, x)
+        message = self._in_msg.EvalAbstract(context)
+        if self._truth is None:
+            out = self.measure(context, self._contact(message)[0], x)
+        else:   # sensors and truth in one kernel call
+            both = self._sample_kernel(
+                self._contact.serialize(message), *self._table, x,
+                self._in_tau.Eval(context), self._noise_now(context),
+                self._enc, self._imu, self._res, self._imu_bias,
+                self._insole, *self._truth_constants)
+            out, truth = both[:SAMPLE_SIZE], both[SAMPLE_SIZE:]
         if held is not None:
             out[GRF_SLICE] = held
         discrete_state.set_value(self._state, out)
         if self._truth is not None:
-            truth = self._truth.packed(x, grf, shoe)
             discrete_state.set_value(self._truth_state, truth)
             # The load cells, like the plates, keep the state's value at
             # initialization (the static load, Station.set_initial_state);
@@ -247,28 +283,34 @@ class SensorSampler(LeafSystem):
             if self._cells_present and held is None:
                 wrench = truth[_T["cuff_wrench"]]
                 discrete_state.set_value(self._cell_state, self._cell_reading(
-                    self._cells, shoe, wrench[_STRAP],
+                    self._cells, truth[_T["shoe_wrench"]], wrench[_STRAP],
                     self._cell_noise(self._k(context))))
 
     def measure(self, context, grf: np.ndarray,
                 x: np.ndarray | None = None) -> np.ndarray:
         """One sample of every sensor; ``grf`` the true ground forces (4),
         ``x`` the plant state (None: the input's)."""
-        o, noise = self._opt, self._noise
         if x is None:
             x = self._in_x.Eval(context)
-        n = self._no_noise
-        if self._noisy:
-            k = self._k(context)
-            n = np.zeros(10)
-            if o.torque_noise_std > 0:
-                n[0:4] = o.torque_noise_std * noise[CH_TORQUE](k)
-            if o.imu_pitch_noise_std > 0:
-                n[4] = o.imu_pitch_noise_std * noise[CH_PITCH](k)[0]
-            if o.imu_rate_noise_std > 0:
-                n[5] = o.imu_rate_noise_std * noise[CH_RATE](k)[0]
-            if o.grf_noise_std > 0:
-                n[6:10] = o.grf_noise_std * noise[CH_GRF](k)
         return self._measure(x, self._in_tau.Eval(context),
-                             np.asarray(grf, float), n, self._enc, self._imu,
-                             self._res, self._imu_bias, self._insole)
+                             np.asarray(grf, float), self._noise_now(context),
+                             self._enc, self._imu, self._res, self._imu_bias,
+                             self._insole)
+
+    def _noise_now(self, context) -> np.ndarray:
+        """The sample's noise (10: torque 4, pitch, rate, GRF 4), scaled by
+        the channels' σ (zero where off)."""
+        if not self._noisy:
+            return self._no_noise
+        o, noise = self._opt, self._noise
+        k = self._k(context)
+        n = np.zeros(10)
+        if o.torque_noise_std > 0:
+            n[0:4] = o.torque_noise_std * noise[CH_TORQUE](k)
+        if o.imu_pitch_noise_std > 0:
+            n[4] = o.imu_pitch_noise_std * noise[CH_PITCH](k)[0]
+        if o.imu_rate_noise_std > 0:
+            n[5] = o.imu_rate_noise_std * noise[CH_RATE](k)[0]
+        if o.grf_noise_std > 0:
+            n[6:10] = o.grf_noise_std * noise[CH_GRF](k)
+        return n

@@ -211,9 +211,9 @@ _truth_kernel = kernel(
     Tuple((C1, C1, C1, C1))(R1, R1, R1, I1, I1, R2, R2, R2, R2))(_truth_core)
 
 
-@kernel(C1(R1, R1, R1, I1, I1, I1, R2, R2, R2, R2))
-def _packed_kernel(x, grf, shoe, gather, side, level, point, joint_off,
-                   person_off, gains):
+@core
+def packed_truth_core(x, grf, shoe, gather, side, level, point, joint_off,
+                      person_off, gains):
     """:meth:`CuffGroundTruth.packed`: the plant state ``x`` gathered
     (``gather``), :func:`_truth_core` with the feet's :func:`airborne`
     weights, α of eq. (8) and the ``TRUTH_PORTS`` in order, in one call."""
@@ -239,3 +239,8 @@ def _packed_kernel(x, grf, shoe, gather, side, level, point, joint_off,
     for j in range(6):
         out[_T_SHOE + j] = shoe[j]
     return out
+
+
+# The truth's constants after (x, grf, shoe): CuffGroundTruth.constants.
+PACKED_CONSTANTS = (I1, I1, I1, R2, R2, R2, R2)
+_packed_kernel = kernel(C1(R1, R1, R1, *PACKED_CONSTANTS))(packed_truth_core)

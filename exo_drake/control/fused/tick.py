@@ -145,9 +145,9 @@ class FusedTick(LeafSystem):
         return self.step(u, x, t)[0]
 
     def _update(self, context: Context, xd: DiscreteValues) -> None:
-        new, feedthrough = self.step(
-            self._u.Eval(context),
-            context.get_discrete_state(self._i_x).get_value(),
-            context.get_time())
-        xd.get_mutable_vector(self._i_x).SetFromVector(new)
-        xd.get_mutable_vector(self._i_held).SetFromVector(feedthrough)
+        # ``xd`` holds the current state on entry (Drake copies it in);
+        # its own view of the state and one call per group to set it.
+        new, feedthrough = self.step(self._u.Eval(context),
+                                     xd.value(self._i_x), context.get_time())
+        xd.set_value(self._i_x, new)
+        xd.set_value(self._i_held, feedthrough)
