@@ -172,3 +172,28 @@ def test_table_one_row_per_body(walk):
     assert codes["world(0)"] == [1, -1, -1, -1]
     assert codes[left] == [-1, 0, 0, -1]
     assert codes[shoe] == [-1, -1, -1, 1]
+
+
+def test_one_sample_kernel_equals_the_separate_kernels(walk):
+    # The sampler's one kernel per sample (sums, sensors, truth) against
+    # the contact sums, measure() and the truth's packed() called one by
+    # one on the same context: at t_k the plant has not stepped since the
+    # sample half a step before, so both read the same state; bit for bit.
+    station, sim = walk
+    sd = station.diagram
+    sampler = sd.GetSubsystemByName("sensors")
+    msg_sys = sd.GetSubsystemByName("contact_message")
+    t = sim.get_context().get_time()
+    for k in range(1, 41):
+        sim.AdvanceTo(t + 0.003 * k)
+        root = sim.get_context()
+        ctx = sampler.GetMyContextFromRoot(root)
+        grf, shoe = sampler._contact(msg_sys.get_lcm_message_output_port()
+                                     .EvalAbstract(msg_sys.GetMyContextFromRoot(root)))
+        x = sampler.GetInputPort("plant_state").Eval(ctx)
+        np.testing.assert_array_equal(
+            sampler.GetOutputPort("samples").Eval(ctx),
+            sampler.measure(ctx, grf, x))
+        np.testing.assert_array_equal(
+            sampler.GetOutputPort("truth").Eval(ctx),
+            station.truth.packed(x, grf, shoe))
