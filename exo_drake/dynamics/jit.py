@@ -205,4 +205,3 @@ def sumsq(x):
 def all_finite(x):
     """All entries of the vector ``x`` finite (by :func:`sumsq`)."""
     return math.isfinite(sumsq(x))
-

@@ -4,7 +4,7 @@ plant's point contacts in one kernel.
 pydrake reads a ``ContactResults`` only contact by contact, about seven
 binding calls each (the record, both body indices, the force, the point),
 which was the largest part of the sensor sampler's Python
-(docs/performance.md, "The contact pass in one kernel"). Here Drake's C++
+(docs/performance.md, "The contact pass in Drake's C++"). Here Drake's C++
 does the pass: a ``ContactResultsToLcmSystem`` writes the contact results
 into one ``lcmt_contact_results_for_viz`` (per point contact the two
 bodies' names, the contact point, the force on body B and the normal, as

@@ -131,8 +131,9 @@ _MEASURE_ARGS = (R1, R1, R1, R1, I1, I1, R1, R1, B1)
 _measure_kernel = kernel(C1(*_MEASURE_ARGS))(_measure_core)
 
 
-@kernel(C1(U1, U1, I1, I1, *_MEASURE_ARGS[:2], *_MEASURE_ARGS[3:],
-           *PACKED_CONSTANTS))
+# The message's bytes and name table, measure's arguments but the GRF (the
+# kernel sums it), the packed truth's constants.
+@kernel(C1(U1, U1, I1, I1, R1, R1, R1, I1, I1, R1, R1, B1, *PACKED_CONSTANTS))
 def _sample_kernel(buf, names, starts, codes, x, tau, noise, enc, imu, res,
                    bias, insole, gather, side, level, point, joint_off,
                    person_off, gains):
