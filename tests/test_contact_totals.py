@@ -188,8 +188,9 @@ def test_one_sample_kernel_equals_the_separate_kernels(walk):
         sim.AdvanceTo(t + 0.003 * k)
         root = sim.get_context()
         ctx = sampler.GetMyContextFromRoot(root)
-        grf, shoe = sampler._contact(msg_sys.get_lcm_message_output_port()
-                                     .EvalAbstract(msg_sys.GetMyContextFromRoot(root)))
+        message = msg_sys.get_lcm_message_output_port().EvalAbstract(
+            msg_sys.GetMyContextFromRoot(root))
+        grf, shoe = sampler._contact(message)
         x = sampler.GetInputPort("plant_state").Eval(ctx)
         np.testing.assert_array_equal(
             sampler.GetOutputPort("samples").Eval(ctx),

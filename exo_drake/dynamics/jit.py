@@ -63,7 +63,7 @@ def _class_pickles_once():
     ``pickle.loads`` at its first use, the module's initialization (which
     unpickles the kernels' environments), and then unpickles the array
     class with it at every array a kernel returns (in
-    ``NRT_adapt_ndarray_to_python``: about 0.6 µs hot, five times per
+    ``NRT_adapt_ndarray_to_python``: about 0.6 µs hot, four times per
     closed-loop tick; numba's own runtime memoizes it). While the module
     initializes, ``pickle.loads`` is one that keeps the classes it
     unpickles (a class unpickles to the one object anyway, so it is

@@ -10,8 +10,8 @@ k·period changes with the exponent of t. Encoders: the drive coordinates,
 exact. Gauges: the transmission torque (compliant) or the rigid drive's
 window mean (rigid_gauge.py), noise, quantised to 0.3 / 0.1 Nm (Section
 II-A). IMU: θ0, θ̇0 with noise and a bias. Force plates: per-foot [Fx, Fz]
-from the contact results (station/contact_totals.py; ``insole``: [0, Fz]). Load cells (optional,
-station/load_cells.py): the shoe's force on each footplate with a load
+from the contact results (station/contact_totals.py; ``insole``: [0,
+Fz]). Load cells (optional, station/load_cells.py): the shoe's force on each footplate with a load
 cell's errors. Noise reproducible per (seed, channel, sample block of
 ``NOISE_BLOCK``); the ground truth sampled in the same update. Timing in
 full: docs/architecture.md, "Closed-loop stability"; speed:
@@ -127,8 +127,8 @@ def _measure_core(x, tau, grf, noise, enc, imu, res, bias, insole):
     return out
 
 
-_MEASURE_ARGS = (R1, R1, R1, R1, I1, I1, R1, R1, B1)
-_measure_kernel = kernel(C1(*_MEASURE_ARGS))(_measure_core)
+_measure_kernel = kernel(C1(R1, R1, R1, R1, I1, I1, R1, R1, B1))(
+    _measure_core)
 
 
 # The message's bytes and name table, measure's arguments but the GRF (the
