@@ -316,6 +316,13 @@ def test_one_log_sink_holds_every_signal_as_its_port_gives_it():
         p.size() for p in ports.values())
     assert sim.late == slice(sim.log_slices["tau_int_estimate"].start,
                              sim.log_slices["fault"].stop)
+    # The sensors sample at the tick (h = 1.5 ms): their columns are one
+    # tick late too, the rest of the station's are on time.
+    assert sim.station.sensors_at_tick
+    assert sim.sampled_late == (
+        "joint_position", "joint_velocity", "backpack_pitch", "backpack_rate",
+        "grf_left", "grf_right", "tau_int_true", "joint_torque_measured",
+        "tau_int_joint_true", "tau_int_fly_true")
     simulator = Simulator(sim.diagram)
     root = simulator.get_mutable_context()
     sim.station.set_initial_state(root, 0.0)
@@ -328,12 +335,21 @@ def test_one_log_sink_holds_every_signal_as_its_port_gives_it():
         assert len(t) == 51                 # t = 0, 3 ms, ..., 150 ms
         np.testing.assert_allclose(np.diff(t), 0.003, atol=1e-12)
         if t_end == 0.15:
-            # The last row is the ports' values now (published at 150 ms).
+            # The last row is the ports' values now (published at 150 ms)
+            # with the tick's own sample, which its update has not taken
+            # yet: on a clone holding it (the sensors and the feedthrough
+            # of them; the other ports read the same there).
+            sampled = root.Clone()
+            sim.station.take_sample(sampled)
             for key, port in ports.items():
                 np.testing.assert_array_equal(
                     rows[-1, sim.log_slices[key]],
-                    port.Eval(port.get_system().GetMyContextFromRoot(root)),
+                    port.Eval(port.get_system().GetMyContextFromRoot(sampled)),
                     err_msg=key)
+            stale = sim.station.diagram.GetOutputPort("joint_position").Eval(
+                sim.station.diagram.GetMyContextFromRoot(root))
+            assert not np.array_equal(
+                rows[-1, sim.log_slices["joint_position"]], stale)
             at_tick = rows[-1].copy()
     # Past the tick (its update done), the same row from the held copy.
     np.testing.assert_array_equal(rows[-1], at_tick)
@@ -344,18 +360,54 @@ def test_the_log_from_the_held_feedthrough_is_the_live_ports(monkeypatch):
     # (one tick late, moved back by the drain) and from its live ports:
     # every array equal, in chunks of 0.1 s ending between ticks, the walk
     # ending between ticks (0.5 s) and on one (0.3 s: the last row's
-    # feedthrough evaluated there).
+    # feedthrough evaluated there). The live ports read the sensors at the
+    # log's instant: half a step before the tick (a sampler at the tick
+    # needs the held copy: build_simulation says so).
+    make = simulation.make_station
     for duration in (0.5, 0.3):
         s = load_scenario(None, [f"duration={duration}"])
         held = simulation.run_simulation(s, chunk_s=0.1)
         with monkeypatch.context() as m:
             m.setattr(simulation, "HELD_FEEDTHROUGH_PORT", ("no_port", 6))
+            with pytest.raises(ValueError, match="held feedthrough"):
+                simulation.build_simulation(s)
+            m.setattr(simulation, "make_station", lambda *a, **k: make(
+                *a, **{**k, "sample_at_tick": False}))
             live = simulation.run_simulation(s, chunk_s=0.1)
         assert sorted(held.log) == sorted(live.log)
         for key in held.log:
             np.testing.assert_array_equal(held.log[key], live.log[key],
                                           err_msg=key)
         assert np.max(np.abs(held.log["tau_int_estimate"])) > 1.0
+
+
+def test_sensors_at_the_tick_log_the_half_step_samplers_walk(monkeypatch):
+    # The sampler at the tick (an unrestricted update beside the plant's
+    # step, reading the context before it) and the sampler half a step
+    # before the tick read the same state, contact results and noise index
+    # (sensors.py): the same walk, every logged array equal bit for bit,
+    # the sensor columns moved back from one tick late; with noise on every
+    # channel, in chunks of 0.1 s ending between ticks and a checkpoint on
+    # one (0.3 s), the walk ending on a tick (its last row from a clone
+    # holding the tick's sample).
+    s = load_scenario(None, [
+        "duration=0.45", "sensors.torque_noise_std=0.5",
+        "sensors.imu_pitch_noise_std=0.002", "sensors.imu_rate_noise_std=0.01",
+        "sensors.grf_noise_std=5"])
+    make = simulation.make_station
+    logs = {}
+    for at_tick in (True, False):
+        with monkeypatch.context() as m:
+            m.setattr(simulation, "make_station",
+                      lambda *a, _at=at_tick, **k: make(
+                          *a, **{**k, "sample_at_tick": _at}))
+            logs[at_tick] = simulation.run_simulation(s, chunk_s=0.1).log
+    assert sorted(logs[True]) == sorted(logs[False])
+    for key in logs[True]:
+        np.testing.assert_array_equal(logs[True][key], logs[False][key],
+                                      err_msg=key)
+    assert len(logs[True]["t"]) == 151
+    assert np.ptp(logs[True]["grf_left"][:, 1]) > 100.0   # steps taken
 
 
 def test_the_closed_chains_best_command_is_the_exact_minimax():

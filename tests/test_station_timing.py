@@ -12,9 +12,10 @@ runs"). Half a step before the tick keeps every sample h/2 = 0.75 ms away
 from a plant step for any run length."""
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
 
 from exo_drake.config.scenario import load_scenario
-from exo_drake.station.station import make_station
+from exo_drake.station.station import make_station, sensors_at_tick
 
 SENSORS = ("sensors",)   # every sensor and the ground truth: one sampler
 
@@ -36,3 +37,47 @@ def test_sensor_samples_sit_half_a_step_from_every_plant_step():
         np.testing.assert_allclose((t + 0.5 * h) / period,
                                    np.round((t + 0.5 * h) / period),
                                    atol=1e-9)
+
+
+def test_sensors_at_the_tick_sample_at_the_plant_step_itself():
+    # Where the period's double is exactly r >= 2 times the step's, tick
+    # k·period and step (r·k)·h are one real number, so one double: the
+    # sampler samples at the tick, beside the plant's step (an unrestricted
+    # update: it reads the context before the step, as the half-step
+    # sample reads the state after the step before), with no discrete
+    # update and no simulator step of its own. Elsewhere (0.6 ms, 2 ms, a
+    # plant step of one tick) the half-step sampler stays.
+    period = 0.003
+    n = np.arange(0, int(900.0 / period))          # 15 minutes of ticks
+    for h, exact in ((0.0015, True), (0.001, True), (0.00075, True),
+                     (0.0005, True), (0.0006, False), (0.002, False),
+                     (0.003, False)):
+        assert sensors_at_tick(period, h) is exact, h
+        if exact:
+            r = round(period / h)
+            np.testing.assert_array_equal(n * period, (r * n) * h)
+    sc = load_scenario(None, [])
+    station = make_station(sc, sample_at_tick=True)
+    assert station.sensors_at_tick
+    sampler = station.diagram.GetSubsystemByName("sensors")
+    assert sampler.at_tick
+    assert sampler.GetUniquePeriodicDiscreteUpdateAttribute() is None
+    # One simulator step per plant step: 200 in 0.3 s at 1.5 ms, against
+    # 300 with the half-step sampler's own step between each tick's two.
+    for st, steps in ((station, 200), (make_station(sc), 300)):
+        simulator = Simulator(st.diagram)
+        d = st.diagram
+        d.GetInputPort("motor_torque").FixValue(
+            d.GetMyContextFromRoot(simulator.get_mutable_context()),
+            np.zeros(4))
+        st.set_initial_state(simulator.get_mutable_context(), 0.0)
+        simulator.Initialize()
+        simulator.AdvanceTo(0.3)
+        assert simulator.get_num_steps_taken() == steps
+    # At 0.6 ms the station keeps the half-step sampler even when asked.
+    odd = make_station(load_scenario(None, ["time_step=0.0006"]),
+                       sample_at_tick=True)
+    assert not odd.sensors_at_tick
+    ev = odd.diagram.GetSubsystemByName(
+        "sensors").GetUniquePeriodicDiscreteUpdateAttribute()
+    assert ev.offset_sec() == period - 0.0003

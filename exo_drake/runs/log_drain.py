@@ -11,9 +11,11 @@ simulator (docs/performance.md, "A trial without numba").
 
 Columns logged one tick late (``late``: a fused controller's held
 feedthrough, ``HELD_FEEDTHROUGH_PORT`` of :mod:`exo_drake.ports`, whose
-value at t_k is the feedthrough of t_(k−1)) are moved one row up as they
-are drained, so every row holds the values of its own tick; the last
-row's, not logged yet, are ``tail(t_last)``'s when the rows are read."""
+value at t_k is the feedthrough of t_(k−1); a sensor sampler's at the
+tick, which at the publish of t_k still holds the sample of t_(k−1)) are
+moved one row up as they are drained, so every row holds the values of its
+own tick; the last row's, not logged yet, are ``tail(t_last)``'s when the
+rows are read."""
 
 from __future__ import annotations
 
@@ -25,11 +27,11 @@ import numpy as np
 class LogDrain:
     """The rows of ``sink``'s log in ``context`` (``width`` values each),
     in a block for ``rows`` samples (grown if a walk logs more); the
-    columns ``late`` one tick late, their last row from ``tail`` (module
-    docstring)."""
+    columns ``late`` (a slice or indices) one tick late, their last row
+    from ``tail``, in the order of ``late`` (module docstring)."""
 
     def __init__(self, sink, context, *, width: int, rows: int,
-                 late: slice | None = None,
+                 late: slice | np.ndarray | None = None,
                  tail: Callable[[float], np.ndarray] | None = None):
         if (late is None) != (tail is None):
             raise ValueError("LogDrain: late columns need their tail")
@@ -73,18 +75,46 @@ class LogDrain:
         return data, t
 
 
-def held_tail(controller, root_context, *, live: list[str],
-              held: str) -> Callable[[float], np.ndarray]:
-    """:class:`LogDrain`'s ``tail`` for a controller's held feedthrough:
-    the late columns of the row at ``t_last``, from the port ``held`` once
-    the time is past that tick (its update has held them), else from the
-    ports ``live`` (the row's own feedthrough, concatenated)."""
+def held_tail(controller, *, live: list[str],
+              held: str) -> Callable[[object, float], np.ndarray]:
+    """A controller's held feedthrough in the row at ``t_last``, read from
+    a root context: from the port ``held`` once the context's time is past
+    that tick (its update has held them), else from the ports ``live``
+    (the row's own feedthrough, concatenated)."""
     live_ports = [controller.GetOutputPort(name) for name in live]
     held_port = controller.GetOutputPort(held)
 
-    def tail(t_last: float) -> np.ndarray:
+    def read(root_context, t_last: float) -> np.ndarray:
         ctx = controller.GetMyContextFromRoot(root_context)
         if root_context.get_time() > t_last:
             return held_port.Eval(ctx)
         return np.concatenate([port.Eval(ctx) for port in live_ports])
+    return read
+
+
+def late_tail(station, root_context,
+              parts: list) -> Callable[[float], np.ndarray]:
+    """:class:`LogDrain`'s ``tail`` of the late columns ``parts`` (readers
+    ``(root context, t_last) -> values``, in column order): read on
+    ``root_context``, or, while its time is the last row's tick and the
+    station's sensors sample at the tick (the tick's sample not taken yet),
+    on a clone holding that sample (``Station.take_sample``)."""
+    def tail(t_last: float) -> np.ndarray:
+        ctx = root_context
+        if station.sensors_at_tick and root_context.get_time() <= t_last:
+            ctx = root_context.Clone()
+            station.take_sample(ctx)
+        return np.concatenate([read(ctx, t_last) for read in parts])
     return tail
+
+
+def port_reader(system, ports: list[str]) -> Callable[[object, float],
+                                                       np.ndarray]:
+    """The output ``ports`` of ``system`` (a subsystem of the root),
+    concatenated, read from a root context."""
+    out = [system.GetOutputPort(name) for name in ports]
+
+    def read(root_context, t_last: float) -> np.ndarray:
+        ctx = system.GetMyContextFromRoot(root_context)
+        return np.concatenate([port.Eval(ctx) for port in out])
+    return read

@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses as dc
 import json
 import math
-import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,9 @@ from exo_drake.ports import (COMMAND_PORT, HELD_FEEDTHROUGH_PORT,
                              LOAD_CELL_PORTS, SENSOR_PORTS, bit_counts,
                              block_slices)
 from exo_drake.runs.diagram_release import release_diagram, return_freed_memory
-from exo_drake.runs.log_drain import LogDrain, held_tail
+from exo_drake.runs.interrupts import SigtermAsInterrupt, is_interrupt
+from exo_drake.runs.log_drain import (LogDrain, held_tail, port_reader,
+                                      late_tail)
 from exo_drake.runs.run_folder import (RunFolder, mark_complete, save_npz,
                                       write_text)
 from exo_drake.runs.saturation import saturation_counts
@@ -47,6 +48,7 @@ from exo_drake.runs.scene import add_scene_overlay
 from exo_drake.runs.viewer import start_meshcat
 from exo_drake.config.scenario import Scenario, scenario_to_yaml
 from exo_drake.station import make_station
+from exo_drake.station.truth_kernels import TRUTH_PORTS
 
 # log key -> (side, port name); side "station" or "controller".
 # What a finished run writes into its folder (marked complete after them).
@@ -92,6 +94,8 @@ class BuiltSimulation:
     meshcat: Any = None
     visualizer: Any = None   # the first Meshcat visualizer (it records)
     late: slice | None = None    # columns logged one tick late (HELD_LOGS)
+    sampled_late: tuple = ()     # STATION_LOGS keys one tick late (sampler
+    #                              at the tick, station.sensors_at_tick)
 
 
 @dc.dataclass
@@ -165,12 +169,18 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
     overlay (:mod:`exo_drake.runs.scene`: treadmill, cuff and ground force
     arrows, the interaction torque's colour)."""
     builder = DiagramBuilder()
-    station = make_station(scenario, params, builder=builder)
+    config = controller if controller is not None else controller_config(
+        scenario)
+    # The sensors at the tick (no simulator step of their own) under the
+    # fused controller, whose estimate the log takes from its held copy;
+    # the multi-system Diagram's estimate is computed at the log's instant
+    # from the sensors and its blocks' states together: it keeps the
+    # sampler half a step before the tick.
+    station = make_station(scenario, params, builder=builder,
+                           sample_at_tick=config.form == "fused")
     sd = station.diagram
     p = station.params  # subject-fitted link lengths: the controller's model
-    ctrl = builder.AddNamedSystem("controller", make_controller(
-        controller if controller is not None else controller_config(scenario),
-        p))
+    ctrl = builder.AddNamedSystem("controller", make_controller(config, p))
     for name in SENSOR_PORTS:
         builder.Connect(sd.GetOutputPort(name), ctrl.GetInputPort(name))
     for name in LOAD_CELL_PORTS:   # optional: only a controller that takes them
@@ -217,8 +227,17 @@ def build_simulation(scenario: Scenario, params: ExoParams | None = None, *,
                        if isinstance(v, MeshcatVisualizer)), None)
     diagram = builder.Build()
     diagram.set_name("simulation")
+    # A sampler at the tick holds, at the log's publish of t_k, the sample
+    # of t_(k−1): its columns are one tick late too.
+    sampled = set(SENSOR_PORTS) | set(TRUTH_PORTS) | set(LOAD_CELL_PORTS)
+    sampled_late = (tuple(k for k, port in STATION_LOGS.items()
+                          if port in sampled)
+                    if station.sensors_at_tick else ())
+    if sampled_late and held is None:
+        raise ValueError("sensors at the tick need the controller's held "
+                         "feedthrough port")
     return BuiltSimulation(diagram, station, ctrl, sink, log_slices, meshcat,
-                           visualizer, late)
+                           visualizer, late, sampled_late)
 
 
 def collect_log(sim: BuiltSimulation, drain: LogDrain) -> dict[str, np.ndarray]:
@@ -238,14 +257,26 @@ def log_drain(sim: BuiltSimulation, root_context,
     """A :class:`~exo_drake.runs.log_drain.LogDrain` of the simulation's
     sink, sized for ``duration`` s of control ticks."""
     period = sim.station.params.control_period
-    tail = (None if sim.late is None else held_tail(
-        sim.controller, root_context,
-        live=[CONTROLLER_LOGS[k] for k in HELD_LOGS],
-        held=HELD_FEEDTHROUGH_PORT[0]))
+    keys, parts = [], []   # columns one tick late and their readers
+    if sim.sampled_late:
+        keys += sim.sampled_late
+        parts.append(port_reader(sim.station.diagram,
+                                 [STATION_LOGS[k] for k in sim.sampled_late]))
+    if sim.late is not None:
+        keys += HELD_LOGS
+        parts.append(held_tail(sim.controller,
+                               live=[CONTROLLER_LOGS[k] for k in HELD_LOGS],
+                               held=HELD_FEEDTHROUGH_PORT[0]))
+    late = tail = None
+    if parts:
+        late = np.concatenate([np.arange(sim.log_slices[k].start,
+                                         sim.log_slices[k].stop)
+                               for k in keys])
+        tail = late_tail(sim.station, root_context, parts)
     return LogDrain(sim.sink, root_context,
                     width=sim.sink.get_input_port().size(),
                     rows=int(math.ceil(duration / period)) + 2,
-                    late=sim.late, tail=tail)
+                    late=late, tail=tail)
 
 
 def assemble_log(raw: dict, t: np.ndarray, scenario: Scenario
@@ -331,42 +362,6 @@ def compute_metrics(scenario: Scenario, log: dict, *, realtime_factor: float,
                                 "worst_ratio": worst if math.isfinite(worst)
                                 else None}
     return m
-
-
-def is_interrupt(exc: BaseException) -> bool:
-    """Whether ``exc`` is a stop (KeyboardInterrupt: Ctrl-C, SIGTERM, the
-    cluster's stop of a running trial) or wraps one: a KeyboardInterrupt
-    that lands inside a Python callback of a compiled kernel comes back as
-    ``SystemError(... returned a result with an exception set)`` caused by
-    it."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
-
-
-class SigtermAsInterrupt:
-    """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
-
-    def __enter__(self):
-        self._old = None
-        try:
-            self._old = signal.signal(signal.SIGTERM, self._raise)
-        except ValueError:  # not the main thread
-            pass
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
-        return False
 
 
 def progress_bar(duration: float):

@@ -6,7 +6,12 @@ station splits it with a C++ ``Demultiplexer``).
 Samples at t_k − ``offset`` (the station passes half a plant step): the
 controller at t_k reads the state after the plant's step at t_k − h, a
 one-tick loop; never at a plant step itself, whose rounding against
-k·period changes with the exponent of t. Encoders: the drive coordinates,
+k·period changes with the exponent of t. Or (``at_tick``, where every tick
+is a plant step as a double, station.sensors_at_tick) at t_k itself, as an
+unrestricted update beside the plant's step: it reads the context before
+that step, the same state, with no simulator step of its own; a publish at
+t_k then sees the previous tick's sample (docs/architecture.md, "Sensors at
+the tick"). Encoders: the drive coordinates,
 exact. Gauges: the transmission torque (compliant) or the rigid drive's
 window mean (rigid_gauge.py), noise, quantised to 0.3 / 0.1 Nm (Section
 II-A). IMU: θ0, θ̇0 with noise and a bias. Force plates: per-foot [Fx, Fz]
@@ -172,6 +177,12 @@ class SensorSampler(LeafSystem):
 
     One periodic update at t = k·period − offset (first at period − offset)
     and one at initialization; outputs = state (no direct feedthrough).
+    With ``at_tick`` (offset 0) the periodic update is an unrestricted
+    update at t = k·period from k = 1 (the one at t = 0 keeps the
+    initialization's sample): Drake runs the unrestricted updates of an
+    instant, the plant's step among them, on the context before any of
+    them, and the discrete updates (the controller's tick) after, so the
+    tick reads the sample of the state the plant's step starts from.
     With the station's offset (half a plant step) a sample shows the state
     after the plant's step one step before the tick, which is also the
     state a log at the tick reads (Drake publishes at the end of a step,
@@ -190,13 +201,18 @@ class SensorSampler(LeafSystem):
                  velocity_indices, pitch_index: int, rate_index: int,
                  options: SensorOptions | None = None, seed: int = 0,
                  offset: float = 0.0, truth: CuffGroundTruth | None = None,
-                 load_cells: LoadCellModel | None = None):
+                 load_cells: LoadCellModel | None = None,
+                 at_tick: bool = False):
         super().__init__()
         options = SensorOptions() if options is None else options
         if options.grf_mode not in ("force_plate", "insole"):
             raise ValueError("sensors.grf_mode: must be 'force_plate' or "
                              f"'insole', got {options.grf_mode!r}")
+        if at_tick and offset != 0.0:
+            raise ValueError("sensors: a sampler at the tick has offset 0, "
+                             f"got {offset!r}")
         self._period, self._offset = float(period), float(offset)
+        self.at_tick = bool(at_tick)
         self._contact = contact
         self._opt = options
         s = params.sensors
@@ -245,9 +261,13 @@ class SensorSampler(LeafSystem):
             self._cell_state = self.DeclareDiscreteState(
                 np.full(4, np.nan) if not load_cells.present else np.zeros(4))
             self.DeclareStateOutputPort("load_cells", self._cell_state)
-        first = (self._period - self._offset) % self._period
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, first,
-                                                self._periodic)
+        if self.at_tick:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
+                                                        self._at_tick)
+        else:
+            first = (self._period - self._offset) % self._period
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, first,
+                                                    self._periodic)
         self.DeclareInitializationDiscreteUpdateEvent(self._initial)
 
     def _k(self, context) -> int:
@@ -256,6 +276,20 @@ class SensorSampler(LeafSystem):
 
     def _periodic(self, context, discrete_state):
         self._sample(context, discrete_state, None)
+
+    def _at_tick(self, context, state):
+        if self._k(context) > 0:   # t = 0: the initialization's sample
+            self._sample(context, state.get_mutable_discrete_state(), None)
+
+    def sample_now(self, context):
+        """The discrete state this sampler holds once its update at the
+        context's time has run (a copy; the context is left alone): at a
+        sampling instant, before that update, what the update will store."""
+        values = context.get_discrete_state().Clone()
+        if self.at_tick and self._k(context) == 0:
+            return values
+        self._sample(context, values, None)
+        return values
 
     def _initial(self, context, discrete_state):
         held = context.get_discrete_state(self._state).value()[GRF_SLICE].copy()

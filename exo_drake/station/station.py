@@ -26,6 +26,7 @@ docs/architecture.md, "Simulation station, ...". Give the controller
 from __future__ import annotations
 
 import dataclasses as dc
+from fractions import Fraction
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -74,6 +75,7 @@ class Station:
     cuffs: dict
     truth: CuffGroundTruth     # the ground truth the sensor sampler holds
     load_cells: LoadCellModel  # the load cells' errors (present or not)
+    sensors_at_tick: bool = False   # the sampler at t_k (sensors.py)
 
     def initial_person_state(self, t: float = 0.0):
         """Reference (q, v) of the 9 person coordinates at time t."""
@@ -128,6 +130,15 @@ class Station:
             cells = sensors.GetMyMutableContextFromRoot(
                 root_context).get_mutable_discrete_state(2)
             cells.SetFromVector(self.initial_load_cells(t))
+
+    def take_sample(self, root_context) -> None:
+        """Set the sensor sampler's state in ``root_context`` to what its
+        update at the context's time stores (SensorSampler.sample_now): for
+        a sampler at the tick, on a clone of the context at a tick, the
+        tick's own sample, which its update has not taken yet."""
+        sensors = self.diagram.GetSubsystemByName("sensors")
+        ctx = sensors.GetMyMutableContextFromRoot(root_context)
+        ctx.get_mutable_discrete_state().SetFrom(sensors.sample_now(ctx))
 
     def holding_torque(self, t: float = 0.0) -> np.ndarray:
         """[LH, LK, RH, RK] joint torques [Nm] that hold the exo still in
@@ -196,14 +207,30 @@ def _split(b: DiagramBuilder, name: str, port, sizes: dict[str, int]
     return {n: demux.get_output_port(i) for i, n in enumerate(sizes)}
 
 
+def sensors_at_tick(period: float, time_step: float) -> bool:
+    """Whether every control tick k·``period`` is a plant step (r·k)·h as
+    a double, r ≥ 2: the period's double is exactly r times the step's (then
+    both products are one real number, rounded once), as at 1.5, 1, 0.75 or
+    0.5 ms for a 3 ms period, not at 0.6 or 0.2 ms."""
+    r = round(period / time_step)
+    return r >= 2 and Fraction(period) == r * Fraction(time_step)
+
+
 def make_station(scenario: Scenario, params: ExoParams | None = None, *,
-                 builder: DiagramBuilder | None = None) -> Station:
+                 builder: DiagramBuilder | None = None,
+                 sample_at_tick: bool = False) -> Station:
     """Build the station Diagram for ``scenario`` (see module doc).
 
     ``params``: exo parameters before the subject fit (default: the
     scenario's ``params_file`` or models/x2_params.yaml). The footplates'
     load cells are ``scenario.sensors.load_cells`` (station/load_cells.py;
-    without them the ``load_cell_*`` ports read NaN).
+    without them the ``load_cell_*`` ports read NaN). ``sample_at_tick``:
+    the sensors sampled at each tick beside the plant's step where the
+    step allows (:func:`sensors_at_tick`; ``Station.sensors_at_tick``
+    says), else half a plant step before it; a log at the tick then holds
+    the previous tick's sample (runs/simulation.py moves it back). The
+    default, for the robot simulated behind LCM or CAN, whose gate reads
+    the encoders between ticks.
     """
     b = DiagramBuilder()
     sp = add_station_plant(b, scenario, params)
@@ -280,12 +307,14 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         link_torque_out = link_torque.GetOutputPort("joint_torque_link")
 
     # Sensors (sampled at the control period, half a plant step before each
-    # controller tick, after the plant's step one step before it: a
-    # one-tick loop delay, sensors.py "Timing"). The encoders are on the
-    # motors: they read the drive coordinates.
+    # controller tick, after the plant's step one step before it, or at the
+    # tick on the context before its step: a one-tick loop delay either
+    # way, sensors.py "Timing"). The encoders are on the motors: they read
+    # the drive coordinates.
     se = scenario.sensors
+    at_tick = sample_at_tick and sensors_at_tick(period, scenario.time_step)
     lead = (0.5 * scenario.time_step
-            if scenario.time_step < period - 1e-12 else 0.0)
+            if scenario.time_step < period - 1e-12 and not at_tick else 0.0)
     contact = ContactTotals(
         plant, left_bodies=[exo.bodies["left_foot"]],
         right_bodies=[exo.bodies["right_foot"]],
@@ -298,7 +327,7 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
         params, contact, period=period, nq=nq, nv=nv, position_indices=dq,
         velocity_indices=dv, pitch_index=int(eq[2]), rate_index=int(ev[2]),
         options=se, seed=scenario.seed, offset=lead, truth=truth,
-        load_cells=cells))
+        load_cells=cells, at_tick=at_tick))
     b.Connect(plant.get_state_output_port(),
               sensors.GetInputPort("plant_state"))
     b.Connect(link_torque_out, sensors.GetInputPort("joint_torque_link"))
@@ -343,4 +372,4 @@ def make_station(scenario: Scenario, params: ExoParams | None = None, *,
     if builder is not None:
         builder.AddSystem(diagram)
     return Station(diagram, plant, scene_graph, exo, person, ref, ff,
-                   scenario, params, anthro, cuffs, truth, cells)
+                   scenario, params, anthro, cuffs, truth, cells, at_tick)
