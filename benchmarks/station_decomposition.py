@@ -22,6 +22,12 @@ Configurations (each walks the scenario from the station's initial state):
   second);
 * ``... + station log``: with the station's signals of the run's log (one
   ``Multiplexer`` into one ``VectorLogSink``);
+* ``replayed command, no sampler update``: the station's C++ systems
+  walking the closed loop's walk, no Python at all;
+* ``replayed command, both updates no-ops``: the same with the sampler's
+  update and a periodic update at every tick (the controller's instant)
+  that do nothing: the floor of any station and controller whose per-tick
+  work is a Python update each;
 * ``station + controller, no log``;
 * ``closed loop, log without the estimate``: the run's log but the
   controller's direct-feedthrough outputs (``tau_int_estimate``, ``fault``);
@@ -40,7 +46,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (ConstantVectorSource, LogVectorOutput,
                                         Multiplexer, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
@@ -62,6 +68,20 @@ class _NoWork(SensorSampler):
     """The sampler's periodic update, doing nothing."""
 
     def _periodic(self, context, discrete_state):
+        pass
+
+
+class _IdleTick(LeafSystem):
+    """A periodic discrete update at every control tick that does nothing:
+    what any Python controller's update costs before its first line."""
+
+    def __init__(self, period: float):
+        super().__init__()
+        state = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("idle", state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._tick)
+
+    def _tick(self, context, discrete_state):
         pass
 
 
@@ -89,7 +109,8 @@ def _log(b, ports, period):
 
 
 def build(sc, *, command="zero", log=False, controller=False,
-          sampler=SensorSampler, controller_logs=tuple(CONTROLLER_LOGS)):
+          sampler=SensorSampler, controller_logs=tuple(CONTROLLER_LOGS),
+          idle_tick=False):
     """(diagram, set_initial_state(root), sink) of one configuration;
     ``command``: "zero", a PiecewisePolynomial to replay, or ignored with
     ``controller``."""
@@ -111,6 +132,8 @@ def build(sc, *, command="zero", log=False, controller=False,
                if isinstance(command, str) else TrajectorySource(command))
         b.Connect(b.AddSystem(src).get_output_port(),
                   sd.GetInputPort(COMMAND_PORT[0]))
+        if idle_tick:
+            b.AddSystem(_IdleTick(station.params.control_period))
     sink = _log(b, logged, station.params.control_period) if log else None
     return (b.Build(), lambda root: station.set_initial_state(root, 0.0),
             sink)
@@ -143,6 +166,10 @@ def configurations(sc) -> dict:
            "station, replayed command": build(sc, command=command),
            "station, replayed command + station log": build(
                sc, command=command, log=True),
+           "replayed command, no sampler update": build(
+               sc, command=command, sampler=_NoUpdate),
+           "replayed command, both updates no-ops": build(
+               sc, command=command, sampler=_NoWork, idle_tick=True),
            "station + controller, no log": build(sc, controller=True),
            "closed loop, log without the estimate": build(
                sc, controller=True, log=True, controller_logs=[
