@@ -28,8 +28,9 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import config_array
 from exo_drake.control.blocks.estimate_conditioning import (joint_stop_bounds,
                                                             joints_at_stop)
@@ -97,7 +98,7 @@ class DecoderState:
         return self
 
 
-class StatusDecoder(LeafSystem):
+class StatusDecoder(ExoLeafSystem):
     """Validates ``exo_status`` messages; outputs the station's sensor ports.
 
     .. pydrake_system::

@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.hardware.lcmtypes import exo_command, exo_diagnostics
 from exo_drake.ports import (COMMAND_PORT, DIAGNOSTIC_PORTS,
                              Fault)
@@ -33,7 +34,7 @@ def _small_int(x: float, upper: int) -> int | None:
     return int(x)
 
 
-class DiagnosticsEncoder(LeafSystem):
+class DiagnosticsEncoder(ExoLeafSystem):
     """Inputs ``DIAGNOSTIC_INPUTS`` (vector ports of the controller's
     diagnostic outputs, same names and sizes) and ``lcm_command``
     (abstract ``exo_command`` of the tick); abstract output

@@ -19,8 +19,9 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.hardware.lcmtypes import exo_command
 from exo_drake.config.params import ExoParams, ParamError
 from exo_drake.ports import COMMAND_PORT, Fault
@@ -66,7 +67,7 @@ def _sequence_field(seq: float) -> int:
             else -1)
 
 
-class CommandEncoder(LeafSystem):
+class CommandEncoder(ExoLeafSystem):
     """Inputs ``motor_torque`` (4), ``controller_fault`` (1, optional),
     ``status_fault`` (1), ``valid`` (1), ``status_sequence`` (1),
     ``status_utime`` (1); abstract output ``lcm_command`` (``exo_command``).

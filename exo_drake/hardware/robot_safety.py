@@ -30,8 +30,9 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.hardware.auth import MessageAuth, new_session
 from exo_drake.hardware.link import CommandInbox, Reject, read_command
 from exo_drake.hardware.robot_status import dead_man_pressed, status_tick
@@ -96,7 +97,7 @@ class GateState:
         return self
 
 
-class RobotCommandGate(LeafSystem):
+class RobotCommandGate(ExoLeafSystem):
     """The robot side's command gate (module docstring).
 
     .. pydrake_system::

@@ -16,8 +16,9 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.hardware.lcmtypes import exo_status
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import LOAD_CELL_PORTS, SENSOR_PORTS
@@ -45,7 +46,7 @@ def dead_man_pressed(port, context) -> bool:
     return x >= 0.5
 
 
-class RobotStatusEncoder(LeafSystem):
+class RobotStatusEncoder(ExoLeafSystem):
     """Inputs: every ``SENSOR_PORTS`` entry, ``dead_man`` and ``shut_down``
     (1 each, optional), the ``LOAD_CELL_PORTS`` (optional: all connected
     and finite -> ``has_load_cells``).

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
+
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 
 
-class TickSampler(LeafSystem):
+class TickSampler(ExoLeafSystem):
     """Inputs and outputs ``name`` (size n) for every entry of ``sizes``;
     output = the input sampled by the periodic discrete update."""
 

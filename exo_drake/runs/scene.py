@@ -15,8 +15,9 @@ import math
 import numpy as np
 from pydrake.geometry import (Box, Cylinder, Meshcat, MeshcatCone, Rgba)
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.station.cuffs import CUFF_NAMES
 
 PREFIX = "/scene"
@@ -63,7 +64,7 @@ def arrow_pose(origin: np.ndarray, force: np.ndarray) -> RigidTransform:
     return RigidTransform(R, origin)
 
 
-class SceneOverlay(LeafSystem):
+class SceneOverlay(ExoLeafSystem):
     """Treadmill, cuff and ground force arrows, interaction-torque discs in
     ``meshcat`` (module doc). Inputs ``plant_state``, ``cuff_wrench`` (21),
     ``grf_true`` (4), ``tau_int_true`` (5): the station's ports of those

@@ -12,7 +12,9 @@ Drake ``ZeroOrderHold`` holds its output (:func:`make_feedforward_learner`).
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder
+
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from pydrake.systems.primitives import ZeroOrderHold
 
 BINS = 100          # phase bins per stride (30 ms at the 3 s stride)
@@ -44,7 +46,7 @@ def interpolate_table(table: np.ndarray, phase: float) -> np.ndarray:
     return (1.0 - f) * table[i0 % n] + f * table[(i0 + 1) % n]
 
 
-class FeedforwardLearner(LeafSystem):
+class FeedforwardLearner(ExoLeafSystem):
     """ILC of the leg joints' feed-forward (module doc).
 
     .. pydrake_system::

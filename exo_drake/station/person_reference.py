@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.polynomial import Polynomial
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder
 from pydrake.systems.primitives import Adder, Demultiplexer, TrajectorySource
 from pydrake.trajectories import PathParameterizedTrajectory, PiecewisePolynomial
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.station.gait_reference import PERSON_COORDS, GaitReference
 from exo_drake.station.periodic_spline import PeriodicCubicSpline
 from exo_drake.station.person import FeedForward
@@ -67,7 +68,7 @@ def reference_trajectories(ref: GaitReference, ff: FeedForward,
     return periodic, ramp_traj
 
 
-class ReferencePhase(LeafSystem):
+class ReferencePhase(ExoLeafSystem):
     """Gait phase and stance flags of the reference (time only).
 
     .. pydrake_system::

@@ -9,10 +9,12 @@ step (the compliant drive's gauge reads the transmission torque instead).
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
+
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 
 
-class RigidGaugeWindow(LeafSystem):
+class RigidGaugeWindow(ExoLeafSystem):
     """Mean link-side torque of the rigid drive over the last n plant steps.
 
     .. pydrake_system::

@@ -26,8 +26,8 @@ docs/performance.md.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import B1, C1, I1, R1, U1, core, kernel
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import SENSOR_PORTS, block_slices
@@ -156,7 +156,7 @@ def _sample_kernel(buf, names, starts, codes, x, tau, noise, enc, imu, res,
     return out
 
 
-class SensorSampler(LeafSystem):
+class SensorSampler(ExoLeafSystem):
     """The X2's sensors, sampled together (module doc).
 
     Input ports:

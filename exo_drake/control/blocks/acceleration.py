@@ -18,8 +18,9 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
-                                       LeafSystem, ValueProducer)
+                                       ValueProducer)
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import C1, C2, R1, R2, Tuple, core, kernel, record
 from exo_drake.control.blocks.filters import design_lowpass, df2t_core
 from exo_drake.logs import butterworth
@@ -120,7 +121,7 @@ def acceleration_estimate(v_series, period: float, *,
         period, cutoff_hz=cutoff_hz, order=order), v)
 
 
-class AccelerationEstimate(LeafSystem):
+class AccelerationEstimate(ExoLeafSystem):
     """q̈ from q̇ (module docstring).
 
     .. pydrake_system::

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sparse
 from pydrake.common.value import Value
-from pydrake.systems.framework import LeafSystem
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.control.blocks.closed_chain import (NC, NJ, NQ, NX,
                                                    ClosedChainConfig,
                                                    ClosedChainProblem,
@@ -108,7 +108,7 @@ class ClosedChainController:
                             p.tau_f)
 
 
-class ClosedChainQP(LeafSystem):
+class ClosedChainQP(ExoLeafSystem):
     """The closed-chain QP (module docstring) as the multi-system WECC
     Diagram's last block, in place of
     :class:`~exo_drake.control.blocks.virtual_mass_qp.VirtualMassQP`.

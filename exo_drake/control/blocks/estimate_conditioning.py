@@ -25,8 +25,9 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import (Context, DiscreteValues,
-                                       LeafSystem, ValueProducer)
+                                       ValueProducer)
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import (B1, C1, F8, R1, R2, Tuple, config_array,
                                     core, kernel, record, types)
 from exo_drake.control.blocks.filters import lowpass_coefficient
@@ -230,7 +231,7 @@ def condition(tau_int, b, g, J_r_ls, alpha: float, held, a: float,
                           float(alpha), f(held), np.zeros(NQ))
 
 
-class EstimateConditioning(LeafSystem):
+class EstimateConditioning(ExoLeafSystem):
     """τ_int estimate -> τ_used for the virtual-mass QP (module docstring).
 
     .. pydrake_system::

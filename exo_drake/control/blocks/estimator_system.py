@@ -10,8 +10,9 @@ import warnings
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import (BasicVector, Context, DiscreteValues,
-                                       LeafSystem, ValueProducer)
+                                       ValueProducer)
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.config.params import ExoParams
 from exo_drake.control.blocks.estimator import (NO_QDD, NO_LOAD_CELLS, NQ,
                                                 EstimatorConfig,
@@ -22,7 +23,7 @@ from exo_drake.control.blocks.estimator import (NO_QDD, NO_LOAD_CELLS, NQ,
                                                 estimate_tick)
 
 
-class InteractionTorqueEstimator(LeafSystem):
+class InteractionTorqueEstimator(ExoLeafSystem):
     """τ_int ∈ R⁵ from the joint torques (eqs. 15-19), see module docstring.
 
     .. pydrake_system::

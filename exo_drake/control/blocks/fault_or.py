@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import F8, I8, R1, core, kernel
 
 
@@ -45,7 +46,7 @@ def fault_bits(x: float) -> int:
     return int(_bits(float(x)))
 
 
-class FaultOr(LeafSystem):
+class FaultOr(ExoLeafSystem):
     """OR of ``num_inputs`` fault masks (see the module docstring).
 
     .. pydrake_system::

@@ -14,8 +14,9 @@ import math
 from typing import NamedTuple, Sequence
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import C1, R1, config_array, core, kernel, record
 from exo_drake.config.params import ExoParams
 
@@ -77,7 +78,7 @@ def friction_torque(c0: Sequence[float] | np.ndarray,
                          np.ascontiguousarray(v.ravel())).reshape(shape)
 
 
-class FrictionCompensation(LeafSystem):
+class FrictionCompensation(ExoLeafSystem):
     """Eq. (11) friction compensation, stateless and direct-feedthrough.
 
     .. pydrake_system::

@@ -18,8 +18,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import C1, F8, I8, R1, core, kernel, record
 from exo_drake.config.params import ExoParams
 from exo_drake.ports import GaitState
@@ -193,7 +194,7 @@ def gait_update(mem: GaitMemory, grf_left, grf_right, t: float,
         np.asarray(grf_right, dtype=float), float(t)))
 
 
-class GaitStateMachine(LeafSystem):
+class GaitStateMachine(ExoLeafSystem):
     """Fig. 2 gait states, α (eq. 8), γ (eq. 18) and a GRF fault flag.
 
     .. pydrake_system::

@@ -18,8 +18,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import (B1, C1, F8, R1, Tuple, config_array, core,
                                     kernel, record)
 from exo_drake.control.blocks.filters import design_lowpass, df2t_core
@@ -148,7 +149,7 @@ def spring_damper_torque(q, v, gait_state: float,
                           np.asarray(v, dtype=float), float(gait_state))
 
 
-class HapticReference(LeafSystem):
+class HapticReference(ExoLeafSystem):
     """τ_int* for transparency (0) or haptic rendering (eq. 28, Table V),
     low-passed at ``params.haptic.filter_cutoff_hz`` (Section IV-B).
 

@@ -13,8 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import C1, I8, R1, Tuple, core, kernel
 from exo_drake.ports import SENSOR_PORTS
 
@@ -40,7 +41,7 @@ def assemble_core(pos, vel, pitch, rate):
 assemble = kernel(Tuple((C1, C1, I8))(R1, R1, R1, R1))(assemble_core)
 
 
-class SensorAssembly(LeafSystem):
+class SensorAssembly(ExoLeafSystem):
     """q and v of the stance models from the sensors, and a fault bit.
 
     .. pydrake_system::

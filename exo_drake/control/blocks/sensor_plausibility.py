@@ -17,9 +17,9 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import (BasicVector, Context, LeafSystem,
-                                       ValueProducer)
+from pydrake.systems.framework import (BasicVector, Context, ValueProducer)
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import (C1, I8, R1, Tuple, config_array, core,
                                     kernel, record)
 from exo_drake.control.blocks.estimate_conditioning import (at_stop_core,
@@ -154,7 +154,7 @@ def check_sensors_and_cells(cfg, u):
     return out, bits | cells
 
 
-class SensorPlausibility(LeafSystem):
+class SensorPlausibility(ExoLeafSystem):
     """The sensor ports in, the same ports out with every implausible entry
     NaN (module docstring), and ``fault`` (1, the bits as a float). Direct
     feedthrough, no state.

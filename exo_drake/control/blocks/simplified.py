@@ -22,9 +22,9 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import (Context, DiscreteValues, LeafSystem,
-                                       ValueProducer)
+from pydrake.systems.framework import (Context, DiscreteValues, ValueProducer)
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import (C1, F8, I8, R1, Tuple, all_finite,
                                     config_array, core, kernel, record)
 from exo_drake.control.blocks.estimate_conditioning import (at_stop_core,
@@ -161,7 +161,7 @@ simplified_tick = kernel(
     Tuple((C1, C1, C1, I8, C1))(SIMPLIFIED_T, R1, R1, R1, F8, R1, R1, R1, R1))(simplified_step)
 
 
-class SimplifiedController(LeafSystem):
+class SimplifiedController(ExoLeafSystem):
     """Appendix A controller: eq. 20 estimate, eq. 21, eq. 10 forward model.
 
     .. pydrake_system::

@@ -16,8 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import Context, LeafSystem
+from pydrake.systems.framework import Context
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.dynamics.jit import (B1, C1, C2, C3, F8, I8, R1, Tuple,
                                     all_finite, core, kernel)
 from exo_drake.dynamics.whole_body import Dynamics, WholeBodyDynamics
@@ -130,7 +131,7 @@ def compute_tick_dynamics(wbd: WholeBodyDynamics, q, v, gait_code: float,
         float(gait_code), float(alpha_in)))
 
 
-class StanceDynamics(LeafSystem):
+class StanceDynamics(ExoLeafSystem):
     """Dynamics of the current gait state (eqs. 1, 4-7, 16-17), once per tick.
 
     .. pydrake_system::

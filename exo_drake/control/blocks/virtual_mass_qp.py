@@ -15,8 +15,9 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.control.blocks.qp_formulation import (SOLVERS, QpSolution,
                                                      VirtualMassQpSolver)
 from exo_drake.control.blocks.qp_problem import (INVALID, NEED_QP, NJ, NQ,
@@ -142,7 +143,7 @@ def dynamics_args(dyn) -> tuple:
     return dyn.valid, int(dyn.gait_state), c.M, c.b, c.g
 
 
-class VirtualMassQP(LeafSystem):
+class VirtualMassQP(ExoLeafSystem):
     """Eq. 21 and the QP of eqs. 22-27 -> motor torque (see module doc).
 
     .. pydrake_system::

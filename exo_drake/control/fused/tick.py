@@ -22,8 +22,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.control.blocks.gait_state_machine import (M_ALPHA, M_FAULT,
                                                           M_GAMMA, M_GRF,
                                                           M_STATE, M_TCHANGE,
@@ -72,7 +73,7 @@ def hold_gait_core(new, mem, at):
     new[at[5]:at[5] + 4] = mem[M_GRF]
 
 
-class FusedTick(LeafSystem):
+class FusedTick(ExoLeafSystem):
     """A controller tick in one LeafSystem (module docstring).
 
     .. pydrake_system::

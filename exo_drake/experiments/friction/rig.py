@@ -22,9 +22,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import JointActuatorIndex
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.config import checker
 from exo_drake.config.checker import Table, number, rule
 from exo_drake.experiments.friction.chirp import (AMPLITUDES, CHIRP_T,
@@ -60,7 +61,7 @@ RIG_TABLE: Table = (
 )
 
 
-class _ChirpSource(LeafSystem):
+class _ChirpSource(ExoLeafSystem):
     """Output ``actuation`` (plant actuator order): eq. 12 on ``columns``."""
 
     def __init__(self, n_act: int, columns: Sequence[int], amplitude: float,
@@ -77,7 +78,7 @@ class _ChirpSource(LeafSystem):
         out.SetFromVector(u)
 
 
-class _DriveFriction(LeafSystem):
+class _DriveFriction(ExoLeafSystem):
     """Output ``generalized_force`` (nv): −(c0 tanh(v/band) + c1 v) on the
     hip and knee velocities, 0 elsewhere."""
 
