@@ -10,7 +10,8 @@ Configurations (each walks the scenario from the station's initial state):
 
 * ``bare plant``: station/bare_plant.py (the MultibodyPlant and the
   person's C++ reference; no sensor, no drive, no controller);
-* ``station``: the station Diagram, a constant zero motor command, no log;
+* ``station``: the station Diagram (its sensors sampled at the tick, as
+  the closed loop's), a constant zero motor command, no log;
 * ``station, sampler update a no-op`` / ``station, no sampler update``: the
   same with the sensor sampler's periodic update doing nothing / not
   declared (its initialization update kept): what the sampler's Python
@@ -46,7 +47,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (ConstantVectorSource, LogVectorOutput,
                                         Multiplexer, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
@@ -59,6 +60,7 @@ from exo_drake.runs.simulation import (CONTROLLER_LOGS, STATION_LOGS,
                                        build_simulation, collect_log,
                                        controller_config, log_drain)
 from exo_drake.station.bare_plant import make_bare_plant
+from exo_drake.dynamics.leaf_system import ExoLeafSystem
 from exo_drake.station.sensors import SensorSampler
 
 WARM_UP = 0.5   # s simulated before the first round (kernels, first events)
@@ -70,8 +72,11 @@ class _NoWork(SensorSampler):
     def _periodic(self, context, discrete_state):
         pass
 
+    def _at_tick(self, context, state):
+        pass
 
-class _IdleTick(LeafSystem):
+
+class _IdleTick(ExoLeafSystem):
     """A periodic discrete update at every control tick that does nothing:
     what any Python controller's update costs before its first line."""
 
@@ -91,12 +96,16 @@ class _NoUpdate(SensorSampler):
     def DeclarePeriodicDiscreteUpdateEvent(self, *args, **kwargs):
         pass
 
+    def DeclarePeriodicUnrestrictedUpdateEvent(self, *args, **kwargs):
+        pass
+
 
 def _station(sc, builder, sampler=SensorSampler):
     keep = station_module.SensorSampler
     station_module.SensorSampler = sampler
     try:
-        return station_module.make_station(sc, builder=builder)
+        return station_module.make_station(sc, builder=builder,
+                                           sample_at_tick=True)
     finally:
         station_module.SensorSampler = keep
 
@@ -180,14 +189,15 @@ def configurations(sc) -> dict:
                           lambda root: sim.station.set_initial_state(root, 0.0),
                           None)
     # The replay walks the closed loop's walk: the encoders of its first
-    # second, bit for bit.
+    # second, bit for bit (the raw sink's rows one tick late: the sensors
+    # sample at the tick, and the run's log moves them back).
     d, init, sink = out["station, replayed command + station log"]
     s = Simulator(d)
     init(s.get_mutable_context())
     s.Initialize()
     s.AdvanceTo(1.0)
     q = sink.FindLog(s.get_context()).data().T[:, :4]
-    if not np.array_equal(q, log["q"][:len(q), 1:5]):
+    if not np.array_equal(q[1:], log["q"][:len(q) - 1, 1:5]):
         raise RuntimeError("the replayed command does not reproduce the walk")
     return out
 
