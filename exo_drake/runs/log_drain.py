@@ -81,14 +81,13 @@ def held_tail(controller, *, live: list[str],
     a root context: from the port ``held`` once the context's time is past
     that tick (its update has held them), else from the ports ``live``
     (the row's own feedthrough, concatenated)."""
-    live_ports = [controller.GetOutputPort(name) for name in live]
-    held_port = controller.GetOutputPort(held)
+    live_ports = port_reader(controller, live)
+    held_port = port_reader(controller, [held])
 
     def read(root_context, t_last: float) -> np.ndarray:
-        ctx = controller.GetMyContextFromRoot(root_context)
         if root_context.get_time() > t_last:
-            return held_port.Eval(ctx)
-        return np.concatenate([port.Eval(ctx) for port in live_ports])
+            return held_port(root_context, t_last)
+        return live_ports(root_context, t_last)
     return read
 
 
