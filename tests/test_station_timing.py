@@ -1,4 +1,6 @@
-"""The sensors sample between the plant's steps, never at one.
+"""The sensors sample between the plant's steps, never at one, unless
+every tick is a plant step exactly (then at the tick, beside the step:
+the last test).
 
 The discrete plant steps (an unrestricted update) at m·h; a sensor sampled
 at one of those instants reads the state after that step, but its sample
@@ -12,9 +14,11 @@ runs"). Half a step before the tick keeps every sample h/2 = 0.75 ms away
 from a plant step for any run length."""
 
 import numpy as np
+import pytest
 from pydrake.systems.analysis import Simulator
 
 from exo_drake.config.scenario import load_scenario
+from exo_drake.station.sensors import SensorSampler
 from exo_drake.station.station import make_station, sensors_at_tick
 
 SENSORS = ("sensors",)   # every sensor and the ground truth: one sampler
@@ -81,3 +85,11 @@ def test_sensors_at_the_tick_sample_at_the_plant_step_itself():
     ev = odd.diagram.GetSubsystemByName(
         "sensors").GetUniquePeriodicDiscreteUpdateAttribute()
     assert ev.offset_sec() == period - 0.0003
+
+
+def test_a_sampler_at_the_tick_takes_no_offset():
+    with pytest.raises(ValueError, match="sampler at the tick has offset 0"):
+        SensorSampler(None, None, period=0.003, nq=1, nv=1,
+                      position_indices=[], velocity_indices=[],
+                      pitch_index=0, rate_index=0, offset=0.00075,
+                      at_tick=True)
